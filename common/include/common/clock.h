@@ -1,0 +1,41 @@
+#pragma once
+// One monotonic time base for the cell: int64 nanoseconds of steady_clock, or a virtual clock
+// that the simulated robot controller advances one RSI cycle per answered packet (lockstep).
+// Every time-based part of the cell reads an injected Clock. now_ns() is real-time safe.
+#include <atomic>
+#include <cstdint>
+
+namespace cell {
+
+class Clock {
+ public:
+  virtual ~Clock() = default;
+  virtual int64_t nowNs() const = 0;
+  /// Sleep until `t_ns` on this clock (a virtual clock waits for others to advance it).
+  virtual void sleepUntilNs(int64_t t_ns) const = 0;
+};
+
+/// Real time: std::chrono::steady_clock.
+class SteadyClock final : public Clock {
+ public:
+  int64_t nowNs() const override;
+  void sleepUntilNs(int64_t t_ns) const override;
+};
+
+/// Virtual time, advanced explicitly (lockstep simulation and tests).
+class ManualClock final : public Clock {
+ public:
+  explicit ManualClock(int64_t start_ns = 0) : now_(start_ns) {}
+  int64_t nowNs() const override { return now_.load(std::memory_order_acquire); }
+  void sleepUntilNs(int64_t t_ns) const override;
+  void advanceNs(int64_t dt_ns) { now_.fetch_add(dt_ns, std::memory_order_acq_rel); }
+  void setNs(int64_t t_ns) { now_.store(t_ns, std::memory_order_release); }
+
+ private:
+  std::atomic<int64_t> now_;
+};
+
+/// The process-wide steady clock.
+const Clock& steadyClock();
+
+}  // namespace cell

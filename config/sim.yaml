@@ -1,0 +1,44 @@
+# bincell: the simulated cell (embedded default of every executable).
+# Units are SI unless a key's name says otherwise (_mm, _deg, _us, _ms, _hz).
+logging:
+  level: info
+
+frames:                      # hand-eye calibrations on the flange E
+  T_E_L: {xyz_m: [0.0, 0.0, 0.05], abc_deg: [0, 0, 0]}     # laser line scanner
+  T_E_C: {xyz_m: [0.0, 0.10, 0.05], abc_deg: [0, 0, 0]}    # camera
+  T_E_T: {xyz_m: [0.0, 0.0, 0.25], abc_deg: [0, 0, 0]}     # suction cup tip
+
+bin:
+  T_B_bin: {xyz_m: [0.65, 0.0, 0.0], abc_deg: [0, 0, 0]}
+  inner_size_m: [0.60, 0.40]
+  wall_height_m: 0.25
+  wall_thickness_m: 0.012
+
+camera:
+  backend: sim
+  intrinsics: {width: 2448, height: 2048, fx: 2400, fy: 2400, cx: 1223.5, cy: 1023.5,
+               k1: -0.05, k2: 0.01, p1: 0.0, p2: 0.0, k3: 0.0}
+  exposure_us: 8000
+  gain_db: 0
+  trigger: software
+  timeout_ms: 1000
+  view_pose: {xyz_m: [0.65, -0.10, 0.95], abc_deg: [0, 0, 180]}
+
+scanner:
+  backend: sim
+  points_per_profile: 1280
+  rate_hz: 300
+  fan_angle_deg: 50
+  z_min_m: 0.20
+  z_max_m: 0.90
+  baseline_m: 0.10
+  timeout_ms: 200
+
+sim:
+  seed: 1
+  objects: 20
+  mix: mixed
+  standing_fraction: 0.2
+  range_noise_m: 0.0001
+  outlier_fraction: 0.002
+  lockstep: false

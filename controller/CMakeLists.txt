@@ -1,0 +1,19 @@
+# config/sim.yaml is embedded so that every executable runs the simulated cell without --config.
+set(SIM_YAML ${PROJECT_SOURCE_DIR}/config/sim.yaml)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${SIM_YAML})
+file(READ ${SIM_YAML} SIM_YAML_TEXT)
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/embedded_sim_yaml.cpp
+  "// Generated from config/sim.yaml by CMake.\nnamespace cell {\nconst char* embeddedSimYaml() {\n  return R\"bincell_yaml(${SIM_YAML_TEXT})bincell_yaml\";\n}\n}  // namespace cell\n")
+
+add_library(cell_controller STATIC
+  src/config_loader.cpp
+  ${CMAKE_CURRENT_BINARY_DIR}/embedded_sim_yaml.cpp)
+target_include_directories(cell_controller PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(cell_controller
+  PUBLIC cell_common cell_drivers cell_perception cell_kuka_rsi
+  PRIVATE yaml-cpp spdlog::spdlog nlohmann_json::nlohmann_json)
+cell_set_warnings(cell_controller)
+
+add_executable(cell-controller src/main.cpp)
+target_link_libraries(cell-controller PRIVATE cell_controller spdlog::spdlog nlohmann_json::nlohmann_json)
+cell_set_warnings(cell-controller)

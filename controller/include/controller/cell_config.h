@@ -1,0 +1,30 @@
+#pragma once
+// The whole configuration of a cell: one struct per module, assembled here.
+#include "common/config_types.h"
+#include "common/logging.h"
+#include "drivers/config.h"
+
+namespace cell {
+
+struct CellConfig {
+  LoggingConfig logging;
+  FramesConfig frames;
+  BinGeometry bin;
+  CameraConfig camera;
+  ScannerConfig scanner;
+  SimConfig sim;
+
+  template <class V>
+  void visit(V& v) {
+    v("logging", logging);
+    v("frames", frames);
+    v("bin", bin);
+    v("camera", camera);
+    v("scanner", scanner);
+    v("sim", sim);
+  }
+  /// Cross-key checks that one key's range cannot express. Throws ConfigError.
+  void validate() const { scanner.validate(); }
+};
+
+}  // namespace cell

@@ -1,0 +1,320 @@
+#include "controller/config_loader.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <initializer_list>
+#include <limits>
+#include <map>
+#include <set>
+#include <sstream>
+#include <type_traits>
+
+#include "common/logging.h"
+
+namespace cell {
+namespace {
+
+// Where each --set override came from, by key path, so errors can name the argument.
+using SetOrigins = std::map<std::string, std::string>;
+
+template <class T>
+struct IsStdArray : std::false_type {};
+template <class T, std::size_t N>
+struct IsStdArray<std::array<T, N>> : std::true_type {};
+
+template <class T>
+struct IsStdVector : std::false_type {};
+template <class T>
+struct IsStdVector<std::vector<T>> : std::true_type {};
+
+std::string fmtNumber(double v) {
+  std::ostringstream s;
+  s << v;
+  return s.str();
+}
+
+class YamlReader {
+ public:
+  YamlReader(const YAML::Node& node, std::string path, const std::string& file,
+             const SetOrigins& sets)
+      : node_(node), path_(std::move(path)), file_(file), sets_(sets) {}
+
+  template <class T>
+  void operator()(const char* key, T& value) {
+    field(key, value, false, nullptr, nullptr);
+  }
+  template <class T>
+  void operator()(const char* key, T& value, double lo, double hi) {
+    field(key, value, false, &lo, &hi);
+  }
+  template <class T>
+  void required(const char* key, T& value) {
+    field(key, value, true, nullptr, nullptr);
+  }
+  template <class T>
+  void required(const char* key, T& value, double lo, double hi) {
+    field(key, value, true, &lo, &hi);
+  }
+  void choice(const char* key, std::string& value, std::initializer_list<const char*> options) {
+    const YAML::Node n = child(key);
+    if (!n) return;
+    decodeScalar(n, key, value);
+    for (const char* o : options)
+      if (value == o) return;
+    std::string allowed;
+    for (const char* o : options) allowed += std::string(allowed.empty() ? "" : ", ") + o;
+    fail(n, key, "'" + value + "' is not one of {" + allowed + "}");
+  }
+
+  /// After visiting: every key the schema did not name is an error.
+  void finish() const {
+    for (const auto& kv : node_) {
+      const std::string k = kv.first.as<std::string>();
+      if (!seen_.count(k)) fail(kv.first, k, "unknown key" + knownKeys());
+    }
+  }
+
+  template <class S>
+  static void decodeStruct(const YAML::Node& node, const std::string& path, const std::string& file,
+                           const SetOrigins& sets, S& s) {
+    YamlReader r(node, path, file, sets);
+    s.visit(r);
+    r.finish();
+  }
+
+ private:
+  std::string keyPath(const std::string& key) const { return path_.empty() ? key : path_ + "." + key; }
+
+  std::string origin(const YAML::Node& n, const std::string& key) const {
+    const std::string kp = keyPath(key);
+    for (const auto& [p, arg] : sets_) {
+      if (kp == p || kp.rfind(p + ".", 0) == 0 || p.rfind(kp + ".", 0) == 0) return "--set " + arg;
+    }
+    const YAML::Mark m = n.Mark();
+    if (m.line < 0) return file_;
+    return file_ + ":" + std::to_string(m.line + 1) + ":" + std::to_string(m.column + 1);
+  }
+
+  [[noreturn]] void fail(const YAML::Node& n, const std::string& key, const std::string& what) const {
+    throw ConfigError(origin(n, key) + ": " + keyPath(key) + ": " + what);
+  }
+
+  std::string knownKeys() const {
+    std::string s;
+    for (const auto& k : declared_) s += (s.empty() ? " (known keys: " : ", ") + k;
+    return s.empty() ? s : s + ")";
+  }
+
+  YAML::Node child(const char* key) {
+    seen_.insert(key);
+    declared_.push_back(key);
+    if (!node_ || !node_.IsMap()) return YAML::Node(YAML::NodeType::Undefined);
+    // operator[] on a const node does not insert.
+    const YAML::Node& cn = node_;
+    return cn[key];
+  }
+
+  template <class T>
+  void field(const char* key, T& value, bool required, const double* lo, const double* hi) {
+    const YAML::Node n = child(key);
+    if (!n || n.IsNull()) {
+      if (required) {
+        throw ConfigError(origin(node_, key) + ": " + keyPath(key) + ": missing required key");
+      }
+      return;
+    }
+    decode(n, key, value);
+    if (lo && hi) checkRange(n, key, value, *lo, *hi);
+  }
+
+  template <class T>
+  void checkRange(const YAML::Node& n, const std::string& key, const T& value, double lo,
+                  double hi) const {
+    if constexpr (std::is_arithmetic_v<T> && !std::is_same_v<T, bool>) {
+      const double v = static_cast<double>(value);
+      if (!(v >= lo && v <= hi)) {
+        fail(n, key, "value " + fmtNumber(v) + " is out of range [" + fmtNumber(lo) + ", " +
+                         fmtNumber(hi) + "]");
+      }
+    } else if constexpr (IsStdArray<T>::value || IsStdVector<T>::value) {
+      for (std::size_t i = 0; i < value.size(); ++i) {
+        const double v = static_cast<double>(value[i]);
+        if (!(v >= lo && v <= hi)) {
+          fail(n, key, "element " + std::to_string(i) + " = " + fmtNumber(v) +
+                           " is out of range [" + fmtNumber(lo) + ", " + fmtNumber(hi) + "]");
+        }
+      }
+    }
+  }
+
+  template <class T>
+  void decodeScalar(const YAML::Node& n, const std::string& key, T& value) const {
+    if (!n.IsScalar()) fail(n, key, std::string("expected a ") + typeName<T>() + ", got a " +
+                                        (n.IsMap() ? "map" : "sequence"));
+    try {
+      if constexpr (std::is_unsigned_v<T> && !std::is_same_v<T, bool>) {
+        if (!n.Scalar().empty() && n.Scalar()[0] == '-') fail(n, key, "expected a non-negative integer");
+        const auto v = n.as<unsigned long long>();
+        if (v > static_cast<unsigned long long>(std::numeric_limits<T>::max()))
+          fail(n, key, "integer " + std::to_string(v) + " does not fit");
+        value = static_cast<T>(v);
+      } else if constexpr (std::is_integral_v<T> && !std::is_same_v<T, bool>) {
+        const auto v = n.as<long long>();
+        if (v < static_cast<long long>(std::numeric_limits<T>::min()) ||
+            v > static_cast<long long>(std::numeric_limits<T>::max()))
+          fail(n, key, "integer " + std::to_string(v) + " does not fit");
+        value = static_cast<T>(v);
+      } else {
+        value = n.as<T>();
+      }
+    } catch (const YAML::BadConversion&) {
+      fail(n, key, std::string("expected a ") + typeName<T>() + ", got '" + n.Scalar() + "'");
+    }
+  }
+
+  template <class T>
+  static const char* typeName() {
+    if constexpr (std::is_same_v<T, bool>) return "boolean (true/false)";
+    else if constexpr (std::is_integral_v<T>) return "integer";
+    else if constexpr (std::is_floating_point_v<T>) return "number";
+    else return "string";
+  }
+
+  template <class T>
+  void decode(const YAML::Node& n, const std::string& key, T& value) const {
+    if constexpr (IsStdArray<T>::value) {
+      if (!n.IsSequence() || n.size() != value.size())
+        fail(n, key, "expected a sequence of " + std::to_string(value.size()) + " numbers");
+      for (std::size_t i = 0; i < value.size(); ++i) decodeScalar(n[i], key, value[i]);
+    } else if constexpr (IsStdVector<T>::value) {
+      if (!n.IsSequence()) fail(n, key, "expected a sequence");
+      value.clear();
+      for (std::size_t i = 0; i < n.size(); ++i) {
+        typename T::value_type e{};
+        if constexpr (std::is_arithmetic_v<typename T::value_type> ||
+                      std::is_same_v<typename T::value_type, std::string>) {
+          decodeScalar(n[i], key, e);
+        } else {
+          decodeStruct(n[i], keyPath(key) + "[" + std::to_string(i) + "]", file_, sets_, e);
+        }
+        value.push_back(e);
+      }
+    } else if constexpr (std::is_arithmetic_v<T> || std::is_same_v<T, std::string>) {
+      decodeScalar(n, key, value);
+    } else {
+      if (!n.IsMap()) fail(n, key, "expected a map");
+      decodeStruct(n, keyPath(key), file_, sets_, value);
+    }
+  }
+
+  YAML::Node node_;
+  std::string path_;
+  const std::string& file_;
+  const SetOrigins& sets_;
+  std::set<std::string> seen_;
+  std::vector<std::string> declared_;
+};
+
+void applyOverride(YAML::Node& root, const std::string& arg, SetOrigins& origins) {
+  const auto eq = arg.find('=');
+  if (eq == std::string::npos || eq == 0) {
+    throw ConfigError("--set " + arg + ": expected key.path=value");
+  }
+  const std::string path = arg.substr(0, eq);
+  const std::string text = arg.substr(eq + 1);
+  YAML::Node value;
+  try {
+    value = YAML::Load(text);
+  } catch (const YAML::Exception& e) {
+    throw ConfigError("--set " + arg + ": value is not valid YAML: " + e.msg);
+  }
+  // Walk (and create) maps along the path; yaml-cpp nodes are handles, so reassignment rebinds.
+  std::vector<std::string> parts;
+  std::stringstream ss(path);
+  for (std::string p; std::getline(ss, p, '.');) {
+    if (p.empty()) throw ConfigError("--set " + arg + ": empty component in key path");
+    parts.push_back(p);
+  }
+  std::vector<YAML::Node> chain{root};
+  for (std::size_t i = 0; i + 1 < parts.size(); ++i) {
+    YAML::Node next = chain.back()[parts[i]];
+    if (next && !next.IsMap() && !next.IsNull()) {
+      throw ConfigError("--set " + arg + ": '" + parts[i] + "' is not a map");
+    }
+    chain.push_back(next);
+  }
+  chain.back()[parts.back()] = value;
+  origins[path] = arg;
+}
+
+std::string readFile(const std::string& file) {
+  std::ifstream in(file);
+  if (!in) throw ConfigError(file + ": cannot open the config file");
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+}  // namespace
+
+CellConfig loadConfig(const std::string& file, const std::vector<std::string>& overrides) {
+  const std::string name = file.empty() ? std::string("<embedded config/sim.yaml>") : file;
+  const std::string text = file.empty() ? std::string(embeddedSimYaml()) : readFile(file);
+  YAML::Node root;
+  try {
+    root = YAML::Load(text);
+  } catch (const YAML::ParserException& e) {
+    throw ConfigError(name + ":" + std::to_string(e.mark.line + 1) + ":" +
+                      std::to_string(e.mark.column + 1) + ": YAML syntax error: " + e.msg);
+  }
+  if (root.IsNull()) root = YAML::Node(YAML::NodeType::Map);
+  if (!root.IsMap()) throw ConfigError(name + ": the top level must be a map");
+  SetOrigins origins;
+  for (const auto& o : overrides) applyOverride(root, o, origins);
+  CellConfig cfg;
+  YamlReader::decodeStruct(root, "", name, origins, cfg);
+  try {
+    cfg.validate();
+  } catch (const ConfigError& e) {
+    throw ConfigError(name + ": " + e.what());
+  }
+  return cfg;
+}
+
+CommonArgs parseCommonArgs(int argc, char** argv) {
+  CommonArgs a;
+  for (int i = 1; i < argc; ++i) {
+    const std::string s = argv[i];
+    auto next = [&](const char* opt) -> std::string {
+      if (i + 1 >= argc) throw ConfigError(std::string(opt) + ": missing value");
+      return argv[++i];
+    };
+    if (s == "--config") a.config_file = next("--config");
+    else if (s == "--set") a.overrides.push_back(next("--set"));
+    else if (s.rfind("--set=", 0) == 0) a.overrides.push_back(s.substr(6));
+    else if (s == "--log-level") a.log_level = next("--log-level");
+    else a.rest.push_back(s);
+  }
+  return a;
+}
+
+CellConfig loadConfigOrExit(const CommonArgs& args, const std::string& program) {
+  try {
+    std::vector<std::string> ov = args.overrides;
+    if (!args.log_level.empty()) ov.push_back("logging.level=" + args.log_level);
+    CellConfig cfg = loadConfig(args.config_file, ov);
+    setupLogging(cfg.logging, program);
+    return cfg;
+  } catch (const ConfigError& e) {
+    std::fprintf(stderr, "%s: configuration error: %s\n", program.c_str(), e.what());
+    std::exit(2);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "%s: %s\n", program.c_str(), e.what());
+    std::exit(2);
+  }
+}
+
+}  // namespace cell

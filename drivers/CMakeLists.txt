@@ -1,0 +1,3 @@
+add_library(cell_drivers INTERFACE)
+target_include_directories(cell_drivers INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(cell_drivers INTERFACE cell_common)

@@ -1,0 +1,153 @@
+#pragma once
+// Config structs of the drivers module: camera, line scanner and the simulated cell.
+#include <string>
+
+#include "common/camera_model.h"
+#include "common/config_types.h"
+
+namespace cell {
+
+struct IntrinsicsConfig {
+  CameraIntrinsics k;
+  template <class V>
+  void visit(V& v) {
+    v("width", k.width, 16, 16384);
+    v("height", k.height, 16, 16384);
+    v("fx", k.fx, 1.0, 1e6);
+    v("fy", k.fy, 1.0, 1e6);
+    v("cx", k.cx, -1e5, 1e5);
+    v("cy", k.cy, -1e5, 1e5);
+    v("k1", k.k1, -10.0, 10.0);
+    v("k2", k.k2, -10.0, 10.0);
+    v("p1", k.p1, -1.0, 1.0);
+    v("p2", k.p2, -1.0, 1.0);
+    v("k3", k.k3, -10.0, 10.0);
+  }
+};
+
+struct CameraConfig {
+  std::string backend = "sim";  ///< sim | aravis
+  std::string address;          ///< numeric IPv4 of a GigE camera (aravis)
+  std::string serial;           ///< or its serial number (aravis, needs discovery)
+  bool allow_discovery = false; ///< aravis: permit broadcast discovery to find `serial`
+  IntrinsicsConfig intrinsics;
+  double exposure_us = 8000;
+  double gain_db = 0;
+  std::string trigger = "software";  ///< software | hardware | free_run
+  int timeout_ms = 1000;
+  PoseConfig view_pose{{0.65, 0.0, 0.95}, {0, 0, 180}};  ///< T_B_E where the camera images the bin
+
+  template <class V>
+  void visit(V& v) {
+    v.choice("backend", backend, {"sim", "aravis"});
+    v("serial", serial);
+    v("allow_discovery", allow_discovery);
+    // A real camera is opened by numeric IP (no broadcast) unless a serial is given.
+    if (backend == "aravis" && serial.empty()) v.required("address", address);
+    else v("address", address);
+    v("intrinsics", intrinsics);
+    v("exposure_us", exposure_us, 1.0, 1e6);
+    v("gain_db", gain_db, 0.0, 48.0);
+    v.choice("trigger", trigger, {"software", "hardware", "free_run"});
+    v("timeout_ms", timeout_ms, 1, 60000);
+    v("view_pose", view_pose);
+  }
+};
+
+struct ScannerConfig {
+  std::string backend = "sim";  ///< sim | scancontrol
+  std::string address;          ///< numeric IPv4 of the scanCONTROL sensor
+  int points_per_profile = 1280;
+  double rate_hz = 300.0;
+  double fan_angle_deg = 50.0;   ///< full opening angle of the laser fan in the L x-z plane
+  double z_min_m = 0.20;         ///< measuring range along L z
+  double z_max_m = 0.90;
+  double baseline_m = 0.10;      ///< receiver offset along L y (triangulation base)
+  int timeout_ms = 200;
+
+  template <class V>
+  void visit(V& v) {
+    v.choice("backend", backend, {"sim", "scancontrol"});
+    if (backend == "scancontrol") v.required("address", address);
+    else v("address", address);
+    v("points_per_profile", points_per_profile, 16, 4096);
+    v("rate_hz", rate_hz, 1.0, 10000.0);
+    v("fan_angle_deg", fan_angle_deg, 1.0, 120.0);
+    v("z_min_m", z_min_m, 0.0, 5.0);
+    v("z_max_m", z_max_m, 0.01, 5.0);
+    v("baseline_m", baseline_m, 0.0, 1.0);
+    v("timeout_ms", timeout_ms, 1, 60000);
+  }
+  void validate() const {
+    if (z_min_m >= z_max_m) throw ConfigError("scanner.z_min_m must be below scanner.z_max_m");
+  }
+};
+
+/// Sensor behaviour of one material in the simulated scanner and camera.
+struct MaterialConfig {
+  double albedo = 0.08;          ///< diffuse reflectance seen by the camera
+  double dropout = 0.02;         ///< base probability of no return
+  double grazing_dropout = 0.5;  ///< extra dropout probability at grazing incidence
+  double noise_scale = 1.0;      ///< multiplies the scanner range noise
+  double pass_through = 0.0;     ///< probability that the laser passes through (transparent)
+  double spurious = 0.0;         ///< probability of a spurious return (specular multi-path)
+
+  template <class V>
+  void visit(V& v) {
+    v("albedo", albedo, 0.0, 1.0);
+    v("dropout", dropout, 0.0, 1.0);
+    v("grazing_dropout", grazing_dropout, 0.0, 1.0);
+    v("noise_scale", noise_scale, 0.0, 100.0);
+    v("pass_through", pass_through, 0.0, 1.0);
+    v("spurious", spurious, 0.0, 1.0);
+  }
+};
+
+struct SimConfig {
+  uint64_t seed = 1;
+  int objects = 20;
+  std::string mix = "pellets";  ///< pellets | general | mixed
+  double standing_fraction = 0.2;
+  double pellet_radius_m = 0.012;
+  double pellet_length_m = 0.05;
+  double big_pellet_fraction = 0.1;
+  double range_noise_m = 0.0001;
+  double outlier_fraction = 0.002;
+  double camera_noise = 2.0;           ///< grey-level sigma
+  double illumination_change = 0.0;   ///< relative brightness change between frames (sigma)
+  double floor_albedo = 0.55;
+  double wall_albedo = 0.45;
+  MaterialConfig dark_matte{0.08, 0.03, 0.5, 1.0, 0.0, 0.0};
+  MaterialConfig white_glossy{0.85, 0.05, 0.3, 3.0, 0.0, 0.01};
+  MaterialConfig transparent{0.3, 0.05, 0.3, 2.0, 0.7, 0.005};
+  double grasp_position_tol_m = 0.006;   ///< cup centre to true surface
+  double grasp_angle_tol_deg = 12.0;     ///< approach vs surface normal
+  double nudge_probability = 0.15;       ///< neighbours touching a lifted object move
+  bool lockstep = false;
+
+  template <class V>
+  void visit(V& v) {
+    v("seed", seed);
+    v("objects", objects, 0, 200);
+    v.choice("mix", mix, {"pellets", "general", "mixed"});
+    v("standing_fraction", standing_fraction, 0.0, 1.0);
+    v("pellet_radius_m", pellet_radius_m, 0.002, 0.2);
+    v("pellet_length_m", pellet_length_m, 0.005, 0.5);
+    v("big_pellet_fraction", big_pellet_fraction, 0.0, 1.0);
+    v("range_noise_m", range_noise_m, 0.0, 0.01);
+    v("outlier_fraction", outlier_fraction, 0.0, 0.9);
+    v("camera_noise", camera_noise, 0.0, 50.0);
+    v("illumination_change", illumination_change, 0.0, 0.5);
+    v("floor_albedo", floor_albedo, 0.0, 1.0);
+    v("wall_albedo", wall_albedo, 0.0, 1.0);
+    v("dark_matte", dark_matte);
+    v("white_glossy", white_glossy);
+    v("transparent", transparent);
+    v("grasp_position_tol_m", grasp_position_tol_m, 0.0005, 0.05);
+    v("grasp_angle_tol_deg", grasp_angle_tol_deg, 0.5, 60.0);
+    v("nudge_probability", nudge_probability, 0.0, 1.0);
+    v("lockstep", lockstep);
+  }
+};
+
+}  // namespace cell

@@ -1,0 +1,3 @@
+add_library(cell_kuka_rsi INTERFACE)
+target_include_directories(cell_kuka_rsi INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(cell_kuka_rsi INTERFACE cell_common)

@@ -1,0 +1,17 @@
+include(Catch)
+add_library(cell_catch_main STATIC catch_main.cpp)
+target_link_libraries(cell_catch_main PUBLIC Catch2::Catch2)
+
+# cell_add_test(name SOURCES... LIBS ...): one Catch2 executable, each TEST_CASE a ctest test.
+function(cell_add_test name)
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE cell_catch_main ${T_LIBS})
+  target_compile_definitions(${name} PRIVATE
+    BINCELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}" BINCELL_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  cell_set_warnings(${name})
+  catch_discover_tests(${name} TEST_PREFIX "${name}: " WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+endfunction()
+
+cell_add_test(test_common SOURCES test_geometry.cpp test_camera_model.cpp LIBS cell_common ${OpenCV_LIBS})
+cell_add_test(test_config SOURCES test_config.cpp LIBS cell_controller)
