@@ -48,7 +48,7 @@ camera:
   trigger: software          # software | hardware | free_run
   timeout_ms: 1000           # grab timeout, 1 .. 60000
   view_pose:                 # flange pose T_B_E from which the camera images the whole bin
-    xyz_m: [0.65, -0.10, 0.95]
+    xyz_m: [0.65, 0.10, 0.95]
     abc_deg: [0, 0, 180]
 
 scanner:
@@ -61,6 +61,12 @@ scanner:
   z_max_m: 0.90
   baseline_m: 0.10           # triangulation base: receiver offset along L y
   timeout_ms: 200            # profile timeout, 1 .. 60000
+
+scan:                        # the laser sweep over the bin (along bin y; the line runs along bin x)
+  flange_height_m: 0.75      # flange above the bin floor, 0.1 .. 3
+  margin_m: 0.03             # beyond the inner width on each side, 0 .. 0.5
+  speed_mps: 0.09            # 0.001 .. 2; profile spacing = speed / scanner.rate_hz
+  abc_deg: [0, 0, 180]       # flange orientation in the bin frame (C = 180: looking down)
 
 sim:                         # used only by the simulated backends
   seed: 1

@@ -22,7 +22,7 @@ camera:
   gain_db: 0
   trigger: software
   timeout_ms: 1000
-  view_pose: {xyz_m: [0.65, -0.10, 0.95], abc_deg: [0, 0, 180]}
+  view_pose: {xyz_m: [0.65, 0.10, 0.95], abc_deg: [0, 0, 180]}
 
 scanner:
   backend: sim
@@ -42,3 +42,8 @@ sim:
   range_noise_m: 0.0001
   outlier_fraction: 0.002
   lockstep: false
+
+scan:                        # the laser sweep over the bin
+  flange_height_m: 0.75
+  margin_m: 0.03
+  speed_mps: 0.09

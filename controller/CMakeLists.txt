@@ -7,6 +7,7 @@ file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/embedded_sim_yaml.cpp
 
 add_library(cell_controller STATIC
   src/config_loader.cpp
+  src/scan_plan.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/embedded_sim_yaml.cpp)
 target_include_directories(cell_controller PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(cell_controller

@@ -15,3 +15,4 @@ endfunction()
 
 cell_add_test(test_common SOURCES test_geometry.cpp test_camera_model.cpp LIBS cell_common ${OpenCV_LIBS})
 cell_add_test(test_config SOURCES test_config.cpp LIBS cell_controller)
+cell_add_test(test_sim SOURCES test_sim_world.cpp test_sim_sensors.cpp LIBS cell_drivers_mock)

@@ -66,3 +66,26 @@ Pose interpolate(const Pose& a, const Pose& b, double s) {
 }
 
 }  // namespace cell
+
+namespace cell {
+
+std::optional<Pose> poseAt(const std::vector<StampedPose>& samples, int64_t t_ns,
+                           int64_t max_extrapolation_ns) {
+  if (samples.empty()) return std::nullopt;
+  if (t_ns <= samples.front().stamp_ns) {
+    if (samples.front().stamp_ns - t_ns > max_extrapolation_ns) return std::nullopt;
+    return samples.front().T_B_E;
+  }
+  if (t_ns >= samples.back().stamp_ns) {
+    if (t_ns - samples.back().stamp_ns > max_extrapolation_ns) return std::nullopt;
+    return samples.back().T_B_E;
+  }
+  const auto it = std::lower_bound(samples.begin(), samples.end(), t_ns,
+                                   [](const StampedPose& s, int64_t t) { return s.stamp_ns < t; });
+  const StampedPose& b = *it;
+  const StampedPose& a = *(it - 1);
+  const double s = static_cast<double>(t_ns - a.stamp_ns) / static_cast<double>(b.stamp_ns - a.stamp_ns);
+  return interpolate(a.T_B_E, b.T_B_E, s);
+}
+
+}  // namespace cell

@@ -39,3 +39,23 @@ constexpr double deg2rad(double d) { return d * kPi / 180.0; }
 constexpr double rad2deg(double r) { return r * 180.0 / kPi; }
 
 }  // namespace cell
+
+#include <cstdint>
+#include <optional>
+#include <vector>
+
+namespace cell {
+
+/// A flange pose sample T_B_E on the monotonic clock.
+struct StampedPose {
+  int64_t stamp_ns = 0;
+  Pose T_B_E = Pose::Identity();
+};
+
+/// Pose at time t from samples sorted by stamp: interpolated between the neighbours,
+/// empty when t lies outside [first, last] by more than `max_extrapolation_ns`
+/// (then the nearest end sample is used within that margin).
+std::optional<Pose> poseAt(const std::vector<StampedPose>& samples, int64_t t_ns,
+                           int64_t max_extrapolation_ns = 0);
+
+}  // namespace cell

@@ -2,6 +2,7 @@
 // The whole configuration of a cell: one struct per module, assembled here.
 #include "common/config_types.h"
 #include "common/logging.h"
+#include "controller/scan_plan.h"
 #include "drivers/config.h"
 
 namespace cell {
@@ -13,6 +14,7 @@ struct CellConfig {
   CameraConfig camera;
   ScannerConfig scanner;
   SimConfig sim;
+  ScanConfig scan;
 
   template <class V>
   void visit(V& v) {
@@ -22,6 +24,7 @@ struct CellConfig {
     v("camera", camera);
     v("scanner", scanner);
     v("sim", sim);
+    v("scan", scan);
   }
   /// Cross-key checks that one key's range cannot express. Throws ConfigError.
   void validate() const { scanner.validate(); }

@@ -35,7 +35,7 @@ struct CameraConfig {
   double gain_db = 0;
   std::string trigger = "software";  ///< software | hardware | free_run
   int timeout_ms = 1000;
-  PoseConfig view_pose{{0.65, 0.0, 0.95}, {0, 0, 180}};  ///< T_B_E where the camera images the bin
+  PoseConfig view_pose{{0.65, 0.10, 0.95}, {0, 0, 180}};  ///< T_B_E where the camera images the bin
 
   template <class V>
   void visit(V& v) {
@@ -103,6 +103,28 @@ struct MaterialConfig {
   }
 };
 
+/// Fault injection of a mock sensor (all off by default). Probabilities are per frame/profile.
+struct SensorFaults {
+  double timeout_probability = 0.0;
+  double drop_probability = 0.0;       ///< a profile/frame is lost (counter/frame-id gap)
+  double duplicate_probability = 0.0;  ///< the previous profile/frame is delivered again
+  double corrupt_probability = 0.0;
+  int disconnect_after = -1;           ///< disconnect after this many deliveries (-1: never)
+  int reconnect_after_ms = 500;        ///< a disconnected device is back after this long
+  double clock_jitter_us = 0.0;        ///< Gaussian jitter of the stamps
+
+  template <class V>
+  void visit(V& v) {
+    v("timeout_probability", timeout_probability, 0.0, 1.0);
+    v("drop_probability", drop_probability, 0.0, 1.0);
+    v("duplicate_probability", duplicate_probability, 0.0, 1.0);
+    v("corrupt_probability", corrupt_probability, 0.0, 1.0);
+    v("disconnect_after", disconnect_after, -1, 100000000);
+    v("reconnect_after_ms", reconnect_after_ms, 0, 600000);
+    v("clock_jitter_us", clock_jitter_us, 0.0, 100000.0);
+  }
+};
+
 struct SimConfig {
   uint64_t seed = 1;
   int objects = 20;
@@ -124,6 +146,8 @@ struct SimConfig {
   double grasp_angle_tol_deg = 12.0;     ///< approach vs surface normal
   double nudge_probability = 0.15;       ///< neighbours touching a lifted object move
   bool lockstep = false;
+  SensorFaults scanner_faults;
+  SensorFaults camera_faults;
 
   template <class V>
   void visit(V& v) {
@@ -147,6 +171,8 @@ struct SimConfig {
     v("grasp_angle_tol_deg", grasp_angle_tol_deg, 0.5, 60.0);
     v("nudge_probability", nudge_probability, 0.0, 1.0);
     v("lockstep", lockstep);
+    v("scanner_faults", scanner_faults);
+    v("camera_faults", camera_faults);
   }
 };
 

@@ -1,0 +1,34 @@
+#pragma once
+// The scan sweep: a straight line of the flange over the bin, perpendicular to the laser line.
+#include "common/config_types.h"
+#include "common/geometry.h"
+
+namespace cell {
+
+struct ScanConfig {
+  double flange_height_m = 0.75;  ///< flange above the bin floor during the sweep
+  double margin_m = 0.03;         ///< sweep beyond the inner width on each side
+  double speed_mps = 0.09;        ///< sweep speed
+  std::array<double, 3> abc_deg{0, 0, 180};  ///< flange orientation in the bin frame
+
+  template <class V>
+  void visit(V& v) {
+    v("flange_height_m", flange_height_m, 0.1, 3.0);
+    v("margin_m", margin_m, 0.0, 0.5);
+    v("speed_mps", speed_mps, 0.001, 2.0);
+    v("abc_deg", abc_deg, -360.0, 360.0);
+  }
+};
+
+struct ScanSweep {
+  Pose start;  ///< T_B_E at the start
+  Pose end;    ///< T_B_E at the end
+  double duration_s = 0;
+  /// Flange pose at time t [s] after the start (constant speed; the motion module adds ramps).
+  Pose at(double t_s) const;
+};
+
+/// The sweep along bin y across the whole inner width (the laser line runs along bin x).
+ScanSweep planSweep(const BinGeometry& bin, const ScanConfig& scan);
+
+}  // namespace cell

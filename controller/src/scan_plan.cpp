@@ -1,0 +1,23 @@
+#include "controller/scan_plan.h"
+
+#include <algorithm>
+
+namespace cell {
+
+Pose ScanSweep::at(double t_s) const {
+  const double s = duration_s > 0 ? std::clamp(t_s / duration_s, 0.0, 1.0) : 1.0;
+  return interpolate(start, end, s);
+}
+
+ScanSweep planSweep(const BinGeometry& bin, const ScanConfig& scan) {
+  const Pose T_B_bin = bin.T_B_bin.pose();
+  const double half = bin.inner_size_m[1] / 2 + scan.margin_m;
+  const Eigen::Vector3d abc(scan.abc_deg[0], scan.abc_deg[1], scan.abc_deg[2]);
+  ScanSweep s;
+  s.start = T_B_bin * poseFromXyzAbc({0, -half, scan.flange_height_m}, abc);
+  s.end = T_B_bin * poseFromXyzAbc({0, +half, scan.flange_height_m}, abc);
+  s.duration_s = 2 * half / scan.speed_mps;
+  return s;
+}
+
+}  // namespace cell

@@ -1,0 +1,43 @@
+#pragma once
+// Suction-cup grasp physics of the simulated cell.
+#include <string>
+#include <vector>
+
+#include "common/rng.h"
+#include "drivers/config.h"
+#include "drivers/sim/world.h"
+
+namespace cell::sim {
+
+/// The gripper: a suction cup at the tip of a rod. Tool frame T: origin at the cup, z along
+/// the rod pointing out of the gripper (the approach direction).
+struct GripperGeometry {
+  double rod_radius_m = 0.012;
+  double rod_length_m = 0.25;
+};
+
+enum class GraspResult { Ok, NoObject, PositionOff, AngleOff, RodHitsWall, RodHitsObject };
+const char* toString(GraspResult r);
+
+struct GraspOutcome {
+  GraspResult result = GraspResult::NoObject;
+  int object = -1;          ///< index of the object under the cup
+  double distance_m = 0;    ///< cup centre to the nearest surface
+  double angle_deg = 0;     ///< approach vs surface normal
+};
+
+/// Would a vacuum grasp with the cup at T_B_T hold an object? The cup centre must be within
+/// the position tolerance of the true surface, the approach within the angle tolerance of the
+/// surface normal, and the rod clear of the walls and every other object.
+GraspOutcome evaluateGrasp(const World& world, const Pose& T_B_T, const GripperGeometry& g,
+                           const SimConfig& cfg);
+
+/// True when the rod of a gripper at T_B_T intersects a bin wall (used by the tests and the
+/// collision counters of the simulated cell).
+bool rodHitsWall(const World& world, const Pose& T_B_T, const GripperGeometry& g);
+
+/// Lift object `index` out of the world. Objects that touched it settle again, and each is
+/// nudged (moved a few millimetres) with cfg.nudge_probability. Returns the indices moved.
+std::vector<int> liftObject(World& world, int index, const SimConfig& cfg, Rng& rng);
+
+}  // namespace cell::sim

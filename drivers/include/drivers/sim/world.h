@@ -1,0 +1,108 @@
+#pragma once
+// The simulated cell's world: a bin on a table and objects as solids of revolution, all in
+// the robot base frame B, metres. Ground truth for every test and benchmark.
+#include <Eigen/Core>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "common/config_types.h"
+#include "common/geometry.h"
+
+namespace cell::sim {
+
+enum class ObjectKind { Pellet, StandingPellet, BigPellet, Can, Tube, Bottle };
+enum class Material { DarkMatte, WhiteGlossy, Transparent };
+const char* toString(ObjectKind k);
+const char* toString(Material m);
+
+/// A frustum of the object's profile: radius r0 at axial z0 to r1 at z1 (object frame).
+struct Segment {
+  double z0, z1, r0, r1;
+};
+
+/// An object: solid of revolution about the z axis of its frame O, origin at the middle of its
+/// axial extent. Cylinders have one segment; bottles a body, a conical shoulder and a neck.
+struct SimObject {
+  int id = 0;
+  ObjectKind kind = ObjectKind::Pellet;
+  Material material = Material::DarkMatte;
+  Pose T_B_O = Pose::Identity();
+  double radius = 0.012;  ///< body radius [m]
+  double length = 0.05;   ///< total axial length [m]
+  std::vector<Segment> segments;
+  bool present = true;
+
+  static SimObject cylinder(int id, ObjectKind kind, Material m, double radius, double length);
+  static SimObject bottle(int id, Material m, double radius, double length, double neck_radius,
+                          double shoulder_length, double neck_length);
+
+  double boundingRadius() const;
+  Eigen::Vector3d axis() const { return T_B_O.linear().col(2); }
+  /// Radius of the profile at axial z, or -1 outside the object.
+  double radiusAt(double z_O) const;
+  /// True when p_B lies inside the solid (grown by `margin`).
+  bool contains(const Eigen::Vector3d& p_B, double margin = 0.0) const;
+  /// Distance from p_B to the surface (positive outside) and the outward normal at the
+  /// nearest surface point.
+  double surfaceDistance(const Eigen::Vector3d& p_B, Eigen::Vector3d* normal_B = nullptr) const;
+  /// Surface sample points in O, about `spacing` apart (used for contact tests).
+  std::vector<Eigen::Vector3d> surfaceSamples(double spacing) const;
+};
+
+struct Hit {
+  double t = 0;                ///< ray parameter (distance for a unit direction)
+  Eigen::Vector3d p{0, 0, 0};  ///< hit point in B
+  Eigen::Vector3d n{0, 0, 1};  ///< outward unit normal in B
+  int object = -1;             ///< index into objects(); -1 floor/table, -2 wall
+  double albedo = 0;
+};
+
+/// A wall of the bin: an oriented box.
+struct Box {
+  Pose T_B_box = Pose::Identity();
+  Eigen::Vector3d half{0, 0, 0};
+};
+
+class World {
+ public:
+  World(const BinGeometry& bin, double floor_albedo, double wall_albedo);
+
+  const BinGeometry& bin() const { return bin_; }
+  const Pose& T_B_bin() const { return T_B_bin_; }
+  const std::vector<Box>& walls() const { return walls_; }
+  std::vector<SimObject>& objects() { return objects_; }
+  const std::vector<SimObject>& objects() const { return objects_; }
+  int presentCount() const;
+  /// Material albedo lookup used by the renderers.
+  void setObjectAlbedo(Material m, double albedo) { albedo_[static_cast<int>(m)] = albedo; }
+  double albedoOf(Material m) const { return albedo_[static_cast<int>(m)]; }
+
+  /// First intersection of the ray o + t d (d unit) with t in (t_min, t_max). `skip` is an
+  /// object index to ignore (-1 none). `candidates` restricts the objects tested (null: all).
+  bool raycast(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double t_min, double t_max,
+               Hit& hit, int skip = -1, const std::vector<int>* candidates = nullptr) const;
+
+  /// True when object `i` interpenetrates another present object, a wall or the floor.
+  bool collides(const SimObject& obj, int self_index, double margin) const;
+
+  /// Ground truth as JSON text (objects with pose, size, kind, material, presence).
+  std::string truthJson() const;
+
+ private:
+  BinGeometry bin_;
+  Pose T_B_bin_;
+  std::vector<Box> walls_;
+  std::vector<SimObject> objects_;
+  double floor_albedo_;
+  double wall_albedo_;
+  double albedo_[3] = {0.08, 0.85, 0.3};
+};
+
+/// Ray / primitive intersections (exposed for tests). Return the smallest t in (t_min, t_max).
+bool intersectObject(const SimObject& obj, const Eigen::Vector3d& o_B, const Eigen::Vector3d& d_B,
+                     double t_min, double t_max, double& t, Eigen::Vector3d& n_B);
+bool intersectBox(const Box& box, const Eigen::Vector3d& o_B, const Eigen::Vector3d& d_B,
+                  double t_min, double t_max, double& t, Eigen::Vector3d& n_B);
+
+}  // namespace cell::sim

@@ -1,0 +1,217 @@
+#include <catch2/catch.hpp>
+#include <cmath>
+
+#include "drivers/sim/grasp.h"
+#include "drivers/sim/scene_generator.h"
+#include "drivers/sim/sim_sensors.h"
+
+using namespace cell;
+using namespace cell::sim;
+
+namespace {
+SimObject uprightCylinder(double r, double l, const Eigen::Vector3d& c) {
+  SimObject o = SimObject::cylinder(0, ObjectKind::Can, Material::DarkMatte, r, l);
+  o.T_B_O = Pose::Identity();
+  o.T_B_O.translation() = c;
+  return o;
+}
+}  // namespace
+
+TEST_CASE("Ray-cylinder intersection matches the analytic distance") {
+  // Cylinder axis along z through (0, 0, 0), r = 0.05: a ray along +x from x = -1 at height
+  // 0 hits at x = -0.05 (t = 0.95); at y offset h the hit is at x = -sqrt(r^2 - h^2).
+  const SimObject o = uprightCylinder(0.05, 0.2, {0, 0, 0});
+  double t;
+  Eigen::Vector3d n;
+  REQUIRE(intersectObject(o, {-1, 0, 0}, {1, 0, 0}, 0, 10, t, n));
+  CHECK(t == Approx(0.95).margin(1e-12));
+  CHECK((n - Eigen::Vector3d(-1, 0, 0)).norm() < 1e-12);
+  for (double h : {0.0, 0.01, 0.03, 0.049}) {
+    REQUIRE(intersectObject(o, {-1, h, 0.05}, {1, 0, 0}, 0, 10, t, n));
+    CHECK(t == Approx(1.0 - std::sqrt(0.05 * 0.05 - h * h)).margin(1e-12));
+  }
+  CHECK_FALSE(intersectObject(o, {-1, 0.051, 0}, {1, 0, 0}, 0, 10, t, n));
+  // From above: hits the top cap at z = 0.1.
+  REQUIRE(intersectObject(o, {0.01, 0.02, 1}, {0, 0, -1}, 0, 10, t, n));
+  CHECK(t == Approx(0.9).margin(1e-12));
+  CHECK(n.z() == Approx(1.0));
+  // Above the cap height, the ray passes.
+  CHECK_FALSE(intersectObject(o, {-1, 0, 0.101}, {1, 0, 0}, 0, 10, t, n));
+  // Oblique ray onto a tilted cylinder: compare with a dense march along the ray.
+  SimObject tilted = o;
+  tilted.T_B_O.linear() = rotationFromAbc(0.3, 0.7, -0.2);
+  const Eigen::Vector3d orig(0.3, -0.2, 0.4);
+  const Eigen::Vector3d dir = (Eigen::Vector3d(0, 0.01, 0) - orig).normalized();
+  REQUIRE(intersectObject(tilted, orig, dir, 0, 10, t, n));
+  double march = 0;
+  while (!tilted.contains(orig + march * dir)) march += 1e-6;
+  CHECK(t == Approx(march).margin(2e-6));
+  CHECK(std::abs(tilted.surfaceDistance(orig + t * dir)) < 1e-9);
+}
+
+TEST_CASE("Ray-cone segment and plane intersections") {
+  // A frustum from r = 0.04 at z = -0.05 to r = 0.01 at z = 0.05: at z = 0 the radius is 0.025.
+  SimObject b = SimObject::bottle(1, Material::WhiteGlossy, 0.04, 0.1, 0.01, 0.1, 0.0);
+  b.segments = {{-0.05, 0.05, 0.04, 0.01}};
+  b.T_B_O = Pose::Identity();
+  double t;
+  Eigen::Vector3d n;
+  REQUIRE(intersectObject(b, {-1, 0, 0}, {1, 0, 0}, 0, 10, t, n));
+  CHECK(t == Approx(1 - 0.025).margin(1e-12));
+  // The cone normal tilts upwards by atan(0.03 / 0.1).
+  CHECK(n.z() == Approx(std::sin(std::atan(0.3))).margin(1e-9));
+  // The floor plane of the world: a downward ray from 0.5 m hits at t = 0.5.
+  BinGeometry bin;
+  World w(bin, 0.5, 0.4);
+  Hit hit;
+  const Eigen::Vector3d above = w.T_B_bin() * Eigen::Vector3d(0.05, 0.02, 0.5);
+  REQUIRE(w.raycast(above, {0, 0, -1}, 0, 10, hit));
+  CHECK(hit.object == -1);
+  CHECK(hit.t == Approx(0.5).margin(1e-12));
+  // A ray towards a wall hits the inner face at the half width.
+  const Eigen::Vector3d mid = w.T_B_bin() * Eigen::Vector3d(0, 0, 0.1);
+  REQUIRE(w.raycast(mid, {1, 0, 0}, 0, 10, hit));
+  CHECK(hit.object == -2);
+  CHECK(hit.t == Approx(bin.inner_size_m[0] / 2).margin(1e-12));
+}
+
+TEST_CASE("Surface distance is exact for cylinders") {
+  const SimObject o = uprightCylinder(0.05, 0.2, {0, 0, 0});
+  Eigen::Vector3d n;
+  CHECK(o.surfaceDistance({0.08, 0, 0}, &n) == Approx(0.03));
+  CHECK(n.x() == Approx(1.0));
+  CHECK(o.surfaceDistance({0, 0, 0.15}, &n) == Approx(0.05));
+  CHECK(n.z() == Approx(1.0));
+  CHECK(o.surfaceDistance({0.08, 0, 0.14}) == Approx(std::hypot(0.03, 0.04)));
+  CHECK(o.surfaceDistance({0.04, 0, 0}) == Approx(-0.01));
+}
+
+TEST_CASE("Scanner: a flat floor gives the analytic range, and occlusion hides points") {
+  ScannerConfig sc;
+  sc.points_per_profile = 101;
+  SimConfig simc;
+  simc.range_noise_m = 0;
+  simc.outlier_fraction = 0;
+  simc.dark_matte.dropout = 0;
+  simc.dark_matte.grazing_dropout = 0;
+  BinGeometry bin;
+  bin.inner_size_m = {2.0, 2.0};  // walls far away
+  World w(bin, 0.5, 0.4);
+  SimScannerModel model(sc, simc);
+  // Scanner 0.6 m above the floor looking down (L z = -B z).
+  Pose T_B_L = w.T_B_bin() * poseFromXyzAbc({0, 0, 0.6}, {0, 0, 180});
+  Rng rng(1);
+  Profile p;
+  model.render(w, T_B_L, rng, p);
+  int valid = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    if (!p.valid[i]) continue;
+    ++valid;
+    CHECK(p.z_m[i] == Approx(0.6).margin(1e-6));  // range along L z is the height everywhere
+  }
+  CHECK(valid == 101);
+  // A cylinder under the middle beams: they now measure its top, 0.6 - 0.1 = 0.5 m.
+  w.objects().push_back(uprightCylinder(0.03, 0.1, w.T_B_bin() * Eigen::Vector3d(0, 0, 0.05)));
+  std::vector<int> ids;
+  model.render(w, T_B_L, rng, p, &ids);
+  const std::size_t mid = 50;
+  REQUIRE(p.valid[mid]);
+  CHECK(p.z_m[mid] == Approx(0.5).margin(1e-6));
+  CHECK(ids[mid] == 0);
+  // Receiver occlusion: a tall cylinder beside the laser plane, between the floor spot and
+  // the receiver (at +baseline along L y, i.e. -y in the bin frame), blocks the return.
+  World w2(bin, 0.5, 0.4);
+  w2.objects().push_back(uprightCylinder(0.02, 0.4, w2.T_B_bin() * Eigen::Vector3d(0.0, -0.03, 0.2)));
+  model.render(w2, T_B_L, rng, p, &ids);
+  CHECK_FALSE(p.valid[mid]);  // the laser reaches the floor near x = 0 but the receiver cannot see it
+  // With a zero baseline the same spot is visible again (laser-ray occlusion only).
+  ScannerConfig sc0 = sc;
+  sc0.baseline_m = 0;
+  SimScannerModel model0(sc0, simc);
+  model0.render(w2, T_B_L, rng, p, &ids);
+  CHECK(p.valid[mid]);
+  CHECK(p.z_m[mid] == Approx(0.6).margin(1e-6));
+}
+
+TEST_CASE("Scene generation is seeded, inside the bin and free of interpenetration") {
+  SimConfig cfg;
+  cfg.objects = 25;
+  cfg.mix = "mixed";
+  BinGeometry bin;
+  World a(bin, 0.5, 0.4), b(bin, 0.5, 0.4), c(bin, 0.5, 0.4);
+  const int na = SceneGenerator(cfg).generate(a, 42);
+  SceneGenerator(cfg).generate(b, 42);
+  SceneGenerator(cfg).generate(c, 43);
+  CHECK(na == 25);
+  CHECK(a.truthJson() == b.truthJson());
+  CHECK(a.truthJson() != c.truthJson());
+  for (int i = 0; i < na; ++i) {
+    // No object may overlap another by more than the contact tolerance (0.3 mm), nor leave the bin.
+    CHECK_FALSE(a.collides(a.objects()[i], i, 0.0005));
+  }
+  // Something rests on something else: a pile, not a single layer.
+  int stacked = 0;
+  for (const auto& o : a.objects()) {
+    const Eigen::Vector3d cz = a.T_B_bin().inverse() * o.T_B_O.translation();
+    if (cz.z() > o.boundingRadius() + 0.01) ++stacked;
+  }
+  CHECK(stacked >= 1);
+}
+
+TEST_CASE("Grasp tolerance: position, angle and rod collisions") {
+  SimConfig cfg;
+  cfg.grasp_position_tol_m = 0.005;
+  cfg.grasp_angle_tol_deg = 10;
+  BinGeometry bin;
+  World w(bin, 0.5, 0.4);
+  // A lying pellet along bin x at the centre.
+  SimObject o = SimObject::cylinder(0, ObjectKind::Pellet, Material::DarkMatte, 0.012, 0.05);
+  o.T_B_O = w.T_B_bin() * poseFromXyzAbc({0, 0, 0.012}, {0, 90, 0});
+  w.objects().push_back(o);
+  GripperGeometry g;
+  auto toolAt = [&](const Eigen::Vector3d& p_bin, double tilt_deg) {
+    // Tool z points down into the object (the approach), tilted about bin x.
+    return w.T_B_bin() * poseFromXyzAbc(p_bin, {0, 0, 180 + tilt_deg});
+  };
+  CHECK(evaluateGrasp(w, toolAt({0, 0, 0.024}, 0), g, cfg).result == GraspResult::Ok);
+  CHECK(evaluateGrasp(w, toolAt({0.01, 0, 0.024}, 0), g, cfg).result == GraspResult::Ok);
+  CHECK(evaluateGrasp(w, toolAt({0, 0, 0.031}, 0), g, cfg).result == GraspResult::PositionOff);
+  CHECK(evaluateGrasp(w, toolAt({0, 0, 0.024}, 25), g, cfg).result == GraspResult::AngleOff);
+  // On the curved flank: the normal there tilts 30 degrees, so a vertical approach fails and
+  // one tilted with the normal succeeds.
+  const double s = std::sin(deg2rad(30)), c = std::cos(deg2rad(30));
+  const Eigen::Vector3d flank(0, 0.012 * s, 0.012 + 0.012 * c);
+  CHECK(evaluateGrasp(w, toolAt(flank, 0), g, cfg).result == GraspResult::AngleOff);
+  CHECK(evaluateGrasp(w, toolAt(flank, -30), g, cfg).result == GraspResult::Ok);
+  // Beside a wall, tilted into it: the rod hits the wall.
+  World w2(bin, 0.5, 0.4);
+  SimObject near = o;
+  near.T_B_O = w2.T_B_bin() * poseFromXyzAbc({0, 0.19 - 0.012, 0.012}, {0, 90, 0});
+  w2.objects().push_back(near);
+  const auto wall_pick = toolAt({0, 0.178, 0.024}, -20);  // the rod leans towards +y
+  CHECK(rodHitsWall(w2, wall_pick, g));
+  CHECK(evaluateGrasp(w2, wall_pick, g, cfg).result == GraspResult::RodHitsWall);
+}
+
+TEST_CASE("Lifting removes the object and settles what rested on it") {
+  SimConfig cfg;
+  cfg.nudge_probability = 1.0;
+  BinGeometry bin;
+  World w(bin, 0.5, 0.4);
+  SimObject bottom = SimObject::cylinder(0, ObjectKind::Pellet, Material::DarkMatte, 0.012, 0.05);
+  bottom.T_B_O = w.T_B_bin() * poseFromXyzAbc({0, 0, 0.012}, {0, 90, 0});
+  SimObject top = bottom;
+  top.id = 1;
+  top.T_B_O = w.T_B_bin() * poseFromXyzAbc({0, 0, 0.1}, {90, 90, 0});
+  w.objects() = {bottom, top};
+  REQUIRE(SceneGenerator::drop(w, 1));
+  const double z_before = (w.T_B_bin().inverse() * w.objects()[1].T_B_O.translation()).z();
+  CHECK(z_before == Approx(0.036).margin(0.001));  // resting on the bottom pellet
+  Rng rng(3);
+  const auto moved = liftObject(w, 0, cfg, rng);
+  CHECK_FALSE(w.objects()[0].present);
+  REQUIRE(moved.size() == 1);
+  CHECK(moved[0] == 1);
+  const double z_after = (w.T_B_bin().inverse() * w.objects()[1].T_B_O.translation()).z();
+  CHECK(z_after == Approx(0.012).margin(0.001));  // fell onto the floor
+}
