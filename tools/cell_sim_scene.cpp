@@ -7,14 +7,12 @@
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
-#include <set>
 
 #include "controller/config_loader.h"
-#include "controller/scan_plan.h"
 #include "drivers/sim/sim_cell.h"
 #include "io/cloud_io.h"
 #include "io/tool_args.h"
-#include "perception/scan_assembler.h"
+#include "io/sim_scan.h"
 
 namespace {
 double msSince(std::chrono::steady_clock::time_point t0) {
@@ -43,50 +41,20 @@ int main(int argc, char** argv) {
   const int placed = simcell.generate(seed);
   const double scene_ms = msSince(t0);
 
-  // Sweep: profile k at k / rate along the planned line; the pose samples are what the
-  // robot would report, every 4 ms.
-  const cell::ScanSweep sweep = cell::planSweep(cfg.bin, cfg.scan);
-  const int n_profiles = static_cast<int>(sweep.duration_s * cfg.scanner.rate_hz);
-  std::vector<cell::Profile> profiles(static_cast<std::size_t>(n_profiles));
-  std::vector<cell::StampedPose> poses;
-  for (int64_t t = 0; t <= static_cast<int64_t>(sweep.duration_s * 1e9) + 4'000'000; t += 4'000'000) {
-    poses.push_back({t, sweep.at(static_cast<double>(t) * 1e-9)});
-  }
   cell::Rng rng(seed ^ 0x5eedULL);
-  std::vector<int> hit_ids;
-  std::set<int> visible;
-  std::vector<int> hits_per_object(static_cast<std::size_t>(placed), 0);
   t0 = std::chrono::steady_clock::now();
-  const cell::Pose T_E_L = cfg.frames.T_E_L.pose();
-  for (int k = 0; k < n_profiles; ++k) {
-    const int64_t stamp = static_cast<int64_t>(k * 1e9 / cfg.scanner.rate_hz);
-    auto& p = profiles[static_cast<std::size_t>(k)];
-    simcell.scanner().render(simcell.world(), sweep.at(static_cast<double>(stamp) * 1e-9) * T_E_L, rng, p, &hit_ids);
-    p.stamp_ns = stamp;
-    p.counter = static_cast<uint32_t>(k) & cell::kProfileCounterMask;
-    for (int id : hit_ids)
-      if (id >= 0) ++hits_per_object[static_cast<std::size_t>(id)];
-  }
+  const cell::io::SimScanResult scan = cell::io::simulateScan(simcell, cfg, rng);
   const double sweep_ms = msSince(t0);
-  for (int i = 0; i < placed; ++i)
-    if (hits_per_object[static_cast<std::size_t>(i)] >= 50) visible.insert(i);
-
-  t0 = std::chrono::steady_clock::now();
-  std::vector<cell::perception::ProfileView> views;
-  for (const auto& p : profiles) {
-    views.push_back({p.stamp_ns, p.x_m.data(), p.z_m.data(), p.intensity.data(), static_cast<int>(p.size())});
-  }
-  cell::perception::OrganizedCloud cloud;
-  cell::perception::ScanAssembler(T_E_L).assemble(views, poses, cloud);
-  const double assemble_ms = msSince(t0);
+  const cell::perception::OrganizedCloud& cloud = scan.cloud;
+  int visible = 0;
+  for (int h : scan.hits_per_object) visible += h >= 50 ? 1 : 0;
   cell::io::writePcd(out_dir + "/scan.pcd", cloud);
 
   double image_ms = 0;
   if (!no_image) {
     t0 = std::chrono::steady_clock::now();
     cell::Image img;
-    const cell::Pose T_B_C = cfg.camera.view_pose.pose() * cfg.frames.T_E_C.pose();
-    simcell.camera().render(simcell.world(), T_B_C, rng, img);
+    cell::io::simulateImage(simcell, cfg, rng, img);
     image_ms = msSince(t0);
     cv::imwrite(out_dir + "/image.png", cv::Mat(img.height, img.width, CV_8UC1, img.data.data()));
   }
@@ -96,11 +64,11 @@ int main(int argc, char** argv) {
       {"seed", seed},
       {"objects", placed},
       {"objects_requested", objects},
-      {"visible_objects", visible.size()},
-      {"profiles", n_profiles},
-      {"raw_points", static_cast<std::size_t>(n_profiles) * static_cast<std::size_t>(cfg.scanner.points_per_profile)},
+      {"visible_objects", visible},
+      {"profiles", scan.profiles},
+      {"raw_points", static_cast<std::size_t>(scan.profiles) * static_cast<std::size_t>(cfg.scanner.points_per_profile)},
       {"points", cloud.validCount()},
-      {"timings_ms", {{"scene", scene_ms}, {"sweep", sweep_ms}, {"assemble", assemble_ms}, {"image", image_ms}}},
+      {"timings_ms", {{"scene", scene_ms}, {"sweep_and_assemble", sweep_ms}, {"image", image_ms}}},
       {"out", out_dir}};
   std::cout << summary.dump(1) << std::endl;
   return 0;

@@ -4,6 +4,7 @@
 #include "common/logging.h"
 #include "controller/scan_plan.h"
 #include "drivers/config.h"
+#include "perception/config.h"
 
 namespace cell {
 
@@ -15,6 +16,7 @@ struct CellConfig {
   ScannerConfig scanner;
   SimConfig sim;
   ScanConfig scan;
+  perception::PerceptionConfig perception;
 
   template <class V>
   void visit(V& v) {
@@ -25,6 +27,7 @@ struct CellConfig {
     v("scanner", scanner);
     v("sim", sim);
     v("scan", scan);
+    v("perception", perception);
   }
   /// Cross-key checks that one key's range cannot express. Throws ConfigError.
   void validate() const { scanner.validate(); }

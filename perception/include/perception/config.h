@@ -1,0 +1,150 @@
+#pragma once
+// Config structs of the perception module (one per stage, assembled in PerceptionConfig).
+#include <array>
+#include <cstdint>
+#include <string>
+
+namespace cell::perception {
+
+struct CropConfig {
+  double wall_margin_m = 0.006;   ///< points closer than this to an inner wall face are dropped
+  double floor_margin_m = 0.003;  ///< points below this height above the floor are dropped
+  template <class V>
+  void visit(V& v) {
+    v("wall_margin_m", wall_margin_m, 0.0, 0.2);
+    v("floor_margin_m", floor_margin_m, -0.05, 0.2);
+  }
+};
+
+struct OutlierConfig {
+  int k = 8;                ///< neighbours for the mean distance
+  double std_mul = 2.0;     ///< keep mean distance <= mean + std_mul * sigma
+  template <class V>
+  void visit(V& v) {
+    v("k", k, 1, 64);
+    v("std_mul", std_mul, 0.1, 10.0);
+  }
+};
+
+/// Region growing (Algorithm 1 of the published method).
+struct RegionConfig {
+  double angle_deg = 15.0;     ///< a neighbour joins when its normal is within this angle
+  double curvature = 0.04;     ///< a member becomes a seed when its curvature is below this
+  int min_size = 40;
+  int max_size = 200000;
+  template <class V>
+  void visit(V& v) {
+    v("angle_deg", angle_deg, 0.1, 90.0);
+    v("curvature", curvature, 0.0, 1.0);
+    v("min_size", min_size, 1, 10000000);
+    v("max_size", max_size, 1, 100000000);
+  }
+};
+
+struct EstimatorConfig {
+  std::string method = "msac";  ///< msac | ransac | deterministic | pcl
+  double inlier_m = 0.0008;     ///< metric inlier threshold: |distance to axis - radius|
+  double normal_deg = 20.0;     ///< normal-angle inlier test (vs the radial direction)
+  double confidence = 0.999;    ///< adaptive iteration count
+  int max_iterations = 2000;
+  double min_radius_m = 0.004;
+  double max_radius_m = 0.08;
+  uint64_t seed = 1;
+  double known_radius_m = 0.012;  ///< deterministic baseline: object size from config
+  double known_length_m = 0.05;
+  template <class V>
+  void visit(V& v) {
+    v.choice("method", method, {"msac", "ransac", "deterministic", "pcl"});
+    v("inlier_m", inlier_m, 1e-6, 0.05);
+    v("normal_deg", normal_deg, 0.5, 90.0);
+    v("confidence", confidence, 0.5, 0.999999);
+    v("max_iterations", max_iterations, 1, 1000000);
+    v("min_radius_m", min_radius_m, 0.0005, 1.0);
+    v("max_radius_m", max_radius_m, 0.001, 2.0);
+    v("seed", seed);
+    v("known_radius_m", known_radius_m, 0.0005, 1.0);
+    v("known_length_m", known_length_m, 0.001, 2.0);
+  }
+};
+
+/// Top faces of standing objects, found as circles in the camera image.
+struct TopFaceConfig {
+  double prior_slope = 0.5;       ///< radius prior [m] = slope * patch size [m] + intercept
+  double prior_intercept = 0.0005;
+  double prior_tolerance = 0.3;   ///< Hough radius range: prior * (1 +- tolerance)
+  double mask_margin_px = 12;     ///< dilation of the projected patch mask
+  double clahe_clip = 2.0;
+  double canny_high = 60;
+  double accumulator = 12;
+  double max_tilt_deg = 35;       ///< planar patches tilted more than this are end caps, not top faces
+  template <class V>
+  void visit(V& v) {
+    v("max_tilt_deg", max_tilt_deg, 0.0, 90.0);
+    v("prior_slope", prior_slope, 0.0, 10.0);
+    v("prior_intercept", prior_intercept, -1.0, 1.0);
+    v("prior_tolerance", prior_tolerance, 0.01, 1.0);
+    v("mask_margin_px", mask_margin_px, 0.0, 500.0);
+    v("clahe_clip", clahe_clip, 0.1, 40.0);
+    v("canny_high", canny_high, 1.0, 500.0);
+    v("accumulator", accumulator, 1.0, 500.0);
+  }
+};
+
+struct GraspabilityConfig {
+  double cup_diameter_m = 0.016;
+  double min_extent_factor = 1.0;  ///< patch extent must be >= factor * cup diameter
+  template <class V>
+  void visit(V& v) {
+    v("cup_diameter_m", cup_diameter_m, 0.001, 0.5);
+    v("min_extent_factor", min_extent_factor, 0.1, 10.0);
+  }
+};
+
+struct DisturbanceConfig {
+  int threshold = 25;        ///< grey-level difference that counts as changed
+  int open_px = 2;           ///< morphological opening radius (removes noise)
+  int dilate_px = 6;         ///< growth of the changed area
+  int min_changed_px = 30;   ///< a patch counts as touched with this many changed pixels
+  template <class V>
+  void visit(V& v) {
+    v("threshold", threshold, 1, 255);
+    v("open_px", open_px, 0, 50);
+    v("dilate_px", dilate_px, 0, 200);
+    v("min_changed_px", min_changed_px, 1, 1000000);
+  }
+};
+
+struct PerceptionConfig {
+  CropConfig crop;
+  double voxel_m = 0.002;
+  OutlierConfig outliers;
+  double normal_radius_m = 0.005;
+  std::string region_profile = "general";  ///< pellets | general
+  RegionConfig pellets{15.0, 0.04, 40, 200000};
+  RegionConfig general{20.0, 0.05, 60, 400000};
+  double planar_curvature_max = 0.004;  ///< patch PCA surface variation below this: planar
+  EstimatorConfig estimator;
+  TopFaceConfig top_face;
+  GraspabilityConfig graspability;
+  DisturbanceConfig disturbance;
+
+  const RegionConfig& region() const { return region_profile == "pellets" ? pellets : general; }
+
+  template <class V>
+  void visit(V& v) {
+    v("crop", crop);
+    v("voxel_m", voxel_m, 0.0001, 0.05);
+    v("outliers", outliers);
+    v("normal_radius_m", normal_radius_m, 0.0005, 0.1);
+    v.choice("region_profile", region_profile, {"pellets", "general"});
+    v("pellets", pellets);
+    v("general", general);
+    v("planar_curvature_max", planar_curvature_max, 0.0, 1.0);
+    v("estimator", estimator);
+    v("top_face", top_face);
+    v("graspability", graspability);
+    v("disturbance", disturbance);
+  }
+};
+
+}  // namespace cell::perception

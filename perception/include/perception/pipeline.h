@@ -1,0 +1,62 @@
+#pragma once
+// The perception pipeline in one short function: crop -> voxel -> outliers -> normals ->
+// region growing -> per patch: PCA classification -> cylinder estimator (curved) or top-face
+// circle (planar) -> graspability and approach pose. Each stage's time is measured.
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "common/camera_model.h"
+#include "common/config_types.h"
+#include "common/geometry.h"
+#include "perception/cloud.h"
+#include "perception/config.h"
+#include "perception/image.h"
+
+namespace cell::perception {
+
+struct Detection {
+  std::string kind;  ///< "cylinder" | "top_face"
+  Eigen::Vector3d centroid{0, 0, 0};         ///< B [m]
+  Eigen::Vector3d axis{0, 0, 1};             ///< cylinder axis, or the plane normal
+  Eigen::Vector3d approach_normal{0, 0, 1};  ///< outward surface normal at the centroid
+  double radius_m = 0;
+  double length_m = 0;
+  double extent_along_m = 0;
+  double extent_across_m = 0;
+  int inliers = 0;
+  int patch = -1;  ///< index into PerceptionOutput::patches
+  bool graspable = false;
+  Pose T_B_T = Pose::Identity();  ///< tool pose of the grasp
+};
+
+struct PerceptionInput {
+  const OrganizedCloud* cloud = nullptr;
+  const BinGeometry* bin = nullptr;  ///< null: no crop (clouds that are not bin scans)
+  Eigen::Vector3f viewpoint{0, 0, 0};  ///< normals are oriented towards it (the sensor)
+  ImageView image;                     ///< optional: the view image for top faces
+  const CameraModel* camera = nullptr;
+  Pose T_B_C = Pose::Identity();
+};
+
+struct PerceptionOutput {
+  Cloud cloud;  ///< preprocessed points with normals (indices of patches refer to it)
+  std::vector<std::vector<int>> patches;
+  std::vector<Detection> detections;
+  std::vector<std::pair<std::string, double>> timings_ms;
+  double totalMs() const {
+    double t = 0;
+    for (const auto& s : timings_ms) t += s.second;
+    return t;
+  }
+};
+
+PerceptionOutput perceive(const PerceptionInput& in, const PerceptionConfig& cfg);
+
+/// Fit the detection of one patch (used by perceive and by the controller after a
+/// disturbance removed part of a patch). Empty when no model fits.
+std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>& patch, int patch_index,
+                                     const PerceptionInput& in, const PerceptionConfig& cfg);
+
+}  // namespace cell::perception

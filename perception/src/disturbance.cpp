@@ -1,0 +1,70 @@
+#include "perception/disturbance.h"
+
+#include <algorithm>
+#include <cmath>
+#include <opencv2/imgproc.hpp>
+
+namespace cell::perception {
+
+Mask changedPixels(const ImageView& before, const ImageView& after, const DisturbanceConfig& cfg) {
+  Mask m;
+  if (before.empty() || after.empty() || before.width != after.width || before.height != after.height) return m;
+  const cv::Mat a(before.height, before.width, CV_8UC1, const_cast<uint8_t*>(before.data));
+  const cv::Mat b(after.height, after.width, CV_8UC1, const_cast<uint8_t*>(after.data));
+  cv::Mat diff;
+  cv::absdiff(a, b, diff);
+  cv::Mat bin;
+  cv::threshold(diff, bin, cfg.threshold, 255, cv::THRESH_BINARY);
+  if (cfg.open_px > 0) {
+    const cv::Mat k = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * cfg.open_px + 1, 2 * cfg.open_px + 1));
+    cv::morphologyEx(bin, bin, cv::MORPH_OPEN, k);
+  }
+  if (cfg.dilate_px > 0) {
+    const cv::Mat k = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * cfg.dilate_px + 1, 2 * cfg.dilate_px + 1));
+    cv::dilate(bin, bin, k);
+  }
+  m.width = before.width;
+  m.height = before.height;
+  m.data.assign(bin.data, bin.data + static_cast<std::size_t>(m.width) * m.height);
+  return m;
+}
+
+DisturbanceResult applyDisturbance(const Cloud& cloud, const std::vector<std::vector<int>>& patches,
+                                   const Mask& mask, const CameraModel& camera, const Pose& T_B_C,
+                                   const DisturbanceConfig& cfg) {
+  DisturbanceResult r;
+  r.changed_pixels = mask.count();
+  if (mask.data.empty()) return r;
+  const Pose T_C_B = T_B_C.inverse();
+  std::vector<uint8_t> hit(cloud.size(), 0);
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    const auto uv = camera.project(T_C_B * cloud.xyz[i].cast<double>());
+    if (!uv) continue;
+    if (mask.at(static_cast<int>(std::lround(uv->x())), static_cast<int>(std::lround(uv->y())))) {
+      hit[i] = 1;
+      r.removed_points.push_back(static_cast<int>(i));
+    }
+  }
+  // A patch is touched when enough of its points fall in the changed area: the equivalent
+  // pixel count of the points is compared with min_changed_px.
+  for (std::size_t p = 0; p < patches.size(); ++p) {
+    int n = 0;
+    for (int i : patches[p]) n += hit[i];
+    if (n > 0 && (n >= cfg.min_changed_px / 4 || n * 5 >= static_cast<int>(patches[p].size())))
+      r.touched_patches.push_back(static_cast<int>(p));
+  }
+  return r;
+}
+
+void markDisc(Mask& mask, const CameraModel& camera, const Pose& T_B_C, const Eigen::Vector3d& centre_B,
+              double radius_m) {
+  if (mask.data.empty()) return;
+  const Eigen::Vector3d c = T_B_C.inverse() * centre_B;
+  const auto uv = camera.project(c);
+  if (!uv || c.z() <= 0) return;
+  const int r = std::max(1, static_cast<int>(camera.intrinsics().fx * radius_m / c.z()));
+  cv::Mat m(mask.height, mask.width, CV_8UC1, mask.data.data());
+  cv::circle(m, cv::Point(static_cast<int>(uv->x()), static_cast<int>(uv->y())), r, 255, cv::FILLED);
+}
+
+}  // namespace cell::perception

@@ -1,0 +1,103 @@
+#include "perception/pipeline.h"
+
+#include <chrono>
+
+#include "perception/cylinder.h"
+#include "perception/patch.h"
+#include "perception/preprocess.h"
+#include "perception/region_growing.h"
+#include "perception/top_face.h"
+
+namespace cell::perception {
+namespace {
+
+class StageTimer {
+ public:
+  explicit StageTimer(std::vector<std::pair<std::string, double>>& out) : out_(out) {}
+  void lap(const char* stage) {
+    const auto now = std::chrono::steady_clock::now();
+    out_.emplace_back(stage, std::chrono::duration<double, std::milli>(now - t_).count());
+    t_ = now;
+  }
+
+ private:
+  std::vector<std::pair<std::string, double>>& out_;
+  std::chrono::steady_clock::time_point t_ = std::chrono::steady_clock::now();
+};
+
+}  // namespace
+
+std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>& patch_idx, int patch_index,
+                                     const PerceptionInput& in, const PerceptionConfig& cfg) {
+  const Cloud patch = extractPatch(cloud, patch_idx);
+  const PatchPca pca = patchPca(patch);
+  Detection d;
+  d.patch = patch_index;
+  if (isPlanar(pca, cfg.planar_curvature_max)) {
+    // Only faces looking towards the sensor are top faces of standing objects; steeper
+    // planes are the end caps of lying cylinders, which the gripper cannot reach.
+    const Eigen::Vector3d to_view = (in.viewpoint.cast<double>() - pca.mean).normalized();
+    if (pca.normal.dot(to_view) < std::cos(deg2rad(cfg.top_face.max_tilt_deg))) return std::nullopt;
+    d.kind = "top_face";
+    d.axis = pca.normal;
+    d.approach_normal = pca.normal;
+    d.centroid = pca.mean;
+    d.radius_m = radiusPrior(pca, cfg.top_face);
+    if (in.camera && !in.image.empty()) {
+      const auto tf = detectTopFace(patch, pca, in.image, *in.camera, in.T_B_C, cfg.top_face);
+      if (tf) {
+        d.centroid = tf->centroid;
+        d.radius_m = tf->radius_m;
+      }
+    }
+    d.inliers = static_cast<int>(patch.size());
+    d.extent_along_m = pca.length;
+    d.extent_across_m = pca.breadth;
+  } else {
+    const auto est = makeEstimator(cfg.estimator);
+    const auto fit = est->fit(patch);
+    if (!fit) return std::nullopt;
+    d.kind = "cylinder";
+    d.axis = fit->axis;
+    d.approach_normal = fit->approach_normal;
+    d.centroid = fit->centroid;
+    d.radius_m = fit->radius;
+    d.length_m = fit->length;
+    d.inliers = static_cast<int>(fit->inliers.size());
+    // Extent across the axis: the chord of the visible arc.
+    double amin = 1e9, amax = -1e9;
+    const Eigen::Vector3d side = fit->axis.cross(fit->approach_normal).normalized();
+    for (int k : fit->inliers) {
+      const double s = (patch.xyz[k].cast<double>() - fit->axis_point).dot(side);
+      amin = std::min(amin, s);
+      amax = std::max(amax, s);
+    }
+    d.extent_along_m = fit->length;
+    d.extent_across_m = amax - amin;
+  }
+  d.graspable = graspable(d.extent_along_m, d.extent_across_m, cfg.graspability);
+  d.T_B_T = approachPose(d.centroid, d.approach_normal, d.kind == "cylinder" ? d.axis : pca.major);
+  return d;
+}
+
+PerceptionOutput perceive(const PerceptionInput& in, const PerceptionConfig& cfg) {
+  PerceptionOutput out;
+  StageTimer timer(out.timings_ms);
+  const Cloud cropped = in.bin ? cropToBin(*in.cloud, *in.bin, cfg.crop) : validPoints(*in.cloud);
+  timer.lap("crop");
+  const Cloud voxels = voxelDownsample(cropped, cfg.voxel_m);
+  timer.lap("voxel");
+  out.cloud = removeStatisticalOutliers(voxels, cfg.outliers, 3.0 * cfg.voxel_m);
+  timer.lap("outliers");
+  estimateNormals(out.cloud, cfg.normal_radius_m, in.viewpoint);
+  timer.lap("normals");
+  out.patches = growRegions(out.cloud, cfg.region(), 1.8 * cfg.voxel_m);
+  timer.lap("regions");
+  for (std::size_t p = 0; p < out.patches.size(); ++p) {
+    if (auto d = detectPatch(out.cloud, out.patches[p], static_cast<int>(p), in, cfg)) out.detections.push_back(*d);
+  }
+  timer.lap("fit");
+  return out;
+}
+
+}  // namespace cell::perception

@@ -1,0 +1,56 @@
+#include "perception/region_growing.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+#include "common/geometry.h"
+#include "spatial_grid.h"
+
+namespace cell::perception {
+
+std::vector<std::vector<int>> growRegions(const Cloud& cloud, const RegionConfig& cfg, double radius_m) {
+  const std::size_t n = cloud.size();
+  std::vector<std::vector<int>> regions;
+  if (n == 0 || cloud.normals.size() != n) return regions;
+  const SpatialGrid grid(cloud.xyz, static_cast<float>(radius_m));
+  const float cos_thr = static_cast<float>(std::cos(deg2rad(cfg.angle_deg)));
+  std::vector<int> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  // Seeds by increasing curvature (stable: ties keep index order, so results are deterministic).
+  std::stable_sort(order.begin(), order.end(),
+                   [&](int a, int b) { return cloud.curvature[a] < cloud.curvature[b]; });
+  std::vector<int> label(n, -1);
+  std::vector<int> seeds;
+  std::vector<int> nb;
+  std::vector<int> region;
+  int next_label = 0;
+  for (int start : order) {
+    if (label[start] != -1 || std::isnan(cloud.normals[start].x())) continue;
+    region.clear();
+    seeds.clear();
+    label[start] = next_label;
+    region.push_back(start);
+    seeds.push_back(start);
+    for (std::size_t s = 0; s < seeds.size(); ++s) {
+      const int cur = seeds[s];
+      grid.radius(cloud.xyz[cur], static_cast<float>(radius_m), nb);
+      for (int j : nb) {
+        if (label[j] != -1 || std::isnan(cloud.normals[j].x())) continue;
+        if (cloud.normals[cur].dot(cloud.normals[j]) < cos_thr) continue;  // normals are oriented
+        label[j] = next_label;
+        region.push_back(j);
+        if (cloud.curvature[j] < cfg.curvature) seeds.push_back(j);
+      }
+    }
+    ++next_label;
+    if (static_cast<int>(region.size()) >= cfg.min_size && static_cast<int>(region.size()) <= cfg.max_size) {
+      regions.push_back(region);
+    }
+  }
+  std::stable_sort(regions.begin(), regions.end(),
+                   [](const auto& a, const auto& b) { return a.size() > b.size(); });
+  return regions;
+}
+
+}  // namespace cell::perception

@@ -1,0 +1,97 @@
+#include "perception/top_face.h"
+
+#include <algorithm>
+#include <cmath>
+#include <opencv2/imgproc.hpp>
+#include <vector>
+
+namespace cell::perception {
+
+double radiusPrior(const PatchPca& pca, const TopFaceConfig& cfg) {
+  return cfg.prior_slope * std::min(pca.length, pca.breadth) + cfg.prior_intercept;
+}
+
+std::optional<TopFace> detectTopFace(const Cloud& patch, const PatchPca& pca, const ImageView& image,
+                                     const CameraModel& camera, const Pose& T_B_C,
+                                     const TopFaceConfig& cfg) {
+  if (image.empty() || patch.size() < 3) return std::nullopt;
+  const Pose T_C_B = T_B_C.inverse();
+  // Project the patch and find its image footprint.
+  std::vector<cv::Point> px;
+  px.reserve(patch.size());
+  for (const auto& p : patch.xyz) {
+    const auto uv = camera.project(T_C_B * p.cast<double>());
+    if (uv && camera.inImage(*uv)) px.emplace_back(static_cast<int>(std::lround(uv->x())), static_cast<int>(std::lround(uv->y())));
+  }
+  if (px.size() < 3) return std::nullopt;
+  const Eigen::Vector3d centre_C = T_C_B * pca.mean;
+  const double depth = centre_C.z();
+  if (depth <= 0) return std::nullopt;
+  const double f = camera.intrinsics().fx;
+  const double prior_px = radiusPrior(pca, cfg) * f / depth;
+  const int margin = static_cast<int>(cfg.mask_margin_px + prior_px * (1 + cfg.prior_tolerance));
+  cv::Rect box = cv::boundingRect(px);
+  box.x -= margin;
+  box.y -= margin;
+  box.width += 2 * margin;
+  box.height += 2 * margin;
+  box &= cv::Rect(0, 0, image.width, image.height);
+  if (box.width < 8 || box.height < 8) return std::nullopt;
+  const cv::Mat full(image.height, image.width, CV_8UC1, const_cast<uint8_t*>(image.data));
+  cv::Mat roi = full(box).clone();
+  // Mask: the projected patch, closed and dilated so that the rim of the face is inside.
+  cv::Mat mask = cv::Mat::zeros(roi.size(), CV_8UC1);
+  std::vector<cv::Point> local;
+  local.reserve(px.size());
+  for (const auto& p : px) local.emplace_back(p.x - box.x, p.y - box.y);
+  std::vector<cv::Point> hull;
+  cv::convexHull(local, hull);
+  cv::fillConvexPoly(mask, hull, 255);
+  const int grow = std::max(1, static_cast<int>(cfg.mask_margin_px));
+  cv::dilate(mask, mask, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * grow + 1, 2 * grow + 1)));
+  // Local histogram equalisation inside the mask; outside set to the mask's mean level.
+  cv::Ptr<cv::CLAHE> clahe = cv::createCLAHE(cfg.clahe_clip, cv::Size(4, 4));
+  cv::Mat eq;
+  clahe->apply(roi, eq);
+  const cv::Scalar mean_in = cv::mean(eq, mask);
+  cv::Mat work(eq.size(), CV_8UC1, cv::Scalar(mean_in[0]));
+  eq.copyTo(work, mask);
+  cv::GaussianBlur(work, work, cv::Size(5, 5), 1.2);
+  std::vector<cv::Vec3f> circles;
+  const int rmin = std::max(2, static_cast<int>(prior_px * (1 - cfg.prior_tolerance)));
+  const int rmax = std::max(rmin + 1, static_cast<int>(prior_px * (1 + cfg.prior_tolerance)));
+  cv::HoughCircles(work, circles, cv::HOUGH_GRADIENT, 1, std::max(4.0, prior_px), cfg.canny_high,
+                   cfg.accumulator, rmin, rmax);
+  if (circles.empty()) return std::nullopt;
+  // The circle nearest to the projected patch centre wins.
+  const auto uv_c = camera.project(centre_C);
+  if (!uv_c) return std::nullopt;
+  const cv::Point2d c_local(uv_c->x() - box.x, uv_c->y() - box.y);
+  const cv::Vec3f* best = nullptr;
+  double best_d = 1e18;
+  for (const auto& c : circles) {
+    const double d = std::hypot(static_cast<double>(c[0]) - c_local.x, static_cast<double>(c[1]) - c_local.y);
+    if (d < best_d) {
+      best_d = d;
+      best = &c;
+    }
+  }
+  if (best_d > prior_px * 1.5) return std::nullopt;
+  TopFace tf;
+  tf.centre_px = Eigen::Vector2d(static_cast<double>((*best)[0]) + box.x, static_cast<double>((*best)[1]) + box.y);
+  tf.radius_px = (*best)[2];
+  // Back-project the centre ray onto the patch plane (B frame).
+  const Eigen::Vector3d ray_B = T_B_C.linear() * camera.backProject(tf.centre_px);
+  const Eigen::Vector3d o_B = T_B_C.translation();
+  const double denom = pca.normal.dot(ray_B);
+  if (std::abs(denom) < 1e-9) return std::nullopt;
+  const double t = pca.normal.dot(pca.mean - o_B) / denom;
+  tf.centroid = o_B + t * ray_B;
+  // The circle must belong to this patch: its centre within the prior radius of the patch.
+  if ((tf.centroid - pca.mean).norm() > std::max(0.005, radiusPrior(pca, cfg))) return std::nullopt;
+  tf.normal = pca.normal;
+  tf.radius_m = tf.radius_px * (T_C_B * tf.centroid).z() / f;
+  return tf;
+}
+
+}  // namespace cell::perception

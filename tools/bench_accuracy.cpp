@@ -1,0 +1,298 @@
+// bench-accuracy: the published experiments on seeded simulated data, for the estimators
+// msac, ransac, deterministic and pcl. Prints JSON; --plots writes error-vs-outlier figures.
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "controller/config_loader.h"
+#include "drivers/sim/grasp.h"
+#include "io/plot.h"
+#include "io/sim_scan.h"
+#include "io/tool_args.h"
+#include "perception/cylinder.h"
+#include "perception/pipeline.h"
+#include "perception/preprocess.h"
+
+using namespace cell;
+using perception::Cloud;
+
+namespace {
+
+const char* kMethods[] = {"msac", "ransac", "deterministic", "pcl"};
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+struct TruePellet {
+  Eigen::Vector3d centre, axis, up;
+  double radius, length;
+  Eigen::Vector3d surfaceCentroid() const { return centre + radius * up; }
+};
+
+// A sleeping pellet patch as the scanner sees it from above: the visible half-surface
+// (+-70 deg about up) with Gaussian noise, plus a fraction of uniform outliers in the box
+// around it. Normals come from the points (PCA), as in the pipeline.
+Cloud pelletPatch(Rng& rng, int total, double outlier_fraction, double noise_m, TruePellet& truth) {
+  truth.radius = 0.012;
+  truth.length = 0.05;
+  const double yaw = rng.uniform(-kPi, kPi);
+  const double tilt = rng.uniform(-0.2, 0.2);
+  truth.axis = Eigen::Vector3d(std::cos(yaw) * std::cos(tilt), std::sin(yaw) * std::cos(tilt), std::sin(tilt));
+  truth.centre = Eigen::Vector3d(0.65 + rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), 0.012);
+  truth.up = (Eigen::Vector3d::UnitZ() - truth.axis.z() * truth.axis).normalized();
+  const Eigen::Vector3d side = truth.axis.cross(truth.up);
+  const int n_out = static_cast<int>(std::lround(outlier_fraction * total));
+  Cloud c;
+  for (int i = 0; i < total - n_out; ++i) {
+    const double t = rng.uniform(-truth.length / 2, truth.length / 2);
+    const double phi = rng.uniform(-deg2rad(70), deg2rad(70));
+    const Eigen::Vector3d radial = std::cos(phi) * truth.up + std::sin(phi) * side;
+    const Eigen::Vector3d p = truth.centre + t * truth.axis + (truth.radius + rng.normal(0, noise_m)) * radial;
+    c.xyz.push_back(p.cast<float>());
+  }
+  Eigen::Vector3d lo = truth.centre - Eigen::Vector3d::Constant(0.035), hi = truth.centre + Eigen::Vector3d::Constant(0.035);
+  lo.z() = truth.centre.z() - 0.005;
+  hi.z() = truth.centre.z() + truth.radius + 0.015;
+  for (int i = 0; i < n_out; ++i) {
+    c.xyz.emplace_back(static_cast<float>(rng.uniform(lo.x(), hi.x())), static_cast<float>(rng.uniform(lo.y(), hi.y())),
+                       static_cast<float>(rng.uniform(lo.z(), hi.z())));
+  }
+  perception::estimateNormals(c, 0.003, (truth.centre + Eigen::Vector3d(0, 0, 1)).cast<float>());
+  // Points whose neighbourhood was too sparse for a normal: give them a random one.
+  for (auto& n : c.normals)
+    if (std::isnan(n.x())) n = Eigen::Vector3f(static_cast<float>(rng.normal()), static_cast<float>(rng.normal()), static_cast<float>(rng.normal())).normalized();
+  return c;
+}
+
+struct Errors {
+  double centroid_mm = 1e3, axis_deg = 90, radius_mm = 1e3;
+};
+
+Errors errorsOf(const std::optional<perception::CylinderFit>& f, const TruePellet& t) {
+  Errors e;
+  if (!f) return e;
+  e.centroid_mm = (f->centroid - t.surfaceCentroid()).norm() * 1e3;
+  e.axis_deg = rad2deg(std::acos(std::min(1.0, std::abs(f->axis.dot(t.axis)))));
+  e.radius_mm = std::abs(f->radius - t.radius) * 1e3;
+  return e;
+}
+
+nlohmann::json medianErrors(const std::vector<Errors>& v) {
+  std::vector<double> c, a, r;
+  for (const auto& e : v) {
+    c.push_back(e.centroid_mm);
+    a.push_back(e.axis_deg);
+    r.push_back(e.radius_mm);
+  }
+  return {{"centroid_mm", median(c)}, {"axis_deg", median(a)}, {"radius_mm", median(r)}};
+}
+
+// The object a detection belongs to: the nearest surface to its centroid.
+int nearestObject(const sim::World& w, const Eigen::Vector3d& p, double* dist) {
+  int best = -1;
+  double bd = 1e9;
+  for (int i = 0; i < static_cast<int>(w.objects().size()); ++i) {
+    if (!w.objects()[i].present) continue;
+    const double d = std::abs(w.objects()[i].surfaceDistance(p));
+    if (d < bd) {
+      bd = d;
+      best = i;
+    }
+  }
+  if (dist) *dist = bd;
+  return best;
+}
+
+struct BinStats {
+  int graspable = 0, accepted = 0, full_ok = 0;
+};
+
+BinStats pickAccuracy(const CellConfig& base, const std::string& mix, int seeds, uint64_t seed0, bool verbose) {
+  BinStats st;
+  for (int s = 0; s < seeds; ++s) {
+    CellConfig cfg = base;
+    cfg.sim.mix = mix;
+    cfg.perception.region_profile = mix == "pellets" ? "pellets" : "general";
+    sim::SimCell cell(cfg.bin, cfg.frames, cfg.camera, cfg.scanner, cfg.sim);
+    cell.generate(seed0 + static_cast<uint64_t>(s));
+    Rng rng(seed0 * 31 + static_cast<uint64_t>(s));
+    const auto scan = io::simulateScan(cell, cfg, rng);
+    Image img;
+    io::simulateImage(cell, cfg, rng, img);
+    const CameraModel cam(cfg.camera.intrinsics.k);
+    perception::PerceptionInput in;
+    in.cloud = &scan.cloud;
+    in.bin = &cfg.bin;
+    in.viewpoint = (cfg.bin.T_B_bin.pose() * Eigen::Vector3d(0, 0, 1)).cast<float>();
+    in.image = {img.width, img.height, img.data.data()};
+    in.camera = &cam;
+    in.T_B_C = cfg.camera.view_pose.pose() * cfg.frames.T_E_C.pose();
+    const auto out = perception::perceive(in, cfg.perception);
+    for (const auto& d : out.detections) {
+      if (!d.graspable) continue;
+      ++st.graspable;
+      const auto g = sim::evaluateGrasp(cell.world(), d.T_B_T, sim::GripperGeometry{}, cfg.sim);
+      const bool pose_ok = g.result != sim::GraspResult::NoObject && g.result != sim::GraspResult::PositionOff &&
+                           g.result != sim::GraspResult::AngleOff;
+      st.accepted += pose_ok ? 1 : 0;
+      if (verbose && !pose_ok) {
+        double dist = 0;
+        const int obj = nearestObject(cell.world(), d.centroid, &dist);
+        const auto& o = cell.world().objects()[static_cast<std::size_t>(std::max(0, obj))];
+        std::cerr << mix << " seed " << seed0 + static_cast<uint64_t>(s) << ": " << d.kind << " " << sim::toString(g.result)
+                  << " dist_mm " << g.distance_m * 1e3 << " angle " << g.angle_deg << " r_est " << d.radius_m * 1e3
+                  << " len " << d.length_m * 1e3 << " inl " << d.inliers << " | nearest " << sim::toString(o.kind) << "/"
+                  << sim::toString(o.material) << " r " << o.radius * 1e3 << " L " << o.length * 1e3
+                  << " axis_z " << o.axis().z() << " centroid " << d.centroid.transpose() << "\n";
+      }
+      st.full_ok += g.result == sim::GraspResult::Ok ? 1 : 0;
+    }
+  }
+  return st;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  auto common = parseCommonArgs(argc, argv);
+  io::ToolArgs args("bench-accuracy", common.rest,
+                    "usage: bench-accuracy [--config FILE] [--set k=v]... --seed S [--quick] [--verbose] --json OUT [--plots DIR]");
+  const auto seed = static_cast<uint64_t>(args.integer("--seed", 1));
+  const bool quick = args.flag("--quick");
+  const bool verbose = args.flag("--verbose");
+  const std::string json_out = args.value("--json");
+  const std::string plots = args.value("--plots");
+  args.finish();
+  if (json_out.empty()) args.die("--json OUT is required");
+  const CellConfig cfg = loadConfigOrExit(common, "bench-accuracy");
+  const auto t_start = std::chrono::steady_clock::now();
+  const int reps = quick ? 2 : 15;
+  const double noise = 0.0001;
+
+  auto estimatorFor = [&](const char* m) {
+    perception::EstimatorConfig e = cfg.perception.estimator;
+    e.method = m;
+    e.known_radius_m = 0.012;
+    e.known_length_m = 0.05;
+    return perception::makeEstimator(e);
+  };
+
+  nlohmann::json j;
+  j["seed"] = seed;
+  j["quick"] = quick;
+  // Single sleeping pellet with the scanner's usual few outliers (5 %).
+  {
+    std::map<std::string, std::vector<Errors>> errs;
+    for (int r = 0; r < reps; ++r) {
+      Rng rng(seed * 1000 + static_cast<uint64_t>(r));
+      TruePellet t;
+      const Cloud patch = pelletPatch(rng, 2000, 0.05, noise, t);
+      for (const char* m : kMethods) errs[m].push_back(errorsOf(estimatorFor(m)->fit(patch), t));
+    }
+    for (const char* m : kMethods) j["single_pellet"][m] = medianErrors(errs[m]);
+  }
+  // Outlier sweep.
+  std::map<std::string, std::array<io::Series, 3>> series;
+  j["outlier_sweep"] = nlohmann::json::array();
+  for (int k = 1; k <= 8; ++k) {
+    const double f = 0.1 * k;
+    nlohmann::json row = {{"outliers", f}};
+    std::map<std::string, std::vector<Errors>> errs;
+    for (int r = 0; r < reps; ++r) {
+      Rng rng(seed * 7919 + static_cast<uint64_t>(k * 100 + r));
+      TruePellet t;
+      const Cloud patch = pelletPatch(rng, 2000, f, noise, t);
+      for (const char* m : kMethods) errs[m].push_back(errorsOf(estimatorFor(m)->fit(patch), t));
+    }
+    for (const char* m : kMethods) {
+      row[m] = medianErrors(errs[m]);
+      auto& s = series[m];
+      const double vals[3] = {row[m]["centroid_mm"], row[m]["axis_deg"], row[m]["radius_mm"]};
+      for (int q = 0; q < 3; ++q) {
+        s[q].label = m;
+        s[q].x.push_back(f);
+        s[q].y.push_back(vals[q]);
+      }
+    }
+    j["outlier_sweep"].push_back(row);
+  }
+  // Standing pellets through the top-face path.
+  {
+    CellConfig c = cfg;
+    c.sim.mix = "pellets";
+    c.sim.standing_fraction = 1.0;
+    c.sim.big_pellet_fraction = 0.0;
+    c.sim.objects = 12;
+    c.perception.region_profile = "pellets";
+    int visible = 0, detected = 0;
+    std::vector<double> centre_mm;
+    const int scenes = quick ? 1 : 6;
+    for (int s = 0; s < scenes; ++s) {
+      sim::SimCell cell(c.bin, c.frames, c.camera, c.scanner, c.sim);
+      cell.generate(seed + 500 + static_cast<uint64_t>(s));
+      Rng rng(seed + 900 + static_cast<uint64_t>(s));
+      const auto scan = io::simulateScan(cell, c, rng);
+      Image img;
+      io::simulateImage(cell, c, rng, img);
+      const CameraModel cam(c.camera.intrinsics.k);
+      perception::PerceptionInput in;
+      in.cloud = &scan.cloud;
+      in.bin = &c.bin;
+      in.viewpoint = (c.bin.T_B_bin.pose() * Eigen::Vector3d(0, 0, 1)).cast<float>();
+      in.image = {img.width, img.height, img.data.data()};
+      in.camera = &cam;
+      in.T_B_C = c.camera.view_pose.pose() * c.frames.T_E_C.pose();
+      const auto out = perception::perceive(in, c.perception);
+      const auto& objs = cell.world().objects();
+      for (std::size_t i = 0; i < objs.size(); ++i) {
+        const Eigen::Vector3d axis = objs[i].axis();
+        if (std::abs(axis.z()) < 0.9 || scan.hits_per_object[i] < 50) continue;  // standing and seen
+        ++visible;
+        const Eigen::Vector3d top = objs[i].T_B_O * Eigen::Vector3d(0, 0, (axis.z() > 0 ? 1 : -1) * objs[i].length / 2);
+        double best = 1e9;
+        for (const auto& d : out.detections)
+          if (d.kind == "top_face") best = std::min(best, (d.centroid - top).norm());
+        if (best < 0.008) {
+          ++detected;
+          centre_mm.push_back(best * 1e3);
+        }
+      }
+    }
+    j["standing"] = {{"detection_rate", visible ? static_cast<double>(detected) / visible : 0.0},
+                     {"centre_mm", median(centre_mm)},
+                     {"visible", visible}};
+  }
+  // Pick accuracy over full bins.
+  {
+    const int seeds = quick ? 2 : 10;
+    const BinStats p = pickAccuracy(cfg, "pellets", seeds, seed + 100, verbose);
+    const BinStats g = pickAccuracy(cfg, "general", seeds, seed + 200, verbose);
+    auto rate = [](int a, int b) { return b ? static_cast<double>(a) / b : 0.0; };
+    j["pick_accuracy"] = {{"pellets", rate(p.accepted, p.graspable)},
+                          {"general", rate(g.accepted, g.graspable)},
+                          {"graspable_detections", {{"pellets", p.graspable}, {"general", g.graspable}}},
+                          {"with_rod_clear", {{"pellets", rate(p.full_ok, p.graspable)}, {"general", rate(g.full_ok, g.graspable)}}},
+                          {"bins", seeds}};
+  }
+  j["wall_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  if (!plots.empty()) {
+    std::filesystem::create_directories(plots);
+    const char* names[3] = {"centroid_mm", "axis_deg", "radius_mm"};
+    for (int q = 0; q < 3; ++q) {
+      std::vector<io::Series> ss;
+      for (const char* m : kMethods) ss.push_back(series[m][q]);
+      io::linePlot(plots + "/outlier_" + names[q] + ".png", std::string("Sleeping pellet: ") + names[q] + " vs outliers",
+                   "outlier fraction", names[q], ss, true);
+    }
+  }
+  std::ofstream(json_out) << j.dump(1) << "\n";
+  std::cout << j.dump(1) << std::endl;
+  return 0;
+}

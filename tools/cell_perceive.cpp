@@ -1,0 +1,128 @@
+// cell-perceive: run the perception pipeline on a cloud file (and optionally the view image)
+// and print the detections as JSON.
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "controller/config_loader.h"
+#include "io/cloud_io.h"
+#include "io/tool_args.h"
+#include "perception/pipeline.h"
+
+namespace {
+const char* kUsage =
+    "usage: cell-perceive [--config FILE] [--set k=v]... --cloud FILE.pcd|.ply\n"
+    "                     [--image FILE.png --view-pose \"X Y Z A B C\"] [--method msac|ransac|deterministic|pcl]\n"
+    "                     [--no-crop] [--png OUT.png] [--ply OUT.ply] --json OUT|-\n"
+    "  --view-pose: flange pose T_B_E of the image in KUKA mm/deg (default: camera.view_pose)";
+
+nlohmann::json vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
+}  // namespace
+
+int main(int argc, char** argv) {
+  auto common = cell::parseCommonArgs(argc, argv);
+  cell::io::ToolArgs args("cell-perceive", common.rest, kUsage);
+  const std::string cloud_path = args.value("--cloud");
+  const std::string image_path = args.value("--image");
+  const std::string view_pose = args.value("--view-pose");
+  const std::string method = args.value("--method");
+  const bool no_crop = args.flag("--no-crop");
+  const std::string png = args.value("--png");
+  const std::string ply = args.value("--ply");
+  const std::string json_out = args.value("--json");
+  args.finish();
+  if (cloud_path.empty()) args.die("--cloud is required");
+  if (json_out.empty()) args.die("--json OUT (or -) is required");
+  if (!method.empty()) common.overrides.push_back("perception.estimator.method=" + method);
+  const cell::CellConfig cfg = cell::loadConfigOrExit(common, "cell-perceive");
+
+  cell::perception::OrganizedCloud cloud;
+  try {
+    cloud = cell::io::readCloud(cloud_path);
+  } catch (const std::exception& e) {
+    std::cerr << "cell-perceive: " << e.what() << "\n";
+    return 2;
+  }
+  cell::Pose T_B_E = cfg.camera.view_pose.pose();
+  if (!view_pose.empty()) {
+    std::istringstream s(view_pose);
+    cell::KukaPose k;
+    if (!(s >> k.x_mm >> k.y_mm >> k.z_mm >> k.a_deg >> k.b_deg >> k.c_deg)) args.die("--view-pose needs six numbers");
+    T_B_E = cell::poseFromKuka(k);
+  }
+  cv::Mat image;
+  if (!image_path.empty()) {
+    image = cv::imread(image_path, cv::IMREAD_GRAYSCALE);
+    if (image.empty()) {
+      std::cerr << "cell-perceive: " << image_path << ": cannot read the image\n";
+      return 2;
+    }
+  }
+  const cell::CameraModel camera(cfg.camera.intrinsics.k);
+  cell::perception::PerceptionInput in;
+  in.cloud = &cloud;
+  in.bin = no_crop ? nullptr : &cfg.bin;
+  // Bin scans are taken from above; other clouds are in their sensor's frame (origin).
+  in.viewpoint = no_crop ? Eigen::Vector3f(Eigen::Vector3f::Zero())
+                         : Eigen::Vector3f((cfg.bin.T_B_bin.pose() * Eigen::Vector3d(0, 0, 1.0)).cast<float>());
+  if (!image.empty()) {
+    in.image = {image.cols, image.rows, image.data};
+    in.camera = &camera;
+    in.T_B_C = T_B_E * cfg.frames.T_E_C.pose();
+  }
+  const auto out = cell::perception::perceive(in, cfg.perception);
+
+  nlohmann::json j;
+  j["objects"] = nlohmann::json::array();
+  for (const auto& d : out.detections) {
+    const cell::KukaPose k = cell::kukaFromPose(d.T_B_T);
+    j["objects"].push_back({{"kind", d.kind},
+                            {"centroid_m", vec(d.centroid)},
+                            {"axis", vec(d.axis)},
+                            {"approach_normal", vec(d.approach_normal)},
+                            {"radius_m", d.radius_m},
+                            {"length_m", d.length_m},
+                            {"inliers", d.inliers},
+                            {"graspable", d.graspable},
+                            {"kuka_xyzabc", {k.x_mm, k.y_mm, k.z_mm, k.a_deg, k.b_deg, k.c_deg}}});
+  }
+  j["timings_ms"] = nlohmann::json::object();
+  for (const auto& [stage, ms] : out.timings_ms) j["timings_ms"][stage] = ms;
+  j["timings_ms"]["total"] = out.totalMs();
+  j["points"] = {{"input", cloud.validCount()}, {"processed", out.cloud.size()}, {"patches", out.patches.size()}};
+  if (json_out == "-") {
+    std::cout << j.dump(1) << std::endl;
+  } else {
+    std::ofstream(json_out) << j.dump(1) << "\n";
+  }
+
+  if (!ply.empty()) {
+    std::vector<std::array<uint8_t, 3>> rgb(out.cloud.size(), {90, 90, 90});
+    for (std::size_t p = 0; p < out.patches.size(); ++p) {
+      const std::array<uint8_t, 3> c{static_cast<uint8_t>(60 + (p * 97) % 190), static_cast<uint8_t>(60 + (p * 57) % 190),
+                                     static_cast<uint8_t>(60 + (p * 151) % 190)};
+      for (int i : out.patches[p]) rgb[static_cast<std::size_t>(i)] = c;
+    }
+    cell::io::writePly(ply, out.cloud.xyz, &rgb);
+  }
+  if (!png.empty() && !image.empty()) {
+    cv::Mat vis;
+    cv::cvtColor(image, vis, cv::COLOR_GRAY2BGR);
+    const cell::Pose T_C_B = in.T_B_C.inverse();
+    for (const auto& d : out.detections) {
+      const auto c = camera.project(T_C_B * d.centroid);
+      const auto tip = camera.project(T_C_B * (d.centroid + 0.03 * d.approach_normal));
+      if (!c || !tip) continue;
+      const cv::Scalar col = d.graspable ? cv::Scalar(0, 200, 0) : cv::Scalar(0, 0, 230);
+      cv::circle(vis, cv::Point(static_cast<int>(c->x()), static_cast<int>(c->y())), 8, col, 2);
+      cv::line(vis, cv::Point(static_cast<int>(c->x()), static_cast<int>(c->y())),
+               cv::Point(static_cast<int>(tip->x()), static_cast<int>(tip->y())), col, 2);
+    }
+    cv::imwrite(png, vis);
+  }
+  return 0;
+}
