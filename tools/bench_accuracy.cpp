@@ -11,6 +11,7 @@
 #include "drivers/sim/grasp.h"
 #include "io/plot.h"
 #include "io/sim_scan.h"
+#include "io/synthetic_patch.h"
 #include "io/tool_args.h"
 #include "perception/cylinder.h"
 #include "perception/pipeline.h"
@@ -23,75 +24,14 @@ namespace {
 
 const char* kMethods[] = {"msac", "ransac", "deterministic", "pcl"};
 
-double median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const std::size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-struct TruePellet {
-  Eigen::Vector3d centre, axis, up;
-  double radius, length;
-  Eigen::Vector3d surfaceCentroid() const { return centre + radius * up; }
-};
-
-// A sleeping pellet patch as the scanner sees it from above: the visible half-surface
-// (+-70 deg about up) with Gaussian noise, plus a fraction of uniform outliers in the box
-// around it. Normals come from the points (PCA), as in the pipeline.
-Cloud pelletPatch(Rng& rng, int total, double outlier_fraction, double noise_m, TruePellet& truth) {
-  truth.radius = 0.012;
-  truth.length = 0.05;
-  const double yaw = rng.uniform(-kPi, kPi);
-  const double tilt = rng.uniform(-0.2, 0.2);
-  truth.axis = Eigen::Vector3d(std::cos(yaw) * std::cos(tilt), std::sin(yaw) * std::cos(tilt), std::sin(tilt));
-  truth.centre = Eigen::Vector3d(0.65 + rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), 0.012);
-  truth.up = (Eigen::Vector3d::UnitZ() - truth.axis.z() * truth.axis).normalized();
-  const Eigen::Vector3d side = truth.axis.cross(truth.up);
-  const int n_out = static_cast<int>(std::lround(outlier_fraction * total));
-  Cloud c;
-  for (int i = 0; i < total - n_out; ++i) {
-    const double t = rng.uniform(-truth.length / 2, truth.length / 2);
-    const double phi = rng.uniform(-deg2rad(70), deg2rad(70));
-    const Eigen::Vector3d radial = std::cos(phi) * truth.up + std::sin(phi) * side;
-    const Eigen::Vector3d p = truth.centre + t * truth.axis + (truth.radius + rng.normal(0, noise_m)) * radial;
-    c.xyz.push_back(p.cast<float>());
-  }
-  Eigen::Vector3d lo = truth.centre - Eigen::Vector3d::Constant(0.035), hi = truth.centre + Eigen::Vector3d::Constant(0.035);
-  lo.z() = truth.centre.z() - 0.005;
-  hi.z() = truth.centre.z() + truth.radius + 0.015;
-  for (int i = 0; i < n_out; ++i) {
-    c.xyz.emplace_back(static_cast<float>(rng.uniform(lo.x(), hi.x())), static_cast<float>(rng.uniform(lo.y(), hi.y())),
-                       static_cast<float>(rng.uniform(lo.z(), hi.z())));
-  }
-  perception::estimateNormals(c, 0.003, (truth.centre + Eigen::Vector3d(0, 0, 1)).cast<float>());
-  // Points whose neighbourhood was too sparse for a normal: give them a random one.
-  for (auto& n : c.normals)
-    if (std::isnan(n.x())) n = Eigen::Vector3f(static_cast<float>(rng.normal()), static_cast<float>(rng.normal()), static_cast<float>(rng.normal())).normalized();
-  return c;
-}
-
-struct Errors {
-  double centroid_mm = 1e3, axis_deg = 90, radius_mm = 1e3;
-};
-
-Errors errorsOf(const std::optional<perception::CylinderFit>& f, const TruePellet& t) {
-  Errors e;
-  if (!f) return e;
-  e.centroid_mm = (f->centroid - t.surfaceCentroid()).norm() * 1e3;
-  e.axis_deg = rad2deg(std::acos(std::min(1.0, std::abs(f->axis.dot(t.axis)))));
-  e.radius_mm = std::abs(f->radius - t.radius) * 1e3;
-  return e;
-}
-
-nlohmann::json medianErrors(const std::vector<Errors>& v) {
+nlohmann::json medianErrors(const std::vector<io::FitErrors>& v) {
   std::vector<double> c, a, r;
   for (const auto& e : v) {
     c.push_back(e.centroid_mm);
     a.push_back(e.axis_deg);
     r.push_back(e.radius_mm);
   }
-  return {{"centroid_mm", median(c)}, {"axis_deg", median(a)}, {"radius_mm", median(r)}};
+  return {{"centroid_mm", io::median(c)}, {"axis_deg", io::median(a)}, {"radius_mm", io::median(r)}};
 }
 
 // The object a detection belongs to: the nearest surface to its centroid.
@@ -189,12 +129,12 @@ int main(int argc, char** argv) {
   j["quick"] = quick;
   // Single sleeping pellet with the scanner's usual few outliers (5 %).
   {
-    std::map<std::string, std::vector<Errors>> errs;
+    std::map<std::string, std::vector<io::FitErrors>> errs;
     for (int r = 0; r < reps; ++r) {
       Rng rng(seed * 1000 + static_cast<uint64_t>(r));
-      TruePellet t;
-      const Cloud patch = pelletPatch(rng, 2000, 0.05, noise, t);
-      for (const char* m : kMethods) errs[m].push_back(errorsOf(estimatorFor(m)->fit(patch), t));
+      io::TruePellet t;
+      const Cloud patch = io::pelletPatch(rng, 2000, 0.05, noise, t);
+      for (const char* m : kMethods) errs[m].push_back(io::fitErrors(estimatorFor(m)->fit(patch), t));
     }
     for (const char* m : kMethods) j["single_pellet"][m] = medianErrors(errs[m]);
   }
@@ -204,12 +144,12 @@ int main(int argc, char** argv) {
   for (int k = 1; k <= 8; ++k) {
     const double f = 0.1 * k;
     nlohmann::json row = {{"outliers", f}};
-    std::map<std::string, std::vector<Errors>> errs;
+    std::map<std::string, std::vector<io::FitErrors>> errs;
     for (int r = 0; r < reps; ++r) {
       Rng rng(seed * 7919 + static_cast<uint64_t>(k * 100 + r));
-      TruePellet t;
-      const Cloud patch = pelletPatch(rng, 2000, f, noise, t);
-      for (const char* m : kMethods) errs[m].push_back(errorsOf(estimatorFor(m)->fit(patch), t));
+      io::TruePellet t;
+      const Cloud patch = io::pelletPatch(rng, 2000, f, noise, t);
+      for (const char* m : kMethods) errs[m].push_back(io::fitErrors(estimatorFor(m)->fit(patch), t));
     }
     for (const char* m : kMethods) {
       row[m] = medianErrors(errs[m]);
@@ -266,7 +206,7 @@ int main(int argc, char** argv) {
       }
     }
     j["standing"] = {{"detection_rate", visible ? static_cast<double>(detected) / visible : 0.0},
-                     {"centre_mm", median(centre_mm)},
+                     {"centre_mm", io::median(centre_mm)},
                      {"visible", visible}};
   }
   // Pick accuracy over full bins.

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include "parallel.h"
 #include "spatial_grid.h"
 
 namespace cell::perception {
@@ -92,17 +93,22 @@ Cloud removeStatisticalOutliers(const Cloud& in, const OutlierConfig& cfg, doubl
   if (in.size() < 3) return in;
   const SpatialGrid grid(in.xyz, static_cast<float>(search_radius_m));
   std::vector<float> mean_d(in.size(), std::numeric_limits<float>::infinity());
-  std::vector<std::pair<float, int>> nn;
+  parallelFor(in.size(), [&](std::size_t b, std::size_t e) {
+    std::vector<std::pair<float, int>> nn;
+    for (std::size_t i = b; i < e; ++i) {
+      grid.knn(in.xyz[i], cfg.k, static_cast<int>(i), nn);
+      if (nn.size() < static_cast<std::size_t>(cfg.k)) continue;  // isolated: an outlier
+      float s = 0;
+      for (const auto& [d2, j] : nn) s += std::sqrt(d2);
+      mean_d[i] = s / static_cast<float>(nn.size());
+    }
+  });
   double sum = 0, sum2 = 0;
   std::size_t counted = 0;
-  for (std::size_t i = 0; i < in.size(); ++i) {
-    grid.knn(in.xyz[i], cfg.k, static_cast<int>(i), nn);
-    if (nn.size() < static_cast<std::size_t>(cfg.k)) continue;  // isolated: an outlier
-    float s = 0;
-    for (const auto& [d2, j] : nn) s += std::sqrt(d2);
-    mean_d[i] = s / static_cast<float>(nn.size());
-    sum += mean_d[i];
-    sum2 += static_cast<double>(mean_d[i]) * mean_d[i];
+  for (float m : mean_d) {
+    if (std::isinf(m)) continue;
+    sum += m;
+    sum2 += static_cast<double>(m) * m;
     ++counted;
   }
   Cloud out;
@@ -121,26 +127,28 @@ void estimateNormals(Cloud& cloud, double radius_m, const Eigen::Vector3f& viewp
   const SpatialGrid grid(cloud.xyz, r);
   cloud.normals.assign(cloud.size(), Eigen::Vector3f::Constant(std::numeric_limits<float>::quiet_NaN()));
   cloud.curvature.assign(cloud.size(), 1.0f);
-  std::vector<int> nb;
-  for (std::size_t i = 0; i < cloud.size(); ++i) {
-    grid.radius(cloud.xyz[i], r, nb);
-    if (nb.size() < 3) continue;
-    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-    for (int j : nb) mean += cloud.xyz[j].cast<double>();
-    mean /= static_cast<double>(nb.size());
-    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-    for (int j : nb) {
-      const Eigen::Vector3d d = cloud.xyz[j].cast<double>() - mean;
-      cov.noalias() += d * d.transpose();
+  parallelFor(cloud.size(), [&](std::size_t b, std::size_t e) {
+    std::vector<int> nb;
+    for (std::size_t i = b; i < e; ++i) {
+      grid.radius(cloud.xyz[i], r, nb);
+      if (nb.size() < 3) continue;
+      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+      for (int j : nb) mean += cloud.xyz[j].cast<double>();
+      mean /= static_cast<double>(nb.size());
+      Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+      for (int j : nb) {
+        const Eigen::Vector3d d = cloud.xyz[j].cast<double>() - mean;
+        cov.noalias() += d * d.transpose();
+      }
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+      es.computeDirect(cov);
+      Eigen::Vector3f n = es.eigenvectors().col(0).cast<float>();
+      if (n.dot(viewpoint - cloud.xyz[i]) < 0) n = -n;
+      const double tr = es.eigenvalues().sum();
+      cloud.normals[i] = n;
+      cloud.curvature[i] = tr > 0 ? static_cast<float>(es.eigenvalues()(0) / tr) : 0.0f;
     }
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
-    es.computeDirect(cov);
-    Eigen::Vector3f n = es.eigenvectors().col(0).cast<float>();
-    if (n.dot(viewpoint - cloud.xyz[i]) < 0) n = -n;
-    const double tr = es.eigenvalues().sum();
-    cloud.normals[i] = n;
-    cloud.curvature[i] = tr > 0 ? static_cast<float>(es.eigenvalues()(0) / tr) : 0.0f;
-  }
+  });
 }
 
 }  // namespace cell::perception

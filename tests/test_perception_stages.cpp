@@ -1,0 +1,232 @@
+#include <catch2/catch.hpp>
+#include <cmath>
+
+#include "common/rng.h"
+#include "perception/cylinder.h"
+#include "perception/patch.h"
+#include "perception/preprocess.h"
+#include "perception/region_growing.h"
+#include "perception/scan_assembler.h"
+
+using namespace cell;
+using namespace cell::perception;
+
+namespace {
+// Points on a grid of a plane through o spanned by u, v (spacing s, n x n).
+void addPlane(Cloud& c, const Eigen::Vector3d& o, const Eigen::Vector3d& u, const Eigen::Vector3d& v, double s, int n) {
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) c.xyz.push_back((o + u * (i * s) + v * (j * s)).cast<float>());
+}
+
+// The visible upper part of a cylinder (axis a through c, radius r) sampled randomly.
+Cloud cylinderPatch(Rng& rng, const Eigen::Vector3d& c, const Eigen::Vector3d& a, double r, double len, int n,
+                    double noise, double outliers) {
+  const Eigen::Vector3d up = (Eigen::Vector3d::UnitZ() - a.z() * a).normalized();
+  const Eigen::Vector3d side = a.cross(up);
+  Cloud p;
+  const int n_out = static_cast<int>(outliers * n);
+  for (int i = 0; i < n - n_out; ++i) {
+    const double t = rng.uniform(-len / 2, len / 2);
+    const double phi = rng.uniform(-1.2, 1.2);
+    p.xyz.push_back((c + t * a + (r + rng.normal(0, noise)) * (std::cos(phi) * up + std::sin(phi) * side)).cast<float>());
+  }
+  for (int i = 0; i < n_out; ++i) {
+    p.xyz.push_back((c + Eigen::Vector3d(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-0.2, 1.5)) * (len / 2 + r)).cast<float>());
+  }
+  estimateNormals(p, std::max(0.003, r / 4), (c + Eigen::Vector3d(0, 0, 1)).cast<float>());
+  for (auto& nn : p.normals)
+    if (std::isnan(nn.x())) nn = Eigen::Vector3f::UnitZ();
+  return p;
+}
+}  // namespace
+
+TEST_CASE("ScanAssembler maps L points through the interpolated flange pose and T_E_L") {
+  const Pose T_E_L = poseFromXyzAbc({0, 0, 0.05}, {0, 0, 0});
+  std::vector<StampedPose> poses{{0, poseFromXyzAbc({0.5, 0.0, 0.8}, {0, 0, 180})},
+                                 {1'000'000'000, poseFromXyzAbc({0.5, 0.2, 0.8}, {0, 0, 180})}};
+  const float xs[2] = {0.0f, 0.1f};
+  const float zs[2] = {0.3f, std::numeric_limits<float>::quiet_NaN()};
+  std::vector<ProfileView> profiles{{250'000'000, xs, zs, nullptr, 2}, {5'000'000'000, xs, zs, nullptr, 2}};
+  OrganizedCloud out;
+  const auto st = ScanAssembler(T_E_L, 1'000'000).assemble(profiles, poses, out);
+  REQUIRE(out.rows == 2);
+  REQUIRE(out.cols == 2);
+  // At t = 0.25 s the flange is at y = 0.05; looking down, L z = -B z: z = 0.8 - 0.05 - 0.3.
+  CHECK((out.xyz[0] - Eigen::Vector3f(0.5f, 0.05f, 0.45f)).norm() < 1e-6f);
+  CHECK(std::isnan(out.xyz[1].x()));
+  CHECK(st.profiles_without_pose == 1);  // the second profile is 4 s after the last pose
+  CHECK(std::isnan(out.xyz[2].x()));
+}
+
+TEST_CASE("Crop keeps the bin interior and drops walls, floor and outside") {
+  BinGeometry bin;  // inner 0.6 x 0.4 at (0.65, 0, 0)
+  CropConfig cfg;
+  OrganizedCloud oc;
+  oc.resize(1, 5);
+  oc.xyz[0] = {0.65f, 0.0f, 0.05f};    // inside
+  oc.xyz[1] = {0.65f, 0.0f, 0.001f};   // floor
+  oc.xyz[2] = {0.65f + 0.298f, 0.0f, 0.1f};  // on the wall face
+  oc.xyz[3] = {1.2f, 0.0f, 0.05f};     // outside
+  // oc.xyz[4] stays NaN
+  std::vector<int> kept;
+  const Cloud c = cropToBin(oc, bin, cfg, &kept);
+  REQUIRE(c.size() == 1);
+  CHECK(kept == std::vector<int>{0});
+}
+
+TEST_CASE("Voxel down-sampling gives one centroid per occupied voxel") {
+  Cloud c;
+  c.xyz = {{0.0001f, 0.0001f, 0.0001f}, {0.0009f, 0.0009f, 0.0009f}, {0.0105f, 0.0f, 0.0f}};
+  const Cloud v = voxelDownsample(c, 0.001);
+  REQUIRE(v.size() == 2);
+  bool found = false;
+  for (const auto& p : v.xyz) found |= (p - Eigen::Vector3f(0.0005f, 0.0005f, 0.0005f)).norm() < 1e-6f;
+  CHECK(found);
+}
+
+TEST_CASE("Statistical outlier removal drops isolated points and keeps the surface") {
+  Cloud c;
+  addPlane(c, {0, 0, 0}, {1, 0, 0}, {0, 1, 0}, 0.002, 30);
+  const std::size_t surface = c.size();
+  c.xyz.push_back({0.03f, 0.03f, 0.02f});
+  c.xyz.push_back({0.01f, 0.05f, -0.015f});
+  const Cloud f = removeStatisticalOutliers(c, OutlierConfig{}, 0.006);
+  // A perfect grid's border points have a larger mean distance; every interior point stays.
+  CHECK(f.size() >= 28u * 28u);
+  CHECK(f.size() <= surface);
+  for (const auto& p : f.xyz) CHECK(std::abs(p.z()) < 1e-6f);
+}
+
+TEST_CASE("Normals: a plane has its normal and zero curvature, a cylinder radial normals") {
+  Cloud c;
+  addPlane(c, {0, 0, 0}, {1, 0, 0}, {0, 1, 0}, 0.002, 20);
+  estimateNormals(c, 0.005, {0, 0, 1});
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    CHECK(c.normals[i].z() == Approx(1.0f).margin(1e-5));
+    CHECK(c.curvature[i] < 1e-6f);
+  }
+  Rng rng(1);
+  const Cloud cyl = cylinderPatch(rng, {0, 0, 0}, {1, 0, 0}, 0.02, 0.08, 3000, 0.0, 0.0);
+  double worst = 0;
+  for (std::size_t i = 0; i < cyl.size(); ++i) {
+    const Eigen::Vector3d p = cyl.xyz[i].cast<double>();
+    const Eigen::Vector3d radial = Eigen::Vector3d(0, p.y(), p.z()).normalized();
+    if (std::abs(p.x()) < 0.035) worst = std::max(worst, std::acos(std::min(1.0, radial.dot(cyl.normals[i].cast<double>()))));
+  }
+  CHECK(rad2deg(worst) < 8.0);
+}
+
+TEST_CASE("Region growing separates surfaces at a crease and honours size limits") {
+  Cloud c;
+  addPlane(c, {0, 0, 0}, {1, 0, 0}, {0, 1, 0}, 0.002, 20);             // floor-like, normal +z
+  addPlane(c, {0.05, 0, 0.002}, {0, 0, 1}, {0, 1, 0}, 0.002, 20);       // wall, normal -x
+  estimateNormals(c, 0.003, Eigen::Vector3f(0.02f, 0.02f, 0.5f));
+  RegionConfig cfg;
+  cfg.angle_deg = 10;
+  cfg.curvature = 0.05;
+  cfg.min_size = 50;
+  auto regions = growRegions(c, cfg, 0.0036);
+  REQUIRE(regions.size() == 2);
+  CHECK(regions[0].size() >= 300);
+  CHECK(regions[1].size() >= 300);
+  cfg.min_size = 1000;  // both planes are smaller than that
+  CHECK(growRegions(c, cfg, 0.0036).empty());
+}
+
+TEST_CASE("Region growing: members above the curvature threshold join but do not grow") {
+  // A strip of points: a high-curvature point in the middle is the only link between halves.
+  Cloud c;
+  for (int i = 0; i < 21; ++i) c.xyz.emplace_back(0.002f * static_cast<float>(i), 0.0f, 0.0f);
+  c.normals.assign(c.size(), Eigen::Vector3f::UnitZ());
+  c.curvature.assign(c.size(), 0.001f);
+  c.curvature[10] = 0.5f;
+  RegionConfig cfg;
+  cfg.curvature = 0.05;
+  cfg.min_size = 1;
+  auto regions = growRegions(c, cfg, 0.0025);
+  // The seed (lowest curvature, index 0) grows to index 10, which joins but cannot seed: the
+  // right half becomes its own region.
+  REQUIRE(regions.size() == 2);
+  CHECK(regions[0].size() == 11);
+  CHECK(regions[1].size() == 10);
+  // With a permissive curvature threshold everything is one region.
+  cfg.curvature = 1.0;
+  CHECK(growRegions(c, cfg, 0.0025).size() == 1);
+}
+
+TEST_CASE("Patch PCA: planar versus curved") {
+  Cloud plane;
+  addPlane(plane, {0, 0, 0.03}, {1, 0, 0}, {0, 1, 0}, 0.002, 12);
+  estimateNormals(plane, 0.005, {0, 0, 1});
+  Rng rng(2);
+  const Cloud cyl = cylinderPatch(rng, {0, 0, 0}, {1, 0, 0}, 0.012, 0.05, 1500, 0.0001, 0.0);
+  const PatchPca pp = patchPca(plane);
+  const PatchPca pc = patchPca(cyl);
+  CHECK(isPlanar(pp, 0.004));
+  CHECK_FALSE(isPlanar(pc, 0.004));
+  CHECK(pp.normal.z() == Approx(1.0).margin(1e-6));
+  CHECK(pp.length == Approx(0.022).margin(1e-6));
+}
+
+TEST_CASE("MSAC recovers radius and axis without prior size, with 30 % outliers") {
+  EstimatorConfig cfg;
+  int checked = 0;
+  for (double r : {0.008, 0.012, 0.02, 0.035}) {
+    for (int rep = 0; rep < 3; ++rep) {
+      Rng rng(100 + rep);
+      const double yaw = rng.uniform(-3, 3);
+      const Eigen::Vector3d a(std::cos(yaw), std::sin(yaw), 0.1);
+      const Eigen::Vector3d c(0.6, 0.05, 0.02);
+      const double sigma = 0.0001;
+      const Cloud patch = cylinderPatch(rng, c, a.normalized(), r, 0.06, 2000, sigma, 0.3);
+      const auto fit = makeEstimator(cfg)->fit(patch);
+      REQUIRE(fit);
+      // Radius within 5 standard errors of sigma over ~1400 inliers, inflated 3x for a partial arc.
+      CHECK(std::abs(fit->radius - r) < 5 * 3 * sigma / std::sqrt(1400.0) + 2e-5);
+      CHECK(rad2deg(std::acos(std::min(1.0, std::abs(fit->axis.dot(a.normalized()))))) < 0.3);
+      // The surface centroid is on top of the cylinder at the middle of its length.
+      const Eigen::Vector3d up = (Eigen::Vector3d::UnitZ() - a.normalized().z() * a.normalized()).normalized();
+      // (the mean direction of a randomly sampled arc scatters by a few degrees)
+      CHECK((fit->centroid - (c + r * up)).norm() < 0.0025);
+      CHECK(fit->approach_normal.dot(up) > std::cos(deg2rad(5)));
+      ++checked;
+    }
+  }
+  CHECK(checked == 12);
+}
+
+TEST_CASE("RANSAC, the deterministic baseline and the PCL reference on a clean patch") {
+  Rng rng(5);
+  const Eigen::Vector3d a(1, 0, 0);
+  const Cloud patch = cylinderPatch(rng, {0.5, 0, 0.012}, a, 0.012, 0.05, 2000, 0.0001, 0.0);
+  EstimatorConfig cfg;
+  for (const char* m : {"ransac", "pcl"}) {
+    cfg.method = m;
+    const auto fit = makeEstimator(cfg)->fit(patch);
+    REQUIRE(fit);
+    CHECK(std::abs(fit->radius - 0.012) < 0.0003);
+    CHECK(std::abs(fit->axis.dot(a)) > std::cos(deg2rad(1)));
+  }
+  cfg.method = "deterministic";
+  cfg.known_radius_m = 0.012;
+  const auto det = makeEstimator(cfg)->fit(patch);
+  REQUIRE(det);
+  CHECK(det->radius == 0.012);  // no estimate: the known size
+  CHECK(std::abs(det->axis.dot(a)) > std::cos(deg2rad(2)));
+  // Too few points: no fit, no crash.
+  Cloud tiny;
+  tiny.xyz = {{0, 0, 0}, {0.001f, 0, 0}};
+  tiny.normals = {{0, 0, 1}, {0, 0, 1}};
+  cfg.method = "msac";
+  CHECK_FALSE(makeEstimator(cfg)->fit(tiny));
+}
+
+TEST_CASE("Graspability and approach pose") {
+  GraspabilityConfig g;
+  CHECK(graspable(0.05, 0.02, g));
+  CHECK_FALSE(graspable(0.01, 0.02, g));
+  const Pose T = approachPose({0.6, 0, 0.03}, {0, 0, 1}, {1, 0, 0});
+  CHECK((T.linear().col(2) - Eigen::Vector3d(0, 0, -1)).norm() < 1e-12);  // tool z into the surface
+  CHECK((T.linear().col(0) - Eigen::Vector3d(1, 0, 0)).norm() < 1e-12);
+  CHECK(T.linear().determinant() == Approx(1.0));
+}

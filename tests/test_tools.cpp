@@ -1,0 +1,125 @@
+// Command-line behaviour of the tools: exit codes, outputs, smoke runs of the benchmarks.
+#include <catch2/catch.hpp>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <sys/wait.h>
+
+#include "common/rng.h"
+
+namespace {
+const std::string kBin = BINCELL_BIN_DIR;
+
+struct Run {
+  int status = -1;
+  std::string out;
+};
+
+Run run(const std::string& cmd) {
+  Run r;
+  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
+  REQUIRE(p);
+  char buf[4096];
+  while (std::size_t n = fread(buf, 1, sizeof buf, p)) r.out.append(buf, n);
+  const int st = pclose(p);
+  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  return r;
+}
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+}  // namespace
+
+TEST_CASE("cell-controller --check-config: 0 for a good file, 2 naming the key for a bad one") {
+  const Run good = run(kBin + "/cell-controller --config " BINCELL_SOURCE_DIR "/config/sim.yaml --check-config");
+  CHECK(good.status == 0);
+  std::ofstream("/tmp/bincell_bad.yaml") << "sim:\n  objects: many\n";
+  const Run bad = run(kBin + "/cell-controller --config /tmp/bincell_bad.yaml --check-config");
+  CHECK(bad.status == 2);
+  CHECK_THAT(bad.out, Catch::Contains("sim.objects") && Catch::Contains("/tmp/bincell_bad.yaml:2"));
+  const Run badset = run(kBin + "/cell-controller --check-config --set scanner.rate_hz=0");
+  CHECK(badset.status == 2);
+  CHECK_THAT(badset.out, Catch::Contains("scanner.rate_hz"));
+}
+
+TEST_CASE("cell-perceive works on a table-top cloud in metres with NaNs (--no-crop)") {
+  // A depth camera's view (camera frame, z forward) of a lying can, r = 30 mm, 0.6 m away,
+  // on a table, with NaN holes, written as ASCII PCD.
+  cell::Rng rng(1);
+  std::ofstream f("/tmp/bincell_tabletop.pcd");
+  const int w = 160, h = 120;
+  f << "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH " << w << "\nHEIGHT " << h
+    << "\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " << w * h << "\nDATA ascii\n";
+  for (int v = 0; v < h; ++v) {
+    for (int u = 0; u < w; ++u) {
+      const double x = (u - w / 2) * 0.001, y = (v - h / 2) * 0.001;
+      if (rng.bernoulli(0.05)) {
+        f << "nan nan nan\n";
+        continue;
+      }
+      // Can axis along x at z = 0.6 + 0.03 behind its front surface; table plane at z = 0.64.
+      double z = 0.64;
+      if (std::abs(y) < 0.03 && std::abs(x) < 0.05) z = 0.63 - std::sqrt(0.03 * 0.03 - y * y);
+      f << x << " " << y << " " << z + rng.normal(0, 0.0001) << "\n";
+    }
+  }
+  f.close();
+  const Run r = run(kBin + "/cell-perceive --no-crop --cloud /tmp/bincell_tabletop.pcd --set perception.voxel_m=0.0015 --json -");
+  REQUIRE(r.status == 0);
+  const auto j = nlohmann::json::parse(r.out);
+  bool found = false;
+  for (const auto& o : j["objects"]) {
+    if (o["kind"] == "cylinder" && std::abs(o["radius_m"].get<double>() - 0.03) < 0.001) {
+      found = true;
+      CHECK(std::abs(std::abs(o["axis"][0].get<double>()) - 1.0) < 0.01);
+      CHECK(o["approach_normal"][2].get<double>() < -0.95);  // towards the camera at the origin
+    }
+  }
+  CHECK(found);
+  CHECK(j["timings_ms"].contains("regions"));
+  const Run missing = run(kBin + "/cell-perceive --cloud /nonexistent.pcd --json -");
+  CHECK(missing.status == 2);
+  CHECK_THAT(missing.out, Catch::Contains("/nonexistent.pcd"));
+}
+
+TEST_CASE("cell-sim-scene: outputs exist and the same seed gives identical files") {
+  const Run a = run(kBin + "/cell-sim-scene --seed 5 --objects 8 --out /tmp/bincell_scene_a --no-image");
+  const Run b = run(kBin + "/cell-sim-scene --seed 5 --objects 8 --out /tmp/bincell_scene_b --no-image");
+  REQUIRE(a.status == 0);
+  REQUIRE(b.status == 0);
+  const auto ja = nlohmann::json::parse(a.out);
+  CHECK(ja["objects"] == 8);
+  CHECK(ja["points"].get<int>() > 100000);
+  CHECK(slurp("/tmp/bincell_scene_a/truth.json") == slurp("/tmp/bincell_scene_b/truth.json"));
+  CHECK(slurp("/tmp/bincell_scene_a/scan.pcd") == slurp("/tmp/bincell_scene_b/scan.pcd"));
+  CHECK(run(kBin + "/cell-sim-scene --objects 3").status == 2);  // --out missing
+}
+
+TEST_CASE("bench-fit --quick runs and reports every case (smoke)") {
+  const Run r = run(kBin + "/bench-fit --quick --json /tmp/bincell_fit.json");
+  REQUIRE(r.status == 0);
+  const auto j = nlohmann::json::parse(slurp("/tmp/bincell_fit.json"));
+  REQUIRE(j["cases"].size() == 3);
+  for (const auto& c : j["cases"]) {
+    CHECK(c["ours_axis_deg"].get<double>() < 1.0);
+    CHECK(c["ours_radius_mm"].get<double>() < 0.5);
+  }
+}
+
+TEST_CASE("bench-accuracy --quick runs and reports every experiment (smoke)") {
+  const Run r = run(kBin + "/bench-accuracy --seed 1 --quick --json /tmp/bincell_acc.json");
+  REQUIRE(r.status == 0);
+  const auto j = nlohmann::json::parse(slurp("/tmp/bincell_acc.json"));
+  for (const char* m : {"msac", "ransac", "deterministic", "pcl"}) CHECK(j["single_pellet"].contains(m));
+  CHECK(j["outlier_sweep"].size() == 8);
+  CHECK(j["standing"].contains("detection_rate"));
+  CHECK(j["pick_accuracy"]["pellets"].get<double>() > 0.5);
+  CHECK(j["pick_accuracy"]["general"].get<double>() > 0.5);
+}
