@@ -8,13 +8,17 @@ file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/embedded_sim_yaml.cpp
 add_library(cell_controller STATIC
   src/config_loader.cpp
   src/scan_plan.cpp
+  src/approachability.cpp
+  src/journal.cpp
+  src/sim_rig.cpp
+  src/cell_controller.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/embedded_sim_yaml.cpp)
 target_include_directories(cell_controller PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(cell_controller
-  PUBLIC cell_common cell_drivers cell_perception cell_kuka_rsi
+  PUBLIC cell_common cell_drivers cell_drivers_mock cell_perception cell_kuka_rsi
   PRIVATE yaml-cpp spdlog::spdlog nlohmann_json::nlohmann_json)
 cell_set_warnings(cell_controller)
 
 add_executable(cell-controller src/main.cpp)
-target_link_libraries(cell-controller PRIVATE cell_controller spdlog::spdlog nlohmann_json::nlohmann_json)
+target_link_libraries(cell-controller PRIVATE cell_controller spdlog::spdlog nlohmann_json::nlohmann_json PkgConfig::SYSTEMD)
 cell_set_warnings(cell-controller)

@@ -16,8 +16,11 @@ void SteadyClock::sleepUntilNs(int64_t t_ns) const {
 }
 
 void ManualClock::sleepUntilNs(int64_t t_ns) const {
+  if (nowNs() >= t_ns) return;
   // Another thread advances virtual time; yield briefly so that it can.
+  waiters_.fetch_add(1, std::memory_order_acq_rel);
   while (nowNs() < t_ns) std::this_thread::sleep_for(std::chrono::microseconds(20));
+  waiters_.fetch_sub(1, std::memory_order_acq_rel);
 }
 
 const Clock& steadyClock() {

@@ -1,14 +1,43 @@
-// cell-controller: the bincell daemon.
-#include <cstdio>
-#include <string>
+// cell-controller: the bincell daemon. With the simulated backends it empties a seeded bin
+// over the real RSI path (UDP loopback to the simulated robot controller) and exits.
+#include <signal.h>
+#include <spdlog/spdlog.h>
+#include <systemd/sd-daemon.h>
 
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <thread>
+
+#include "controller/cell_controller.h"
 #include "controller/config_loader.h"
+#include "controller/sim_rig.h"
 
 namespace {
+std::atomic<bool> g_stop{false};
+std::atomic<int> g_signal{0};
+
+void onSignal(int sig) {
+  g_signal.store(sig);
+  g_stop.store(true);
+}
+
 void usage() {
   std::puts(
       "usage: cell-controller [--config FILE] [--set key.path=value]... [--log-level L]\n"
-      "                       [--check-config] [--summary OUT.json]");
+      "                       [--check-config] [--summary OUT.json] [--seed N]\n"
+      "  --check-config   validate the configuration and exit (0 valid, 2 invalid)\n"
+      "  --summary FILE   write the run summary as JSON");
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
 }
 }  // namespace
 
@@ -21,18 +50,146 @@ int main(int argc, char** argv) {
     return 2;
   }
   bool check_only = false;
-  for (const auto& a : args.rest) {
+  std::string summary_path;
+  long long seed_override = -1;
+  for (std::size_t i = 0; i < args.rest.size(); ++i) {
+    const std::string& a = args.rest[i];
     if (a == "--check-config") check_only = true;
-    else if (a == "--help" || a == "-h") { usage(); return 0; }
+    else if (a == "--summary" && i + 1 < args.rest.size()) summary_path = args.rest[++i];
+    else if (a == "--seed" && i + 1 < args.rest.size()) seed_override = std::stoll(args.rest[++i]);
+    else if (a == "--help" || a == "-h") {
+      usage();
+      return 0;
+    } else {
+      std::fprintf(stderr, "cell-controller: unknown argument '%s'\n", a.c_str());
+      usage();
+      return 2;
+    }
   }
   const cell::CellConfig cfg = cell::loadConfigOrExit(args, "cell-controller");
-  (void)cfg;
   if (check_only) {
-    std::printf("%s: configuration is valid\n",
-                args.config_file.empty() ? "<embedded config/sim.yaml>" : args.config_file.c_str());
+    std::printf("%s: configuration is valid\n", args.config_file.empty() ? "<embedded config/sim.yaml>" : args.config_file.c_str());
     return 0;
   }
-  std::fprintf(stderr,
-               "cell-controller: the state machine is not built yet; only --check-config works\n");
-  return 1;
+  if (cfg.camera.backend != "sim" || cfg.scanner.backend != "sim") {
+    std::fprintf(stderr,
+                 "cell-controller: the real camera/scanner backends (aravis, scancontrol) are not available in this "
+                 "build yet; use the simulated backends (camera.backend: sim, scanner.backend: sim)\n");
+    return 2;
+  }
+  struct sigaction sa {};
+  sa.sa_handler = onSignal;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGTERM, &sa, nullptr);
+  sigaction(SIGINT, &sa, nullptr);
+  signal(SIGPIPE, SIG_IGN);
+
+  const auto wall0 = std::chrono::steady_clock::now();
+  const uint64_t seed = seed_override >= 0 ? static_cast<uint64_t>(seed_override) : cfg.sim.seed;
+  int exit_code = 0;
+  nlohmann::json summary;
+  try {
+    cell::Journal journal(cfg.controller.journal);
+    if (journal.counters().lines > 0)
+      spdlog::info("journal {}: resuming after {} picks ({} attempts)", journal.path(), journal.counters().picks,
+                   journal.counters().attempts);
+    cell::SimRig rig(cfg);
+    rig.start(seed);
+    const int64_t sim0 = rig.clock().nowNs();
+    spdlog::info("sim: {} objects in the bin (seed {}), RSI {} ({}), {} time", rig.objectsTotal(), seed,
+                 rig.endpoint().port(), rig.endpoint().schedulingReport(), cfg.sim.lockstep ? "lockstep" : "real");
+    uint64_t watchdog_usec = 0;
+    const bool watchdog = sd_watchdog_enabled(0, &watchdog_usec) > 0;
+    auto last_ping = std::chrono::steady_clock::now();
+    bool ready_sent = false;
+    const int total = rig.objectsTotal();
+    cell::CellObserver obs;
+    uint64_t picks_done = 0;
+    obs.on_transition = [&](cell::State from, cell::State to, const std::string&) {
+      if (!ready_sent && from == cell::State::WaitRobot && to == cell::State::Scan) {
+        sd_notify(0, "READY=1\nSTATUS=robot link up, scanning");
+        ready_sent = true;
+      }
+      // The watchdog is fed only from a healthy state-machine loop.
+      if (watchdog && to != cell::State::Fault &&
+          std::chrono::steady_clock::now() - last_ping > std::chrono::microseconds(watchdog_usec / 2)) {
+        sd_notify(0, "WATCHDOG=1");
+        last_ping = std::chrono::steady_clock::now();
+      }
+    };
+    obs.on_pick = [&](const std::string&, bool ok) {
+      if (!ok) return;
+      ++picks_done;
+      std::fprintf(stderr, "progress: picked %llu / %d objects\n", static_cast<unsigned long long>(picks_done), total);
+      sd_notifyf(0, "STATUS=picked %llu/%d", static_cast<unsigned long long>(picks_done), total);
+    };
+    cell::CellController ctl(cfg, rig.devices(), journal, obs);
+    // A watchdog feeder that only pings while the controller is not faulted.
+    std::atomic<bool> done{false};
+    std::thread feeder([&] {
+      while (!done.load()) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+        if (g_stop.load()) sd_notify(0, "STOPPING=1");
+        if (watchdog && ctl.state() != cell::State::Fault &&
+            std::chrono::steady_clock::now() - last_ping > std::chrono::microseconds(watchdog_usec / 2)) {
+          sd_notify(0, "WATCHDOG=1");
+          last_ping = std::chrono::steady_clock::now();
+        }
+      }
+    });
+    const cell::State final_state = ctl.run(g_stop);
+    done.store(true);
+    feeder.join();
+    if (g_signal.load() != 0) sd_notify(0, "STOPPING=1");
+    const auto& st = ctl.stats();
+    const auto h = rig.endpoint().health();
+    const auto rc = rig.counters();
+    int remaining = 0;
+    {
+      std::lock_guard<std::mutex> lock(rig.cell().mutex());
+      remaining = rig.cell().world().presentCount();
+    }
+    const double sim_s = static_cast<double>(rig.clock().nowNs() - sim0) * 1e-9;
+    const auto robot_stats = rig.robot().stats();
+    rig.stop();
+    summary = {{"objects_total", total},
+               {"picked", st.picked},
+               {"pick_attempts", st.pick_attempts},
+               {"failed_picks", st.failed_picks},
+               {"first_attempt_success", st.first_attempt_success},
+               {"wall_collisions", rc.wall_collisions},
+               {"object_collisions", rc.object_collisions},
+               {"rescans", st.rescans},
+               {"scans", st.scans},
+               {"scan_failures", st.scan_failures},
+               {"disturbances_detected", st.disturbances_detected},
+               {"skipped_unreachable", st.skipped_unreachable},
+               {"bin_empty", remaining == 0},
+               {"remaining_objects", remaining},
+               {"final_state", cell::toString(final_state)},
+               {"fault", st.fault},
+               {"sim_duration_s", sim_s},
+               {"wall_duration_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count()},
+               {"perception_ms_median_between_picks", median(st.perception_ms_between_picks)},
+               {"rsi",
+                {{"cycles", h.packets},
+                 {"answered", h.answered},
+                 {"late_answers", robot_stats.late},
+                 {"max_reply_us", static_cast<double>(h.max_reply_ns) * 1e-3},
+                 {"parse_errors", h.parse_errors}}}};
+    if (final_state == cell::State::Fault && g_signal.load() == 0) exit_code = 1;
+    std::printf("cell-controller: %s; picked %llu of %d objects in %llu attempts, %llu rescans, %s, %.1f s simulated, %.1f s wall\n",
+                final_state == cell::State::Done ? "done" : "stopped", static_cast<unsigned long long>(st.picked), total,
+                static_cast<unsigned long long>(st.pick_attempts), static_cast<unsigned long long>(st.rescans),
+                remaining == 0 ? "bin empty" : ("bin NOT empty (" + std::to_string(remaining) + " left)").c_str(), sim_s,
+                summary["wall_duration_s"].get<double>());
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "cell-controller: %s\n", e.what());
+    return 1;
+  }
+  if (!summary_path.empty()) {
+    std::ofstream out(summary_path);
+    out << summary.dump(1) << "\n";
+  }
+  return exit_code;
 }

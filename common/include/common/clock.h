@@ -30,9 +30,13 @@ class ManualClock final : public Clock {
   void sleepUntilNs(int64_t t_ns) const override;
   void advanceNs(int64_t dt_ns) { now_.fetch_add(dt_ns, std::memory_order_acq_rel); }
   void setNs(int64_t t_ns) { now_.store(t_ns, std::memory_order_release); }
+  /// Threads currently waiting in sleepUntilNs: in lockstep, virtual time advances only
+  /// while somebody waits for it, so computation costs no simulated time.
+  int waiters() const { return waiters_.load(std::memory_order_acquire); }
 
  private:
   std::atomic<int64_t> now_;
+  mutable std::atomic<int> waiters_{0};
 };
 
 /// The process-wide steady clock.

@@ -2,8 +2,10 @@
 // The whole configuration of a cell: one struct per module, assembled here.
 #include "common/config_types.h"
 #include "common/logging.h"
+#include "controller/controller_config.h"
 #include "controller/scan_plan.h"
 #include "drivers/config.h"
+#include "kuka_rsi/config.h"
 #include "perception/config.h"
 
 namespace cell {
@@ -17,6 +19,10 @@ struct CellConfig {
   SimConfig sim;
   ScanConfig scan;
   perception::PerceptionConfig perception;
+  RsiConfig rsi;
+  SimRobotConfig sim_robot;
+  GripperConfig gripper;
+  ControllerConfig controller;
 
   template <class V>
   void visit(V& v) {
@@ -28,6 +34,10 @@ struct CellConfig {
     v("sim", sim);
     v("scan", scan);
     v("perception", perception);
+    v("rsi", rsi);
+    v("sim_robot", sim_robot);
+    v("gripper", gripper);
+    v("controller", controller);
   }
   /// Cross-key checks that one key's range cannot express. Throws ConfigError.
   void validate() const { scanner.validate(); }

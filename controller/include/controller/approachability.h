@@ -1,0 +1,33 @@
+#pragma once
+// Approachability: the gripper rod as a cylinder against the bin walls (finite planes: the
+// inner faces up to the rim) and against the scanned points of the other objects. When the
+// straight approach collides, the smallest free tilt within the limit is searched; a lying
+// cylinder is approached from a direction rotated about its axis (the cup stays on the
+// surface normal), a top face by tilting the approach away from the obstacle.
+#include <optional>
+#include <vector>
+
+#include "common/config_types.h"
+#include "common/geometry.h"
+#include "controller/controller_config.h"
+#include "perception/pipeline.h"
+
+namespace cell {
+
+enum class RodHit { None, Wall, Object };
+
+/// Does the rod of a tool at T_B_T (cup at the origin, rod along -z) hit a wall or one of the
+/// points (frame B)? Points within `ignore_below_m` of the cup along the rod are the target's.
+RodHit rodCollision(const Pose& T_B_T, const BinGeometry& bin, const GripperConfig& g,
+                    const std::vector<Eigen::Vector3f>& points, double ignore_below_m = 0.012);
+
+struct Approach {
+  Pose T_B_T;          ///< tool pose at contact
+  double tilt_deg = 0; ///< from the estimated approach normal
+};
+
+/// The smallest-tilt free approach of a detection, or empty (the reason in `why`).
+std::optional<Approach> findApproach(const perception::Detection& d, const BinGeometry& bin, const GripperConfig& g,
+                                     const ControllerConfig& c, const std::vector<Eigen::Vector3f>& points, RodHit* why);
+
+}  // namespace cell

@@ -1,0 +1,58 @@
+#pragma once
+// Config of the cell controller: gripper, pick motions, approachability, retries, journal.
+#include <array>
+#include <string>
+
+#include "common/config_types.h"
+
+namespace cell {
+
+struct GripperConfig {
+  double rod_radius_m = 0.012;
+  double rod_length_m = 0.25;
+  double clearance_m = 0.003;        ///< extra radius in the approachability checks
+  int vacuum_confirm_ms = 60;        ///< wait for the vacuum sensor after switching on
+  template <class V>
+  void visit(V& v) {
+    v("rod_radius_m", rod_radius_m, 0.001, 0.2);
+    v("rod_length_m", rod_length_m, 0.01, 2.0);
+    v("clearance_m", clearance_m, 0.0, 0.05);
+    v("vacuum_confirm_ms", vacuum_confirm_ms, 1, 10000);
+  }
+};
+
+struct ControllerConfig {
+  double approach_distance_m = 0.06;   ///< start of the straight descent along the normal
+  double press_depth_m = 0.002;        ///< the cup goes this far past the estimated surface
+  double safe_height_m = 0.45;         ///< flange height above the bin floor between moves
+  double max_tilt_deg = 45;            ///< approachability: largest tilt searched (cylinders)
+  double max_face_tilt_deg = 8;        ///< for top faces (keeps the cup on the face)
+  double tilt_step_deg = 5;
+  int max_retries = 2;                 ///< retries of a failed pick inside its uncertainty
+  double retry_offset_m = 0.002;
+  int max_scans_without_pick = 2;      ///< stop when fresh scans keep finding nothing pickable
+  int robot_timeout_ms = 5000;         ///< waiting for the robot link at start
+  int motion_timeout_s = 60;
+  std::string journal = "out/journal.jsonl";
+  PoseConfig place_pose{{0.65, 0.42, 0.45}, {0, 0, 180}};  ///< flange pose T_B_E where parts are released
+  std::string control_socket = "";     ///< Unix socket path ("" = none)
+  template <class V>
+  void visit(V& v) {
+    v("approach_distance_m", approach_distance_m, 0.005, 0.5);
+    v("press_depth_m", press_depth_m, 0.0, 0.02);
+    v("safe_height_m", safe_height_m, 0.05, 2.0);
+    v("max_tilt_deg", max_tilt_deg, 0.0, 80.0);
+    v("max_face_tilt_deg", max_face_tilt_deg, 0.0, 45.0);
+    v("tilt_step_deg", tilt_step_deg, 0.5, 45.0);
+    v("max_retries", max_retries, 0, 20);
+    v("retry_offset_m", retry_offset_m, 0.0, 0.02);
+    v("max_scans_without_pick", max_scans_without_pick, 1, 100);
+    v("robot_timeout_ms", robot_timeout_ms, 100, 600000);
+    v("motion_timeout_s", motion_timeout_s, 1, 3600);
+    v("journal", journal);
+    v("place_pose", place_pose);
+    v("control_socket", control_socket);
+  }
+};
+
+}  // namespace cell

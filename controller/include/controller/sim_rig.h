@@ -1,0 +1,54 @@
+#pragma once
+// The simulated cell, wired for the controller: one SimCell world shared by the mock scanner
+// and camera, the simulated robot controller talking RSI to the real endpoint over UDP
+// loopback, its vacuum output driving the simulated grasp, and the clock (real or lockstep).
+#include <memory>
+
+#include "controller/cell_config.h"
+#include "controller/devices.h"
+#include "drivers/mock/mock_sensors.h"
+#include "kuka_rsi/sim_robot.h"
+
+namespace cell {
+
+struct SimRigCounters {
+  uint64_t grasps_ok = 0;
+  uint64_t grasps_failed = 0;
+  uint64_t wall_collisions = 0;   ///< grasps refused because the rod hit a wall
+  uint64_t object_collisions = 0;
+  uint64_t nudged = 0;
+};
+
+class SimRig {
+ public:
+  explicit SimRig(const CellConfig& cfg);
+  ~SimRig();
+  /// Generate the pile, start the endpoint and the simulated robot. Throws on setup errors.
+  void start(uint64_t seed);
+  void stop();
+  CellDevices devices();
+  sim::SimCell& cell() { return *cell_; }
+  rsi::SimRobotController& robot() { return *robot_; }
+  rsi::RsiEndpoint& endpoint() { return *endpoint_; }
+  const Clock& clock() const { return *clock_; }
+  SimRigCounters counters() const;
+  int objectsTotal() const { return objects_total_; }
+  MockScanner& scanner() { return *scanner_; }
+  MockCamera& camera() { return *camera_; }
+
+ private:
+  CellConfig cfg_;
+  std::unique_ptr<ManualClock> vclock_;
+  const Clock* clock_ = nullptr;
+  std::unique_ptr<sim::SimCell> cell_;
+  std::unique_ptr<rsi::RsiEndpoint> endpoint_;
+  std::unique_ptr<rsi::SimRobotController> robot_;
+  std::unique_ptr<MockScanner> scanner_;
+  std::unique_ptr<MockCamera> camera_;
+  mutable std::mutex mutex_;
+  SimRigCounters counters_;
+  Rng grasp_rng_{1};
+  int objects_total_ = 0;
+};
+
+}  // namespace cell

@@ -1,0 +1,72 @@
+#include "controller/sim_rig.h"
+
+#include <spdlog/spdlog.h>
+
+namespace cell {
+
+SimRig::SimRig(const CellConfig& cfg) : cfg_(cfg) {
+  if (cfg.sim.lockstep) {
+    vclock_ = std::make_unique<ManualClock>(1'000'000'000);
+    clock_ = vclock_.get();
+  } else {
+    clock_ = &steadyClock();
+  }
+  cell_ = std::make_unique<sim::SimCell>(cfg.bin, cfg.frames, cfg.camera, cfg.scanner, cfg.sim);
+  RsiConfig rc = cfg.rsi;
+  rc.robot_address = "127.0.0.1";  // the simulated robot is on loopback
+  rc.listen_address = "127.0.0.1";
+  endpoint_ = std::make_unique<rsi::RsiEndpoint>(rc, *clock_);
+}
+
+SimRig::~SimRig() { stop(); }
+
+void SimRig::start(uint64_t seed) {
+  objects_total_ = cell_->generate(seed);
+  grasp_rng_ = Rng(seed ^ 0xC0FFEEull);
+  endpoint_->start();
+  SimRobotConfig rc = cfg_.sim_robot;
+  rc.target_address = "127.0.0.1";
+  rc.target_port = endpoint_->port();
+  rc.cycle_ms = cfg_.rsi.cycle_ms;
+  robot_ = std::make_unique<rsi::SimRobotController>(rc, cfg_.rsi, vclock_.get());
+  const Pose T_E_T = cfg_.frames.T_E_T.pose();
+  const sim::GripperGeometry g{cfg_.gripper.rod_radius_m, cfg_.gripper.rod_length_m};
+  robot_->setVacuumFn([this, T_E_T, g](bool on, const Pose& T_B_E) {
+    if (!on) return false;  // released: the part (if any) is placed
+    std::vector<int> nudged;
+    const auto out = cell_->grasp(T_B_E * T_E_T, g, grasp_rng_, &nudged);
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (out.result == sim::GraspResult::Ok) {
+      ++counters_.grasps_ok;
+      counters_.nudged += nudged.size();
+      return true;
+    }
+    ++counters_.grasps_failed;
+    if (out.result == sim::GraspResult::RodHitsWall) ++counters_.wall_collisions;
+    if (out.result == sim::GraspResult::RodHitsObject) ++counters_.object_collisions;
+    spdlog::debug("sim: grasp refused: {} (distance {:.1f} mm, angle {:.1f} deg)", sim::toString(out.result),
+                  out.distance_m * 1e3, out.angle_deg);
+    return false;
+  });
+  auto flange = [this](int64_t t) { return robot_->flangeAt(t); };
+  scanner_ = std::make_unique<MockScanner>(*cell_, cfg_.scanner, flange, *clock_, seed ^ 0x5CA11ull);
+  camera_ = std::make_unique<MockCamera>(*cell_, cfg_.camera, flange, *clock_, seed ^ 0xCA3Eull);
+  robot_->start();
+}
+
+void SimRig::stop() {
+  if (robot_) {
+    robot_->shutdown();
+    robot_->join();
+  }
+  if (endpoint_) endpoint_->stop();
+}
+
+CellDevices SimRig::devices() { return {endpoint_.get(), camera_.get(), scanner_.get(), clock_}; }
+
+SimRigCounters SimRig::counters() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return counters_;
+}
+
+}  // namespace cell

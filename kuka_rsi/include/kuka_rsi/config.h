@@ -1,0 +1,96 @@
+#pragma once
+// Config of the robot link: RSI schema (tags, SENTYPE), endpoint, motion limits, workspace.
+#include <array>
+#include <string>
+
+namespace cell {
+
+struct MotionLimits {
+  double max_velocity_mps = 0.25;
+  double max_acceleration_mps2 = 1.0;
+  double max_jerk_mps3 = 10.0;
+  double max_angular_velocity_dps = 45.0;
+  double max_angular_acceleration_dps2 = 180.0;
+  double max_angular_jerk_dps3 = 1800.0;
+  double max_step_mm = 1.2;    ///< per-cycle clamp of the translational correction change
+  double max_step_deg = 0.3;   ///< per-cycle clamp of the angular correction change
+  template <class V>
+  void visit(V& v) {
+    v("max_velocity_mps", max_velocity_mps, 0.001, 2.0);
+    v("max_acceleration_mps2", max_acceleration_mps2, 0.01, 20.0);
+    v("max_jerk_mps3", max_jerk_mps3, 0.1, 500.0);
+    v("max_angular_velocity_dps", max_angular_velocity_dps, 0.1, 360.0);
+    v("max_angular_acceleration_dps2", max_angular_acceleration_dps2, 1.0, 5000.0);
+    v("max_angular_jerk_dps3", max_angular_jerk_dps3, 1.0, 100000.0);
+    v("max_step_mm", max_step_mm, 0.001, 10.0);
+    v("max_step_deg", max_step_deg, 0.001, 5.0);
+  }
+};
+
+struct RsiConfig {
+  std::string listen_address = "127.0.0.1";
+  int listen_port = 49152;
+  std::string robot_address = "127.0.0.1";  ///< packets from any other address are dropped
+  std::string sentype = "ImFree";            ///< must equal the robot-side SENTYPE
+  std::string mode = "cartesian";            ///< cartesian | axis
+  std::string correction_tag = "RKorr";      ///< RKorr (cartesian); AK or AKorr (axis)
+  bool send_stop = true;                     ///< the robot config declares <Stop>
+  std::string stop_tag = "Stop";
+  std::string digout_tag = "DiO";            ///< vacuum valve: written as <DiO>0|1</DiO>
+  std::string digin_tag = "DiL";             ///< vacuum sensor: read from <DiL>n</DiL>
+  int digin_bit = 0;
+  double cycle_ms = 4.0;                     ///< 4 (RSI 3.x #IPO_FAST) or 12 (#IPO, KR C2)
+  int link_timeout_ms = 100;                 ///< silence after which the link counts as lost
+  int rt_priority = 80;                      ///< SCHED_FIFO priority when permitted
+  int cpu = -1;                              ///< pin the RSI thread to this CPU (-1: no)
+  bool lock_memory = true;                   ///< mlockall at start
+  std::array<double, 3> workspace_min_m{0.2, -0.6, 0.0};   ///< box for the flange position in B
+  std::array<double, 3> workspace_max_m{1.2, 0.6, 1.4};
+  MotionLimits limits;
+
+  template <class V>
+  void visit(V& v) {
+    v("listen_address", listen_address);
+    v("listen_port", listen_port, 0, 65535);
+    v("robot_address", robot_address);
+    v("sentype", sentype);
+    v.choice("mode", mode, {"cartesian", "axis"});
+    v.choice("correction_tag", correction_tag, {"RKorr", "AK", "AKorr"});
+    v("send_stop", send_stop);
+    v("stop_tag", stop_tag);
+    v("digout_tag", digout_tag);
+    v("digin_tag", digin_tag);
+    v("digin_bit", digin_bit, 0, 63);
+    v("cycle_ms", cycle_ms, 1.0, 20.0);
+    v("link_timeout_ms", link_timeout_ms, 5, 10000);
+    v("rt_priority", rt_priority, 0, 99);
+    v("cpu", cpu, -1, 1023);
+    v("lock_memory", lock_memory);
+    v("workspace_min_m", workspace_min_m, -5.0, 5.0);
+    v("workspace_max_m", workspace_max_m, -5.0, 5.0);
+    v("limits", limits);
+  }
+};
+
+/// The simulated robot controller (mock KRC).
+struct SimRobotConfig {
+  std::string target_address = "127.0.0.1";  ///< where the endpoint listens
+  int target_port = 49152;
+  double cycle_ms = 4.0;
+  int timeout_packets = 100;        ///< consecutive late answers before RSITimeout
+  double max_correction_mm = 2000;  ///< correction beyond this stops the robot
+  double max_axis_speed_mps = 0.5;  ///< follows the commanded pose at most this fast
+  std::array<double, 6> home_xyzabc{650, 0, 900, 0, 0, 180};  ///< start pose, mm / deg
+  template <class V>
+  void visit(V& v) {
+    v("target_address", target_address);
+    v("target_port", target_port, 1, 65535);
+    v("cycle_ms", cycle_ms, 1.0, 20.0);
+    v("timeout_packets", timeout_packets, 1, 100000);
+    v("max_correction_mm", max_correction_mm, 1.0, 100000.0);
+    v("max_axis_speed_mps", max_axis_speed_mps, 0.01, 5.0);
+    v("home_xyzabc", home_xyzabc, -10000.0, 10000.0);
+  }
+};
+
+}  // namespace cell

@@ -1,0 +1,143 @@
+#pragma once
+// The real-time RSI endpoint: its own thread answers every <Rob> packet of the configured
+// robot with one <Sen> that echoes its IPOC.
+//
+// Real-time path (the RSI thread, after start()): receives, parses, samples the active
+// trajectory, clamps, formats and sends. It allocates nothing, takes no lock, logs nothing and
+// throws nothing; it blocks only in poll() on its socket. Hand-offs are lock-free: the
+// trajectory mailbox, atomics for commands and counters, a seqlock for the published state
+// and an SPSC ring of pose samples.
+//
+// Non-real-time side (any other thread): start/stop, sendTrajectory, hold, requestStop,
+// setVacuum, state(), health(), popPose(). start() throws std::runtime_error on setup errors
+// (bind, bad address); nothing throws afterwards.
+#include <atomic>
+#include <cstdint>
+#include <string>
+#include <thread>
+
+#include "common/clock.h"
+#include "common/geometry.h"
+#include "kuka_rsi/config.h"
+#include "kuka_rsi/lockfree.h"
+#include "kuka_rsi/rsi_message.h"
+#include "kuka_rsi/trajectory.h"
+
+namespace cell::rsi {
+
+/// A stamped flange pose as reported by the robot (RIst), KUKA units.
+struct PoseSample {
+  int64_t stamp_ns = 0;
+  std::array<double, 6> xyzabc{};
+};
+
+/// Published by the RT thread every cycle.
+struct EndpointState {
+  bool link_up = false;
+  bool have_start = false;          ///< the RSI start pose has been latched
+  bool trajectory_active = false;
+  uint64_t trajectory_id = 0;       ///< the active (or last finished) trajectory
+  bool trajectory_done = false;
+  bool stopping = false;            ///< Stop=1 is being sent
+  bool vacuum_sensor = false;
+  std::array<double, 6> actual{};   ///< last RIst, mm / deg
+  std::array<double, 6> commanded{};  ///< start + last sent correction, mm / deg
+  std::array<double, 6> start{};    ///< pose latched at RSI start
+  int64_t last_rx_ns = 0;
+};
+
+struct EndpointHealth {
+  uint64_t packets = 0;           ///< datagrams from the robot
+  uint64_t answered = 0;
+  uint64_t parse_errors = 0;
+  uint64_t dropped_foreign = 0;   ///< datagrams from other addresses
+  uint64_t stale_skipped = 0;     ///< older queued packets skipped for the newest
+  uint64_t late_seen = 0;         ///< packets whose Delay > 0
+  int64_t max_delay = 0;
+  uint64_t ipoc_gaps = 0;         ///< IPOC did not advance by the usual step
+  uint64_t missing_rist = 0;      ///< packets without RIst (held position)
+  uint64_t clamped_steps = 0;     ///< corrections limited by the step clamp
+  uint64_t clamped_workspace = 0;
+  uint64_t link_losses = 0;
+  uint64_t send_errors = 0;
+  int64_t max_gap_ns = 0;         ///< longest time between two packets
+  int64_t max_reply_ns = 0;       ///< receive to send
+  std::array<uint64_t, kParseResultCount> parse_result{};
+  std::array<uint64_t, 16> reply_hist{};  ///< reply latency, bin i: [2^i, 2^(i+1)) us
+};
+
+class RsiEndpoint {
+ public:
+  RsiEndpoint(const RsiConfig& cfg, const Clock& clock);
+  ~RsiEndpoint();
+  RsiEndpoint(const RsiEndpoint&) = delete;
+  RsiEndpoint& operator=(const RsiEndpoint&) = delete;
+
+  /// Bind and start the RSI thread. Throws std::runtime_error naming what failed.
+  void start();
+  void stop();
+  /// The UDP port actually bound (useful with listen_port 0).
+  int port() const { return port_; }
+  /// How the RT thread's scheduling turned out ("SCHED_FIFO 80", or the reason it is not).
+  const std::string& schedulingReport() const { return sched_report_; }
+
+  /// Queue a trajectory from the current commanded pose through `targets`. Returns its id,
+  /// 0 when refused (no start pose yet, link down, stopping, or too many waypoints).
+  /// `max_velocity_mps` > 0 lowers the configured peak speed for this trajectory.
+  uint64_t sendTrajectory(const Pose* targets, int n, double max_velocity_mps = 0);
+  /// Stop following the trajectory; hold the commanded pose.
+  void hold() { hold_request_.store(true, std::memory_order_release); }
+  /// Hold, then send Stop=1 (if configured) while answering until the robot stops.
+  void requestStop() { stop_request_.store(true, std::memory_order_release); }
+  void setVacuum(bool on) { vacuum_.store(on, std::memory_order_release); }
+
+  EndpointState state() const { return state_.load(); }
+  EndpointHealth health() const { return health_.load(); }
+  bool popPose(PoseSample& s) { return poses_.pop(s); }
+  uint64_t posesDropped() const { return poses_dropped_.load(std::memory_order_relaxed); }
+  const RsiConfig& config() const { return cfg_; }
+
+ private:
+  void run() noexcept;
+  void cycle(const char* data, std::size_t len, const void* src, unsigned src_len, int64_t rx_ns) noexcept;
+
+  RsiConfig cfg_;
+  const Clock& clock_;
+  RobSchema rob_schema_;
+  SenSchema sen_schema_;
+  int fd_ = -1;
+  int port_ = 0;
+  uint32_t robot_addr_ = 0;
+  std::string sched_report_;
+  std::thread thread_;
+  std::atomic<bool> running_{false};
+  std::atomic<bool> hold_request_{false};
+  std::atomic<bool> stop_request_{false};
+  std::atomic<bool> vacuum_{false};
+  std::atomic<uint64_t> next_id_{1};
+  std::atomic<uint64_t> poses_dropped_{0};
+  Mailbox<Trajectory, 4> mailbox_;
+  SeqLock<EndpointState> state_;
+  SeqLock<EndpointHealth> health_;
+  SpscRing<PoseSample, 8192> poses_;
+  // RT-thread-only state.
+  EndpointState rt_;
+  EndpointHealth h_;
+  const Trajectory* active_ = nullptr;
+  int64_t traj_t0_ns_ = 0;
+  int64_t last_rx_ns_ = 0;
+  uint64_t last_ipoc_ = 0;
+  int64_t ipoc_step_ = 0;
+  std::array<double, 6> last_corr_{};
+  char tx_[1024];
+};
+
+/// Per-cycle clamp of a correction change and the workspace box (exposed for tests).
+/// `prev` and `next` are corrections (mm / deg) relative to `start`.
+void clampCorrection(const std::array<double, 6>& start, const std::array<double, 6>& prev,
+                     std::array<double, 6>& next, const RsiConfig& cfg, bool& step_clamped, bool& ws_clamped) noexcept;
+
+/// KUKA X Y Z A B C (mm, deg) of a pose with A, B, C unwrapped to lie within 180 deg of `ref`.
+std::array<double, 6> xyzabcNear(const Pose& p, const std::array<double, 6>& ref) noexcept;
+
+}  // namespace cell::rsi

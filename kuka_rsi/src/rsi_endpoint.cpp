@@ -1,0 +1,320 @@
+#include "kuka_rsi/rsi_endpoint.h"
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <pthread.h>
+#include <sched.h>
+#include <spdlog/spdlog.h>
+#include <sys/mman.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <stdexcept>
+
+namespace cell::rsi {
+namespace {
+
+void tagOrThrow(std::array<char, kMaxTag>& dst, const std::string& name, const char* key) {
+  if (!setTag(dst, name.c_str())) throw std::runtime_error(std::string("rsi.") + key + ": '" + name + "' is not a valid XML tag name");
+}
+
+uint64_t ipocValue(const RobFrame& f) noexcept {
+  uint64_t v = 0;
+  for (uint8_t i = 0; i < f.ipoc_len; ++i) v = v * 10 + static_cast<uint64_t>(f.ipoc[i] - '0');
+  return v;
+}
+
+}  // namespace
+
+std::array<double, 6> xyzabcNear(const Pose& p, const std::array<double, 6>& ref) noexcept {
+  const KukaPose k = kukaFromPose(p);
+  std::array<double, 6> v{k.x_mm, k.y_mm, k.z_mm, k.a_deg, k.b_deg, k.c_deg};
+  for (int i = 3; i < 6; ++i) {
+    while (v[static_cast<std::size_t>(i)] - ref[static_cast<std::size_t>(i)] > 180.0) v[static_cast<std::size_t>(i)] -= 360.0;
+    while (v[static_cast<std::size_t>(i)] - ref[static_cast<std::size_t>(i)] < -180.0) v[static_cast<std::size_t>(i)] += 360.0;
+  }
+  return v;
+}
+
+void clampCorrection(const std::array<double, 6>& start, const std::array<double, 6>& prev, std::array<double, 6>& next,
+                     const RsiConfig& cfg, bool& step_clamped, bool& ws_clamped) noexcept {
+  step_clamped = false;
+  ws_clamped = false;
+  // Translation: the step is limited as a vector, so the direction of motion is kept.
+  double d[3];
+  double n2 = 0;
+  for (int i = 0; i < 3; ++i) {
+    d[i] = next[static_cast<std::size_t>(i)] - prev[static_cast<std::size_t>(i)];
+    n2 += d[i] * d[i];
+  }
+  const double n = std::sqrt(n2);
+  if (!(n <= cfg.limits.max_step_mm)) {
+    const double s = std::isfinite(n) && n > 0 ? cfg.limits.max_step_mm / n : 0.0;
+    for (int i = 0; i < 3; ++i) next[static_cast<std::size_t>(i)] = prev[static_cast<std::size_t>(i)] + d[i] * s;
+    step_clamped = true;
+  }
+  for (std::size_t i = 3; i < 6; ++i) {
+    double a = next[i] - prev[i];
+    if (!std::isfinite(a)) a = 0;
+    if (std::abs(a) > cfg.limits.max_step_deg) {
+      a = std::copysign(cfg.limits.max_step_deg, a);
+      step_clamped = true;
+    }
+    next[i] = prev[i] + a;
+  }
+  // Workspace: the flange position start + correction stays inside the box.
+  for (std::size_t i = 0; i < 3; ++i) {
+    const double lo = cfg.workspace_min_m[i] * 1e3;
+    const double hi = cfg.workspace_max_m[i] * 1e3;
+    const double abs_mm = start[i] + next[i];
+    if (abs_mm < lo || abs_mm > hi) {
+      next[i] = std::min(std::max(abs_mm, lo), hi) - start[i];
+      ws_clamped = true;
+    }
+  }
+}
+
+RsiEndpoint::RsiEndpoint(const RsiConfig& cfg, const Clock& clock) : cfg_(cfg), clock_(clock) {
+  tagOrThrow(rob_schema_.digin_tag, cfg.digin_tag, "digin_tag");
+  tagOrThrow(sen_schema_.sentype, cfg.sentype, "sentype");
+  tagOrThrow(sen_schema_.correction_tag, cfg.correction_tag, "correction_tag");
+  tagOrThrow(sen_schema_.stop_tag, cfg.stop_tag, "stop_tag");
+  if (cfg.digout_tag.empty()) sen_schema_.digout_tag[0] = 0;
+  else tagOrThrow(sen_schema_.digout_tag, cfg.digout_tag, "digout_tag");
+  sen_schema_.axis = cfg.mode == "axis";
+  sen_schema_.send_stop = cfg.send_stop;
+  std::memset(tx_, 0, sizeof tx_);
+}
+
+RsiEndpoint::~RsiEndpoint() { stop(); }
+
+void RsiEndpoint::start() {
+  if (running_.load()) return;
+  in_addr robot{};
+  if (inet_pton(AF_INET, cfg_.robot_address.c_str(), &robot) != 1)
+    throw std::runtime_error("rsi.robot_address: '" + cfg_.robot_address + "' is not a numeric IPv4 address");
+  robot_addr_ = robot.s_addr;
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<uint16_t>(cfg_.listen_port));
+  if (inet_pton(AF_INET, cfg_.listen_address.c_str(), &addr.sin_addr) != 1)
+    throw std::runtime_error("rsi.listen_address: '" + cfg_.listen_address + "' is not a numeric IPv4 address");
+  fd_ = ::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  if (fd_ < 0) throw std::runtime_error(std::string("rsi: socket: ") + std::strerror(errno));
+  if (::bind(fd_, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
+    const int e = errno;
+    ::close(fd_);
+    fd_ = -1;
+    throw std::runtime_error("rsi: cannot bind " + cfg_.listen_address + ":" + std::to_string(cfg_.listen_port) + ": " +
+                             std::strerror(e));
+  }
+  socklen_t sl = sizeof addr;
+  ::getsockname(fd_, reinterpret_cast<sockaddr*>(&addr), &sl);
+  port_ = ntohs(addr.sin_port);
+  if (cfg_.lock_memory && ::mlockall(MCL_CURRENT | MCL_FUTURE) != 0) {
+    spdlog::warn("rsi: mlockall failed ({}); page faults may delay answers. Grant CAP_IPC_LOCK "
+                 "(LimitMEMLOCK=infinity in the systemd unit)", std::strerror(errno));
+  }
+  running_.store(true);
+  thread_ = std::thread([this] { run(); });
+  // SCHED_FIFO when permitted: set it, read it back, say how to fix it when refused.
+  sched_param sp{};
+  sp.sched_priority = cfg_.rt_priority;
+  int policy = SCHED_OTHER;
+  if (cfg_.rt_priority > 0) {
+    const int rc = pthread_setschedparam(thread_.native_handle(), SCHED_FIFO, &sp);
+    sched_param back{};
+    pthread_getschedparam(thread_.native_handle(), &policy, &back);
+    if (rc == 0 && policy == SCHED_FIFO && back.sched_priority == cfg_.rt_priority) {
+      sched_report_ = "SCHED_FIFO " + std::to_string(back.sched_priority);
+    } else {
+      sched_report_ = std::string("SCHED_OTHER (SCHED_FIFO refused: ") + std::strerror(rc) + ")";
+      spdlog::warn("rsi: real-time priority not permitted ({}); grant CAP_SYS_NICE or LimitRTPRIO={} "
+                   "(the systemd unit does) to avoid late answers under load", std::strerror(rc), cfg_.rt_priority);
+    }
+  } else {
+    sched_report_ = "SCHED_OTHER (rt_priority 0)";
+  }
+  if (cfg_.cpu >= 0) {
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    CPU_SET(static_cast<unsigned>(cfg_.cpu), &set);
+    if (pthread_setaffinity_np(thread_.native_handle(), sizeof set, &set) != 0)
+      spdlog::warn("rsi: cannot pin the RSI thread to CPU {}", cfg_.cpu);
+  }
+  spdlog::info("rsi: listening on {}:{} for robot {} ({})", cfg_.listen_address, port_, cfg_.robot_address, sched_report_);
+}
+
+void RsiEndpoint::stop() {
+  if (!running_.exchange(false)) return;
+  if (thread_.joinable()) thread_.join();
+  if (fd_ >= 0) ::close(fd_);
+  fd_ = -1;
+}
+
+uint64_t RsiEndpoint::sendTrajectory(const Pose* targets, int n, double max_velocity_mps) {
+  const EndpointState s = state_.load();
+  if (!s.have_start || !s.link_up || s.stopping || n < 1 || n > Trajectory::kMaxSegments) return 0;
+  const Pose from = poseFromKuka({s.commanded[0], s.commanded[1], s.commanded[2], s.commanded[3], s.commanded[4], s.commanded[5]});
+  int slot = -1;
+  Trajectory* t = mailbox_.beginWrite(slot);
+  if (!t) return 0;
+  const uint64_t id = next_id_.fetch_add(1);
+  MotionLimits limits = cfg_.limits;
+  if (max_velocity_mps > 0) limits.max_velocity_mps = std::min(limits.max_velocity_mps, max_velocity_mps);
+  if (!t->build(from, targets, n, limits, id)) return 0;
+  mailbox_.publish(slot);
+  return id;
+}
+
+void RsiEndpoint::run() noexcept {
+  // Touch the stack the loop will use so that no page fault happens on the first packets.
+  volatile char prefault[32 * 1024];
+  for (std::size_t i = 0; i < sizeof prefault; i += 4096) prefault[i] = 0;
+  alignas(64) char rx[2][kMaxPacket + 1];
+  sockaddr_in src[2]{};
+  const int poll_ms = std::max(1, std::min(cfg_.link_timeout_ms / 4, 20));
+  const int64_t link_timeout_ns = static_cast<int64_t>(cfg_.link_timeout_ms) * 1'000'000;
+  const Clock& steady = steadyClock();
+  while (running_.load(std::memory_order_acquire)) {
+    pollfd pfd{fd_, POLLIN, 0};
+    const int pr = ::poll(&pfd, 1, poll_ms);
+    const int64_t now_steady = steady.nowNs();
+    if (pr <= 0) {
+      if (rt_.link_up && now_steady - last_rx_ns_ > link_timeout_ns) {
+        // The robot went silent: hold. A returning robot starts a new RSI session.
+        rt_.link_up = false;
+        rt_.have_start = false;
+        active_ = nullptr;
+        mailbox_.clearActive();
+        rt_.trajectory_active = false;
+        ++h_.link_losses;
+        state_.store(rt_);
+        health_.store(h_);
+      }
+      continue;
+    }
+    int newest = -1;
+    std::size_t newest_len = 0;
+    int k = 0;
+    while (true) {
+      socklen_t sl = sizeof(sockaddr_in);
+      const ssize_t n = ::recvfrom(fd_, rx[k], kMaxPacket + 1, MSG_DONTWAIT, reinterpret_cast<sockaddr*>(&src[k]), &sl);
+      if (n < 0) break;
+      if (src[k].sin_addr.s_addr != robot_addr_) {
+        ++h_.dropped_foreign;
+        continue;
+      }
+      ++h_.packets;
+      if (newest >= 0) ++h_.stale_skipped;
+      newest = k;
+      newest_len = static_cast<std::size_t>(n);
+      k ^= 1;
+    }
+    if (newest < 0) {
+      health_.store(h_);
+      continue;
+    }
+    cycle(rx[newest], newest_len, &src[newest], sizeof(sockaddr_in), now_steady);
+  }
+}
+
+void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsigned src_len, int64_t rx_ns) noexcept {
+  RobFrame f;
+  const ParseResult pr = parseRob(data, len, rob_schema_, f);
+  ++h_.parse_result[static_cast<std::size_t>(pr)];
+  const int64_t now = clock_.nowNs();
+  if (last_rx_ns_ != 0) h_.max_gap_ns = std::max(h_.max_gap_ns, rx_ns - last_rx_ns_);
+  last_rx_ns_ = rx_ns;
+  rt_.last_rx_ns = rx_ns;
+  if (!rt_.link_up) {
+    rt_.link_up = true;
+    rt_.have_start = false;
+  }
+  bool answerable = pr == ParseResult::Ok;
+  if (pr != ParseResult::Ok) {
+    ++h_.parse_errors;
+    answerable = f.ipoc_len > 0;  // still answer a packet whose IPOC we have, holding position
+  }
+  if (!answerable) {
+    state_.store(rt_);
+    health_.store(h_);
+    return;
+  }
+  if (f.has_delay && f.delay > 0) {
+    ++h_.late_seen;
+    h_.max_delay = std::max(h_.max_delay, f.delay);
+  }
+  const uint64_t ipoc = ipocValue(f);
+  if (last_ipoc_ != 0) {
+    const int64_t step = static_cast<int64_t>(ipoc - last_ipoc_);
+    if (ipoc_step_ == 0 && step > 0) ipoc_step_ = step;
+    else if (step != ipoc_step_) ++h_.ipoc_gaps;
+  }
+  last_ipoc_ = ipoc;
+  const bool ok = pr == ParseResult::Ok;
+  if (ok && f.has_rist) {
+    rt_.actual = f.rist;
+    if (!poses_.push(PoseSample{now, f.rist})) poses_dropped_.fetch_add(1, std::memory_order_relaxed);
+    if (!rt_.have_start) {
+      rt_.start = f.rist;
+      rt_.commanded = f.rist;
+      last_corr_ = {};
+      rt_.have_start = true;
+    }
+  } else if (ok) {
+    ++h_.missing_rist;
+  }
+  if (ok && f.has_digin) rt_.vacuum_sensor = ((f.digin >> cfg_.digin_bit) & 1u) != 0;
+  if (stop_request_.load(std::memory_order_acquire)) rt_.stopping = true;
+  if (hold_request_.exchange(false, std::memory_order_acq_rel) || rt_.stopping) {
+    active_ = nullptr;
+    mailbox_.clearActive();
+    rt_.trajectory_active = false;
+  }
+  bool changed = false;
+  const Trajectory* t = rt_.stopping ? nullptr : mailbox_.take(changed);
+  if (changed && t) {
+    active_ = t;
+    traj_t0_ns_ = now;
+    rt_.trajectory_id = t->id();
+    rt_.trajectory_done = false;
+    rt_.trajectory_active = true;
+  }
+  std::array<double, 6> next = last_corr_;
+  if (active_ && rt_.have_start && !sen_schema_.axis) {
+    const double ts = static_cast<double>(now - traj_t0_ns_) * 1e-9;
+    const std::array<double, 6> target = xyzabcNear(active_->sample(ts), rt_.start);
+    for (std::size_t i = 0; i < 6; ++i) next[i] = target[i] - rt_.start[i];
+    if (ts >= active_->duration()) rt_.trajectory_done = true;
+  }
+  bool step_clamped = false, ws_clamped = false;
+  if (rt_.have_start) clampCorrection(rt_.start, last_corr_, next, cfg_, step_clamped, ws_clamped);
+  h_.clamped_steps += step_clamped ? 1 : 0;
+  h_.clamped_workspace += ws_clamped ? 1 : 0;
+  // A trajectory is done only when the clamped command has reached its end.
+  if (rt_.trajectory_done && step_clamped) rt_.trajectory_done = false;
+  last_corr_ = next;
+  for (std::size_t i = 0; i < 6; ++i) rt_.commanded[i] = rt_.start[i] + next[i];
+  SenFrame sen;
+  if (!sen_schema_.axis && rt_.have_start) sen.correction = next;
+  sen.digout = vacuum_.load(std::memory_order_acquire);
+  sen.stop = rt_.stopping;
+  const std::size_t n = writeSen(sen_schema_, sen, f.ipoc.data(), f.ipoc_len, tx_, sizeof tx_);
+  const ssize_t sent = n ? ::sendto(fd_, tx_, n, 0, static_cast<const sockaddr*>(src), src_len) : -1;
+  if (sent == static_cast<ssize_t>(n) && n > 0) ++h_.answered;
+  else ++h_.send_errors;
+  const int64_t reply = steadyClock().nowNs() - rx_ns;
+  h_.max_reply_ns = std::max(h_.max_reply_ns, reply);
+  const auto us = static_cast<uint64_t>(std::max<int64_t>(1, reply / 1000));
+  const int bin = std::min(15, 63 - __builtin_clzll(us));
+  ++h_.reply_hist[static_cast<std::size_t>(bin)];
+  state_.store(rt_);
+  health_.store(h_);
+}
+
+}  // namespace cell::rsi

@@ -1,0 +1,243 @@
+#include "kuka_rsi/sim_robot.h"
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <stdexcept>
+
+namespace cell::rsi {
+
+const char* toString(SimRobotStop s) {
+  switch (s) {
+    case SimRobotStop::Running: return "running";
+    case SimRobotStop::NotStarted: return "not_started";
+    case SimRobotStop::RsiTimeout: return "rsi_timeout";
+    case SimRobotStop::StopRequested: return "stop_requested";
+    case SimRobotStop::CorrectionLimit: return "correction_limit";
+    case SimRobotStop::Shutdown: return "shutdown";
+  }
+  return "?";
+}
+
+namespace {
+
+// The simulator's reading of <Sen>: tolerant string search (not the RT path).
+bool attr(const std::string& s, const std::string& elem, const char* name, double& v) {
+  const auto e = s.find("<" + elem);
+  if (e == std::string::npos) return false;
+  const auto end = s.find('>', e);
+  const std::string key = std::string(" ") + name + "=\"";
+  const auto a = s.find(key, e);
+  if (a == std::string::npos || a > end) return false;
+  v = std::strtod(s.c_str() + a + key.size(), nullptr);
+  return true;
+}
+
+bool text(const std::string& s, const std::string& elem, std::string& out) {
+  const auto a = s.find("<" + elem + ">");
+  if (a == std::string::npos) return false;
+  const auto b = s.find("</" + elem + ">", a);
+  if (b == std::string::npos) return false;
+  out = s.substr(a + elem.size() + 2, b - a - elem.size() - 2);
+  return true;
+}
+
+}  // namespace
+
+SimRobotController::SimRobotController(const SimRobotConfig& cfg, const RsiConfig& tags, ManualClock* virtual_clock)
+    : cfg_(cfg), tags_(tags), vclock_(virtual_clock), clock_(virtual_clock ? static_cast<const Clock&>(*virtual_clock) : steadyClock()) {
+  for (std::size_t i = 0; i < 6; ++i) start_[i] = actual_[i] = commanded_[i] = cfg.home_xyzabc[i];
+  history_.push_back({clock_.nowNs(), poseFromKuka({actual_[0], actual_[1], actual_[2], actual_[3], actual_[4], actual_[5]})});
+}
+
+SimRobotController::~SimRobotController() {
+  shutdown();
+  join();
+  if (fd_ >= 0) ::close(fd_);
+}
+
+void SimRobotController::start(uint64_t max_cycles) {
+  fd_ = ::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  if (fd_ < 0) throw std::runtime_error("sim robot: socket failed");
+  sockaddr_in self{};
+  self.sin_family = AF_INET;
+  self.sin_port = 0;
+  inet_pton(AF_INET, "127.0.0.1", &self.sin_addr);
+  if (::bind(fd_, reinterpret_cast<sockaddr*>(&self), sizeof self) != 0) throw std::runtime_error("sim robot: bind failed");
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_port = htons(static_cast<uint16_t>(cfg_.target_port));
+  if (inet_pton(AF_INET, cfg_.target_address.c_str(), &to.sin_addr) != 1)
+    throw std::runtime_error("sim robot: target_address must be a numeric IPv4 address");
+  if (::connect(fd_, reinterpret_cast<sockaddr*>(&to), sizeof to) != 0) throw std::runtime_error("sim robot: connect failed");
+  stop_.store(SimRobotStop::Running);
+  thread_ = std::thread([this, max_cycles] { run(max_cycles); });
+}
+
+void SimRobotController::shutdown() { shutdown_.store(true); }
+
+void SimRobotController::join() {
+  if (thread_.joinable()) thread_.join();
+}
+
+std::string SimRobotController::makeRob(uint64_t ipoc, int delay) const {
+  char buf[768];
+  const auto& a = actual_;
+  const auto& c = commanded_;
+  std::snprintf(buf, sizeof buf,
+                "<Rob Type=\"KUKA\"><RIst X=\"%.4f\" Y=\"%.4f\" Z=\"%.4f\" A=\"%.4f\" B=\"%.4f\" C=\"%.4f\"/>"
+                "<RSol X=\"%.4f\" Y=\"%.4f\" Z=\"%.4f\" A=\"%.4f\" B=\"%.4f\" C=\"%.4f\"/>"
+                "<Delay D=\"%d\"/><%s>%d</%s><IPOC>%llu</IPOC></Rob>",
+                a[0], a[1], a[2], a[3], a[4], a[5], c[0], c[1], c[2], c[3], c[4], c[5], delay, tags_.digin_tag.c_str(),
+                vacuum_sensor_ ? (1 << tags_.digin_bit) : 0, tags_.digin_tag.c_str(), static_cast<unsigned long long>(ipoc));
+  return buf;
+}
+
+void SimRobotController::run(uint64_t max_cycles) {
+  const auto period_ns = static_cast<int64_t>(cfg_.cycle_ms * 1e6);
+  uint64_t ipoc = 4815162342ull;
+  int consecutive_late = 0;
+  int64_t deadline = steadyClock().nowNs();
+  char rx[2048];
+  std::size_t replay_i = 0;
+  while (!shutdown_.load()) {
+    if (max_cycles > 0 && cycles_.load() >= max_cycles) break;
+    deadline += period_ns;
+    std::string pkt;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (!replay_.empty()) {
+        pkt = replay_[replay_i++ % replay_.size()];
+      } else {
+        pkt = makeRob(ipoc, consecutive_late);
+      }
+    }
+    const int64_t sent_at = steadyClock().nowNs();
+    ::send(fd_, pkt.data(), pkt.size(), 0);
+    cycles_.fetch_add(1);
+    // Wait for the answer to this cycle until the deadline (lockstep: a generous 1 s).
+    bool got = false;
+    std::string ans;
+    const int64_t wait_until = vclock_ ? sent_at + 1'000'000'000 : deadline;
+    while (!got) {
+      const int64_t left_ms = (wait_until - steadyClock().nowNs()) / 1'000'000;
+      pollfd pfd{fd_, POLLIN, 0};
+      const int pr = ::poll(&pfd, 1, static_cast<int>(std::max<int64_t>(0, left_ms)));
+      if (pr <= 0) {
+        if (steadyClock().nowNs() >= wait_until) break;
+        continue;
+      }
+      const ssize_t n = ::recv(fd_, rx, sizeof rx - 1, MSG_DONTWAIT);
+      if (n <= 0) continue;
+      rx[n] = 0;
+      ans.assign(rx, static_cast<std::size_t>(n));
+      std::string ip;
+      if (!text(ans, "IPOC", ip)) continue;
+      if (replay_.empty() && ip != std::to_string(ipoc)) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        ++stats_.wrong_ipoc;
+        continue;  // an answer to another cycle: late
+      }
+      got = true;
+    }
+    const int64_t reply = steadyClock().nowNs() - sent_at;
+    bool stop_now = false;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (record_) stats_.reply_ns.push_back(got ? reply : -1);
+      if (got) {
+        ++stats_.answers;
+        stats_.max_reply_ns = std::max(stats_.max_reply_ns, reply);
+        consecutive_late = 0;
+        if (replay_.empty()) {
+          // Absolute correction relative to the start pose; HOLDON=1 keeps the last value.
+          static const char* kCart[6] = {"X", "Y", "Z", "A", "B", "C"};
+          for (int i = 0; i < 6; ++i) {
+            double v = 0;
+            if (attr(ans, tags_.correction_tag, kCart[i], v)) {
+              if (std::abs(v) > cfg_.max_correction_mm) stop_now = true;
+              commanded_[static_cast<std::size_t>(i)] = start_[static_cast<std::size_t>(i)] + v;
+            }
+          }
+          std::string s;
+          if (!tags_.digout_tag.empty() && text(ans, tags_.digout_tag, s)) {
+            const bool on = s == "1";
+            if (on != vacuum_out_) {
+              vacuum_out_ = on;
+              const Pose flange = poseFromKuka({actual_[0], actual_[1], actual_[2], actual_[3], actual_[4], actual_[5]});
+              vacuum_sensor_ = vacuum_fn_ ? vacuum_fn_(on, flange) : on;
+            }
+          }
+          if (tags_.send_stop && text(ans, tags_.stop_tag, s) && s == "1") {
+            stop_.store(SimRobotStop::StopRequested);
+            break;
+          }
+        }
+      } else {
+        ++stats_.late;
+        ++consecutive_late;
+      }
+      ++stats_.cycles;
+      if (stop_now) {
+        stop_.store(SimRobotStop::CorrectionLimit);
+        break;
+      }
+      // The arm follows the commanded pose with a speed limit per cycle.
+      const double max_mm = cfg_.max_axis_speed_mps * 1e3 * cfg_.cycle_ms * 1e-3;
+      double d2 = 0;
+      for (int i = 0; i < 3; ++i) d2 += std::pow(commanded_[static_cast<std::size_t>(i)] - actual_[static_cast<std::size_t>(i)], 2);
+      const double d = std::sqrt(d2);
+      const double s = d > max_mm ? max_mm / d : 1.0;
+      for (std::size_t i = 0; i < 3; ++i) actual_[i] += (commanded_[i] - actual_[i]) * s;
+      for (std::size_t i = 3; i < 6; ++i) actual_[i] = commanded_[i];
+      const int64_t t = clock_.nowNs() + (vclock_ ? period_ns : 0);
+      history_.push_back({t, poseFromKuka({actual_[0], actual_[1], actual_[2], actual_[3], actual_[4], actual_[5]})});
+      if (history_.size() > 200000) history_.erase(history_.begin(), history_.begin() + 100000);
+    }
+    if (consecutive_late >= cfg_.timeout_packets) {
+      stop_.store(SimRobotStop::RsiTimeout);
+      break;
+    }
+    ipoc += cfg_.cycle_ms >= 12 ? 12 : 4;
+    if (vclock_) {
+      // Lockstep: a cycle moves virtual time on only while some part of the cell waits for
+      // time; otherwise the robot holds (still answered) at zero simulated cost.
+      if (vclock_->waiters() > 0) {
+        vclock_->advanceNs(period_ns);
+      } else {
+        std::this_thread::sleep_for(std::chrono::microseconds(100));
+      }
+    } else {
+      const int64_t now = steadyClock().nowNs();
+      if (deadline > now) std::this_thread::sleep_for(std::chrono::nanoseconds(deadline - now));
+      else deadline = now;  // overran: re-anchor rather than burst
+    }
+  }
+  if (stop_.load() == SimRobotStop::Running) stop_.store(SimRobotStop::Shutdown);
+}
+
+Pose SimRobotController::flangeAt(int64_t t_ns) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const auto p = poseAt(history_, t_ns, std::numeric_limits<int64_t>::max() / 4);
+  return p ? *p : history_.back().T_B_E;
+}
+
+Pose SimRobotController::flangeNow() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return history_.back().T_B_E;
+}
+
+SimRobotStats SimRobotController::stats() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return stats_;
+}
+
+}  // namespace cell::rsi

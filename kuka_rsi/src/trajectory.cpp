@@ -1,0 +1,65 @@
+#include "kuka_rsi/trajectory.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace cell::rsi {
+namespace {
+
+double quinticDuration(double d, double v, double a, double j) {
+  if (d <= 0) return 0.0;
+  return std::max({1.875 * d / v, std::sqrt(5.7735026919 * d / a), std::cbrt(60.0 * d / j)});
+}
+
+double quintic(double tau) {
+  tau = std::clamp(tau, 0.0, 1.0);
+  return tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau));
+}
+
+}  // namespace
+
+double Trajectory::segmentDuration(double length_m, double angle_rad, const MotionLimits& l) {
+  const double tt = quinticDuration(length_m, l.max_velocity_mps, l.max_acceleration_mps2, l.max_jerk_mps3);
+  const double tr = quinticDuration(rad2deg(angle_rad), l.max_angular_velocity_dps, l.max_angular_acceleration_dps2,
+                                    l.max_angular_jerk_dps3);
+  return std::max({tt, tr, 1e-3});
+}
+
+bool Trajectory::build(const Pose& start, const Pose* targets, int n, const MotionLimits& limits, uint64_t id) {
+  if (n < 1 || n > kMaxSegments) return false;
+  n_ = n;
+  id_ = id;
+  Pose prev = start;
+  double t = 0;
+  for (int i = 0; i < n; ++i) {
+    Segment& s = segs_[static_cast<std::size_t>(i)];
+    s.p0 = prev.translation();
+    s.p1 = targets[i].translation();
+    s.q0 = Eigen::Quaterniond(prev.linear());
+    s.q1 = Eigen::Quaterniond(targets[i].linear());
+    if (s.q0.dot(s.q1) < 0) s.q1.coeffs() = -s.q1.coeffs();  // shortest way round
+    const double angle = s.q0.angularDistance(s.q1);
+    s.t0 = t;
+    s.T = segmentDuration((s.p1 - s.p0).norm(), angle, limits);
+    t += s.T;
+    prev = targets[i];
+  }
+  return true;
+}
+
+Pose Trajectory::sample(double t_s) const {
+  if (n_ == 0) return Pose::Identity();
+  int i = 0;
+  while (i + 1 < n_ && t_s >= segs_[static_cast<std::size_t>(i) + 1].t0) ++i;
+  const Segment& s = segs_[static_cast<std::size_t>(i)];
+  const double u = quintic((t_s - s.t0) / s.T);
+  Pose p = Pose::Identity();
+  p.translation() = s.p0 + u * (s.p1 - s.p0);
+  p.linear() = s.q0.slerp(u, s.q1).toRotationMatrix();
+  return p;
+}
+
+Pose Trajectory::endPose() const { return sample(duration() + 1.0); }
+Pose Trajectory::startPose() const { return sample(0.0); }
+
+}  // namespace cell::rsi
