@@ -47,3 +47,25 @@ scan:                        # the laser sweep over the bin
   flange_height_m: 0.75
   margin_m: 0.03
   speed_mps: 0.09
+
+rsi:                         # the endpoint; the simulated robot talks to it over UDP loopback
+  listen_address: 127.0.0.1
+  listen_port: 0             # any free port (the simulated robot is told which)
+  robot_address: 127.0.0.1
+  cycle_ms: 4
+  lock_memory: false
+  limits:
+    max_velocity_mps: 0.8
+    max_acceleration_mps2: 3.0
+    max_jerk_mps3: 30.0
+    max_angular_velocity_dps: 120
+    max_angular_acceleration_dps2: 600
+    max_angular_jerk_dps3: 6000
+    max_step_mm: 4.0
+    max_step_deg: 0.6
+
+sim_robot:
+  max_axis_speed_mps: 1.5
+
+controller:
+  journal: out/sim/journal.jsonl
