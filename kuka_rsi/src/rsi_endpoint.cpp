@@ -52,8 +52,11 @@ void clampCorrection(const std::array<double, 6>& start, const std::array<double
     n2 += d[i] * d[i];
   }
   const double n = std::sqrt(n2);
-  if (!(n <= cfg.limits.max_step_mm)) {
-    const double s = std::isfinite(n) && n > 0 ? cfg.limits.max_step_mm / n : 0.0;
+  if (!std::isfinite(n)) {
+    for (int i = 0; i < 3; ++i) next[static_cast<std::size_t>(i)] = prev[static_cast<std::size_t>(i)];  // hold
+    step_clamped = true;
+  } else if (n > cfg.limits.max_step_mm) {
+    const double s = cfg.limits.max_step_mm / n;
     for (int i = 0; i < 3; ++i) next[static_cast<std::size_t>(i)] = prev[static_cast<std::size_t>(i)] + d[i] * s;
     step_clamped = true;
   }
@@ -305,6 +308,7 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
   sen.digout = vacuum_.load(std::memory_order_acquire);
   sen.stop = rt_.stopping;
   const std::size_t n = writeSen(sen_schema_, sen, f.ipoc.data(), f.ipoc_len, tx_, sizeof tx_);
+  state_.store(rt_);  // before the answer leaves: what observers read matches what the robot gets
   const ssize_t sent = n ? ::sendto(fd_, tx_, n, 0, static_cast<const sockaddr*>(src), src_len) : -1;
   if (sent == static_cast<ssize_t>(n) && n > 0) ++h_.answered;
   else ++h_.send_errors;
@@ -313,7 +317,6 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
   const auto us = static_cast<uint64_t>(std::max<int64_t>(1, reply / 1000));
   const int bin = std::min(15, 63 - __builtin_clzll(us));
   ++h_.reply_hist[static_cast<std::size_t>(bin)];
-  state_.store(rt_);
   health_.store(h_);
 }
 

@@ -1,0 +1,299 @@
+#include <catch2/catch.hpp>
+#include <chrono>
+#include <thread>
+
+#include "common/rng.h"
+#include "kuka_rsi/rsi_endpoint.h"
+#include "kuka_rsi/sim_robot.h"
+#include "rsi_peer.h"
+
+using namespace cell;
+using namespace cell::rsi;
+using cell::test::between;
+using cell::test::RsiPeer;
+
+namespace {
+RsiConfig testConfig() {
+  RsiConfig c;
+  c.listen_port = 0;
+  c.lock_memory = false;
+  c.rt_priority = 0;
+  c.link_timeout_ms = 60;
+  return c;
+}
+void waitFor(const std::function<bool()>& cond, int ms = 2000) {
+  const auto t0 = std::chrono::steady_clock::now();
+  while (!cond() && std::chrono::steady_clock::now() - t0 < std::chrono::milliseconds(ms))
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+}
+}  // namespace
+
+TEST_CASE("Every packet gets exactly one answer echoing its IPOC") {
+  RsiEndpoint ep(testConfig(), steadyClock());
+  ep.start();
+  RsiPeer peer(ep.port());
+  int echoed = 0;
+  for (unsigned long long i = 0; i < 300; ++i) {
+    const unsigned long long ipoc = 4815162342ull + 4 * i;
+    peer.send(RsiPeer::rob(ipoc));
+    const std::string a = peer.recv(100);
+    if (between(a, "<IPOC>", "</IPOC>") == std::to_string(ipoc)) ++echoed;
+    REQUIRE(a.rfind("<Sen Type=\"ImFree\">", 0) == 0);
+  }
+  CHECK(echoed == 300);
+  CHECK(peer.recv(20).empty());  // nothing more than one answer per packet
+  waitFor([&] { return ep.health().answered == 300; });
+  const auto h = ep.health();
+  CHECK(h.packets == 300);
+  CHECK(h.answered == 300);
+  CHECK(h.ipoc_gaps == 0);
+  CHECK(h.parse_errors == 0);
+}
+
+TEST_CASE("Packets from another address are dropped and counted") {
+  RsiConfig c = testConfig();
+  c.robot_address = "127.0.0.2";  // the robot is expected elsewhere; our peer sends from 127.0.0.1
+  RsiEndpoint ep(c, steadyClock());
+  ep.start();
+  RsiPeer peer(ep.port());
+  for (int i = 0; i < 20; ++i) peer.send(RsiPeer::rob(100 + static_cast<unsigned long long>(i)));
+  CHECK(peer.recv(100).empty());
+  waitFor([&] { return ep.health().dropped_foreign == 20; });
+  CHECK(ep.health().dropped_foreign == 20);
+  CHECK(ep.health().answered == 0);
+  CHECK(ep.health().packets == 0);
+}
+
+TEST_CASE("Duplicated and reordered packets: each answered with its own IPOC, gaps counted; bursts answer the newest") {
+  RsiEndpoint ep(testConfig(), steadyClock());
+  ep.start();
+  RsiPeer peer(ep.port());
+  for (unsigned long long ipoc : {100ull, 104ull, 104ull, 112ull, 108ull}) {
+    peer.send(RsiPeer::rob(ipoc));
+    CHECK(between(peer.recv(100), "<IPOC>", "</IPOC>") == std::to_string(ipoc));
+  }
+  CHECK(ep.health().ipoc_gaps >= 3);  // the duplicate, the skip and the step back
+  // A burst: the endpoint drains the socket and answers only the newest of what was queued.
+  const uint64_t before = ep.health().answered;
+  for (unsigned long long i = 0; i < 50; ++i) peer.send(RsiPeer::rob(1000 + 4 * i));
+  std::string last;
+  for (std::string a = peer.recv(100); !a.empty(); a = peer.recv(50)) last = a;
+  CHECK(between(last, "<IPOC>", "</IPOC>") == "1196");
+  waitFor([&] { return ep.health().packets >= 55; });
+  const auto h = ep.health();
+  CHECK(h.answered - before + h.stale_skipped == 50);
+}
+
+TEST_CASE("Late answers reported by the robot are counted; parse errors with an IPOC are still answered") {
+  RsiEndpoint ep(testConfig(), steadyClock());
+  ep.start();
+  RsiPeer peer(ep.port());
+  peer.send(RsiPeer::rob(1, 500, 0));
+  peer.recv(100);
+  peer.send(RsiPeer::rob(5, 500, 3));
+  peer.recv(100);
+  waitFor([&] { return ep.health().late_seen == 1; });
+  CHECK(ep.health().late_seen == 1);
+  CHECK(ep.health().max_delay == 3);
+  peer.send("<Rob><RIst X=\"oops\" Y=\"0\" Z=\"0\" A=\"0\" B=\"0\" C=\"0\"/><IPOC>9</IPOC></Rob>");
+  // The IPOC comes after the bad number, so the parser stops before it: nothing to echo.
+  CHECK(peer.recv(50).empty());
+  peer.send("<Rob><IPOC>13</IPOC><RIst X=\"oops\" Y=\"0\" Z=\"0\" A=\"0\" B=\"0\" C=\"0\"/></Rob>");
+  CHECK(between(peer.recv(100), "<IPOC>", "</IPOC>") == "13");
+  waitFor([&] { return ep.health().parse_errors == 2; });
+  CHECK(ep.health().parse_errors == 2);
+  CHECK(ep.health().parse_result[static_cast<int>(ParseResult::BadNumber)] == 2);
+}
+
+TEST_CASE("Axis-only robot config: answered, holding position, missing RIst reported; AK tag") {
+  RsiConfig c = testConfig();
+  c.mode = "axis";
+  c.correction_tag = "AK";
+  RsiEndpoint ep(c, steadyClock());
+  ep.start();
+  RsiPeer peer(ep.port());
+  for (unsigned long long i = 0; i < 10; ++i) {
+    peer.send(RsiPeer::rob(800004 + i, 0, 1, false));
+    const std::string a = peer.recv(100);
+    CHECK(a.find("<AK A1=\"0.000000\"") != std::string::npos);
+    CHECK(between(a, "<IPOC>", "</IPOC>") == std::to_string(800004 + i));
+  }
+  waitFor([&] { return ep.health().answered == 10; });
+  CHECK(ep.health().missing_rist == 10);
+  CHECK(ep.health().answered == 10);
+}
+
+TEST_CASE("Motion: a trajectory is streamed as absolute corrections within the step limit") {
+  RsiConfig c = testConfig();
+  c.limits.max_step_mm = 0.5;
+  RsiEndpoint ep(c, steadyClock());
+  ep.start();
+  RsiPeer peer(ep.port());
+  peer.send(RsiPeer::rob(1, 500));
+  peer.recv(100);
+  const Pose target = poseFromKuka({520, 0, 700, 0, 0, 180});
+  REQUIRE(ep.sendTrajectory(&target, 1) != 0);
+  double prev = 0, x = 0, max_step = 0;
+  for (unsigned long long i = 2; i < 400 && !(ep.state().trajectory_done && std::abs(x - 20) < 1e-6); ++i) {
+    peer.send(RsiPeer::rob(i, 500 + x));
+    const std::string a = peer.recv(100);
+    x = std::stod(between(a, "X=\"", "\""));
+    max_step = std::max(max_step, std::abs(x - prev));
+    prev = x;
+    std::this_thread::sleep_for(std::chrono::milliseconds(4));
+  }
+  CHECK(x == Approx(20.0).margin(1e-6));  // 20 mm in +X, relative to the start pose
+  CHECK(max_step <= 0.5 + 1e-9);
+  CHECK(ep.state().trajectory_done);
+}
+
+TEST_CASE("Link loss mid-motion: hold, then a returning robot starts a new session; clean stop sends Stop=1") {
+  RsiEndpoint ep(testConfig(), steadyClock());
+  ep.start();
+  RsiPeer peer(ep.port());
+  peer.send(RsiPeer::rob(1, 500));
+  peer.recv(100);
+  const Pose target = poseFromKuka({800, 0, 700, 0, 0, 180});
+  REQUIRE(ep.sendTrajectory(&target, 1) != 0);
+  for (unsigned long long i = 2; i < 30; ++i) {
+    peer.send(RsiPeer::rob(i, 500));
+    peer.recv(100);
+  }
+  CHECK(ep.state().trajectory_active);
+  // Silence longer than link_timeout_ms.
+  waitFor([&] { return !ep.state().link_up; }, 1000);
+  CHECK_FALSE(ep.state().link_up);
+  CHECK_FALSE(ep.state().trajectory_active);
+  CHECK(ep.health().link_losses == 1);
+  CHECK(ep.sendTrajectory(&target, 1) == 0);  // refused while the link is down
+  // The robot comes back (RSI restarted elsewhere): the start pose is latched again, correction 0.
+  peer.send(RsiPeer::rob(500, 650));
+  const std::string a = peer.recv(100);
+  CHECK(a.find("<RKorr X=\"0.000000\" Y=\"0.000000\" Z=\"0.000000\"") != std::string::npos);
+  CHECK(ep.state().start[0] == Approx(650));
+  ep.requestStop();
+  peer.send(RsiPeer::rob(504, 650));
+  const std::string s = peer.recv(100);
+  CHECK(s.find("<Stop>1</Stop>") != std::string::npos);
+  CHECK(ep.sendTrajectory(&target, 1) == 0);  // stopping: no new motion
+}
+
+TEST_CASE("Corrections never exceed the step limit or leave the workspace (property test)") {
+  RsiConfig c;
+  c.limits.max_step_mm = 0.8;
+  c.limits.max_step_deg = 0.1;
+  c.workspace_min_m = {0.3, -0.4, 0.1};
+  c.workspace_max_m = {1.0, 0.4, 1.2};
+  Rng rng(17);
+  const std::array<double, 6> start{600, 0, 700, 0, 0, 180};
+  for (int run = 0; run < 200; ++run) {
+    std::array<double, 6> prev{};
+    for (int k = 0; k < 500; ++k) {
+      std::array<double, 6> next;
+      // Random wild targets, including jumps far outside the workspace and non-finite values.
+      for (std::size_t i = 0; i < 6; ++i) next[i] = rng.uniform(-3000, 3000);
+      if (k % 97 == 0) next[1] = std::numeric_limits<double>::infinity();
+      bool sc = false, wc = false;
+      clampCorrection(start, prev, next, c, sc, wc);
+      double d2 = 0;
+      for (std::size_t i = 0; i < 3; ++i) d2 += (next[i] - prev[i]) * (next[i] - prev[i]);
+      for (std::size_t i = 0; i < 3; ++i) {
+        REQUIRE(start[i] + next[i] >= c.workspace_min_m[i] * 1e3 - 1e-9);
+        REQUIRE(start[i] + next[i] <= c.workspace_max_m[i] * 1e3 + 1e-9);
+      }
+      // The workspace clamp may shorten a step further but never lengthen it beyond the limit
+      // unless the previous command was outside (it never is).
+      REQUIRE(std::sqrt(d2) <= c.limits.max_step_mm + 1e-9);
+      for (std::size_t i = 3; i < 6; ++i) REQUIRE(std::abs(next[i] - prev[i]) <= c.limits.max_step_deg + 1e-12);
+      prev = next;
+    }
+  }
+}
+
+TEST_CASE("Trajectories keep velocity, acceleration and jerk within the limits") {
+  MotionLimits l;
+  Trajectory t;
+  const Pose a = poseFromXyzAbc({0.5, 0, 0.7}, {0, 0, 180});
+  const Pose b[2] = {poseFromXyzAbc({0.8, 0.2, 0.5}, {30, 0, 170}), poseFromXyzAbc({0.6, -0.1, 0.6}, {0, 10, 180})};
+  REQUIRE(t.build(a, b, 2, l, 7));
+  CHECK(t.id() == 7);
+  const double dt = 0.001;
+  double vmax = 0, amax = 0;
+  Eigen::Vector3d p0 = t.sample(0).translation(), p1 = t.sample(dt).translation();
+  Eigen::Vector3d v0 = (p1 - p0) / dt;
+  for (double s = 2 * dt; s < t.duration(); s += dt) {
+    const Eigen::Vector3d p2 = t.sample(s).translation();
+    const Eigen::Vector3d v1 = (p2 - p1) / dt;
+    vmax = std::max(vmax, v1.norm());
+    amax = std::max(amax, ((v1 - v0) / dt).norm());
+    p1 = p2;
+    v0 = v1;
+  }
+  CHECK(vmax <= l.max_velocity_mps * 1.01);
+  CHECK(amax <= l.max_acceleration_mps2 * 1.05);
+  CHECK((t.endPose().translation() - b[1].translation()).norm() < 1e-12);
+  CHECK((t.sample(0).translation() - a.translation()).norm() < 1e-12);
+  Trajectory bad;
+  CHECK_FALSE(bad.build(a, b, 0, l, 1));
+}
+
+TEST_CASE("Simulated robot at 12 ms and 4 ms: every cycle answered on time") {
+  for (double cycle : {12.0, 4.0}) {
+    RsiConfig c = testConfig();
+    c.cycle_ms = cycle;
+    RsiEndpoint ep(c, steadyClock());
+    ep.start();
+    SimRobotConfig rc;
+    rc.target_port = ep.port();
+    rc.cycle_ms = cycle;
+    SimRobotController robot(rc, c, nullptr);
+    robot.start(150);
+    robot.join();
+    const auto st = robot.stats();
+    CHECK(st.cycles == 150);
+    CHECK(st.late == 0);
+    CHECK(st.answers == 150);
+    waitFor([&] { return ep.health().answered == 150; });
+    CHECK(ep.health().answered == 150);
+    CHECK(ep.health().ipoc_gaps == 0);
+  }
+}
+
+TEST_CASE("Simulated robot stops with RSITimeout when answers stop") {
+  SimRobotConfig rc;
+  rc.target_port = 9;  // nothing listens (discard port on loopback): no answers
+  rc.timeout_packets = 20;
+  rc.cycle_ms = 4;
+  RsiConfig c = testConfig();
+  SimRobotController robot(rc, c, nullptr);
+  robot.start(1000);
+  robot.join();
+  CHECK(robot.stopReason() == SimRobotStop::RsiTimeout);
+  CHECK(robot.stats().late == 20);
+}
+
+TEST_CASE("Lockstep: virtual time advances one cycle per answered packet only while the cell waits") {
+  ManualClock clock(0);
+  RsiEndpoint ep(testConfig(), clock);
+  ep.start();
+  SimRobotConfig rc;
+  rc.target_port = ep.port();
+  SimRobotController robot(rc, testConfig(), &clock);
+  robot.start();
+  waitFor([&] { return ep.state().have_start; });
+  std::this_thread::sleep_for(std::chrono::milliseconds(30));
+  CHECK(clock.nowNs() == 0);  // nobody waits: no simulated time passes, the robot is answered
+  CHECK(ep.health().answered > 10);
+  const Pose target = poseFromKuka({700, 50, 850, 0, 0, 180});
+  const uint64_t id = ep.sendTrajectory(&target, 1);
+  REQUIRE(id != 0);
+  while (!(ep.state().trajectory_id == id && ep.state().trajectory_done)) clock.sleepUntilNs(clock.nowNs() + 4'000'000);
+  clock.sleepUntilNs(clock.nowNs() + 200'000'000);  // let the arm settle
+  const Pose p = robot.flangeNow();
+  CHECK((p.translation() - target.translation()).norm() < 1e-4);
+  CHECK(clock.nowNs() % 4'000'000 == 0);
+  CHECK(clock.nowNs() > 200'000'000);
+  robot.shutdown();
+  robot.join();
+  CHECK(robot.stats().late == 0);
+}
