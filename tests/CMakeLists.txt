@@ -24,3 +24,5 @@ cell_add_test(test_rsi SOURCES test_rsi_message.cpp test_rsi_endpoint.cpp LIBS c
 if(NOT CMAKE_CXX_FLAGS MATCHES "sanitize")
   cell_add_test(test_rsi_realtime SOURCES test_rsi_realtime.cpp LIBS cell_kuka_rsi ${CMAKE_DL_LIBS})
 endif()
+cell_add_test(test_cell SOURCES test_cell.cpp LIBS cell_controller nlohmann_json::nlohmann_json)
+add_dependencies(test_cell cell-controller)

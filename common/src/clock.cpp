@@ -19,7 +19,8 @@ void ManualClock::sleepUntilNs(int64_t t_ns) const {
   if (nowNs() >= t_ns) return;
   // Another thread advances virtual time; yield briefly so that it can.
   waiters_.fetch_add(1, std::memory_order_acq_rel);
-  while (nowNs() < t_ns) std::this_thread::sleep_for(std::chrono::microseconds(20));
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::milliseconds(100);
+  while (nowNs() < t_ns && std::chrono::steady_clock::now() < give_up) std::this_thread::sleep_for(std::chrono::microseconds(20));
   waiters_.fetch_sub(1, std::memory_order_acq_rel);
 }
 

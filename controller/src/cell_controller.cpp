@@ -177,7 +177,8 @@ bool CellController::moveTool(const std::vector<Pose>& tool_targets) {
 
 bool CellController::waitVacuum(bool expect, int ms) {
   const int64_t until = dev_.clock->nowNs() + static_cast<int64_t>(ms) * 1'000'000;
-  while (dev_.clock->nowNs() < until) {
+  const auto real_limit = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms + 2000);
+  while (dev_.clock->nowNs() < until && std::chrono::steady_clock::now() < real_limit) {
     if (dev_.robot->state().vacuum_sensor == expect) return true;
     sleepMs(2);
   }
@@ -375,11 +376,12 @@ State CellController::doPick() {
   bool held = false;
   int attempt = 0;
   for (; attempt <= cfg_.controller.max_retries && !held; ++attempt) {
-    // Retries search inside the pose uncertainty: small offsets in the tangent plane.
-    static const double kOffsets[][2] = {{0, 0}, {1, 0}, {-1, 0}, {0, 1}, {0, -1}, {1, 1}, {-1, -1}};
+    // Retries search inside the pose uncertainty: deeper first (an estimate that is too high
+    // is the usual miss), then offsets in the tangent plane.
+    static const double kOffsets[][3] = {{0, 0, 0}, {0, 0, 1}, {1, 0, 1}, {-1, 0, 1}, {0, 1, 1}, {0, -1, 1}, {0, 0, 2}};
     const auto& o = kOffsets[attempt % 7];
     Pose target = contact;
-    target.translation() += cfg_.controller.retry_offset_m * (o[0] * side + o[1] * side2);
+    target.translation() += cfg_.controller.retry_offset_m * (o[0] * side + o[1] * side2 + o[2] * z);
     Pose press = target;
     press.translation() += cfg_.controller.press_depth_m * z;
     Pose above = target;

@@ -151,6 +151,7 @@ int main(int argc, char** argv) {
     }
     const double sim_s = static_cast<double>(rig.clock().nowNs() - sim0) * 1e-9;
     const auto robot_stats = rig.robot().stats();
+    const auto robot_stop = rig.robot().stopReason();
     rig.stop();
     summary = {{"objects_total", total},
                {"picked", st.picked},
@@ -167,6 +168,7 @@ int main(int argc, char** argv) {
                {"bin_empty", remaining == 0},
                {"remaining_objects", remaining},
                {"final_state", cell::toString(final_state)},
+               {"robot_stop", cell::rsi::toString(robot_stop)},
                {"fault", st.fault},
                {"sim_duration_s", sim_s},
                {"wall_duration_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count()},

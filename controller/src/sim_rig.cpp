@@ -29,7 +29,9 @@ void SimRig::start(uint64_t seed) {
   rc.target_port = endpoint_->port();
   rc.cycle_ms = cfg_.rsi.cycle_ms;
   robot_ = std::make_unique<rsi::SimRobotController>(rc, cfg_.rsi, vclock_.get());
-  const Pose T_E_T = cfg_.frames.T_E_T.pose();
+  // The physical tool may differ from its calibration (injected error).
+  const auto& e = cfg_.sim.tool_offset_error_m;
+  const Pose T_E_T = cfg_.frames.T_E_T.pose() * Eigen::Translation3d(e[0], e[1], e[2]);
   const sim::GripperGeometry g{cfg_.gripper.rod_radius_m, cfg_.gripper.rod_length_m};
   robot_->setVacuumFn([this, T_E_T, g](bool on, const Pose& T_B_E) {
     if (!on) return false;  // released: the part (if any) is placed

@@ -1,6 +1,7 @@
 #include "drivers/mock/mock_sensors.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <mutex>
 
@@ -81,7 +82,15 @@ DriverStatus MockScanner::grab(Profile& out, int timeout_ms) {
     ++counters_.timeouts;
     return DriverStatus::Timeout;
   }
-  clock_.sleepUntilNs(stamp);
+  // Wait for the profile's time; a clock that stops (a dead simulated robot) is a timeout.
+  const auto real_deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+  while (clock_.nowNs() < stamp) {
+    clock_.sleepUntilNs(stamp);
+    if (std::chrono::steady_clock::now() > real_deadline) {
+      ++counters_.timeouts;
+      return DriverStatus::Timeout;
+    }
+  }
   const Pose T_B_L = flange_(stamp) * cell_.frames().T_E_L.pose();
   {
     std::lock_guard<std::mutex> lock(cell_.mutex());

@@ -11,7 +11,9 @@ class Clock {
  public:
   virtual ~Clock() = default;
   virtual int64_t nowNs() const = 0;
-  /// Sleep until `t_ns` on this clock (a virtual clock waits for others to advance it).
+  /// Sleep until `t_ns` on this clock. A virtual clock waits for others to advance it and
+  /// returns early after 100 ms of real time if nobody does (time has stopped): callers that
+  /// need the time to have come re-check nowNs().
   virtual void sleepUntilNs(int64_t t_ns) const = 0;
 };
 

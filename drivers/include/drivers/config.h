@@ -146,6 +146,7 @@ struct SimConfig {
   double grasp_angle_tol_deg = 12.0;     ///< approach vs surface normal
   double nudge_probability = 0.15;       ///< neighbours touching a lifted object move
   bool lockstep = false;
+  std::array<double, 3> tool_offset_error_m{0, 0, 0};  ///< true cup position minus the calibrated one, in T
   SensorFaults scanner_faults;
   SensorFaults camera_faults;
 
@@ -171,6 +172,7 @@ struct SimConfig {
     v("grasp_angle_tol_deg", grasp_angle_tol_deg, 0.5, 60.0);
     v("nudge_probability", nudge_probability, 0.0, 1.0);
     v("lockstep", lockstep);
+    v("tool_offset_error_m", tool_offset_error_m, -0.05, 0.05);
     v("scanner_faults", scanner_faults);
     v("camera_faults", camera_faults);
   }

@@ -1,0 +1,277 @@
+// Integration tests of the controller over the simulated cell: real loopback RSI between the
+// endpoint and the simulated robot controller, mock sensors with fault injection.
+#include <catch2/catch.hpp>
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <thread>
+
+#include "controller/cell_controller.h"
+#include "controller/config_loader.h"
+#include "controller/sim_rig.h"
+
+using namespace cell;
+
+namespace {
+const std::string kConfig = BINCELL_SOURCE_DIR "/tests/data/cell_test.yaml";
+
+CellConfig testConfig(std::vector<std::string> sets = {}) {
+  const std::string journal = "/tmp/bincell_cell_" + std::to_string(::getpid()) + "_" +
+                              std::to_string(std::chrono::steady_clock::now().time_since_epoch().count()) + ".jsonl";
+  sets.push_back("controller.journal=" + journal);
+  return loadConfig(kConfig, sets);
+}
+
+struct Result {
+  State state;
+  CellStats stats;
+  int remaining;
+  SimRigCounters rig;
+  uint64_t journal_lines;
+  bool robot_link_after;
+};
+
+Result runCell(const CellConfig& cfg, const std::function<void(SimRig&, CellController&, std::atomic<bool>&)>& during = {}) {
+  SimRig rig(cfg);
+  rig.start(cfg.sim.seed);
+  Journal journal(cfg.controller.journal);
+  CellController ctl(cfg, rig.devices(), journal);
+  std::atomic<bool> stop{false};
+  std::thread side;
+  if (during) side = std::thread([&] { during(rig, ctl, stop); });
+  const State s = ctl.run(stop);
+  if (side.joinable()) side.join();
+  Result r{s, ctl.stats(), 0, rig.counters(), journal.counters().lines, rig.endpoint().state().link_up};
+  std::lock_guard<std::mutex> lock(rig.cell().mutex());
+  r.remaining = rig.cell().world().presentCount();
+  return r;
+}
+
+std::vector<nlohmann::json> readJournal(const std::string& path) {
+  std::vector<nlohmann::json> out;
+  std::ifstream in(path);
+  for (std::string line; std::getline(in, line);)
+    if (!line.empty()) out.push_back(nlohmann::json::parse(line));
+  return out;
+}
+}  // namespace
+
+TEST_CASE("A full bin is emptied over the real RSI path; every pick is journaled") {
+  const CellConfig cfg = testConfig();
+  const Result r = runCell(cfg);
+  CHECK(r.state == State::Done);
+  CHECK(r.remaining == 0);
+  CHECK(r.stats.picked == 4);
+  CHECK(r.stats.bin_empty_seen);
+  CHECK(r.rig.wall_collisions == 0);
+  const auto lines = readJournal(cfg.controller.journal);
+  REQUIRE(lines.size() == r.journal_lines);
+  int ok = 0;
+  for (const auto& j : lines) ok += j["success"].get<bool>() ? 1 : 0;
+  CHECK(ok == 4);
+}
+
+TEST_CASE("Disturbed neighbours are detected and skipped without a re-scan") {
+  // A denser pile where lifting an object moves its neighbours.
+  const CellConfig cfg = testConfig({"sim.objects=10", "sim.nudge_probability=1.0", "sim.seed=11"});
+  const Result r = runCell(cfg);
+  CHECK(r.state == State::Done);
+  CHECK(r.remaining == 0);
+  CHECK(r.rig.nudged > 0);
+  CHECK(r.stats.disturbances_detected > 0);
+  CHECK(r.stats.picked == 10);
+  CHECK(r.stats.scans < r.stats.picked);  // several picks per scan: the image diff replaced re-scans
+}
+
+TEST_CASE("A failed pick is retried inside its uncertainty and then succeeds") {
+  // The real cup sits 9.5 mm behind its calibration: the first press (2 mm) stops 7.5 mm
+  // short of the surface, beyond the 6 mm grasp tolerance; the deeper retry reaches it.
+  const CellConfig cfg = testConfig({"sim.tool_offset_error_m=[0, 0, -0.0095]", "controller.retry_offset_m=0.003"});
+  const Result r = runCell(cfg);
+  CHECK(r.state == State::Done);
+  CHECK(r.remaining == 0);
+  CHECK(r.stats.failed_picks >= 1);
+  CHECK(r.stats.picks_with_retry >= 1);
+  CHECK(r.stats.pick_attempts > r.stats.picked);
+}
+
+TEST_CASE("Robot link lost mid-pick: hold and a clean stop, the journal intact") {
+  const CellConfig cfg = testConfig();
+  const Result r = runCell(cfg, [](SimRig& rig, CellController& ctl, std::atomic<bool>&) {
+    while (ctl.state() != State::Pick && ctl.state() != State::Fault && ctl.state() != State::Done)
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    rig.robot().shutdown();  // the robot goes silent
+  });
+  CHECK(r.state == State::Fault);
+  CHECK_THAT(r.stats.fault, Catch::Contains("link lost"));
+  CHECK_FALSE(r.robot_link_after);
+  for (const auto& j : readJournal(cfg.controller.journal)) CHECK(j.contains("success"));
+}
+
+TEST_CASE("Camera timeouts fall back to re-scans; the bin is still emptied") {
+  const CellConfig cfg = testConfig({"sim.camera_faults.timeout_probability=1.0", "camera.timeout_ms=20"});
+  const Result r = runCell(cfg);
+  CHECK(r.state == State::Done);
+  CHECK(r.remaining == 0);
+  CHECK(r.stats.camera_failures > 0);
+  CHECK(r.stats.rescans >= r.stats.picked);
+}
+
+TEST_CASE("Scanner profile loss rejects the scan and re-scans") {
+  // One disconnect during the first sweep, then the sensor is back.
+  const CellConfig cfg = testConfig({"sim.scanner_faults.disconnect_after=200", "sim.scanner_faults.reconnect_after_ms=100"});
+  const Result r = runCell(cfg);
+  CHECK(r.state == State::Done);
+  CHECK(r.remaining == 0);
+  CHECK(r.stats.scan_failures >= 1);
+  CHECK(r.stats.rescans >= 1);
+}
+
+TEST_CASE("A stop request mid-motion holds and stops cleanly") {
+  const CellConfig cfg = testConfig();
+  const Result r = runCell(cfg, [](SimRig&, CellController& ctl, std::atomic<bool>& stop) {
+    while (ctl.state() != State::Pick && ctl.state() != State::Done) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    stop.store(true);
+  });
+  CHECK(r.state == State::Fault);
+  CHECK_THAT(r.stats.fault, Catch::Contains("stop"));
+}
+
+TEST_CASE("The transition table allows the documented cycle and nothing else") {
+  CHECK(transitionAllowed(State::Init, State::WaitRobot));
+  CHECK(transitionAllowed(State::DisturbanceCheck, State::Check));
+  CHECK(transitionAllowed(State::DisturbanceCheck, State::Scan));
+  CHECK(transitionAllowed(State::Segment, State::Done));
+  CHECK(transitionAllowed(State::Pick, State::Fault));
+  CHECK_FALSE(transitionAllowed(State::Init, State::Pick));
+  CHECK_FALSE(transitionAllowed(State::Done, State::Scan));
+  CHECK_FALSE(transitionAllowed(State::Place, State::Scan));
+}
+
+// ---- the daemon as a process ----
+
+namespace {
+pid_t spawn(const std::vector<std::string>& args, const std::vector<std::string>& env = {}) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    for (const auto& e : env) putenv(const_cast<char*>(e.c_str()));
+    std::vector<char*> argv;
+    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    const int devnull = ::open("/dev/null", 1);
+    dup2(devnull, 2);
+    execv(argv[0], argv.data());
+    _exit(127);
+  }
+  return pid;
+}
+int waitExit(pid_t pid, int timeout_s) {
+  for (int i = 0; i < timeout_s * 100; ++i) {
+    int st = 0;
+    if (waitpid(pid, &st, WNOHANG) == pid) return WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  kill(pid, SIGKILL);
+  waitpid(pid, nullptr, 0);
+  return -1;
+}
+std::size_t countLines(const std::string& path) {
+  std::ifstream in(path);
+  std::size_t n = 0;
+  for (std::string l; std::getline(in, l);) n += l.empty() ? 0 : 1;
+  return n;
+}
+const std::string kDaemon = std::string(BINCELL_BIN_DIR) + "/cell-controller";
+}  // namespace
+
+TEST_CASE("kill -9 mid-run, then a restart resumes from the journal with no completed pick lost") {
+  const std::string journal = "/tmp/bincell_kill9_" + std::to_string(::getpid()) + ".jsonl";
+  std::remove(journal.c_str());
+  const pid_t pid = spawn({kDaemon, "--config", kConfig, "--set", "controller.journal=" + journal, "--set", "sim.objects=6"});
+  // Kill it hard as soon as two picks are on disk.
+  for (int i = 0; i < 3000 && countLines(journal) < 2; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  kill(pid, SIGKILL);
+  waitpid(pid, nullptr, 0);
+  const std::size_t before = countLines(journal);
+  REQUIRE(before >= 2);
+  std::vector<std::string> first;
+  {
+    std::ifstream in(journal);
+    for (std::string l; std::getline(in, l);) first.push_back(l);
+  }
+  for (const auto& l : first)
+    if (!l.empty()) CHECK_NOTHROW(nlohmann::json::parse(l));
+  // Restart: the counters resume, the old lines stay as they were.
+  const std::string summary = journal + ".summary.json";
+  const pid_t again = spawn({kDaemon, "--config", kConfig, "--set", "controller.journal=" + journal, "--set", "sim.objects=3",
+                             "--summary", summary});
+  CHECK(waitExit(again, 120) == 0);
+  std::ifstream in(journal);
+  std::vector<std::string> all;
+  for (std::string l; std::getline(in, l);) all.push_back(l);
+  REQUIRE(all.size() >= first.size());
+  for (std::size_t i = 0; i < first.size(); ++i) CHECK(all[i] == first[i]);
+  CHECK(countLines(journal) > before);
+  const auto last = nlohmann::json::parse(all.back());
+  CHECK(last["pick"].get<int>() > static_cast<int>(before));  // numbering continues after the restart
+}
+
+TEST_CASE("systemd notify: READY=1, WATCHDOG=1 at the interval, STOPPING=1 on SIGTERM; exit 0") {
+  const std::string sock = "/tmp/bincell_notify_" + std::to_string(::getpid());
+  ::unlink(sock.c_str());
+  const int fd = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  sockaddr_un addr{};
+  addr.sun_family = AF_UNIX;
+  std::snprintf(addr.sun_path, sizeof addr.sun_path, "%s", sock.c_str());
+  REQUIRE(::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0);
+  const pid_t pid = spawn({kDaemon, "--config", kConfig, "--set", "sim.lockstep=false", "--set", "sim.objects=3", "--set",
+                           "controller.journal=/tmp/bincell_notify_journal.jsonl"},
+                          {"NOTIFY_SOCKET=" + sock, "WATCHDOG_USEC=400000"});
+  std::vector<std::pair<std::string, std::chrono::steady_clock::time_point>> msgs;
+  bool ready = false, stopping = false;
+  const auto t0 = std::chrono::steady_clock::now();
+  bool termed = false;
+  while (std::chrono::steady_clock::now() - t0 < std::chrono::seconds(60) && !stopping) {
+    timeval tv{0, 100000};
+    setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+    char buf[512];
+    const ssize_t n = ::recv(fd, buf, sizeof buf - 1, 0);
+    if (n > 0) {
+      buf[n] = 0;
+      const std::string m(buf);
+      msgs.emplace_back(m, std::chrono::steady_clock::now());
+      ready |= m.find("READY=1") != std::string::npos;
+      stopping |= m.find("STOPPING=1") != std::string::npos;
+    }
+    int watchdogs = 0;
+    for (const auto& [m, t] : msgs) watchdogs += m.find("WATCHDOG=1") != std::string::npos ? 1 : 0;
+    if (ready && watchdogs >= 3 && !termed) {
+      kill(pid, SIGTERM);
+      termed = true;
+    }
+  }
+  CHECK(ready);
+  CHECK(stopping);
+  CHECK(waitExit(pid, 30) == 0);
+  // Watchdog pings come at least twice per WATCHDOG_USEC.
+  std::vector<double> gaps;
+  std::chrono::steady_clock::time_point prev{};
+  for (const auto& [m, t] : msgs) {
+    if (m.find("WATCHDOG=1") == std::string::npos) continue;
+    if (prev.time_since_epoch().count() != 0) gaps.push_back(std::chrono::duration<double>(t - prev).count());
+    prev = t;
+  }
+  REQUIRE(gaps.size() >= 2);
+  for (double g : gaps) CHECK(g < 0.4);
+  ::close(fd);
+  ::unlink(sock.c_str());
+}
