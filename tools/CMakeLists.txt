@@ -20,3 +20,4 @@ cell_add_tool(bench-pipeline bench_pipeline.cpp bench/pcl_reference_pipeline.cpp
 target_include_directories(bench-pipeline SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_link_libraries(bench-pipeline PRIVATE ${PCL_LIBRARIES})
 set_source_files_properties(bench/pcl_reference_pipeline.cpp PROPERTIES COMPILE_OPTIONS "-Wno-conversion;-Wno-shadow;-Wno-pedantic;-Wno-sign-compare")
+cell_add_tool(bench-cell bench_cell.cpp)

@@ -38,7 +38,7 @@ bool transitionAllowed(State from, State to) {
     case State::Init: return to == State::WaitRobot;
     case State::WaitRobot: return to == State::Scan;
     case State::Scan: return to == State::Segment || to == State::Scan;
-    case State::Segment: return to == State::Fit || to == State::Done;
+    case State::Segment: return to == State::Fit || to == State::Done || to == State::Scan;
     case State::Fit: return to == State::Check;
     case State::Check: return to == State::Pick || to == State::Scan || to == State::Done;
     case State::Pick: return to == State::Place || to == State::Check;
@@ -219,7 +219,7 @@ State CellController::doWaitRobot() {
 
 State CellController::doScan() {
   ++stats_.scans;
-  const ScanSweep sweep = planSweep(cfg_.bin, cfg_.scan);
+  const ScanSweep sweep = planSweep(cfg_.bin, cfg_.scan, complementary_);
   if (!move({sweep.start})) return State::Fault;
   // Drain stale pose samples, then record the sweep.
   rsi::PoseSample ps;
@@ -318,9 +318,17 @@ State CellController::doSegment() {
                    [](const Candidate& a, const Candidate& b) { return a.det.centroid.z() > b.det.centroid.z(); });
   picked_since_scan_ = false;
   if (perception_.patches.empty()) {
+    // Empty from this side: confirm from the other side before stopping (wall blind zones).
+    if (!complementary_) {
+      complementary_ = true;
+      ++stats_.rescans;
+      return State::Scan;
+    }
+    complementary_ = false;
     stats_.bin_empty_seen = true;
     return State::Done;
   }
+  complementary_ = false;
   return State::Fit;
 }
 

@@ -9,10 +9,11 @@ Pose ScanSweep::at(double t_s) const {
   return interpolate(start, end, s);
 }
 
-ScanSweep planSweep(const BinGeometry& bin, const ScanConfig& scan) {
+ScanSweep planSweep(const BinGeometry& bin, const ScanConfig& scan, bool complementary) {
   const Pose T_B_bin = bin.T_B_bin.pose();
   const double half = bin.inner_size_m[1] / 2 + scan.margin_m;
-  const Eigen::Vector3d abc(scan.abc_deg[0], scan.abc_deg[1], scan.abc_deg[2]);
+  const auto& o = complementary ? scan.complementary_abc_deg : scan.abc_deg;
+  const Eigen::Vector3d abc(o[0], o[1], o[2]);
   ScanSweep s;
   s.start = T_B_bin * poseFromXyzAbc({0, -half, scan.flange_height_m}, abc);
   s.end = T_B_bin * poseFromXyzAbc({0, +half, scan.flange_height_m}, abc);

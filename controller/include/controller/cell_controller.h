@@ -104,6 +104,7 @@ class CellController {
   int current_ = -1;
   Approach approach_;
   int scans_without_pick_ = 0;
+  bool complementary_ = false;  ///< the next sweep is the complementary one
   bool picked_since_scan_ = false;
   double perception_ms_since_pick_ = 0;
   int64_t pick_started_ns_ = 0;

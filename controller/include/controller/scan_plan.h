@@ -10,6 +10,9 @@ struct ScanConfig {
   double margin_m = 0.03;         ///< sweep beyond the inner width on each side
   double speed_mps = 0.09;        ///< sweep speed
   std::array<double, 3> abc_deg{0, 0, 180};  ///< flange orientation in the bin frame
+  /// Orientation of the complementary sweep (sensor turned so the receiver looks from the
+  /// other side) made before the bin is declared empty: it sees into the wall-side blind zone.
+  std::array<double, 3> complementary_abc_deg{180, 0, 180};
 
   template <class V>
   void visit(V& v) {
@@ -17,6 +20,7 @@ struct ScanConfig {
     v("margin_m", margin_m, 0.0, 0.5);
     v("speed_mps", speed_mps, 0.001, 2.0);
     v("abc_deg", abc_deg, -360.0, 360.0);
+    v("complementary_abc_deg", complementary_abc_deg, -360.0, 360.0);
   }
 };
 
@@ -29,6 +33,6 @@ struct ScanSweep {
 };
 
 /// The sweep along bin y across the whole inner width (the laser line runs along bin x).
-ScanSweep planSweep(const BinGeometry& bin, const ScanConfig& scan);
+ScanSweep planSweep(const BinGeometry& bin, const ScanConfig& scan, bool complementary = false);
 
 }  // namespace cell

@@ -1,0 +1,109 @@
+// bench-cell: N seeded lockstep runs of the simulated cell (real RSI over loopback, mock
+// sensors), each until the bin is empty or the cell gives up. Prints JSON.
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "controller/cell_controller.h"
+#include "controller/config_loader.h"
+#include "controller/sim_rig.h"
+#include "io/synthetic_patch.h"
+#include "io/tool_args.h"
+
+using namespace cell;
+
+int main(int argc, char** argv) {
+  auto common = parseCommonArgs(argc, argv);
+  io::ToolArgs args("bench-cell", common.rest,
+                    "usage: bench-cell [--config FILE] [--set k=v]... --runs N --objects K [--mix pellets|general|mixed] "
+                    "[--seed S] --json OUT");
+  const int runs = static_cast<int>(args.integer("--runs", 10));
+  const int objects = static_cast<int>(args.integer("--objects", 20));
+  const std::string mix = args.value("--mix", "mixed");
+  const auto seed0 = static_cast<uint64_t>(args.integer("--seed", 1));
+  const std::string json_out = args.value("--json");
+  args.finish();
+  if (json_out.empty()) args.die("--json OUT is required");
+  if (mix != "pellets" && mix != "general" && mix != "mixed") args.die("--mix must be pellets, general or mixed");
+  common.overrides.push_back("sim.lockstep=true");
+  common.overrides.push_back("sim.objects=" + std::to_string(objects));
+  common.overrides.push_back("sim.mix=" + mix);
+  if (common.log_level.empty()) common.overrides.push_back("logging.level=warn");
+  const CellConfig base = loadConfigOrExit(common, "bench-cell");
+
+  int emptied = 0;
+  uint64_t picked = 0, first_ok = 0, attempts = 0, wall = 0, rescans = 0;
+  double sim_s = 0;
+  std::vector<double> perception_ms;
+  nlohmann::json per_run = nlohmann::json::array();
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int r = 0; r < runs; ++r) {
+    CellConfig cfg = base;
+    cfg.controller.journal = "/tmp/bincell_bench_cell_" + std::to_string(::getpid()) + ".jsonl";
+    std::remove(cfg.controller.journal.c_str());
+    const uint64_t seed = seed0 + static_cast<uint64_t>(r);
+    SimRig rig(cfg);
+    rig.start(seed);
+    const int64_t v0 = rig.clock().nowNs();
+    Journal journal(cfg.controller.journal);
+    CellController ctl(cfg, rig.devices(), journal);
+    std::atomic<bool> stop{false};
+    const State s = ctl.run(stop);
+    const auto& st = ctl.stats();
+    int remaining = 0;
+    nlohmann::json left = nlohmann::json::array();
+    {
+      std::lock_guard<std::mutex> lock(rig.cell().mutex());
+      remaining = rig.cell().world().presentCount();
+      for (const auto& o : rig.cell().world().objects()) {
+        if (!o.present) continue;
+        const Eigen::Vector3d c = rig.cell().world().T_B_bin().inverse() * o.T_B_O.translation();
+        left.push_back({{"kind", sim::toString(o.kind)}, {"material", sim::toString(o.material)},
+                        {"radius_m", o.radius}, {"length_m", o.length}, {"centre_bin_m", {c.x(), c.y(), c.z()}},
+                        {"axis_z", o.axis().z()}});
+      }
+    }
+    const double run_s = static_cast<double>(rig.clock().nowNs() - v0) * 1e-9;
+    const auto rc = rig.counters();
+    rig.stop();
+    std::remove(cfg.controller.journal.c_str());
+    emptied += remaining == 0 ? 1 : 0;
+    picked += st.picked;
+    first_ok += st.first_attempt_success;
+    attempts += st.pick_attempts;
+    wall += rc.wall_collisions;
+    rescans += st.rescans;
+    sim_s += run_s;
+    perception_ms.insert(perception_ms.end(), st.perception_ms_between_picks.begin(), st.perception_ms_between_picks.end());
+    per_run.push_back({{"seed", seed}, {"objects", rig.objectsTotal()}, {"picked", st.picked}, {"remaining", remaining},
+                       {"attempts", st.pick_attempts}, {"rescans", st.rescans}, {"wall_collisions", rc.wall_collisions},
+                       {"final_state", toString(s)}, {"fault", st.fault}, {"sim_s", run_s}, {"left", left}});
+    std::fprintf(stderr, "bench-cell: run %d/%d seed %llu: picked %llu, %d left, %s\n", r + 1, runs,
+                 static_cast<unsigned long long>(seed), static_cast<unsigned long long>(st.picked), remaining, toString(s));
+  }
+  const nlohmann::json j = {
+      {"runs", runs},
+      {"objects", objects},
+      {"mix", mix},
+      {"bin_emptied_rate", runs ? static_cast<double>(emptied) / runs : 0.0},
+      {"first_attempt_success", picked ? static_cast<double>(first_ok) / static_cast<double>(picked) : 0.0},
+      {"pick_attempts", attempts},
+      {"picked", picked},
+      {"wall_collisions", wall},
+      {"rescans_per_run", runs ? static_cast<double>(rescans) / runs : 0.0},
+      {"picks_per_hour_sim", sim_s > 0 ? static_cast<double>(picked) / (sim_s / 3600.0) : 0.0},
+      {"perception_ms_median_between_picks", io::median(perception_ms)},
+      {"wall_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()},
+      {"per_run", per_run}};
+  std::ofstream(json_out) << j.dump(1) << "\n";
+  nlohmann::json brief = j;
+  brief.erase("per_run");
+  std::cout << brief.dump(1) << std::endl;
+  return 0;
+}
