@@ -12,6 +12,7 @@ add_library(cell_controller STATIC
   src/journal.cpp
   src/sim_rig.cpp
   src/cell_controller.cpp
+  src/control_socket.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/embedded_sim_yaml.cpp)
 target_include_directories(cell_controller PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(cell_controller

@@ -4,6 +4,7 @@
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/socket.h>
+#include <sys/stat.h>
 #include <sys/un.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -274,4 +275,38 @@ TEST_CASE("systemd notify: READY=1, WATCHDOG=1 at the interval, STOPPING=1 on SI
   for (double g : gaps) CHECK(g < 0.4);
   ::close(fd);
   ::unlink(sock.c_str());
+}
+
+TEST_CASE("Control socket: status, pause, resume and stop through cellctl") {
+  const std::string sock = "/tmp/bincell_ctl_" + std::to_string(::getpid()) + ".sock";
+  const pid_t pid = spawn({kDaemon, "--config", kConfig, "--set", "sim.objects=3", "--set", "controller.control_socket=" + sock,
+                           "--set", "controller.journal=/tmp/bincell_ctl_journal.jsonl"});
+  const std::string ctl = std::string(BINCELL_BIN_DIR) + "/cellctl --socket " + sock + " ";
+  auto call = [&](const std::string& c) {
+    std::string out;
+    FILE* p = popen((ctl + c + " 2>&1").c_str(), "r");
+    char buf[1024];
+    while (std::size_t n = fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+    pclose(p);
+    return out;
+  };
+  std::string st;
+  for (int i = 0; i < 200 && st.find("\"state\"") == std::string::npos; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    st = call("status");
+  }
+  REQUIRE_THAT(st, Catch::Contains("\"ok\":true"));
+  CHECK_THAT(call("pause"), Catch::Contains("pause"));
+  std::string paused;
+  for (int i = 0; i < 300 && paused.find("Paused") == std::string::npos; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    paused = call("status");
+  }
+  CHECK_THAT(paused, Catch::Contains("\"state\":\"Paused\""));
+  CHECK_THAT(call("resume"), Catch::Contains("resume"));
+  CHECK_THAT(call("bogus"), Catch::Contains("usage") || Catch::Contains("unknown"));
+  CHECK_THAT(call("stop"), Catch::Contains("stop"));
+  CHECK(waitExit(pid, 30) == 0);
+  struct stat sb {};
+  CHECK(::stat(sock.c_str(), &sb) != 0);  // removed on exit
 }

@@ -2,8 +2,6 @@
 // calloc, realloc and pthread_mutex_lock are counted by hooks in this test binary while a
 // scripted robot drives the endpoint through motion, IO and stop commands.
 #include <catch2/catch.hpp>
-#include <dlfcn.h>
-#include <pthread.h>
 
 #include <atomic>
 #include <chrono>
@@ -11,43 +9,11 @@
 #include <thread>
 #include <vector>
 
+#include "bench/alloc_counter.h"
 #include "kuka_rsi/rsi_endpoint.h"
 #include "rsi_peer.h"
 
-extern "C" void* __libc_malloc(size_t);
-extern "C" void* __libc_calloc(size_t, size_t);
-extern "C" void* __libc_realloc(void*, size_t);
-
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<uint64_t> g_allocs{0};
-std::atomic<uint64_t> g_locks{0};
-using LockFn = int (*)(pthread_mutex_t*);
-LockFn realLock() {
-  static LockFn fn = reinterpret_cast<LockFn>(dlsym(RTLD_NEXT, "pthread_mutex_lock"));
-  return fn;
-}
-}  // namespace
-
-extern "C" void* malloc(size_t n) {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocs.fetch_add(1, std::memory_order_relaxed);
-  return __libc_malloc(n);
-}
-extern "C" void* calloc(size_t a, size_t b) {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocs.fetch_add(1, std::memory_order_relaxed);
-  return __libc_calloc(a, b);
-}
-extern "C" void* realloc(void* p, size_t n) {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocs.fetch_add(1, std::memory_order_relaxed);
-  return __libc_realloc(p, n);
-}
-extern "C" int pthread_mutex_lock(pthread_mutex_t* m) {
-  if (g_counting.load(std::memory_order_relaxed)) g_locks.fetch_add(1, std::memory_order_relaxed);
-  return realLock()(m);
-}
-
 TEST_CASE("The RSI thread allocates nothing and takes no lock after start") {
-  realLock();  // resolve before counting
   cell::RsiConfig c;
   c.listen_port = 0;
   c.lock_memory = false;
@@ -69,18 +35,16 @@ TEST_CASE("The RSI thread allocates nothing and takes no lock after start") {
   REQUIRE(id != 0);
   ep.setVacuum(true);
   std::size_t answered = 0;
-  g_allocs.store(0);
-  g_locks.store(0);
-  g_counting.store(true);
+  cell::bench::startCounting();
   for (std::size_t i = 50; i < packets.size(); ++i) {
     if (i == 1500) ep.hold();
     if (i == 1800) ep.requestStop();
     peer.send(packets[i]);
     answered += peer.recv(buf, sizeof buf, 100) > 0 ? 1 : 0;
   }
-  g_counting.store(false);
-  const uint64_t allocs = g_allocs.load();
-  const uint64_t locks = g_locks.load();
+  cell::bench::stopCounting();
+  const uint64_t allocs = cell::bench::allocations();
+  const uint64_t locks = cell::bench::mutexLocks();
   CHECK(allocs == 0);
   CHECK(locks == 0);
   // The malformed packet is answered too: its IPOC was read before the break.

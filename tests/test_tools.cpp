@@ -8,6 +8,9 @@
 #include <string>
 #include <sys/wait.h>
 
+#include <chrono>
+#include <thread>
+
 #include "common/rng.h"
 
 namespace {
@@ -122,4 +125,25 @@ TEST_CASE("bench-accuracy --quick runs and reports every experiment (smoke)") {
   CHECK(j["standing"].contains("detection_rate"));
   CHECK(j["pick_accuracy"]["pellets"].get<double>() > 0.5);
   CHECK(j["pick_accuracy"]["general"].get<double>() > 0.5);
+}
+
+TEST_CASE("rsi-probe answers an axis-only robot (mock-krc replaying a capture) and reports what is missing") {
+  std::ofstream("/tmp/bincell_axis_only.txt")
+      << "<Rob Type=\"KUKA\"><AIPos A1=\"10.0\" A2=\"-95.0\" A3=\"95.0\" A4=\"0.0\" A5=\"5.0\" A6=\"0.0\"/><Delay D=\"0\"/>"
+         "<Tech C11=\"0.0\" C12=\"0.0\"  C13=\"0.0\"/><DiL>0</DiL><IPOC>800004</IPOC></Rob>\n";
+  const std::string probe = kBin + "/rsi-probe --listen 127.0.0.1:49181 --mode axis --duration 2.5 --json /tmp/bincell_probe.json";
+  FILE* p = popen((probe + " 2>/dev/null").c_str(), "r");
+  REQUIRE(p);
+  std::this_thread::sleep_for(std::chrono::milliseconds(400));
+  const Run krc = run(kBin + "/mock-krc --target 127.0.0.1:49181 --cycles 200 --replay /tmp/bincell_axis_only.txt");
+  pclose(p);
+  REQUIRE(krc.status == 0);
+  const auto k = nlohmann::json::parse(krc.out.substr(krc.out.find('{')));
+  CHECK(k["answers"] == 200);
+  CHECK(k["late"] == 0);
+  const auto j = nlohmann::json::parse(slurp("/tmp/bincell_probe.json"));
+  CHECK(j["answered"] == 200);
+  CHECK(j["parse_errors"] == 0);
+  CHECK(j["missing_elements"] == nlohmann::json::array({"RIst"}));
+  CHECK(run(kBin + "/mock-krc --target 10.0.0.1:49152 --cycles 1").status == 2);  // loopback only
 }

@@ -118,9 +118,15 @@ State CellController::run(const std::atomic<bool>& stop, const std::atomic<bool>
       break;
     }
     if (pause && pause->load()) {
-      sleepMs(5);
+      // Pause between steps: a motion in progress finishes first, the robot holds.
+      if (state_ != State::Paused) {
+        paused_from_ = state_;
+        transition(State::Paused, "pause requested");
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
       continue;
     }
+    if (state_ == State::Paused) transition(paused_from_, "resumed");
     step();
   }
   holdAndStop(2000);

@@ -15,10 +15,12 @@
 
 #include "controller/cell_controller.h"
 #include "controller/config_loader.h"
+#include "controller/control_socket.h"
 #include "controller/sim_rig.h"
 
 namespace {
 std::atomic<bool> g_stop{false};
+std::atomic<bool> g_pause{false};
 std::atomic<int> g_signal{0};
 
 void onSignal(int sig) {
@@ -105,7 +107,15 @@ int main(int argc, char** argv) {
     const int total = rig.objectsTotal();
     cell::CellObserver obs;
     uint64_t picks_done = 0;
-    obs.on_transition = [&](cell::State from, cell::State to, const std::string&) {
+    std::mutex status_mutex;
+    nlohmann::json status = {{"state", "Init"}, {"picked", 0}, {"objects", total}};
+    obs.on_transition = [&](cell::State from, cell::State to, const std::string& why) {
+      {
+        std::lock_guard<std::mutex> lock(status_mutex);
+        status["state"] = cell::toString(to);
+        status["why"] = why;
+        status["paused"] = g_pause.load();
+      }
       if (!ready_sent && from == cell::State::WaitRobot && to == cell::State::Scan) {
         sd_notify(0, "READY=1\nSTATUS=robot link up, scanning");
         ready_sent = true;
@@ -120,10 +130,25 @@ int main(int argc, char** argv) {
     obs.on_pick = [&](const std::string&, bool ok) {
       if (!ok) return;
       ++picks_done;
+      {
+        std::lock_guard<std::mutex> lock(status_mutex);
+        status["picked"] = picks_done;
+      }
       std::fprintf(stderr, "progress: picked %llu / %d objects\n", static_cast<unsigned long long>(picks_done), total);
       sd_notifyf(0, "STATUS=picked %llu/%d", static_cast<unsigned long long>(picks_done), total);
     };
     cell::CellController ctl(cfg, rig.devices(), journal, obs);
+    std::unique_ptr<cell::ControlServer> control;
+    if (!cfg.controller.control_socket.empty()) {
+      control = std::make_unique<cell::ControlServer>(cfg.controller.control_socket, g_pause, g_stop, [&] {
+        std::lock_guard<std::mutex> lock(status_mutex);
+        nlohmann::json s = status;
+        s["ok"] = true;
+        s["rsi"] = {{"packets", rig.endpoint().health().packets}, {"link_up", rig.endpoint().state().link_up}};
+        return s.dump();
+      });
+      control->start();
+    }
     // A watchdog feeder that only pings while the controller is not faulted.
     std::atomic<bool> done{false};
     std::thread feeder([&] {
@@ -137,7 +162,8 @@ int main(int argc, char** argv) {
         }
       }
     });
-    const cell::State final_state = ctl.run(g_stop);
+    const cell::State final_state = ctl.run(g_stop, &g_pause);
+    if (control) control->stop();
     done.store(true);
     feeder.join();
     if (g_signal.load() != 0) sd_notify(0, "STOPPING=1");
@@ -179,7 +205,7 @@ int main(int argc, char** argv) {
                  {"late_answers", robot_stats.late},
                  {"max_reply_us", static_cast<double>(h.max_reply_ns) * 1e-3},
                  {"parse_errors", h.parse_errors}}}};
-    if (final_state == cell::State::Fault && g_signal.load() == 0) exit_code = 1;
+    if (final_state == cell::State::Fault && !g_stop.load()) exit_code = 1;  // a requested stop is not a failure
     std::printf("cell-controller: %s; picked %llu of %d objects in %llu attempts, %llu rescans, %s, %.1f s simulated, %.1f s wall\n",
                 final_state == cell::State::Done ? "done" : "stopped", static_cast<unsigned long long>(st.picked), total,
                 static_cast<unsigned long long>(st.pick_attempts), static_cast<unsigned long long>(st.rescans),

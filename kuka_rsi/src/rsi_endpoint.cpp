@@ -313,6 +313,7 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
   if (sent == static_cast<ssize_t>(n) && n > 0) ++h_.answered;
   else ++h_.send_errors;
   const int64_t reply = steadyClock().nowNs() - rx_ns;
+  cycles_.push(CycleSample{rx_ns, reply});
   h_.max_reply_ns = std::max(h_.max_reply_ns, reply);
   const auto us = static_cast<uint64_t>(std::max<int64_t>(1, reply / 1000));
   const int bin = std::min(15, 63 - __builtin_clzll(us));

@@ -91,6 +91,7 @@ class CellController {
   CameraModel camera_model_;
   Pose T_E_T_, T_T_E_;
   State state_ = State::Init;
+  State paused_from_ = State::Init;
   CellStats stats_;
   // Scan and perception state.
   std::vector<Profile> profiles_;

@@ -31,6 +31,12 @@ struct PoseSample {
   std::array<double, 6> xyzabc{};
 };
 
+/// Timing of one answered cycle, for diagnostics (rsi-probe, rsi-bench).
+struct CycleSample {
+  int64_t rx_ns = 0;     ///< steady clock at reception
+  int64_t reply_ns = 0;  ///< reception to send
+};
+
 /// Published by the RT thread every cycle.
 struct EndpointState {
   bool link_up = false;
@@ -94,6 +100,8 @@ class RsiEndpoint {
   EndpointState state() const { return state_.load(); }
   EndpointHealth health() const { return health_.load(); }
   bool popPose(PoseSample& s) { return poses_.pop(s); }
+  /// Per-cycle timings (dropped when nobody reads them).
+  bool popCycle(CycleSample& s) { return cycles_.pop(s); }
   uint64_t posesDropped() const { return poses_dropped_.load(std::memory_order_relaxed); }
   const RsiConfig& config() const { return cfg_; }
 
@@ -120,6 +128,7 @@ class RsiEndpoint {
   SeqLock<EndpointState> state_;
   SeqLock<EndpointHealth> health_;
   SpscRing<PoseSample, 8192> poses_;
+  SpscRing<CycleSample, 4096> cycles_;
   // RT-thread-only state.
   EndpointState rt_;
   EndpointHealth h_;

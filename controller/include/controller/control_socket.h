@@ -1,0 +1,34 @@
+#pragma once
+// The local control socket (Unix stream socket, mode 0660): one command per line —
+// status, pause, resume, stop — answered with one JSON line. Its own thread; nothing from
+// the network controls the cell.
+#include <atomic>
+#include <functional>
+#include <mutex>
+#include <string>
+#include <thread>
+
+namespace cell {
+
+class ControlServer {
+ public:
+  /// `status()` returns the status JSON (called on the control thread).
+  ControlServer(std::string path, std::atomic<bool>& pause, std::atomic<bool>& stop, std::function<std::string()> status);
+  ~ControlServer();
+  /// Bind and listen; throws std::runtime_error naming the path on failure.
+  void start();
+  void stop();
+
+ private:
+  void run();
+  std::string handle(const std::string& cmd);
+  std::string path_;
+  std::atomic<bool>& pause_;
+  std::atomic<bool>& stop_;
+  std::function<std::string()> status_;
+  int fd_ = -1;
+  std::atomic<bool> running_{false};
+  std::thread thread_;
+};
+
+}  // namespace cell

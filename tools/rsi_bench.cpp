@@ -1,0 +1,243 @@
+// rsi-bench: reply latency of the RSI endpoint against a minimal answerer measured in the same
+// run and harness. A robot harness (SCHED_FIFO when permitted) sends one <Rob> per period from
+// absolute deadlines over loopback UDP and times each answer; --stress loads both cores with
+// busy threads of lower priority. Allocations in the endpoint's window are counted by hooks.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <pthread.h>
+#include <sys/socket.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <thread>
+#include <vector>
+
+#include "bench/alloc_counter.h"
+#include "controller/config_loader.h"
+#include "io/tool_args.h"
+#include "kuka_rsi/rsi_endpoint.h"
+
+using namespace cell;
+
+namespace {
+
+int64_t nowNs() {
+  timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return static_cast<int64_t>(t.tv_sec) * 1'000'000'000 + t.tv_nsec;
+}
+
+bool setFifo(int prio) {
+  sched_param sp{};
+  sp.sched_priority = prio;
+  return pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp) == 0;
+}
+
+int udpSocket(int* port_out) {
+  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  inet_pton(AF_INET, "127.0.0.1", &a.sin_addr);
+  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
+  socklen_t sl = sizeof a;
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &sl);
+  if (port_out) *port_out = ntohs(a.sin_port);
+  return fd;
+}
+
+// The floor: receive, copy the IPOC into a fixed reply, send. Nothing else.
+void floorAnswerer(int fd, std::atomic<bool>& run, int prio) {
+  if (prio > 0) setFifo(prio);
+  char rx[4096];
+  char tx[256];
+  const char head[] = "<Sen Type=\"ImFree\"><RKorr X=\"0.000000\" Y=\"0.000000\" Z=\"0.000000\" A=\"0.000000\" B=\"0.000000\" C=\"0.000000\"/><IPOC>";
+  const char tail[] = "</IPOC></Sen>";
+  std::memcpy(tx, head, sizeof head - 1);
+  while (run.load(std::memory_order_relaxed)) {
+    pollfd p{fd, POLLIN, 0};
+    if (::poll(&p, 1, 20) <= 0) continue;
+    sockaddr_in src{};
+    socklen_t sl = sizeof src;
+    const ssize_t n = ::recvfrom(fd, rx, sizeof rx - 1, 0, reinterpret_cast<sockaddr*>(&src), &sl);
+    if (n <= 0) continue;
+    rx[n] = 0;
+    const char* a = std::strstr(rx, "<IPOC>");
+    const char* b = a ? std::strstr(a, "</IPOC>") : nullptr;
+    if (!a || !b) continue;
+    const std::size_t len = static_cast<std::size_t>(b - a - 6);
+    std::size_t k = sizeof head - 1;
+    std::memcpy(tx + k, a + 6, len);
+    k += len;
+    std::memcpy(tx + k, tail, sizeof tail - 1);
+    k += sizeof tail - 1;
+    ::sendto(fd, tx, k, 0, reinterpret_cast<sockaddr*>(&src), sl);
+  }
+}
+
+struct HarnessResult {
+  std::vector<int64_t> latency_ns;  // -1 = missed
+  uint64_t missed = 0;
+  uint64_t late = 0;  // answers that arrived for an earlier cycle
+};
+
+// The robot: one packet per period from absolute deadlines, the answer awaited until the
+// next deadline. Packets are formatted into a fixed buffer (no allocation in the loop).
+void robot(int target_port, uint64_t cycles, int64_t period_ns, int prio, HarnessResult& r) {
+  // r.latency_ns is allocated by the caller, outside any counted window.
+  std::fill(r.latency_ns.begin(), r.latency_ns.end(), -1);
+  r.missed = r.late = 0;
+  if (prio > 0) setFifo(prio);
+  const int fd = udpSocket(nullptr);
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_port = htons(static_cast<uint16_t>(target_port));
+  inet_pton(AF_INET, "127.0.0.1", &to.sin_addr);
+  ::connect(fd, reinterpret_cast<sockaddr*>(&to), sizeof to);
+  const char head[] =
+      "<Rob Type=\"KUKA\"><RIst X=\"612.500000\" Y=\"-40.250000\" Z=\"455.000000\" A=\"179.500000\" B=\"0.250000\" "
+      "C=\"-179.750000\"/><RSol X=\"612.500000\" Y=\"-40.250000\" Z=\"455.000000\" A=\"179.500000\" B=\"0.250000\" "
+      "C=\"-179.750000\"/><Delay D=\"0\"/><DiL>0</DiL><IPOC>";
+  const char tail[] = "</IPOC></Rob>";
+  char tx[1024];
+  std::memcpy(tx, head, sizeof head - 1);
+  char rx[2048];
+  uint64_t ipoc = 4815162342ull;
+  int64_t deadline = nowNs() + 50'000'000;
+  for (uint64_t c = 0; c < cycles; ++c) {
+    timespec ts{static_cast<time_t>(deadline / 1'000'000'000), static_cast<long>(deadline % 1'000'000'000)};
+    clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr);
+    char digits[24];
+    int nd = 0;
+    for (uint64_t v = ipoc; v > 0; v /= 10) digits[nd++] = static_cast<char>('0' + v % 10);
+    std::size_t k = sizeof head - 1;
+    while (nd > 0) tx[k++] = digits[--nd];
+    std::memcpy(tx + k, tail, sizeof tail - 1);
+    k += sizeof tail - 1;
+    const int64_t sent = nowNs();
+    ::send(fd, tx, k, 0);
+    deadline += period_ns;
+    while (true) {
+      const int64_t left = deadline - nowNs();
+      if (left <= 0) break;
+      pollfd p{fd, POLLIN, 0};
+      const int pr = ::poll(&p, 1, static_cast<int>(std::max<int64_t>(1, left / 1'000'000)));
+      if (pr <= 0) {
+        if (nowNs() >= deadline) break;
+        continue;
+      }
+      const ssize_t n = ::recv(fd, rx, sizeof rx - 1, 0);
+      if (n <= 0) continue;
+      rx[n] = 0;
+      const char* a = std::strstr(rx, "<IPOC>");
+      if (!a) continue;
+      const uint64_t got = std::strtoull(a + 6, nullptr, 10);
+      if (got == ipoc) {
+        r.latency_ns[c] = nowNs() - sent;
+        break;
+      }
+      ++r.late;
+    }
+    if (r.latency_ns[c] < 0) ++r.missed;
+    ipoc += 4;
+  }
+  ::close(fd);
+}
+
+nlohmann::json percentiles(const std::vector<int64_t>& v) {
+  std::vector<double> us;
+  for (int64_t x : v)
+    if (x >= 0) us.push_back(static_cast<double>(x) * 1e-3);
+  if (us.empty()) return {{"p50", 0}, {"p99", 0}, {"p999", 0}, {"max", 0}};
+  std::sort(us.begin(), us.end());
+  auto q = [&](double p) { return us[std::min(us.size() - 1, static_cast<std::size_t>(p * static_cast<double>(us.size())))]; };
+  return {{"p50", q(0.5)}, {"p99", q(0.99)}, {"p999", q(0.999)}, {"max", us.back()}};
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  auto common = parseCommonArgs(argc, argv);
+  io::ToolArgs args("rsi-bench", common.rest, "usage: rsi-bench [--cycles N] [--period-us P] [--stress] --json OUT");
+  const auto cycles = static_cast<uint64_t>(args.integer("--cycles", 100000));
+  const auto period_us = args.integer("--period-us", 4000);
+  const bool stress = args.flag("--stress");
+  const std::string json_out = args.value("--json");
+  args.finish();
+  if (json_out.empty()) args.die("--json OUT is required");
+  if (common.log_level.empty()) common.overrides.push_back("logging.level=warn");
+  CellConfig cfg = loadConfigOrExit(common, "rsi-bench");
+  cfg.rsi.listen_address = "127.0.0.1";
+  cfg.rsi.robot_address = "127.0.0.1";
+  cfg.rsi.listen_port = 0;
+  const int64_t period_ns = period_us * 1000;
+  const int prio = cfg.rsi.rt_priority;
+
+  std::atomic<bool> stress_run{true};
+  std::vector<std::thread> load;
+  if (stress) {
+    // Busy threads at normal (lower) priority on every core, bounded by the run.
+    for (unsigned i = 0; i < std::max(2u, std::thread::hardware_concurrency()); ++i) {
+      load.emplace_back([&stress_run] {
+        volatile double x = 1.0;
+        while (stress_run.load(std::memory_order_relaxed)) x = std::sqrt(x + 1.0);
+      });
+    }
+  }
+  // Floor first.
+  int floor_port = 0;
+  const int floor_fd = udpSocket(&floor_port);
+  std::atomic<bool> floor_run{true};
+  std::thread floor_thread([&] { floorAnswerer(floor_fd, floor_run, prio); });
+  const int robot_prio = prio > 0 ? std::min(99, prio + 5) : 0;
+  HarnessResult floor, ours, warm;
+  floor.latency_ns.resize(cycles);
+  ours.latency_ns.resize(cycles);
+  warm.latency_ns.resize(200);
+  robot(floor_port, cycles, period_ns, robot_prio, floor);
+  floor_run.store(false);
+  floor_thread.join();
+  ::close(floor_fd);
+  // Ours: warm up (start pose latched), then count allocations over the measured window.
+  rsi::RsiEndpoint ep(cfg.rsi, steadyClock());
+  ep.start();
+  robot(ep.port(), 200, period_ns, robot_prio, warm);
+  bench::startCounting();
+  robot(ep.port(), cycles, period_ns, robot_prio, ours);
+  bench::stopCounting();
+  const uint64_t allocs = bench::allocations();
+  const uint64_t locks = bench::mutexLocks();
+  const auto h = ep.health();
+  const std::string sched = ep.schedulingReport();
+  ep.stop();
+  stress_run.store(false);
+  for (auto& t : load) t.join();
+
+  const nlohmann::json ro = percentiles(ours.latency_ns);
+  const nlohmann::json rf = percentiles(floor.latency_ns);
+  const double ratio = rf["p99"].get<double>() > 0 ? ro["p99"].get<double>() / rf["p99"].get<double>() : 0.0;
+  const nlohmann::json j = {{"cycles", cycles},
+                            {"period_us", period_us},
+                            {"stress", stress},
+                            {"reply_latency_us", ro},
+                            {"floor_latency_us", rf},
+                            {"ratio_p99", ratio},
+                            {"missed", ours.missed},
+                            {"late_answers", ours.late},
+                            {"floor_missed", floor.missed},
+                            {"allocations_after_start", allocs},
+                            {"mutex_locks_after_start", locks},
+                            {"endpoint_answered", h.answered},
+                            {"endpoint_max_reply_us", static_cast<double>(h.max_reply_ns) * 1e-3},
+                            {"scheduling", sched}};
+  std::ofstream(json_out) << j.dump(1) << "\n";
+  std::cout << j.dump(1) << std::endl;
+  return 0;
+}

@@ -1,0 +1,106 @@
+// rsi-probe: commissioning tool. Runs the RSI endpoint holding position (zero correction)
+// against a real or simulated robot, prints live statistics every second and a JSON report.
+// A robot whose config sends only axis data (no RIst) is answered all the same; the missing
+// elements are reported.
+#include <signal.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "controller/config_loader.h"
+#include "io/tool_args.h"
+#include "kuka_rsi/rsi_endpoint.h"
+
+using namespace cell;
+
+namespace {
+std::atomic<bool> g_stop{false};
+void onSignal(int) { g_stop.store(true); }
+}  // namespace
+
+int main(int argc, char** argv) {
+  auto common = parseCommonArgs(argc, argv);
+  io::ToolArgs args("rsi-probe", common.rest,
+                    "usage: rsi-probe [--config FILE] [--set k=v]... [--listen ADDR:PORT] [--robot ADDR] [--mode axis|cartesian] "
+                    "--duration S --json OUT");
+  const std::string listen = args.value("--listen");
+  const std::string robot = args.value("--robot");
+  const std::string mode = args.value("--mode");
+  const double duration = args.number("--duration", 10);
+  const std::string json_out = args.value("--json");
+  args.finish();
+  if (json_out.empty()) args.die("--json OUT is required");
+  if (!listen.empty()) {
+    const auto colon = listen.rfind(':');
+    if (colon == std::string::npos) args.die("--listen expects ADDR:PORT");
+    common.overrides.push_back("rsi.listen_address=" + listen.substr(0, colon));
+    common.overrides.push_back("rsi.listen_port=" + listen.substr(colon + 1));
+  }
+  if (!robot.empty()) common.overrides.push_back("rsi.robot_address=" + robot);
+  if (!mode.empty()) {
+    common.overrides.push_back("rsi.mode=" + mode);
+    if (mode == "axis") common.overrides.push_back("rsi.correction_tag=AK");
+  }
+  const CellConfig cfg = loadConfigOrExit(common, "rsi-probe");
+  signal(SIGINT, onSignal);
+  signal(SIGTERM, onSignal);
+  rsi::RsiEndpoint ep(cfg.rsi, steadyClock());
+  try {
+    ep.start();
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "rsi-probe: %s\n", e.what());
+    return 2;
+  }
+  std::fprintf(stderr, "rsi-probe: listening on %s:%d for %s, holding position (%s)\n", cfg.rsi.listen_address.c_str(),
+               ep.port(), cfg.rsi.robot_address.c_str(), ep.schedulingReport().c_str());
+  std::vector<double> jitter_us;  // |inter-arrival - cycle| per packet
+  const double cycle_us = cfg.rsi.cycle_ms * 1e3;
+  int64_t prev_rx = 0;
+  const auto t0 = std::chrono::steady_clock::now();
+  auto next_print = t0 + std::chrono::seconds(1);
+  rsi::CycleSample cs;
+  while (!g_stop.load() && std::chrono::steady_clock::now() - t0 < std::chrono::duration<double>(duration)) {
+    while (ep.popCycle(cs)) {
+      if (prev_rx) jitter_us.push_back(std::abs(static_cast<double>(cs.rx_ns - prev_rx) * 1e-3 - cycle_us));
+      prev_rx = cs.rx_ns;
+    }
+    if (std::chrono::steady_clock::now() >= next_print) {
+      const auto h = ep.health();
+      std::fprintf(stderr, "rsi-probe: packets %llu answered %llu parse errors %llu foreign %llu late %llu link %s\n",
+                   static_cast<unsigned long long>(h.packets), static_cast<unsigned long long>(h.answered),
+                   static_cast<unsigned long long>(h.parse_errors), static_cast<unsigned long long>(h.dropped_foreign),
+                   static_cast<unsigned long long>(h.late_seen), ep.state().link_up ? "up" : "down");
+      next_print += std::chrono::seconds(1);
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  const auto h = ep.health();
+  ep.stop();
+  std::sort(jitter_us.begin(), jitter_us.end());
+  auto q = [&](double p) {
+    return jitter_us.empty() ? 0.0 : jitter_us[std::min(jitter_us.size() - 1, static_cast<std::size_t>(p * static_cast<double>(jitter_us.size())))];
+  };
+  nlohmann::json missing = nlohmann::json::array();
+  if (h.missing_rist > 0) missing.push_back("RIst");
+  const nlohmann::json j = {{"packets", h.packets},
+                            {"answered", h.answered},
+                            {"ipoc_errors", h.ipoc_gaps},
+                            {"parse_errors", h.parse_errors},
+                            {"dropped_foreign", h.dropped_foreign},
+                            {"late_seen", h.late_seen},
+                            {"max_gap_ms", static_cast<double>(h.max_gap_ns) * 1e-6},
+                            {"jitter_us", {{"p50", q(0.5)}, {"p99", q(0.99)}, {"max", jitter_us.empty() ? 0.0 : jitter_us.back()}}},
+                            {"missing_elements", missing},
+                            {"packets_without_rist", h.missing_rist},
+                            {"max_reply_us", static_cast<double>(h.max_reply_ns) * 1e-3},
+                            {"scheduling", ep.schedulingReport()}};
+  std::ofstream(json_out) << j.dump(1) << "\n";
+  std::cout << j.dump(1) << std::endl;
+  return 0;
+}
