@@ -5,6 +5,23 @@ file(READ ${SIM_YAML} SIM_YAML_TEXT)
 file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/embedded_sim_yaml.cpp
   "// Generated from config/sim.yaml by CMake.\nnamespace cell {\nconst char* embeddedSimYaml() {\n  return R\"bincell_yaml(${SIM_YAML_TEXT})bincell_yaml\";\n}\n}  // namespace cell\n")
 
+# LCM telemetry types, generated at build time.
+file(GLOB LCM_TYPES ${CMAKE_CURRENT_SOURCE_DIR}/lcmtypes/*.lcm)
+set(LCM_GEN_DIR ${CMAKE_CURRENT_BINARY_DIR}/lcmgen)
+set(LCM_GEN_HEADERS)
+foreach(f ${LCM_TYPES})
+  get_filename_component(n ${f} NAME_WE)
+  list(APPEND LCM_GEN_HEADERS ${LCM_GEN_DIR}/bincell/${n}.hpp)
+endforeach()
+find_program(LCM_GEN lcm-gen REQUIRED)
+add_custom_command(OUTPUT ${LCM_GEN_HEADERS}
+  COMMAND ${LCM_GEN} --cpp --cpp-hpath ${LCM_GEN_DIR} ${LCM_TYPES}
+  DEPENDS ${LCM_TYPES} COMMENT "lcm-gen: bincell telemetry types")
+add_custom_target(cell_lcmtypes DEPENDS ${LCM_GEN_HEADERS})
+add_library(cell_lcmtypes_headers INTERFACE)
+target_include_directories(cell_lcmtypes_headers SYSTEM INTERFACE ${LCM_GEN_DIR})
+add_dependencies(cell_lcmtypes_headers cell_lcmtypes)
+
 add_library(cell_controller STATIC
   src/config_loader.cpp
   src/scan_plan.cpp
@@ -13,13 +30,17 @@ add_library(cell_controller STATIC
   src/sim_rig.cpp
   src/cell_controller.cpp
   src/control_socket.cpp
+  src/telemetry.cpp
+  src/telemetry_observer.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/embedded_sim_yaml.cpp)
 target_include_directories(cell_controller PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(cell_controller
   PUBLIC cell_common cell_drivers cell_drivers_mock cell_perception cell_kuka_rsi
-  PRIVATE yaml-cpp spdlog::spdlog nlohmann_json::nlohmann_json)
+  PRIVATE yaml-cpp spdlog::spdlog nlohmann_json::nlohmann_json PkgConfig::LCM)
+target_link_libraries(cell_controller PUBLIC cell_lcmtypes_headers)
+add_dependencies(cell_controller cell_lcmtypes)
 cell_set_warnings(cell_controller)
 
 add_executable(cell-controller src/main.cpp)
-target_link_libraries(cell-controller PRIVATE cell_controller spdlog::spdlog nlohmann_json::nlohmann_json PkgConfig::SYSTEMD)
+target_link_libraries(cell-controller PRIVATE cell_controller spdlog::spdlog nlohmann_json::nlohmann_json PkgConfig::SYSTEMD PkgConfig::LCM)
 cell_set_warnings(cell-controller)

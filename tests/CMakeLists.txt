@@ -29,3 +29,4 @@ cell_add_test(test_cell SOURCES test_cell.cpp LIBS cell_controller nlohmann_json
 add_dependencies(test_cell cell-controller cellctl)
 add_test(NAME "systemd unit: verify and security" COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_systemd_unit.sh ${PROJECT_SOURCE_DIR} ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
 set_tests_properties("systemd unit: verify and security" PROPERTIES SKIP_RETURN_CODE 77)
+cell_add_test(test_telemetry SOURCES test_telemetry.cpp LIBS cell_controller PkgConfig::LCM)

@@ -17,6 +17,7 @@
 #include "controller/config_loader.h"
 #include "controller/control_socket.h"
 #include "controller/sim_rig.h"
+#include "controller/telemetry_observer.h"
 
 namespace {
 std::atomic<bool> g_stop{false};
@@ -31,7 +32,7 @@ void onSignal(int sig) {
 void usage() {
   std::puts(
       "usage: cell-controller [--config FILE] [--set key.path=value]... [--log-level L]\n"
-      "                       [--check-config] [--summary OUT.json] [--seed N]\n"
+      "                       [--check-config] [--summary OUT.json] [--seed N] [--lcm-url URL]\n"
       "  --check-config   validate the configuration and exit (0 valid, 2 invalid)\n"
       "  --summary FILE   write the run summary as JSON");
 }
@@ -59,6 +60,7 @@ int main(int argc, char** argv) {
     if (a == "--check-config") check_only = true;
     else if (a == "--summary" && i + 1 < args.rest.size()) summary_path = args.rest[++i];
     else if (a == "--seed" && i + 1 < args.rest.size()) seed_override = std::stoll(args.rest[++i]);
+    else if (a == "--lcm-url" && i + 1 < args.rest.size()) args.overrides.push_back("telemetry.lcm_url=\"" + args.rest[++i] + "\"");
     else if (a == "--help" || a == "-h") {
       usage();
       return 0;
@@ -137,7 +139,8 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "progress: picked %llu / %d objects\n", static_cast<unsigned long long>(picks_done), total);
       sd_notifyf(0, "STATUS=picked %llu/%d", static_cast<unsigned long long>(picks_done), total);
     };
-    cell::CellController ctl(cfg, rig.devices(), journal, obs);
+    cell::Telemetry telemetry(cfg.telemetry);
+    cell::CellController ctl(cfg, rig.devices(), journal, cell::telemetryObserver(telemetry, total, obs));
     std::unique_ptr<cell::ControlServer> control;
     if (!cfg.controller.control_socket.empty()) {
       control = std::make_unique<cell::ControlServer>(cfg.controller.control_socket, g_pause, g_stop, [&] {
@@ -151,10 +154,12 @@ int main(int argc, char** argv) {
     }
     // A watchdog feeder that only pings while the controller is not faulted.
     std::atomic<bool> done{false};
+    int ticks = 0;
     std::thread feeder([&] {
       while (!done.load()) {
         std::this_thread::sleep_for(std::chrono::milliseconds(50));
         if (g_stop.load()) sd_notify(0, "STOPPING=1");
+        if (++ticks % 20 == 0) cell::publishRsiHealth(telemetry, rig.endpoint());
         if (watchdog && ctl.state() != cell::State::Fault &&
             std::chrono::steady_clock::now() - last_ping > std::chrono::microseconds(watchdog_usec / 2)) {
           sd_notify(0, "WATCHDOG=1");
@@ -195,6 +200,7 @@ int main(int argc, char** argv) {
                {"remaining_objects", remaining},
                {"final_state", cell::toString(final_state)},
                {"robot_stop", cell::rsi::toString(robot_stop)},
+               {"telemetry", {{"sent", telemetry.sent()}, {"dropped", telemetry.dropped()}}},
                {"fault", st.fault},
                {"sim_duration_s", sim_s},
                {"wall_duration_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count()},

@@ -4,6 +4,7 @@
 #include "common/logging.h"
 #include "controller/controller_config.h"
 #include "controller/scan_plan.h"
+#include "controller/telemetry.h"
 #include "drivers/config.h"
 #include "kuka_rsi/config.h"
 #include "perception/config.h"
@@ -23,6 +24,7 @@ struct CellConfig {
   SimRobotConfig sim_robot;
   GripperConfig gripper;
   ControllerConfig controller;
+  TelemetryConfig telemetry;
 
   template <class V>
   void visit(V& v) {
@@ -38,6 +40,7 @@ struct CellConfig {
     v("sim_robot", sim_robot);
     v("gripper", gripper);
     v("controller", controller);
+    v("telemetry", telemetry);
   }
   /// Cross-key checks that one key's range cannot express. Throws ConfigError.
   void validate() const { scanner.validate(); }

@@ -1,0 +1,98 @@
+#include <catch2/catch.hpp>
+#include <bincell/cell_state_t.hpp>
+#include <bincell/detections_t.hpp>
+#include <bincell/pick_result_t.hpp>
+#include <bincell/rsi_health_t.hpp>
+#include <lcm/lcm-cpp.hpp>
+#include <thread>
+
+#include "controller/cell_controller.h"
+#include "controller/config_loader.h"
+#include "controller/sim_rig.h"
+#include "controller/telemetry_observer.h"
+
+using namespace cell;
+
+namespace {
+struct Collector {
+  std::vector<std::string> states;
+  int picks_ok = 0;
+  int detections = 0;
+  int health = 0;
+  int corrupt = 0;
+  void onState(const lcm::ReceiveBuffer*, const std::string&, const bincell::cell_state_t* m) { states.push_back(m->state); }
+  void onPick(const lcm::ReceiveBuffer*, const std::string&, const bincell::pick_result_t* m) { picks_ok += m->success ? 1 : 0; }
+  void onDet(const lcm::ReceiveBuffer*, const std::string&, const bincell::detections_t* m) {
+    detections += m->n;
+    if (m->stages < 5) ++corrupt;
+  }
+  void onHealth(const lcm::ReceiveBuffer*, const std::string&, const bincell::rsi_health_t*) { ++health; }
+};
+}  // namespace
+
+TEST_CASE("Telemetry over memq: transitions, picks, detections and RSI health from a run") {
+  CellConfig cfg = loadConfig(BINCELL_SOURCE_DIR "/tests/data/cell_test.yaml",
+                              {"sim.objects=2", "controller.journal=/tmp/bincell_tm_journal.jsonl", "telemetry.lcm_url=memq://"});
+  std::remove(cfg.controller.journal.c_str());
+  SimRig rig(cfg);
+  rig.start(cfg.sim.seed);
+  Telemetry tm(cfg.telemetry);
+  REQUIRE(tm.enabled());
+  Collector col;
+  tm.bus()->subscribe("BINCELL_STATE", &Collector::onState, &col);
+  tm.bus()->subscribe("BINCELL_PICK", &Collector::onPick, &col);
+  tm.bus()->subscribe("BINCELL_DETECTIONS", &Collector::onDet, &col);
+  tm.bus()->subscribe("BINCELL_RSI", &Collector::onHealth, &col);
+  std::atomic<bool> done{false};
+  std::thread handler([&] {
+    while (!done.load()) tm.bus()->handleTimeout(20);
+  });
+  Journal journal(cfg.controller.journal);
+  CellController ctl(cfg, rig.devices(), journal, telemetryObserver(tm, rig.objectsTotal()));
+  std::atomic<bool> stop{false};
+  CHECK(ctl.run(stop) == State::Done);
+  publishRsiHealth(tm, rig.endpoint());
+  for (int i = 0; i < 100 && col.health == 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  done.store(true);
+  handler.join();
+  CHECK(col.picks_ok == 2);
+  CHECK(col.detections >= 2);
+  CHECK(col.corrupt == 0);
+  CHECK(col.health == 1);
+  REQUIRE_FALSE(col.states.empty());
+  CHECK(col.states.front() == "WaitRobot");
+  CHECK(col.states.back() == "Done");
+  CHECK(tm.dropped() == 0);
+}
+
+TEST_CASE("A full telemetry queue drops and counts instead of blocking; a corrupt message is rejected") {
+  TelemetryConfig c;
+  c.lcm_url = "memq://";
+  c.queue_capacity = 1;
+  Telemetry tm(c);
+  int ok = 0;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int i = 0; i < 5000; ++i) ok += tm.publish("X", std::vector<uint8_t>(64, 1)) ? 1 : 0;
+  CHECK(std::chrono::steady_clock::now() - t0 < std::chrono::seconds(2));
+  CHECK(tm.dropped() > 0);
+  CHECK(static_cast<uint64_t>(ok) + tm.dropped() == 5000);
+  // Decoding a truncated or garbage buffer fails cleanly.
+  bincell::cell_state_t m;
+  m.state = "Scan";
+  std::vector<uint8_t> buf(static_cast<std::size_t>(m.getEncodedSize()));
+  m.encode(buf.data(), 0, static_cast<int>(buf.size()));
+  bincell::cell_state_t back;
+  CHECK(back.decode(buf.data(), 0, static_cast<int>(buf.size())) > 0);
+  CHECK(back.state == "Scan");
+  CHECK(back.decode(buf.data(), 0, static_cast<int>(buf.size()) / 2) < 0);
+  buf[0] ^= 0xFF;  // wrong fingerprint
+  CHECK(back.decode(buf.data(), 0, static_cast<int>(buf.size())) < 0);
+  TelemetryConfig off;
+  off.lcm_url = "";
+  Telemetry none(off);
+  CHECK_FALSE(none.enabled());
+  CHECK_FALSE(none.publish("X", {}));
+  TelemetryConfig bad;
+  bad.lcm_url = "nonsense://x";
+  CHECK_THROWS(Telemetry(bad));
+}
