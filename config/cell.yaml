@@ -68,6 +68,94 @@ scan:                        # the laser sweep over the bin (along bin y; the li
   speed_mps: 0.09            # 0.001 .. 2; profile spacing = speed / scanner.rate_hz
   abc_deg: [0, 0, 180]       # flange orientation in the bin frame (C = 180: looking down)
 
+perception:
+  crop: {wall_margin_m: 0.006, floor_margin_m: 0.003}   # drop points near inner walls / below this height
+  voxel_m: 0.002             # voxel down-sampling edge
+  outliers: {k: 8, std_mul: 2.0}   # statistical outlier removal: k neighbours, mean + std_mul * sigma
+  normal_radius_m: 0.005     # PCA normals and curvature from neighbours within this radius
+  region_profile: general    # pellets | general: which region-growing thresholds to use
+  pellets: {angle_deg: 15, curvature: 0.04, min_size: 40, max_size: 200000}
+  general: {angle_deg: 20, curvature: 0.05, min_size: 60, max_size: 400000}
+  planar_curvature_max: 0.004  # patch PCA surface variation below this: a planar (top) face
+  estimator:
+    method: msac             # msac | ransac | deterministic | pcl (reference, slow)
+    inlier_m: 0.0008         # metric inlier threshold |distance to axis - r|
+    normal_deg: 20           # normal-angle inlier test
+    confidence: 0.999        # adaptive iteration count
+    max_iterations: 2000
+    min_radius_m: 0.004      # radius search range (no prior size needed inside it)
+    max_radius_m: 0.08
+    seed: 1
+    known_radius_m: 0.012    # deterministic baseline only: the object's size
+    known_length_m: 0.05
+  top_face:                  # standing objects: circles in the camera image
+    prior_slope: 0.5         # radius prior = slope * min(patch length, breadth) + intercept
+    prior_intercept: 0.0005
+    prior_tolerance: 0.3     # Hough radius range: prior * (1 +- tolerance)
+    mask_margin_px: 12
+    clahe_clip: 2.0
+    canny_high: 60
+    accumulator: 12
+    max_tilt_deg: 35         # steeper planar patches are end caps, not top faces
+  graspability: {cup_diameter_m: 0.016, min_extent_factor: 1.0}
+  disturbance: {threshold: 25, open_px: 2, dilate_px: 6, min_changed_px: 30}
+
+rsi:                         # the robot link (see config/rsi/ for the robot side)
+  listen_address: 192.168.10.10   # this PC's address on the robot network (numeric)
+  listen_port: 49152
+  robot_address: 192.168.10.11    # only packets from here are answered; others dropped and counted
+  sentype: ImFree            # = SENTYPE of the robot-side config
+  mode: cartesian            # cartesian | axis
+  correction_tag: RKorr      # RKorr (cartesian); AK or AKorr (axis), as the robot config names it
+  send_stop: true            # the robot config declares <Stop>
+  stop_tag: Stop
+  digout_tag: DiO            # vacuum valve output
+  digin_tag: DiL             # vacuum sensor input
+  digin_bit: 0
+  cycle_ms: 4                # 4 (RSI 3.x #IPO_FAST) or 12 (#IPO, KR C2)
+  link_timeout_ms: 100       # silence after which the link counts as lost (hold, then stop)
+  rt_priority: 80            # SCHED_FIFO priority of the RSI thread (needs CAP_SYS_NICE)
+  cpu: -1                    # pin the RSI thread to this CPU; -1: no pinning
+  lock_memory: true          # mlockall (needs CAP_IPC_LOCK)
+  workspace_min_m: [0.2, -0.6, 0.0]   # box the flange can never leave, base frame
+  workspace_max_m: [1.2, 0.6, 1.4]
+  limits:                    # trajectory limits and the per-cycle clamp
+    max_velocity_mps: 0.25
+    max_acceleration_mps2: 1.0
+    max_jerk_mps3: 10.0
+    max_angular_velocity_dps: 45
+    max_angular_acceleration_dps2: 180
+    max_angular_jerk_dps3: 1800
+    max_step_mm: 1.2         # no correction changes by more than this per cycle
+    max_step_deg: 0.3
+
+gripper:
+  rod_radius_m: 0.012        # the rod as a cylinder in the approachability checks
+  rod_length_m: 0.25
+  clearance_m: 0.003
+  vacuum_confirm_ms: 60      # wait for the vacuum sensor after switching on
+
+controller:
+  approach_distance_m: 0.06  # straight descent along the approach normal
+  press_depth_m: 0.002       # past the estimated surface
+  safe_height_m: 0.45
+  max_tilt_deg: 45           # approachability: largest tilt searched for cylinders
+  max_face_tilt_deg: 8       # ... and for top faces
+  tilt_step_deg: 5
+  max_retries: 2             # retries of a failed pick inside its uncertainty
+  retry_offset_m: 0.002
+  max_scans_without_pick: 2  # stop when fresh scans keep finding nothing pickable
+  robot_timeout_ms: 5000     # waiting for the first RSI packet
+  motion_timeout_s: 60
+  journal: /var/lib/bincell/journal.jsonl   # append-only, fsync per pick; counters resume from it
+  place_pose: {xyz_m: [0.65, 0.42, 0.45], abc_deg: [0, 0, 180]}   # flange pose where parts are released
+  control_socket: /run/bincell/control.sock   # cellctl status|pause|resume|stop ("" = none)
+
+telemetry:
+  lcm_url: "udpm://239.255.76.67:7667?ttl=1"   # "" disables; ttl=0 keeps it on this machine
+  queue_capacity: 512        # messages beyond this are dropped and counted, never waited for
+  channel_prefix: BINCELL_
+
 sim:                         # used only by the simulated backends
   seed: 1
   objects: 20                # 0 .. 200
