@@ -281,16 +281,36 @@ void finishFit(const Cloud& patch, CylinderFit& f) {
     const Eigen::Vector3d radial = w - along[i].first * f.axis;
     if (radial.norm() > 1e-12) radial_sum += radial.normalized();
   }
-  const double tmin = along[best_begin].first;
-  const double tmax = along[best_end - 1].first;
+  // Ends from the 1 % and 99 % quantiles: a stray point at an end cannot move the middle,
+  // and for points spread along the axis the quantile span is 98 % of the length.
+  const std::size_t n_run = best_end - best_begin;
+  const std::size_t q = n_run >= 50 ? n_run / 100 : 0;
+  const double tmin = along[best_begin + q].first;
+  const double tmax = along[best_end - 1 - q].first;
   std::sort(kept.begin(), kept.end());
   f.inliers = std::move(kept);
-  f.length = tmax - tmin;
+  f.length = (tmax - tmin) / (1.0 - 2.0 * static_cast<double>(q) / static_cast<double>(n_run));
   f.axis_point += 0.5 * (tmin + tmax) * f.axis;
-  // The approach normal is the mean radial direction of the visible surface.
+  // The approach normal points at the middle of the visible arc: the midpoint of the 1 % and
+  // 99 % quantiles of the inliers' angles about the axis (far less noisy than their mean).
   Eigen::Vector3d u = radial_sum - radial_sum.dot(f.axis) * f.axis;
   if (u.norm() < 1e-9) u = f.axis.unitOrthogonal();
-  f.approach_normal = u.normalized();
+  u.normalize();
+  const Eigen::Vector3d v = f.axis.cross(u);
+  std::vector<double> ang;
+  ang.reserve(f.inliers.size());
+  for (int k : f.inliers) {
+    const Eigen::Vector3d w = patch.xyz[k].cast<double>() - f.axis_point;
+    const Eigen::Vector3d r = w - w.dot(f.axis) * f.axis;
+    if (r.norm() > 1e-12) ang.push_back(std::atan2(r.dot(v), r.dot(u)));
+  }
+  double mid = 0;
+  if (ang.size() >= 10) {
+    std::sort(ang.begin(), ang.end());
+    const std::size_t lo = ang.size() / 100, hi = ang.size() - 1 - ang.size() / 100;
+    mid = 0.5 * (ang[lo] + ang[hi]);
+  }
+  f.approach_normal = (std::cos(mid) * u + std::sin(mid) * v).normalized();
   f.centroid = f.axis_point + f.radius * f.approach_normal;
 }
 

@@ -1,0 +1,1 @@
+<Rob Type="KUKA"><Dat TaskType="b"><ComStatus>continuous</ComStatus><RIst X="93.9" Y="-347.9" Z="1844.9" A="-126.9" B="24.9" C="-28.2"/><IPOC>680309708</IPOC><BMode>3</BMode></Dat></Rob>

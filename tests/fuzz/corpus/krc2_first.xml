@@ -1,0 +1,1 @@
+<Rob Type="KUKA"><IPOC>680309696</IPOC></Rob>

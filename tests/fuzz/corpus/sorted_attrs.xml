@@ -1,0 +1,1 @@
+<Rob TYPE="KUKA"><RIst A="0.0" B="0.0" C="0.0" X="500.0" Y="0.0" Z="700.0" /><Delay D="2" /><IPOC>17</IPOC></Rob>
