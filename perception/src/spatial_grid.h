@@ -34,39 +34,35 @@ class SpatialGrid {
   void radius(const Eigen::Vector3f& q, float r, std::vector<int>& out) const {
     out.clear();
     const float r2 = r * r;
-    const int cx = coord(q.x()), cy = coord(q.y()), cz = coord(q.z());
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          const auto it = ranges_.find(pack(cx + dx, cy + dy, cz + dz));
-          if (it == ranges_.end()) continue;
-          for (int k = it->second.first; k < it->second.second; ++k) {
-            const int idx = order_[k];
-            if ((pts_[idx] - q).squaredNorm() <= r2) out.push_back(idx);
-          }
-        }
+    forEachCandidate(q, [&](int idx) {
+      if ((pts_[idx] - q).squaredNorm() <= r2) out.push_back(idx);
+    });
   }
 
   /// Up to k nearest neighbours within the 27 cells (excluding `self`), distances returned.
   void knn(const Eigen::Vector3f& q, int k, int self, std::vector<std::pair<float, int>>& out) const {
     out.clear();
-    const int cx = coord(q.x()), cy = coord(q.y()), cz = coord(q.z());
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          const auto it = ranges_.find(pack(cx + dx, cy + dy, cz + dz));
-          if (it == ranges_.end()) continue;
-          for (int j = it->second.first; j < it->second.second; ++j) {
-            const int idx = order_[j];
-            if (idx != self) out.emplace_back((pts_[idx] - q).squaredNorm(), idx);
-          }
-        }
+    forEachCandidate(q, [&](int idx) {
+      if (idx != self) out.emplace_back((pts_[idx] - q).squaredNorm(), idx);
+    });
     const std::size_t kk = std::min<std::size_t>(static_cast<std::size_t>(k), out.size());
     std::partial_sort(out.begin(), out.begin() + static_cast<long>(kk), out.end());
     out.resize(kk);
   }
 
  private:
+  // Every point in the 3 x 3 x 3 cells around q.
+  template <class F>
+  void forEachCandidate(const Eigen::Vector3f& q, F&& f) const {
+    const int cx = coord(q.x()), cy = coord(q.y()), cz = coord(q.z());
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          const auto it = ranges_.find(pack(cx + dx, cy + dy, cz + dz));
+          if (it == ranges_.end()) continue;
+          for (int j = it->second.first; j < it->second.second; ++j) f(order_[j]);
+        }
+  }
   int coord(float v) const { return static_cast<int>(std::floor(v * inv_)); }
   static uint64_t pack(int x, int y, int z) {
     return (static_cast<uint64_t>(static_cast<uint32_t>(x + (1 << 20)) & 0x1FFFFF) << 42) |
