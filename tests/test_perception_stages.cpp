@@ -230,3 +230,20 @@ TEST_CASE("Graspability and approach pose") {
   CHECK((T.linear().col(0) - Eigen::Vector3d(1, 0, 0)).norm() < 1e-12);
   CHECK(T.linear().determinant() == Approx(1.0));
 }
+
+TEST_CASE("MSAC on a voxel-down-sampled patch keeps the whole visible length") {
+  // Voxel centroids come in rows a voxel apart along the axis: the tail trimming must not
+  // mistake the gaps between rows for the object's ends.
+  Rng rng(21);
+  const Eigen::Vector3d a = Eigen::Vector3d(0.3, 1.0, 0.02).normalized();
+  Cloud raw = cylinderPatch(rng, {0.6, 0.0, 0.012}, a, 0.012, 0.05, 20000, 0.0001, 0.0);
+  Cloud vox = voxelDownsample(raw, 0.002);
+  estimateNormals(vox, 0.005, Eigen::Vector3f(0.6f, 0.0f, 1.0f));
+  for (auto& n : vox.normals)
+    if (std::isnan(n.x())) n = Eigen::Vector3f::UnitZ();
+  const auto fit = makeEstimator(EstimatorConfig{})->fit(vox);
+  REQUIRE(fit);
+  CHECK(fit->length == Approx(0.05).margin(0.003));
+  CHECK(fit->inliers.size() > vox.size() * 8 / 10);
+  CHECK(fit->radius == Approx(0.012).margin(0.0003));
+}

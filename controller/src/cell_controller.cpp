@@ -353,6 +353,8 @@ State CellController::doCheck() {
     if (c.status != Candidate::Pending) continue;
     if (!c.det.graspable) {
       c.status = Candidate::Skipped;
+      spdlog::debug("cell: candidate {} ({}) not graspable: extent {:.1f} x {:.1f} mm", i, c.det.kind,
+                    c.det.extent_along_m * 1e3, c.det.extent_across_m * 1e3);
       continue;
     }
     RodHit why = RodHit::None;
@@ -360,7 +362,9 @@ State CellController::doCheck() {
     if (!a) {
       c.status = Candidate::Skipped;
       ++stats_.skipped_unreachable;
-      spdlog::debug("cell: candidate {} not approachable ({})", i, why == RodHit::Wall ? "wall" : "object");
+      spdlog::debug("cell: candidate {} ({}, r {:.1f} mm, at {:.3f} {:.3f} {:.3f}, normal z {:.2f}) not approachable ({})", i,
+                    c.det.kind, c.det.radius_m * 1e3, c.det.centroid.x(), c.det.centroid.y(), c.det.centroid.z(),
+                    c.det.approach_normal.z(), why == RodHit::Wall ? "wall" : "object");
       continue;
     }
     current_ = static_cast<int>(i);

@@ -235,10 +235,15 @@ void finishFit(const Cloud& patch, CylinderFit& f) {
     }
     b = e;
   }
-  // Trim sparse tails: 1 mm bins along the run; the object is the longest stretch of bins
-  // holding at least a quarter of the median bin count.
+  // Trim sparse tails: bins along the run; the object is the longest stretch of bins holding
+  // at least a quarter of the median bin count. Bins are at least 1 mm and twice the widest
+  // gap inside the central 80 % of the run, so that voxel rows never leave empty bins.
   {
-    constexpr double kBin = 0.001;
+    const std::size_t n_core = best_end - best_begin;
+    double core_gap = 0;
+    for (std::size_t i = best_begin + n_core / 10 + 1; i < best_begin + (9 * n_core) / 10; ++i)
+      core_gap = std::max(core_gap, along[i].first - along[i - 1].first);
+    const double kBin = std::max(0.001, 2.0 * core_gap);
     const double t0 = along[best_begin].first;
     const int nbins = static_cast<int>((along[best_end - 1].first - t0) / kBin) + 1;
     std::vector<int> counts(static_cast<std::size_t>(nbins), 0);
