@@ -66,7 +66,7 @@ std::vector<nlohmann::json> readJournal(const std::string& path) {
 }
 }  // namespace
 
-TEST_CASE("A full bin is emptied over the real RSI path; every pick is journaled") {
+TEST_CASE("A full bin is emptied over the real RSI path - every pick is journaled") {
   const CellConfig cfg = testConfig();
   const Result r = runCell(cfg);
   CHECK(r.state == State::Done);
@@ -105,7 +105,7 @@ TEST_CASE("A failed pick is retried inside its uncertainty and then succeeds") {
   CHECK(r.stats.pick_attempts > r.stats.picked);
 }
 
-TEST_CASE("Robot link lost mid-pick: hold and a clean stop, the journal intact") {
+TEST_CASE("Robot link lost mid-pick: hold and a clean stop / the journal intact") {
   const CellConfig cfg = testConfig();
   const Result r = runCell(cfg, [](SimRig& rig, CellController& ctl, std::atomic<bool>&) {
     while (ctl.state() != State::Pick && ctl.state() != State::Fault && ctl.state() != State::Done)
@@ -118,7 +118,7 @@ TEST_CASE("Robot link lost mid-pick: hold and a clean stop, the journal intact")
   for (const auto& j : readJournal(cfg.controller.journal)) CHECK(j.contains("success"));
 }
 
-TEST_CASE("Camera timeouts fall back to re-scans; the bin is still emptied") {
+TEST_CASE("Camera timeouts fall back to re-scans - the bin is still emptied") {
   const CellConfig cfg = testConfig({"sim.camera_faults.timeout_probability=1.0", "camera.timeout_ms=20"});
   const Result r = runCell(cfg);
   CHECK(r.state == State::Done);
@@ -194,7 +194,7 @@ std::size_t countLines(const std::string& path) {
 const std::string kDaemon = std::string(BINCELL_BIN_DIR) + "/cell-controller";
 }  // namespace
 
-TEST_CASE("kill -9 mid-run, then a restart resumes from the journal with no completed pick lost") {
+TEST_CASE("kill -9 mid-run / then a restart resumes from the journal with no completed pick lost") {
   const std::string journal = "/tmp/bincell_kill9_" + std::to_string(::getpid()) + ".jsonl";
   std::remove(journal.c_str());
   const pid_t pid = spawn({kDaemon, "--config", kConfig, "--set", "controller.journal=" + journal, "--set", "sim.objects=6"});
@@ -226,7 +226,7 @@ TEST_CASE("kill -9 mid-run, then a restart resumes from the journal with no comp
   CHECK(last["pick"].get<int>() > static_cast<int>(before));  // numbering continues after the restart
 }
 
-TEST_CASE("systemd notify: READY=1, WATCHDOG=1 at the interval, STOPPING=1 on SIGTERM; exit 0") {
+TEST_CASE("systemd notify: READY=1 / WATCHDOG=1 at the interval / STOPPING=1 on SIGTERM - exit 0") {
   const std::string sock = "/tmp/bincell_notify_" + std::to_string(::getpid());
   ::unlink(sock.c_str());
   const int fd = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
@@ -277,7 +277,7 @@ TEST_CASE("systemd notify: READY=1, WATCHDOG=1 at the interval, STOPPING=1 on SI
   ::unlink(sock.c_str());
 }
 
-TEST_CASE("Control socket: status, pause, resume and stop through cellctl") {
+TEST_CASE("Control socket: status / pause / resume and stop through cellctl") {
   const std::string sock = "/tmp/bincell_ctl_" + std::to_string(::getpid()) + ".sock";
   const pid_t pid = spawn({kDaemon, "--config", kConfig, "--set", "sim.objects=3", "--set", "controller.control_socket=" + sock,
                            "--set", "controller.journal=/tmp/bincell_ctl_journal.jsonl"});

@@ -32,7 +32,7 @@ TEST_CASE("The embedded sim.yaml and the shipped configs load") {
   CHECK(real.camera.backend == "aravis");
 }
 
-TEST_CASE("Unknown key names the key path, file and line") {
+TEST_CASE("Unknown key names the key path / file and line") {
   const auto f = writeTemp("unknown", "sim:\n  seed: 3\n  objcts: 5\n");
   const std::string e = errorOf(f);
   CHECK_THAT(e, Catch::Contains(f + ":3:"));
@@ -53,7 +53,7 @@ TEST_CASE("Wrong type names the key and line") {
   CHECK_THAT(errorOf(h), Catch::Contains("sim.objects") && Catch::Contains("integer"));
 }
 
-TEST_CASE("Out of range names the key, line and allowed range") {
+TEST_CASE("Out of range names the key / line and allowed range") {
   const auto f = writeTemp("range", "logging:\n  level: info\nsim:\n  objects: 500\n");
   const std::string e = errorOf(f);
   CHECK_THAT(e, Catch::Contains(f + ":4:"));
@@ -77,7 +77,7 @@ TEST_CASE("Missing required key names the key and the line of its parent") {
   CHECK_THAT(e, Catch::Contains(f + ":"));
 }
 
-TEST_CASE("Overrides with --set, and bad --set arguments") {
+TEST_CASE("Overrides with --set / and bad --set arguments") {
   const cell::CellConfig c = cell::loadConfig("", {"sim.objects=7", "sim.lockstep=true"});
   CHECK(c.sim.objects == 7);
   CHECK(c.sim.lockstep);

@@ -24,7 +24,7 @@ Eigen::Matrix3d rx(double c) {
 }
 }  // namespace
 
-TEST_CASE("KUKA A,B,C is Rz(A) Ry(B) Rx(C)") {
+TEST_CASE("KUKA A B C is Rz(A) Ry(B) Rx(C)") {
   // Hand-computed: A = 90 deg turns x onto y; B = 90 deg turns x onto -z; C = 90 turns y onto z.
   const Eigen::Matrix3d a90 = cell::rotationFromAbc(deg2rad(90), 0, 0);
   CHECK((a90 * Eigen::Vector3d::UnitX() - Eigen::Vector3d::UnitY()).norm() < 1e-12);

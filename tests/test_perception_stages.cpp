@@ -58,7 +58,7 @@ TEST_CASE("ScanAssembler maps L points through the interpolated flange pose and 
   CHECK(std::isnan(out.xyz[2].x()));
 }
 
-TEST_CASE("Crop keeps the bin interior and drops walls, floor and outside") {
+TEST_CASE("Crop keeps the bin interior and drops walls / floor and outside") {
   BinGeometry bin;  // inner 0.6 x 0.4 at (0.65, 0, 0)
   CropConfig cfg;
   OrganizedCloud oc;
@@ -97,7 +97,7 @@ TEST_CASE("Statistical outlier removal drops isolated points and keeps the surfa
   for (const auto& p : f.xyz) CHECK(std::abs(p.z()) < 1e-6f);
 }
 
-TEST_CASE("Normals: a plane has its normal and zero curvature, a cylinder radial normals") {
+TEST_CASE("Normals: a plane has its normal and zero curvature / a cylinder radial normals") {
   Cloud c;
   addPlane(c, {0, 0, 0}, {1, 0, 0}, {0, 1, 0}, 0.002, 20);
   estimateNormals(c, 0.005, {0, 0, 1});
@@ -168,7 +168,7 @@ TEST_CASE("Patch PCA: planar versus curved") {
   CHECK(pp.length == Approx(0.022).margin(1e-6));
 }
 
-TEST_CASE("MSAC recovers radius and axis without prior size, with 30 % outliers") {
+TEST_CASE("MSAC recovers radius and axis without prior size / with 30 % outliers") {
   EstimatorConfig cfg;
   int checked = 0;
   for (double r : {0.008, 0.012, 0.02, 0.035}) {
@@ -195,7 +195,7 @@ TEST_CASE("MSAC recovers radius and axis without prior size, with 30 % outliers"
   CHECK(checked == 12);
 }
 
-TEST_CASE("RANSAC, the deterministic baseline and the PCL reference on a clean patch") {
+TEST_CASE("RANSAC / the deterministic baseline and the PCL reference on a clean patch") {
   Rng rng(5);
   const Eigen::Vector3d a(1, 0, 0);
   const Cloud patch = cylinderPatch(rng, {0.5, 0, 0.012}, a, 0.012, 0.05, 2000, 0.0001, 0.0);

@@ -64,7 +64,7 @@ TEST_CASE("Packets from another address are dropped and counted") {
   CHECK(ep.health().packets == 0);
 }
 
-TEST_CASE("Duplicated and reordered packets: each answered with its own IPOC, gaps counted; bursts answer the newest") {
+TEST_CASE("Duplicated and reordered packets: each answered with its own IPOC / gaps counted - bursts answer the newest") {
   RsiEndpoint ep(testConfig(), steadyClock());
   ep.start();
   RsiPeer peer(ep.port());
@@ -84,7 +84,7 @@ TEST_CASE("Duplicated and reordered packets: each answered with its own IPOC, ga
   CHECK(h.answered - before + h.stale_skipped == 50);
 }
 
-TEST_CASE("Late answers reported by the robot are counted; parse errors with an IPOC are still answered") {
+TEST_CASE("Late answers reported by the robot are counted - parse errors with an IPOC are still answered") {
   RsiEndpoint ep(testConfig(), steadyClock());
   ep.start();
   RsiPeer peer(ep.port());
@@ -105,7 +105,7 @@ TEST_CASE("Late answers reported by the robot are counted; parse errors with an 
   CHECK(ep.health().parse_result[static_cast<int>(ParseResult::BadNumber)] == 2);
 }
 
-TEST_CASE("Axis-only robot config: answered, holding position, missing RIst reported; AK tag") {
+TEST_CASE("Axis-only robot config: answered / holding position / missing RIst reported - AK tag") {
   RsiConfig c = testConfig();
   c.mode = "axis";
   c.correction_tag = "AK";
@@ -147,7 +147,7 @@ TEST_CASE("Motion: a trajectory is streamed as absolute corrections within the s
   CHECK(ep.state().trajectory_done);
 }
 
-TEST_CASE("Link loss mid-motion: hold, then a returning robot starts a new session; clean stop sends Stop=1") {
+TEST_CASE("Link loss mid-motion: hold / then a returning robot starts a new session - clean stop sends Stop=1") {
   RsiEndpoint ep(testConfig(), steadyClock());
   ep.start();
   RsiPeer peer(ep.port());
@@ -210,7 +210,7 @@ TEST_CASE("Corrections never exceed the step limit or leave the workspace (prope
   }
 }
 
-TEST_CASE("Trajectories keep velocity, acceleration and jerk within the limits") {
+TEST_CASE("Trajectories keep velocity / acceleration and jerk within the limits") {
   MotionLimits l;
   Trajectory t;
   const Pose a = poseFromXyzAbc({0.5, 0, 0.7}, {0, 0, 180});

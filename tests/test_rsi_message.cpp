@@ -36,7 +36,7 @@ TEST_CASE("Cartesian and axis data in the usual attribute order") {
   CHECK(f.unknown_elements == 0);
 }
 
-TEST_CASE("Sorted attributes, spaces before />, TYPE instead of Type, Delay") {
+TEST_CASE("Sorted attributes / spaces before /> / TYPE instead of Type / Delay") {
   const std::string p =
       "<Rob TYPE=\"KUKA\"><RIst A=\"0.0\" B=\"0.0\" C=\"0.0\" X=\"500.0\" Y=\"0.0\" Z=\"700.0\" /><Delay D=\"2\" "
       "/><IPOC>17</IPOC></Rob>";
@@ -49,7 +49,7 @@ TEST_CASE("Sorted attributes, spaces before />, TYPE instead of Type, Delay") {
   CHECK(std::string(f.ipoc.data()) == "17");
 }
 
-TEST_CASE("Axis data only, technology, IO and custom tags, irregular spacing") {
+TEST_CASE("Axis data only / technology / IO and custom tags / irregular spacing") {
   const std::string p =
       "<Rob Type=\"KUKA\"><AIPos A1=\"10.0\" A2=\"-95.0\" A3=\"95.0\" A4=\"0.0\" A5=\"5.0\" A6=\"0.0\"/><ASPos "
       "A1=\"10.0\" A2=\"-95.0\" A3=\"95.0\" A4=\"0.0\" A5=\"5.0\" A6=\"0.0\"/><Delay D=\"1\"/><Tech C11=\"0.0\" "
@@ -65,7 +65,7 @@ TEST_CASE("Axis data only, technology, IO and custom tags, irregular spacing") {
   CHECK(std::string(f.ipoc.data()) == "800004");
 }
 
-TEST_CASE("KR C2: nested Dat, status tags, and the IPOC-only first packet") {
+TEST_CASE("KR C2: nested Dat / status tags / and the IPOC-only first packet") {
   const std::string p =
       "<Rob Type=\"KUKA\"><Dat TaskType=\"b\"><ComStatus>continuous</ComStatus><RIst X=\"93.9\" Y=\"-347.9\" "
       "Z=\"1844.9\" A=\"-126.9\" B=\"24.9\" C=\"-28.2\"/><IPOC>680309708</IPOC><BMode>3</BMode></Dat></Rob>";
@@ -79,7 +79,7 @@ TEST_CASE("KR C2: nested Dat, status tags, and the IPOC-only first packet") {
   CHECK(std::string(f.ipoc.data()) == "680309696");
 }
 
-TEST_CASE("Whitespace and newlines between elements, a trailing newline, 1 to 6 decimals") {
+TEST_CASE("Whitespace and newlines between elements / a trailing newline / 1 to 6 decimals") {
   const std::string p =
       "  <Rob Type=\"KUKA\">\n  <RIst X=\"1.5\" Y=\"2.25\" Z=\"3.125\" A=\"4.0625\" B=\"5.03125\" C=\"6.015625\" />\n"
       "\t<DiL> 5 </DiL>\r\n  <IPOC>\n 42 \n</IPOC>\n</Rob>\n";
@@ -123,7 +123,7 @@ TEST_CASE("Malformed input returns a reason and never crashes") {
   CHECK_FALSE(f.has_rist);
 }
 
-TEST_CASE("Every truncation of a valid packet is rejected without crashing; random bytes too") {
+TEST_CASE("Every truncation of a valid packet is rejected without crashing - random bytes too") {
   const std::string p =
       "<Rob Type=\"KUKA\"><RIst X=\"612.5\" Y=\"-40.25\" Z=\"455.0\" A=\"179.5\" B=\"0.25\" C=\"-179.75\"/>"
       "<Delay D=\"0\"/><IPOC>4815162342</IPOC></Rob>";
@@ -141,7 +141,7 @@ TEST_CASE("Every truncation of a valid packet is rejected without crashing; rand
   CHECK(ok < 20000);  // most mutations are caught; none crash (ASan runs this too)
 }
 
-TEST_CASE("Sen: fixed 6 decimals, configured tags, IPOC verbatim") {
+TEST_CASE("Sen: fixed 6 decimals / configured tags / IPOC verbatim") {
   SenSchema s;
   SenFrame sen;
   sen.correction = {0.125, 0.0, -0.5, 0.0000004, -0.0000006, 1234.5};

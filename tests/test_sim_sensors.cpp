@@ -55,7 +55,7 @@ TEST_CASE("24-bit profile counter wraps and gaps count lost profiles") {
                                           kProfileCounterMask, 0, 1});
 }
 
-TEST_CASE("Same seed gives byte-identical truth, scan and image") {
+TEST_CASE("Same seed gives byte-identical truth / scan and image") {
   SmallCell c;
   auto run = [&](uint64_t seed, std::string& truth, std::vector<float>& z, std::vector<uint8_t>& px) {
     sim::SimCell cell(c.bin, c.frames, c.camera, c.scanner, c.sim);
@@ -89,7 +89,7 @@ TEST_CASE("Same seed gives byte-identical truth, scan and image") {
   CHECK(i1 == i2);
 }
 
-TEST_CASE("Mock scanner faults: timeouts, lost and duplicated profiles, disconnect, corruption") {
+TEST_CASE("Mock scanner faults: timeouts / lost and duplicated profiles / disconnect / corruption") {
   SmallCell c;
   sim::SimCell cell(c.bin, c.frames, c.camera, c.scanner, c.sim);
   cell.generate(2);
@@ -157,7 +157,7 @@ TEST_CASE("Mock scanner faults: timeouts, lost and duplicated profiles, disconne
   CHECK(scanner.counters().corrupt == 1);
 }
 
-TEST_CASE("Mock camera: frame ids, drops, jitter, settings and disconnect") {
+TEST_CASE("Mock camera: frame ids / drops / jitter / settings and disconnect") {
   SmallCell c;
   sim::SimCell cell(c.bin, c.frames, c.camera, c.scanner, c.sim);
   cell.generate(4);

@@ -86,7 +86,7 @@ TEST_CASE("Surface distance is exact for cylinders") {
   CHECK(o.surfaceDistance({0.04, 0, 0}) == Approx(-0.01));
 }
 
-TEST_CASE("Scanner: a flat floor gives the analytic range, and occlusion hides points") {
+TEST_CASE("Scanner: a flat floor gives the analytic range / and occlusion hides points") {
   ScannerConfig sc;
   sc.points_per_profile = 101;
   SimConfig simc;
@@ -133,7 +133,7 @@ TEST_CASE("Scanner: a flat floor gives the analytic range, and occlusion hides p
   CHECK(p.z_m[mid] == Approx(0.6).margin(1e-6));
 }
 
-TEST_CASE("Scene generation is seeded, inside the bin and free of interpenetration") {
+TEST_CASE("Scene generation is seeded / inside the bin and free of interpenetration") {
   SimConfig cfg;
   cfg.objects = 25;
   cfg.mix = "mixed";
@@ -158,7 +158,7 @@ TEST_CASE("Scene generation is seeded, inside the bin and free of interpenetrati
   CHECK(stacked >= 1);
 }
 
-TEST_CASE("Grasp tolerance: position, angle and rod collisions") {
+TEST_CASE("Grasp tolerance: position / angle and rod collisions") {
   SimConfig cfg;
   cfg.grasp_position_tol_m = 0.005;
   cfg.grasp_angle_tol_deg = 10;

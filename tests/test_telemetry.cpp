@@ -30,7 +30,7 @@ struct Collector {
 };
 }  // namespace
 
-TEST_CASE("Telemetry over memq: transitions, picks, detections and RSI health from a run") {
+TEST_CASE("Telemetry over memq: transitions / picks / detections and RSI health from a run") {
   CellConfig cfg = loadConfig(BINCELL_SOURCE_DIR "/tests/data/cell_test.yaml",
                               {"sim.objects=2", "controller.journal=/tmp/bincell_tm_journal.jsonl", "telemetry.lcm_url=memq://"});
   std::remove(cfg.controller.journal.c_str());
@@ -65,7 +65,7 @@ TEST_CASE("Telemetry over memq: transitions, picks, detections and RSI health fr
   CHECK(tm.dropped() == 0);
 }
 
-TEST_CASE("A full telemetry queue drops and counts instead of blocking; a corrupt message is rejected") {
+TEST_CASE("A full telemetry queue drops and counts instead of blocking - a corrupt message is rejected") {
   TelemetryConfig c;
   c.lcm_url = "memq://";
   c.queue_capacity = 1;

@@ -40,7 +40,7 @@ std::string slurp(const std::string& path) {
 }
 }  // namespace
 
-TEST_CASE("cell-controller --check-config: 0 for a good file, 2 naming the key for a bad one") {
+TEST_CASE("cell-controller --check-config: 0 for a good file / 2 naming the key for a bad one") {
   const Run good = run(kBin + "/cell-controller --config " BINCELL_SOURCE_DIR "/config/sim.yaml --check-config");
   CHECK(good.status == 0);
   std::ofstream("/tmp/bincell_bad.yaml") << "sim:\n  objects: many\n";
