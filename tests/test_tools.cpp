@@ -147,3 +147,17 @@ TEST_CASE("rsi-probe answers an axis-only robot (mock-krc replaying a capture) a
   CHECK(j["missing_elements"] == nlohmann::json::array({"RIst"}));
   CHECK(run(kBin + "/mock-krc --target 10.0.0.1:49152 --cycles 1").status == 2);  // loopback only
 }
+
+TEST_CASE("fit-radius-prior recovers a known linear prior from labelled CSV and writes a config snippet") {
+  std::ofstream("/tmp/bincell_prior.csv") << "patch_size_m,radius_m\n0.020,0.0105\n0.024,0.0125\n0.030,0.0155\n0.040,0.0205\n";
+  const Run r = run(kBin + "/fit-radius-prior --csv /tmp/bincell_prior.csv --out /tmp/bincell_prior.yaml");
+  REQUIRE(r.status == 0);
+  const auto j = nlohmann::json::parse(r.out.substr(r.out.find('{')));
+  CHECK(j["prior_slope"].get<double>() == Approx(0.5).margin(1e-9));
+  CHECK(j["prior_intercept"].get<double>() == Approx(0.0005).margin(1e-9));
+  // The snippet is a valid config overlay for the loader.
+  const Run check = run(kBin + "/cell-controller --config /tmp/bincell_prior.yaml --check-config");
+  CHECK(check.status == 0);
+  std::ofstream("/tmp/bincell_prior_bad.csv") << "patch_size_m,radius_m\n0.02;0.01\n";
+  CHECK(run(kBin + "/fit-radius-prior --csv /tmp/bincell_prior_bad.csv --out /tmp/x.yaml").status == 2);
+}

@@ -16,11 +16,12 @@ Mask changedPixels(const ImageView& before, const ImageView& after, const Distur
   cv::Mat bin;
   cv::threshold(diff, bin, cfg.threshold, 255, cv::THRESH_BINARY);
   if (cfg.open_px > 0) {
-    const cv::Mat k = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * cfg.open_px + 1, 2 * cfg.open_px + 1));
+    // Rectangular kernels are separable: an order of magnitude faster on 5 MP images.
+    const cv::Mat k = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * cfg.open_px + 1, 2 * cfg.open_px + 1));
     cv::morphologyEx(bin, bin, cv::MORPH_OPEN, k);
   }
   if (cfg.dilate_px > 0) {
-    const cv::Mat k = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * cfg.dilate_px + 1, 2 * cfg.dilate_px + 1));
+    const cv::Mat k = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * cfg.dilate_px + 1, 2 * cfg.dilate_px + 1));
     cv::dilate(bin, bin, k);
   }
   m.width = before.width;
