@@ -56,7 +56,8 @@ scanner:
   address: 192.168.10.21     # REQUIRED with backend scancontrol: numeric IPv4 of the sensor
   points_per_profile: 1280   # 16 .. 4096 (scanCONTROL 29xx: 1280, 640, 320, 160)
   rate_hz: 300               # profiles per second, 1 .. 10000
-  fan_angle_deg: 50          # full opening angle of the laser fan, 1 .. 120
+  fan_angle_deg: 50          # full opening angle of the laser fan, 1 .. 120. The line must span the
+                             # bin length at rim height: 2 * (H_L - rim) * tan(fan / 2) >= inner length
   z_min_m: 0.20              # measuring range along the beam (must be below z_max_m)
   z_max_m: 0.90
   baseline_m: 0.10           # triangulation base: receiver offset along L y

@@ -28,7 +28,7 @@ scanner:
   backend: sim
   points_per_profile: 1280
   rate_hz: 300
-  fan_angle_deg: 50
+  fan_angle_deg: 60          # with scan.flange_height_m 0.85 the fan spans the bin length up to the rim
   z_min_m: 0.20
   z_max_m: 0.90
   baseline_m: 0.10
@@ -44,7 +44,7 @@ sim:
   lockstep: false
 
 scan:                        # the laser sweep over the bin
-  flange_height_m: 0.75
+  flange_height_m: 0.85
   margin_m: 0.03
   speed_mps: 0.09
 
