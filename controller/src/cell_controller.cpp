@@ -78,10 +78,12 @@ void CellController::transition(State to, const std::string& why) {
 }
 
 void CellController::sleepMs(double ms) const {
+  const_cast<CellController*>(this)->beat();
   dev_.clock->sleepUntilNs(dev_.clock->nowNs() + static_cast<int64_t>(ms * 1e6));
 }
 
 State CellController::step() {
+  beat();
   try {
     State next = state_;
     std::string why;
@@ -123,6 +125,7 @@ State CellController::run(const std::atomic<bool>& stop, const std::atomic<bool>
         paused_from_ = state_;
         transition(State::Paused, "pause requested");
       }
+      beat();
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
       continue;
     }
@@ -262,6 +265,7 @@ State CellController::doScan() {
     if (s.trajectory_id == id && s.trajectory_done && sweep_end_ns < 0) sweep_end_ns = dev_.clock->nowNs();
     if (sweep_end_ns >= 0 && (n == 0 || profiles_[n - 1].stamp_ns >= sweep_end_ns)) break;
     if (msSince(t0) > cfg_.controller.motion_timeout_s * 1000.0) break;
+    beat();
     if (n >= profiles_.size()) profiles_.resize(profiles_.size() * 2);
     const DriverStatus st = dev_.scanner->grab(profiles_[n], cfg_.scanner.timeout_ms);
     if (st == DriverStatus::Ok) ++n;

@@ -122,12 +122,6 @@ int main(int argc, char** argv) {
         sd_notify(0, "READY=1\nSTATUS=robot link up, scanning");
         ready_sent = true;
       }
-      // The watchdog is fed only from a healthy state-machine loop.
-      if (watchdog && to != cell::State::Fault &&
-          std::chrono::steady_clock::now() - last_ping > std::chrono::microseconds(watchdog_usec / 2)) {
-        sd_notify(0, "WATCHDOG=1");
-        last_ping = std::chrono::steady_clock::now();
-      }
     };
     obs.on_pick = [&](const std::string&, bool ok) {
       if (!ok) return;
@@ -152,7 +146,8 @@ int main(int argc, char** argv) {
       });
       control->start();
     }
-    // A watchdog feeder that only pings while the controller is not faulted.
+    // The watchdog feeder: the only thread that pings, and only while the state-machine loop
+    // shows a recent heartbeat and is not faulted (a hung loop stops the pings).
     std::atomic<bool> done{false};
     int ticks = 0;
     std::thread feeder([&] {
@@ -160,7 +155,9 @@ int main(int argc, char** argv) {
         std::this_thread::sleep_for(std::chrono::milliseconds(50));
         if (g_stop.load()) sd_notify(0, "STOPPING=1");
         if (++ticks % 20 == 0) cell::publishRsiHealth(telemetry, rig.endpoint());
-        if (watchdog && ctl.state() != cell::State::Fault &&
+        const int64_t since_beat_ns = cell::steadyClock().nowNs() - ctl.heartbeatNs();
+        const bool alive = since_beat_ns < static_cast<int64_t>(watchdog_usec) * 750;  // 3/4 of the interval
+        if (watchdog && alive && ctl.state() != cell::State::Fault &&
             std::chrono::steady_clock::now() - last_ping > std::chrono::microseconds(watchdog_usec / 2)) {
           sd_notify(0, "WATCHDOG=1");
           last_ping = std::chrono::steady_clock::now();

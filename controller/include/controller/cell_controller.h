@@ -3,6 +3,8 @@
 // Fault; perception runs here. Every transition is checked against the table, logged and
 // counted; exceptions are caught at this boundary and become Fault (hold, then clean stop).
 #include <atomic>
+
+#include "common/clock.h"
 #include <functional>
 #include <memory>
 #include <string>
@@ -56,6 +58,9 @@ class CellController {
   /// Step until Done or Fault, or until `stop` turns true (then hold and clean stop).
   State run(const std::atomic<bool>& stop, const std::atomic<bool>* pause = nullptr);
   State state() const { return state_; }
+  /// Steady-clock time of the last sign of life of the state-machine loop (each step and each
+  /// wait iteration): the systemd watchdog is fed only while this is recent.
+  int64_t heartbeatNs() const { return heartbeat_ns_.load(std::memory_order_acquire); }
   const CellStats& stats() const { return stats_; }
   /// Bring the robot to hold and send the clean stop; keep the link answered until the robot
   /// stops or `timeout_ms` passes.
@@ -110,6 +115,8 @@ class CellController {
   double perception_ms_since_pick_ = 0;
   int64_t pick_started_ns_ = 0;
   const std::atomic<bool>* stop_ = nullptr;
+  std::atomic<int64_t> heartbeat_ns_{0};
+  void beat() { heartbeat_ns_.store(steadyClock().nowNs(), std::memory_order_release); }
 };
 
 }  // namespace cell
