@@ -107,7 +107,8 @@ rsi:                         # the robot link (see config/rsi/ for the robot sid
   robot_address: 192.168.10.11    # only packets from here are answered; others dropped and counted
   sentype: ImFree            # = SENTYPE of the robot-side config
   mode: cartesian            # cartesian | axis
-  correction_tag: RKorr      # RKorr (cartesian); AK or AKorr (axis), as the robot config names it
+  correction_tag: RKorr      # RKorr (cartesian); AK or AKorr (axis), as the robot config names it;
+                             # leave out for the mode's default (RKorr, or AK as ROS-style configs use)
   send_stop: true            # the robot config declares <Stop>
   stop_tag: Stop
   digout_tag: DiO            # vacuum valve output
@@ -129,6 +130,24 @@ rsi:                         # the robot link (see config/rsi/ for the robot sid
     max_angular_jerk_dps3: 1800
     max_step_mm: 1.2         # no correction changes by more than this per cycle
     max_step_deg: 0.3
+    max_axis_step_deg: 0.3   # axis mode: no AK value changes by more than this per cycle
+  kinematics:                # the arm (KR 5 arc shipped): every pick is checked for reach first;
+                             # in axis mode the endpoint solves IK for every cycle
+    model: KR 5 arc
+    shoulder_offset_m: 0.180 # A1 axis to A2 axis
+    shoulder_height_m: 0.400 # base plate to A2 axis
+    upper_arm_m: 0.600       # A2 to A3
+    forearm_m: 0.620         # A3 to the wrist centre
+    elbow_offset_m: 0.120    # the A3 offset, perpendicular to the forearm
+    flange_m: 0.115          # wrist centre to the flange face
+    min_deg: [-155, -180, -15, -350, -130, -350]   # software limit switches A1..A6
+    max_deg: [155, 65, 158, 350, 130, 350]
+    wrist_singularity_margin_deg: 5   # |A5| below this is refused
+    reach_margin_m: 0.005
+    reference_deg: [0, -90, 90, 0, 90, 0]   # picks the IK branch (and the turn of A4/A6) when
+                             # nothing else does; flange-down poses give A6 = +-180, choose the
+                             # sign that leaves room for the sensor turns the cell makes
+    base_in_root: {xyz_m: [0, 0, 0], abc_deg: [0, 0, 0]}   # the RSI base frame in $ROBROOT
 
 gripper:
   rod_radius_m: 0.012        # the rod as a cylinder in the approachability checks

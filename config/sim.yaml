@@ -64,6 +64,10 @@ rsi:                         # the endpoint; the simulated robot talks to it ove
     max_step_mm: 4.0
     max_step_deg: 0.6
 
+  kinematics:                # KR 5 arc (defaults); B is the cell frame of the bin
+    base_in_root: {xyz_m: [0.25, 0.0, -0.20], abc_deg: [0, 0, 0]}   # robot 25 cm behind, on a 20 cm riser
+    reference_deg: [0, -90, 90, 0, 90, -90]   # flange down gives A6 = +-180: take -180, so the sensor turn for the complementary sweep stays within +-350
+
 sim_robot:
   max_axis_speed_mps: 1.5
 

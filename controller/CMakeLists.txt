@@ -26,6 +26,7 @@ add_library(cell_controller STATIC
   src/config_loader.cpp
   src/scan_plan.cpp
   src/approachability.cpp
+  src/reachability.cpp
   src/journal.cpp
   src/sim_rig.cpp
   src/cell_controller.cpp

@@ -19,7 +19,7 @@ cell_add_test(test_sim SOURCES test_sim_world.cpp test_sim_sensors.cpp LIBS cell
 cell_add_test(test_perception SOURCES test_perception_stages.cpp test_perception_images.cpp LIBS cell_perception cell_drivers)
 cell_add_test(test_tools SOURCES test_tools.cpp LIBS cell_common nlohmann_json::nlohmann_json)
 add_dependencies(test_tools cell-controller cell-perceive cell-sim-scene bench-fit bench-accuracy rsi-probe mock-krc fit-radius-prior)
-cell_add_test(test_rsi SOURCES test_rsi_message.cpp test_rsi_endpoint.cpp LIBS cell_kuka_rsi)
+cell_add_test(test_rsi SOURCES test_rsi_message.cpp test_rsi_endpoint.cpp test_kinematics.cpp test_rsi_axis.cpp LIBS cell_kuka_rsi)
 # The allocation and lock hooks replace malloc: not under the sanitizers, which own malloc.
 if(NOT CMAKE_CXX_FLAGS MATCHES "sanitize")
   cell_add_test(test_rsi_realtime SOURCES test_rsi_realtime.cpp ${PROJECT_SOURCE_DIR}/tools/bench/alloc_counter.cpp LIBS cell_kuka_rsi ${CMAKE_DL_LIBS})

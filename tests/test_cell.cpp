@@ -81,6 +81,34 @@ TEST_CASE("A full bin is emptied over the real RSI path - every pick is journale
   CHECK(ok == 4);
 }
 
+TEST_CASE("Axis-correction mode: the bin is emptied with AK joint corrections") {
+  const CellConfig cfg = testConfig({"rsi.mode=axis"});
+  REQUIRE(cfg.rsi.correctionTag() == "AK");
+  const Result r = runCell(cfg);
+  CHECK(r.state == State::Done);
+  CHECK(r.remaining == 0);
+  CHECK(r.stats.picked == 4);
+  CHECK(r.rig.wall_collisions == 0);
+  CHECK(r.stats.fault.empty());
+}
+
+TEST_CASE("Candidates out of the arm's reach are skipped with the reason - the fixed poses are checked first") {
+  // The robot moved 1.4 m back: nothing in the bin can be reached, and neither can the view.
+  const CellConfig far = testConfig({"rsi.kinematics.base_in_root.xyz_m=[1.4, 0, -0.2]"});
+  const Result r = runCell(far);
+  CHECK(r.state == State::Fault);
+  CHECK(r.stats.fault.find("out of the arm's reach") != std::string::npos);
+  CHECK(r.stats.picked == 0);
+  // A3 cannot open beyond 100 deg: the sweep, the view and the place pose stay reachable, a
+  // candidate far out in the bin is not; it is skipped, not attempted.
+  const CellConfig stiff = testConfig({"rsi.kinematics.min_deg=[-155, -180, 100, -350, -130, -350]", "sim.objects=6"});
+  const Result s = runCell(stiff);
+  CHECK(s.stats.skipped_kinematics > 0);
+  CHECK(s.rig.wall_collisions == 0);
+  CHECK(s.stats.failed_picks == 0);  // nothing unreachable was tried
+  CHECK(s.remaining > 0);
+}
+
 TEST_CASE("Disturbed neighbours are detected and skipped without a re-scan") {
   // A denser pile where lifting an object moves its neighbours.
   const CellConfig cfg = testConfig({"sim.objects=10", "sim.nudge_probability=1.0", "sim.seed=11"});

@@ -72,6 +72,8 @@ TEST_CASE("Duplicated and reordered packets: each answered with its own IPOC / g
     peer.send(RsiPeer::rob(ipoc));
     CHECK(between(peer.recv(100), "<IPOC>", "</IPOC>") == std::to_string(ipoc));
   }
+  // Health is published just after each answer is sent: wait for the fifth.
+  waitFor([&] { return ep.health().answered == 5; });
   CHECK(ep.health().ipoc_gaps >= 3);  // the duplicate, the skip and the step back
   // A burst: the endpoint drains the socket and answers only the newest of what was queued.
   const uint64_t before = ep.health().answered;

@@ -53,3 +53,45 @@ TEST_CASE("The RSI thread allocates nothing and takes no lock after start") {
   CHECK(ep.health().parse_errors == 1);
   CHECK(ep.state().stopping);
 }
+
+TEST_CASE("Axis mode: IK on the RSI thread allocates nothing and takes no lock") {
+  cell::RsiConfig c;
+  c.listen_port = 0;
+  c.lock_memory = false;
+  c.rt_priority = 0;
+  c.mode = "axis";
+  cell::ManualClock clock(0);  // one cycle per packet, so that the arm moves through the plan
+  cell::rsi::RsiEndpoint ep(c, clock);
+  ep.start();
+  cell::test::RsiPeer peer(ep.port());
+  std::vector<std::string> packets;
+  for (unsigned long long i = 0; i < 1500; ++i)
+    packets.push_back("<Rob Type=\"KUKA\"><AIPos A1=\"0\" A2=\"-90\" A3=\"90\" A4=\"0\" A5=\"60\" A6=\"0\"/>"
+                      "<ASPos A1=\"0\" A2=\"-90\" A3=\"90\" A4=\"0\" A5=\"60\" A6=\"0\"/><IPOC>" +
+                      std::to_string(5000 + 4 * i) + "</IPOC></Rob>");
+  char buf[2048];
+  for (int i = 0; i < 50; ++i) {
+    peer.send(packets[static_cast<std::size_t>(i)]);
+    peer.recv(buf, sizeof buf, 100);
+  }
+  const cell::Pose start = ep.kinematics().forward({0, -90, 90, 0, 60, 0});
+  cell::Pose targets[2] = {start, start};
+  targets[0].translation() += Eigen::Vector3d(0.05, 0.08, -0.1);
+  const uint64_t id = ep.sendTrajectory(targets, 2);
+  REQUIRE(id != 0);
+  std::size_t answered = 0;
+  cell::bench::startCounting();
+  for (std::size_t i = 50; i < packets.size(); ++i) {
+    clock.advanceNs(4'000'000);
+    peer.send(packets[i]);
+    answered += peer.recv(buf, sizeof buf, 100) > 0 ? 1 : 0;
+  }
+  cell::bench::stopCounting();
+  CHECK(cell::bench::allocations() == 0);
+  CHECK(cell::bench::mutexLocks() == 0);
+  CHECK(answered == packets.size() - 50);
+  const auto s = ep.state();
+  CHECK(s.trajectory_id == id);
+  CHECK(s.trajectory_done);
+  CHECK(ep.health().ik_failures == 0);
+}

@@ -127,6 +127,41 @@ TEST_CASE("bench-accuracy --quick runs and reports every experiment (smoke)") {
   CHECK(j["pick_accuracy"]["general"].get<double>() > 0.5);
 }
 
+TEST_CASE("rsi-probe in axis and cartesian mode against mock-krc in the same mode - and a tag mismatch is seen") {
+  struct Case {
+    std::string probe_args, krc_args;
+    bool tag_matches;
+  };
+  const Case cases[] = {{"--mode axis", "--set rsi.mode=axis", true},
+                        {"--mode cartesian", "", true},
+                        {"--mode axis --set rsi.correction_tag=AKorr", "--set rsi.mode=axis", false}};
+  int port = 49190;
+  for (const Case& c : cases) {
+    ++port;
+    const std::string probe = kBin + "/rsi-probe --listen 127.0.0.1:" + std::to_string(port) + " " + c.probe_args +
+                              " --duration 2.0 --json /tmp/bincell_probe_mode.json";
+    FILE* p = popen((probe + " 2>/dev/null").c_str(), "r");
+    REQUIRE(p);
+    std::this_thread::sleep_for(std::chrono::milliseconds(400));
+    const Run krc = run(kBin + "/mock-krc --target 127.0.0.1:" + std::to_string(port) + " --cycles 100 " + c.krc_args);
+    pclose(p);
+    REQUIRE(krc.status == 0);
+    const auto k = nlohmann::json::parse(krc.out.substr(krc.out.find('{')));
+    CHECK(k["answers"].get<int>() >= 99);
+    if (c.tag_matches) CHECK(k["corrections_missing"].get<int>() == 0);
+    else CHECK(k["corrections_missing"].get<int>() == k["answers"].get<int>());  // <AKorr> is not <AK>
+    const auto j = nlohmann::json::parse(slurp("/tmp/bincell_probe_mode.json"));
+    CHECK(j["answered"].get<int>() >= 99);
+    if (c.probe_args.find("axis") != std::string::npos) {
+      CHECK(j["mode"] == "axis");
+      CHECK(j["correction_tag"] == (c.tag_matches ? "AK" : "AKorr"));
+      CHECK(j["missing_elements"] == nlohmann::json::array());  // mock-krc sends AIPos, ASPos and RIst
+    } else {
+      CHECK(j["correction_tag"] == "RKorr");
+    }
+  }
+}
+
 TEST_CASE("rsi-probe answers an axis-only robot (mock-krc replaying a capture) and reports what is missing") {
   std::ofstream("/tmp/bincell_axis_only.txt")
       << "<Rob Type=\"KUKA\"><AIPos A1=\"10.0\" A2=\"-95.0\" A3=\"95.0\" A4=\"0.0\" A5=\"5.0\" A6=\"0.0\"/><Delay D=\"0\"/>"

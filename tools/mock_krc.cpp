@@ -65,6 +65,7 @@ int main(int argc, char** argv) {
   robot.join();
   const auto st = robot.stats();
   const nlohmann::json j = {{"cycles", st.cycles}, {"answers", st.answers}, {"late", st.late}, {"wrong_ipoc", st.wrong_ipoc},
+                            {"corrections_missing", st.corrections_missing}, {"mode", cfg.rsi.mode},
                             {"max_reply_us", static_cast<double>(st.max_reply_ns) * 1e-3}, {"stop", rsi::toString(robot.stopReason())}};
   if (!json_out.empty()) std::ofstream(json_out) << j.dump(1) << "\n";
   std::cout << j.dump(1) << std::endl;

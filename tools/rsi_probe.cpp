@@ -43,10 +43,7 @@ int main(int argc, char** argv) {
     common.overrides.push_back("rsi.listen_port=" + listen.substr(colon + 1));
   }
   if (!robot.empty()) common.overrides.push_back("rsi.robot_address=" + robot);
-  if (!mode.empty()) {
-    common.overrides.push_back("rsi.mode=" + mode);
-    if (mode == "axis") common.overrides.push_back("rsi.correction_tag=AK");
-  }
+  if (!mode.empty()) common.overrides.push_back("rsi.mode=" + mode);  // the tag follows the mode unless set
   const CellConfig cfg = loadConfigOrExit(common, "rsi-probe");
   signal(SIGINT, onSignal);
   signal(SIGTERM, onSignal);
@@ -88,7 +85,10 @@ int main(int argc, char** argv) {
   };
   nlohmann::json missing = nlohmann::json::array();
   if (h.missing_rist > 0) missing.push_back("RIst");
-  const nlohmann::json j = {{"packets", h.packets},
+  if (h.missing_axis > 0) missing.push_back("AIPos");
+  const nlohmann::json j = {{"mode", cfg.rsi.mode},
+                            {"correction_tag", cfg.rsi.correctionTag()},
+                            {"packets", h.packets},
                             {"answered", h.answered},
                             {"ipoc_errors", h.ipoc_gaps},
                             {"parse_errors", h.parse_errors},

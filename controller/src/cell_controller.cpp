@@ -1,5 +1,7 @@
 #include "controller/cell_controller.h"
 
+#include "controller/reachability.h"
+
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
@@ -147,7 +149,7 @@ void CellController::holdAndStop(int timeout_ms) {
 bool CellController::move(const std::vector<Pose>& targets) {
   const uint64_t id = dev_.robot->sendTrajectory(targets.data(), static_cast<int>(targets.size()));
   if (id == 0) {
-    stats_.fault = "the robot refused the motion (link down, no start pose or stopping)";
+    stats_.fault = "the robot refused the motion: " + dev_.robot->lastRefusal();
     return false;
   }
   const auto t0 = std::chrono::steady_clock::now();
@@ -156,6 +158,10 @@ bool CellController::move(const std::vector<Pose>& targets) {
     const auto s = dev_.robot->state();
     if (!s.link_up) {
       stats_.fault = "robot link lost during motion";
+      return false;
+    }
+    if (s.trajectory_id == id && s.trajectory_aborted) {
+      stats_.fault = "motion aborted: a pose on the path has no IK solution";
       return false;
     }
     if (s.trajectory_id == id && s.trajectory_done) {
@@ -219,7 +225,20 @@ State CellController::doWaitRobot() {
   const auto t0 = std::chrono::steady_clock::now();
   while (msSince(t0) < cfg_.controller.robot_timeout_ms) {
     const auto s = dev_.robot->state();
-    if (s.link_up && s.have_start) return State::Scan;
+    if (s.link_up && s.have_start) {
+      // The fixed poses of the cell must be in reach, or nothing can work: say which.
+      Pose from;
+      const rsi::Joints q = currentJoints(from);
+      const std::vector<Pose> fixed = {viewPose(), cfg_.controller.place_pose.pose()};
+      const ReachCheck r = checkReach(dev_.robot->kinematics(), from, q, fixed);
+      if (!r.ok) {
+        stats_.fault = std::string("the ") + (r.waypoint == 0 ? "camera.view_pose" : "controller.place_pose") +
+                       " is out of the arm's reach from its current pose: " + r.reason() +
+                       " (check rsi.kinematics and the poses)";
+        return State::Fault;
+      }
+      return State::Scan;
+    }
     std::this_thread::sleep_for(std::chrono::milliseconds(2));
   }
   stats_.fault = "no robot: no RSI packet within controller.robot_timeout_ms";
@@ -229,6 +248,16 @@ State CellController::doWaitRobot() {
 State CellController::doScan() {
   ++stats_.scans;
   const ScanSweep sweep = planSweep(cfg_.bin, cfg_.scan, complementary_);
+  {
+    Pose from;
+    const rsi::Joints q = currentJoints(from);
+    const ReachCheck r = checkReach(dev_.robot->kinematics(), from, q, {sweep.start, sweep.end});
+    if (!r.ok) {
+      stats_.fault = std::string("the ") + (complementary_ ? "complementary " : "") + "scan sweep is out of the arm's reach: " +
+                     r.reason() + " (check scan.flange_height_m, scan.abc_deg and rsi.kinematics)";
+      return State::Fault;
+    }
+  }
   if (!move({sweep.start})) return State::Fault;
   // Drain stale pose samples, then record the sweep.
   rsi::PoseSample ps;
@@ -247,7 +276,7 @@ State CellController::doScan() {
   const uint64_t id = dev_.robot->sendTrajectory(&sweep.end, 1, 1.875 * cfg_.scan.speed_mps);
   const int64_t sweep_start_ns = dev_.clock->nowNs();
   if (id == 0) {
-    stats_.fault = "the robot refused the sweep";
+    stats_.fault = "the robot refused the sweep: " + dev_.robot->lastRefusal();
     return State::Fault;
   }
   std::size_t n = 0;
@@ -371,6 +400,14 @@ State CellController::doCheck() {
                     c.det.approach_normal.z(), why == RodHit::Wall ? "wall" : "object");
       continue;
     }
+    std::string why_not;
+    if (!pickReachable(a->T_B_T, 0, why_not)) {
+      c.status = Candidate::Skipped;
+      ++stats_.skipped_kinematics;
+      spdlog::info("cell: candidate {} ({}, at {:.3f} {:.3f} {:.3f}) out of the arm's reach: {}", i, c.det.kind,
+                   c.det.centroid.x(), c.det.centroid.y(), c.det.centroid.z(), why_not);
+      continue;
+    }
     current_ = static_cast<int>(i);
     approach_ = *a;
     return State::Pick;
@@ -388,29 +425,63 @@ State CellController::doCheck() {
   return State::Scan;
 }
 
+std::array<Pose, 3> CellController::pickPoses(const Pose& contact, int attempt) const {
+  const Eigen::Vector3d z = contact.linear().col(2);  // into the surface
+  const Eigen::Vector3d side = contact.linear().col(0);
+  const Eigen::Vector3d side2 = contact.linear().col(1);
+  // Retries search inside the pose uncertainty: deeper first (an estimate that is too high
+  // is the usual miss), then offsets in the tangent plane.
+  static const double kOffsets[][3] = {{0, 0, 0}, {0, 0, 1}, {1, 0, 1}, {-1, 0, 1}, {0, 1, 1}, {0, -1, 1}, {0, 0, 2}};
+  const auto& o = kOffsets[attempt % 7];
+  Pose target = contact;
+  target.translation() += cfg_.controller.retry_offset_m * (o[0] * side + o[1] * side2 + o[2] * z);
+  Pose press = target;
+  press.translation() += cfg_.controller.press_depth_m * z;
+  Pose above = target;
+  above.translation() -= cfg_.controller.approach_distance_m * z;
+  Pose safe = above;
+  safe.translation().z() =
+      std::max(above.translation().z(), cfg_.bin.T_B_bin.pose().translation().z() + cfg_.controller.safe_height_m - 0.25);
+  return {safe, above, press};
+}
+
+rsi::Joints CellController::currentJoints(Pose& flange) const {
+  const auto s = dev_.robot->state();
+  const auto& c = s.commanded;
+  flange = poseFromKuka({c[0], c[1], c[2], c[3], c[4], c[5]});
+  if (s.axis_mode && s.have_start) return s.joints_commanded;
+  const rsi::Kinematics& k = dev_.robot->kinematics();
+  rsi::Joints q = k.config().reference_deg;
+  rsi::Joints out{};
+  if (k.inverse(flange, q, out) == rsi::IkStatus::Ok) q = out;
+  return q;
+}
+
+bool CellController::pickReachable(const Pose& contact, int attempt, std::string& why) const {
+  const auto [safe, above, press] = pickPoses(contact, attempt);
+  const std::vector<Pose> path = {safe * T_T_E_, above * T_T_E_, press * T_T_E_, above * T_T_E_, safe * T_T_E_,
+                                  cfg_.controller.place_pose.pose()};
+  Pose from;
+  const rsi::Joints q = currentJoints(from);
+  const ReachCheck r = checkReach(dev_.robot->kinematics(), from, q, path);
+  static const char* kNames[] = {"safe", "approach", "press", "lift", "retreat", "place"};
+  if (!r.ok) why = r.reason() + " (" + kNames[std::clamp(r.waypoint, 0, 5)] + ")";
+  return r.ok;
+}
+
 State CellController::doPick() {
   Candidate& c = candidates_[static_cast<std::size_t>(current_)];
   pick_started_ns_ = dev_.clock->nowNs();
   const Pose contact = approach_.T_B_T;
-  const Eigen::Vector3d z = contact.linear().col(2);  // into the surface
-  const Eigen::Vector3d side = contact.linear().col(0);
-  const Eigen::Vector3d side2 = contact.linear().col(1);
   bool held = false;
   int attempt = 0;
   for (; attempt <= cfg_.controller.max_retries && !held; ++attempt) {
-    // Retries search inside the pose uncertainty: deeper first (an estimate that is too high
-    // is the usual miss), then offsets in the tangent plane.
-    static const double kOffsets[][3] = {{0, 0, 0}, {0, 0, 1}, {1, 0, 1}, {-1, 0, 1}, {0, 1, 1}, {0, -1, 1}, {0, 0, 2}};
-    const auto& o = kOffsets[attempt % 7];
-    Pose target = contact;
-    target.translation() += cfg_.controller.retry_offset_m * (o[0] * side + o[1] * side2 + o[2] * z);
-    Pose press = target;
-    press.translation() += cfg_.controller.press_depth_m * z;
-    Pose above = target;
-    above.translation() -= cfg_.controller.approach_distance_m * z;
-    Pose safe = above;
-    safe.translation().z() = std::max(above.translation().z(), cfg_.bin.T_B_bin.pose().translation().z() +
-                                                                    cfg_.controller.safe_height_m - 0.25);
+    std::string why_not;
+    if (attempt > 0 && !pickReachable(contact, attempt, why_not)) {
+      spdlog::info("cell: retry {} of candidate {} skipped, out of reach: {}", attempt, current_, why_not);
+      continue;
+    }
+    const auto [safe, above, press] = pickPoses(contact, attempt);
     ++stats_.pick_attempts;
     if (!moveTool({safe, above, press})) return State::Fault;
     dev_.robot->setVacuum(true);

@@ -193,6 +193,7 @@ int main(int argc, char** argv) {
                {"scan_failures", st.scan_failures},
                {"disturbances_detected", st.disturbances_detected},
                {"skipped_unreachable", st.skipped_unreachable},
+               {"skipped_kinematics", st.skipped_kinematics},
                {"bin_empty", remaining == 0},
                {"remaining_objects", remaining},
                {"final_state", cell::toString(final_state)},

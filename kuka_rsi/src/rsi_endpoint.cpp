@@ -81,14 +81,42 @@ void clampCorrection(const std::array<double, 6>& start, const std::array<double
   }
 }
 
-RsiEndpoint::RsiEndpoint(const RsiConfig& cfg, const Clock& clock) : cfg_(cfg), clock_(clock) {
+void clampAxisCorrection(const std::array<double, 6>& start, const std::array<double, 6>& prev, std::array<double, 6>& next,
+                         const RsiConfig& cfg, bool& step_clamped, bool& limit_clamped) noexcept {
+  step_clamped = false;
+  limit_clamped = false;
+  const double step = cfg.limits.max_axis_step_deg;
+  for (std::size_t i = 0; i < 6; ++i) {
+    double d = next[i] - prev[i];
+    if (!std::isfinite(d)) {
+      d = 0;
+      step_clamped = true;
+    }
+    if (std::abs(d) > step) {
+      d = std::copysign(step, d);
+      step_clamped = true;
+    }
+    next[i] = prev[i] + d;
+    const double abs_deg = start[i] + next[i];
+    const double lo = cfg.kinematics.min_deg[i], hi = cfg.kinematics.max_deg[i];
+    if (abs_deg < lo || abs_deg > hi) {
+      next[i] = std::min(std::max(abs_deg, lo), hi) - start[i];
+      limit_clamped = true;
+    }
+  }
+}
+
+RsiEndpoint::RsiEndpoint(const RsiConfig& cfg, const Clock& clock) : cfg_(cfg), clock_(clock), kin_(cfg.kinematics) {
+  cfg.validate();
   tagOrThrow(rob_schema_.digin_tag, cfg.digin_tag, "digin_tag");
   tagOrThrow(sen_schema_.sentype, cfg.sentype, "sentype");
-  tagOrThrow(sen_schema_.correction_tag, cfg.correction_tag, "correction_tag");
+  tagOrThrow(sen_schema_.correction_tag, cfg.correctionTag(), "correction_tag");
   tagOrThrow(sen_schema_.stop_tag, cfg.stop_tag, "stop_tag");
   if (cfg.digout_tag.empty()) sen_schema_.digout_tag[0] = 0;
   else tagOrThrow(sen_schema_.digout_tag, cfg.digout_tag, "digout_tag");
   sen_schema_.axis = cfg.mode == "axis";
+  rt_.axis_mode = sen_schema_.axis;
+  state_.store(rt_);
   sen_schema_.send_stop = cfg.send_stop;
   std::memset(tx_, 0, sizeof tx_);
 }
@@ -161,17 +189,71 @@ void RsiEndpoint::stop() {
 
 uint64_t RsiEndpoint::sendTrajectory(const Pose* targets, int n, double max_velocity_mps) {
   const EndpointState s = state_.load();
-  if (!s.have_start || !s.link_up || s.stopping || n < 1 || n > Trajectory::kMaxSegments) return 0;
+  refusal_.clear();
+  if (!s.link_up) refusal_ = "link down";
+  else if (!s.have_start) refusal_ = "no RSI start pose yet";
+  else if (s.stopping) refusal_ = "stopping";
+  else if (n < 1 || n > Trajectory::kMaxSegments) refusal_ = "waypoint count " + std::to_string(n) + " outside 1.." + std::to_string(Trajectory::kMaxSegments);
+  if (!refusal_.empty()) return 0;
   const Pose from = poseFromKuka({s.commanded[0], s.commanded[1], s.commanded[2], s.commanded[3], s.commanded[4], s.commanded[5]});
   int slot = -1;
   Trajectory* t = mailbox_.beginWrite(slot);
-  if (!t) return 0;
+  if (!t) {
+    refusal_ = "no free trajectory slot";
+    return 0;
+  }
   const uint64_t id = next_id_.fetch_add(1);
   MotionLimits limits = cfg_.limits;
   if (max_velocity_mps > 0) limits.max_velocity_mps = std::min(limits.max_velocity_mps, max_velocity_mps);
-  if (!t->build(from, targets, n, limits, id)) return 0;
+  if (!t->build(from, targets, n, limits, id)) {
+    refusal_ = "trajectory could not be built";
+    return 0;
+  }
+  if (s.axis_mode && !pathReachable(*t, s.joints_commanded)) return 0;  // the slot stays unpublished
   mailbox_.publish(slot);
   return id;
+}
+
+bool RsiEndpoint::pathReachable(const Trajectory& t, const std::array<double, 6>& from_joints) {
+  // The RT thread follows the nearest IK branch cycle by cycle; check here, at a finer step
+  // than any joint could jump, that such a chain exists without a branch change.
+  Joints q = from_joints;
+  const double dt = std::max(0.002, std::min(0.02, t.duration() / 2000.0));
+  for (double ts = 0;; ts += dt) {
+    const double tc = std::min(ts, t.duration());
+    Joints next{};
+    const IkStatus st = kin_.inverse(t.sample(tc), q, next);
+    if (st != IkStatus::Ok) {
+      refusal_ = std::string("pose at t=") + std::to_string(tc) + " s has no IK solution (" + toString(st) + ")";
+      return false;
+    }
+    for (std::size_t i = 0; i < 6; ++i) {
+      if (std::abs(next[i] - q[i]) > 30.0 && ts > 0) {
+        refusal_ = "IK branch change at t=" + std::to_string(tc) + " s (A" + std::to_string(i + 1) + " jumps " +
+                   std::to_string(next[i] - q[i]) + " deg)";
+        return false;
+      }
+    }
+    q = next;
+    if (tc >= t.duration()) return true;
+  }
+}
+
+void RsiEndpoint::axisCorrection(int64_t now, std::array<double, 6>& next) noexcept {
+  const double ts = static_cast<double>(now - traj_t0_ns_) * 1e-9;
+  Joints q{};
+  const IkStatus st = kin_.inverse(active_->sample(ts), rt_.joints_commanded, q);
+  if (st != IkStatus::Ok) {
+    // Unreachable (sendTrajectory checked the path, so this is a changed start): hold.
+    ++h_.ik_failures;
+    active_ = nullptr;
+    mailbox_.clearActive();
+    rt_.trajectory_active = false;
+    rt_.trajectory_aborted = true;
+    return;
+  }
+  for (std::size_t i = 0; i < 6; ++i) next[i] = q[i] - rt_.joints_start[i];
+  if (ts >= active_->duration()) rt_.trajectory_done = true;
 }
 
 void RsiEndpoint::run() noexcept {
@@ -260,7 +342,26 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
   }
   last_ipoc_ = ipoc;
   const bool ok = pr == ParseResult::Ok;
-  if (ok && f.has_rist) {
+  if (sen_schema_.axis) {
+    const bool have_axis = ok && (f.has_aipos || f.has_aspos);
+    if (have_axis) {
+      rt_.joints_actual = f.has_aipos ? f.aipos : f.aspos;
+      if (!rt_.have_start) {
+        rt_.joints_start = f.has_aspos ? f.aspos : f.aipos;
+        rt_.joints_commanded = rt_.joints_start;
+        const Pose start = kin_.forward(rt_.joints_start);
+        rt_.start = xyzabcNear(start, f.has_rist ? f.rist : std::array<double, 6>{});
+        rt_.commanded = rt_.start;
+        last_corr_ = {};
+        rt_.have_start = true;
+      }
+      rt_.actual = f.has_rist ? f.rist : xyzabcNear(kin_.forward(rt_.joints_actual), rt_.start);
+      if (!poses_.push(PoseSample{now, rt_.actual})) poses_dropped_.fetch_add(1, std::memory_order_relaxed);
+    } else if (ok) {
+      ++h_.missing_axis;
+    }
+    if (ok && !f.has_rist) ++h_.missing_rist;
+  } else if (ok && f.has_rist) {
     rt_.actual = f.rist;
     if (!poses_.push(PoseSample{now, f.rist})) poses_dropped_.fetch_add(1, std::memory_order_relaxed);
     if (!rt_.have_start) {
@@ -286,25 +387,40 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
     traj_t0_ns_ = now;
     rt_.trajectory_id = t->id();
     rt_.trajectory_done = false;
+    rt_.trajectory_aborted = false;
     rt_.trajectory_active = true;
   }
   std::array<double, 6> next = last_corr_;
-  if (active_ && rt_.have_start && !sen_schema_.axis) {
+  if (active_ && rt_.have_start && sen_schema_.axis) {
+    axisCorrection(now, next);
+  } else if (active_ && rt_.have_start) {
     const double ts = static_cast<double>(now - traj_t0_ns_) * 1e-9;
     const std::array<double, 6> target = xyzabcNear(active_->sample(ts), rt_.start);
     for (std::size_t i = 0; i < 6; ++i) next[i] = target[i] - rt_.start[i];
     if (ts >= active_->duration()) rt_.trajectory_done = true;
   }
   bool step_clamped = false, ws_clamped = false;
-  if (rt_.have_start) clampCorrection(rt_.start, last_corr_, next, cfg_, step_clamped, ws_clamped);
+  if (rt_.have_start && sen_schema_.axis) {
+    clampAxisCorrection(rt_.joints_start, last_corr_, next, cfg_, step_clamped, ws_clamped);
+    h_.clamped_joint_limits += ws_clamped ? 1 : 0;
+  } else if (rt_.have_start) {
+    clampCorrection(rt_.start, last_corr_, next, cfg_, step_clamped, ws_clamped);
+    h_.clamped_workspace += ws_clamped ? 1 : 0;
+  }
   h_.clamped_steps += step_clamped ? 1 : 0;
-  h_.clamped_workspace += ws_clamped ? 1 : 0;
   // A trajectory is done only when the clamped command has reached its end.
   if (rt_.trajectory_done && step_clamped) rt_.trajectory_done = false;
   last_corr_ = next;
-  for (std::size_t i = 0; i < 6; ++i) rt_.commanded[i] = rt_.start[i] + next[i];
+  if (sen_schema_.axis) {
+    if (rt_.have_start) {
+      for (std::size_t i = 0; i < 6; ++i) rt_.joints_commanded[i] = rt_.joints_start[i] + next[i];
+      rt_.commanded = xyzabcNear(kin_.forward(rt_.joints_commanded), rt_.start);
+    }
+  } else {
+    for (std::size_t i = 0; i < 6; ++i) rt_.commanded[i] = rt_.start[i] + next[i];
+  }
   SenFrame sen;
-  if (!sen_schema_.axis && rt_.have_start) sen.correction = next;
+  if (rt_.have_start) sen.correction = next;
   sen.digout = vacuum_.load(std::memory_order_acquire);
   sen.stop = rt_.stopping;
   const std::size_t n = writeSen(sen_schema_, sen, f.ipoc.data(), f.ipoc_len, tx_, sizeof tx_);

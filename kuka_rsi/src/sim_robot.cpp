@@ -31,7 +31,11 @@ namespace {
 
 // The simulator's reading of <Sen>: tolerant string search (not the RT path).
 bool attr(const std::string& s, const std::string& elem, const char* name, double& v) {
-  const auto e = s.find("<" + elem);
+  // The element itself, not one whose name merely starts the same (<AK> vs <AKorr>).
+  std::size_t e = s.find("<" + elem);
+  while (e != std::string::npos && e + elem.size() + 1 < s.size() && s[e + elem.size() + 1] != ' ' &&
+         s[e + elem.size() + 1] != '/' && s[e + elem.size() + 1] != '>')
+    e = s.find("<" + elem, e + 1);
   if (e == std::string::npos) return false;
   const auto end = s.find('>', e);
   const std::string key = std::string(" ") + name + "=\"";
@@ -50,11 +54,33 @@ bool text(const std::string& s, const std::string& elem, std::string& out) {
   return true;
 }
 
+// KUKA X Y Z A B C of a pose with A, B, C unwrapped near `ref` (continuous reports).
+std::array<double, 6> xyzabcOf(const Pose& p, const std::array<double, 6>& ref) {
+  const KukaPose k = kukaFromPose(p);
+  std::array<double, 6> v{k.x_mm, k.y_mm, k.z_mm, k.a_deg, k.b_deg, k.c_deg};
+  for (std::size_t i = 3; i < 6; ++i) v[i] += 360.0 * std::round((ref[i] - v[i]) / 360.0);
+  return v;
+}
+
 }  // namespace
 
 SimRobotController::SimRobotController(const SimRobotConfig& cfg, const RsiConfig& tags, ManualClock* virtual_clock)
-    : cfg_(cfg), tags_(tags), vclock_(virtual_clock), clock_(virtual_clock ? static_cast<const Clock&>(*virtual_clock) : steadyClock()) {
+    : cfg_(cfg),
+      tags_(tags),
+      vclock_(virtual_clock),
+      clock_(virtual_clock ? static_cast<const Clock&>(*virtual_clock) : steadyClock()),
+      axis_(tags.mode == "axis"),
+      kin_(tags.kinematics) {
+  if (tags_.correction_tag.empty()) tags_.correction_tag = tags.correctionTag();
   for (std::size_t i = 0; i < 6; ++i) start_[i] = actual_[i] = commanded_[i] = cfg.home_xyzabc[i];
+  if (axis_) {
+    const auto& h = cfg.home_xyzabc;
+    const IkStatus st = kin_.inverse(poseFromKuka({h[0], h[1], h[2], h[3], h[4], h[5]}), tags.kinematics.reference_deg, start_j_);
+    if (st != IkStatus::Ok)
+      throw std::runtime_error(std::string("sim_robot.home_xyzabc: no IK solution for the home pose (") + toString(st) + ")");
+    actual_j_ = commanded_j_ = start_j_;
+    actual_ = commanded_ = xyzabcOf(kin_.forward(start_j_), actual_);
+  }
   history_.push_back({clock_.nowNs(), poseFromKuka({actual_[0], actual_[1], actual_[2], actual_[3], actual_[4], actual_[5]})});
 }
 
@@ -89,14 +115,23 @@ void SimRobotController::join() {
 }
 
 std::string SimRobotController::makeRob(uint64_t ipoc, int delay) const {
-  char buf[768];
+  char buf[1024];
   const auto& a = actual_;
   const auto& c = commanded_;
+  char axes[256] = "";
+  if (axis_) {
+    const auto& q = actual_j_;
+    const auto& qs = commanded_j_;
+    std::snprintf(axes, sizeof axes,
+                  "<AIPos A1=\"%.4f\" A2=\"%.4f\" A3=\"%.4f\" A4=\"%.4f\" A5=\"%.4f\" A6=\"%.4f\"/>"
+                  "<ASPos A1=\"%.4f\" A2=\"%.4f\" A3=\"%.4f\" A4=\"%.4f\" A5=\"%.4f\" A6=\"%.4f\"/>",
+                  q[0], q[1], q[2], q[3], q[4], q[5], qs[0], qs[1], qs[2], qs[3], qs[4], qs[5]);
+  }
   std::snprintf(buf, sizeof buf,
                 "<Rob Type=\"KUKA\"><RIst X=\"%.4f\" Y=\"%.4f\" Z=\"%.4f\" A=\"%.4f\" B=\"%.4f\" C=\"%.4f\"/>"
                 "<RSol X=\"%.4f\" Y=\"%.4f\" Z=\"%.4f\" A=\"%.4f\" B=\"%.4f\" C=\"%.4f\"/>"
-                "<Delay D=\"%d\"/><%s>%d</%s><IPOC>%llu</IPOC></Rob>",
-                a[0], a[1], a[2], a[3], a[4], a[5], c[0], c[1], c[2], c[3], c[4], c[5], delay, tags_.digin_tag.c_str(),
+                "%s<Delay D=\"%d\"/><%s>%d</%s><IPOC>%llu</IPOC></Rob>",
+                a[0], a[1], a[2], a[3], a[4], a[5], c[0], c[1], c[2], c[3], c[4], c[5], axes, delay, tags_.digin_tag.c_str(),
                 vacuum_sensor_ ? (1 << tags_.digin_bit) : 0, tags_.digin_tag.c_str(), static_cast<unsigned long long>(ipoc));
   return buf;
 }
@@ -160,13 +195,22 @@ void SimRobotController::run(uint64_t max_cycles) {
         if (replay_.empty()) {
           // Absolute correction relative to the start pose; HOLDON=1 keeps the last value.
           static const char* kCart[6] = {"X", "Y", "Z", "A", "B", "C"};
-          for (int i = 0; i < 6; ++i) {
+          static const char* kAxis[6] = {"A1", "A2", "A3", "A4", "A5", "A6"};
+          for (std::size_t i = 0; i < 6; ++i) {
             double v = 0;
-            if (attr(ans, tags_.correction_tag, kCart[i], v)) {
+            if (!attr(ans, tags_.correction_tag, axis_ ? kAxis[i] : kCart[i], v)) {
+              if (i == 0) ++stats_.corrections_missing;
+              continue;
+            }
+            if (axis_) {
+              if (std::abs(v) > cfg_.max_axis_correction_deg) stop_now = true;
+              commanded_j_[i] = start_j_[i] + v;
+            } else {
               if (std::abs(v) > cfg_.max_correction_mm) stop_now = true;
-              commanded_[static_cast<std::size_t>(i)] = start_[static_cast<std::size_t>(i)] + v;
+              commanded_[i] = start_[i] + v;
             }
           }
+          if (axis_) commanded_ = xyzabcOf(kin_.forward(commanded_j_), commanded_);
           std::string s;
           if (!tags_.digout_tag.empty() && text(ans, tags_.digout_tag, s)) {
             const bool on = s == "1";
@@ -190,6 +234,17 @@ void SimRobotController::run(uint64_t max_cycles) {
         stop_.store(SimRobotStop::CorrectionLimit);
         break;
       }
+      if (axis_) {
+        // Each joint follows its command with a speed limit; the flange pose is the FK.
+        const double max_deg = cfg_.max_joint_speed_dps * cfg_.cycle_ms * 1e-3;
+        for (std::size_t i = 0; i < 6; ++i)
+          actual_j_[i] += std::clamp(commanded_j_[i] - actual_j_[i], -max_deg, max_deg);
+        const Pose flange = kin_.forward(actual_j_);
+        actual_ = xyzabcOf(flange, actual_);
+        const int64_t t = clock_.nowNs() + (vclock_ ? period_ns : 0);
+        history_.push_back({t, flange});
+        if (history_.size() > 200000) history_.erase(history_.begin(), history_.begin() + 100000);
+      } else {
       // The arm follows the commanded pose with a speed limit per cycle.
       const double max_mm = cfg_.max_axis_speed_mps * 1e3 * cfg_.cycle_ms * 1e-3;
       double d2 = 0;
@@ -201,6 +256,7 @@ void SimRobotController::run(uint64_t max_cycles) {
       const int64_t t = clock_.nowNs() + (vclock_ ? period_ns : 0);
       history_.push_back({t, poseFromKuka({actual_[0], actual_[1], actual_[2], actual_[3], actual_[4], actual_[5]})});
       if (history_.size() > 200000) history_.erase(history_.begin(), history_.begin() + 100000);
+      }
     }
     if (consecutive_late >= cfg_.timeout_packets) {
       stop_.store(SimRobotStop::RsiTimeout);
@@ -233,6 +289,11 @@ Pose SimRobotController::flangeAt(int64_t t_ns) const {
 Pose SimRobotController::flangeNow() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return history_.back().T_B_E;
+}
+
+Joints SimRobotController::jointsNow() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return actual_j_;
 }
 
 SimRobotStats SimRobotController::stats() const {

@@ -20,6 +20,7 @@ rsi:
   link_timeout_ms: 100
   limits: {max_velocity_mps: 0.8, max_acceleration_mps2: 3.0, max_jerk_mps3: 30.0, max_angular_velocity_dps: 120,
            max_angular_acceleration_dps2: 600, max_angular_jerk_dps3: 6000, max_step_mm: 4.0, max_step_deg: 0.6}
+  kinematics: {base_in_root: {xyz_m: [0.25, 0.0, -0.20], abc_deg: [0, 0, 0]}, reference_deg: [0, -90, 90, 0, 90, -90]}
 sim_robot:
   max_axis_speed_mps: 1.5
 controller:

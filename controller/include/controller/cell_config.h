@@ -43,7 +43,10 @@ struct CellConfig {
     v("telemetry", telemetry);
   }
   /// Cross-key checks that one key's range cannot express. Throws ConfigError.
-  void validate() const { scanner.validate(); }
+  void validate() const {
+    scanner.validate();
+    rsi.validate();
+  }
 };
 
 }  // namespace cell

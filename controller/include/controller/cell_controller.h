@@ -36,7 +36,8 @@ struct CellStats {
   uint64_t scan_failures = 0;
   uint64_t camera_failures = 0;
   uint64_t disturbances_detected = 0;
-  uint64_t skipped_unreachable = 0;
+  uint64_t skipped_unreachable = 0;  ///< no collision-free approach
+  uint64_t skipped_kinematics = 0;   ///< approach, pick, lift or place out of the arm's reach
   uint64_t transitions = 0;
   bool bin_empty_seen = false;     ///< a fresh scan found no region
   std::string fault;               ///< why the cell went to Fault
@@ -83,6 +84,12 @@ class CellController {
   State doDisturbance();
   bool move(const std::vector<Pose>& flange_targets);
   bool moveTool(const std::vector<Pose>& tool_targets);
+  /// Tool poses of one pick attempt at `contact`: safe, above, press.
+  std::array<Pose, 3> pickPoses(const Pose& contact, int attempt) const;
+  /// Can the arm go from where it is through a pick at `contact` (attempt `attempt`), lift
+  /// and place? The reason when not.
+  bool pickReachable(const Pose& contact, int attempt, std::string& why) const;
+  rsi::Joints currentJoints(Pose& flange) const;
   bool grabView(Image& out);
   bool waitVacuum(bool expect, int ms);
   void sleepMs(double ms) const;

@@ -1,7 +1,10 @@
 #pragma once
 // Config of the robot link: RSI schema (tags, SENTYPE), endpoint, motion limits, workspace.
 #include <array>
+#include <stdexcept>
 #include <string>
+
+#include "kuka_rsi/kinematics.h"
 
 namespace cell {
 
@@ -14,6 +17,7 @@ struct MotionLimits {
   double max_angular_jerk_dps3 = 1800.0;
   double max_step_mm = 1.2;    ///< per-cycle clamp of the translational correction change
   double max_step_deg = 0.3;   ///< per-cycle clamp of the angular correction change
+  double max_axis_step_deg = 0.3;  ///< axis mode: per-cycle clamp of each axis correction change
   template <class V>
   void visit(V& v) {
     v("max_velocity_mps", max_velocity_mps, 0.001, 2.0);
@@ -24,6 +28,7 @@ struct MotionLimits {
     v("max_angular_jerk_dps3", max_angular_jerk_dps3, 1.0, 100000.0);
     v("max_step_mm", max_step_mm, 0.001, 10.0);
     v("max_step_deg", max_step_deg, 0.001, 5.0);
+    v("max_axis_step_deg", max_axis_step_deg, 0.001, 5.0);
   }
 };
 
@@ -33,7 +38,7 @@ struct RsiConfig {
   std::string robot_address = "127.0.0.1";  ///< packets from any other address are dropped
   std::string sentype = "ImFree";            ///< must equal the robot-side SENTYPE
   std::string mode = "cartesian";            ///< cartesian | axis
-  std::string correction_tag = "RKorr";      ///< RKorr (cartesian); AK or AKorr (axis)
+  std::string correction_tag;                ///< RKorr (cartesian); AK or AKorr (axis); empty: RKorr or AK by mode
   bool send_stop = true;                     ///< the robot config declares <Stop>
   std::string stop_tag = "Stop";
   std::string digout_tag = "DiO";            ///< vacuum valve: written as <DiO>0|1</DiO>
@@ -47,6 +52,27 @@ struct RsiConfig {
   std::array<double, 3> workspace_min_m{0.2, -0.6, 0.0};   ///< box for the flange position in B
   std::array<double, 3> workspace_max_m{1.2, 0.6, 1.4};
   MotionLimits limits;
+  rsi::KinematicsConfig kinematics;               ///< the arm: reachability, axis mode
+
+  /// The correction element actually written: the configured one, or the mode's default.
+  std::string correctionTag() const {
+    if (!correction_tag.empty()) return correction_tag;
+    return mode == "axis" ? "AK" : "RKorr";
+  }
+  /// Cross-key checks. Throws ConfigError naming the keys.
+  void validate() const {
+    const std::string tag = correctionTag();
+    if (mode == "axis" && tag == "RKorr")
+      throw ConfigError("rsi.correction_tag: RKorr carries Cartesian corrections; rsi.mode axis needs AK or AKorr");
+    if (mode == "cartesian" && tag != "RKorr")
+      throw ConfigError("rsi.correction_tag: " + tag + " carries axis corrections; rsi.mode cartesian needs RKorr");
+    for (std::size_t i = 0; i < 6; ++i)
+      if (kinematics.min_deg[i] >= kinematics.max_deg[i])
+        throw ConfigError("rsi.kinematics.min_deg[" + std::to_string(i) + "] must be below max_deg");
+    for (std::size_t i = 0; i < 3; ++i)
+      if (workspace_min_m[i] >= workspace_max_m[i])
+        throw ConfigError("rsi.workspace_min_m[" + std::to_string(i) + "] must be below workspace_max_m");
+  }
 
   template <class V>
   void visit(V& v) {
@@ -55,7 +81,7 @@ struct RsiConfig {
     v("robot_address", robot_address);
     v("sentype", sentype);
     v.choice("mode", mode, {"cartesian", "axis"});
-    v.choice("correction_tag", correction_tag, {"RKorr", "AK", "AKorr"});
+    v.choice("correction_tag", correction_tag, {"", "RKorr", "AK", "AKorr"});
     v("send_stop", send_stop);
     v("stop_tag", stop_tag);
     v("digout_tag", digout_tag);
@@ -69,6 +95,7 @@ struct RsiConfig {
     v("workspace_min_m", workspace_min_m, -5.0, 5.0);
     v("workspace_max_m", workspace_max_m, -5.0, 5.0);
     v("limits", limits);
+    v("kinematics", kinematics);
   }
 };
 
@@ -80,6 +107,8 @@ struct SimRobotConfig {
   int timeout_packets = 100;        ///< consecutive late answers before RSITimeout
   double max_correction_mm = 2000;  ///< correction beyond this stops the robot
   double max_axis_speed_mps = 0.5;  ///< follows the commanded pose at most this fast
+  double max_joint_speed_dps = 180;  ///< axis mode: each joint follows at most this fast
+  double max_axis_correction_deg = 400;  ///< axis mode: a correction beyond this stops the robot
   std::array<double, 6> home_xyzabc{650, 0, 900, 0, 0, 180};  ///< start pose, mm / deg
   template <class V>
   void visit(V& v) {
@@ -89,6 +118,8 @@ struct SimRobotConfig {
     v("timeout_packets", timeout_packets, 1, 100000);
     v("max_correction_mm", max_correction_mm, 1.0, 100000.0);
     v("max_axis_speed_mps", max_axis_speed_mps, 0.01, 5.0);
+    v("max_joint_speed_dps", max_joint_speed_dps, 1.0, 2000.0);
+    v("max_axis_correction_deg", max_axis_correction_deg, 1.0, 10000.0);
     v("home_xyzabc", home_xyzabc, -10000.0, 10000.0);
   }
 };

@@ -19,6 +19,7 @@
 #include "common/clock.h"
 #include "common/geometry.h"
 #include "kuka_rsi/config.h"
+#include "kuka_rsi/kinematics.h"
 #include "kuka_rsi/lockfree.h"
 #include "kuka_rsi/rsi_message.h"
 #include "kuka_rsi/trajectory.h"
@@ -44,11 +45,16 @@ struct EndpointState {
   bool trajectory_active = false;
   uint64_t trajectory_id = 0;       ///< the active (or last finished) trajectory
   bool trajectory_done = false;
+  bool trajectory_aborted = false;  ///< axis mode: a pose on the path had no IK solution
   bool stopping = false;            ///< Stop=1 is being sent
   bool vacuum_sensor = false;
   std::array<double, 6> actual{};   ///< last RIst, mm / deg
   std::array<double, 6> commanded{};  ///< start + last sent correction, mm / deg
   std::array<double, 6> start{};    ///< pose latched at RSI start
+  bool axis_mode = false;
+  std::array<double, 6> joints_actual{};     ///< axis mode: AIPos, deg
+  std::array<double, 6> joints_commanded{};  ///< axis mode: start + last sent AK
+  std::array<double, 6> joints_start{};      ///< axis mode: ASPos (else AIPos) at RSI start
   int64_t last_rx_ns = 0;
 };
 
@@ -62,6 +68,9 @@ struct EndpointHealth {
   int64_t max_delay = 0;
   uint64_t ipoc_gaps = 0;         ///< IPOC did not advance by the usual step
   uint64_t missing_rist = 0;      ///< packets without RIst (held position)
+  uint64_t missing_axis = 0;      ///< axis mode: packets without AIPos/ASPos (held position)
+  uint64_t ik_failures = 0;       ///< axis mode: trajectories aborted for an unreachable pose
+  uint64_t clamped_joint_limits = 0;
   uint64_t clamped_steps = 0;     ///< corrections limited by the step clamp
   uint64_t clamped_workspace = 0;
   uint64_t link_losses = 0;
@@ -88,7 +97,8 @@ class RsiEndpoint {
   const std::string& schedulingReport() const { return sched_report_; }
 
   /// Queue a trajectory from the current commanded pose through `targets`. Returns its id,
-  /// 0 when refused (no start pose yet, link down, stopping, or too many waypoints).
+  /// 0 when refused (no start pose yet, link down, stopping, too many waypoints, or in axis
+  /// mode a pose on the path without a continuous IK solution); lastRefusal() says which.
   /// `max_velocity_mps` > 0 lowers the configured peak speed for this trajectory.
   uint64_t sendTrajectory(const Pose* targets, int n, double max_velocity_mps = 0);
   /// Stop following the trajectory; hold the commanded pose.
@@ -104,13 +114,21 @@ class RsiEndpoint {
   bool popCycle(CycleSample& s) { return cycles_.pop(s); }
   uint64_t posesDropped() const { return poses_dropped_.load(std::memory_order_relaxed); }
   const RsiConfig& config() const { return cfg_; }
+  const Kinematics& kinematics() const { return kin_; }
+  /// Why the last sendTrajectory() returned 0 (caller's thread only).
+  const std::string& lastRefusal() const { return refusal_; }
 
  private:
   void run() noexcept;
   void cycle(const char* data, std::size_t len, const void* src, unsigned src_len, int64_t rx_ns) noexcept;
 
+  bool pathReachable(const Trajectory& t, const std::array<double, 6>& from_joints);
+  void axisCorrection(int64_t now, std::array<double, 6>& next) noexcept;
+
   RsiConfig cfg_;
   const Clock& clock_;
+  Kinematics kin_;
+  std::string refusal_;
   RobSchema rob_schema_;
   SenSchema sen_schema_;
   int fd_ = -1;
@@ -145,6 +163,12 @@ class RsiEndpoint {
 /// `prev` and `next` are corrections (mm / deg) relative to `start`.
 void clampCorrection(const std::array<double, 6>& start, const std::array<double, 6>& prev,
                      std::array<double, 6>& next, const RsiConfig& cfg, bool& step_clamped, bool& ws_clamped) noexcept;
+
+/// Axis mode: per-axis step clamp and joint limits; `prev`, `next` are AK corrections (deg)
+/// relative to `start` joints.
+void clampAxisCorrection(const std::array<double, 6>& start, const std::array<double, 6>& prev,
+                         std::array<double, 6>& next, const RsiConfig& cfg, bool& step_clamped,
+                         bool& limit_clamped) noexcept;
 
 /// KUKA X Y Z A B C (mm, deg) of a pose with A, B, C unwrapped to lie within 180 deg of `ref`.
 std::array<double, 6> xyzabcNear(const Pose& p, const std::array<double, 6>& ref) noexcept;

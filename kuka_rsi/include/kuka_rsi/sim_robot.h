@@ -6,6 +6,11 @@
 // limit, and counts consecutive late answers in Delay; after `timeout_packets` of them it
 // stops like RSITimeout. Cycles run from absolute deadlines (real time) or in lockstep, where
 // each answered cycle advances a virtual clock by one period.
+//
+// In axis mode (rsi.mode axis) the arm is simulated in joint space: the home flange pose is
+// solved with the configured kinematics, every <Rob> carries AIPos (actual joints), ASPos
+// (commanded joints) and RIst/RSol computed from them by forward kinematics, and the
+// AK/AKorr answer is an absolute joint correction relative to the axis positions at start.
 #include <atomic>
 #include <functional>
 #include <mutex>
@@ -16,6 +21,7 @@
 #include "common/clock.h"
 #include "common/geometry.h"
 #include "kuka_rsi/config.h"
+#include "kuka_rsi/kinematics.h"
 
 namespace cell::rsi {
 
@@ -27,6 +33,7 @@ struct SimRobotStats {
   uint64_t answers = 0;
   uint64_t late = 0;            ///< cycles without an on-time answer with the right IPOC
   uint64_t wrong_ipoc = 0;
+  uint64_t corrections_missing = 0;  ///< answers without the expected correction element
   int64_t max_reply_ns = 0;
   std::vector<int64_t> reply_ns;  ///< per cycle (only when recording is on)
 };
@@ -37,7 +44,8 @@ class SimRobotController {
   /// sensor state (a part is held). The cell wires it to the simulated grasp.
   using VacuumFn = std::function<bool(bool on, const Pose& T_B_E)>;
 
-  /// `virtual_clock`: non-null for lockstep (advanced one period per cycle).
+  /// `virtual_clock`: non-null for lockstep (advanced one period per cycle). Throws
+  /// std::runtime_error when, in axis mode, the home pose has no IK solution.
   SimRobotController(const SimRobotConfig& cfg, const RsiConfig& tags, ManualClock* virtual_clock);
   ~SimRobotController();
 
@@ -55,6 +63,8 @@ class SimRobotController {
   Pose flangeNow() const;
   SimRobotStats stats() const;
   uint64_t cycles() const { return cycles_.load(); }
+  /// Axis mode: actual joints (deg).
+  Joints jointsNow() const;
 
   /// Replay captured <Rob> packets (one per line) with their period instead of generating
   /// them; the answers are collected but not integrated.
@@ -76,11 +86,14 @@ class SimRobotController {
   std::atomic<bool> shutdown_{false};
   std::atomic<uint64_t> cycles_{0};
   int fd_ = -1;
+  bool axis_ = false;
+  Kinematics kin_;
   // State of the simulated arm, guarded by mutex_ (this is the simulator, not the RT path).
   mutable std::mutex mutex_;
   std::array<double, 6> start_{};
   std::array<double, 6> actual_{};
   std::array<double, 6> commanded_{};
+  Joints start_j_{}, actual_j_{}, commanded_j_{};  // axis mode
   bool vacuum_out_ = false;
   bool vacuum_sensor_ = false;
   std::vector<StampedPose> history_;

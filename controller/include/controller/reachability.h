@@ -1,0 +1,28 @@
+#pragma once
+// Reachability of a motion before it is sent: every waypoint and points along each straight
+// segment between them must have an IK solution within the joint limits and outside the wrist
+// singularity margin, continuing the branch of the previous one (a branch change on a straight
+// Cartesian line means passing through a singularity).
+#include <string>
+#include <vector>
+
+#include "common/geometry.h"
+#include "kuka_rsi/kinematics.h"
+
+namespace cell {
+
+struct ReachCheck {
+  bool ok = true;
+  int waypoint = -1;                 ///< the first waypoint (segment end) that failed
+  rsi::IkStatus status = rsi::IkStatus::Ok;
+  bool branch_change = false;        ///< the path passes a singularity between two branches
+  rsi::Joints joints{};              ///< joints at the last waypoint (when ok)
+  std::string reason() const;
+};
+
+/// From `from_pose` at joints `from` through `flange_targets` (T_B_E) in straight lines,
+/// sampled every `step_m` (and every 5 deg of rotation).
+ReachCheck checkReach(const rsi::Kinematics& k, const Pose& from_pose, const rsi::Joints& from,
+                      const std::vector<Pose>& flange_targets, double step_m = 0.02);
+
+}  // namespace cell
