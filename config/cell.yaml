@@ -50,6 +50,12 @@ camera:
   view_pose:                 # flange pose T_B_E from which the camera images the whole bin
     xyz_m: [0.65, 0.10, 0.95]
     abc_deg: [0, 0, 180]
+  pixel_format: Mono8        # Mono8 | BayerRG8 | BayerGR8 | BayerGB8 | BayerBG8 (converted to grey)
+  frame_rate_hz: 0           # free-run rate; 0 keeps the camera's own
+  packet_size: 0             # GigE packet size in bytes; 0 negotiates the largest that passes
+  buffers: 8                 # stream buffer pool, allocated once at start
+  reconnect_min_ms: 200      # after the camera is lost: retry after this, doubling ...
+  reconnect_max_ms: 5000     # ... up to this
 
 scanner:
   backend: scancontrol       # sim | scancontrol
@@ -62,6 +68,15 @@ scanner:
   z_max_m: 0.90
   baseline_m: 0.10           # triangulation base: receiver offset along L y
   timeout_ms: 200            # profile timeout, 1 .. 60000
+  profile_mode: quarter      # full (64 B/point) | quarter (16) | pure (4) | container (rows of pure);
+                             # must match the profile config set on the sensor (the frame size is checked)
+  container_profiles: 32     # container mode: profiles per frame
+  scale_mm: 0.002            # per model: 2900-10 0.0005, -25 0.001, -50 0.002, -100 0.005
+  offset_mm: 95.0            # per model: 2900-10 55, -25 65, -50 95, -100 250
+  exposure_us: 100           # shutter time, 1 .. 40950 (rate = 1 / (exposure + idle))
+  idle_us: 0                 # 0: 1 / rate_hz - exposure_us
+  trigger: internal          # internal | external (encoder or trigger input)
+  buffers: 64                # stream buffer pool
 
 scan:                        # the laser sweep over the bin (along bin y; the line runs along bin x)
   flange_height_m: 0.75      # flange above the bin floor, 0.1 .. 3

@@ -14,3 +14,14 @@ cell_set_warnings(cell_drivers)
 add_library(cell_drivers_mock STATIC mock/mock_sensors.cpp)
 target_link_libraries(cell_drivers_mock PUBLIC cell_drivers)
 cell_set_warnings(cell_drivers_mock)
+
+# Real GigE Vision drivers through Aravis: the camera and the scanCONTROL scanner.
+if(WITH_ARAVIS)
+  add_library(cell_drivers_aravis STATIC
+    aravis/arv_link.cpp
+    aravis/aravis_camera.cpp
+    aravis/scancontrol.cpp
+    aravis/scancontrol_profile.cpp)
+  target_link_libraries(cell_drivers_aravis PUBLIC cell_drivers PRIVATE PkgConfig::ARAVIS opencv_core opencv_imgproc)
+  cell_set_warnings(cell_drivers_aravis)
+endif()

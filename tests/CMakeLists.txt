@@ -4,13 +4,18 @@ target_link_libraries(cell_catch_main PUBLIC Catch2::Catch2)
 
 # cell_add_test(name SOURCES... LIBS ...): one Catch2 executable, each TEST_CASE a ctest test.
 function(cell_add_test name)
-  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(T "" "LOCK" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE cell_catch_main ${T_LIBS})
   target_compile_definitions(${name} PRIVATE
     BINCELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}" BINCELL_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
   cell_set_warnings(${name})
-  catch_discover_tests(${name} TEST_PREFIX "${name}: " WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  if(T_LOCK)
+    # Tests that share a fixed resource (a port) never run at the same time.
+    catch_discover_tests(${name} TEST_PREFIX "${name}: " WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} PROPERTIES RESOURCE_LOCK ${T_LOCK})
+  else()
+    catch_discover_tests(${name} TEST_PREFIX "${name}: " WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  endif()
 endfunction()
 
 cell_add_test(test_common SOURCES test_geometry.cpp test_camera_model.cpp LIBS cell_common ${OpenCV_LIBS})
@@ -30,3 +35,8 @@ add_dependencies(test_cell cell-controller cellctl)
 add_test(NAME "systemd unit: verify and security" COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_systemd_unit.sh ${PROJECT_SOURCE_DIR} ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
 set_tests_properties("systemd unit: verify and security" PROPERTIES SKIP_RETURN_CODE 77)
 cell_add_test(test_telemetry SOURCES test_telemetry.cpp LIBS cell_controller PkgConfig::LCM)
+if(WITH_ARAVIS)
+  # The GigE Vision fake binds 127.0.0.1:3956 (GVCP): one at a time.
+  cell_add_test(test_aravis SOURCES test_aravis.cpp LIBS cell_drivers_aravis PkgConfig::ARAVIS nlohmann_json::nlohmann_json LOCK gige_fake)
+  add_dependencies(test_aravis camera-probe)
+endif()

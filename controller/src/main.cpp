@@ -77,8 +77,9 @@ int main(int argc, char** argv) {
   }
   if (cfg.camera.backend != "sim" || cfg.scanner.backend != "sim") {
     std::fprintf(stderr,
-                 "cell-controller: the real camera/scanner backends (aravis, scancontrol) are not available in this "
-                 "build yet; use the simulated backends (camera.backend: sim, scanner.backend: sim)\n");
+                 "cell-controller: this version runs the simulated cell only (camera.backend: sim, scanner.backend: "
+                 "sim); the GigE drivers for aravis/scancontrol are built and can be checked with camera-probe, but the "
+                 "daemon does not drive real sensors yet\n");
     return 2;
   }
   struct sigaction sa {};

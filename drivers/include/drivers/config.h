@@ -36,6 +36,13 @@ struct CameraConfig {
   std::string trigger = "software";  ///< software | hardware | free_run
   int timeout_ms = 1000;
   PoseConfig view_pose{{0.65, 0.10, 0.95}, {0, 0, 180}};  ///< T_B_E where the camera images the bin
+  // aravis backend
+  std::string pixel_format = "Mono8";  ///< Mono8 or a Bayer8 format (converted to grey)
+  double frame_rate_hz = 0;            ///< free-run rate; 0 leaves the camera's setting
+  int packet_size = 0;                 ///< GigE packet size in bytes; 0 negotiates the largest
+  int buffers = 8;                     ///< pre-allocated stream buffers
+  int reconnect_min_ms = 200;          ///< back-off after the camera is lost, doubling up to max
+  int reconnect_max_ms = 5000;
 
   template <class V>
   void visit(V& v) {
@@ -51,6 +58,12 @@ struct CameraConfig {
     v.choice("trigger", trigger, {"software", "hardware", "free_run"});
     v("timeout_ms", timeout_ms, 1, 60000);
     v("view_pose", view_pose);
+    v.choice("pixel_format", pixel_format, {"Mono8", "BayerRG8", "BayerGR8", "BayerGB8", "BayerBG8"});
+    v("frame_rate_hz", frame_rate_hz, 0.0, 1000.0);
+    v("packet_size", packet_size, 0, 16384);
+    v("buffers", buffers, 2, 256);
+    v("reconnect_min_ms", reconnect_min_ms, 10, 60000);
+    v("reconnect_max_ms", reconnect_max_ms, 10, 600000);
   }
 };
 
@@ -64,10 +77,27 @@ struct ScannerConfig {
   double z_max_m = 0.90;
   double baseline_m = 0.10;      ///< receiver offset along L y (triangulation base)
   int timeout_ms = 200;
+  // scancontrol backend
+  std::string profile_mode = "quarter";  ///< full | quarter | pure | container
+  int container_profiles = 32;           ///< container mode: profiles (rows) per frame
+  double scale_mm = 0.002;               ///< x_mm = (raw - 32768) * scale (2900-50: 0.002)
+  double offset_mm = 95.0;               ///< z_mm = (raw - 32768) * scale + offset (2900-50: 95)
+  double exposure_us = 100;              ///< shutter time, 1..40950
+  double idle_us = 0;                    ///< idle time; 0: 1/rate_hz - exposure
+  std::string trigger = "internal";      ///< internal | external (encoder or input)
+  int buffers = 64;
 
   template <class V>
   void visit(V& v) {
     v.choice("backend", backend, {"sim", "scancontrol"});
+    v.choice("profile_mode", profile_mode, {"full", "quarter", "pure", "container"});
+    v("container_profiles", container_profiles, 1, 4096);
+    v("scale_mm", scale_mm, 1e-6, 1.0);
+    v("offset_mm", offset_mm, -10000.0, 10000.0);
+    v("exposure_us", exposure_us, 1.0, 40950.0);
+    v("idle_us", idle_us, 0.0, 40950.0);
+    v.choice("trigger", trigger, {"internal", "external"});
+    v("buffers", buffers, 2, 1024);
     if (backend == "scancontrol") v.required("address", address);
     else v("address", address);
     v("points_per_profile", points_per_profile, 16, 4096);
