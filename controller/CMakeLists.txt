@@ -20,6 +20,9 @@ add_custom_command(OUTPUT ${LCM_GEN_HEADERS}
 add_custom_target(cell_lcmtypes DEPENDS ${LCM_GEN_HEADERS})
 add_library(cell_lcmtypes_headers INTERFACE)
 target_include_directories(cell_lcmtypes_headers SYSTEM INTERFACE ${LCM_GEN_DIR})
+# The generated coders convert doubles through integer pointers: without this, the optimiser
+# may drop those stores (strict aliasing) and decoded doubles read 0.
+target_compile_options(cell_lcmtypes_headers INTERFACE -fno-strict-aliasing)
 add_dependencies(cell_lcmtypes_headers cell_lcmtypes)
 
 add_library(cell_controller STATIC
@@ -37,7 +40,7 @@ add_library(cell_controller STATIC
 target_include_directories(cell_controller PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(cell_controller
   PUBLIC cell_common cell_drivers cell_drivers_mock cell_perception cell_kuka_rsi
-  PRIVATE yaml-cpp spdlog::spdlog nlohmann_json::nlohmann_json PkgConfig::LCM)
+  PRIVATE yaml-cpp spdlog::spdlog nlohmann_json::nlohmann_json PkgConfig::LCM opencv_imgproc opencv_imgcodecs)
 target_link_libraries(cell_controller PUBLIC cell_lcmtypes_headers)
 add_dependencies(cell_controller cell_lcmtypes)
 cell_set_warnings(cell_controller)

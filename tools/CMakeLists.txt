@@ -34,3 +34,18 @@ if(WITH_ARAVIS)
   cell_add_tool(bench-drivers bench_drivers.cpp)
   target_link_libraries(bench-drivers PRIVATE cell_drivers_aravis PkgConfig::ARAVIS)
 endif()
+
+# Monitoring: the telemetry model shared by cell-monitor, cell-replay and cell-snapshot.
+find_package(Curses REQUIRED)
+add_library(cell_monitor STATIC monitor/telemetry_model.cpp monitor/snapshot.cpp)
+target_include_directories(cell_monitor PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(cell_monitor PUBLIC cell_lcmtypes_headers nlohmann_json::nlohmann_json Eigen3::Eigen
+                      PRIVATE opencv_imgproc opencv_imgcodecs opencv_calib3d)
+cell_set_warnings(cell_monitor)
+cell_add_tool(cell-monitor cell_monitor.cpp)
+target_include_directories(cell-monitor PRIVATE ${CURSES_INCLUDE_DIRS})
+target_link_libraries(cell-monitor PRIVATE cell_monitor PkgConfig::LCM ${CURSES_LIBRARIES})
+cell_add_tool(cell-replay cell_replay.cpp)
+target_link_libraries(cell-replay PRIVATE cell_monitor PkgConfig::LCM)
+cell_add_tool(cell-snapshot cell_snapshot.cpp)
+target_link_libraries(cell-snapshot PRIVATE cell_monitor PkgConfig::LCM)

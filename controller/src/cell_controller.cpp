@@ -332,6 +332,7 @@ State CellController::doScan() {
   perception::ScanAssembler(cfg_.frames.T_E_L.pose()).assemble(views, poses_, cloud_);
   have_view_ = grabView(view_image_);
   if (!have_view_) spdlog::warn("cell: no view image; top faces fall back to the laser patch");
+  else if (obs_.on_view) obs_.on_view(view_image_, viewPose() * cfg_.frames.T_E_C.pose());
   return State::Segment;
 }
 
@@ -574,6 +575,7 @@ State CellController::doDisturbance() {
   if (touched > 0) stats_.disturbances_detected += static_cast<uint64_t>(touched);
   view_image_ = std::move(now);
   perception_ms_since_pick_ += msSince(t0);
+  if (obs_.on_view) obs_.on_view(view_image_, viewPose() * cfg_.frames.T_E_C.pose());
   return State::Check;
 }
 

@@ -135,7 +135,8 @@ int main(int argc, char** argv) {
       sd_notifyf(0, "STATUS=picked %llu/%d", static_cast<unsigned long long>(picks_done), total);
     };
     cell::Telemetry telemetry(cfg.telemetry);
-    cell::CellController ctl(cfg, rig.devices(), journal, cell::telemetryObserver(telemetry, total, obs));
+    const auto log_events = cell::forwardLogEvents(telemetry);
+    cell::CellController ctl(cfg, rig.devices(), journal, cell::telemetryObserver(telemetry, total, obs, cfg.camera.intrinsics.k));
     std::unique_ptr<cell::ControlServer> control;
     if (!cfg.controller.control_socket.empty()) {
       control = std::make_unique<cell::ControlServer>(cfg.controller.control_socket, g_pause, g_stop, [&] {

@@ -1,9 +1,18 @@
 #include "controller/telemetry_observer.h"
 
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <spdlog/sinks/base_sink.h>
+#include <spdlog/spdlog.h>
+
 #include <bincell/cell_state_t.hpp>
+#include <bincell/cloud_t.hpp>
 #include <bincell/detections_t.hpp>
+#include <bincell/event_t.hpp>
+#include <bincell/view_t.hpp>
 #include <bincell/pick_result_t.hpp>
 #include <bincell/rsi_health_t.hpp>
+#include <algorithm>
 #include <chrono>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -20,7 +29,7 @@ void copy3(double* dst, const Eigen::Vector3d& v) {
 }
 }  // namespace
 
-CellObserver telemetryObserver(Telemetry& tm, int objects, CellObserver next) {
+CellObserver telemetryObserver(Telemetry& tm, int objects, CellObserver next, const CameraIntrinsics& camera) {
   auto picked = std::make_shared<int>(0);
   CellObserver o;
   o.on_transition = [&tm, objects, picked, next](State from, State to, const std::string& why) {
@@ -72,9 +81,84 @@ CellObserver telemetryObserver(Telemetry& tm, int objects, CellObserver next) {
     }
     m.stages = static_cast<int32_t>(m.stage.size());
     tm.publishMsg("DETECTIONS", m);
+    // The cloud with region labels, subsampled evenly.
+    bincell::cloud_t c;
+    c.utime = m.utime;
+    const std::size_t total = out.cloud.size();
+    const std::size_t cap = static_cast<std::size_t>(tm.config().cloud_max_points);
+    const std::size_t step = std::max<std::size_t>(1, (total + cap - 1) / cap);
+    std::vector<int16_t> label(total, -1);
+    for (std::size_t r = 0; r < out.patches.size(); ++r)
+      for (int i : out.patches[r]) label[static_cast<std::size_t>(i)] = static_cast<int16_t>(std::min<std::size_t>(r, 32767));
+    for (std::size_t i = 0; i < total; i += step) {
+      c.x.push_back(out.cloud.xyz[i].x());
+      c.y.push_back(out.cloud.xyz[i].y());
+      c.z.push_back(out.cloud.xyz[i].z());
+      c.label.push_back(label[i]);
+    }
+    c.n = static_cast<int32_t>(c.x.size());
+    c.total = static_cast<int32_t>(total);
+    tm.publishMsg("CLOUD", c);
     if (next.on_perception) next.on_perception(out);
   };
+  o.on_view = [&tm, camera, next](const Image& img, const Pose& T_B_C) {
+    const int s = tm.config().view_scale;
+    bincell::view_t v;
+    v.utime = utime();
+    v.scale = s;
+    v.width = img.width / s;
+    v.height = img.height / s;
+    v.fx = camera.fx / s;
+    v.fy = camera.fy / s;
+    v.cx = (camera.cx + 0.5) / s - 0.5;
+    v.cy = (camera.cy + 0.5) / s - 0.5;
+    const double dist[5] = {camera.k1, camera.k2, camera.p1, camera.p2, camera.k3};
+    std::copy(dist, dist + 5, v.dist);
+    for (int r = 0; r < 4; ++r)
+      for (int k = 0; k < 4; ++k) v.T_B_C[r * 4 + k] = T_B_C.matrix()(r, k);
+    // Area-averaged, then JPEG: a raw view would be too large to cross a multicast bus intact.
+    const cv::Mat full(img.height, img.width, CV_8UC1, const_cast<uint8_t*>(img.data.data()));
+    cv::Mat small;
+    cv::resize(full, small, cv::Size(v.width, v.height), 0, 0, cv::INTER_AREA);
+    cv::imencode(".jpg", small, v.data, {cv::IMWRITE_JPEG_QUALITY, 90});
+    v.encoding = "jpeg";
+    v.n = static_cast<int32_t>(v.data.size());
+    tm.publishMsg("VIEW", v);
+    if (next.on_view) next.on_view(img, T_B_C);
+  };
   return o;
+}
+
+namespace {
+class EventSink : public spdlog::sinks::base_sink<std::mutex> {
+ public:
+  explicit EventSink(Telemetry& tm) : tm_(tm) {}
+
+ protected:
+  void sink_it_(const spdlog::details::log_msg& msg) override {
+    if (msg.level < spdlog::level::warn) return;
+    bincell::event_t e;
+    e.utime = utime();
+    e.level = msg.level >= spdlog::level::err ? "error" : "warning";
+    e.text.assign(msg.payload.data(), msg.payload.size());
+    tm_.publishMsg("EVENT", e);
+  }
+  void flush_() override {}
+
+ private:
+  Telemetry& tm_;
+};
+}  // namespace
+
+std::shared_ptr<void> forwardLogEvents(Telemetry& tm) {
+  auto logger = spdlog::default_logger();
+  auto sink = std::make_shared<EventSink>(tm);
+  logger->sinks().push_back(sink);
+  // The guard takes the sink out again (before the telemetry it points to is gone).
+  return std::shared_ptr<void>(nullptr, [logger, sink](void*) {
+    auto& sinks = logger->sinks();
+    sinks.erase(std::remove(sinks.begin(), sinks.end(), sink), sinks.end());
+  });
 }
 
 void publishRsiHealth(Telemetry& tm, const rsi::RsiEndpoint& ep) {

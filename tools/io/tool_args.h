@@ -55,6 +55,19 @@ class ToolArgs {
     if (!end || *end) die(name + " expects a number, got '" + v + "'");
     return x;
   }
+  /// Arguments that are not options (after the options were read), taken out.
+  std::vector<std::string> positional() {
+    std::vector<std::string> out;
+    for (std::size_t i = 0; i < rest_.size();) {
+      if (rest_[i].rfind("--", 0) != 0) {
+        out.push_back(rest_[i]);
+        rest_.erase(rest_.begin() + static_cast<long>(i));
+      } else {
+        ++i;
+      }
+    }
+    return out;
+  }
   /// Call after reading every option: anything left is an error.
   void finish() {
     if (!rest_.empty()) die("unknown argument '" + rest_.front() + "'");

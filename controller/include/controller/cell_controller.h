@@ -49,6 +49,8 @@ struct CellObserver {
   std::function<void(State from, State to, const std::string& why)> on_transition;
   std::function<void(const std::string& journal_line, bool success)> on_pick;
   std::function<void(const perception::PerceptionOutput&)> on_perception;
+  /// A new camera view was taken (for the scan or the disturbance check), camera pose in B.
+  std::function<void(const Image& view, const Pose& T_B_C)> on_view;
 };
 
 class CellController {

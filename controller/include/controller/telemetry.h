@@ -22,11 +22,15 @@ struct TelemetryConfig {
   std::string lcm_url = "memq://";   ///< "" disables; udpm://239.255.76.67:7667?ttl=1 on a plant network
   int queue_capacity = 512;
   std::string channel_prefix = "BINCELL_";
+  int view_scale = 4;          ///< camera views are published downscaled by this factor
+  int cloud_max_points = 20000;  ///< the published cloud is subsampled to at most this
   template <class V>
   void visit(V& v) {
     v("lcm_url", lcm_url);
     v("queue_capacity", queue_capacity, 1, 1000000);
     v("channel_prefix", channel_prefix);
+    v("view_scale", view_scale, 1, 16);
+    v("cloud_max_points", cloud_max_points, 100, 1000000);
   }
 };
 
@@ -47,6 +51,7 @@ class Telemetry {
   uint64_t dropped() const { return dropped_.load(); }
   uint64_t sent() const { return sent_.load(); }
   bool enabled() const { return lcm_ != nullptr; }
+  const TelemetryConfig& config() const { return cfg_; }
   /// The bus itself, for in-process subscribers (memq:// in tests and tools).
   lcm::LCM* bus() { return lcm_.get(); }
 

@@ -1,0 +1,57 @@
+// cell-snapshot: the latest camera view with the cell's detections, approach normals and
+// picked/failed/skipped marks, and a top view of the segmented cloud, as PNG files. From the
+// live bus (waits for a view and a cloud) or from an LCM log (the last ones in it).
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+#include <lcm/lcm-cpp.hpp>
+
+#include "controller/config_loader.h"
+#include "io/tool_args.h"
+#include "monitor/snapshot.h"
+
+using namespace cell;
+
+int main(int argc, char** argv) {
+  auto common = parseCommonArgs(argc, argv);
+  io::ToolArgs args("cell-snapshot", common.rest,
+                    "usage: cell-snapshot [--config FILE] [--lcm-url URL | --log LOG] --out DIR [--timeout S]");
+  std::string url = args.value("--lcm-url");
+  const std::string log_path = args.value("--log");
+  const std::string out = args.value("--out");
+  const double timeout_s = args.number("--timeout", 60);
+  args.finish();
+  if (out.empty()) args.die("--out DIR is required");
+  if (!url.empty() && !log_path.empty()) args.die("give --lcm-url or --log, not both");
+  const CellConfig cfg = loadConfigOrExit(common, "cell-snapshot");
+  monitor::TelemetryModel model(cfg.telemetry.channel_prefix);
+  if (!log_path.empty()) {
+    lcm::LogFile log(log_path, "r");
+    if (!log.good()) {
+      std::fprintf(stderr, "cell-snapshot: cannot read %s\n", log_path.c_str());
+      return 2;
+    }
+    for (const lcm::LogEvent* e = log.readNextEvent(); e; e = log.readNextEvent()) model.feed(e->channel, e->data, e->datalen);
+  } else {
+    if (url.empty()) url = cfg.telemetry.lcm_url;
+    lcm::LCM bus(url);
+    if (!bus.good()) {
+      std::fprintf(stderr, "cell-snapshot: cannot open LCM at %s\n", url.c_str());
+      return 2;
+    }
+    bus.subscribeFunction(cfg.telemetry.channel_prefix + ".*",
+                          +[](const lcm::ReceiveBuffer* rb, const std::string& ch, monitor::TelemetryModel* m) { m->feed(ch, rb->data, static_cast<int>(rb->data_size)); },
+                          &model);
+    const auto t0 = std::chrono::steady_clock::now();
+    while (!(model.has("VIEW") && model.has("CLOUD")) && std::chrono::steady_clock::now() - t0 < std::chrono::duration<double>(timeout_s))
+      bus.handleTimeout(100);
+  }
+  try {
+    const auto j = monitor::writeSnapshot(model, out);
+    std::cout << j.dump(1) << std::endl;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "cell-snapshot: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}

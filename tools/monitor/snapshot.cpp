@@ -1,0 +1,123 @@
+#include "snapshot.h"
+
+#include <Eigen/Geometry>
+#include <filesystem>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <stdexcept>
+
+namespace cell::monitor {
+namespace {
+
+cv::Scalar bgr(const unsigned char c[3]) { return {static_cast<double>(c[0]), static_cast<double>(c[1]), static_cast<double>(c[2])}; }
+
+Eigen::Matrix4d pose(const std::array<double, 16>& m) {
+  Eigen::Matrix4d T;
+  for (int r = 0; r < 4; ++r)
+    for (int k = 0; k < 4; ++k) T(r, k) = m[static_cast<std::size_t>(r * 4 + k)];
+  return T;
+}
+
+void writePng(const std::string& path, const cv::Mat& img) {
+  if (!cv::imwrite(path, img)) throw std::runtime_error("cannot write " + path);
+}
+
+}  // namespace
+
+bool projectToView(const View& v, const std::array<double, 3>& p_B, double& u, double& v_px) {
+  const Eigen::Matrix4d T_C_B = pose(v.T_B_C).inverse();
+  const Eigen::Vector4d p = T_C_B * Eigen::Vector4d(p_B[0], p_B[1], p_B[2], 1.0);
+  if (p.z() <= 1e-6) return false;
+  std::vector<cv::Point3d> obj{{p.x(), p.y(), p.z()}};
+  std::vector<cv::Point2d> img;
+  const cv::Mat K = (cv::Mat_<double>(3, 3) << v.fx, 0, v.cx, 0, v.fy, v.cy, 0, 0, 1);
+  const cv::Mat D = (cv::Mat_<double>(1, 5) << v.dist[0], v.dist[1], v.dist[2], v.dist[3], v.dist[4]);
+  cv::projectPoints(obj, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), K, D, img);
+  u = img[0].x;
+  v_px = img[0].y;
+  return true;
+}
+
+nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, int top_w, int top_h) {
+  std::filesystem::create_directories(dir);
+  nlohmann::json out = nlohmann::json::object();
+  const bool have_view = m.view.width > 0 && !m.view.data.empty();
+  const bool have_cloud = !m.cloud.x.empty();
+  if (!have_view && !have_cloud) throw std::runtime_error("no camera view and no cloud in the telemetry yet");
+  if (have_view) {
+    const View& v = m.view;
+    cv::Mat grey(v.height, v.width, CV_8UC1, const_cast<uint8_t*>(v.data.data()));
+    cv::Mat img;
+    cv::cvtColor(grey, img, cv::COLOR_GRAY2BGR);
+    int drawn = 0;
+    for (const auto& d : m.detections) {
+      double u = 0, w = 0;
+      if (!projectToView(v, d.centroid, u, w)) continue;
+      // The approach normal, drawn from the surface outwards (towards the camera side).
+      const double s = d.normal[2] < 0 ? -0.05 : 0.05;
+      const std::array<double, 3> tip{d.centroid[0] + s * d.normal[0], d.centroid[1] + s * d.normal[1], d.centroid[2] + s * d.normal[2]};
+      double tu = 0, tw = 0;
+      if (projectToView(v, tip, tu, tw)) cv::line(img, {static_cast<int>(u), static_cast<int>(w)}, {static_cast<int>(tu), static_cast<int>(tw)}, bgr(MarkColors::kNormal), 1, cv::LINE_AA);
+      if (d.graspable) {
+        cv::circle(img, {static_cast<int>(std::lround(u)), static_cast<int>(std::lround(w))}, 9, bgr(MarkColors::kPending), 2);
+      } else {
+        const cv::Point c(static_cast<int>(std::lround(u)), static_cast<int>(std::lround(w)));
+        cv::line(img, c + cv::Point(-6, 0), c + cv::Point(6, 0), bgr(MarkColors::kSkipped), 2);
+        cv::line(img, c + cv::Point(0, -6), c + cv::Point(0, 6), bgr(MarkColors::kSkipped), 2);
+      }
+      ++drawn;
+    }
+    int picked = 0, failed = 0;
+    for (const auto& p : m.picks) {
+      double u = 0, w = 0;
+      if (!projectToView(v, p.centroid, u, w)) continue;
+      const cv::Point c(static_cast<int>(std::lround(u)), static_cast<int>(std::lround(w)));
+      if (p.success) {
+        cv::circle(img, c, 5, bgr(MarkColors::kPicked), cv::FILLED);
+        ++picked;
+      } else {
+        cv::line(img, c + cv::Point(-6, -6), c + cv::Point(6, 6), bgr(MarkColors::kFailed), 2);
+        cv::line(img, c + cv::Point(-6, 6), c + cv::Point(6, -6), bgr(MarkColors::kFailed), 2);
+        ++failed;
+      }
+    }
+    cv::putText(img, m.state + "  picked " + std::to_string(m.picked) + "/" + std::to_string(m.objects), {8, 20},
+                cv::FONT_HERSHEY_SIMPLEX, 0.5, {255, 255, 255}, 1, cv::LINE_AA);
+    writePng(dir + "/camera.png", img);
+    out["camera"] = {{"path", dir + "/camera.png"}, {"width", v.width}, {"height", v.height}, {"detections", drawn},
+                     {"picked_marks", picked}, {"failed_marks", failed}};
+  }
+  if (have_cloud) {
+    const auto& c = m.cloud;
+    float x0 = c.x[0], x1 = c.x[0], y0 = c.y[0], y1 = c.y[0];
+    for (std::size_t i = 0; i < c.x.size(); ++i) {
+      x0 = std::min(x0, c.x[i]);
+      x1 = std::max(x1, c.x[i]);
+      y0 = std::min(y0, c.y[i]);
+      y1 = std::max(y1, c.y[i]);
+    }
+    const double margin = 20;
+    const double scale = std::min((top_w - 2 * margin) / std::max(1e-3f, x1 - x0), (top_h - 2 * margin) / std::max(1e-3f, y1 - y0));
+    // Top view: B x to the right, B y up.
+    auto px = [&](double x, double y) {
+      return cv::Point(static_cast<int>(std::lround(margin + (x - x0) * scale)), static_cast<int>(std::lround(top_h - margin - (y - y0) * scale)));
+    };
+    cv::Mat top(top_h, top_w, CV_8UC3, cv::Scalar(30, 30, 30));
+    static const cv::Scalar kPalette[] = {{230, 120, 40}, {60, 180, 75}, {75, 25, 230}, {255, 225, 25}, {200, 130, 0},
+                                          {180, 30, 145}, {240, 240, 70}, {50, 200, 255}, {190, 190, 250}, {128, 128, 0}};
+    for (std::size_t i = 0; i < c.x.size(); ++i) {
+      const cv::Scalar col = c.label[i] < 0 ? cv::Scalar(90, 90, 90) : kPalette[static_cast<std::size_t>(c.label[i]) % 10];
+      cv::circle(top, px(c.x[i], c.y[i]), 1, col, cv::FILLED);
+    }
+    for (const auto& d : m.detections) cv::circle(top, px(d.centroid[0], d.centroid[1]), 6, {255, 255, 255}, 1);
+    for (const auto& p : m.picks)
+      if (p.success) cv::circle(top, px(p.centroid[0], p.centroid[1]), 4, bgr(MarkColors::kPicked), cv::FILLED);
+    writePng(dir + "/top.png", top);
+    out["top"] = {{"path", dir + "/top.png"}, {"width", top_w}, {"height", top_h}, {"points", c.x.size()},
+                  {"x_range_m", {x0, x1}}, {"y_range_m", {y0, y1}}, {"px_per_m", scale}};
+  }
+  return out;
+}
+
+}  // namespace cell::monitor

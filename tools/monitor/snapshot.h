@@ -1,0 +1,26 @@
+#pragma once
+// Pictures of the cell from its telemetry: the camera view with detections, approach normals
+// and picked / failed / skipped marks, and a top view of the segmented cloud.
+#include <string>
+
+#include "telemetry_model.h"
+
+namespace cell::monitor {
+
+/// Marks drawn on the camera view (BGR).
+struct MarkColors {
+  static constexpr unsigned char kPicked[3] = {0, 200, 0};     ///< filled disc
+  static constexpr unsigned char kFailed[3] = {0, 0, 230};     ///< X
+  static constexpr unsigned char kPending[3] = {0, 220, 255};  ///< ring: graspable, not picked yet
+  static constexpr unsigned char kSkipped[3] = {160, 160, 160};///< cross: not graspable
+  static constexpr unsigned char kNormal[3] = {255, 255, 0};   ///< approach normal
+};
+
+/// Project a point in B into the published view; false behind the camera.
+bool projectToView(const View& v, const std::array<double, 3>& p_B, double& u, double& v_px);
+
+/// Write camera.png (needs a view) and top.png (needs a cloud) into `dir`; returns what was
+/// written. Throws std::runtime_error when neither can be drawn or a file cannot be written.
+nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, int top_width = 800, int top_height = 600);
+
+}  // namespace cell::monitor
