@@ -34,8 +34,19 @@ RodHit rodCollision(const Pose& T_B_T, const BinGeometry& bin, const GripperConf
 }
 
 std::optional<Approach> findApproach(const perception::Detection& d, const BinGeometry& bin, const GripperConfig& g,
-                                     const ControllerConfig& c, const std::vector<Eigen::Vector3f>& points, RodHit* why) {
+                                     const ControllerConfig& c, const std::vector<Eigen::Vector3f>& points, RodHit* why,
+                                     const std::function<bool(const Pose&)>& reachable) {
   const bool cylinder = d.kind == "cylinder";
+  bool unreachable = false;
+  auto free = [&](const Pose& T, RodHit& h) {
+    h = rodCollision(T, bin, g, points);
+    if (h != RodHit::None) return false;
+    if (reachable && !reachable(T)) {
+      unreachable = true;
+      return false;
+    }
+    return true;
+  };
   const double limit = cylinder ? c.max_tilt_deg : c.max_face_tilt_deg;
   RodHit first = RodHit::None;
   for (double tilt = 0; tilt <= limit + 1e-9; tilt += c.tilt_step_deg) {
@@ -60,20 +71,20 @@ std::optional<Approach> findApproach(const perception::Detection& d, const BinGe
           normal = Eigen::AngleAxisd(a, ax) * d.approach_normal;
           centroid = d.centroid;
           const Pose T = perception::approachPose(centroid, normal, d.axis);
-          const RodHit h = rodCollision(T, bin, g, points);
-          if (h == RodHit::None) return Approach{T, tilt};
+          RodHit h = RodHit::None;
+          if (free(T, h)) return Approach{T, tilt};
           if (first == RodHit::None) first = h;
           if (tilt == 0) break;
         }
         continue;
       }
       const Pose T = perception::approachPose(centroid, normal, d.axis);
-      const RodHit h = rodCollision(T, bin, g, points);
-      if (h == RodHit::None) return Approach{T, tilt};
+      RodHit h = RodHit::None;
+      if (free(T, h)) return Approach{T, tilt};
       if (first == RodHit::None) first = h;
     }
   }
-  if (why) *why = first;
+  if (why) *why = first == RodHit::None && unreachable ? RodHit::Unreachable : first;
   return std::nullopt;
 }
 

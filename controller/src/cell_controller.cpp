@@ -392,21 +392,22 @@ State CellController::doCheck() {
       continue;
     }
     RodHit why = RodHit::None;
-    const auto a = findApproach(c.det, cfg_.bin, cfg_.gripper, cfg_.controller, pts, &why);
+    std::string reach_why;
+    const auto a = findApproach(c.det, cfg_.bin, cfg_.gripper, cfg_.controller, pts, &why,
+                                [&](const Pose& T) { return pickReachable(T, 0, reach_why); });
+    if (!a && why == RodHit::Unreachable) {
+      c.status = Candidate::Skipped;
+      ++stats_.skipped_kinematics;
+      spdlog::info("cell: candidate {} ({}, at {:.3f} {:.3f} {:.3f}) out of the arm's reach at every tilt: {}", i, c.det.kind,
+                   c.det.centroid.x(), c.det.centroid.y(), c.det.centroid.z(), reach_why);
+      continue;
+    }
     if (!a) {
       c.status = Candidate::Skipped;
       ++stats_.skipped_unreachable;
       spdlog::debug("cell: candidate {} ({}, r {:.1f} mm, at {:.3f} {:.3f} {:.3f}, normal z {:.2f}) not approachable ({})", i,
                     c.det.kind, c.det.radius_m * 1e3, c.det.centroid.x(), c.det.centroid.y(), c.det.centroid.z(),
                     c.det.approach_normal.z(), why == RodHit::Wall ? "wall" : "object");
-      continue;
-    }
-    std::string why_not;
-    if (!pickReachable(a->T_B_T, 0, why_not)) {
-      c.status = Candidate::Skipped;
-      ++stats_.skipped_kinematics;
-      spdlog::info("cell: candidate {} ({}, at {:.3f} {:.3f} {:.3f}) out of the arm's reach: {}", i, c.det.kind,
-                   c.det.centroid.x(), c.det.centroid.y(), c.det.centroid.z(), why_not);
       continue;
     }
     current_ = static_cast<int>(i);

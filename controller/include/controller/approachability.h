@@ -4,6 +4,7 @@
 // straight approach collides, the smallest free tilt within the limit is searched; a lying
 // cylinder is approached from a direction rotated about its axis (the cup stays on the
 // surface normal), a top face by tilting the approach away from the obstacle.
+#include <functional>
 #include <optional>
 #include <vector>
 
@@ -14,7 +15,7 @@
 
 namespace cell {
 
-enum class RodHit { None, Wall, Object };
+enum class RodHit { None, Wall, Object, Unreachable };
 
 /// Does the rod of a tool at T_B_T (cup at the origin, rod along -z) hit a wall or one of the
 /// points (frame B)? Points within `ignore_below_m` of the cup along the rod are the target's.
@@ -26,8 +27,11 @@ struct Approach {
   double tilt_deg = 0; ///< from the estimated approach normal
 };
 
-/// The smallest-tilt free approach of a detection, or empty (the reason in `why`).
+/// The smallest-tilt free approach of a detection, or empty (the reason in `why`). With
+/// `reachable`, a collision-free approach must also pass it (the arm's reach, limits and
+/// wrist singularity); `why` is Unreachable when only that failed.
 std::optional<Approach> findApproach(const perception::Detection& d, const BinGeometry& bin, const GripperConfig& g,
-                                     const ControllerConfig& c, const std::vector<Eigen::Vector3f>& points, RodHit* why);
+                                     const ControllerConfig& c, const std::vector<Eigen::Vector3f>& points, RodHit* why,
+                                     const std::function<bool(const Pose&)>& reachable = {});
 
 }  // namespace cell
