@@ -16,7 +16,9 @@
 #include <sstream>
 #include <thread>
 
+#include "controller/approachability.h"
 #include "controller/cell_controller.h"
+#include "controller/reachability.h"
 #include "controller/config_loader.h"
 #include "controller/sim_rig.h"
 
@@ -92,21 +94,45 @@ TEST_CASE("Axis-correction mode: the bin is emptied with AK joint corrections") 
   CHECK(r.stats.fault.empty());
 }
 
-TEST_CASE("Candidates out of the arm's reach are skipped with the reason - the fixed poses are checked first") {
+TEST_CASE("Fixed poses out of the arm's reach fault before any motion - with the reason") {
   // The robot moved 1.4 m back: nothing in the bin can be reached, and neither can the view.
   const CellConfig far = testConfig({"rsi.kinematics.base_in_root.xyz_m=[1.4, 0, -0.2]"});
   const Result r = runCell(far);
   CHECK(r.state == State::Fault);
   CHECK(r.stats.fault.find("out of the arm's reach") != std::string::npos);
   CHECK(r.stats.picked == 0);
-  // A3 cannot open beyond 100 deg: the sweep, the view and the place pose stay reachable, a
-  // candidate far out in the bin is not; it is skipped, not attempted.
-  const CellConfig stiff = testConfig({"rsi.kinematics.min_deg=[-155, -180, 100, -350, -130, -350]", "sim.objects=6"});
-  const Result s = runCell(stiff);
-  CHECK(s.stats.skipped_kinematics > 0);
-  CHECK(s.rig.wall_collisions == 0);
-  CHECK(s.stats.failed_picks == 0);  // nothing unreachable was tried
-  CHECK(s.remaining > 0);
+  CHECK(r.stats.pick_attempts == 0);
+}
+
+TEST_CASE("The approach search accepts only reachable tilts and says when reach alone failed") {
+  perception::Detection d;
+  d.kind = "top_face";
+  d.centroid = {0.65, 0.0, 0.05};
+  d.approach_normal = {0, 0, 1};  // the outward surface normal
+  d.axis = {0, 0, 1};
+  d.radius_m = 0.02;
+  const CellConfig cfg = testConfig();
+  RodHit why = RodHit::None;
+  // Nothing reachable: no approach, and the reason is reach, not a collision.
+  auto a = findApproach(d, cfg.bin, cfg.gripper, cfg.controller, {}, &why, [](const Pose&) { return false; });
+  CHECK_FALSE(a.has_value());
+  CHECK(why == RodHit::Unreachable);
+  // Only tilted approaches are reachable (a wrist singularity straight down): the smallest
+  // reachable tilt is chosen.
+  a = findApproach(d, cfg.bin, cfg.gripper, cfg.controller, {}, &why, [](const Pose& T) { return std::abs(T.linear().col(2).z()) < 0.999; });
+  REQUIRE(a.has_value());
+  CHECK(a->tilt_deg == Approx(cfg.controller.tilt_step_deg));
+  // The reach check itself names the failing waypoint and the joint problem.
+  const rsi::Kinematics k(cfg.rsi.kinematics);
+  rsi::Joints q0{};
+  const Pose home = poseFromKuka({650, 0, 900, 0, 0, 180});
+  REQUIRE(k.inverse(home, cfg.rsi.kinematics.reference_deg, q0) == rsi::IkStatus::Ok);
+  const ReachCheck ok = checkReach(k, home, q0, {poseFromKuka({700, 100, 500, 0, 0, 180})});
+  CHECK(ok.ok);
+  const ReachCheck bad = checkReach(k, home, q0, {poseFromKuka({700, 100, 500, 0, 0, 180}), poseFromKuka({2600, 0, 500, 0, 0, 180})});
+  CHECK_FALSE(bad.ok);
+  CHECK(bad.waypoint == 1);
+  CHECK(bad.reason().find("out_of_reach at waypoint 2") != std::string::npos);
 }
 
 TEST_CASE("Disturbed neighbours are detected and skipped without a re-scan") {
