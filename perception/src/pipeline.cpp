@@ -76,6 +76,14 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     d.extent_across_m = amax - amin;
   }
   d.graspable = graspable(d.extent_along_m, d.extent_across_m, cfg.graspability);
+  if (in.scan) {
+    const bool from_image = d.kind == "top_face" && in.camera && !in.image.empty();
+    const auto u = analyticUncertainty(d.centroid, d.approach_normal, d.inliers, d.extent_across_m / std::sqrt(12.0), *in.scan,
+                                       cfg.uncertainty, from_image ? &in.T_B_C : nullptr);
+    d.centroid_cov = u.centroid_cov;
+    d.normal_cov = u.normal_cov;
+    d.has_uncertainty = true;
+  }
   d.T_B_T = approachPose(d.centroid, d.approach_normal, d.kind == "cylinder" ? d.axis : pca.major);
   return d;
 }

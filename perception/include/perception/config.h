@@ -1,4 +1,5 @@
 #pragma once
+#include "perception/uncertainty.h"
 // Config structs of the perception module (one per stage, assembled in PerceptionConfig).
 #include <array>
 #include <cstdint>
@@ -127,6 +128,7 @@ struct PerceptionConfig {
   TopFaceConfig top_face;
   GraspabilityConfig graspability;
   DisturbanceConfig disturbance;
+  UncertaintyConfig uncertainty;
 
   const RegionConfig& region() const { return region_profile == "pellets" ? pellets : general; }
 
@@ -140,6 +142,7 @@ struct PerceptionConfig {
     v("pellets", pellets);
     v("general", general);
     v("planar_curvature_max", planar_curvature_max, 0.0, 1.0);
+    v("uncertainty", uncertainty);
     v("estimator", estimator);
     v("top_face", top_face);
     v("graspability", graspability);

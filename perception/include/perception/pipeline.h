@@ -12,6 +12,7 @@
 #include "common/geometry.h"
 #include "perception/cloud.h"
 #include "perception/config.h"
+#include "perception/uncertainty.h"
 #include "perception/image.h"
 
 namespace cell::perception {
@@ -29,6 +30,9 @@ struct Detection {
   int patch = -1;  ///< index into PerceptionOutput::patches
   bool graspable = false;
   Pose T_B_T = Pose::Identity();  ///< tool pose of the grasp
+  bool has_uncertainty = false;   ///< the covariances below are set (the scan geometry was given)
+  Eigen::Matrix3d centroid_cov = Eigen::Matrix3d::Zero();  ///< analytic, m^2
+  Eigen::Matrix3d normal_cov = Eigen::Matrix3d::Zero();
 };
 
 struct PerceptionInput {
@@ -38,6 +42,7 @@ struct PerceptionInput {
   ImageView image;                     ///< optional: the view image for top faces
   const CameraModel* camera = nullptr;
   Pose T_B_C = Pose::Identity();
+  const ScanGeometry* scan = nullptr;  ///< optional: for the analytic pose covariance
 };
 
 struct PerceptionOutput {
