@@ -9,6 +9,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <Eigen/Core>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -150,13 +151,42 @@ TEST_CASE("Disturbed neighbours are detected and skipped without a re-scan") {
 TEST_CASE("A failed pick is retried inside its uncertainty and then succeeds") {
   // The real cup sits 9.5 mm behind its calibration: the first press (2 mm) stops 7.5 mm
   // short of the surface, beyond the 6 mm grasp tolerance; the deeper retry reaches it.
-  const CellConfig cfg = testConfig({"sim.tool_offset_error_m=[0, 0, -0.0095]", "controller.retry_offset_m=0.003"});
+  // A miss this large is a known systematic error, outside any estimate's ellipsoid: fixed steps.
+  const CellConfig cfg = testConfig({"sim.tool_offset_error_m=[0, 0, -0.0095]", "controller.retry_offset_m=0.003",
+                                     "controller.retry_mode=fixed"});
   const Result r = runCell(cfg);
   CHECK(r.state == State::Done);
   CHECK(r.remaining == 0);
   CHECK(r.stats.failed_picks >= 1);
   CHECK(r.stats.picks_with_retry >= 1);
   CHECK(r.stats.pick_attempts > r.stats.picked);
+}
+
+TEST_CASE("Failed picks walk the correction grid inside the confidence ellipsoid and succeed") {
+  // 8.5 mm short: the first press stops 6.5 mm off the surface (tolerance 6 mm); one grid step
+  // (0.75 mm) into the surface, inside the ellipsoid, holds.
+  const CellConfig cfg = testConfig({"sim.tool_offset_error_m=[0, 0, -0.0085]", "controller.max_retries=16", "sim.objects=2"});
+  REQUIRE(cfg.controller.retry_mode == "grid");
+  const Result r = runCell(cfg);
+  CHECK(r.state == State::Done);
+  CHECK(r.remaining == 0);
+  CHECK(r.stats.picks_with_retry >= 1);
+  int with_grid = 0;
+  for (const auto& j : readJournal(cfg.controller.journal)) {
+    if (!j["success"].get<bool>()) continue;
+    REQUIRE(j["uncertainty"].is_object());
+    CHECK(j["uncertainty"]["level"] == 0.95);
+    CHECK(j["uncertainty"]["semi_axes_mm"][0].get<double>() >= j["uncertainty"]["semi_axes_mm"][2].get<double>());
+    if (j["attempts"].get<int>() < 2) continue;
+    ++with_grid;
+    // The correction that held lies inside the ellipsoid and goes into the surface.
+    const auto& o = j["success_offset_m"];
+    const Eigen::Vector3d off(o[0].get<double>(), o[1].get<double>(), o[2].get<double>());
+    const auto& n = j["approach_normal"];
+    CHECK(off.dot(Eigen::Vector3d(n[0].get<double>(), n[1].get<double>(), n[2].get<double>())) < 0);  // against the outward normal
+    CHECK(off.norm() * 1e3 <= j["uncertainty"]["semi_axes_mm"][0].get<double>() + 1e-6);
+  }
+  CHECK(with_grid >= 1);
 }
 
 TEST_CASE("Robot link lost mid-pick: hold and a clean stop / the journal intact") {

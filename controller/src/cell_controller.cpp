@@ -58,6 +58,22 @@ double msSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
 nlohmann::json vec3(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
+
+// The estimate's covariance and its confidence ellipsoid, for the journal.
+nlohmann::json uncertaintyJson(const perception::Detection& d, double level) {
+  if (!d.has_uncertainty) return nullptr;
+  const auto e = perception::confidenceEllipsoid(d.centroid, d.centroid_cov, level);
+  nlohmann::json cov = nlohmann::json::array(), axes = nlohmann::json::array();
+  for (int r = 0; r < 3; ++r)
+    for (int k = 0; k < 3; ++k) {
+      cov.push_back(d.centroid_cov(r, k));
+      axes.push_back(e.axes(k, r));  // rows: the unit axes
+    }
+  return {{"centroid_cov_m2", cov},
+          {"level", level},
+          {"semi_axes_mm", {e.semi_axes_m[0] * 1e3, e.semi_axes_m[1] * 1e3, e.semi_axes_m[2] * 1e3}},
+          {"axes", axes}};
+}
 }  // namespace
 
 CellController::CellController(const CellConfig& cfg, CellDevices dev, Journal& journal, CellObserver obs)
@@ -259,6 +275,10 @@ State CellController::doScan() {
     }
   }
   if (!move({sweep.start})) return State::Fault;
+  scan_geo_.T_B_E_start = sweep.start;
+  scan_geo_.direction = (sweep.end.translation() - sweep.start.translation()).normalized();
+  scan_geo_.T_E_L = cfg_.frames.T_E_L.pose();
+  have_scan_geo_ = true;
   // Drain stale pose samples, then record the sweep.
   rsi::PoseSample ps;
   while (dev_.robot->popPose(ps)) {
@@ -347,6 +367,7 @@ State CellController::doSegment() {
     in.camera = &camera_model_;
     in.T_B_C = viewPose() * cfg_.frames.T_E_C.pose();
   }
+  if (have_scan_geo_) in.scan = &scan_geo_;
   perception_ = perception::perceive(in, cfg_.perception);
   perception_ms_since_pick_ += msSince(t0);
   if (obs_.on_perception) obs_.on_perception(perception_);
@@ -429,14 +450,8 @@ State CellController::doCheck() {
 
 std::array<Pose, 3> CellController::pickPoses(const Pose& contact, int attempt) const {
   const Eigen::Vector3d z = contact.linear().col(2);  // into the surface
-  const Eigen::Vector3d side = contact.linear().col(0);
-  const Eigen::Vector3d side2 = contact.linear().col(1);
-  // Retries search inside the pose uncertainty: deeper first (an estimate that is too high
-  // is the usual miss), then offsets in the tangent plane.
-  static const double kOffsets[][3] = {{0, 0, 0}, {0, 0, 1}, {1, 0, 1}, {-1, 0, 1}, {0, 1, 1}, {0, -1, 1}, {0, 0, 2}};
-  const auto& o = kOffsets[attempt % 7];
   Pose target = contact;
-  target.translation() += cfg_.controller.retry_offset_m * (o[0] * side + o[1] * side2 + o[2] * z);
+  if (attempt > 0) target.translation() += retryOffset(contact, attempt);
   Pose press = target;
   press.translation() += cfg_.controller.press_depth_m * z;
   Pose above = target;
@@ -445,6 +460,19 @@ std::array<Pose, 3> CellController::pickPoses(const Pose& contact, int attempt) 
   safe.translation().z() =
       std::max(above.translation().z(), cfg_.bin.T_B_bin.pose().translation().z() + cfg_.controller.safe_height_m - 0.25);
   return {safe, above, press};
+}
+
+Eigen::Vector3d CellController::retryOffset(const Pose& contact, int attempt) const {
+  if (cfg_.controller.retry_mode == "grid" && !retry_grid_.empty())
+    return retry_grid_[static_cast<std::size_t>(attempt - 1) % retry_grid_.size()];
+  // Fixed steps: deeper first (an estimate that is too high is the usual miss), then offsets
+  // in the tangent plane.
+  const Eigen::Vector3d z = contact.linear().col(2);
+  const Eigen::Vector3d side = contact.linear().col(0);
+  const Eigen::Vector3d side2 = contact.linear().col(1);
+  static const double kOffsets[][3] = {{0, 0, 1}, {1, 0, 1}, {-1, 0, 1}, {0, 1, 1}, {0, -1, 1}, {0, 0, 2}};
+  const auto& o = kOffsets[(attempt - 1) % 6];
+  return cfg_.controller.retry_offset_m * (o[0] * side + o[1] * side2 + o[2] * z);
 }
 
 rsi::Joints CellController::currentJoints(Pose& flange) const {
@@ -475,6 +503,12 @@ State CellController::doPick() {
   Candidate& c = candidates_[static_cast<std::size_t>(current_)];
   pick_started_ns_ = dev_.clock->nowNs();
   const Pose contact = approach_.T_B_T;
+  retry_grid_.clear();
+  if (c.det.has_uncertainty) {
+    const auto& uc = cfg_.perception.uncertainty;
+    const auto ell = perception::confidenceEllipsoid(contact.translation(), c.det.centroid_cov, uc.level);
+    retry_grid_ = perception::correctionGrid(ell, c.det.centroid_cov, uc.grid_step_m, uc.grid_max_points);
+  }
   bool held = false;
   int attempt = 0;
   for (; attempt <= cfg_.controller.max_retries && !held; ++attempt) {
@@ -504,11 +538,13 @@ State CellController::doPick() {
                         {"radius_m", c.det.radius_m},
                         {"attempts", attempt},
                         {"tilt_deg", approach_.tilt_deg},
+                        {"uncertainty", uncertaintyJson(c.det, cfg_.perception.uncertainty.level)},
                         {"t_ns", dev_.clock->nowNs()}};
     journal_.append(j.dump(), false);
     if (obs_.on_pick) obs_.on_pick(j.dump(), false);
     return State::Check;
   }
+  held_offset_ = attempt > 1 ? retryOffset(contact, attempt - 1) : Eigen::Vector3d::Zero();
   if (attempt == 1) ++stats_.first_attempt_success;
   else ++stats_.picks_with_retry;
   c.status = Candidate::Picked;
@@ -538,6 +574,8 @@ State CellController::doPlace() {
                       {"tilt_deg", approach_.tilt_deg},
                       {"attempts", c.det.inliers},
                       {"pick_s", static_cast<double>(dev_.clock->nowNs() - pick_started_ns_) * 1e-9},
+                      {"uncertainty", uncertaintyJson(c.det, cfg_.perception.uncertainty.level)},
+                      {"success_offset_m", vec3(held_offset_)},
                       {"t_ns", dev_.clock->nowNs()}};
   // The journal line is on disk before the next pick starts.
   journal_.append(j.dump(), true);

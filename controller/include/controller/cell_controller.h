@@ -88,6 +88,8 @@ class CellController {
   bool moveTool(const std::vector<Pose>& tool_targets);
   /// Tool poses of one pick attempt at `contact`: safe, above, press.
   std::array<Pose, 3> pickPoses(const Pose& contact, int attempt) const;
+  /// Offset of the contact point for retry `attempt` (>= 1) of the current candidate.
+  Eigen::Vector3d retryOffset(const Pose& contact, int attempt) const;
   /// Can the arm go from where it is through a pick at `contact` (attempt `attempt`), lift
   /// and place? The reason when not.
   bool pickReachable(const Pose& contact, int attempt, std::string& why) const;
@@ -117,6 +119,10 @@ class CellController {
   std::vector<uint8_t> point_alive_;
   std::vector<Candidate> candidates_;
   int current_ = -1;
+  std::vector<Eigen::Vector3d> retry_grid_;
+  Eigen::Vector3d held_offset_ = Eigen::Vector3d::Zero();  ///< the correction the pick held with  ///< correction grid of the current candidate
+  perception::ScanGeometry scan_geo_;
+  bool have_scan_geo_ = false;
   Approach approach_;
   int scans_without_pick_ = 0;
   bool complementary_ = false;  ///< the next sweep is the complementary one

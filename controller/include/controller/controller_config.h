@@ -30,6 +30,10 @@ struct ControllerConfig {
   double tilt_step_deg = 5;
   int max_retries = 2;                 ///< retries of a failed pick inside its uncertainty
   double retry_offset_m = 0.002;
+  /// Retries: "grid" walks the correction grid inside the estimate's confidence ellipsoid
+  /// (perception.uncertainty), most likely first; "fixed" uses retry_offset_m steps (deeper,
+  /// then sideways), for estimates without a covariance or a known systematic miss.
+  std::string retry_mode = "grid";
   int max_scans_without_pick = 2;      ///< stop when fresh scans keep finding nothing pickable
   int robot_timeout_ms = 5000;         ///< waiting for the robot link at start
   int motion_timeout_s = 60;
@@ -46,6 +50,7 @@ struct ControllerConfig {
     v("tilt_step_deg", tilt_step_deg, 0.5, 45.0);
     v("max_retries", max_retries, 0, 20);
     v("retry_offset_m", retry_offset_m, 0.0, 0.02);
+    v.choice("retry_mode", retry_mode, {"grid", "fixed"});
     v("max_scans_without_pick", max_scans_without_pick, 1, 100);
     v("robot_timeout_ms", robot_timeout_ms, 100, 600000);
     v("motion_timeout_s", motion_timeout_s, 1, 3600);
