@@ -100,6 +100,11 @@ inline std::vector<std::pair<std::string, std::vector<uint8_t>>> scriptedTelemet
     x.normal[2] = -1;
     x.radius_m = 0.02;
     x.graspable = true;
+    if (i == 1) {  // the pending one carries a covariance: sd 2, 2, 1 mm
+      x.centroid_cov[0] = 4e-6;
+      x.centroid_cov[4] = 4e-6;
+      x.centroid_cov[8] = 1e-6;
+    }
     d.items.push_back(x);
   }
   d.n = 2;

@@ -113,6 +113,15 @@ TEST_CASE("Snapshot pictures: the marks sit at the pixels the camera model predi
   const int cu = static_cast<int>(std::lround(u)), cv_ = static_cast<int>(std::lround(v));
   CHECK(px(cu + 9, cv_) == cv::Vec3b(monitor::MarkColors::kPending[0], monitor::MarkColors::kPending[1], monitor::MarkColors::kPending[2]));
   CHECK(px(cu, cv_) == cv::Vec3b(100, 100, 100));  // the view's own grey
+  // Its 95 % ellipsoid, drawn 10x: semi-axis 2 mm * sqrt(7.81) * 10 = 56 mm, seen from 0.98 m
+  // with f = 300 px: the outline crosses the row about 17 px to the right.
+  CHECK(info["camera"]["ellipses"] == 1);
+  const cv::Vec3b magenta(monitor::MarkColors::kEllipse[0], monitor::MarkColors::kEllipse[1], monitor::MarkColors::kEllipse[2]);
+  int hit = -1;
+  for (int x = cu + 12; x <= cu + 22 && hit < 0; ++x)
+    if (px(x, cv_) == magenta) hit = x - cu;
+  CHECK(hit >= 16);
+  CHECK(hit <= 18);
   const cv::Mat top = cv::imread(dir + "/top.png");
   REQUIRE_FALSE(top.empty());
   CHECK(top.cols == 800);

@@ -39,7 +39,7 @@ endif()
 find_package(Curses REQUIRED)
 add_library(cell_monitor STATIC monitor/telemetry_model.cpp monitor/snapshot.cpp)
 target_include_directories(cell_monitor PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(cell_monitor PUBLIC cell_lcmtypes_headers nlohmann_json::nlohmann_json Eigen3::Eigen
+target_link_libraries(cell_monitor PUBLIC cell_lcmtypes_headers nlohmann_json::nlohmann_json Eigen3::Eigen cell_perception
                       PRIVATE opencv_imgproc opencv_imgcodecs opencv_calib3d)
 cell_set_warnings(cell_monitor)
 cell_add_tool(cell-monitor cell_monitor.cpp)

@@ -72,6 +72,8 @@ CellObserver telemetryObserver(Telemetry& tm, int objects, CellObserver next, co
       x.radius_m = d.radius_m;
       x.length_m = d.length_m;
       x.graspable = d.graspable;
+      for (int r = 0; r < 3; ++r)
+        for (int k = 0; k < 3; ++k) x.centroid_cov[r * 3 + k] = d.has_uncertainty ? d.centroid_cov(r, k) : 0.0;
       m.items.push_back(x);
     }
     m.n = static_cast<int32_t>(m.items.size());

@@ -5,7 +5,10 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <cstdio>
 #include <stdexcept>
+
+#include "perception/uncertainty.h"
 
 namespace cell::monitor {
 namespace {
@@ -39,7 +42,31 @@ bool projectToView(const View& v, const std::array<double, 3>& p_B, double& u, d
   return true;
 }
 
-nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, int top_w, int top_h) {
+std::vector<std::array<double, 2>> ellipsoidOutline(const View& v, const std::array<double, 3>& c, const std::array<double, 9>& cov9,
+                                                    double level, double scale) {
+  Eigen::Matrix3d cov;
+  for (int r = 0; r < 3; ++r)
+    for (int k = 0; k < 3; ++k) cov(r, k) = cov9[static_cast<std::size_t>(r * 3 + k)];
+  if (cov.trace() <= 0) return {};
+  const auto e = perception::confidenceEllipsoid(Eigen::Vector3d(c[0], c[1], c[2]), cov, level);
+  std::vector<cv::Point2f> pts;
+  for (int i = 0; i <= 12; ++i)
+    for (int j = 0; j < 24; ++j) {
+      const double th = kPi * i / 12, ph = 2 * kPi * j / 24;
+      const Eigen::Vector3d unit(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph), std::cos(th));
+      const Eigen::Vector3d p = e.centre + scale * (e.axes * unit.cwiseProduct(e.semi_axes_m));
+      double u = 0, w = 0;
+      if (projectToView(v, {p.x(), p.y(), p.z()}, u, w)) pts.emplace_back(static_cast<float>(u), static_cast<float>(w));
+    }
+  if (pts.size() < 3) return {};
+  std::vector<cv::Point2f> hull;
+  cv::convexHull(pts, hull);
+  std::vector<std::array<double, 2>> out;
+  for (const auto& h : hull) out.push_back({h.x, h.y});
+  return out;
+}
+
+nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, int top_w, int top_h, double level, double ellipse_scale) {
   std::filesystem::create_directories(dir);
   nlohmann::json out = nlohmann::json::object();
   const bool have_view = m.view.width > 0 && !m.view.data.empty();
@@ -50,7 +77,7 @@ nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, in
     cv::Mat grey(v.height, v.width, CV_8UC1, const_cast<uint8_t*>(v.data.data()));
     cv::Mat img;
     cv::cvtColor(grey, img, cv::COLOR_GRAY2BGR);
-    int drawn = 0;
+    int drawn = 0, ellipses = 0;
     for (const auto& d : m.detections) {
       double u = 0, w = 0;
       if (!projectToView(v, d.centroid, u, w)) continue;
@@ -59,6 +86,13 @@ nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, in
       const std::array<double, 3> tip{d.centroid[0] + s * d.normal[0], d.centroid[1] + s * d.normal[1], d.centroid[2] + s * d.normal[2]};
       double tu = 0, tw = 0;
       if (projectToView(v, tip, tu, tw)) cv::line(img, {static_cast<int>(u), static_cast<int>(w)}, {static_cast<int>(tu), static_cast<int>(tw)}, bgr(MarkColors::kNormal), 1, cv::LINE_AA);
+      const auto outline = ellipsoidOutline(v, d.centroid, d.centroid_cov, level, ellipse_scale);
+      if (!outline.empty()) {
+        std::vector<cv::Point> poly;
+        for (const auto& q : outline) poly.emplace_back(static_cast<int>(std::lround(q[0])), static_cast<int>(std::lround(q[1])));
+        cv::polylines(img, poly, true, bgr(MarkColors::kEllipse), 1, cv::LINE_8);
+        ++ellipses;
+      }
       if (d.graspable) {
         cv::circle(img, {static_cast<int>(std::lround(u)), static_cast<int>(std::lround(w))}, 9, bgr(MarkColors::kPending), 2);
       } else {
@@ -84,9 +118,14 @@ nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, in
     }
     cv::putText(img, m.state + "  picked " + std::to_string(m.picked) + "/" + std::to_string(m.objects), {8, 20},
                 cv::FONT_HERSHEY_SIMPLEX, 0.5, {255, 255, 255}, 1, cv::LINE_AA);
+    if (ellipses > 0) {
+      char legend[96];
+      std::snprintf(legend, sizeof legend, "%.0f %% ellipsoids x%.0f", 100 * level, ellipse_scale);
+      cv::putText(img, legend, {8, 40}, cv::FONT_HERSHEY_SIMPLEX, 0.45, bgr(MarkColors::kEllipse), 1, cv::LINE_AA);
+    }
     writePng(dir + "/camera.png", img);
     out["camera"] = {{"path", dir + "/camera.png"}, {"width", v.width}, {"height", v.height}, {"detections", drawn},
-                     {"picked_marks", picked}, {"failed_marks", failed}};
+                     {"picked_marks", picked}, {"failed_marks", failed}, {"ellipses", ellipses}};
   }
   if (have_cloud) {
     const auto& c = m.cloud;

@@ -1,7 +1,9 @@
 #pragma once
 // Pictures of the cell from its telemetry: the camera view with detections, approach normals
 // and picked / failed / skipped marks, and a top view of the segmented cloud.
+#include <array>
 #include <string>
+#include <vector>
 
 #include "telemetry_model.h"
 
@@ -14,6 +16,7 @@ struct MarkColors {
   static constexpr unsigned char kPending[3] = {0, 220, 255};  ///< ring: graspable, not picked yet
   static constexpr unsigned char kSkipped[3] = {160, 160, 160};///< cross: not graspable
   static constexpr unsigned char kNormal[3] = {255, 255, 0};   ///< approach normal
+  static constexpr unsigned char kEllipse[3] = {255, 0, 255};  ///< confidence ellipsoid outline
 };
 
 /// Project a point in B into the published view; false behind the camera.
@@ -21,6 +24,14 @@ bool projectToView(const View& v, const std::array<double, 3>& p_B, double& u, d
 
 /// Write camera.png (needs a view) and top.png (needs a cloud) into `dir`; returns what was
 /// written. Throws std::runtime_error when neither can be drawn or a file cannot be written.
-nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, int top_width = 800, int top_height = 600);
+/// The confidence ellipsoids (level `level`) of the detections are drawn magnified
+/// `ellipse_scale` times about their centre, so that millimetres show at camera scale.
+nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, int top_width = 800, int top_height = 600,
+                             double level = 0.95, double ellipse_scale = 10.0);
+
+/// Outline (image points) of the ellipsoid of `cov` at `centre`, magnified `scale` times,
+/// projected into the view: the convex hull of projected surface points.
+std::vector<std::array<double, 2>> ellipsoidOutline(const View& v, const std::array<double, 3>& centre,
+                                                    const std::array<double, 9>& cov, double level, double scale);
 
 }  // namespace cell::monitor

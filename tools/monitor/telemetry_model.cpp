@@ -77,8 +77,11 @@ bool TelemetryModel::feed(const std::string& channel, const void* data, int size
     bincell::detections_t m;
     if ((ok = decode(data, size, m))) {
       detections.clear();
-      for (const auto& d : m.items)
-        detections.push_back({d.kind, arr3(d.centroid_m), arr3(d.axis), arr3(d.normal), d.radius_m, d.length_m, d.graspable != 0});
+      for (const auto& d : m.items) {
+        DetectionRow row{d.kind, arr3(d.centroid_m), arr3(d.axis), arr3(d.normal), d.radius_m, d.length_m, d.graspable != 0, {}};
+        std::copy(d.centroid_cov, d.centroid_cov + 9, row.centroid_cov.begin());
+        detections.push_back(row);
+      }
       stage_ms.clear();
       for (int i = 0; i < m.stages; ++i) stage_ms.emplace_back(m.stage[static_cast<std::size_t>(i)], m.stage_ms[static_cast<std::size_t>(i)]);
       last_utime = m.utime;
@@ -152,7 +155,8 @@ nlohmann::json TelemetryModel::statusJson() const {
   nlohmann::json dets = nlohmann::json::array();
   for (const auto& d : detections)
     dets.push_back({{"kind", d.kind}, {"centroid_m", d.centroid}, {"approach_normal", d.normal}, {"radius_m", d.radius_m},
-                    {"graspable", d.graspable}});
+                    {"graspable", d.graspable}, {"centroid_sd_mm", {std::sqrt(d.centroid_cov[0]) * 1e3, std::sqrt(d.centroid_cov[4]) * 1e3,
+                                                                    std::sqrt(d.centroid_cov[8]) * 1e3}}});
   nlohmann::json stages = nlohmann::json::object();
   for (const auto& [k, v] : stage_ms) stages[k] = v;
   int ok = 0;

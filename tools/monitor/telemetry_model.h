@@ -27,6 +27,7 @@ struct DetectionRow {
   std::array<double, 3> centroid{}, axis{}, normal{};
   double radius_m = 0, length_m = 0;
   bool graspable = false;
+  std::array<double, 9> centroid_cov{};  ///< row-major, zeros when the estimate has none
 };
 
 struct RsiSample {
