@@ -11,7 +11,10 @@
 #include <chrono>
 #include <thread>
 
+#include <random>
+
 #include "common/rng.h"
+#include "controller/config_loader.h"
 
 namespace {
 const std::string kBin = BINCELL_BIN_DIR;
@@ -139,10 +142,10 @@ TEST_CASE("rsi-probe in axis and cartesian mode against mock-krc in the same mod
   for (const Case& c : cases) {
     ++port;
     const std::string probe = kBin + "/rsi-probe --listen 127.0.0.1:" + std::to_string(port) + " " + c.probe_args +
-                              " --duration 2.0 --json /tmp/bincell_probe_mode.json";
+                              " --duration 3.0 --json /tmp/bincell_probe_mode.json";
     FILE* p = popen((probe + " 2>/dev/null").c_str(), "r");
     REQUIRE(p);
-    std::this_thread::sleep_for(std::chrono::milliseconds(400));
+    std::this_thread::sleep_for(std::chrono::milliseconds(1000));  // the probe binds its port (slow under a loaded suite)
     const Run krc = run(kBin + "/mock-krc --target 127.0.0.1:" + std::to_string(port) + " --cycles 100 " + c.krc_args);
     pclose(p);
     REQUIRE(krc.status == 0);
@@ -197,4 +200,43 @@ TEST_CASE("fit-radius-prior recovers a known linear prior from labelled CSV and 
   CHECK(check.status == 0);
   std::ofstream("/tmp/bincell_prior_bad.csv") << "patch_size_m,radius_m\n0.02;0.01\n";
   CHECK(run(kBin + "/fit-radius-prior --csv /tmp/bincell_prior_bad.csv --out /tmp/x.yaml").status == 2);
+}
+
+TEST_CASE("fit-uncertainty learns the radius prior and the noise scale from a journal") {
+  const std::string journal = "/tmp/bincell_fit_unc_journal.jsonl";
+  {
+    std::ofstream j(journal);
+    for (int i = 0; i < 8; ++i) {
+      const double s = 0.02 + 0.005 * i;
+      j << nlohmann::json{{"success", true}, {"kind", "top_face"}, {"radius_from_image", true}, {"patch_size_m", s},
+                          {"radius_m", 0.45 * s + 0.001}}.dump() << "\n";
+    }
+    // Corrections that held, drawn with twice the predicted standard deviation.
+    std::mt19937 g(9);
+    std::normal_distribution<double> n(0, 1);
+    const double sd[3] = {0.0009, 0.0009, 0.0005};
+    for (int i = 0; i < 400; ++i) {
+      nlohmann::json cov = {sd[0] * sd[0], 0, 0, 0, sd[1] * sd[1], 0, 0, 0, sd[2] * sd[2]};
+      j << nlohmann::json{{"success", true}, {"kind", "cylinder"}, {"radius_m", 0.012},
+                          {"uncertainty", {{"centroid_cov_m2", cov}, {"level", 0.95}}},
+                          {"success_offset_m", {2 * sd[0] * n(g), 2 * sd[1] * n(g), 2 * sd[2] * n(g)}}}.dump() << "\n";
+    }
+    j << "{\"success\": tru";  // torn by a crash
+  }
+  const Run r = run(kBin + "/fit-uncertainty --journal " + journal + " --out /tmp/bincell_fit_unc.yaml --json /tmp/bincell_fit_unc.json");
+  REQUIRE(r.status == 0);
+  const auto j = nlohmann::json::parse(slurp("/tmp/bincell_fit_unc.json"));
+  CHECK(j["unreadable_lines"] == 1);
+  CHECK(j["radius_prior"]["samples"] == 8);
+  CHECK(j["radius_prior"]["slope"].get<double>() == Approx(0.45).margin(1e-9));
+  CHECK(j["radius_prior"]["intercept_m"].get<double>() == Approx(0.001).margin(1e-9));
+  CHECK(j["noise_model"]["picks"] == 400);
+  CHECK(j["noise_model"]["sigma_scale"].get<double>() == Approx(2.0).epsilon(0.1));
+  // The snippet is a valid config: the strict loader accepts it and reads the new values.
+  CHECK(run(kBin + "/cell-controller --config /tmp/bincell_fit_unc.yaml --check-config").status == 0);
+  const cell::CellConfig c = cell::loadConfig("/tmp/bincell_fit_unc.yaml", {});
+  CHECK(c.perception.top_face.prior_slope == Approx(0.45).margin(1e-5));
+  CHECK(c.perception.uncertainty.scanner_translation_sigma_m == Approx(0.001).epsilon(0.1));
+  // A missing journal is a clear error.
+  CHECK(run(kBin + "/fit-uncertainty --journal /tmp/bincell_no_journal.jsonl --out /tmp/x.yaml").status == 2);
 }

@@ -38,7 +38,7 @@ struct Scene {
 struct Estimate {
   bool ok = false;
   Eigen::Vector3d c, n, axis;
-  Eigen::Matrix3d cov;
+  Eigen::Matrix3d cov, ncov;
 };
 
 Eigen::Vector3d gauss3(std::mt19937_64& g, double s) {
@@ -105,7 +105,7 @@ int main(int argc, char** argv) {
     geo.direction = dir;
     geo.T_E_L = T_E_L;
     const int profiles = static_cast<int>(2 * half_sweep / spacing);
-    std::vector<Eigen::Vector3d> est_c;
+    std::vector<Eigen::Vector3d> est_c, est_n;
     std::vector<Estimate> ests;
     for (int k = 0; k < scans; ++k) {
       // This scan's errors: calibration (in E, about the flange) and repeatability.
@@ -145,7 +145,7 @@ int main(int argc, char** argv) {
         const double dist = (d.centroid - truth).norm();
         if (dist < best) {
           best = dist;
-          e = {true, d.centroid, d.approach_normal, d.axis, d.centroid_cov};
+          e = {true, d.centroid, d.approach_normal, d.axis, d.centroid_cov, d.normal_cov};
         }
       }
       if (!e.ok) {
@@ -153,6 +153,7 @@ int main(int argc, char** argv) {
         continue;
       }
       est_c.push_back(e.c);
+      est_n.push_back(e.n);
       ests.push_back(e);
       // Coverage of the truth by this estimate's ellipsoid.
       const Eigen::Vector3d err = e.c - truth;
@@ -196,9 +197,14 @@ int main(int argc, char** argv) {
     }
     if (ests.size() >= 10) {
       const auto emp = perception::sampleGaussian(est_c);
-      Eigen::Matrix3d an = Eigen::Matrix3d::Zero();
-      for (const auto& e : ests) an += e.cov;
+      const auto emp_n = perception::sampleGaussian(est_n);
+      Eigen::Matrix3d an = Eigen::Matrix3d::Zero(), an_n = Eigen::Matrix3d::Zero();
+      for (const auto& e : ests) {
+        an += e.cov;
+        an_n += e.ncov;
+      }
       an /= static_cast<double>(ests.size());
+      an_n /= static_cast<double>(ests.size());
       const double rel = (emp.cov - an).norm() / an.norm();
       rel_diffs.push_back(rel);
       per_object.push_back({{"radius_mm", r * 1e3},
@@ -206,6 +212,7 @@ int main(int argc, char** argv) {
                             {"empirical_sd_mm", {std::sqrt(emp.cov(0, 0)) * 1e3, std::sqrt(emp.cov(1, 1)) * 1e3, std::sqrt(emp.cov(2, 2)) * 1e3}},
                             {"analytic_sd_mm", {std::sqrt(an(0, 0)) * 1e3, std::sqrt(an(1, 1)) * 1e3, std::sqrt(an(2, 2)) * 1e3}},
                             {"bias_mm", (emp.mean - truth).norm() * 1e3},
+                            {"normal_sd_deg", {{"empirical", rad2deg(std::sqrt(emp_n.cov.trace() / 2))}, {"analytic", rad2deg(std::sqrt(an_n.trace() / 2))}}},
                             {"rel_diff", rel}});
     }
     std::fprintf(stderr, "bench-uncertainty: object %d/%d done\n", o + 1, objects);

@@ -48,6 +48,7 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
       if (tf) {
         d.centroid = tf->centroid;
         d.radius_m = tf->radius_m;
+        d.radius_from_image = true;
       }
     }
     d.inliers = static_cast<int>(patch.size());
@@ -79,7 +80,8 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
   if (in.scan) {
     const bool from_image = d.kind == "top_face" && in.camera && !in.image.empty();
     const auto u = analyticUncertainty(d.centroid, d.approach_normal, d.inliers, d.extent_across_m / std::sqrt(12.0), *in.scan,
-                                       cfg.uncertainty, from_image ? &in.T_B_C : nullptr);
+                                       cfg.uncertainty, from_image ? &in.T_B_C : nullptr,
+                                       d.kind == "cylinder" ? d.radius_m : 0.0, d.axis);
     d.centroid_cov = u.centroid_cov;
     d.normal_cov = u.normal_cov;
     d.has_uncertainty = true;

@@ -39,7 +39,8 @@ Eigen::Vector3d ScanGeometry::flangeAt(const Eigen::Vector3d& p) const {
 }
 
 PoseUncertainty analyticUncertainty(const Eigen::Vector3d& c, const Eigen::Vector3d& normal, int inliers, double spread_m,
-                                    const ScanGeometry& scan, const UncertaintyConfig& cfg, const Pose* T_B_C) {
+                                    const ScanGeometry& scan, const UncertaintyConfig& cfg, const Pose* T_B_C, double radius_m,
+                                    const Eigen::Vector3d& axis) {
   PoseUncertainty u;
   const int n = std::max(1, inliers);
   const Eigen::Vector3d nn = normal.normalized();
@@ -67,6 +68,11 @@ PoseUncertainty analyticUncertainty(const Eigen::Vector3d& c, const Eigen::Vecto
   const double th = deg2rad(cfg.scanner_rotation_sigma_deg);
   const double s2 = std::max(1e-8, spread_m * spread_m);
   u.normal_cov = (th * th + cfg.range_sigma_m * cfg.range_sigma_m / (n * s2)) * tangent;
+  if (radius_m > 0 && axis.norm() > 0) {
+    const Eigen::Vector3d across = axis.normalized().cross(nn).normalized();
+    const double step = std::max(cfg.profile_spacing_m, cfg.point_pitch_m);
+    u.normal_cov += step * step / (24.0 * radius_m * radius_m) * across * across.transpose();
+  }
   return u;
 }
 

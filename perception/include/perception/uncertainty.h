@@ -68,9 +68,13 @@ struct PoseUncertainty {
 /// Analytic covariance of an estimate at `centroid` with approach normal `normal` from
 /// `inliers` points spread `spread_m` (rms distance from the centroid across the surface).
 /// `camera_centred`: the centroid came from the camera image (top faces), with T_B_C.
+/// For a cylinder (`radius_m` > 0 with its `axis`), the normal is the middle of the visible
+/// arc: the arc's ends move by a sampling step, turning the normal about the axis by
+/// step^2 / (24 r^2) in variance.
 PoseUncertainty analyticUncertainty(const Eigen::Vector3d& centroid, const Eigen::Vector3d& normal, int inliers,
                                     double spread_m, const ScanGeometry& scan, const UncertaintyConfig& cfg,
-                                    const Pose* T_B_C = nullptr);
+                                    const Pose* T_B_C = nullptr, double radius_m = 0,
+                                    const Eigen::Vector3d& axis = Eigen::Vector3d::Zero());
 
 /// Mean and covariance of samples (K >= 2), the empirical model.
 struct Gaussian3 {
