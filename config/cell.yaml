@@ -115,6 +115,19 @@ perception:
     max_tilt_deg: 35         # steeper planar patches are end caps, not top faces
   graspability: {cup_diameter_m: 0.016, min_extent_factor: 1.0}
   disturbance: {threshold: 25, open_px: 2, dilate_px: 6, min_changed_px: 30}
+  uncertainty:               # the pose covariance of each estimate (first-order propagation);
+                             # fit-uncertainty refits the calibration sigmas from the journal
+    range_sigma_m: 0.0001    # laser range noise, 1 sigma
+    scanner_translation_sigma_m: 0.0005   # hand-eye calibration of the scanner, per axis
+    scanner_rotation_sigma_deg: 0.05
+    camera_translation_sigma_m: 0.0005    # ... and of the camera (top faces centred from the image)
+    camera_rotation_sigma_deg: 0.05
+    repeatability_m: 0.00005 # robot repeatability, 1 sigma per axis
+    profile_spacing_m: 0.0003  # scan speed / profile rate
+    point_pitch_m: 0.0005    # point spacing along the laser line
+    level: 0.95              # confidence of the ellipsoid (chi-square, 3 dof)
+    grid_step_m: 0.00075     # correction grid step; at most twice the cup's position tolerance
+    grid_max_points: 64
 
 rsi:                         # the robot link (see config/rsi/ for the robot side)
   listen_address: 192.168.10.10   # this PC's address on the robot network (numeric)
@@ -179,6 +192,8 @@ controller:
   tilt_step_deg: 5
   max_retries: 2             # retries of a failed pick inside its uncertainty
   retry_offset_m: 0.002
+  retry_mode: grid           # grid: retries walk the correction grid inside the confidence
+                             # ellipsoid, most likely first; fixed: retry_offset_m steps
   max_scans_without_pick: 2  # stop when fresh scans keep finding nothing pickable
   robot_timeout_ms: 5000     # waiting for the first RSI packet
   motion_timeout_s: 60
