@@ -32,6 +32,7 @@ add_library(cell_controller STATIC
   src/reachability.cpp
   src/journal.cpp
   src/sim_rig.cpp
+  src/cell_rig.cpp
   src/cell_controller.cpp
   src/control_socket.cpp
   src/telemetry.cpp
@@ -48,3 +49,9 @@ cell_set_warnings(cell_controller)
 add_executable(cell-controller src/main.cpp)
 target_link_libraries(cell-controller PRIVATE cell_controller spdlog::spdlog nlohmann_json::nlohmann_json PkgConfig::SYSTEMD PkgConfig::LCM)
 cell_set_warnings(cell-controller)
+
+if(WITH_ARAVIS)
+  target_sources(cell_controller PRIVATE src/hardware_rig.cpp)
+  target_compile_definitions(cell_controller PRIVATE BINCELL_WITH_ARAVIS)
+  target_link_libraries(cell_controller PUBLIC cell_drivers_aravis)
+endif()

@@ -329,3 +329,24 @@ TEST_CASE("camera-probe grabs N frames from the camera at --address and reports 
   const std::string bad = std::string(BINCELL_BIN_DIR) + "/camera-probe --address cam.local --frames 1 --json " + out + " >/dev/null 2>&1";
   CHECK(WEXITSTATUS(std::system(bad.c_str())) == 1);
 }
+
+TEST_CASE("cell-controller on the real backends: a camera that does not answer is a clear fault - exit 1") {
+  // Nothing serves 127.0.0.1 now (this test holds the GigE fake lock): the daemon's hardware
+  // rig starts its RSI endpoint, tries the camera by numeric IP and stops with the reason.
+  const std::string summary = "/tmp/bincell_hw_summary_" + std::to_string(::getpid()) + ".json";
+  const std::string cmd = std::string(BINCELL_BIN_DIR) +
+                          "/cell-controller --set camera.backend=aravis --set camera.address=127.0.0.1 --set camera.timeout_ms=500"
+                          " --set scanner.backend=scancontrol --set scanner.address=127.0.0.1 --set rsi.listen_port=0"
+                          " --set controller.journal=/tmp/bincell_hw_journal.jsonl --summary " + summary + " >/dev/null 2>&1";
+  const int rc = std::system(cmd.c_str());
+  CHECK(WEXITSTATUS(rc) == 1);
+  std::ifstream in(summary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const auto j = nlohmann::json::parse(ss.str());
+  CHECK(j["final_state"] == "Fault");
+  CHECK(j["fault"].get<std::string>().find("cannot open the camera") != std::string::npos);
+  CHECK(j["fault"].get<std::string>().find("127.0.0.1") != std::string::npos);
+  CHECK(j["camera"]["frames"] == 0);
+  CHECK_FALSE(j.contains("bin_empty"));  // the real bin's state is not known
+}

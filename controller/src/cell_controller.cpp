@@ -229,8 +229,16 @@ bool CellController::grabView(Image& out) {
 }
 
 State CellController::doInit() {
-  if (dev_.scanner->open() != DriverStatus::Ok || dev_.camera->open() != DriverStatus::Ok) {
-    stats_.fault = "cannot open the sensors";
+  // The camera first: a scanner and a camera that were given the same address would
+  // otherwise fight over the device's control channel.
+  DriverStatus s = dev_.camera->open();
+  if (s != DriverStatus::Ok) {
+    stats_.fault = std::string("cannot open the camera (") + toString(s) + "): " + dev_.camera->lastError();
+    return State::Fault;
+  }
+  s = dev_.scanner->open();
+  if (s != DriverStatus::Ok) {
+    stats_.fault = std::string("cannot open the scanner (") + toString(s) + "): " + dev_.scanner->lastError();
     return State::Fault;
   }
   dev_.camera->start();

@@ -16,7 +16,7 @@
 #include "controller/cell_controller.h"
 #include "controller/config_loader.h"
 #include "controller/control_socket.h"
-#include "controller/sim_rig.h"
+#include "controller/cell_rig.h"
 #include "controller/telemetry_observer.h"
 
 namespace {
@@ -72,15 +72,14 @@ int main(int argc, char** argv) {
   }
   const cell::CellConfig cfg = cell::loadConfigOrExit(args, "cell-controller");
   if (check_only) {
+    try {
+      cell::checkRigBackends(cfg);
+    } catch (const cell::ConfigError& e) {
+      std::fprintf(stderr, "cell-controller: configuration error: %s\n", e.what());
+      return 2;
+    }
     std::printf("%s: configuration is valid\n", args.config_file.empty() ? "<embedded config/sim.yaml>" : args.config_file.c_str());
     return 0;
-  }
-  if (cfg.camera.backend != "sim" || cfg.scanner.backend != "sim") {
-    std::fprintf(stderr,
-                 "cell-controller: this version runs the simulated cell only (camera.backend: sim, scanner.backend: "
-                 "sim); the GigE drivers for aravis/scancontrol are built and can be checked with camera-probe, but the "
-                 "daemon does not drive real sensors yet\n");
-    return 2;
   }
   struct sigaction sa {};
   sa.sa_handler = onSignal;
@@ -98,11 +97,17 @@ int main(int argc, char** argv) {
     if (journal.counters().lines > 0)
       spdlog::info("journal {}: resuming after {} picks ({} attempts)", journal.path(), journal.counters().picks,
                    journal.counters().attempts);
-    cell::SimRig rig(cfg);
+    std::unique_ptr<cell::CellRig> rig_ptr;
+    try {
+      rig_ptr = cell::makeRig(cfg);
+    } catch (const cell::ConfigError& e) {
+      std::fprintf(stderr, "cell-controller: configuration error: %s\n", e.what());
+      return 2;
+    }
+    cell::CellRig& rig = *rig_ptr;
     rig.start(seed);
     const int64_t sim0 = rig.clock().nowNs();
-    spdlog::info("sim: {} objects in the bin (seed {}), RSI {} ({}), {} time", rig.objectsTotal(), seed,
-                 rig.endpoint().port(), rig.endpoint().schedulingReport(), cfg.sim.lockstep ? "lockstep" : "real");
+    spdlog::info("{} (seed {})", rig.describe(), seed);
     uint64_t watchdog_usec = 0;
     const bool watchdog = sd_watchdog_enabled(0, &watchdog_usec) > 0;
     auto last_ping = std::chrono::steady_clock::now();
@@ -173,33 +178,18 @@ int main(int argc, char** argv) {
     if (g_signal.load() != 0) sd_notify(0, "STOPPING=1");
     const auto& st = ctl.stats();
     const auto h = rig.endpoint().health();
-    const auto rc = rig.counters();
-    int remaining = 0;
-    {
-      std::lock_guard<std::mutex> lock(rig.cell().mutex());
-      remaining = rig.cell().world().presentCount();
-    }
     const double sim_s = static_cast<double>(rig.clock().nowNs() - sim0) * 1e-9;
-    const auto robot_stats = rig.robot().stats();
-    const auto robot_stop = rig.robot().stopReason();
-    rig.stop();
-    summary = {{"objects_total", total},
-               {"picked", st.picked},
+    summary = {{"picked", st.picked},
                {"pick_attempts", st.pick_attempts},
                {"failed_picks", st.failed_picks},
                {"first_attempt_success", st.first_attempt_success},
-               {"wall_collisions", rc.wall_collisions},
-               {"object_collisions", rc.object_collisions},
                {"rescans", st.rescans},
                {"scans", st.scans},
                {"scan_failures", st.scan_failures},
                {"disturbances_detected", st.disturbances_detected},
                {"skipped_unreachable", st.skipped_unreachable},
                {"skipped_kinematics", st.skipped_kinematics},
-               {"bin_empty", remaining == 0},
-               {"remaining_objects", remaining},
                {"final_state", cell::toString(final_state)},
-               {"robot_stop", cell::rsi::toString(robot_stop)},
                {"telemetry", {{"sent", telemetry.sent()}, {"dropped", telemetry.dropped()}}},
                {"fault", st.fault},
                {"sim_duration_s", sim_s},
@@ -208,14 +198,23 @@ int main(int argc, char** argv) {
                {"rsi",
                 {{"cycles", h.packets},
                  {"answered", h.answered},
-                 {"late_answers", robot_stats.late},
                  {"max_reply_us", static_cast<double>(h.max_reply_ns) * 1e-3},
                  {"parse_errors", h.parse_errors}}}};
-    if (final_state == cell::State::Fault && !g_stop.load()) exit_code = 1;  // a requested stop is not a failure
-    std::printf("cell-controller: %s; picked %llu of %d objects in %llu attempts, %llu rescans, %s, %.1f s simulated, %.1f s wall\n",
-                final_state == cell::State::Done ? "done" : "stopped", static_cast<unsigned long long>(st.picked), total,
-                static_cast<unsigned long long>(st.pick_attempts), static_cast<unsigned long long>(st.rescans),
-                remaining == 0 ? "bin empty" : ("bin NOT empty (" + std::to_string(remaining) + " left)").c_str(), sim_s,
+    rig.report(summary);
+    if (summary.contains("rsi_late_answers")) summary["rsi"]["late_answers"] = summary["rsi_late_answers"];
+    rig.stop();
+    const int remaining = summary.value("remaining_objects", -1);
+    if (final_state == cell::State::Fault && !g_stop.load()) {
+      exit_code = 1;  // a requested stop is not a failure
+      std::fprintf(stderr, "cell-controller: fault: %s\n", st.fault.c_str());
+    }
+    const std::string bin = remaining < 0    ? std::string("bin state unknown")
+                            : remaining == 0 ? std::string("bin empty")
+                                             : "bin NOT empty (" + std::to_string(remaining) + " left)";
+    const std::string of = total >= 0 ? " of " + std::to_string(total) : std::string();
+    std::printf("cell-controller: %s; picked %llu%s objects in %llu attempts, %llu rescans, %s, %.1f s simulated, %.1f s wall\n",
+                final_state == cell::State::Done ? "done" : "stopped", static_cast<unsigned long long>(st.picked), of.c_str(),
+                static_cast<unsigned long long>(st.pick_attempts), static_cast<unsigned long long>(st.rescans), bin.c_str(), sim_s,
                 summary["wall_duration_s"].get<double>());
   } catch (const std::exception& e) {
     std::fprintf(stderr, "cell-controller: %s\n", e.what());

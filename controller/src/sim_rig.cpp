@@ -2,6 +2,8 @@
 
 #include <spdlog/spdlog.h>
 
+#include <nlohmann/json.hpp>
+
 namespace cell {
 
 SimRig::SimRig(const CellConfig& cfg) : cfg_(cfg) {
@@ -65,6 +67,29 @@ void SimRig::stop() {
 }
 
 CellDevices SimRig::devices() { return {endpoint_.get(), camera_.get(), scanner_.get(), clock_}; }
+
+void SimRig::report(nlohmann::json& j) {
+  const auto rc = counters();
+  int remaining = 0;
+  {
+    std::lock_guard<std::mutex> lock(cell_->mutex());
+    remaining = cell_->world().presentCount();
+  }
+  j["objects_total"] = objects_total_;
+  j["wall_collisions"] = rc.wall_collisions;
+  j["object_collisions"] = rc.object_collisions;
+  j["bin_empty"] = remaining == 0;
+  j["remaining_objects"] = remaining;
+  if (robot_) {
+    j["robot_stop"] = rsi::toString(robot_->stopReason());
+    j["rsi_late_answers"] = robot_->stats().late;
+  }
+}
+
+std::string SimRig::describe() const {
+  return "sim: " + std::to_string(objects_total_) + " objects in the bin, RSI port " + std::to_string(endpoint_->port()) +
+         " (" + endpoint_->schedulingReport() + "), " + (cfg_.sim.lockstep ? "lockstep" : "real") + " time";
+}
 
 SimRigCounters SimRig::counters() const {
   std::lock_guard<std::mutex> lock(mutex_);

@@ -203,7 +203,7 @@ DriverStatus AravisCamera::setTrigger(TriggerMode mode) {
 }
 
 CameraCounters AravisCamera::counters() const { return d_->counters; }
-const std::string& AravisCamera::lastError() const { return d_->error; }
+std::string AravisCamera::lastError() const { return d_->error; }
 std::string AravisCamera::pixelFormat() const { return d_->format; }
 int AravisCamera::width() const { return d_->width; }
 int AravisCamera::height() const { return d_->height; }

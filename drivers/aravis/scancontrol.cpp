@@ -181,6 +181,6 @@ void ScanControlScanner::close() {
 }
 
 ScannerCounters ScanControlScanner::counters() const { return d_->counters; }
-const std::string& ScanControlScanner::lastError() const { return d_->error; }
+std::string ScanControlScanner::lastError() const { return d_->error; }
 
 }  // namespace cell

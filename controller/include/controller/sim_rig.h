@@ -5,6 +5,7 @@
 #include <memory>
 
 #include "controller/cell_config.h"
+#include "controller/cell_rig.h"
 #include "controller/devices.h"
 #include "drivers/mock/mock_sensors.h"
 #include "kuka_rsi/sim_robot.h"
@@ -19,20 +20,22 @@ struct SimRigCounters {
   uint64_t nudged = 0;
 };
 
-class SimRig {
+class SimRig : public CellRig {
  public:
   explicit SimRig(const CellConfig& cfg);
-  ~SimRig();
+  ~SimRig() override;
   /// Generate the pile, start the endpoint and the simulated robot. Throws on setup errors.
-  void start(uint64_t seed);
-  void stop();
-  CellDevices devices();
+  void start(uint64_t seed) override;
+  void stop() override;
+  CellDevices devices() override;
   sim::SimCell& cell() { return *cell_; }
   rsi::SimRobotController& robot() { return *robot_; }
-  rsi::RsiEndpoint& endpoint() { return *endpoint_; }
-  const Clock& clock() const { return *clock_; }
+  rsi::RsiEndpoint& endpoint() override { return *endpoint_; }
+  const Clock& clock() const override { return *clock_; }
   SimRigCounters counters() const;
-  int objectsTotal() const { return objects_total_; }
+  int objectsTotal() const override { return objects_total_; }
+  void report(nlohmann::json& summary) override;
+  std::string describe() const override;
   MockScanner& scanner() { return *scanner_; }
   MockCamera& camera() { return *camera_; }
 

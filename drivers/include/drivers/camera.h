@@ -48,6 +48,8 @@ class Camera {
   virtual DriverStatus setGainDb(double db) = 0;
   virtual DriverStatus setTrigger(TriggerMode mode) = 0;
   virtual CameraCounters counters() const = 0;
+  /// The last error in words (empty when the driver has nothing to add to its status).
+  virtual std::string lastError() const { return {}; }
 };
 
 }  // namespace cell

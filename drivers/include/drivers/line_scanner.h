@@ -6,6 +6,8 @@
 // it into the caller's buffer. Lost profiles show as gaps of the 24-bit counter and are
 // counted. Every call returns a status, never throws after open(). Thread: one owner thread.
 #include "drivers/camera.h"
+#include <string>
+
 #include "drivers/types.h"
 
 namespace cell {
@@ -27,6 +29,8 @@ class LineScanner {
   virtual DriverStatus stop() = 0;
   virtual void close() = 0;
   virtual ScannerCounters counters() const = 0;
+  /// The last error in words (empty when the driver has nothing to add to its status).
+  virtual std::string lastError() const { return {}; }
 };
 
 }  // namespace cell

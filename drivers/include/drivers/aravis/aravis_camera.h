@@ -34,7 +34,7 @@ class AravisCamera : public Camera {
   CameraCounters counters() const override;
 
   /// The last error in words (device refusals, connection problems).
-  const std::string& lastError() const;
+  std::string lastError() const override;
   std::string pixelFormat() const;
   int width() const;
   int height() const;

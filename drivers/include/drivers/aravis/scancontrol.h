@@ -30,7 +30,7 @@ class ScanControlScanner : public LineScanner {
   DriverStatus stop() override;
   void close() override;
   ScannerCounters counters() const override;
-  const std::string& lastError() const;
+  std::string lastError() const override;
 
   /// Vendor register addresses.
   static constexpr uint32_t kRegIdleTime = 0xf0f00800;

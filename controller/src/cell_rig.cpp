@@ -1,0 +1,30 @@
+#include "controller/cell_rig.h"
+
+#include "controller/sim_rig.h"
+#ifdef BINCELL_WITH_ARAVIS
+#include "controller/hardware_rig.h"
+#endif
+
+namespace cell {
+
+void checkRigBackends(const CellConfig& cfg) {
+  const bool sim_cam = cfg.camera.backend == "sim", sim_scan = cfg.scanner.backend == "sim";
+  if (sim_cam != sim_scan)
+    throw ConfigError("camera.backend '" + cfg.camera.backend + "' and scanner.backend '" + cfg.scanner.backend +
+                      "': both simulated (sim) or both real (aravis with scancontrol)");
+#ifndef BINCELL_WITH_ARAVIS
+  if (!sim_cam) throw ConfigError("this build has no Aravis drivers (WITH_ARAVIS=OFF): camera.backend aravis is not available");
+#endif
+}
+
+std::unique_ptr<CellRig> makeRig(const CellConfig& cfg) {
+  checkRigBackends(cfg);
+  if (cfg.camera.backend == "sim") return std::make_unique<SimRig>(cfg);
+#ifdef BINCELL_WITH_ARAVIS
+  return std::make_unique<HardwareRig>(cfg);
+#else
+  return nullptr;  // unreachable: checkRigBackends threw
+#endif
+}
+
+}  // namespace cell
