@@ -350,3 +350,41 @@ TEST_CASE("cell-controller on the real backends: a camera that does not answer i
   CHECK(j["camera"]["frames"] == 0);
   CHECK_FALSE(j.contains("bin_empty"));  // the real bin's state is not known
 }
+
+namespace {
+// A uniform frame of value 77 in whatever 8-bit format the camera is set to.
+void uniformFill(ArvBuffer* b, void* data, guint32, guint32, ArvPixelFormat) {
+  size_t unused = 0;
+  auto* p = static_cast<uint8_t*>(const_cast<void*>(arv_buffer_get_data(b, &unused)));
+  std::memset(p, 77, *static_cast<size_t*>(data));
+}
+}  // namespace
+
+TEST_CASE("Bayer frames are converted to grey - software trigger gives one frame per grab - hardware trigger waits") {
+  size_t size = 640u * 480u;
+  ArvGvFakeCamera* gv = startFake(640, 480, uniformFill, &size, 50);
+  CameraConfig c = fakeCameraConfig();
+  c.pixel_format = "BayerRG8";
+  c.trigger = "software";
+  c.hardware_trigger_source = "Line0";  // the fake's input line
+  AravisCamera cam(c);
+  REQUIRE(cam.open() == DriverStatus::Ok);
+  CHECK(cam.pixelFormat() == "BayerRG8");
+  REQUIRE(cam.start() == DriverStatus::Ok);
+  Image img;
+  int ok = 0;
+  for (int i = 0; i < 6; ++i) ok += cam.grab(img, 1000) == DriverStatus::Ok ? 1 : 0;
+  CHECK(ok >= 5);
+  REQUIRE(img.width == 640);
+  // A uniform mosaic demosaics to the same grey everywhere (away from the border).
+  CHECK(std::abs(img.at(320, 240) - 77) <= 1);  // fixed-point grey weights may round down
+  CHECK(std::abs(img.at(10, 10) - 77) <= 1);
+  // Hardware trigger on a line nobody pulses: no frame, a timeout, then software again works.
+  cam.stop();
+  REQUIRE(cam.setTrigger(TriggerMode::Hardware) == DriverStatus::Ok);
+  REQUIRE(cam.start() == DriverStatus::Ok);
+  for (int i = 0; i < 3; ++i) cam.grab(img, 100);  // drain frames taken before the switch
+  CHECK(cam.grab(img, 300) == DriverStatus::Timeout);
+  cam.close();
+  g_object_unref(gv);
+}

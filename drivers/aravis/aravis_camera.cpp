@@ -53,7 +53,7 @@ struct AravisCamera::Impl {
     ArvCamera* cam = link.camera();
     GError* e = nullptr;
     if (m == TriggerMode::FreeRun) arv_camera_clear_triggers(cam, &e);
-    else arv_camera_set_trigger(cam, m == TriggerMode::Software ? "Software" : "Line1", &e);
+    else arv_camera_set_trigger(cam, m == TriggerMode::Software ? "Software" : cfg.hardware_trigger_source.c_str(), &e);
     if (arv::Link::take(e, error, "trigger")) return DriverStatus::InvalidArgument;
     cfg.trigger = m == TriggerMode::Software ? "software" : m == TriggerMode::Hardware ? "hardware" : "free_run";
     return DriverStatus::Ok;
