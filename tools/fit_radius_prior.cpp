@@ -1,5 +1,5 @@
 // fit-radius-prior: fits the top-face radius prior (radius = slope * patch size + intercept,
-// patch size = min(length, breadth) of the planar laser patch) by least squares from labelled
+// patch size = the planar laser patch's size, see perception::topFacePatchSize) by least squares from labelled
 // data, and writes it as a config snippet for perception.top_face.
 //   --csv FILE: labelled data, lines "patch_size_m,radius_m" (a header line is allowed)
 //   --sim N:    label N seeded simulated bins of standing objects instead (ground truth radius)
@@ -75,7 +75,7 @@ int main(int argc, char** argv) {
         if (d.kind != "top_face") continue;
         for (const auto& o : cell.world().objects()) {
           const Eigen::Vector3d top = o.T_B_O * Eigen::Vector3d(0, 0, o.length / 2);
-          if ((d.centroid - top).norm() < 0.6 * o.radius) data.emplace_back(std::min(d.extent_along_m, d.extent_across_m), o.radius);
+          if ((d.centroid - top).norm() < 0.6 * o.radius) data.emplace_back(d.patch_size_m, o.radius);
         }
       }
     }

@@ -584,7 +584,7 @@ State CellController::doPlace() {
                       {"pick_s", static_cast<double>(dev_.clock->nowNs() - pick_started_ns_) * 1e-9},
                       {"uncertainty", uncertaintyJson(c.det, cfg_.perception.uncertainty.level)},
                       {"success_offset_m", vec3(held_offset_)},
-                      {"patch_size_m", std::min(c.det.extent_along_m, c.det.extent_across_m)},
+                      {"patch_size_m", c.det.patch_size_m},
                       {"radius_from_image", c.det.radius_from_image},
                       {"t_ns", dev_.clock->nowNs()}};
   // The journal line is on disk before the next pick starts.

@@ -43,6 +43,7 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     d.approach_normal = pca.normal;
     d.centroid = pca.mean;
     d.radius_m = radiusPrior(pca, cfg.top_face);
+    d.patch_size_m = topFacePatchSize(pca);
     if (in.camera && !in.image.empty()) {
       const auto tf = detectTopFace(patch, pca, in.image, *in.camera, in.T_B_C, cfg.top_face);
       if (tf) {
@@ -54,6 +55,12 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     d.inliers = static_cast<int>(patch.size());
     d.extent_along_m = pca.length;
     d.extent_across_m = pca.breadth;
+    if (d.radius_from_image) {
+      // The camera saw the whole face: the laser patch may be cut by the receiver's shadow,
+      // the disc is not.
+      d.extent_along_m = std::max(d.extent_along_m, 2 * d.radius_m);
+      d.extent_across_m = std::max(d.extent_across_m, 2 * d.radius_m);
+    }
   } else {
     const auto est = makeEstimator(cfg.estimator);
     const auto fit = est->fit(patch);

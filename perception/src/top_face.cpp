@@ -7,8 +7,15 @@
 
 namespace cell::perception {
 
+double topFacePatchSize(const PatchPca& pca) {
+  // A face cut by the receiver's shadow or a neighbour is long and narrow: its length is
+  // still the diameter. A whole face is round: its smaller extent is the robust one.
+  const double lo = std::min(pca.length, pca.breadth), hi = std::max(pca.length, pca.breadth);
+  return hi > 1.6 * lo ? hi : lo;
+}
+
 double radiusPrior(const PatchPca& pca, const TopFaceConfig& cfg) {
-  return cfg.prior_slope * std::min(pca.length, pca.breadth) + cfg.prior_intercept;
+  return cfg.prior_slope * topFacePatchSize(pca) + cfg.prior_intercept;
 }
 
 std::optional<TopFace> detectTopFace(const Cloud& patch, const PatchPca& pca, const ImageView& image,

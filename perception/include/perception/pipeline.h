@@ -30,6 +30,7 @@ struct Detection {
   int patch = -1;  ///< index into PerceptionOutput::patches
   bool graspable = false;
   Pose T_B_T = Pose::Identity();  ///< tool pose of the grasp
+  double patch_size_m = 0;         ///< top faces: the laser patch's size for the radius prior
   bool radius_from_image = false;  ///< top faces: the radius is the camera's circle (else the prior)
   bool has_uncertainty = false;   ///< the covariances below are set (the scan geometry was given)
   Eigen::Matrix3d centroid_cov = Eigen::Matrix3d::Zero();  ///< analytic, m^2

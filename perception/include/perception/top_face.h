@@ -22,7 +22,10 @@ struct TopFace {
   double radius_px = 0;
 };
 
-/// Radius prior [m] of a top face from its patch: slope * min(length, breadth) + intercept.
+/// Patch size of a top face: the smaller extent of a round patch, the length of a cut one
+/// (longer than 1.6x its breadth).
+double topFacePatchSize(const PatchPca& pca);
+/// Radius prior [m] of a top face from its patch: slope * patch size + intercept.
 double radiusPrior(const PatchPca& pca, const TopFaceConfig& cfg);
 
 std::optional<TopFace> detectTopFace(const Cloud& patch, const PatchPca& pca, const ImageView& image,
