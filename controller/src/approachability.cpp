@@ -49,6 +49,18 @@ std::optional<Approach> findApproach(const perception::Detection& d, const BinGe
   };
   const double limit = cylinder ? c.max_tilt_deg : c.max_face_tilt_deg;
   RodHit first = RodHit::None;
+  // Cylinders: lean off the normal along the axis only when no tilt about the axis is free.
+  std::vector<double> leans{0.0};
+  if (cylinder)
+    for (double l = c.tilt_step_deg; l <= c.max_off_normal_deg + 1e-9; l += c.tilt_step_deg) {
+      leans.push_back(l);
+      leans.push_back(-l);
+    }
+  if (cylinder && c.max_off_normal_deg > 0 && leans.size() == 1) {
+    leans.push_back(c.max_off_normal_deg);
+    leans.push_back(-c.max_off_normal_deg);
+  }
+  for (double lean : leans)
   for (double tilt = 0; tilt <= limit + 1e-9; tilt += c.tilt_step_deg) {
     for (int sign : {1, -1}) {
       if (tilt == 0 && sign < 0) continue;
@@ -60,6 +72,11 @@ std::optional<Approach> findApproach(const perception::Detection& d, const BinGe
         const Eigen::Vector3d axis_pt = d.centroid - d.radius_m * d.approach_normal;
         normal = rot * d.approach_normal;
         centroid = axis_pt + d.radius_m * normal;
+        if (lean != 0) {
+          // The contact stays; the approach leans towards +-axis.
+          const Eigen::Vector3d side = d.axis.normalized().cross(normal).normalized();
+          normal = Eigen::AngleAxisd(deg2rad(lean), side) * normal;
+        }
         if (normal.z() < 0.05) continue;  // never from below the horizon
       } else {
         // Tilt the approach about a horizontal axis; the contact point stays.
@@ -80,7 +97,7 @@ std::optional<Approach> findApproach(const perception::Detection& d, const BinGe
       }
       const Pose T = perception::approachPose(centroid, normal, d.axis);
       RodHit h = RodHit::None;
-      if (free(T, h)) return Approach{T, tilt};
+      if (free(T, h)) return Approach{T, std::hypot(tilt, lean)};
       if (first == RodHit::None) first = h;
     }
   }

@@ -28,6 +28,10 @@ struct ControllerConfig {
   double max_tilt_deg = 45;            ///< approachability: largest tilt searched (cylinders)
   double max_face_tilt_deg = 8;        ///< for top faces (keeps the cup on the face)
   double tilt_step_deg = 5;
+  /// Cylinders: the approach may also lean this far off the surface normal along the axis
+  /// (the cup's compliance; keep it below what the cup tolerates), when no tilt about the
+  /// axis is free.
+  double max_off_normal_deg = 8;
   int max_retries = 2;                 ///< retries of a failed pick inside its uncertainty
   double retry_offset_m = 0.002;
   /// Retries: "grid" walks the correction grid inside the estimate's confidence ellipsoid
@@ -48,6 +52,7 @@ struct ControllerConfig {
     v("max_tilt_deg", max_tilt_deg, 0.0, 80.0);
     v("max_face_tilt_deg", max_face_tilt_deg, 0.0, 45.0);
     v("tilt_step_deg", tilt_step_deg, 0.5, 45.0);
+    v("max_off_normal_deg", max_off_normal_deg, 0.0, 30.0);
     v("max_retries", max_retries, 0, 20);
     v("retry_offset_m", retry_offset_m, 0.0, 0.02);
     v.choice("retry_mode", retry_mode, {"grid", "fixed"});
