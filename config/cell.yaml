@@ -51,6 +51,7 @@ camera:
     xyz_m: [0.65, 0.10, 0.95]
     abc_deg: [0, 0, 180]
   pixel_format: Mono8        # Mono8 | BayerRG8 | BayerGR8 | BayerGB8 | BayerBG8 (converted to grey)
+  hardware_trigger_source: Line1   # the input line used with trigger: hardware
   frame_rate_hz: 0           # free-run rate; 0 keeps the camera's own
   packet_size: 0             # GigE packet size in bytes; 0 negotiates the largest that passes
   buffers: 8                 # stream buffer pool, allocated once at start
@@ -190,6 +191,8 @@ controller:
   max_tilt_deg: 45           # approachability: largest tilt searched for cylinders
   max_face_tilt_deg: 8       # ... and for top faces
   tilt_step_deg: 5
+  max_off_normal_deg: 8      # cylinders: lean off the normal along the axis when the walls block
+                             # every tilt about it (within what the cup tolerates)
   max_retries: 2             # retries of a failed pick inside its uncertainty
   retry_offset_m: 0.002
   retry_mode: grid           # grid: retries walk the correction grid inside the confidence
