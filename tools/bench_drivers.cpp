@@ -3,7 +3,6 @@
 // and reports the sustained rate and CPU per frame; then decodes scanCONTROL profiles in each
 // mode and reports profiles per second. Prints JSON.
 #include <arv.h>
-#include <sys/resource.h>
 
 #include <chrono>
 #include <cmath>
@@ -15,16 +14,12 @@
 
 #include "drivers/aravis/aravis_camera.h"
 #include "drivers/aravis/scancontrol_profile.h"
+#include "io/cpu_time.h"
 #include "io/tool_args.h"
 
 using namespace cell;
 
 namespace {
-double cpuSeconds() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
-}
 void noFill(ArvBuffer*, void*, guint32, guint32, ArvPixelFormat) {}  // the frame content is not the point here
 }  // namespace
 
@@ -59,11 +54,11 @@ int main(int argc, char** argv) {
   Image img;
   for (int i = 0; i < 10; ++i) cam.grab(img, 2000);  // warm-up
   int got = 0;
-  const double cpu0 = cpuSeconds();
+  const double cpu0 = io::cpuSeconds();
   const auto t0 = std::chrono::steady_clock::now();
   for (int i = 0; i < frames * 2 && got < frames; ++i) got += cam.grab(img, 2000) == DriverStatus::Ok ? 1 : 0;
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  const double cpu = cpuSeconds() - cpu0;  // the fake camera's threads count too: an upper bound
+  const double cpu = io::cpuSeconds() - cpu0;  // the fake camera's threads count too: an upper bound
   const auto k = cam.counters();
   cam.close();
   g_object_unref(gv);

@@ -1,6 +1,5 @@
 // camera-probe: opens the configured GigE camera (or the one at --address, by numeric IP, no
 // discovery) with the driver the daemon uses, grabs N frames and reports them as JSON.
-#include <sys/resource.h>
 
 #include <chrono>
 #include <cstdio>
@@ -10,17 +9,11 @@
 
 #include "controller/config_loader.h"
 #include "drivers/aravis/aravis_camera.h"
+#include "io/cpu_time.h"
 #include "io/tool_args.h"
 
 using namespace cell;
 
-namespace {
-double cpuSeconds() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
-}
-}  // namespace
 
 int main(int argc, char** argv) {
   auto common = parseCommonArgs(argc, argv);
@@ -50,7 +43,7 @@ int main(int argc, char** argv) {
   Image img;
   int got = 0;
   double grab_ms = 0;
-  const double cpu0 = cpuSeconds();
+  const double cpu0 = io::cpuSeconds();
   const auto t0 = std::chrono::steady_clock::now();
   for (int attempts = 0; got < frames && attempts < frames * 4; ++attempts) {
     const auto g0 = std::chrono::steady_clock::now();
@@ -64,7 +57,7 @@ int main(int argc, char** argv) {
     }
   }
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  const double cpu = cpuSeconds() - cpu0;
+  const double cpu = io::cpuSeconds() - cpu0;
   const auto k = cam.counters();
   const nlohmann::json j = {{"frames", got},
                             {"dropped", k.dropped},

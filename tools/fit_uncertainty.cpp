@@ -8,6 +8,7 @@
 //    perception.uncertainty are scaled by its square root (clamped to [0.5, 4] per refit).
 //    First-attempt successes only bound the error by the grasp tolerance, so the factor is a
 //    conservative lower estimate when few picks needed a retry.
+#include <Eigen/Cholesky>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -59,22 +60,16 @@ int main(int argc, char** argv) {
     }
     if (!j.contains("uncertainty") || !j["uncertainty"].is_object() || !j.contains("success_offset_m")) continue;
     const auto& c = j["uncertainty"]["centroid_cov_m2"];
-    double cov[9];
-    for (int i = 0; i < 9; ++i) cov[i] = c[static_cast<std::size_t>(i)];
-    const double o[3] = {j["success_offset_m"][0], j["success_offset_m"][1], j["success_offset_m"][2]};
-    // o^T C^-1 o by the adjugate (C is 3x3 symmetric positive definite).
-    const double a = cov[0], b = cov[1], cc = cov[2], d = cov[4], e = cov[5], f = cov[8];
-    const double det = a * (d * f - e * e) - b * (b * f - e * cc) + cc * (b * e - d * cc);
-    if (!(det > 0)) continue;
-    const double inv[9] = {(d * f - e * e) / det, (cc * e - b * f) / det, (b * e - cc * d) / det,
-                           (cc * e - b * f) / det, (a * f - cc * cc) / det, (b * cc - a * e) / det,
-                           (b * e - cc * d) / det, (b * cc - a * e) / det, (a * d - b * b) / det};
-    double m2 = 0;
+    Eigen::Matrix3d cov;
     for (int r = 0; r < 3; ++r)
-      for (int k = 0; k < 3; ++k) m2 += o[r] * inv[r * 3 + k] * o[k];
+      for (int k = 0; k < 3; ++k) cov(r, k) = c[static_cast<std::size_t>(r * 3 + k)];
+    const Eigen::Vector3d o(j["success_offset_m"][0], j["success_offset_m"][1], j["success_offset_m"][2]);
+    const Eigen::LLT<Eigen::Matrix3d> llt(cov);
+    if (llt.info() != Eigen::Success) continue;  // not positive definite: no information
+    const double m2 = o.dot(llt.solve(o));
     m2_sum += m2;
     ++n_picks;
-    if (std::abs(o[0]) + std::abs(o[1]) + std::abs(o[2]) > 0) ++n_retry;
+    if (o.norm() > 0) ++n_retry;
   }
   nlohmann::json result = {{"journal", journal}, {"lines", line_no}, {"unreadable_lines", bad_lines}};
   const auto& tf = cfg.perception.top_face;

@@ -45,7 +45,8 @@ struct AravisCamera::Impl {
     gint x = 0, y = 0;
     arv_camera_get_region(cam, &x, &y, &width, &height, &e);
     if (arv::Link::take(e, error, "region")) return DriverStatus::DeviceError;
-    format = arv_camera_get_pixel_format_as_string(cam, &e) ? arv_camera_get_pixel_format_as_string(cam, &e) : "";
+    const char* pf = arv_camera_get_pixel_format_as_string(cam, &e);
+    format = pf ? pf : "";
     g_clear_error(&e);
     return DriverStatus::Ok;
   }

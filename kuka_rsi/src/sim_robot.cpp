@@ -1,5 +1,7 @@
 #include "kuka_rsi/sim_robot.h"
 
+#include "kuka_rsi/rsi_endpoint.h"  // xyzabcNear
+
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <poll.h>
@@ -54,13 +56,6 @@ bool text(const std::string& s, const std::string& elem, std::string& out) {
   return true;
 }
 
-// KUKA X Y Z A B C of a pose with A, B, C unwrapped near `ref` (continuous reports).
-std::array<double, 6> xyzabcOf(const Pose& p, const std::array<double, 6>& ref) {
-  const KukaPose k = kukaFromPose(p);
-  std::array<double, 6> v{k.x_mm, k.y_mm, k.z_mm, k.a_deg, k.b_deg, k.c_deg};
-  for (std::size_t i = 3; i < 6; ++i) v[i] += 360.0 * std::round((ref[i] - v[i]) / 360.0);
-  return v;
-}
 
 }  // namespace
 
@@ -79,7 +74,7 @@ SimRobotController::SimRobotController(const SimRobotConfig& cfg, const RsiConfi
     if (st != IkStatus::Ok)
       throw std::runtime_error(std::string("sim_robot.home_xyzabc: no IK solution for the home pose (") + toString(st) + ")");
     actual_j_ = commanded_j_ = start_j_;
-    actual_ = commanded_ = xyzabcOf(kin_.forward(start_j_), actual_);
+    actual_ = commanded_ = xyzabcNear(kin_.forward(start_j_), actual_);
   }
   history_.push_back({clock_.nowNs(), poseFromKuka({actual_[0], actual_[1], actual_[2], actual_[3], actual_[4], actual_[5]})});
 }
@@ -210,7 +205,7 @@ void SimRobotController::run(uint64_t max_cycles) {
               commanded_[i] = start_[i] + v;
             }
           }
-          if (axis_) commanded_ = xyzabcOf(kin_.forward(commanded_j_), commanded_);
+          if (axis_) commanded_ = xyzabcNear(kin_.forward(commanded_j_), commanded_);
           std::string s;
           if (!tags_.digout_tag.empty() && text(ans, tags_.digout_tag, s)) {
             const bool on = s == "1";
@@ -240,7 +235,7 @@ void SimRobotController::run(uint64_t max_cycles) {
         for (std::size_t i = 0; i < 6; ++i)
           actual_j_[i] += std::clamp(commanded_j_[i] - actual_j_[i], -max_deg, max_deg);
         const Pose flange = kin_.forward(actual_j_);
-        actual_ = xyzabcOf(flange, actual_);
+        actual_ = xyzabcNear(flange, actual_);
         const int64_t t = clock_.nowNs() + (vclock_ ? period_ns : 0);
         history_.push_back({t, flange});
         if (history_.size() > 200000) history_.erase(history_.begin(), history_.begin() + 100000);
