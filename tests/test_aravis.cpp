@@ -384,8 +384,14 @@ TEST_CASE("Bayer frames are converted to grey - software trigger gives one frame
   cam.stop();
   REQUIRE(cam.setTrigger(TriggerMode::Hardware) == DriverStatus::Ok);
   REQUIRE(cam.start() == DriverStatus::Ok);
-  for (int i = 0; i < 3; ++i) cam.grab(img, 100);  // drain frames taken before the switch
-  CHECK(cam.grab(img, 300) == DriverStatus::Timeout);
+  // Drain what was in flight at the switch: a frame cut by stop() can surface late as Corrupt
+  // once the stream gives up on its missing packets, so drain until the first timeout.
+  DriverStatus s = DriverStatus::Ok;
+  for (int i = 0; i < 20 && s != DriverStatus::Timeout; ++i) s = cam.grab(img, 200);
+  REQUIRE(s == DriverStatus::Timeout);
+  int late_ok = 0;
+  for (int i = 0; i < 3; ++i) late_ok += cam.grab(img, 200) == DriverStatus::Ok ? 1 : 0;
+  CHECK(late_ok == 0);  // no line pulse, no frame
   cam.close();
   g_object_unref(gv);
 }
