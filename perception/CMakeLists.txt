@@ -3,6 +3,7 @@ add_library(cell_perception STATIC
   src/scan_assembler.cpp
   src/preprocess.cpp
   src/region_growing.cpp
+  src/neighbours.cpp
   src/uncertainty.cpp
   src/msac_cylinder.cpp
   src/deterministic_cylinder.cpp

@@ -22,7 +22,8 @@ cell_add_test(test_common SOURCES test_geometry.cpp test_camera_model.cpp LIBS c
 cell_add_test(test_config SOURCES test_config.cpp LIBS cell_controller)
 cell_add_test(test_sim SOURCES test_sim_world.cpp test_sim_sensors.cpp LIBS cell_drivers_mock)
 cell_add_test(test_perception SOURCES test_perception_stages.cpp test_perception_images.cpp test_uncertainty.cpp ${PROJECT_SOURCE_DIR}/tools/io/synthetic_patch.cpp LIBS cell_perception cell_drivers)
-target_include_directories(test_perception PRIVATE ${PROJECT_SOURCE_DIR}/tools)
+# perception/src: the private neighbour lists are checked against a brute-force search.
+target_include_directories(test_perception PRIVATE ${PROJECT_SOURCE_DIR}/tools ${PROJECT_SOURCE_DIR}/perception/src)
 cell_add_test(test_tools SOURCES test_tools.cpp LIBS cell_controller nlohmann_json::nlohmann_json)
 add_dependencies(test_tools cell-controller cell-perceive cell-sim-scene bench-fit bench-accuracy rsi-probe mock-krc fit-radius-prior fit-uncertainty)
 cell_add_test(test_rsi SOURCES test_rsi_message.cpp test_rsi_endpoint.cpp test_kinematics.cpp test_rsi_axis.cpp LIBS cell_kuka_rsi)

@@ -7,6 +7,7 @@
 #include "perception/preprocess.h"
 #include "perception/region_growing.h"
 #include "perception/scan_assembler.h"
+#include "neighbours.h"  // private to perception
 
 using namespace cell;
 using namespace cell::perception;
@@ -82,6 +83,66 @@ TEST_CASE("Voxel down-sampling gives one centroid per occupied voxel") {
   bool found = false;
   for (const auto& p : v.xyz) found |= (p - Eigen::Vector3f(0.0005f, 0.0005f, 0.0005f)).norm() < 1e-6f;
   CHECK(found);
+}
+
+TEST_CASE("Crop and voxel grid in one pass give the voxels of the two stages") {
+  BinGeometry bin;  // inner 0.6 x 0.4 at (0.65, 0, 0)
+  CropConfig cfg;
+  OrganizedCloud oc;
+  oc.resize(300, 300);  // more than one accumulation table's share
+  Rng rng(7);
+  for (auto& p : oc.xyz) {
+    if (rng.uniform(0, 1) < 0.1) continue;  // NaN
+    p = Eigen::Vector3d(rng.uniform(0.3, 1.0), rng.uniform(-0.25, 0.25), rng.uniform(-0.01, 0.3)).cast<float>();
+  }
+  auto sorted = [](Cloud c) {
+    std::sort(c.xyz.begin(), c.xyz.end(), [](const Eigen::Vector3f& a, const Eigen::Vector3f& b) {
+      return std::tie(a.x(), a.y(), a.z()) < std::tie(b.x(), b.y(), b.z());
+    });
+    return c;
+  };
+  const Cloud two = sorted(voxelDownsample(cropToBin(oc, bin, cfg), 0.01));
+  const Cloud one = sorted(cropAndVoxelize(oc, &bin, cfg, 0.01));
+  REQUIRE(one.size() == two.size());
+  REQUIRE(one.size() > 1000);
+  for (std::size_t i = 0; i < one.size(); ++i) CHECK((one.xyz[i] - two.xyz[i]).norm() < 1e-6f);
+  const Cloud all = sorted(cropAndVoxelize(oc, nullptr, cfg, 0.01));  // no bin: every valid point
+  CHECK(all.size() == sorted(voxelDownsample(validPoints(oc), 0.01)).size());
+  CHECK(all.size() > one.size());
+}
+
+TEST_CASE("Neighbour lists equal a brute-force search - dense clumps and a far stray point") {
+  Rng rng(11);
+  std::vector<Eigen::Vector3f> pts;
+  for (int i = 0; i < 2500; ++i) pts.push_back(Eigen::Vector3d(rng.uniform(0, 0.05), rng.uniform(0, 0.05), rng.uniform(0, 0.05)).cast<float>());
+  for (int i = 0; i < 1500; ++i) pts.push_back(Eigen::Vector3d(rng.normal(0.02, 0.002), rng.normal(0.03, 0.002), rng.normal(0.01, 0.002)).cast<float>());
+  pts.push_back({0.02f, 0.02f, 0.02f});
+  pts.push_back({0.02f, 0.02f, 0.02f});  // a duplicate: each is the other's neighbour at 0
+  const std::size_t plain = pts.size();
+  for (const bool stray : {false, true}) {
+    if (stray) pts.push_back({40.0f, -30.0f, 0.0f});  // columns must widen, not explode
+    const float r = 0.006f;
+    const NeighbourLists nb = radiusNeighbours(pts, r);
+    REQUIRE(nb.size() == pts.size());
+    std::size_t pairs = 0;
+    float worst_d2 = 0;
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      std::vector<int> want, got;
+      for (std::size_t j = 0; j < pts.size(); ++j)
+        if (j != i && (pts[j] - pts[i]).squaredNorm() <= r * r) want.push_back(static_cast<int>(j));
+      for (const Neighbour& n : nb[i]) {
+        got.push_back(n.j);
+        worst_d2 = std::max(worst_d2, std::abs(n.d2 - (pts[static_cast<std::size_t>(n.j)] - pts[i]).squaredNorm()));
+      }
+      std::sort(got.begin(), got.end());
+      if (got != want) FAIL_CHECK("point " << i << ": " << got.size() << " neighbours, brute force " << want.size());
+      pairs += want.size();
+    }
+    CHECK(worst_d2 < 1e-12f);
+    CHECK(pairs > 20 * plain);  // the case is dense enough to mean something
+    if (stray) CHECK(nb.count.back() == 0);
+  }
+  CHECK(radiusNeighbours({}, 0.01f).size() == 0);
 }
 
 TEST_CASE("Statistical outlier removal drops isolated points and keeps the surface") {

@@ -8,22 +8,32 @@
 
 namespace cell::perception {
 
+/// How many chunks parallelChunks splits n items into (1 for small inputs).
+inline std::size_t chunkCount(std::size_t n) {
+  const std::size_t threads = std::clamp<std::size_t>(std::thread::hardware_concurrency(), 1, 4);
+  return n < 4096 ? 1 : threads;
+}
+
+/// body(t) for t in [0, tasks), task 0 on the calling thread, each other task on its own thread.
+template <class F>
+void runTasks(std::size_t tasks, F&& body) {
+  std::vector<std::thread> pool;
+  for (std::size_t t = 1; t < tasks; ++t) pool.emplace_back([&body, t] { body(t); });
+  if (tasks > 0) body(std::size_t{0});
+  for (auto& th : pool) th.join();
+}
+
+/// body(chunk, begin, end) for chunkCount(n) contiguous chunks, chunk 0 on the calling thread.
+template <class F>
+void parallelChunks(std::size_t n, F&& body) {
+  const std::size_t chunks = chunkCount(n);
+  const std::size_t size = (n + chunks - 1) / chunks;
+  runTasks(chunks, [&](std::size_t t) { body(t, std::min(n, t * size), std::min(n, t * size + size)); });
+}
+
 template <class F>
 void parallelFor(std::size_t n, F&& body) {
-  const std::size_t threads = std::clamp<std::size_t>(std::thread::hardware_concurrency(), 1, 4);
-  if (n < 4096 || threads == 1) {
-    body(std::size_t{0}, n);
-    return;
-  }
-  std::vector<std::thread> pool;
-  const std::size_t chunk = (n + threads - 1) / threads;
-  for (std::size_t t = 1; t < threads; ++t) {
-    const std::size_t b = t * chunk;
-    const std::size_t e = std::min(n, b + chunk);
-    if (b < e) pool.emplace_back([&body, b, e] { body(b, e); });
-  }
-  body(std::size_t{0}, std::min(n, chunk));
-  for (auto& th : pool) th.join();
+  parallelChunks(n, [&body](std::size_t, std::size_t b, std::size_t e) { body(b, e); });
 }
 
 }  // namespace cell::perception

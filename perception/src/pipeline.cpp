@@ -1,5 +1,6 @@
 #include "perception/pipeline.h"
 
+#include <algorithm>
 #include <chrono>
 
 #include "perception/cylinder.h"
@@ -7,6 +8,7 @@
 #include "perception/preprocess.h"
 #include "perception/region_growing.h"
 #include "perception/top_face.h"
+#include "neighbours.h"
 
 namespace cell::perception {
 namespace {
@@ -100,15 +102,31 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
 PerceptionOutput perceive(const PerceptionInput& in, const PerceptionConfig& cfg) {
   PerceptionOutput out;
   StageTimer timer(out.timings_ms);
-  const Cloud cropped = in.bin ? cropToBin(*in.cloud, *in.bin, cfg.crop) : validPoints(*in.cloud);
-  timer.lap("crop");
-  const Cloud voxels = voxelDownsample(cropped, cfg.voxel_m);
-  timer.lap("voxel");
-  out.cloud = removeStatisticalOutliers(voxels, cfg.outliers, 3.0 * cfg.voxel_m);
+  Cloud voxels = cropAndVoxelize(*in.cloud, in.bin, cfg.crop, cfg.voxel_m);
+  timer.lap("crop_voxel");
+  // One set of neighbour lists serves the three neighbourhood stages. Outliers are flagged,
+  // not removed, until the regions are grown; then the cloud is compacted.
+  const double outlier_r = 3.0 * cfg.voxel_m, region_r = 1.8 * cfg.voxel_m;
+  const auto r_all = static_cast<float>(std::max({outlier_r, cfg.normal_radius_m, region_r}));
+  Cloud& all = voxels;
+  const NeighbourLists nb = radiusNeighbours(all.xyz, r_all);
+  timer.lap("neighbours");
+  const std::vector<char> keep = all.size() < 3 ? std::vector<char>(all.size(), 1) : inlierMask(nb, cfg.outliers);
   timer.lap("outliers");
-  estimateNormals(out.cloud, cfg.normal_radius_m, in.viewpoint);
+  normalsFromNeighbours(all, nb, cfg.normal_radius_m, in.viewpoint, &keep);
   timer.lap("normals");
-  out.patches = growRegions(out.cloud, cfg.region(), 1.8 * cfg.voxel_m);
+  auto patches = growRegionsFrom(all, nb, cfg.region(), region_r);
+  std::vector<int> renum(all.size(), -1);
+  for (std::size_t i = 0; i < all.size(); ++i) {
+    if (!keep[i]) continue;
+    renum[i] = static_cast<int>(out.cloud.xyz.size());
+    out.cloud.xyz.push_back(all.xyz[i]);
+    out.cloud.normals.push_back(all.normals[i]);
+    out.cloud.curvature.push_back(all.curvature[i]);
+  }
+  for (auto& patch : patches)
+    for (int& k : patch) k = renum[static_cast<std::size_t>(k)];
+  out.patches = std::move(patches);
   timer.lap("regions");
   for (std::size_t p = 0; p < out.patches.size(); ++p) {
     if (auto d = detectPatch(out.cloud, out.patches[p], static_cast<int>(p), in, cfg)) out.detections.push_back(*d);

@@ -5,15 +5,21 @@
 #include <numeric>
 
 #include "common/geometry.h"
-#include "spatial_grid.h"
+#include "neighbours.h"
 
 namespace cell::perception {
 
 std::vector<std::vector<int>> growRegions(const Cloud& cloud, const RegionConfig& cfg, double radius_m) {
+  if (cloud.size() == 0 || cloud.normals.size() != cloud.size()) return {};
+  return growRegionsFrom(cloud, radiusNeighbours(cloud.xyz, static_cast<float>(radius_m)), cfg, radius_m);
+}
+
+std::vector<std::vector<int>> growRegionsFrom(const Cloud& cloud, const NeighbourLists& nb, const RegionConfig& cfg,
+                                              double radius_m) {
   const std::size_t n = cloud.size();
   std::vector<std::vector<int>> regions;
-  if (n == 0 || cloud.normals.size() != n) return regions;
-  const SpatialGrid grid(cloud.xyz, static_cast<float>(radius_m));
+  if (n == 0 || cloud.normals.size() != n || nb.size() != n) return regions;
+  const float r2 = static_cast<float>(radius_m * radius_m);
   const float cos_thr = static_cast<float>(std::cos(deg2rad(cfg.angle_deg)));
   std::vector<int> order(n);
   std::iota(order.begin(), order.end(), 0);
@@ -22,7 +28,6 @@ std::vector<std::vector<int>> growRegions(const Cloud& cloud, const RegionConfig
                    [&](int a, int b) { return cloud.curvature[a] < cloud.curvature[b]; });
   std::vector<int> label(n, -1);
   std::vector<int> seeds;
-  std::vector<int> nb;
   std::vector<int> region;
   int next_label = 0;
   for (int start : order) {
@@ -34,8 +39,9 @@ std::vector<std::vector<int>> growRegions(const Cloud& cloud, const RegionConfig
     seeds.push_back(start);
     for (std::size_t s = 0; s < seeds.size(); ++s) {
       const int cur = seeds[s];
-      grid.radius(cloud.xyz[cur], static_cast<float>(radius_m), nb);
-      for (int j : nb) {
+      for (const Neighbour& nn : nb[static_cast<std::size_t>(cur)]) {
+        if (nn.d2 > r2) continue;
+        const int j = nn.j;
         if (label[j] != -1 || std::isnan(cloud.normals[j].x())) continue;
         if (cloud.normals[cur].dot(cloud.normals[j]) < cos_thr) continue;  // normals are oriented
         label[j] = next_label;

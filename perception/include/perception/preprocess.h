@@ -19,6 +19,10 @@ Cloud validPoints(const OrganizedCloud& in, std::vector<int>* kept_index = nullp
 /// One point per occupied voxel of edge `voxel_m`: the centroid of its points.
 Cloud voxelDownsample(const Cloud& in, double voxel_m);
 
+/// cropToBin (or validPoints when `bin` is null) then voxelDownsample in one pass, without the
+/// intermediate cloud: the same voxels.
+Cloud cropAndVoxelize(const OrganizedCloud& in, const BinGeometry* bin, const CropConfig& cfg, double voxel_m);
+
 /// Drop points whose mean distance to their k nearest neighbours exceeds
 /// mean + std_mul * sigma over the cloud (neighbours searched within 3 voxels).
 Cloud removeStatisticalOutliers(const Cloud& in, const OutlierConfig& cfg, double search_radius_m);
