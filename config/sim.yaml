@@ -53,6 +53,7 @@ rsi:                         # the endpoint; the simulated robot talks to it ove
   listen_port: 0             # any free port (the simulated robot is told which)
   robot_address: 127.0.0.1
   cycle_ms: 4
+  busy_poll_us: 200          # poll without sleeping from 200 us before each packet is due until 200 us after
   lock_memory: false
   limits:
     max_velocity_mps: 0.8

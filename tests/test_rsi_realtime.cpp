@@ -13,11 +13,15 @@
 #include "kuka_rsi/rsi_endpoint.h"
 #include "rsi_peer.h"
 
-TEST_CASE("The RSI thread allocates nothing and takes no lock after start") {
+TEST_CASE("The RSI thread allocates nothing and takes no lock after start - sleeping and busy polling") {
+  const int busy_poll_us = GENERATE(0, 400);
+  CAPTURE(busy_poll_us);
   cell::RsiConfig c;
   c.listen_port = 0;
   c.lock_memory = false;
   c.rt_priority = 0;
+  c.busy_poll_us = busy_poll_us;
+  c.cycle_ms = 1;  // the peer below paces its packets at about 1 ms when busy polling
   cell::rsi::RsiEndpoint ep(c, cell::steadyClock());
   ep.start();
   cell::test::RsiPeer peer(ep.port());
@@ -39,6 +43,7 @@ TEST_CASE("The RSI thread allocates nothing and takes no lock after start") {
   for (std::size_t i = 50; i < packets.size(); ++i) {
     if (i == 1500) ep.hold();
     if (i == 1800) ep.requestStop();
+    if (busy_poll_us > 0) std::this_thread::sleep_for(std::chrono::microseconds(900));
     peer.send(packets[i]);
     answered += peer.recv(buf, sizeof buf, 100) > 0 ? 1 : 0;
   }
@@ -52,6 +57,9 @@ TEST_CASE("The RSI thread allocates nothing and takes no lock after start") {
   for (int i = 0; i < 100 && ep.health().parse_errors == 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(1));
   CHECK(ep.health().parse_errors == 1);
   CHECK(ep.state().stopping);
+  // Busy polling caught packets in its window (and sleeping never counts any).
+  if (busy_poll_us > 0) CHECK(ep.health().busy_polled > 100);
+  else CHECK(ep.health().busy_polled == 0);
 }
 
 TEST_CASE("Axis mode: IK on the RSI thread allocates nothing and takes no lock") {

@@ -35,6 +35,15 @@ int64_t nowNs() {
   return static_cast<int64_t>(t.tv_sec) * 1'000'000'000 + t.tv_nsec;
 }
 
+// Pin the calling thread to one CPU (cpu < 0: leave it).
+void pinTo(int cpu) {
+  if (cpu < 0) return;
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  CPU_SET(static_cast<unsigned>(cpu), &set);
+  pthread_setaffinity_np(pthread_self(), sizeof set, &set);
+}
+
 bool setFifo(int prio) {
   sched_param sp{};
   sp.sched_priority = prio;
@@ -53,20 +62,40 @@ int udpSocket(int* port_out) {
   return fd;
 }
 
-// The floor: receive, copy the IPOC into a fixed reply, send. Nothing else.
-void floorAnswerer(int fd, std::atomic<bool>& run, int prio) {
+// The floor: receive, copy the IPOC into a fixed reply, send. Nothing else. It waits for its
+// packets the way the endpoint is configured to (sleeping in poll, or busy polling around the
+// time the next packet is due), so that the ratio compares the work done, not the wait.
+void floorAnswerer(int fd, std::atomic<bool>& run, int prio, int cpu, int64_t period_ns, int64_t window_ns) {
+  pinTo(cpu);
   if (prio > 0) setFifo(prio);
   char rx[4096];
   char tx[256];
   const char head[] = "<Sen Type=\"ImFree\"><RKorr X=\"0.000000\" Y=\"0.000000\" Z=\"0.000000\" A=\"0.000000\" B=\"0.000000\" C=\"0.000000\"/><IPOC>";
   const char tail[] = "</IPOC></Sen>";
   std::memcpy(tx, head, sizeof head - 1);
+  int64_t last_rx = 0;
   while (run.load(std::memory_order_relaxed)) {
     pollfd p{fd, POLLIN, 0};
-    if (::poll(&p, 1, 20) <= 0) continue;
+    bool readable = false;
+    if (window_ns > 0 && last_rx != 0) {
+      const int64_t due = last_rx + period_ns;
+      int64_t now = nowNs();
+      if (now < due - window_ns) {
+        const int64_t sleep = due - window_ns - now;
+        const timespec ts{static_cast<time_t>(sleep / 1'000'000'000), static_cast<long>(sleep % 1'000'000'000)};
+        readable = ::ppoll(&p, 1, &ts, nullptr) > 0;
+        now = nowNs();
+      }
+      while (!readable && now < due + window_ns) {
+        readable = ::poll(&p, 1, 0) > 0;
+        now = nowNs();
+      }
+    }
+    if (!readable && ::poll(&p, 1, 20) <= 0) continue;
+    last_rx = nowNs();
     sockaddr_in src{};
     socklen_t sl = sizeof src;
-    const ssize_t n = ::recvfrom(fd, rx, sizeof rx - 1, 0, reinterpret_cast<sockaddr*>(&src), &sl);
+    const ssize_t n = ::recvfrom(fd, rx, sizeof rx - 1, MSG_DONTWAIT, reinterpret_cast<sockaddr*>(&src), &sl);
     if (n <= 0) continue;
     rx[n] = 0;
     const char* a = std::strstr(rx, "<IPOC>");
@@ -84,16 +113,19 @@ void floorAnswerer(int fd, std::atomic<bool>& run, int prio) {
 
 struct HarnessResult {
   std::vector<int64_t> latency_ns;  // -1 = missed
+  std::vector<int64_t> send_late_ns;  // how late the harness itself sent each packet
   uint64_t missed = 0;
   uint64_t late = 0;  // answers that arrived for an earlier cycle
 };
 
 // The robot: one packet per period from absolute deadlines, the answer awaited until the
 // next deadline. Packets are formatted into a fixed buffer (no allocation in the loop).
-void robot(int target_port, uint64_t cycles, int64_t period_ns, int prio, HarnessResult& r) {
-  // r.latency_ns is allocated by the caller, outside any counted window.
+void robot(int target_port, uint64_t cycles, int64_t period_ns, int prio, int cpu, HarnessResult& r) {
+  // r.latency_ns and r.send_late_ns are allocated by the caller, outside any counted window.
   std::fill(r.latency_ns.begin(), r.latency_ns.end(), -1);
+  std::fill(r.send_late_ns.begin(), r.send_late_ns.end(), 0);
   r.missed = r.late = 0;
+  pinTo(cpu);
   if (prio > 0) setFifo(prio);
   const int fd = udpSocket(nullptr);
   sockaddr_in to{};
@@ -123,17 +155,15 @@ void robot(int target_port, uint64_t cycles, int64_t period_ns, int prio, Harnes
     k += sizeof tail - 1;
     const int64_t sent = nowNs();
     ::send(fd, tx, k, 0);
+    r.send_late_ns[c] = sent - deadline;
     deadline += period_ns;
-    while (true) {
-      const int64_t left = deadline - nowNs();
-      if (left <= 0) break;
-      pollfd p{fd, POLLIN, 0};
-      const int pr = ::poll(&p, 1, static_cast<int>(std::max<int64_t>(1, left / 1'000'000)));
-      if (pr <= 0) {
-        if (nowNs() >= deadline) break;
-        continue;
-      }
-      const ssize_t n = ::recv(fd, rx, sizeof rx - 1, 0);
+    // The answer belongs to this cycle for one period after the packet left (a harness that woke
+    // late must not shorten the endpoint's window).
+    const int64_t answer_by = sent + period_ns;
+    // The answer is awaited by polling without sleeping: the harness adds no wake-up latency of
+    // its own to what it measures (a real controller reads its network card the same way).
+    while (nowNs() < answer_by) {
+      const ssize_t n = ::recv(fd, rx, sizeof rx - 1, MSG_DONTWAIT);
       if (n <= 0) continue;
       rx[n] = 0;
       const char* a = std::strstr(rx, "<IPOC>");
@@ -165,10 +195,15 @@ nlohmann::json percentiles(const std::vector<int64_t>& v) {
 
 int main(int argc, char** argv) {
   auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("rsi-bench", common.rest, "usage: rsi-bench [--cycles N] [--period-us P] [--stress] --json OUT");
+  io::ToolArgs args("rsi-bench", common.rest, "usage: rsi-bench [--config FILE] [--set k=v]... [--cycles N] [--period-us P] [--stress] [--cpu N] [--robot-cpu M] --json OUT");
   const auto cycles = static_cast<uint64_t>(args.integer("--cycles", 100000));
   const auto period_us = args.integer("--period-us", 4000);
   const bool stress = args.flag("--stress");
+  // Placement: the harness stands in for the robot, a separate machine whose packets arrive from
+  // the network, so by default it gets a CPU of its own and the endpoint (and the floor) another.
+  const int ncpu = static_cast<int>(std::thread::hardware_concurrency());
+  const int cpu_arg = static_cast<int>(args.integer("--cpu", -2));
+  const int robot_cpu_arg = static_cast<int>(args.integer("--robot-cpu", -2));
   const std::string json_out = args.value("--json");
   args.finish();
   if (json_out.empty()) args.die("--json OUT is required");
@@ -177,6 +212,10 @@ int main(int argc, char** argv) {
   cfg.rsi.listen_address = "127.0.0.1";
   cfg.rsi.robot_address = "127.0.0.1";
   cfg.rsi.listen_port = 0;
+  const int cpu = cpu_arg != -2 ? cpu_arg : cfg.rsi.cpu >= 0 ? cfg.rsi.cpu : ncpu >= 2 ? ncpu - 1 : -1;
+  const int robot_cpu = robot_cpu_arg != -2 ? robot_cpu_arg : ncpu >= 2 ? (cpu == 0 ? 1 : 0) : -1;
+  cfg.rsi.cpu = cpu;
+  cfg.rsi.cycle_ms = static_cast<double>(period_us) / 1000.0;  // when the next packet is due
   const int64_t period_ns = period_us * 1000;
   const int prio = cfg.rsi.rt_priority;
 
@@ -195,22 +234,24 @@ int main(int argc, char** argv) {
   int floor_port = 0;
   const int floor_fd = udpSocket(&floor_port);
   std::atomic<bool> floor_run{true};
-  std::thread floor_thread([&] { floorAnswerer(floor_fd, floor_run, prio); });
+  std::thread floor_thread([&] { floorAnswerer(floor_fd, floor_run, prio, cpu, period_ns,
+                                                       static_cast<int64_t>(cfg.rsi.busy_poll_us) * 1000); });
   const int robot_prio = prio > 0 ? std::min(99, prio + 5) : 0;
   HarnessResult floor, ours, warm;
   floor.latency_ns.resize(cycles);
   ours.latency_ns.resize(cycles);
   warm.latency_ns.resize(200);
-  robot(floor_port, cycles, period_ns, robot_prio, floor);
+  for (HarnessResult* h : {&floor, &ours, &warm}) h->send_late_ns.resize(h->latency_ns.size());
+  robot(floor_port, cycles, period_ns, robot_prio, robot_cpu, floor);
   floor_run.store(false);
   floor_thread.join();
   ::close(floor_fd);
   // Ours: warm up (start pose latched), then count allocations over the measured window.
   rsi::RsiEndpoint ep(cfg.rsi, steadyClock());
   ep.start();
-  robot(ep.port(), 200, period_ns, robot_prio, warm);
+  robot(ep.port(), 200, period_ns, robot_prio, robot_cpu, warm);
   bench::startCounting();
-  robot(ep.port(), cycles, period_ns, robot_prio, ours);
+  robot(ep.port(), cycles, period_ns, robot_prio, robot_cpu, ours);
   bench::stopCounting();
   const uint64_t allocs = bench::allocations();
   const uint64_t locks = bench::mutexLocks();
@@ -235,7 +276,10 @@ int main(int argc, char** argv) {
                             {"allocations_after_start", allocs},
                             {"mutex_locks_after_start", locks},
                             {"endpoint_answered", h.answered},
+                            {"endpoint_busy_polled", h.busy_polled},
                             {"endpoint_max_reply_us", static_cast<double>(h.max_reply_ns) * 1e-3},
+                            {"harness_send_late_us", percentiles(ours.send_late_ns)},
+                            {"placement", {{"endpoint_cpu", cpu}, {"robot_cpu", robot_cpu}, {"busy_poll_us", cfg.rsi.busy_poll_us}}},
                             {"scheduling", sched}};
   std::ofstream(json_out) << j.dump(1) << "\n";
   std::cout << j.dump(1) << std::endl;

@@ -48,6 +48,10 @@ struct RsiConfig {
   int link_timeout_ms = 100;                 ///< silence after which the link counts as lost
   int rt_priority = 80;                      ///< SCHED_FIFO priority when permitted
   int cpu = -1;                              ///< pin the RSI thread to this CPU (-1: no)
+  /// Busy-poll the socket from this long before the next packet is due (last packet + cycle_ms)
+  /// until as long after it, instead of sleeping in poll(): no wake-up latency on the answer, at
+  /// the price of 2 * busy_poll_us of CPU per cycle. 0 = always sleep.
+  int busy_poll_us = 0;
   bool lock_memory = true;                   ///< mlockall at start
   std::array<double, 3> workspace_min_m{0.2, -0.6, 0.0};   ///< box for the flange position in B
   std::array<double, 3> workspace_max_m{1.2, 0.6, 1.4};
@@ -91,6 +95,7 @@ struct RsiConfig {
     v("link_timeout_ms", link_timeout_ms, 5, 10000);
     v("rt_priority", rt_priority, 0, 99);
     v("cpu", cpu, -1, 1023);
+    v("busy_poll_us", busy_poll_us, 0, 2000);
     v("lock_memory", lock_memory);
     v("workspace_min_m", workspace_min_m, -5.0, 5.0);
     v("workspace_max_m", workspace_max_m, -5.0, 5.0);

@@ -64,6 +64,7 @@ struct EndpointHealth {
   uint64_t parse_errors = 0;
   uint64_t dropped_foreign = 0;   ///< datagrams from other addresses
   uint64_t stale_skipped = 0;     ///< older queued packets skipped for the newest
+  uint64_t busy_polled = 0;       ///< packets seen while busy polling (rsi.busy_poll_us): the window caught them
   uint64_t late_seen = 0;         ///< packets whose Delay > 0
   int64_t max_delay = 0;
   uint64_t ipoc_gaps = 0;         ///< IPOC did not advance by the usual step
@@ -120,6 +121,7 @@ class RsiEndpoint {
 
  private:
   void run() noexcept;
+  bool waitForPacket(int poll_ms) noexcept;
   void cycle(const char* data, std::size_t len, const void* src, unsigned src_len, int64_t rx_ns) noexcept;
 
   bool pathReachable(const Trajectory& t, const std::array<double, 6>& from_joints);
