@@ -193,7 +193,7 @@ controller:
   max_tilt_deg: 45           # approachability: largest tilt searched for cylinders
   max_face_tilt_deg: 8       # ... and for top faces
   tilt_step_deg: 5
-  max_off_normal_deg: 8      # cylinders: lean off the normal along the axis when the walls block
+  max_off_normal_deg: 10     # cylinders: lean off the normal along the axis when the walls block
                              # every tilt about it (within what the cup tolerates)
   max_retries: 2             # retries of a failed pick inside its uncertainty
   retry_offset_m: 0.002

@@ -95,6 +95,20 @@ TEST_CASE("Axis-correction mode: the bin is emptied with AK joint corrections") 
   CHECK(r.stats.fault.empty());
 }
 
+TEST_CASE("A scan with nothing pickable is followed by a sweep from the other side before stopping") {
+  // A rod as wide as the bin: every candidate's approach hits a wall, from either side.
+  const CellConfig cfg = testConfig({"gripper.rod_radius_m=0.19", "controller.max_scans_without_pick=2"});
+  const Result r = runCell(cfg);
+  CHECK(r.state == State::Done);
+  CHECK(r.stats.picked == 0);
+  CHECK(r.remaining == 4);
+  CHECK_FALSE(r.stats.bin_empty_seen);
+  CHECK(r.stats.skipped_unreachable > 0);
+  CHECK(r.stats.scans == 2);
+  CHECK(r.stats.complementary_scans == 1);  // the second look came from the other side
+  CHECK(r.rig.wall_collisions == 0);
+}
+
 TEST_CASE("Fixed poses out of the arm's reach fault before any motion - with the reason") {
   // The robot moved 1.4 m back: nothing in the bin can be reached, and neither can the view.
   const CellConfig far = testConfig({"rsi.kinematics.base_in_root.xyz_m=[1.4, 0, -0.2]"});

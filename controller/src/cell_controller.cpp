@@ -272,10 +272,23 @@ State CellController::doWaitRobot() {
 State CellController::doScan() {
   ++stats_.scans;
   const ScanSweep sweep = planSweep(cfg_.bin, cfg_.scan, complementary_);
+  last_sweep_complementary_ = complementary_;
+  if (complementary_) ++stats_.complementary_scans;
   {
     Pose from;
     const rsi::Joints q = currentJoints(from);
-    const ReachCheck r = checkReach(dev_.robot->kinematics(), from, q, {sweep.start, sweep.end});
+    ReachCheck r = checkReach(dev_.robot->kinematics(), from, q, {sweep.start, sweep.end});
+    if (!r.ok) {
+      // The arm may have come out of a pick in a configuration (joint branch) from which the
+      // sweep is not continuous: go through the view pose, which is checked at start.
+      const ReachCheck via = checkReach(dev_.robot->kinematics(), from, q, {viewPose(), sweep.start, sweep.end});
+      if (via.ok) {
+        spdlog::info("cell: the scan sweep is not continuous from the current pose ({}); going through the view pose",
+                     r.reason());
+        if (!move({viewPose()})) return State::Fault;
+        r = via;
+      }
+    }
     if (!r.ok) {
       stats_.fault = std::string("the ") + (complementary_ ? "complementary " : "") + "scan sweep is out of the arm's reach: " +
                      r.reason() + " (check scan.flange_height_m, scan.abc_deg and rsi.kinematics)";
@@ -449,6 +462,9 @@ State CellController::doCheck() {
       spdlog::warn("cell: {} fresh scans found nothing pickable; stopping", scans_without_pick_);
       return State::Done;
     }
+    // What one view could not resolve (a wall's shadow, a poor fit) the other view may: the
+    // next sweep looks from the other side.
+    complementary_ = !last_sweep_complementary_;
   } else {
     scans_without_pick_ = 0;
   }

@@ -184,6 +184,7 @@ int main(int argc, char** argv) {
                {"failed_picks", st.failed_picks},
                {"first_attempt_success", st.first_attempt_success},
                {"rescans", st.rescans},
+               {"complementary_scans", st.complementary_scans},
                {"scans", st.scans},
                {"scan_failures", st.scan_failures},
                {"disturbances_detected", st.disturbances_detected},

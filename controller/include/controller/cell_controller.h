@@ -33,6 +33,7 @@ struct CellStats {
   uint64_t picks_with_retry = 0;
   uint64_t scans = 0;
   uint64_t rescans = 0;
+  uint64_t complementary_scans = 0;  ///< sweeps from the other side (empty-bin confirmation, nothing pickable)
   uint64_t scan_failures = 0;
   uint64_t camera_failures = 0;
   uint64_t disturbances_detected = 0;
@@ -126,6 +127,7 @@ class CellController {
   Approach approach_;
   int scans_without_pick_ = 0;
   bool complementary_ = false;  ///< the next sweep is the complementary one
+  bool last_sweep_complementary_ = false;
   bool picked_since_scan_ = false;
   double perception_ms_since_pick_ = 0;
   int64_t pick_started_ns_ = 0;

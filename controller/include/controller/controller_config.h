@@ -31,7 +31,7 @@ struct ControllerConfig {
   /// Cylinders: the approach may also lean this far off the surface normal along the axis
   /// (the cup's compliance; keep it below what the cup tolerates), when no tilt about the
   /// axis is free.
-  double max_off_normal_deg = 8;
+  double max_off_normal_deg = 10;
   int max_retries = 2;                 ///< retries of a failed pick inside its uncertainty
   double retry_offset_m = 0.002;
   /// Retries: "grid" walks the correction grid inside the estimate's confidence ellipsoid
