@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <thread>
 #include <vector>
@@ -328,6 +329,7 @@ TEST_CASE("camera-probe grabs N frames from the camera at --address and reports 
   // A name that is not a numeric IP is refused before any packet is sent.
   const std::string bad = std::string(BINCELL_BIN_DIR) + "/camera-probe --address cam.local --frames 1 --json " + out + " >/dev/null 2>&1";
   CHECK(WEXITSTATUS(std::system(bad.c_str())) == 1);
+  std::remove(out.c_str());
 }
 
 TEST_CASE("cell-controller on the real backends: a camera that does not answer is a clear fault - exit 1") {
