@@ -63,8 +63,8 @@ int udpSocket(int* port_out) {
 }
 
 // The floor: receive, copy the IPOC into a fixed reply, send. Nothing else. It waits for its
-// packets the way the endpoint is configured to (sleeping in poll, or busy polling around the
-// time the next packet is due), so that the ratio compares the work done, not the wait.
+// packets with the endpoint's own wait and configuration (sleeping in poll, or busy polling
+// around the time the next packet is due), so that the ratio compares the work, not the wait.
 void floorAnswerer(int fd, std::atomic<bool>& run, int prio, int cpu, int64_t period_ns, int64_t window_ns) {
   pinTo(cpu);
   if (prio > 0) setFifo(prio);
@@ -75,23 +75,7 @@ void floorAnswerer(int fd, std::atomic<bool>& run, int prio, int cpu, int64_t pe
   std::memcpy(tx, head, sizeof head - 1);
   int64_t last_rx = 0;
   while (run.load(std::memory_order_relaxed)) {
-    pollfd p{fd, POLLIN, 0};
-    bool readable = false;
-    if (window_ns > 0 && last_rx != 0) {
-      const int64_t due = last_rx + period_ns;
-      int64_t now = nowNs();
-      if (now < due - window_ns) {
-        const int64_t sleep = due - window_ns - now;
-        const timespec ts{static_cast<time_t>(sleep / 1'000'000'000), static_cast<long>(sleep % 1'000'000'000)};
-        readable = ::ppoll(&p, 1, &ts, nullptr) > 0;
-        now = nowNs();
-      }
-      while (!readable && now < due + window_ns) {
-        readable = ::poll(&p, 1, 0) > 0;
-        now = nowNs();
-      }
-    }
-    if (!readable && ::poll(&p, 1, 20) <= 0) continue;
+    if (rsi::waitForPacket(fd, last_rx, period_ns, window_ns, 20) == rsi::PacketWait::Timeout) continue;
     last_rx = nowNs();
     sockaddr_in src{};
     socklen_t sl = sizeof src;

@@ -256,31 +256,24 @@ void RsiEndpoint::axisCorrection(int64_t now, std::array<double, 6>& next) noexc
   if (ts >= active_->duration()) rt_.trajectory_done = true;
 }
 
-// True when the socket is readable. Sleeps in poll() unless busy polling is configured and the
-// next packet is due soon: then sleeps only until the window opens and polls without blocking
-// through it, so the packet is seen the moment it lands.
-bool RsiEndpoint::waitForPacket(int poll_ms) noexcept {
-  pollfd pfd{fd_, POLLIN, 0};
-  if (cfg_.busy_poll_us > 0 && rt_.link_up && last_rx_ns_ != 0) {
+PacketWait waitForPacket(int fd, int64_t last_rx_ns, int64_t period_ns, int64_t window_ns, int poll_ms) noexcept {
+  pollfd pfd{fd, POLLIN, 0};
+  if (window_ns > 0 && last_rx_ns != 0) {
     const Clock& steady = steadyClock();
-    const int64_t window = static_cast<int64_t>(cfg_.busy_poll_us) * 1000;
-    const int64_t due = last_rx_ns_ + static_cast<int64_t>(cfg_.cycle_ms * 1e6);
+    const int64_t due = last_rx_ns + period_ns;
     int64_t now = steady.nowNs();
-    if (now < due - window) {
-      const int64_t sleep = due - window - now;
+    if (now < due - window_ns) {
+      const int64_t sleep = due - window_ns - now;
       const timespec ts{static_cast<time_t>(sleep / 1'000'000'000), static_cast<long>(sleep % 1'000'000'000)};
-      if (::ppoll(&pfd, 1, &ts, nullptr) > 0) return true;
+      if (::ppoll(&pfd, 1, &ts, nullptr) > 0) return PacketWait::Readable;
       now = steady.nowNs();
     }
-    while (now < due + window) {
-      if (::poll(&pfd, 1, 0) > 0) {
-        ++h_.busy_polled;
-        return true;
-      }
+    while (now < due + window_ns) {
+      if (::poll(&pfd, 1, 0) > 0) return PacketWait::ReadableInWindow;
       now = steady.nowNs();
     }
   }
-  return ::poll(&pfd, 1, poll_ms) > 0;
+  return ::poll(&pfd, 1, poll_ms) > 0 ? PacketWait::Readable : PacketWait::Timeout;
 }
 
 void RsiEndpoint::run() noexcept {
@@ -293,7 +286,10 @@ void RsiEndpoint::run() noexcept {
   const int64_t link_timeout_ns = static_cast<int64_t>(cfg_.link_timeout_ms) * 1'000'000;
   const Clock& steady = steadyClock();
   while (running_.load(std::memory_order_acquire)) {
-    const bool readable = waitForPacket(poll_ms);
+    const PacketWait w = waitForPacket(fd_, rt_.link_up ? last_rx_ns_ : 0, static_cast<int64_t>(cfg_.cycle_ms * 1e6),
+                                       static_cast<int64_t>(cfg_.busy_poll_us) * 1000, poll_ms);
+    if (w == PacketWait::ReadableInWindow) ++h_.busy_polled;
+    const bool readable = w != PacketWait::Timeout;
     const int64_t now_steady = steady.nowNs();
     if (!readable) {
       if (rt_.link_up && now_steady - last_rx_ns_ > link_timeout_ns) {

@@ -102,13 +102,12 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
 PerceptionOutput perceive(const PerceptionInput& in, const PerceptionConfig& cfg) {
   PerceptionOutput out;
   StageTimer timer(out.timings_ms);
-  Cloud voxels = cropAndVoxelize(*in.cloud, in.bin, cfg.crop, cfg.voxel_m);
+  Cloud all = cropAndVoxelize(*in.cloud, in.bin, cfg.crop, cfg.voxel_m);
   timer.lap("crop_voxel");
   // One set of neighbour lists serves the three neighbourhood stages. Outliers are flagged,
   // not removed, until the regions are grown; then the cloud is compacted.
   const double outlier_r = 3.0 * cfg.voxel_m, region_r = 1.8 * cfg.voxel_m;
   const auto r_all = static_cast<float>(std::max({outlier_r, cfg.normal_radius_m, region_r}));
-  Cloud& all = voxels;
   const NeighbourLists nb = radiusNeighbours(all.xyz, r_all);
   timer.lap("neighbours");
   const std::vector<char> keep = all.size() < 3 ? std::vector<char>(all.size(), 1) : inlierMask(nb, cfg.outliers);

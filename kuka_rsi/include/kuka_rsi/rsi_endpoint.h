@@ -82,6 +82,16 @@ struct EndpointHealth {
   std::array<uint64_t, 16> reply_hist{};  ///< reply latency, bin i: [2^i, 2^(i+1)) us
 };
 
+/// How a wait for the robot's next packet ended.
+enum class PacketWait { Timeout, Readable, ReadableInWindow };
+
+/// Wait until the socket fd is readable, at most poll_ms. With window_ns > 0 and a previous
+/// arrival (last_rx_ns != 0, steady clock), it sleeps only until window_ns before the next packet
+/// is due (last_rx_ns + period_ns) and then polls without blocking until window_ns after it
+/// (ReadableInWindow when the packet landed there), so the packet is seen the moment it lands.
+/// No allocation, no lock: the RSI thread's wait, and the floor answerer's in rsi-bench.
+PacketWait waitForPacket(int fd, int64_t last_rx_ns, int64_t period_ns, int64_t window_ns, int poll_ms) noexcept;
+
 class RsiEndpoint {
  public:
   RsiEndpoint(const RsiConfig& cfg, const Clock& clock);
@@ -121,7 +131,6 @@ class RsiEndpoint {
 
  private:
   void run() noexcept;
-  bool waitForPacket(int poll_ms) noexcept;
   void cycle(const char* data, std::size_t len, const void* src, unsigned src_len, int64_t rx_ns) noexcept;
 
   bool pathReachable(const Trajectory& t, const std::array<double, 6>& from_joints);
