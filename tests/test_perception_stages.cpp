@@ -227,6 +227,19 @@ TEST_CASE("Patch PCA: planar versus curved") {
   CHECK_FALSE(isPlanar(pc, 0.004));
   CHECK(pp.normal.z() == Approx(1.0).margin(1e-6));
   CHECK(pp.length == Approx(0.022).margin(1e-6));
+  // A long lying tube seen over +-1.2 rad: its length must not make it look flat (the plain
+  // lambda_min / sum is 0.002 here).
+  const Cloud tube = cylinderPatch(rng, {0, 0, 0}, {0.1, 1, 0.07}, 0.0157, 0.23, 6000, 0.0001, 0.0);
+  const PatchPca pt = patchPca(tube);
+  CHECK_FALSE(isPlanar(pt, 0.004));
+  CHECK(pt.surface_variation > 0.02);
+  // A narrow flat strip (a top face cut by a shadow) stays planar.
+  Cloud strip;  // 100 x 6 mm, 0.05 mm noise
+  for (int i = 0; i < 100; ++i)
+    for (int j = 0; j < 7; ++j)
+      strip.xyz.push_back(Eigen::Vector3d(0.001 * i, 0.001 * j, 0.03 + rng.normal(0, 0.00005)).cast<float>());
+  estimateNormals(strip, 0.005, {0, 0, 1});
+  CHECK(isPlanar(patchPca(strip), 0.004));
 }
 
 TEST_CASE("MSAC recovers radius and axis without prior size / with 30 % outliers") {

@@ -533,6 +533,11 @@ State CellController::doPick() {
     const auto ell = perception::confidenceEllipsoid(contact.translation(), c.det.centroid_cov, uc.level);
     retry_grid_ = perception::correctionGrid(ell, c.det.centroid_cov, uc.grid_step_m, uc.grid_max_points);
   }
+  spdlog::debug("cell: picking candidate {} ({}, r {:.1f} mm, length {:.0f} mm, centroid {:.4f} {:.4f} {:.4f}, axis {:.3f} "
+                "{:.3f} {:.3f}, contact {:.4f} {:.4f} {:.4f}, {} inliers)",
+                current_, c.det.kind, c.det.radius_m * 1e3, c.det.length_m * 1e3, c.det.centroid.x(), c.det.centroid.y(),
+                c.det.centroid.z(), c.det.axis.x(), c.det.axis.y(), c.det.axis.z(), contact.translation().x(),
+                contact.translation().y(), contact.translation().z(), c.det.inliers);
   bool held = false;
   int attempt = 0;
   for (; attempt <= cfg_.controller.max_retries && !held; ++attempt) {

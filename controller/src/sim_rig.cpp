@@ -48,8 +48,19 @@ void SimRig::start(uint64_t seed) {
     ++counters_.grasps_failed;
     if (out.result == sim::GraspResult::RodHitsWall) ++counters_.wall_collisions;
     if (out.result == sim::GraspResult::RodHitsObject) ++counters_.object_collisions;
-    spdlog::debug("sim: grasp refused: {} (distance {:.1f} mm, angle {:.1f} deg)", sim::toString(out.result),
-                  out.distance_m * 1e3, out.angle_deg);
+    if (out.object >= 0) {
+      const sim::SimObject& o = cell_->world().objects()[static_cast<std::size_t>(out.object)];
+      const Eigen::Vector3d cup_O = o.T_B_O.inverse() * (T_B_E * T_E_T).translation();
+      const Eigen::Vector3d c = o.T_B_O.translation();
+      spdlog::debug(
+          "sim: grasp refused: {} (distance {:.1f} mm, angle {:.1f} deg; object {} r {:.1f} mm, length {:.0f} mm, "
+          "centre {:.4f} {:.4f} {:.4f}, axis {:.3f} {:.3f} {:.3f}; cup at axial {:.1f} mm, radial {:.1f} mm)",
+          sim::toString(out.result), out.distance_m * 1e3, out.angle_deg, out.object, o.radius * 1e3, o.length * 1e3,
+          c.x(), c.y(), c.z(), o.axis().x(), o.axis().y(), o.axis().z(), cup_O.z() * 1e3,
+          cup_O.head<2>().norm() * 1e3);
+    } else {
+      spdlog::debug("sim: grasp refused: {} (distance {:.1f} mm)", sim::toString(out.result), out.distance_m * 1e3);
+    }
     return false;
   });
   auto flange = [this](int64_t t) { return robot_->flangeAt(t); };

@@ -34,8 +34,12 @@ PatchPca patchPca(const Cloud& patch) {
   out.normal = es.eigenvectors().col(0);
   out.major = es.eigenvectors().col(2);
   const Eigen::Vector3d mid = es.eigenvectors().col(1);
-  const double tr = es.eigenvalues().sum();
-  out.surface_variation = tr > 0 ? es.eigenvalues()(0) / tr : 0.0;
+  // Surface variation with the largest eigenvalue replaced by the middle one: equal to the usual
+  // lambda_min / sum for a round patch, but a long, narrow patch (a lying tube seen along its
+  // length) is not made to look flat by its length.
+  const auto& ev = es.eigenvalues();
+  const double tr = 2 * ev(1) + ev(0);
+  out.surface_variation = tr > 0 ? ev(0) / tr : 0.0;
   Eigen::Vector3d nsum = Eigen::Vector3d::Zero();
   for (const auto& v : patch.normals)
     if (!std::isnan(v.x())) nsum += v.cast<double>();

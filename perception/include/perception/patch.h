@@ -12,7 +12,7 @@ struct PatchPca {
   Eigen::Vector3d mean{0, 0, 0};
   Eigen::Vector3d normal{0, 0, 1};   ///< smallest eigenvector, oriented like the point normals
   Eigen::Vector3d major{1, 0, 0};    ///< largest eigenvector
-  double surface_variation = 0;      ///< lambda_min / sum(lambda)
+  double surface_variation = 0;      ///< lambda_min / (2 lambda_mid + lambda_min): length-blind
   double length = 0;                 ///< extent along major [m]
   double breadth = 0;                ///< extent along the middle eigenvector [m]
 };
