@@ -1,4 +1,5 @@
 #include <catch2/catch.hpp>
+#include <array>
 #include <chrono>
 #include <thread>
 
@@ -287,9 +288,15 @@ TEST_CASE("Lockstep: virtual time advances one cycle per answered packet only wh
   SimRobotController robot(rc, testConfig(), &clock);
   robot.start();
   waitFor([&] { return ep.state().have_start; });
-  std::this_thread::sleep_for(std::chrono::milliseconds(30));
-  CHECK(clock.nowNs() == 0);  // nobody waits: no simulated time passes, the robot is answered
-  CHECK(ep.health().answered > 10);
+  // Nobody waits: no simulated time passes; keep-alive packets (one per link_timeout / 5 of
+  // real time) keep the link up through three link timeouts.
+  const uint64_t before = ep.health().answered;
+  std::this_thread::sleep_for(std::chrono::milliseconds(180));
+  CHECK(clock.nowNs() == 0);
+  CHECK(ep.state().link_up);
+  CHECK(ep.health().link_losses == 0);
+  CHECK(ep.health().answered - before >= 5);
+  CHECK(ep.health().answered - before <= 20);
   const Pose target = poseFromKuka({700, 50, 850, 0, 0, 180});
   const uint64_t id = ep.sendTrajectory(&target, 1);
   REQUIRE(id != 0);
@@ -302,4 +309,44 @@ TEST_CASE("Lockstep: virtual time advances one cycle per answered packet only wh
   robot.shutdown();
   robot.join();
   CHECK(robot.stats().late == 0);
+}
+
+TEST_CASE("Lockstep: the same waits give the same run however long the cell computes between them") {
+  // What the cell sees after each wait (virtual time, commanded and actual pose) must not depend
+  // on how much real time it spent computing: two runs with different computing times agree.
+  auto run = [](int max_compute_us) {
+    ManualClock clock(0);
+    RsiEndpoint ep(testConfig(), clock);
+    ep.start();
+    SimRobotConfig rc;
+    rc.target_port = ep.port();
+    SimRobotController robot(rc, testConfig(), &clock);
+    robot.start();
+    waitFor([&] { return ep.state().have_start; });
+    std::vector<std::array<double, 13>> seen;
+    Rng rng(static_cast<uint64_t>(max_compute_us) + 7);
+    const Pose targets[2] = {poseFromKuka({700, 50, 850, 0, 0, 180}), poseFromKuka({640, -30, 820, 0, 0, 180})};
+    for (const Pose& target : targets) {
+      const uint64_t id = ep.sendTrajectory(&target, 1);
+      REQUIRE(id != 0);
+      for (int k = 0; k < 400 && !(ep.state().trajectory_id == id && ep.state().trajectory_done); ++k) {
+        clock.sleepUntilNs(clock.nowNs() + 1'000'000);
+        const auto s = ep.state();
+        std::array<double, 13> row{static_cast<double>(clock.nowNs())};
+        for (std::size_t i = 0; i < 6; ++i) row[1 + i] = s.commanded[i];
+        for (std::size_t i = 0; i < 6; ++i) row[7 + i] = s.actual[i];
+        seen.push_back(row);
+        // Computing: real time passes, simulated time must not.
+        std::this_thread::sleep_for(std::chrono::microseconds(static_cast<int>(rng.uniform(0, max_compute_us))));
+      }
+    }
+    robot.shutdown();
+    robot.join();
+    return seen;
+  };
+  const auto quick = run(0);
+  const auto slow = run(3000);
+  REQUIRE(quick.size() > 20);
+  REQUIRE(quick.size() == slow.size());
+  for (std::size_t k = 0; k < quick.size(); ++k) CHECK(quick[k] == slow[k]);
 }

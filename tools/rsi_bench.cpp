@@ -17,6 +17,7 @@
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -95,11 +96,41 @@ void floorAnswerer(int fd, std::atomic<bool>& run, int prio, int cpu, int64_t pe
   }
 }
 
+int64_t realtimeNs() {
+  timespec t;
+  clock_gettime(CLOCK_REALTIME, &t);
+  return static_cast<int64_t>(t.tv_sec) * 1'000'000'000 + t.tv_nsec;
+}
+
+// One datagram without blocking, with the kernel's receive stamp (CLOCK_REALTIME, SO_TIMESTAMPNS).
+ssize_t recvStamped(int fd, char* buf, std::size_t cap, int64_t& stamp_rt) {
+  iovec iov{buf, cap};
+  alignas(cmsghdr) char ctl[CMSG_SPACE(sizeof(timespec))];
+  msghdr m{};
+  m.msg_iov = &iov;
+  m.msg_iovlen = 1;
+  m.msg_control = ctl;
+  m.msg_controllen = sizeof ctl;
+  const ssize_t n = ::recvmsg(fd, &m, MSG_DONTWAIT);
+  stamp_rt = -1;
+  if (n <= 0) return n;
+  for (cmsghdr* c = CMSG_FIRSTHDR(&m); c; c = CMSG_NXTHDR(&m, c)) {
+    if (c->cmsg_level == SOL_SOCKET && c->cmsg_type == SCM_TIMESTAMPNS) {
+      timespec t;
+      std::memcpy(&t, CMSG_DATA(c), sizeof t);
+      stamp_rt = static_cast<int64_t>(t.tv_sec) * 1'000'000'000 + t.tv_nsec;
+    }
+  }
+  return n;
+}
+
 struct HarnessResult {
-  std::vector<int64_t> latency_ns;  // -1 = missed
+  std::vector<int64_t> latency_ns;  // -1 = missed; by the kernel's arrival stamp of the answer
+  std::vector<int64_t> observed_ns;  // -1 = missed; when the harness itself read the answer
   std::vector<int64_t> send_late_ns;  // how late the harness itself sent each packet
   uint64_t missed = 0;
   uint64_t late = 0;  // answers that arrived for an earlier cycle
+  uint64_t harness_stalls = 0;  // cycles in which the harness was off its CPU > 100 us while waiting
 };
 
 // The robot: one packet per period from absolute deadlines, the answer awaited until the
@@ -107,11 +138,17 @@ struct HarnessResult {
 void robot(int target_port, uint64_t cycles, int64_t period_ns, int prio, int cpu, HarnessResult& r) {
   // r.latency_ns and r.send_late_ns are allocated by the caller, outside any counted window.
   std::fill(r.latency_ns.begin(), r.latency_ns.end(), -1);
+  std::fill(r.observed_ns.begin(), r.observed_ns.end(), -1);
   std::fill(r.send_late_ns.begin(), r.send_late_ns.end(), 0);
-  r.missed = r.late = 0;
+  r.missed = r.late = r.harness_stalls = 0;
   pinTo(cpu);
   if (prio > 0) setFifo(prio);
   const int fd = udpSocket(nullptr);
+  // The answer's time is when it reached the robot's socket (the kernel's stamp), not when the
+  // harness got round to reading it: a real robot is a machine of its own, and on a virtual
+  // machine the harness's CPU is sometimes taken away for milliseconds.
+  const int on = 1;
+  ::setsockopt(fd, SOL_SOCKET, SO_TIMESTAMPNS, &on, sizeof on);
   sockaddr_in to{};
   to.sin_family = AF_INET;
   to.sin_port = htons(static_cast<uint16_t>(target_port));
@@ -138,31 +175,71 @@ void robot(int target_port, uint64_t cycles, int64_t period_ns, int prio, int cp
     std::memcpy(tx + k, tail, sizeof tail - 1);
     k += sizeof tail - 1;
     const int64_t sent = nowNs();
+    const int64_t sent_rt = realtimeNs();
     ::send(fd, tx, k, 0);
     r.send_late_ns[c] = sent - deadline;
     deadline += period_ns;
     // The answer belongs to this cycle for one period after the packet left (a harness that woke
     // late must not shorten the endpoint's window).
     const int64_t answer_by = sent + period_ns;
-    // The answer is awaited by polling without sleeping: the harness adds no wake-up latency of
-    // its own to what it measures (a real controller reads its network card the same way).
-    while (nowNs() < answer_by) {
-      const ssize_t n = ::recv(fd, rx, sizeof rx - 1, MSG_DONTWAIT);
+    // The answer is awaited by polling without sleeping (a real controller reads its network card
+    // the same way); one last read after the period catches an answer that arrived in time while
+    // the harness was off its CPU.
+    int64_t prev = sent;
+    bool stalled = false;
+    for (bool last = false; !last;) {
+      const int64_t now = nowNs();
+      if (now - prev > 100'000) stalled = true;
+      prev = now;
+      last = now >= answer_by;
+      int64_t stamp = -1;
+      const ssize_t n = recvStamped(fd, rx, sizeof rx - 1, stamp);
       if (n <= 0) continue;
       rx[n] = 0;
       const char* a = std::strstr(rx, "<IPOC>");
       if (!a) continue;
       const uint64_t got = std::strtoull(a + 6, nullptr, 10);
-      if (got == ipoc) {
-        r.latency_ns[c] = nowNs() - sent;
-        break;
+      if (got != ipoc) {
+        ++r.late;
+        continue;
       }
-      ++r.late;
+      const int64_t lat = stamp >= 0 ? stamp - sent_rt : nowNs() - sent;
+      if (lat <= period_ns) {
+        r.latency_ns[c] = std::max<int64_t>(0, lat);
+        r.observed_ns[c] = nowNs() - sent;
+      } else {
+        ++r.late;  // read in the last look, but it reached the socket after the period
+      }
+      break;
     }
+    if (stalled) ++r.harness_stalls;
     if (r.latency_ns[c] < 0) ++r.missed;
     ipoc += 4;
   }
   ::close(fd);
+}
+
+// Time the hypervisor took from each CPU (the steal column of /proc/stat), in ms.
+std::vector<double> stealMs() {
+  std::vector<double> out;
+  std::ifstream f("/proc/stat");
+  std::string name;
+  while (f >> name) {
+    if (name.rfind("cpu", 0) == 0 && name.size() > 3) {
+      double v[8] = {};
+      for (double& x : v) f >> x;
+      out.push_back(v[7] * 1000.0 / static_cast<double>(sysconf(_SC_CLK_TCK)));
+    }
+    f.ignore(1 << 20, '\n');
+  }
+  return out;
+}
+
+nlohmann::json stealSince(const std::vector<double>& before) {
+  const std::vector<double> now = stealMs();
+  nlohmann::json j = nlohmann::json::array();
+  for (std::size_t i = 0; i < now.size() && i < before.size(); ++i) j.push_back(now[i] - before[i]);
+  return j;
 }
 
 nlohmann::json percentiles(const std::vector<int64_t>& v) {
@@ -225,8 +302,13 @@ int main(int argc, char** argv) {
   floor.latency_ns.resize(cycles);
   ours.latency_ns.resize(cycles);
   warm.latency_ns.resize(200);
-  for (HarnessResult* h : {&floor, &ours, &warm}) h->send_late_ns.resize(h->latency_ns.size());
+  for (HarnessResult* h : {&floor, &ours, &warm}) {
+    h->send_late_ns.resize(h->latency_ns.size());
+    h->observed_ns.resize(h->latency_ns.size());
+  }
+  const auto steal0 = stealMs();
   robot(floor_port, cycles, period_ns, robot_prio, robot_cpu, floor);
+  const nlohmann::json floor_steal = stealSince(steal0);
   floor_run.store(false);
   floor_thread.join();
   ::close(floor_fd);
@@ -234,9 +316,11 @@ int main(int argc, char** argv) {
   rsi::RsiEndpoint ep(cfg.rsi, steadyClock());
   ep.start();
   robot(ep.port(), 200, period_ns, robot_prio, robot_cpu, warm);
+  const auto steal1 = stealMs();
   bench::startCounting();
   robot(ep.port(), cycles, period_ns, robot_prio, robot_cpu, ours);
   bench::stopCounting();
+  const nlohmann::json ours_steal = stealSince(steal1);
   const uint64_t allocs = bench::allocations();
   const uint64_t locks = bench::mutexLocks();
   const auto h = ep.health();
@@ -263,6 +347,11 @@ int main(int argc, char** argv) {
                             {"endpoint_busy_polled", h.busy_polled},
                             {"endpoint_max_reply_us", static_cast<double>(h.max_reply_ns) * 1e-3},
                             {"harness_send_late_us", percentiles(ours.send_late_ns)},
+                            {"harness_observed_latency_us", percentiles(ours.observed_ns)},
+                            {"harness_stalled_cycles", ours.harness_stalls},
+                            {"floor_harness_stalled_cycles", floor.harness_stalls},
+                            {"steal_ms_per_cpu", ours_steal},
+                            {"floor_steal_ms_per_cpu", floor_steal},
                             {"placement", {{"endpoint_cpu", cpu}, {"robot_cpu", robot_cpu}, {"busy_poll_us", cfg.rsi.busy_poll_us}}},
                             {"scheduling", sched}};
   std::ofstream(json_out) << j.dump(1) << "\n";

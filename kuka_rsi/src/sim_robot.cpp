@@ -138,8 +138,20 @@ void SimRobotController::run(uint64_t max_cycles) {
   int64_t deadline = steadyClock().nowNs();
   char rx[2048];
   std::size_t replay_i = 0;
+  // Lockstep hold: while nothing waits for time, a keep-alive packet this often (real time)
+  // keeps the endpoint's link watch, which runs on real time, content.
+  const int64_t keepalive_ns = std::max<int64_t>(1'000'000, static_cast<int64_t>(tags_.link_timeout_ms) * 200'000);
+  int64_t last_sent = 0;
   while (!shutdown_.load()) {
     if (max_cycles > 0 && cycles_.load() >= max_cycles) break;
+    // Lockstep: a cycle moves virtual time (and the arm) on only while some part of the cell
+    // waits for time, and only then do packets flow (a keep-alive aside): what the cell
+    // computes costs no simulated time, and the endpoint sees the same cycles on any machine.
+    const bool advancing = !vclock_ || vclock_->waitedFor();
+    if (!advancing && steadyClock().nowNs() - last_sent < keepalive_ns) {
+      std::this_thread::sleep_for(std::chrono::microseconds(20));
+      continue;
+    }
     deadline += period_ns;
     std::string pkt;
     {
@@ -151,6 +163,7 @@ void SimRobotController::run(uint64_t max_cycles) {
       }
     }
     const int64_t sent_at = steadyClock().nowNs();
+    last_sent = sent_at;
     ::send(fd_, pkt.data(), pkt.size(), 0);
     cycles_.fetch_add(1);
     // Wait for the answer to this cycle until the deadline (lockstep: a generous 1 s).
@@ -229,7 +242,7 @@ void SimRobotController::run(uint64_t max_cycles) {
         stop_.store(SimRobotStop::CorrectionLimit);
         break;
       }
-      if (axis_) {
+      if (advancing && axis_) {
         // Each joint follows its command with a speed limit; the flange pose is the FK.
         const double max_deg = cfg_.max_joint_speed_dps * cfg_.cycle_ms * 1e-3;
         for (std::size_t i = 0; i < 6; ++i)
@@ -239,18 +252,18 @@ void SimRobotController::run(uint64_t max_cycles) {
         const int64_t t = clock_.nowNs() + (vclock_ ? period_ns : 0);
         history_.push_back({t, flange});
         if (history_.size() > 200000) history_.erase(history_.begin(), history_.begin() + 100000);
-      } else {
-      // The arm follows the commanded pose with a speed limit per cycle.
-      const double max_mm = cfg_.max_axis_speed_mps * 1e3 * cfg_.cycle_ms * 1e-3;
-      double d2 = 0;
-      for (int i = 0; i < 3; ++i) d2 += std::pow(commanded_[static_cast<std::size_t>(i)] - actual_[static_cast<std::size_t>(i)], 2);
-      const double d = std::sqrt(d2);
-      const double s = d > max_mm ? max_mm / d : 1.0;
-      for (std::size_t i = 0; i < 3; ++i) actual_[i] += (commanded_[i] - actual_[i]) * s;
-      for (std::size_t i = 3; i < 6; ++i) actual_[i] = commanded_[i];
-      const int64_t t = clock_.nowNs() + (vclock_ ? period_ns : 0);
-      history_.push_back({t, poseFromKuka({actual_[0], actual_[1], actual_[2], actual_[3], actual_[4], actual_[5]})});
-      if (history_.size() > 200000) history_.erase(history_.begin(), history_.begin() + 100000);
+      } else if (advancing) {
+        // The arm follows the commanded pose with a speed limit per cycle.
+        const double max_mm = cfg_.max_axis_speed_mps * 1e3 * cfg_.cycle_ms * 1e-3;
+        double d2 = 0;
+        for (int i = 0; i < 3; ++i) d2 += std::pow(commanded_[static_cast<std::size_t>(i)] - actual_[static_cast<std::size_t>(i)], 2);
+        const double d = std::sqrt(d2);
+        const double s = d > max_mm ? max_mm / d : 1.0;
+        for (std::size_t i = 0; i < 3; ++i) actual_[i] += (commanded_[i] - actual_[i]) * s;
+        for (std::size_t i = 3; i < 6; ++i) actual_[i] = commanded_[i];
+        const int64_t t = clock_.nowNs() + (vclock_ ? period_ns : 0);
+        history_.push_back({t, poseFromKuka({actual_[0], actual_[1], actual_[2], actual_[3], actual_[4], actual_[5]})});
+        if (history_.size() > 200000) history_.erase(history_.begin(), history_.begin() + 100000);
       }
     }
     if (consecutive_late >= cfg_.timeout_packets) {
@@ -259,13 +272,7 @@ void SimRobotController::run(uint64_t max_cycles) {
     }
     ipoc += cfg_.cycle_ms >= 12 ? 12 : 4;
     if (vclock_) {
-      // Lockstep: a cycle moves virtual time on only while some part of the cell waits for
-      // time; otherwise the robot holds (still answered) at zero simulated cost.
-      if (vclock_->waiters() > 0) {
-        vclock_->advanceNs(period_ns);
-      } else {
-        std::this_thread::sleep_for(std::chrono::microseconds(100));
-      }
+      if (advancing) vclock_->advanceNs(period_ns);
     } else {
       const int64_t now = steadyClock().nowNs();
       if (deadline > now) std::this_thread::sleep_for(std::chrono::nanoseconds(deadline - now));

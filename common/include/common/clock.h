@@ -2,8 +2,10 @@
 // One monotonic time base for the cell: int64 nanoseconds of steady_clock, or a virtual clock
 // that the simulated robot controller advances one RSI cycle per answered packet (lockstep).
 // Every time-based part of the cell reads an injected Clock. now_ns() is real-time safe.
+#include <array>
 #include <atomic>
 #include <cstdint>
+#include <mutex>
 
 namespace cell {
 
@@ -32,13 +34,20 @@ class ManualClock final : public Clock {
   void sleepUntilNs(int64_t t_ns) const override;
   void advanceNs(int64_t dt_ns) { now_.fetch_add(dt_ns, std::memory_order_acq_rel); }
   void setNs(int64_t t_ns) { now_.store(t_ns, std::memory_order_release); }
-  /// Threads currently waiting in sleepUntilNs: in lockstep, virtual time advances only
-  /// while somebody waits for it, so computation costs no simulated time.
-  int waiters() const { return waiters_.load(std::memory_order_acquire); }
+  /// Threads currently waiting in sleepUntilNs.
+  int waiters() const;
+  /// Lockstep: true when some thread waits in sleepUntilNs for a later time and none whose time
+  /// has come is still waiting to wake. Time that only moves then costs computation nothing and
+  /// leaves no thread behind, so a lockstep run is the same run on any machine. The answer stays
+  /// true until the caller advances (only the caller moves the clock).
+  bool waitedFor() const;
 
  private:
+  static constexpr int kMaxWaiters = 32;
   std::atomic<int64_t> now_;
-  mutable std::atomic<int> waiters_{0};
+  mutable std::mutex mutex_;  // the waiters' table; nowNs() never takes it
+  mutable std::array<int64_t, kMaxWaiters> wake_at_{};
+  mutable int n_waiters_ = 0;
 };
 
 /// The process-wide steady clock.
