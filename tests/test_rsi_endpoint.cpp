@@ -27,6 +27,24 @@ void waitFor(const std::function<bool()>& cond, int ms = 2000) {
   while (!cond() && std::chrono::steady_clock::now() - t0 < std::chrono::milliseconds(ms))
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
 }
+
+// An endpoint and the simulated robot on one virtual clock, the robot's start pose latched.
+struct LockstepPair {
+  ManualClock clock{0};
+  RsiEndpoint ep{testConfig(), clock};
+  SimRobotController robot;
+  // Starts the endpoint (the robot needs its port) and returns the robot's config.
+  static SimRobotConfig startEndpoint(RsiEndpoint& ep) {
+    ep.start();
+    SimRobotConfig rc;
+    rc.target_port = ep.port();
+    return rc;
+  }
+  LockstepPair() : robot(startEndpoint(ep), testConfig(), &clock) {
+    robot.start();
+    waitFor([&] { return ep.state().have_start; });
+  }
+};
 }  // namespace
 
 TEST_CASE("Every packet gets exactly one answer echoing its IPOC") {
@@ -280,14 +298,10 @@ TEST_CASE("Simulated robot stops with RSITimeout when answers stop") {
 }
 
 TEST_CASE("Lockstep: virtual time advances one cycle per answered packet only while the cell waits") {
-  ManualClock clock(0);
-  RsiEndpoint ep(testConfig(), clock);
-  ep.start();
-  SimRobotConfig rc;
-  rc.target_port = ep.port();
-  SimRobotController robot(rc, testConfig(), &clock);
-  robot.start();
-  waitFor([&] { return ep.state().have_start; });
+  LockstepPair cell;
+  ManualClock& clock = cell.clock;
+  RsiEndpoint& ep = cell.ep;
+  SimRobotController& robot = cell.robot;
   // Nobody waits: no simulated time passes; keep-alive packets (one per link_timeout / 5 of
   // real time) keep the link up through three link timeouts.
   const uint64_t before = ep.health().answered;
@@ -315,14 +329,10 @@ TEST_CASE("Lockstep: the same waits give the same run however long the cell comp
   // What the cell sees after each wait (virtual time, commanded and actual pose) must not depend
   // on how much real time it spent computing: two runs with different computing times agree.
   auto run = [](int max_compute_us) {
-    ManualClock clock(0);
-    RsiEndpoint ep(testConfig(), clock);
-    ep.start();
-    SimRobotConfig rc;
-    rc.target_port = ep.port();
-    SimRobotController robot(rc, testConfig(), &clock);
-    robot.start();
-    waitFor([&] { return ep.state().have_start; });
+    LockstepPair cell;
+    ManualClock& clock = cell.clock;
+    RsiEndpoint& ep = cell.ep;
+    SimRobotController& robot = cell.robot;
     std::vector<std::array<double, 13>> seen;
     Rng rng(static_cast<uint64_t>(max_compute_us) + 7);
     const Pose targets[2] = {poseFromKuka({700, 50, 850, 0, 0, 180}), poseFromKuka({640, -30, 820, 0, 0, 180})};
