@@ -216,6 +216,27 @@ TEST_CASE("Robot link lost mid-pick: hold and a clean stop / the journal intact"
   for (const auto& j : readJournal(cfg.controller.journal)) CHECK(j.contains("success"));
 }
 
+TEST_CASE("A robot silent for longer than the link timeout mid-motion is a lost link even when it comes back") {
+  // The endpoint drops the trajectory and starts a new session when the robot returns; the
+  // controller must see that at once, not wait for the motion timeout.
+  // The silence (50 ms) outlasts the link timeout (20 ms) but ends before a controller waiting
+  // for virtual time that stopped looks again (100 ms of real time), so the controller usually
+  // finds the link up again, in a new session. The old check then waited for the motion timeout
+  // (an hour of virtual time here: minutes of real time).
+  CellConfig cfg = testConfig({"rsi.link_timeout_ms=20"});
+  cfg.controller.motion_timeout_s = 3600;
+  const auto t0 = std::chrono::steady_clock::now();
+  const Result r = runCell(cfg, [&](SimRig& rig, CellController& ctl, std::atomic<bool>&) {
+    while (ctl.state() != State::Pick && ctl.state() != State::Fault && ctl.state() != State::Done)
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    rig.robot().silenceFor(50);
+  });
+  CHECK(r.state == State::Fault);
+  CHECK_THAT(r.stats.fault, Catch::Contains("link lost"));
+  CHECK(std::chrono::steady_clock::now() - t0 < std::chrono::seconds(60));
+  for (const auto& j : readJournal(cfg.controller.journal)) CHECK(j.contains("success"));
+}
+
 TEST_CASE("Camera timeouts fall back to re-scans - the bin is still emptied") {
   const CellConfig cfg = testConfig({"sim.camera_faults.timeout_probability=1.0", "camera.timeout_ms=20"});
   const Result r = runCell(cfg);

@@ -174,6 +174,8 @@ TEST_CASE("Link loss mid-motion: hold / then a returning robot starts a new sess
   RsiPeer peer(ep.port());
   peer.send(RsiPeer::rob(1, 500));
   peer.recv(100);
+  const uint64_t session = ep.state().session;
+  CHECK(session == 1);
   const Pose target = poseFromKuka({800, 0, 700, 0, 0, 180});
   REQUIRE(ep.sendTrajectory(&target, 1) != 0);
   for (unsigned long long i = 2; i < 30; ++i) {
@@ -192,6 +194,7 @@ TEST_CASE("Link loss mid-motion: hold / then a returning robot starts a new sess
   const std::string a = peer.recv(100);
   CHECK(a.find("<RKorr X=\"0.000000\" Y=\"0.000000\" Z=\"0.000000\"") != std::string::npos);
   CHECK(ep.state().start[0] == Approx(650));
+  CHECK(ep.state().session == session + 1);  // what tells a watcher that missed the silence
   ep.requestStop();
   peer.send(RsiPeer::rob(504, 650));
   const std::string s = peer.recv(100);
@@ -302,15 +305,15 @@ TEST_CASE("Lockstep: virtual time advances one cycle per answered packet only wh
   ManualClock& clock = cell.clock;
   RsiEndpoint& ep = cell.ep;
   SimRobotController& robot = cell.robot;
-  // Nobody waits: no simulated time passes; keep-alive packets (one per link_timeout / 5 of
+  // Nobody waits: no simulated time passes; keep-alive packets (one per link_timeout / 10 of
   // real time) keep the link up through three link timeouts.
   const uint64_t before = ep.health().answered;
   std::this_thread::sleep_for(std::chrono::milliseconds(180));
   CHECK(clock.nowNs() == 0);
   CHECK(ep.state().link_up);
   CHECK(ep.health().link_losses == 0);
-  CHECK(ep.health().answered - before >= 5);
-  CHECK(ep.health().answered - before <= 20);
+  CHECK(ep.health().answered - before >= 10);
+  CHECK(ep.health().answered - before <= 40);
   const Pose target = poseFromKuka({700, 50, 850, 0, 0, 180});
   const uint64_t id = ep.sendTrajectory(&target, 1);
   REQUIRE(id != 0);

@@ -170,10 +170,14 @@ bool CellController::move(const std::vector<Pose>& targets) {
   }
   const auto t0 = std::chrono::steady_clock::now();
   const int64_t v0 = dev_.clock->nowNs();
+  const uint64_t session = dev_.robot->state().session;
   while (true) {
     const auto s = dev_.robot->state();
-    if (!s.link_up) {
-      stats_.fault = "robot link lost during motion";
+    // A robot that went silent and came back between two looks has started a new RSI session
+    // (the endpoint dropped the trajectory and latched a new start pose): a lost link too.
+    if (!s.link_up || s.session != session) {
+      stats_.fault = s.link_up ? "robot link lost during motion (the robot went silent and came back)"
+                               : "robot link lost during motion";
       return false;
     }
     if (s.trajectory_id == id && s.trajectory_aborted) {
@@ -325,9 +329,10 @@ State CellController::doScan() {
   bool lost_link = false;
   const auto t0 = std::chrono::steady_clock::now();
   int64_t sweep_end_ns = -1;
+  const uint64_t session = dev_.robot->state().session;
   while (true) {
     const auto s = dev_.robot->state();
-    if (!s.link_up) {
+    if (!s.link_up || s.session != session) {
       lost_link = true;
       break;
     }

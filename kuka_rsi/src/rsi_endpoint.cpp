@@ -340,6 +340,7 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
   rt_.last_rx_ns = rx_ns;
   if (!rt_.link_up) {
     rt_.link_up = true;
+    ++rt_.session;
     rt_.have_start = false;
   }
   bool answerable = pr == ParseResult::Ok;

@@ -138,15 +138,20 @@ void SimRobotController::run(uint64_t max_cycles) {
   int64_t deadline = steadyClock().nowNs();
   char rx[2048];
   std::size_t replay_i = 0;
-  // Lockstep hold: while nothing waits for time, a keep-alive packet this often (real time)
-  // keeps the endpoint's link watch, which runs on real time, content.
-  const int64_t keepalive_ns = std::max<int64_t>(1'000'000, static_cast<int64_t>(tags_.link_timeout_ms) * 200'000);
+  // Lockstep hold: while nothing waits for time, a keep-alive packet every link_timeout / 10 of real
+  // time keeps the endpoint's link watch, which runs on real time, content.
+  const int64_t keepalive_ns = std::max<int64_t>(1'000'000, static_cast<int64_t>(tags_.link_timeout_ms) * 100'000);
   int64_t last_sent = 0;
   while (!shutdown_.load()) {
     if (max_cycles > 0 && cycles_.load() >= max_cycles) break;
     // Lockstep: a cycle moves virtual time (and the arm) on only while some part of the cell
     // waits for time, and only then do packets flow (a keep-alive aside): what the cell
     // computes costs no simulated time, and the endpoint sees the same cycles on any machine.
+    if (steadyClock().nowNs() < silent_until_ns_.load()) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      deadline = steadyClock().nowNs();
+      continue;
+    }
     const bool advancing = !vclock_ || vclock_->waitedFor();
     if (!advancing && steadyClock().nowNs() - last_sent < keepalive_ns) {
       std::this_thread::sleep_for(std::chrono::microseconds(20));
@@ -280,6 +285,10 @@ void SimRobotController::run(uint64_t max_cycles) {
     }
   }
   if (stop_.load() == SimRobotStop::Running) stop_.store(SimRobotStop::Shutdown);
+}
+
+void SimRobotController::silenceFor(int ms) {
+  silent_until_ns_.store(steadyClock().nowNs() + static_cast<int64_t>(ms) * 1'000'000);
 }
 
 Pose SimRobotController::flangeAt(int64_t t_ns) const {

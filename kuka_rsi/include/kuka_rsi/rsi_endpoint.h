@@ -41,6 +41,7 @@ struct CycleSample {
 /// Published by the RT thread every cycle.
 struct EndpointState {
   bool link_up = false;
+  uint64_t session = 0;             ///< counts link-ups: a change means the robot went silent in between
   bool have_start = false;          ///< the RSI start pose has been latched
   bool trajectory_active = false;
   uint64_t trajectory_id = 0;       ///< the active (or last finished) trajectory

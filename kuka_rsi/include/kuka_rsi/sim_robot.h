@@ -55,6 +55,9 @@ class SimRobotController {
   void start(uint64_t max_cycles = 0);
   void shutdown();
   void join();
+  /// A glitch on the wire: send nothing for `ms` of real time, then carry on (cycle, IPOC and
+  /// arm where they were), as a robot whose cable was out for a moment.
+  void silenceFor(int ms);
 
   SimRobotStop stopReason() const { return stop_.load(); }
   bool running() const { return stop_.load() == SimRobotStop::Running; }
@@ -84,6 +87,7 @@ class SimRobotController {
   std::thread thread_;
   std::atomic<SimRobotStop> stop_{SimRobotStop::NotStarted};
   std::atomic<bool> shutdown_{false};
+  std::atomic<int64_t> silent_until_ns_{0};
   std::atomic<uint64_t> cycles_{0};
   int fd_ = -1;
   bool axis_ = false;
