@@ -205,7 +205,10 @@ void SimRobotController::run(uint64_t max_cycles) {
         ++stats_.answers;
         stats_.max_reply_ns = std::max(stats_.max_reply_ns, reply);
         consecutive_late = 0;
-        if (replay_.empty()) {
+        // A keep-alive in a lockstep hold happens at no simulated time: its answer's corrections
+        // and outputs wait for the next real cycle (else when one falls between the cell's
+        // command and its wait would decide the run); a stop is obeyed at once.
+        if (replay_.empty() && advancing) {
           // Absolute correction relative to the start pose; HOLDON=1 keeps the last value.
           static const char* kCart[6] = {"X", "Y", "Z", "A", "B", "C"};
           static const char* kAxis[6] = {"A1", "A2", "A3", "A4", "A5", "A6"};
@@ -233,10 +236,11 @@ void SimRobotController::run(uint64_t max_cycles) {
               vacuum_sensor_ = vacuum_fn_ ? vacuum_fn_(on, flange) : on;
             }
           }
-          if (tags_.send_stop && text(ans, tags_.stop_tag, s) && s == "1") {
-            stop_.store(SimRobotStop::StopRequested);
-            break;
-          }
+        }
+        std::string s;
+        if (replay_.empty() && tags_.send_stop && text(ans, tags_.stop_tag, s) && s == "1") {
+          stop_.store(SimRobotStop::StopRequested);
+          break;
         }
       } else {
         ++stats_.late;
