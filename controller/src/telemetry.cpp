@@ -21,9 +21,10 @@ Telemetry::~Telemetry() {
 bool Telemetry::publish(const std::string& channel, std::vector<uint8_t> bytes) {
   if (!lcm_) return false;
   {
-    // try_lock: the publisher never waits for the telemetry thread.
-    std::unique_lock<std::mutex> lock(mutex_, std::try_to_lock);
-    if (!lock.owns_lock() || queue_.size() >= static_cast<std::size_t>(cfg_.queue_capacity)) {
+    // The telemetry thread holds the lock only to take one message (never while it publishes),
+    // so the publisher waits for it at most that long; a full queue drops and counts.
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (queue_.size() >= static_cast<std::size_t>(cfg_.queue_capacity)) {
       dropped_.fetch_add(1);
       return false;
     }
