@@ -144,14 +144,14 @@ void SimRobotController::run(uint64_t max_cycles) {
   int64_t last_sent = 0;
   while (!shutdown_.load()) {
     if (max_cycles > 0 && cycles_.load() >= max_cycles) break;
-    // Lockstep: a cycle moves virtual time (and the arm) on only while some part of the cell
-    // waits for time, and only then do packets flow (a keep-alive aside): what the cell
-    // computes costs no simulated time, and the endpoint sees the same cycles on any machine.
-    if (steadyClock().nowNs() < silent_until_ns_.load()) {
+    if (steadyClock().nowNs() < silent_until_ns_.load()) {  // silenceFor(): nothing on the wire
       std::this_thread::sleep_for(std::chrono::milliseconds(1));
       deadline = steadyClock().nowNs();
       continue;
     }
+    // Lockstep: a cycle moves virtual time (and the arm) on only while some part of the cell
+    // waits for time, and only then do packets flow (a keep-alive aside): what the cell
+    // computes costs no simulated time, and the endpoint sees the same cycles on any machine.
     const bool advancing = !vclock_ || vclock_->waitedFor();
     if (!advancing && steadyClock().nowNs() - last_sent < keepalive_ns) {
       std::this_thread::sleep_for(std::chrono::microseconds(20));
