@@ -38,8 +38,8 @@ class ManualClock final : public Clock {
   int waiters() const;
   /// Lockstep: true when some thread waits in sleepUntilNs for a later time and none whose time
   /// has come is still waiting to wake. Time that only moves then costs computation nothing and
-  /// leaves no thread behind, so a lockstep run is the same run on any machine. The answer stays
-  /// true until the caller advances (only the caller moves the clock).
+  /// leaves no thread behind, so a lockstep run does not depend on the machine's speed. The
+  /// answer stays true until the caller advances (only the caller moves the clock).
   bool waitedFor() const;
 
  private:
