@@ -30,9 +30,9 @@ using namespace cell;
 
 namespace {
 
-int64_t nowNs() {
+int64_t nowNs(clockid_t id = CLOCK_MONOTONIC) {
   timespec t;
-  clock_gettime(CLOCK_MONOTONIC, &t);
+  clock_gettime(id, &t);
   return static_cast<int64_t>(t.tv_sec) * 1'000'000'000 + t.tv_nsec;
 }
 
@@ -94,12 +94,6 @@ void floorAnswerer(int fd, std::atomic<bool>& run, int prio, int cpu, int64_t pe
     k += sizeof tail - 1;
     ::sendto(fd, tx, k, 0, reinterpret_cast<sockaddr*>(&src), sl);
   }
-}
-
-int64_t realtimeNs() {
-  timespec t;
-  clock_gettime(CLOCK_REALTIME, &t);
-  return static_cast<int64_t>(t.tv_sec) * 1'000'000'000 + t.tv_nsec;
 }
 
 // One datagram without blocking, with the kernel's receive stamp (CLOCK_REALTIME, SO_TIMESTAMPNS).
@@ -175,7 +169,7 @@ void robot(int target_port, uint64_t cycles, int64_t period_ns, int prio, int cp
     std::memcpy(tx + k, tail, sizeof tail - 1);
     k += sizeof tail - 1;
     const int64_t sent = nowNs();
-    const int64_t sent_rt = realtimeNs();
+    const int64_t sent_rt = nowNs(CLOCK_REALTIME);  // the kernel stamps answers on this clock
     ::send(fd, tx, k, 0);
     r.send_late_ns[c] = sent - deadline;
     deadline += period_ns;
