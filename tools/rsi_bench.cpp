@@ -3,6 +3,8 @@
 // absolute deadlines over loopback UDP and times each answer; --stress loads both cores with
 // busy threads of lower priority. Allocations in the endpoint's window are counted by hooks.
 #include <arpa/inet.h>
+#include <linux/errqueue.h>
+#include <linux/net_tstamp.h>
 #include <netinet/in.h>
 #include <poll.h>
 #include <pthread.h>
@@ -118,13 +120,41 @@ ssize_t recvStamped(int fd, char* buf, std::size_t cap, int64_t& stamp_rt) {
   return n;
 }
 
+// The kernel's transmit stamp of the datagram just sent (CLOCK_REALTIME, SO_TIMESTAMPING), read
+// from the socket's error queue; -1 when the kernel gave none.
+int64_t txStamp(int fd) {
+  char data[64];
+  iovec iov{data, sizeof data};
+  alignas(cmsghdr) char ctl[256];
+  msghdr m{};
+  m.msg_iov = &iov;
+  m.msg_iovlen = 1;
+  m.msg_control = ctl;
+  m.msg_controllen = sizeof ctl;
+  int64_t stamp = -1;
+  // On loopback the stamp is queued inside send(); drain everything queued, keep the newest.
+  while (::recvmsg(fd, &m, MSG_ERRQUEUE | MSG_DONTWAIT) >= 0) {
+    for (cmsghdr* c = CMSG_FIRSTHDR(&m); c; c = CMSG_NXTHDR(&m, c)) {
+      if (c->cmsg_level == SOL_SOCKET && c->cmsg_type == SCM_TIMESTAMPING) {
+        scm_timestamping t;
+        std::memcpy(&t, CMSG_DATA(c), sizeof t);
+        stamp = static_cast<int64_t>(t.ts[0].tv_sec) * 1'000'000'000 + t.ts[0].tv_nsec;
+      }
+    }
+    m.msg_controllen = sizeof ctl;
+  }
+  return stamp;
+}
+
 struct HarnessResult {
-  std::vector<int64_t> latency_ns;  // -1 = missed; by the kernel's arrival stamp of the answer
+  std::vector<int64_t> latency_ns;  // -1 = missed; kernel stamps: the packet's transmit to the answer's arrival
   std::vector<int64_t> observed_ns;  // -1 = missed; when the harness itself read the answer
   std::vector<int64_t> send_late_ns;  // how late the harness itself sent each packet
   uint64_t missed = 0;
   uint64_t late = 0;  // answers that arrived for an earlier cycle
   uint64_t harness_stalls = 0;  // cycles in which the harness was off its CPU > 100 us while waiting
+  uint64_t tx_stamped = 0;  // cycles timed from the kernel's transmit stamp (else from before send())
+  int64_t max_send_gap_ns = 0;  // longest time from the harness's clock read to the transmit stamp
 };
 
 // The robot: one packet per period from absolute deadlines, the answer awaited until the
@@ -134,15 +164,21 @@ void robot(int target_port, uint64_t cycles, int64_t period_ns, int prio, int cp
   std::fill(r.latency_ns.begin(), r.latency_ns.end(), -1);
   std::fill(r.observed_ns.begin(), r.observed_ns.end(), -1);
   std::fill(r.send_late_ns.begin(), r.send_late_ns.end(), 0);
-  r.missed = r.late = r.harness_stalls = 0;
+  r.missed = r.late = r.harness_stalls = r.tx_stamped = 0;
+  r.max_send_gap_ns = 0;
   pinTo(cpu);
   if (prio > 0) setFifo(prio);
   const int fd = udpSocket(nullptr);
   // The answer's time is when it reached the robot's socket (the kernel's stamp), not when the
   // harness got round to reading it: a real robot is a machine of its own, and on a virtual
   // machine the harness's CPU is sometimes taken away for milliseconds.
+  // The packet's time likewise is when it left through the kernel (its transmit stamp): a harness
+  // taken off its CPU between reading the clock and sending must not count against the answerer.
+  // Both stamps are taken where loopback hands a datagram on, so the latency is wire to wire.
   const int on = 1;
   ::setsockopt(fd, SOL_SOCKET, SO_TIMESTAMPNS, &on, sizeof on);
+  const int tx_flags = SOF_TIMESTAMPING_TX_SOFTWARE | SOF_TIMESTAMPING_SOFTWARE | SOF_TIMESTAMPING_OPT_TSONLY;
+  ::setsockopt(fd, SOL_SOCKET, SO_TIMESTAMPING, &tx_flags, sizeof tx_flags);
   sockaddr_in to{};
   to.sin_family = AF_INET;
   to.sin_port = htons(static_cast<uint16_t>(target_port));
@@ -169,13 +205,21 @@ void robot(int target_port, uint64_t cycles, int64_t period_ns, int prio, int cp
     std::memcpy(tx + k, tail, sizeof tail - 1);
     k += sizeof tail - 1;
     const int64_t sent = nowNs();
-    const int64_t sent_rt = nowNs(CLOCK_REALTIME);  // the kernel stamps answers on this clock
+    int64_t sent_rt = nowNs(CLOCK_REALTIME);  // the kernel stamps packets on this clock
     ::send(fd, tx, k, 0);
+    const int64_t tx_rt = txStamp(fd);
+    int64_t send_gap = 0;
+    if (tx_rt >= 0) {
+      send_gap = std::max<int64_t>(0, tx_rt - sent_rt);
+      r.max_send_gap_ns = std::max(r.max_send_gap_ns, send_gap);
+      sent_rt = tx_rt;
+      ++r.tx_stamped;
+    }
     r.send_late_ns[c] = sent - deadline;
     deadline += period_ns;
     // The answer belongs to this cycle for one period after the packet left (a harness that woke
     // late must not shorten the endpoint's window).
-    const int64_t answer_by = sent + period_ns;
+    const int64_t answer_by = sent + send_gap + period_ns;
     // The answer is awaited by polling without sleeping (a real controller reads its network card
     // the same way); one last read after the period catches an answer that arrived in time while
     // the harness was off its CPU.
@@ -250,7 +294,7 @@ nlohmann::json percentiles(const std::vector<int64_t>& v) {
 
 int main(int argc, char** argv) {
   auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("rsi-bench", common.rest, "usage: rsi-bench [--config FILE] [--set k=v]... [--cycles N] [--period-us P] [--stress] [--cpu N] [--robot-cpu M] --json OUT");
+  io::ToolArgs args("rsi-bench", common.rest, "usage: rsi-bench [--config FILE] [--set k=v]... [--cycles N] [--period-us P] [--stress] [--cpu N] [--robot-cpu M] [--trace CSV] --json OUT");
   const auto cycles = static_cast<uint64_t>(args.integer("--cycles", 100000));
   const auto period_us = args.integer("--period-us", 4000);
   const bool stress = args.flag("--stress");
@@ -260,6 +304,7 @@ int main(int argc, char** argv) {
   const int cpu_arg = static_cast<int>(args.integer("--cpu", -2));
   const int robot_cpu_arg = static_cast<int>(args.integer("--robot-cpu", -2));
   const std::string json_out = args.value("--json");
+  const std::string trace_out = args.value("--trace");  // per-cycle CSV of both runs, for a look at the tail
   args.finish();
   if (json_out.empty()) args.die("--json OUT is required");
   if (common.log_level.empty()) common.overrides.push_back("logging.level=warn");
@@ -344,11 +389,22 @@ int main(int argc, char** argv) {
                             {"harness_observed_latency_us", percentiles(ours.observed_ns)},
                             {"harness_stalled_cycles", ours.harness_stalls},
                             {"floor_harness_stalled_cycles", floor.harness_stalls},
+                            {"harness_tx_stamped_cycles", ours.tx_stamped},
+                            {"harness_max_send_gap_us", static_cast<double>(ours.max_send_gap_ns) * 1e-3},
+                            {"floor_harness_max_send_gap_us", static_cast<double>(floor.max_send_gap_ns) * 1e-3},
                             {"steal_ms_per_cpu", ours_steal},
                             {"floor_steal_ms_per_cpu", floor_steal},
                             {"placement", {{"endpoint_cpu", cpu}, {"robot_cpu", robot_cpu}, {"busy_poll_us", cfg.rsi.busy_poll_us}}},
                             {"scheduling", sched}};
   std::ofstream(json_out) << j.dump(1) << "\n";
+  if (!trace_out.empty()) {
+    std::ofstream t(trace_out);
+    t << "run,cycle,send_late_us,latency_us,observed_us\n";
+    for (const auto& [name, hr] : {std::pair<const char*, const HarnessResult*>{"floor", &floor}, {"ours", &ours}})
+      for (std::size_t c = 0; c < hr->latency_ns.size(); ++c)
+        t << name << ',' << c << ',' << static_cast<double>(hr->send_late_ns[c]) * 1e-3 << ','
+          << static_cast<double>(hr->latency_ns[c]) * 1e-3 << ',' << static_cast<double>(hr->observed_ns[c]) * 1e-3 << '\n';
+  }
   std::cout << j.dump(1) << std::endl;
   return 0;
 }
