@@ -147,6 +147,7 @@ rsi:                         # the robot link (see config/rsi/ for the robot sid
   link_timeout_ms: 100       # silence after which the link counts as lost (hold, then stop)
   rt_priority: 80            # SCHED_FIFO priority of the RSI thread (needs CAP_SYS_NICE)
   cpu: -1                    # pin the RSI thread to this CPU; -1: no pinning
+  standby_cpu: -1            # a standby answer thread on another CPU, for when rsi.cpu is taken away; -1: none
   busy_poll_us: 200          # poll without sleeping from this long before each packet is due (last + cycle_ms)
                              # until as long after: no wake-up latency, 2 x 200 us of CPU per cycle; 0: sleep
   lock_memory: true          # mlockall (needs CAP_IPC_LOCK)

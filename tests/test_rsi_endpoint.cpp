@@ -1,5 +1,10 @@
 #include <catch2/catch.hpp>
 #include <array>
+#include <atomic>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <unistd.h>
 #include <chrono>
 #include <thread>
 
@@ -87,13 +92,17 @@ TEST_CASE("Duplicated and reordered packets: each answered with its own IPOC / g
   RsiEndpoint ep(testConfig(), steadyClock());
   ep.start();
   RsiPeer peer(ep.port());
+  std::vector<std::string> answers;
   for (unsigned long long ipoc : {100ull, 104ull, 104ull, 112ull, 108ull}) {
     peer.send(RsiPeer::rob(ipoc));
-    CHECK(between(peer.recv(100), "<IPOC>", "</IPOC>") == std::to_string(ipoc));
+    answers.push_back(peer.recv(100));
+    CHECK(between(answers.back(), "<IPOC>", "</IPOC>") == std::to_string(ipoc));
   }
+  CHECK(answers[2] == answers[1]);  // the duplicate gets the same answer
   // Health is published just after each answer is sent: wait for the fifth.
   waitFor([&] { return ep.health().answered == 5; });
-  CHECK(ep.health().ipoc_gaps >= 3);  // the duplicate, the skip and the step back
+  CHECK(ep.health().duplicates == 1);  // answered again, not recomputed
+  CHECK(ep.health().ipoc_gaps >= 2);   // the skip and the step back
   // A burst: the endpoint drains the socket and answers only the newest of what was queued.
   const uint64_t before = ep.health().answered;
   for (unsigned long long i = 0; i < 50; ++i) peer.send(RsiPeer::rob(1000 + 4 * i));
@@ -362,4 +371,115 @@ TEST_CASE("Lockstep: the same waits give the same run however long the cell comp
   REQUIRE(quick.size() > 20);
   REQUIRE(quick.size() == slow.size());
   for (std::size_t k = 0; k < quick.size(); ++k) CHECK(quick[k] == slow[k]);
+}
+
+namespace {
+// Freezes one thread of this process (cgroup v1 freezer, root only): a stand-in for a core that
+// the hypervisor or an SMI takes away from the thread that runs on it. ok() is false where the
+// freezer is not available; the destructor thaws the thread and removes the group.
+class ThreadFreezer {
+ public:
+  explicit ThreadFreezer(const std::string& comm) {
+    const std::string task_dir = "/proc/self/task";
+    for (const auto& e : std::filesystem::directory_iterator(task_dir)) {
+      std::ifstream f(e.path() / "comm");
+      std::string name;
+      std::getline(f, name);
+      if (name == comm) tid_ = e.path().filename().string();
+    }
+    dir_ = "/sys/fs/cgroup/freezer/bincell-test-" + std::to_string(::getpid());
+    if (tid_.empty() || !std::filesystem::exists("/sys/fs/cgroup/freezer/tasks")) return;
+    std::error_code ec;
+    std::filesystem::create_directory(dir_, ec);
+    made_ = !ec;
+    ok_ = made_ && write(dir_ + "/tasks", tid_);
+  }
+  ~ThreadFreezer() {
+    if (!made_) return;
+    write(dir_ + "/freezer.state", "THAWED");
+    write("/sys/fs/cgroup/freezer/tasks", tid_);
+    std::error_code ec;
+    std::filesystem::remove(dir_, ec);
+  }
+  ThreadFreezer(const ThreadFreezer&) = delete;
+  ThreadFreezer& operator=(const ThreadFreezer&) = delete;
+  bool ok() const { return ok_; }
+  bool freeze() {
+    if (!write(dir_ + "/freezer.state", "FROZEN")) return false;
+    for (int i = 0; i < 200; ++i) {
+      std::ifstream f(dir_ + "/freezer.state");
+      std::string st;
+      f >> st;
+      if (st == "FROZEN") return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+    return false;
+  }
+  bool thaw() { return write(dir_ + "/freezer.state", "THAWED"); }
+
+ private:
+  static bool write(const std::string& path, const std::string& v) {
+    std::ofstream f(path);
+    f << v << std::flush;
+    return static_cast<bool>(f);
+  }
+  std::string tid_, dir_;
+  bool made_ = false, ok_ = false;
+};
+
+bool answeredWithin(const RsiPeer& peer, unsigned long long ipoc, int ms) {
+  char buf[2048];
+  const std::string want = "<IPOC>" + std::to_string(ipoc) + "</IPOC>";
+  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
+  while (std::chrono::steady_clock::now() < until) {
+    if (peer.recv(buf, sizeof buf, ms) == 0) return false;
+    if (std::strstr(buf, want.c_str())) return true;  // older answers are skipped
+  }
+  return false;
+}
+}  // namespace
+
+TEST_CASE("A standby RSI thread answers while the RSI thread cannot run, and without it the answers stop") {
+  const bool with_standby = GENERATE(true, false);
+  CAPTURE(with_standby);
+  RsiConfig c = testConfig();
+  c.standby_cpu = with_standby ? 0 : -1;
+  c.link_timeout_ms = 5000;  // the 100 ms without answers below is not a lost link
+  RsiEndpoint ep(c, steadyClock());
+  ep.start();
+  RsiPeer peer(ep.port());
+  unsigned long long ipoc = 100;
+  for (int i = 0; i < 20; ++i) {  // link up, start pose latched
+    peer.send(RsiPeer::rob(ipoc += 4));
+    REQUIRE(answeredWithin(peer, ipoc, 500));
+  }
+  ThreadFreezer freezer("rsi");
+  if (!freezer.ok()) {
+    WARN("the cgroup freezer is not available here (needs root and /sys/fs/cgroup/freezer)");
+    return;
+  }
+  const uint64_t standby_before = ep.health().standby_answered;
+  REQUIRE(freezer.freeze());
+  int answered = 0;
+  constexpr int kPackets = 25;  // one every 4 ms while the RSI thread is frozen
+  for (int i = 0; i < kPackets; ++i) {
+    const auto sent = std::chrono::steady_clock::now();
+    peer.send(RsiPeer::rob(ipoc += 4));
+    answered += answeredWithin(peer, ipoc, 20) ? 1 : 0;
+    std::this_thread::sleep_until(sent + std::chrono::milliseconds(4));
+  }
+  REQUIRE(freezer.thaw());
+  if (with_standby) {
+    CHECK(answered == kPackets);
+    CHECK(ep.health().standby_answered - standby_before == static_cast<uint64_t>(kPackets));
+  } else {
+    CHECK(answered == 0);
+  }
+  // Thawed, the RSI thread answers again (the standby may race it for each packet).
+  for (int i = 0; i < 10; ++i) {
+    peer.send(RsiPeer::rob(ipoc += 4));
+    CHECK(answeredWithin(peer, ipoc, 500));
+  }
+  CHECK(ep.health().parse_errors == 0);
+  CHECK(ep.health().answered == ep.health().packets - ep.health().stale_skipped);
 }

@@ -13,14 +13,16 @@
 #include "kuka_rsi/rsi_endpoint.h"
 #include "rsi_peer.h"
 
-TEST_CASE("The RSI thread allocates nothing and takes no lock after start - sleeping and busy polling") {
+TEST_CASE("The RSI thread allocates nothing and takes no lock after start - sleeping and busy polling, with and without a standby thread") {
   const int busy_poll_us = GENERATE(0, 400);
-  CAPTURE(busy_poll_us);
+  const int standby_cpu = GENERATE(-1, 0);
+  CAPTURE(busy_poll_us, standby_cpu);
   cell::RsiConfig c;
   c.listen_port = 0;
   c.lock_memory = false;
   c.rt_priority = 0;
   c.busy_poll_us = busy_poll_us;
+  c.standby_cpu = standby_cpu;  // both threads unpinned but this one: they race for every packet
   c.cycle_ms = 1;  // the peer below paces its packets at about 1 ms when busy polling
   cell::rsi::RsiEndpoint ep(c, cell::steadyClock());
   ep.start();
@@ -56,6 +58,10 @@ TEST_CASE("The RSI thread allocates nothing and takes no lock after start - slee
   CHECK(answered == packets.size() - 50);
   for (int i = 0; i < 100 && ep.health().parse_errors == 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(1));
   CHECK(ep.health().parse_errors == 1);
+  // Every packet was served by exactly one of the threads: one answer each, none twice.
+  CHECK(ep.health().answered == packets.size());
+  CHECK(ep.health().packets == packets.size());
+  if (standby_cpu < 0) CHECK(ep.health().standby_answered == 0);
   CHECK(ep.state().stopping);
   // Busy polling caught packets in its window (and sleeping never counts any).
   if (busy_poll_us > 0) CHECK(ep.health().busy_polled > 100);

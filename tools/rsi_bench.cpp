@@ -152,7 +152,6 @@ struct HarnessResult {
   std::vector<int64_t> send_late_ns;  // how late the harness itself sent each packet
   uint64_t missed = 0;
   uint64_t late = 0;  // answers that arrived for an earlier cycle
-  uint64_t harness_stalls = 0;  // cycles in which the harness was off its CPU > 100 us while waiting
   uint64_t tx_stamped = 0;  // cycles timed from the kernel's transmit stamp (else from before send())
   int64_t max_send_gap_ns = 0;  // longest time from the harness's clock read to the transmit stamp
 };
@@ -164,7 +163,7 @@ void robot(int target_port, uint64_t cycles, int64_t period_ns, int prio, int cp
   std::fill(r.latency_ns.begin(), r.latency_ns.end(), -1);
   std::fill(r.observed_ns.begin(), r.observed_ns.end(), -1);
   std::fill(r.send_late_ns.begin(), r.send_late_ns.end(), 0);
-  r.missed = r.late = r.harness_stalls = r.tx_stamped = 0;
+  r.missed = r.late = r.tx_stamped = 0;
   r.max_send_gap_ns = 0;
   pinTo(cpu);
   if (prio > 0) setFifo(prio);
@@ -220,16 +219,19 @@ void robot(int target_port, uint64_t cycles, int64_t period_ns, int prio, int cp
     // The answer belongs to this cycle for one period after the packet left (a harness that woke
     // late must not shorten the endpoint's window).
     const int64_t answer_by = sent + send_gap + period_ns;
-    // The answer is awaited by polling without sleeping (a real controller reads its network card
-    // the same way); one last read after the period catches an answer that arrived in time while
-    // the harness was off its CPU.
-    int64_t prev = sent;
-    bool stalled = false;
+    // The answer is awaited sleeping in poll(): its time is the kernel's stamp, so the harness's
+    // own wake-up does not count, and its CPU stays free for what else runs there (a standby
+    // answer thread). One last read after the period catches an answer that arrived in time
+    // while the harness was off its CPU.
     for (bool last = false; !last;) {
       const int64_t now = nowNs();
-      if (now - prev > 100'000) stalled = true;
-      prev = now;
       last = now >= answer_by;
+      if (!last) {
+        pollfd pfd{fd, POLLIN, 0};
+        const int64_t left = answer_by - now;
+        const timespec wait{static_cast<time_t>(left / 1'000'000'000), static_cast<long>(left % 1'000'000'000)};
+        if (::ppoll(&pfd, 1, &wait, nullptr) <= 0) continue;
+      }
       int64_t stamp = -1;
       const ssize_t n = recvStamped(fd, rx, sizeof rx - 1, stamp);
       if (n <= 0) continue;
@@ -239,6 +241,7 @@ void robot(int target_port, uint64_t cycles, int64_t period_ns, int prio, int cp
       const uint64_t got = std::strtoull(a + 6, nullptr, 10);
       if (got != ipoc) {
         ++r.late;
+        last = false;  // an answer to an earlier cycle; this cycle's may still come
         continue;
       }
       const int64_t lat = stamp >= 0 ? stamp - sent_rt : nowNs() - sent;
@@ -250,7 +253,6 @@ void robot(int target_port, uint64_t cycles, int64_t period_ns, int prio, int cp
       }
       break;
     }
-    if (stalled) ++r.harness_stalls;
     if (r.latency_ns[c] < 0) ++r.missed;
     ipoc += 4;
   }
@@ -280,6 +282,19 @@ nlohmann::json stealSince(const std::vector<double>& before) {
   return j;
 }
 
+// Missed cycles around which the harness itself could not run: its send of the cycle or of the
+// next was more than a period late, so its CPU was taken away then as well.
+uint64_t missedWhileHarnessFrozen(const HarnessResult& r, int64_t period_ns) {
+  uint64_t n = 0;
+  for (std::size_t c = 0; c < r.latency_ns.size(); ++c) {
+    if (r.latency_ns[c] >= 0) continue;
+    const bool late_here = r.send_late_ns[c] > period_ns;
+    const bool late_next = c + 1 < r.send_late_ns.size() && r.send_late_ns[c + 1] > period_ns;
+    if (late_here || late_next) ++n;
+  }
+  return n;
+}
+
 nlohmann::json percentiles(const std::vector<int64_t>& v) {
   std::vector<double> us;
   for (int64_t x : v)
@@ -294,7 +309,7 @@ nlohmann::json percentiles(const std::vector<int64_t>& v) {
 
 int main(int argc, char** argv) {
   auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("rsi-bench", common.rest, "usage: rsi-bench [--config FILE] [--set k=v]... [--cycles N] [--period-us P] [--stress] [--cpu N] [--robot-cpu M] [--trace CSV] --json OUT");
+  io::ToolArgs args("rsi-bench", common.rest, "usage: rsi-bench [--config FILE] [--set k=v]... [--cycles N] [--period-us P] [--stress] [--cpu N] [--robot-cpu M] [--standby-cpu K] [--trace CSV] --json OUT");
   const auto cycles = static_cast<uint64_t>(args.integer("--cycles", 100000));
   const auto period_us = args.integer("--period-us", 4000);
   const bool stress = args.flag("--stress");
@@ -303,6 +318,7 @@ int main(int argc, char** argv) {
   const int ncpu = static_cast<int>(std::thread::hardware_concurrency());
   const int cpu_arg = static_cast<int>(args.integer("--cpu", -2));
   const int robot_cpu_arg = static_cast<int>(args.integer("--robot-cpu", -2));
+  const int standby_cpu_arg = static_cast<int>(args.integer("--standby-cpu", -2));
   const std::string json_out = args.value("--json");
   const std::string trace_out = args.value("--trace");  // per-cycle CSV of both runs, for a look at the tail
   args.finish();
@@ -315,6 +331,13 @@ int main(int argc, char** argv) {
   const int cpu = cpu_arg != -2 ? cpu_arg : cfg.rsi.cpu >= 0 ? cfg.rsi.cpu : ncpu >= 2 ? ncpu - 1 : -1;
   const int robot_cpu = robot_cpu_arg != -2 ? robot_cpu_arg : ncpu >= 2 ? (cpu == 0 ? 1 : 0) : -1;
   cfg.rsi.cpu = cpu;
+  // The endpoint's standby thread (rsi.standby_cpu), placed like a commissioned cell PC: when the
+  // config sets none and there is another CPU, on the robot's; --standby-cpu -1 runs without.
+  // The floor has no standby: it is the one-thread answerer the endpoint is compared with.
+  if (standby_cpu_arg != -2) cfg.rsi.standby_cpu = standby_cpu_arg;
+  else if (cfg.rsi.standby_cpu < 0 && robot_cpu >= 0 && robot_cpu != cpu) cfg.rsi.standby_cpu = robot_cpu;
+  if (cfg.rsi.standby_cpu >= 0 && cfg.rsi.standby_cpu == cpu)
+    args.die("the standby thread's CPU " + std::to_string(cfg.rsi.standby_cpu) + " is the endpoint's own (--cpu); give it another");
   cfg.rsi.cycle_ms = static_cast<double>(period_us) / 1000.0;  // when the next packet is due
   const int64_t period_ns = period_us * 1000;
   const int prio = cfg.rsi.rt_priority;
@@ -380,21 +403,22 @@ int main(int argc, char** argv) {
                             {"missed", ours.missed},
                             {"late_answers", ours.late},
                             {"floor_missed", floor.missed},
+                            {"missed_while_harness_frozen", missedWhileHarnessFrozen(ours, period_ns)},
+                            {"floor_missed_while_harness_frozen", missedWhileHarnessFrozen(floor, period_ns)},
                             {"allocations_after_start", allocs},
                             {"mutex_locks_after_start", locks},
                             {"endpoint_answered", h.answered},
                             {"endpoint_busy_polled", h.busy_polled},
+                            {"endpoint_standby_answered", h.standby_answered},
                             {"endpoint_max_reply_us", static_cast<double>(h.max_reply_ns) * 1e-3},
                             {"harness_send_late_us", percentiles(ours.send_late_ns)},
                             {"harness_observed_latency_us", percentiles(ours.observed_ns)},
-                            {"harness_stalled_cycles", ours.harness_stalls},
-                            {"floor_harness_stalled_cycles", floor.harness_stalls},
                             {"harness_tx_stamped_cycles", ours.tx_stamped},
                             {"harness_max_send_gap_us", static_cast<double>(ours.max_send_gap_ns) * 1e-3},
                             {"floor_harness_max_send_gap_us", static_cast<double>(floor.max_send_gap_ns) * 1e-3},
                             {"steal_ms_per_cpu", ours_steal},
                             {"floor_steal_ms_per_cpu", floor_steal},
-                            {"placement", {{"endpoint_cpu", cpu}, {"robot_cpu", robot_cpu}, {"busy_poll_us", cfg.rsi.busy_poll_us}}},
+                            {"placement", {{"endpoint_cpu", cpu}, {"robot_cpu", robot_cpu}, {"standby_cpu", cfg.rsi.standby_cpu}, {"busy_poll_us", cfg.rsi.busy_poll_us}}},
                             {"scheduling", sched}};
   std::ofstream(json_out) << j.dump(1) << "\n";
   if (!trace_out.empty()) {

@@ -90,7 +90,7 @@ int main(int argc, char** argv) {
                             {"correction_tag", cfg.rsi.correctionTag()},
                             {"packets", h.packets},
                             {"answered", h.answered},
-                            {"ipoc_errors", h.ipoc_gaps},
+                            {"ipoc_errors", h.ipoc_gaps + h.duplicates},
                             {"parse_errors", h.parse_errors},
                             {"dropped_foreign", h.dropped_foreign},
                             {"late_seen", h.late_seen},

@@ -151,38 +151,51 @@ void RsiEndpoint::start() {
                  "(LimitMEMLOCK=infinity in the systemd unit)", std::strerror(errno));
   }
   running_.store(true);
-  thread_ = std::thread([this] { run(); });
+  thread_ = std::thread([this] { run(false); });
+  pthread_setname_np(thread_.native_handle(), "rsi");  // as ps and top show it
+  sched_report_ = configureThread(thread_, cfg_.cpu, "RSI thread");
+  if (cfg_.standby_cpu >= 0) {
+    standby_ = std::thread([this] { run(true); });
+    pthread_setname_np(standby_.native_handle(), "rsi-standby");
+    sched_report_ += ", standby on CPU " + std::to_string(cfg_.standby_cpu) + " " + configureThread(standby_, cfg_.standby_cpu, "standby RSI thread");
+  }
+  spdlog::info("rsi: listening on {}:{} for robot {} ({})", cfg_.listen_address, port_, cfg_.robot_address, sched_report_);
+}
+
+std::string RsiEndpoint::configureThread(std::thread& t, int cpu, const char* what) {
   // SCHED_FIFO when permitted: set it, read it back, say how to fix it when refused.
+  std::string report;
   sched_param sp{};
   sp.sched_priority = cfg_.rt_priority;
   int policy = SCHED_OTHER;
   if (cfg_.rt_priority > 0) {
-    const int rc = pthread_setschedparam(thread_.native_handle(), SCHED_FIFO, &sp);
+    const int rc = pthread_setschedparam(t.native_handle(), SCHED_FIFO, &sp);
     sched_param back{};
-    pthread_getschedparam(thread_.native_handle(), &policy, &back);
+    pthread_getschedparam(t.native_handle(), &policy, &back);
     if (rc == 0 && policy == SCHED_FIFO && back.sched_priority == cfg_.rt_priority) {
-      sched_report_ = "SCHED_FIFO " + std::to_string(back.sched_priority);
+      report = "SCHED_FIFO " + std::to_string(back.sched_priority);
     } else {
-      sched_report_ = std::string("SCHED_OTHER (SCHED_FIFO refused: ") + std::strerror(rc) + ")";
-      spdlog::warn("rsi: real-time priority not permitted ({}); grant CAP_SYS_NICE or LimitRTPRIO={} "
-                   "(the systemd unit does) to avoid late answers under load", std::strerror(rc), cfg_.rt_priority);
+      report = std::string("SCHED_OTHER (SCHED_FIFO refused: ") + std::strerror(rc) + ")";
+      spdlog::warn("rsi: real-time priority not permitted for the {} ({}); grant CAP_SYS_NICE or LimitRTPRIO={} "
+                   "(the systemd unit does) to avoid late answers under load", what, std::strerror(rc), cfg_.rt_priority);
     }
   } else {
-    sched_report_ = "SCHED_OTHER (rt_priority 0)";
+    report = "SCHED_OTHER (rt_priority 0)";
   }
-  if (cfg_.cpu >= 0) {
+  if (cpu >= 0) {
     cpu_set_t set;
     CPU_ZERO(&set);
-    CPU_SET(static_cast<unsigned>(cfg_.cpu), &set);
-    if (pthread_setaffinity_np(thread_.native_handle(), sizeof set, &set) != 0)
-      spdlog::warn("rsi: cannot pin the RSI thread to CPU {}", cfg_.cpu);
+    CPU_SET(static_cast<unsigned>(cpu), &set);
+    if (pthread_setaffinity_np(t.native_handle(), sizeof set, &set) != 0)
+      spdlog::warn("rsi: cannot pin the {} to CPU {}", what, cpu);
   }
-  spdlog::info("rsi: listening on {}:{} for robot {} ({})", cfg_.listen_address, port_, cfg_.robot_address, sched_report_);
+  return report;
 }
 
 void RsiEndpoint::stop() {
   if (!running_.exchange(false)) return;
   if (thread_.joinable()) thread_.join();
+  if (standby_.joinable()) standby_.join();
   if (fd_ >= 0) ::close(fd_);
   fd_ = -1;
 }
@@ -276,58 +289,76 @@ PacketWait waitForPacket(int fd, int64_t last_rx_ns, int64_t period_ns, int64_t 
   return ::poll(&pfd, 1, poll_ms) > 0 ? PacketWait::Readable : PacketWait::Timeout;
 }
 
-void RsiEndpoint::run() noexcept {
+struct RsiEndpoint::RxBuffers {
+  alignas(64) char rx[2][kMaxPacket + 1];
+  sockaddr_in src[2];
+};
+
+void RsiEndpoint::run(bool standby) noexcept {
   // Touch the stack the loop will use so that no page fault happens on the first packets.
   volatile char prefault[32 * 1024];
   for (std::size_t i = 0; i < sizeof prefault; i += 4096) prefault[i] = 0;
-  alignas(64) char rx[2][kMaxPacket + 1];
-  sockaddr_in src[2]{};
+  RxBuffers b{};
   const int poll_ms = std::max(1, std::min(cfg_.link_timeout_ms / 4, 20));
-  const int64_t link_timeout_ns = static_cast<int64_t>(cfg_.link_timeout_ms) * 1'000'000;
-  const Clock& steady = steadyClock();
+  const int64_t period_ns = static_cast<int64_t>(cfg_.cycle_ms * 1e6);
+  // The standby sleeps in poll() only: busy polling is the primary's, on its own CPU.
+  const int64_t window_ns = standby ? 0 : static_cast<int64_t>(cfg_.busy_poll_us) * 1000;
   while (running_.load(std::memory_order_acquire)) {
-    const PacketWait w = waitForPacket(fd_, rt_.link_up ? last_rx_ns_ : 0, static_cast<int64_t>(cfg_.cycle_ms * 1e6),
-                                       static_cast<int64_t>(cfg_.busy_poll_us) * 1000, poll_ms);
-    if (w == PacketWait::ReadableInWindow) ++h_.busy_polled;
-    const bool readable = w != PacketWait::Timeout;
-    const int64_t now_steady = steady.nowNs();
-    if (!readable) {
-      if (rt_.link_up && now_steady - last_rx_ns_ > link_timeout_ns) {
-        // The robot went silent: hold. A returning robot starts a new RSI session.
-        rt_.link_up = false;
-        rt_.have_start = false;
-        active_ = nullptr;
-        mailbox_.clearActive();
-        rt_.trajectory_active = false;
-        ++h_.link_losses;
-        state_.store(rt_);
-        health_.store(h_);
-      }
+    const PacketWait w = waitForPacket(fd_, wait_hint_ns_.load(std::memory_order_relaxed), period_ns, window_ns, poll_ms);
+    if (!claim()) {
+      // The other thread is serving (or about to drain what woke us): look again shortly.
+      const timespec nap{0, 20'000};
+      ::nanosleep(&nap, nullptr);
       continue;
     }
-    int newest = -1;
-    std::size_t newest_len = 0;
-    int k = 0;
-    while (true) {
-      socklen_t sl = sizeof(sockaddr_in);
-      const ssize_t n = ::recvfrom(fd_, rx[k], kMaxPacket + 1, MSG_DONTWAIT, reinterpret_cast<sockaddr*>(&src[k]), &sl);
-      if (n < 0) break;
-      if (src[k].sin_addr.s_addr != robot_addr_) {
-        ++h_.dropped_foreign;
-        continue;
-      }
-      ++h_.packets;
-      if (newest >= 0) ++h_.stale_skipped;
-      newest = k;
-      newest_len = static_cast<std::size_t>(n);
-      k ^= 1;
-    }
-    if (newest < 0) {
-      health_.store(h_);
-      continue;
-    }
-    cycle(rx[newest], newest_len, &src[newest], sizeof(sockaddr_in), now_steady);
+    serve(w != PacketWait::Timeout, w == PacketWait::ReadableInWindow, standby, b);
+    release();
   }
+}
+
+void RsiEndpoint::serve(bool readable, bool busy_polled, bool standby, RxBuffers& b) noexcept {
+  const int64_t link_timeout_ns = static_cast<int64_t>(cfg_.link_timeout_ms) * 1'000'000;
+  const int64_t now_steady = steadyClock().nowNs();
+  if (!readable) {
+    if (rt_.link_up && now_steady - last_rx_ns_ > link_timeout_ns) {
+      // The robot went silent: hold. A returning robot starts a new RSI session.
+      rt_.link_up = false;
+      rt_.have_start = false;
+      active_ = nullptr;
+      mailbox_.clearActive();
+      rt_.trajectory_active = false;
+      ++h_.link_losses;
+      wait_hint_ns_.store(0, std::memory_order_relaxed);
+      state_.store(rt_);
+      health_.store(h_);
+    }
+    return;
+  }
+  int newest = -1;
+  std::size_t newest_len = 0;
+  int k = 0;
+  while (true) {
+    socklen_t sl = sizeof(sockaddr_in);
+    const ssize_t n = ::recvfrom(fd_, b.rx[k], kMaxPacket + 1, MSG_DONTWAIT, reinterpret_cast<sockaddr*>(&b.src[k]), &sl);
+    if (n < 0) break;
+    if (b.src[k].sin_addr.s_addr != robot_addr_) {
+      ++h_.dropped_foreign;
+      continue;
+    }
+    ++h_.packets;
+    if (newest >= 0) ++h_.stale_skipped;
+    newest = k;
+    newest_len = static_cast<std::size_t>(n);
+    k ^= 1;
+  }
+  if (newest < 0) {
+    health_.store(h_);  // foreign datagrams only, or the other thread drained it first
+    return;
+  }
+  if (busy_polled) ++h_.busy_polled;
+  if (standby) ++h_.standby_answered;
+  cycle(b.rx[newest], newest_len, &b.src[newest], sizeof(sockaddr_in), now_steady);
+  wait_hint_ns_.store(rt_.link_up ? last_rx_ns_ : 0, std::memory_order_relaxed);
 }
 
 void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsigned src_len, int64_t rx_ns) noexcept {
@@ -342,6 +373,7 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
     rt_.link_up = true;
     ++rt_.session;
     rt_.have_start = false;
+    tx_len_ = 0;
   }
   bool answerable = pr == ParseResult::Ok;
   if (pr != ParseResult::Ok) {
@@ -358,7 +390,15 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
     h_.max_delay = std::max(h_.max_delay, f.delay);
   }
   const uint64_t ipoc = ipocValue(f);
-  if (last_ipoc_ != 0) {
+  // The packet just answered, again (a duplicated datagram; a lockstep keep-alive): the same
+  // cycle, so the same answer, with nothing stepped on. A pending stop is the exception.
+  if (last_ipoc_ != 0 && ipoc == last_ipoc_) {
+    ++h_.duplicates;
+    if (pr == ParseResult::Ok && tx_len_ > 0 && !(stop_request_.load(std::memory_order_acquire) && !rt_.stopping)) {
+      reply(src, src_len, rx_ns, tx_len_);
+      return;
+    }
+  } else if (last_ipoc_ != 0) {
     const int64_t step = static_cast<int64_t>(ipoc - last_ipoc_);
     if (ipoc_step_ == 0 && step > 0) ipoc_step_ = step;
     else if (step != ipoc_step_) ++h_.ipoc_gaps;
@@ -448,13 +488,18 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
   sen.stop = rt_.stopping;
   const std::size_t n = writeSen(sen_schema_, sen, f.ipoc.data(), f.ipoc_len, tx_, sizeof tx_);
   state_.store(rt_);  // before the answer leaves: what observers read matches what the robot gets
+  tx_len_ = n;
+  reply(src, src_len, rx_ns, n);
+}
+
+void RsiEndpoint::reply(const void* src, unsigned src_len, int64_t rx_ns, std::size_t n) noexcept {
   const ssize_t sent = n ? ::sendto(fd_, tx_, n, 0, static_cast<const sockaddr*>(src), src_len) : -1;
   if (sent == static_cast<ssize_t>(n) && n > 0) ++h_.answered;
   else ++h_.send_errors;
-  const int64_t reply = steadyClock().nowNs() - rx_ns;
-  cycles_.push(CycleSample{rx_ns, reply});
-  h_.max_reply_ns = std::max(h_.max_reply_ns, reply);
-  const auto us = static_cast<uint64_t>(std::max<int64_t>(1, reply / 1000));
+  const int64_t took = steadyClock().nowNs() - rx_ns;
+  cycles_.push(CycleSample{rx_ns, took});
+  h_.max_reply_ns = std::max(h_.max_reply_ns, took);
+  const auto us = static_cast<uint64_t>(std::max<int64_t>(1, took / 1000));
   const int bin = std::min(15, 63 - __builtin_clzll(us));
   ++h_.reply_hist[static_cast<std::size_t>(bin)];
   health_.store(h_);

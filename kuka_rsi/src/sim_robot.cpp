@@ -142,6 +142,8 @@ void SimRobotController::run(uint64_t max_cycles) {
   // time keeps the endpoint's link watch, which runs on real time, content.
   const int64_t keepalive_ns = std::max<int64_t>(1'000'000, static_cast<int64_t>(tags_.link_timeout_ms) * 100'000);
   int64_t last_sent = 0;
+  std::string last_pkt;  // the packet last sent fresh, and its IPOC
+  uint64_t last_ipoc = 0;
   while (!shutdown_.load()) {
     if (max_cycles > 0 && cycles_.load() >= max_cycles) break;
     if (steadyClock().nowNs() < silent_until_ns_.load()) {  // silenceFor(): nothing on the wire
@@ -158,15 +160,19 @@ void SimRobotController::run(uint64_t max_cycles) {
       continue;
     }
     deadline += period_ns;
-    std::string pkt;
-    {
+    // A keep-alive is the last packet again: the endpoint answers it as the same cycle, with
+    // nothing stepped on, so when one falls while the cell computes cannot change what it sees.
+    const bool fresh = advancing || last_pkt.empty();
+    if (fresh) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!replay_.empty()) {
-        pkt = replay_[replay_i++ % replay_.size()];
+        last_pkt = replay_[replay_i++ % replay_.size()];
       } else {
-        pkt = makeRob(ipoc, consecutive_late);
+        last_pkt = makeRob(ipoc, consecutive_late);
       }
+      last_ipoc = ipoc;
     }
+    const std::string& pkt = last_pkt;
     const int64_t sent_at = steadyClock().nowNs();
     last_sent = sent_at;
     ::send(fd_, pkt.data(), pkt.size(), 0);
@@ -189,7 +195,7 @@ void SimRobotController::run(uint64_t max_cycles) {
       ans.assign(rx, static_cast<std::size_t>(n));
       std::string ip;
       if (!text(ans, "IPOC", ip)) continue;
-      if (replay_.empty() && ip != std::to_string(ipoc)) {
+      if (replay_.empty() && ip != std::to_string(last_ipoc)) {
         std::lock_guard<std::mutex> lock(mutex_);
         ++stats_.wrong_ipoc;
         continue;  // an answer to another cycle: late
@@ -279,7 +285,7 @@ void SimRobotController::run(uint64_t max_cycles) {
       stop_.store(SimRobotStop::RsiTimeout);
       break;
     }
-    ipoc += cfg_.cycle_ms >= 12 ? 12 : 4;
+    if (fresh) ipoc += cfg_.cycle_ms >= 12 ? 12 : 4;
     if (vclock_) {
       if (advancing) vclock_->advanceNs(period_ns);
     } else {

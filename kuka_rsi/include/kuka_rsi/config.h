@@ -48,6 +48,10 @@ struct RsiConfig {
   int link_timeout_ms = 100;                 ///< silence after which the link counts as lost
   int rt_priority = 80;                      ///< SCHED_FIFO priority when permitted
   int cpu = -1;                              ///< pin the RSI thread to this CPU (-1: no)
+  /// A standby answer thread pinned to this CPU (-1: none). Both threads wait for the robot's
+  /// packets and whichever sees one first answers it, so a core taken away for a while (a
+  /// hypervisor's steal, an SMI) delays the answer by the other thread's wake-up, not the stall.
+  int standby_cpu = -1;
   /// Busy-poll the socket from this long before the next packet is due (last packet + cycle_ms)
   /// until as long after it, instead of sleeping in poll(): no wake-up latency on the answer, at
   /// the price of 2 * busy_poll_us of CPU per cycle. 0 = always sleep.
@@ -70,6 +74,9 @@ struct RsiConfig {
       throw ConfigError("rsi.correction_tag: RKorr carries Cartesian corrections; rsi.mode axis needs AK or AKorr");
     if (mode == "cartesian" && tag != "RKorr")
       throw ConfigError("rsi.correction_tag: " + tag + " carries axis corrections; rsi.mode cartesian needs RKorr");
+    if (standby_cpu >= 0 && standby_cpu == cpu)
+      throw ConfigError("rsi.standby_cpu: " + std::to_string(standby_cpu) +
+                        " is rsi.cpu; the standby thread is there for when that CPU is taken away, so it needs another");
     for (std::size_t i = 0; i < 6; ++i)
       if (kinematics.min_deg[i] >= kinematics.max_deg[i])
         throw ConfigError("rsi.kinematics.min_deg[" + std::to_string(i) + "] must be below max_deg");
@@ -95,6 +102,7 @@ struct RsiConfig {
     v("link_timeout_ms", link_timeout_ms, 5, 10000);
     v("rt_priority", rt_priority, 0, 99);
     v("cpu", cpu, -1, 1023);
+    v("standby_cpu", standby_cpu, -1, 1023);
     v("busy_poll_us", busy_poll_us, 0, 2000);
     v("lock_memory", lock_memory);
     v("workspace_min_m", workspace_min_m, -5.0, 5.0);

@@ -8,6 +8,11 @@
 // trajectory mailbox, atomics for commands and counters, a seqlock for the published state
 // and an SPSC ring of pose samples.
 //
+// With rsi.standby_cpu a second thread on another CPU waits for the same packets. The two take
+// turns through one atomic claim: the thread that gets it drains the socket and runs the cycle;
+// the other does not touch the cycle's state and never blocks on the claim (it naps 20 us and
+// looks at the socket again). One of them at a time is "the RT thread" of every hand-off above.
+//
 // Non-real-time side (any other thread): start/stop, sendTrajectory, hold, requestStop,
 // setVacuum, state(), health(), popPose(). start() throws std::runtime_error on setup errors
 // (bind, bad address); nothing throws afterwards.
@@ -66,9 +71,11 @@ struct EndpointHealth {
   uint64_t dropped_foreign = 0;   ///< datagrams from other addresses
   uint64_t stale_skipped = 0;     ///< older queued packets skipped for the newest
   uint64_t busy_polled = 0;       ///< packets seen while busy polling (rsi.busy_poll_us): the window caught them
+  uint64_t standby_answered = 0;  ///< cycles the standby thread (rsi.standby_cpu) answered
   uint64_t late_seen = 0;         ///< packets whose Delay > 0
   int64_t max_delay = 0;
   uint64_t ipoc_gaps = 0;         ///< IPOC did not advance by the usual step
+  uint64_t duplicates = 0;        ///< the last packet again (same IPOC): its answer sent again, nothing recomputed
   uint64_t missing_rist = 0;      ///< packets without RIst (held position)
   uint64_t missing_axis = 0;      ///< axis mode: packets without AIPos/ASPos (held position)
   uint64_t ik_failures = 0;       ///< axis mode: trajectories aborted for an unreachable pose
@@ -131,8 +138,17 @@ class RsiEndpoint {
   const std::string& lastRefusal() const { return refusal_; }
 
  private:
-  void run() noexcept;
+  void run(bool standby) noexcept;
+  /// Take the cycle's state (false: the other thread has it).
+  bool claim() noexcept { return !claimed_.exchange(true, std::memory_order_acquire); }
+  void release() noexcept { claimed_.store(false, std::memory_order_release); }
+  /// One turn of a thread that holds the claim: the link watch, draining the socket, the cycle.
+  struct RxBuffers;  // one per thread, on its stack
+  void serve(bool readable, bool busy_polled, bool standby, RxBuffers& b) noexcept;
   void cycle(const char* data, std::size_t len, const void* src, unsigned src_len, int64_t rx_ns) noexcept;
+  /// Send the n bytes of tx_ to src and count the answer.
+  void reply(const void* src, unsigned src_len, int64_t rx_ns, std::size_t n) noexcept;
+  std::string configureThread(std::thread& t, int cpu, const char* what);
 
   bool pathReachable(const Trajectory& t, const std::array<double, 6>& from_joints);
   void axisCorrection(int64_t now, std::array<double, 6>& next) noexcept;
@@ -148,7 +164,10 @@ class RsiEndpoint {
   uint32_t robot_addr_ = 0;
   std::string sched_report_;
   std::thread thread_;
+  std::thread standby_;
   std::atomic<bool> running_{false};
+  std::atomic<bool> claimed_{false};
+  std::atomic<int64_t> wait_hint_ns_{0};  ///< last arrival while the link is up (else 0), for the wait
   std::atomic<bool> hold_request_{false};
   std::atomic<bool> stop_request_{false};
   std::atomic<bool> vacuum_{false};
@@ -159,7 +178,7 @@ class RsiEndpoint {
   SeqLock<EndpointHealth> health_;
   SpscRing<PoseSample, 8192> poses_;
   SpscRing<CycleSample, 4096> cycles_;
-  // RT-thread-only state.
+  // RT-thread-only state (the thread holding the claim).
   EndpointState rt_;
   EndpointHealth h_;
   const Trajectory* active_ = nullptr;
@@ -169,6 +188,7 @@ class RsiEndpoint {
   int64_t ipoc_step_ = 0;
   std::array<double, 6> last_corr_{};
   char tx_[1024];
+  std::size_t tx_len_ = 0;  ///< the last answer in tx_, for a duplicate of its packet (0: none this session)
 };
 
 /// Per-cycle clamp of a correction change and the workspace box (exposed for tests).
