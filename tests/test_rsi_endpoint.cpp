@@ -483,3 +483,48 @@ TEST_CASE("A standby RSI thread answers while the RSI thread cannot run, and wit
   CHECK(ep.health().parse_errors == 0);
   CHECK(ep.health().answered == ep.health().packets - ep.health().stale_skipped);
 }
+
+TEST_CASE("The busy-poll wait: a window that passed empty moves a whole period on instead of sleeping the poll timeout") {
+  // A socket of our own, bound on loopback; the "robot" is a plain socket sending to it.
+  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in self{};
+  self.sin_family = AF_INET;
+  inet_pton(AF_INET, "127.0.0.1", &self.sin_addr);
+  REQUIRE(::bind(fd, reinterpret_cast<sockaddr*>(&self), sizeof self) == 0);
+  socklen_t sl = sizeof self;
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&self), &sl);
+  RsiPeer robot(ntohs(self.sin_port));
+  const int64_t period = 20'000'000, window = 4'000'000;
+  const int poll_ms = 2000;  // the old wait slept this long once the window had passed
+  const Clock& clock = steadyClock();
+  SECTION("no packet: back within a period, not after poll_ms") {
+    const int64_t last_rx = clock.nowNs() - period - 3 * window;  // this period's window is over
+    const int64_t t0 = clock.nowNs();
+    CHECK(waitForPacket(fd, last_rx, period, window, poll_ms) == PacketWait::Timeout);
+    const int64_t took = clock.nowNs() - t0;
+    CHECK(took >= period - 4 * window);  // it waited for, and polled through, the next window
+    CHECK(took < 500'000'000);
+  }
+  SECTION("a packet in the next period's window is seen there, while polling") {
+    // The old wait slept in poll() and saw it as Readable, never in a window. A loaded machine
+    // can make the sender miss the window (then it is seen a period later, as Readable): a few
+    // tries.
+    PacketWait w = PacketWait::Timeout;
+    for (int attempt = 0; attempt < 5 && w != PacketWait::ReadableInWindow; ++attempt) {
+      char drain[2048];
+      while (::recv(fd, drain, sizeof drain, MSG_DONTWAIT) > 0) {}
+      const int64_t last_rx = clock.nowNs() - period - 3 * window;
+      const int64_t next_due = last_rx + 2 * period;
+      std::thread sender([&] {
+        clock.sleepUntilNs(next_due);
+        robot.send(RsiPeer::rob(4));
+      });
+      w = waitForPacket(fd, last_rx, period, window, poll_ms);
+      if (w == PacketWait::Timeout) w = waitForPacket(fd, last_rx, period, window, poll_ms);  // a late sender
+      sender.join();
+      CHECK(w != PacketWait::Timeout);  // the packet is always seen, in some window or woken by it
+    }
+    CHECK(w == PacketWait::ReadableInWindow);
+  }
+  ::close(fd);
+}

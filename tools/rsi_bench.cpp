@@ -150,6 +150,7 @@ struct HarnessResult {
   std::vector<int64_t> latency_ns;  // -1 = missed; kernel stamps: the packet's transmit to the answer's arrival
   std::vector<int64_t> observed_ns;  // -1 = missed; when the harness itself read the answer
   std::vector<int64_t> send_late_ns;  // how late the harness itself sent each packet
+  std::vector<int64_t> sent_ns;       // when it sent each packet (steady clock)
   uint64_t missed = 0;
   uint64_t late = 0;  // answers that arrived for an earlier cycle
   uint64_t tx_stamped = 0;  // cycles timed from the kernel's transmit stamp (else from before send())
@@ -215,6 +216,7 @@ void robot(int target_port, uint64_t cycles, int64_t period_ns, int prio, int cp
       ++r.tx_stamped;
     }
     r.send_late_ns[c] = sent - deadline;
+    r.sent_ns[c] = sent;
     deadline += period_ns;
     // The answer belongs to this cycle for one period after the packet left (a harness that woke
     // late must not shorten the endpoint's window).
@@ -367,6 +369,7 @@ int main(int argc, char** argv) {
   for (HarnessResult* h : {&floor, &ours, &warm}) {
     h->send_late_ns.resize(h->latency_ns.size());
     h->observed_ns.resize(h->latency_ns.size());
+    h->sent_ns.resize(h->latency_ns.size());
   }
   const auto steal0 = stealMs();
   robot(floor_port, cycles, period_ns, robot_prio, robot_cpu, floor);
@@ -378,10 +381,25 @@ int main(int argc, char** argv) {
   rsi::RsiEndpoint ep(cfg.rsi, steadyClock());
   ep.start();
   robot(ep.port(), 200, period_ns, robot_prio, robot_cpu, warm);
+  // With --trace, the endpoint's own account of each cycle (which thread, busy polled, its
+  // reception-to-send time) is drained from its ring into room reserved beforehand.
+  std::vector<rsi::CycleSample> ep_cycles;
+  std::atomic<bool> draining{!trace_out.empty()};
+  if (draining) ep_cycles.reserve(cycles + 10'000);
+  rsi::CycleSample cs;
+  while (ep.popCycle(cs)) {}  // the warm-up's
+  std::thread drain([&] {
+    while (draining.load()) {
+      while (ep.popCycle(cs) && ep_cycles.size() < ep_cycles.capacity()) ep_cycles.push_back(cs);
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  });
   const auto steal1 = stealMs();
   bench::startCounting();
   robot(ep.port(), cycles, period_ns, robot_prio, robot_cpu, ours);
   bench::stopCounting();
+  draining.store(false);
+  drain.join();
   const nlohmann::json ours_steal = stealSince(steal1);
   const uint64_t allocs = bench::allocations();
   const uint64_t locks = bench::mutexLocks();
@@ -422,12 +440,25 @@ int main(int argc, char** argv) {
                             {"scheduling", sched}};
   std::ofstream(json_out) << j.dump(1) << "\n";
   if (!trace_out.empty()) {
+    // Each endpoint sample belongs to the last packet sent before its reception.
+    std::vector<const rsi::CycleSample*> by_cycle(cycles, nullptr);
+    for (const auto& e : ep_cycles) {
+      const auto it = std::upper_bound(ours.sent_ns.begin(), ours.sent_ns.end(), e.rx_ns);
+      if (it != ours.sent_ns.begin()) by_cycle[static_cast<std::size_t>(it - ours.sent_ns.begin() - 1)] = &e;
+    }
     std::ofstream t(trace_out);
-    t << "run,cycle,send_late_us,latency_us,observed_us\n";
+    t << "run,cycle,send_late_us,latency_us,observed_us,endpoint_wake_us,endpoint_reply_us,standby,busy_polled\n";
     for (const auto& [name, hr] : {std::pair<const char*, const HarnessResult*>{"floor", &floor}, {"ours", &ours}})
-      for (std::size_t c = 0; c < hr->latency_ns.size(); ++c)
+      for (std::size_t c = 0; c < hr->latency_ns.size(); ++c) {
         t << name << ',' << c << ',' << static_cast<double>(hr->send_late_ns[c]) * 1e-3 << ','
-          << static_cast<double>(hr->latency_ns[c]) * 1e-3 << ',' << static_cast<double>(hr->observed_ns[c]) * 1e-3 << '\n';
+          << static_cast<double>(hr->latency_ns[c]) * 1e-3 << ',' << static_cast<double>(hr->observed_ns[c]) * 1e-3;
+        const rsi::CycleSample* e = hr == &ours ? by_cycle[c] : nullptr;
+        if (e)
+          t << ',' << static_cast<double>(e->rx_ns - hr->sent_ns[c]) * 1e-3 << ',' << static_cast<double>(e->reply_ns) * 1e-3
+            << ',' << e->standby << ',' << e->busy_polled << '\n';
+        else
+          t << ",,,,\n";
+      }
   }
   std::cout << j.dump(1) << std::endl;
   return 0;

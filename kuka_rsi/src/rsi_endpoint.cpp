@@ -273,18 +273,24 @@ PacketWait waitForPacket(int fd, int64_t last_rx_ns, int64_t period_ns, int64_t 
   pollfd pfd{fd, POLLIN, 0};
   if (window_ns > 0 && last_rx_ns != 0) {
     const Clock& steady = steadyClock();
-    const int64_t due = last_rx_ns + period_ns;
+    int64_t due = last_rx_ns + period_ns;
     int64_t now = steady.nowNs();
+    // Past that window (the packet came late, or another thread took it): the robot's next is
+    // due whole periods on. Sleeping in poll() instead would not wake for packets that another
+    // thread drains first, and would miss the windows until its timeout.
+    if (now >= due + window_ns) due += ((now - due - window_ns) / period_ns + 1) * period_ns;
     if (now < due - window_ns) {
-      const int64_t sleep = due - window_ns - now;
+      const int64_t sleep = std::min(due - window_ns - now, static_cast<int64_t>(poll_ms) * 1'000'000);
       const timespec ts{static_cast<time_t>(sleep / 1'000'000'000), static_cast<long>(sleep % 1'000'000'000)};
       if (::ppoll(&pfd, 1, &ts, nullptr) > 0) return PacketWait::Readable;
       now = steady.nowNs();
+      if (now < due - window_ns) return PacketWait::Timeout;  // poll_ms passed: let the link watch look
     }
     while (now < due + window_ns) {
       if (::poll(&pfd, 1, 0) > 0) return PacketWait::ReadableInWindow;
       now = steady.nowNs();
     }
+    return PacketWait::Timeout;
   }
   return ::poll(&pfd, 1, poll_ms) > 0 ? PacketWait::Readable : PacketWait::Timeout;
 }
@@ -357,6 +363,8 @@ void RsiEndpoint::serve(bool readable, bool busy_polled, bool standby, RxBuffers
   }
   if (busy_polled) ++h_.busy_polled;
   if (standby) ++h_.standby_answered;
+  serving_.standby = standby;
+  serving_.busy_polled = busy_polled;
   cycle(b.rx[newest], newest_len, &b.src[newest], sizeof(sockaddr_in), now_steady);
   wait_hint_ns_.store(rt_.link_up ? last_rx_ns_ : 0, std::memory_order_relaxed);
 }
@@ -497,7 +505,7 @@ void RsiEndpoint::reply(const void* src, unsigned src_len, int64_t rx_ns, std::s
   if (sent == static_cast<ssize_t>(n) && n > 0) ++h_.answered;
   else ++h_.send_errors;
   const int64_t took = steadyClock().nowNs() - rx_ns;
-  cycles_.push(CycleSample{rx_ns, took});
+  cycles_.push(CycleSample{rx_ns, took, serving_.standby, serving_.busy_polled});
   h_.max_reply_ns = std::max(h_.max_reply_ns, took);
   const auto us = static_cast<uint64_t>(std::max<int64_t>(1, took / 1000));
   const int bin = std::min(15, 63 - __builtin_clzll(us));

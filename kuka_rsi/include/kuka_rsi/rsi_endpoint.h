@@ -41,6 +41,8 @@ struct PoseSample {
 struct CycleSample {
   int64_t rx_ns = 0;     ///< steady clock at reception
   int64_t reply_ns = 0;  ///< reception to send
+  bool standby = false;  ///< answered by the standby thread
+  bool busy_polled = false;  ///< seen while busy polling
 };
 
 /// Published by the RT thread every cycle.
@@ -96,7 +98,9 @@ enum class PacketWait { Timeout, Readable, ReadableInWindow };
 /// Wait until the socket fd is readable, at most poll_ms. With window_ns > 0 and a previous
 /// arrival (last_rx_ns != 0, steady clock), it sleeps only until window_ns before the next packet
 /// is due (last_rx_ns + period_ns) and then polls without blocking until window_ns after it
-/// (ReadableInWindow when the packet landed there), so the packet is seen the moment it lands.
+/// (ReadableInWindow when the packet landed there), so the packet is seen the moment it lands;
+/// once that window has passed, the window of the packet due a whole period later (Timeout when
+/// a window passes empty).
 /// No allocation, no lock: the RSI thread's wait, and the floor answerer's in rsi-bench.
 PacketWait waitForPacket(int fd, int64_t last_rx_ns, int64_t period_ns, int64_t window_ns, int poll_ms) noexcept;
 
@@ -188,6 +192,7 @@ class RsiEndpoint {
   int64_t ipoc_step_ = 0;
   std::array<double, 6> last_corr_{};
   char tx_[1024];
+  CycleSample serving_;  ///< how the cycle being served was seen (thread, busy poll)
   std::size_t tx_len_ = 0;  ///< the last answer in tx_, for a duplicate of its packet (0: none this session)
 };
 
