@@ -153,6 +153,8 @@ class RsiEndpoint {
   /// Send the n bytes of tx_ to src and count the answer.
   void reply(const void* src, unsigned src_len, int64_t rx_ns, std::size_t n) noexcept;
   std::string configureThread(std::thread& t, int cpu, const char* what);
+  /// The robot's schedule after a packet seen at rx_ns: the slot it was due in.
+  int64_t scheduleAnchor(int64_t rx_ns, bool busy_polled) noexcept;
 
   bool pathReachable(const Trajectory& t, const std::array<double, 6>& from_joints);
   void axisCorrection(int64_t now, std::array<double, 6>& next) noexcept;
@@ -171,7 +173,7 @@ class RsiEndpoint {
   std::thread standby_;
   std::atomic<bool> running_{false};
   std::atomic<bool> claimed_{false};
-  std::atomic<int64_t> wait_hint_ns_{0};  ///< last arrival while the link is up (else 0), for the wait
+  std::atomic<int64_t> wait_hint_ns_{0};  ///< the last packet's slot on the robot's schedule while the link is up (else 0), for the wait
   std::atomic<bool> hold_request_{false};
   std::atomic<bool> stop_request_{false};
   std::atomic<bool> vacuum_{false};
@@ -192,6 +194,8 @@ class RsiEndpoint {
   int64_t ipoc_step_ = 0;
   std::array<double, 6> last_corr_{};
   char tx_[1024];
+  int64_t anchor_ns_ = 0;  ///< see scheduleAnchor()
+  int late_run_ = 0;
   CycleSample serving_;  ///< how the cycle being served was seen (thread, busy poll)
   std::size_t tx_len_ = 0;  ///< the last answer in tx_, for a duplicate of its packet (0: none this session)
 };
