@@ -528,3 +528,30 @@ TEST_CASE("The busy-poll wait: a window that passed empty moves a whole period o
   }
   ::close(fd);
 }
+
+TEST_CASE("The wait's schedule: a late packet does not move the next window; three late in a row or an early one do") {
+  const int64_t P = 4'000'000, W = 200'000, us = 1000;
+  int late = 0;
+  int64_t a = nextScheduleAnchor(0, 1'000'000'000, false, P, W, late);  // the first packet anchors
+  CHECK(a == 1'000'000'000);
+  a = nextScheduleAnchor(a, a + P + 3 * us, true, P, W, late);  // seen while polling: its own time
+  CHECK(a == 1'000'000'000 + P + 3 * us);
+  const int64_t slot = a + P;
+  CHECK(nextScheduleAnchor(a, slot + 40 * us, false, P, W, late) == slot);  // a wake-up's delay is not the robot's
+  CHECK(late == 0);
+  CHECK(nextScheduleAnchor(a, slot + 300 * us, false, P, W, late) == slot);  // late past the window: keep
+  CHECK(late == 1);
+  CHECK(nextScheduleAnchor(a, slot - 50 * us, false, P, W, late) == slot - 50 * us);  // early: the schedule moved
+  CHECK(late == 0);
+  CHECK(nextScheduleAnchor(a, a + 2 * P + 30 * us, false, P, W, late) == a + 2 * P);  // one packet skipped
+  // The robot's phase moved 500 us later: two packets keep the old schedule, the third re-anchors.
+  int64_t b = a;
+  for (int i = 1; i <= 3; ++i) {
+    const int64_t rx = a + i * P + 500 * us;
+    b = nextScheduleAnchor(b, rx, false, P, W, late);
+    CHECK(b == (i < 3 ? a + i * P : rx));
+  }
+  CHECK(late == 0);
+  // Without a window there is no schedule to keep: every arrival is the anchor.
+  CHECK(nextScheduleAnchor(a, slot + 300 * us, false, P, 0, late) == slot + 300 * us);
+}

@@ -371,33 +371,33 @@ void RsiEndpoint::serve(bool readable, bool busy_polled, bool standby, RxBuffers
 }
 
 int64_t RsiEndpoint::scheduleAnchor(int64_t rx_ns, bool busy_polled) noexcept {
-  // When the packet just served was due on the robot's schedule, which the wait's window is
-  // placed from. A packet seen while busy polling is its own time; one seen after a wake-up
-  // later than the schedule keeps the schedule. A late packet (past the window) does not move
-  // it either, because the robot's next comes on time again, unless three in a row are late
-  // (the robot's phase moved); an early one moves it.
-  const int64_t period_ns = static_cast<int64_t>(cfg_.cycle_ms * 1e6);
-  const int64_t window_ns = static_cast<int64_t>(cfg_.busy_poll_us) * 1000;
-  if (anchor_ns_ == 0 || window_ns == 0 || rx_ns - anchor_ns_ > 100 * period_ns) {
-    late_run_ = 0;
-    return anchor_ns_ = rx_ns;
+  anchor_ns_ = nextScheduleAnchor(anchor_ns_, rx_ns, busy_polled, static_cast<int64_t>(cfg_.cycle_ms * 1e6),
+                                  static_cast<int64_t>(cfg_.busy_poll_us) * 1000, late_run_);
+  return anchor_ns_;
+}
+
+int64_t nextScheduleAnchor(int64_t anchor_ns, int64_t rx_ns, bool busy_polled, int64_t period_ns, int64_t window_ns,
+                           int& late_run) noexcept {
+  if (anchor_ns == 0 || window_ns == 0 || period_ns <= 0 || rx_ns - anchor_ns > 100 * period_ns) {
+    late_run = 0;
+    return rx_ns;
   }
   // The slot nearest the arrival (packets the robot skipped leave whole periods).
-  const int64_t k = std::max<int64_t>(1, (rx_ns - anchor_ns_ + period_ns / 2) / period_ns);
-  const int64_t expected = anchor_ns_ + k * period_ns;
+  const int64_t k = std::max<int64_t>(1, (rx_ns - anchor_ns + period_ns / 2) / period_ns);
+  const int64_t expected = anchor_ns + k * period_ns;
   if (busy_polled || rx_ns < expected) {
-    anchor_ns_ = rx_ns;
-    late_run_ = 0;
-  } else if (rx_ns - expected <= window_ns) {
-    anchor_ns_ = expected;
-    late_run_ = 0;
-  } else if (++late_run_ >= 3) {
-    anchor_ns_ = rx_ns;
-    late_run_ = 0;
-  } else {
-    anchor_ns_ = expected;
+    late_run = 0;
+    return rx_ns;
   }
-  return anchor_ns_;
+  if (rx_ns - expected <= window_ns) {
+    late_run = 0;
+    return expected;
+  }
+  if (++late_run >= 3) {
+    late_run = 0;
+    return rx_ns;
+  }
+  return expected;
 }
 
 void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsigned src_len, int64_t rx_ns) noexcept {

@@ -104,6 +104,14 @@ enum class PacketWait { Timeout, Readable, ReadableInWindow };
 /// No allocation, no lock: the RSI thread's wait, and the floor answerer's in rsi-bench.
 PacketWait waitForPacket(int fd, int64_t last_rx_ns, int64_t period_ns, int64_t window_ns, int poll_ms) noexcept;
 
+/// The robot's schedule, for the wait's window: the slot on it (steady clock) in which the packet
+/// seen at rx_ns was due, given the previous slot anchor_ns (0: none yet). A packet seen while
+/// busy polling is its own time, and so is an early one; one seen after a wake-up but inside the
+/// window, or a late one (past the window), keeps the schedule, because the robot's next comes on
+/// time again, unless three in a row are late (late_run counts them: the robot's phase moved).
+int64_t nextScheduleAnchor(int64_t anchor_ns, int64_t rx_ns, bool busy_polled, int64_t period_ns, int64_t window_ns,
+                           int& late_run) noexcept;
+
 class RsiEndpoint {
  public:
   RsiEndpoint(const RsiConfig& cfg, const Clock& clock);
@@ -153,7 +161,7 @@ class RsiEndpoint {
   /// Send the n bytes of tx_ to src and count the answer.
   void reply(const void* src, unsigned src_len, int64_t rx_ns, std::size_t n) noexcept;
   std::string configureThread(std::thread& t, int cpu, const char* what);
-  /// The robot's schedule after a packet seen at rx_ns: the slot it was due in.
+  /// nextScheduleAnchor() on this endpoint's state.
   int64_t scheduleAnchor(int64_t rx_ns, bool busy_polled) noexcept;
 
   bool pathReachable(const Trajectory& t, const std::array<double, 6>& from_joints);
