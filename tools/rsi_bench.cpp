@@ -338,8 +338,11 @@ int main(int argc, char** argv) {
   // The floor has no standby: it is the one-thread answerer the endpoint is compared with.
   if (standby_cpu_arg != -2) cfg.rsi.standby_cpu = standby_cpu_arg;
   else if (cfg.rsi.standby_cpu < 0 && robot_cpu >= 0 && robot_cpu != cpu) cfg.rsi.standby_cpu = robot_cpu;
-  if (cfg.rsi.standby_cpu >= 0 && cfg.rsi.standby_cpu == cpu)
-    args.die("the standby thread's CPU " + std::to_string(cfg.rsi.standby_cpu) + " is the endpoint's own (--cpu); give it another");
+  try {
+    cfg.rsi.validate();  // the config's own checks on the placement chosen here (standby != cpu)
+  } catch (const std::exception& e) {
+    args.die(e.what());
+  }
   cfg.rsi.cycle_ms = static_cast<double>(period_us) / 1000.0;  // when the next packet is due
   const int64_t period_ns = period_us * 1000;
   const int prio = cfg.rsi.rt_priority;

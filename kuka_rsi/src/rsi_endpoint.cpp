@@ -364,8 +364,8 @@ void RsiEndpoint::serve(bool readable, bool busy_polled, bool standby, RxBuffers
   }
   if (busy_polled) ++h_.busy_polled;
   if (standby) ++h_.standby_answered;
-  serving_.standby = standby;
-  serving_.busy_polled = busy_polled;
+  serving_standby_ = standby;
+  serving_busy_polled_ = busy_polled;
   cycle(b.rx[newest], newest_len, &b.src[newest], sizeof(sockaddr_in), now_steady);
   wait_hint_ns_.store(rt_.link_up ? scheduleAnchor(now_steady, busy_polled) : 0, std::memory_order_relaxed);
 }
@@ -536,7 +536,7 @@ void RsiEndpoint::reply(const void* src, unsigned src_len, int64_t rx_ns, std::s
   if (sent == static_cast<ssize_t>(n) && n > 0) ++h_.answered;
   else ++h_.send_errors;
   const int64_t took = steadyClock().nowNs() - rx_ns;
-  cycles_.push(CycleSample{rx_ns, took, serving_.standby, serving_.busy_polled});
+  cycles_.push(CycleSample{rx_ns, took, serving_standby_, serving_busy_polled_});
   h_.max_reply_ns = std::max(h_.max_reply_ns, took);
   const auto us = static_cast<uint64_t>(std::max<int64_t>(1, took / 1000));
   const int bin = std::min(15, 63 - __builtin_clzll(us));

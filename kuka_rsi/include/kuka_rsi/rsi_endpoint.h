@@ -204,7 +204,8 @@ class RsiEndpoint {
   char tx_[1024];
   int64_t anchor_ns_ = 0;  ///< see scheduleAnchor()
   int late_run_ = 0;
-  CycleSample serving_;  ///< how the cycle being served was seen (thread, busy poll)
+  bool serving_standby_ = false;      ///< the cycle being served: by the standby thread,
+  bool serving_busy_polled_ = false;  ///< and seen while busy polling (for its CycleSample)
   std::size_t tx_len_ = 0;  ///< the last answer in tx_, for a duplicate of its packet (0: none this session)
 };
 
