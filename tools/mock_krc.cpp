@@ -66,7 +66,9 @@ int main(int argc, char** argv) {
   const auto st = robot.stats();
   const nlohmann::json j = {{"cycles", st.cycles}, {"answers", st.answers}, {"late", st.late}, {"wrong_ipoc", st.wrong_ipoc},
                             {"corrections_missing", st.corrections_missing}, {"mode", cfg.rsi.mode},
-                            {"max_reply_us", static_cast<double>(st.max_reply_ns) * 1e-3}, {"stop", rsi::toString(robot.stopReason())}};
+                            {"max_reply_us", static_cast<double>(st.max_reply_ns) * 1e-3},
+                            {"late_sends", st.late_sends}, {"max_send_delay_us", static_cast<double>(st.max_send_delay_ns) * 1e-3},
+                            {"stop", rsi::toString(robot.stopReason())}};
   if (!json_out.empty()) std::ofstream(json_out) << j.dump(1) << "\n";
   std::cout << j.dump(1) << std::endl;
   return robot.stopReason() == rsi::SimRobotStop::RsiTimeout ? 1 : 0;

@@ -177,10 +177,13 @@ void SimRobotController::run(uint64_t max_cycles) {
     last_sent = sent_at;
     ::send(fd_, pkt.data(), pkt.size(), 0);
     cycles_.fetch_add(1);
-    // Wait for the answer to this cycle until the deadline (lockstep: a generous 1 s).
+    // Wait for the answer to this cycle until the deadline (lockstep: a generous 1 s). A real
+    // controller sends on its clock; when this one was itself scheduled late the endpoint still
+    // gets a whole cycle from the send, so the simulator's own delays are not the endpoint's late.
     bool got = false;
     std::string ans;
-    const int64_t wait_until = vclock_ ? sent_at + 1'000'000'000 : deadline;
+    const int64_t send_delay = sent_at - (deadline - period_ns);
+    const int64_t wait_until = vclock_ ? sent_at + 1'000'000'000 : std::max(deadline, sent_at + period_ns);
     while (!got) {
       const int64_t left_ms = (wait_until - steadyClock().nowNs()) / 1'000'000;
       pollfd pfd{fd_, POLLIN, 0};
@@ -207,6 +210,10 @@ void SimRobotController::run(uint64_t max_cycles) {
     {
       std::lock_guard<std::mutex> lock(mutex_);
       if (record_) stats_.reply_ns.push_back(got ? reply : -1);
+      if (!vclock_) {
+        stats_.max_send_delay_ns = std::max(stats_.max_send_delay_ns, send_delay);
+        if (send_delay > period_ns / 2) ++stats_.late_sends;
+      }
       if (got) {
         ++stats_.answers;
         stats_.max_reply_ns = std::max(stats_.max_reply_ns, reply);

@@ -35,6 +35,10 @@ struct SimRobotStats {
   uint64_t wrong_ipoc = 0;
   uint64_t corrections_missing = 0;  ///< answers without the expected correction element
   int64_t max_reply_ns = 0;
+  /// Packets this simulator itself sent later than its schedule by more than half a cycle (it
+  /// was not scheduled in time): their answer window is still a whole cycle from the send.
+  uint64_t late_sends = 0;
+  int64_t max_send_delay_ns = 0;
   std::vector<int64_t> reply_ns;  ///< per cycle (only when recording is on)
 };
 
