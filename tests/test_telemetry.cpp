@@ -14,19 +14,27 @@
 using namespace cell;
 
 namespace {
+// Handlers are plain functions with a context (subscribeFunction): GCC 12's UBSan reports the
+// LCM C++ wrapper's call through a handler *method* as a misaligned member access although the
+// subscription is valid (a four-line program with memq and one method handler shows the same),
+// which would stop the sanitizer build here.
 struct Collector {
   std::vector<std::string> states;
   int picks_ok = 0;
   int detections = 0;
   int health = 0;
   int corrupt = 0;
-  void onState(const lcm::ReceiveBuffer*, const std::string&, const bincell::cell_state_t* m) { states.push_back(m->state); }
-  void onPick(const lcm::ReceiveBuffer*, const std::string&, const bincell::pick_result_t* m) { picks_ok += m->success ? 1 : 0; }
-  void onDet(const lcm::ReceiveBuffer*, const std::string&, const bincell::detections_t* m) {
-    detections += m->n;
-    if (m->stages < 5) ++corrupt;
+  static void onState(const lcm::ReceiveBuffer*, const std::string&, const bincell::cell_state_t* m, Collector* c) {
+    c->states.push_back(m->state);
   }
-  void onHealth(const lcm::ReceiveBuffer*, const std::string&, const bincell::rsi_health_t*) { ++health; }
+  static void onPick(const lcm::ReceiveBuffer*, const std::string&, const bincell::pick_result_t* m, Collector* c) {
+    c->picks_ok += m->success ? 1 : 0;
+  }
+  static void onDet(const lcm::ReceiveBuffer*, const std::string&, const bincell::detections_t* m, Collector* c) {
+    c->detections += m->n;
+    if (m->stages < 5) ++c->corrupt;
+  }
+  static void onHealth(const lcm::ReceiveBuffer*, const std::string&, const bincell::rsi_health_t*, Collector* c) { ++c->health; }
 };
 }  // namespace
 
@@ -39,10 +47,10 @@ TEST_CASE("Telemetry over memq: transitions / picks / detections and RSI health 
   Telemetry tm(cfg.telemetry);
   REQUIRE(tm.enabled());
   Collector col;
-  tm.bus()->subscribe("BINCELL_STATE", &Collector::onState, &col);
-  tm.bus()->subscribe("BINCELL_PICK", &Collector::onPick, &col);
-  tm.bus()->subscribe("BINCELL_DETECTIONS", &Collector::onDet, &col);
-  tm.bus()->subscribe("BINCELL_RSI", &Collector::onHealth, &col);
+  tm.bus()->subscribeFunction("BINCELL_STATE", &Collector::onState, &col);
+  tm.bus()->subscribeFunction("BINCELL_PICK", &Collector::onPick, &col);
+  tm.bus()->subscribeFunction("BINCELL_DETECTIONS", &Collector::onDet, &col);
+  tm.bus()->subscribeFunction("BINCELL_RSI", &Collector::onHealth, &col);
   std::atomic<bool> done{false};
   std::thread handler([&] {
     while (!done.load()) tm.bus()->handleTimeout(20);
