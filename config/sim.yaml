@@ -55,6 +55,7 @@ rsi:                         # the endpoint; the simulated robot talks to it ove
   cycle_ms: 4
   busy_poll_us: 200          # poll without sleeping from 200 us before each packet is due until 200 us after
   standby_cpu: -1            # one answer thread in the simulated cell; rsi-bench adds one on the other core unless --standby-cpu -1
+  cover_after_us: 0          # with a standby: cover a cycle held up past cycle_ms / 4 (the last answer again)
   lock_memory: false
   limits:
     max_velocity_mps: 0.8

@@ -1,5 +1,7 @@
 #include <catch2/catch.hpp>
 #include <array>
+#include <cmath>
+#include <vector>
 #include <atomic>
 #include <cstring>
 #include <filesystem>
@@ -482,6 +484,86 @@ TEST_CASE("A standby RSI thread answers while the RSI thread cannot run, and wit
   }
   CHECK(ep.health().parse_errors == 0);
   CHECK(ep.health().answered == ep.health().packets - ep.health().stale_skipped);
+}
+
+namespace {
+// The answer to `ipoc` (older answers skipped), or "" when none comes within ms.
+std::string answerTo(const RsiPeer& peer, unsigned long long ipoc, int ms) {
+  char buf[2048];
+  const std::string want = "<IPOC>" + std::to_string(ipoc) + "</IPOC>";
+  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
+  while (std::chrono::steady_clock::now() < until) {
+    if (peer.recv(buf, sizeof buf, ms) == 0) return "";
+    if (std::strstr(buf, want.c_str())) return buf;
+  }
+  return "";
+}
+}  // namespace
+
+TEST_CASE("A cycle held up mid-way is covered by the other thread: the robot holds for it and the step clamp still holds") {
+  const bool with_standby = GENERATE(true, false);
+  CAPTURE(with_standby);
+  RsiConfig c = testConfig();
+  c.standby_cpu = with_standby ? 0 : -1;
+  c.cover_after_us = 1000;
+  c.limits.max_step_mm = 0.5;
+  c.link_timeout_ms = 5000;  // the stall below is not a lost link
+  RsiEndpoint ep(c, steadyClock());
+  ep.start();
+  RsiPeer peer(ep.port());
+  unsigned long long ipoc = 1000;
+  for (int i = 0; i < 10; ++i) {  // link up, start pose latched
+    peer.send(RsiPeer::rob(ipoc += 4, 500));
+    REQUIRE(!answerTo(peer, ipoc, 500).empty());
+  }
+  const Pose target = poseFromKuka({520, 0, 700, 0, 0, 180});
+  REQUIRE(ep.sendTrajectory(&target, 1) != 0);
+  std::vector<double> xs;  // the correction of each packet's answer (NaN: none)
+  constexpr int kStallAt = 20, kStallUs = 15000;
+  int sent = 0, answered = 0;
+  for (int i = 0; i < 160; ++i) {
+    if (i == kStallAt) ep.injectStall(1, kStallUs);  // the next cycle: its thread stops for 15 ms mid-way
+    const auto t0 = std::chrono::steady_clock::now();
+    peer.send(RsiPeer::rob(ipoc += 4, 500));
+    ++sent;
+    const std::string a = answerTo(peer, ipoc, 3);
+    if (!a.empty()) {
+      ++answered;
+      xs.push_back(std::stod(between(a, "X=\"", "\"")));
+    } else {
+      xs.push_back(std::nan(""));
+    }
+    std::this_thread::sleep_until(t0 + std::chrono::milliseconds(4));
+  }
+  const EndpointHealth h = ep.health();
+  if (!with_standby) {
+    // One thread: the packets during the stall wait for it, and only the newest of them is answered.
+    CHECK(h.covered == 0);
+    CHECK(answered < sent);
+    return;
+  }
+  // Every packet got its own answer within the cycle; the ones during the stall hold the last
+  // correction sent (4 cycles: the stalled one and the three that came meanwhile).
+  std::string trace;
+  for (std::size_t i = kStallAt - 2; i < kStallAt + 8; ++i) trace += std::to_string(xs[i]) + " ";
+  CAPTURE(trace, h.covered, h.standby_answered, h.stale_skipped);
+  CHECK(answered == sent);
+  CHECK(h.covered >= 3);
+  CHECK(h.covered <= 5);
+  CHECK(h.answered == h.packets);
+  int held = 0;
+  double max_step = 0;
+  for (std::size_t i = 1; i < xs.size(); ++i) {
+    if (std::isnan(xs[i]) || std::isnan(xs[i - 1])) continue;
+    max_step = std::max(max_step, std::abs(xs[i] - xs[i - 1]));
+    if (xs[i] == xs[i - 1] && xs[i] > 0 && xs[i] < 20) ++held;
+  }
+  CHECK(held >= 3);
+  CHECK(max_step <= 0.5 + 1e-9);  // also across the cover: the step was taken back
+  CHECK(xs.back() == Approx(20.0).margin(1e-6));
+  CHECK(ep.state().trajectory_done);
+  CHECK(h.ipoc_gaps == 0);
+  CHECK(h.parse_errors == 0);
 }
 
 TEST_CASE("The busy-poll wait: a window that passed empty moves a whole period on instead of sleeping the poll timeout") {

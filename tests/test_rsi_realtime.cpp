@@ -13,7 +13,7 @@
 #include "kuka_rsi/rsi_endpoint.h"
 #include "rsi_peer.h"
 
-TEST_CASE("The RSI thread allocates nothing and takes no lock after start - sleeping and busy polling, with and without a standby thread") {
+TEST_CASE("The RSI thread allocates nothing and takes no lock after start - sleeping and busy polling, with and without a standby thread (covering held-up cycles)") {
   const int busy_poll_us = GENERATE(0, 400);
   const int standby_cpu = GENERATE(-1, 0);
   CAPTURE(busy_poll_us, standby_cpu);
@@ -43,6 +43,9 @@ TEST_CASE("The RSI thread allocates nothing and takes no lock after start - slee
   std::size_t answered = 0;
   cell::bench::startCounting();
   for (std::size_t i = 50; i < packets.size(); ++i) {
+    // With a standby, two cycles stop mid-way for 3 ms (a core taken away): the other thread
+    // covers them and what comes meanwhile, also without allocating or locking.
+    if (standby_cpu >= 0 && (i == 600 || i == 1200)) ep.injectStall(1, 3000);
     if (i == 1500) ep.hold();
     if (i == 1800) ep.requestStop();
     if (busy_poll_us > 0) std::this_thread::sleep_for(std::chrono::microseconds(900));
@@ -62,6 +65,8 @@ TEST_CASE("The RSI thread allocates nothing and takes no lock after start - slee
   CHECK(ep.health().answered == packets.size());
   CHECK(ep.health().packets == packets.size());
   if (standby_cpu < 0) CHECK(ep.health().standby_answered == 0);
+  if (standby_cpu < 0) CHECK(ep.health().covered == 0);
+  else CHECK(ep.health().covered >= 2);
   CHECK(ep.state().stopping);
   // Busy polling caught packets in its window (and sleeping never counts any).
   if (busy_poll_us > 0) CHECK(ep.health().busy_polled > 100);

@@ -431,6 +431,7 @@ int main(int argc, char** argv) {
                             {"endpoint_answered", h.answered},
                             {"endpoint_busy_polled", h.busy_polled},
                             {"endpoint_standby_answered", h.standby_answered},
+                            {"endpoint_covered", h.covered},
                             {"endpoint_max_reply_us", static_cast<double>(h.max_reply_ns) * 1e-3},
                             {"harness_send_late_us", percentiles(ours.send_late_ns)},
                             {"harness_observed_latency_us", percentiles(ours.observed_ns)},
@@ -450,7 +451,7 @@ int main(int argc, char** argv) {
       if (it != ours.sent_ns.begin()) by_cycle[static_cast<std::size_t>(it - ours.sent_ns.begin() - 1)] = &e;
     }
     std::ofstream t(trace_out);
-    t << "run,cycle,send_late_us,latency_us,observed_us,endpoint_wake_us,endpoint_reply_us,standby,busy_polled\n";
+    t << "run,cycle,send_late_us,latency_us,observed_us,endpoint_wake_us,endpoint_reply_us,standby,busy_polled,covered\n";
     for (const auto& [name, hr] : {std::pair<const char*, const HarnessResult*>{"floor", &floor}, {"ours", &ours}})
       for (std::size_t c = 0; c < hr->latency_ns.size(); ++c) {
         t << name << ',' << c << ',' << static_cast<double>(hr->send_late_ns[c]) * 1e-3 << ','
@@ -458,9 +459,9 @@ int main(int argc, char** argv) {
         const rsi::CycleSample* e = hr == &ours ? by_cycle[c] : nullptr;
         if (e)
           t << ',' << static_cast<double>(e->rx_ns - hr->sent_ns[c]) * 1e-3 << ',' << static_cast<double>(e->reply_ns) * 1e-3
-            << ',' << e->standby << ',' << e->busy_polled << '\n';
+            << ',' << e->standby << ',' << e->busy_polled << ',' << e->covered << '\n';
         else
-          t << ",,,,\n";
+          t << ",,,,,\n";
       }
   }
   std::cout << j.dump(1) << std::endl;

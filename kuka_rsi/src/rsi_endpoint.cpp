@@ -119,6 +119,18 @@ RsiEndpoint::RsiEndpoint(const RsiConfig& cfg, const Clock& clock) : cfg_(cfg), 
   state_.store(rt_);
   sen_schema_.send_stop = cfg.send_stop;
   std::memset(tx_, 0, sizeof tx_);
+  if (cfg.standby_cpu >= 0 && cfg.cover_after_us >= 0)
+    cover_ns_ = (cfg.cover_after_us > 0 ? cfg.cover_after_us : static_cast<int64_t>(cfg.cycle_ms * 250.0)) * 1000;
+}
+
+EndpointHealth RsiEndpoint::health() const {
+  EndpointHealth h = health_.load();
+  const uint64_t c = covered_.load(std::memory_order_relaxed);
+  h.covered = c;
+  h.answered += c;
+  h.packets += covered_rx_.load(std::memory_order_relaxed);
+  h.dropped_foreign += covered_foreign_.load(std::memory_order_relaxed);
+  return h;
 }
 
 RsiEndpoint::~RsiEndpoint() { stop(); }
@@ -269,22 +281,25 @@ void RsiEndpoint::axisCorrection(int64_t now, std::array<double, 6>& next) noexc
   if (ts >= active_->duration()) rt_.trajectory_done = true;
 }
 
-PacketWait waitForPacket(int fd, int64_t last_rx_ns, int64_t period_ns, int64_t window_ns, int poll_ms) noexcept {
+PacketWait waitForPacket(int fd, int64_t last_rx_ns, int64_t period_ns, int64_t window_ns, int poll_ms,
+                         int64_t wake_ns) noexcept {
   pollfd pfd{fd, POLLIN, 0};
+  const Clock& steady = steadyClock();
+  int64_t now = steady.nowNs();
+  int64_t max_sleep = static_cast<int64_t>(poll_ms) * 1'000'000;
+  if (wake_ns > 0) max_sleep = std::max<int64_t>(0, std::min(max_sleep, wake_ns - now));
   if (window_ns > 0 && last_rx_ns != 0) {
-    const Clock& steady = steadyClock();
     int64_t due = last_rx_ns + period_ns;
-    int64_t now = steady.nowNs();
     // Past that window (the packet came late, or another thread took it): the robot's next is
     // due whole periods on. Sleeping in poll() instead would not wake for packets that another
     // thread drains first, and would miss the windows until its timeout.
     if (now >= due + window_ns) due += ((now - due - window_ns) / period_ns + 1) * period_ns;
     if (now < due - window_ns) {
-      const int64_t sleep = std::min(due - window_ns - now, static_cast<int64_t>(poll_ms) * 1'000'000);
+      const int64_t sleep = std::min(due - window_ns - now, max_sleep);
       const timespec ts{static_cast<time_t>(sleep / 1'000'000'000), static_cast<long>(sleep % 1'000'000'000)};
       if (::ppoll(&pfd, 1, &ts, nullptr) > 0) return PacketWait::Readable;
       now = steady.nowNs();
-      if (now < due - window_ns) return PacketWait::Timeout;  // poll_ms passed: let the link watch look
+      if (now < due - window_ns) return PacketWait::Timeout;  // poll_ms or wake_ns passed: let the caller look
     }
     while (now < due + window_ns) {
       if (::poll(&pfd, 1, 0) > 0) return PacketWait::ReadableInWindow;
@@ -292,12 +307,15 @@ PacketWait waitForPacket(int fd, int64_t last_rx_ns, int64_t period_ns, int64_t 
     }
     return PacketWait::Timeout;
   }
-  return ::poll(&pfd, 1, poll_ms) > 0 ? PacketWait::Readable : PacketWait::Timeout;
+  const timespec ts{static_cast<time_t>(max_sleep / 1'000'000'000), static_cast<long>(max_sleep % 1'000'000'000)};
+  return ::ppoll(&pfd, 1, &ts, nullptr) > 0 ? PacketWait::Readable : PacketWait::Timeout;
 }
 
 struct RsiEndpoint::RxBuffers {
   alignas(64) char rx[2][kMaxPacket + 1];
   sockaddr_in src[2];
+  char cover[sizeof(HoldAnswer::prefix) + 48];
+  uint64_t no_cover_seq = 0;  ///< a held-up cycle this thread found it cannot cover (no answer to repeat yet)
 };
 
 void RsiEndpoint::run(bool standby) noexcept {
@@ -310,9 +328,12 @@ void RsiEndpoint::run(bool standby) noexcept {
   // The standby sleeps in poll() only: busy polling is the primary's, on its own CPU.
   const int64_t window_ns = standby ? 0 : static_cast<int64_t>(cfg_.busy_poll_us) * 1000;
   while (running_.load(std::memory_order_acquire)) {
-    const PacketWait w = waitForPacket(fd_, wait_hint_ns_.load(std::memory_order_relaxed), period_ns, window_ns, poll_ms);
+    const PacketWait w = waitForPacket(fd_, wait_hint_ns_.load(std::memory_order_relaxed), period_ns, window_ns, poll_ms,
+                                       coverWake(steadyClock().nowNs(), period_ns, b.no_cover_seq));
     if (!claim()) {
-      // The other thread is serving (or about to drain what woke us): look again shortly.
+      // The other thread is serving (or about to drain what woke us): cover its cycle if it is
+      // held up, and look again shortly.
+      tryCover(b);
       const timespec nap{0, 20'000};
       ::nanosleep(&nap, nullptr);
       continue;
@@ -361,6 +382,14 @@ void RsiEndpoint::serve(bool readable, bool busy_polled, bool standby, RxBuffers
   if (newest < 0) {
     health_.store(h_);  // foreign datagrams only, or the other thread drained it first
     return;
+  }
+  if (cover_ns_ > 0) {
+    // Packets the other thread covered while this one was away were never seen here.
+    const uint64_t c = covered_ipoc_.exchange(0, std::memory_order_acq_rel);
+    if (c > last_ipoc_) {
+      last_ipoc_ = c;
+      tx_len_ = 0;
+    }
   }
   if (busy_polled) ++h_.busy_polled;
   if (standby) ++h_.standby_answered;
@@ -443,6 +472,31 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
     else if (step != ipoc_step_) ++h_.ipoc_gaps;
   }
   last_ipoc_ = ipoc;
+  uint64_t turn = 0;  // this cycle's turn_ (0: no cover)
+  if (cover_ns_ > 0) {
+    turn = ++seq_ << 2;
+    PendingCycle p;
+    p.seq = seq_;
+    p.session = rt_.session;
+    p.rx_ns = rx_ns;
+    p.addr = static_cast<const sockaddr_in*>(src)->sin_addr.s_addr;
+    p.port = static_cast<const sockaddr_in*>(src)->sin_port;
+    p.ipoc_len = static_cast<uint8_t>(std::min<std::size_t>(f.ipoc_len, sizeof p.ipoc - 1));
+    std::memcpy(p.ipoc, f.ipoc.data(), p.ipoc_len);
+    pending_.store(p);
+    turn_.store(turn | kPending, std::memory_order_release);
+  }
+  if (stall_at_.load(std::memory_order_acquire) == ++fresh_) {  // fault injection (tests)
+    const int us = stall_us_.load(std::memory_order_relaxed);
+    const timespec stall{us / 1'000'000, (us % 1'000'000) * 1000L};
+    ::nanosleep(&stall, nullptr);
+  }
+  seq_now_.store(fresh_, std::memory_order_relaxed);
+  // What the robot holds if this cycle is covered: the step is taken back (see below).
+  const std::array<double, 6> corr_before = last_corr_;
+  const std::array<double, 6> commanded_before = rt_.commanded;
+  const std::array<double, 6> joints_before = rt_.joints_commanded;
+  const bool done_before = rt_.trajectory_done;
   const bool ok = pr == ParseResult::Ok;
   if (sen_schema_.axis) {
     const bool have_axis = ok && (f.has_aipos || f.has_aspos);
@@ -526,9 +580,111 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
   sen.digout = vacuum_.load(std::memory_order_acquire);
   sen.stop = rt_.stopping;
   const std::size_t n = writeSen(sen_schema_, sen, f.ipoc.data(), f.ipoc_len, tx_, sizeof tx_);
+  if (turn != 0) {
+    uint64_t expect = turn | kPending;
+    if (!turn_.compare_exchange_strong(expect, turn | kSent, std::memory_order_acq_rel, std::memory_order_acquire)) {
+      // Covered while this thread was away: the robot got the last answer again, so the step
+      // is taken back and the next cycle's clamp starts from what the robot holds.
+      last_corr_ = corr_before;
+      rt_.commanded = commanded_before;
+      rt_.joints_commanded = joints_before;
+      rt_.trajectory_done = done_before;
+      tx_len_ = 0;
+      turn_.store(turn | kBack, std::memory_order_release);
+      state_.store(rt_);
+      cycles_.push(CycleSample{rx_ns, steadyClock().nowNs() - rx_ns, serving_standby_, serving_busy_polled_, true});
+      health_.store(h_);
+      return;
+    }
+  }
   state_.store(rt_);  // before the answer leaves: what observers read matches what the robot gets
   tx_len_ = n;
   reply(src, src_len, rx_ns, n);
+  constexpr std::size_t kSuffix = sizeof("</IPOC></Sen>") - 1;
+  if (turn != 0 && n > f.ipoc_len + kSuffix && n - f.ipoc_len - kSuffix <= sizeof(HoldAnswer::prefix)) {
+    HoldAnswer a;
+    a.session = rt_.session;
+    a.prefix_len = static_cast<uint32_t>(n - f.ipoc_len - kSuffix);
+    std::memcpy(a.prefix, tx_, a.prefix_len);
+    hold_answer_.store(a);
+  }
+}
+
+int64_t RsiEndpoint::coverWake(int64_t now, int64_t period_ns, uint64_t no_cover_seq) const noexcept {
+  if (cover_ns_ == 0) return 0;
+  const uint64_t t = turn_.load(std::memory_order_acquire);
+  PendingCycle p;
+  // A cycle in progress: look when it is due for a cover (at once if that has passed).
+  if ((t & 3) == kPending && (t >> 2) != no_cover_seq && pending_.tryLoad(p) && p.seq == t >> 2)
+    return std::max(p.rx_ns + cover_ns_, now + 1);
+  // Else a cover_after after the next packet is due: by then its cycle should have been answered.
+  const int64_t hint = wait_hint_ns_.load(std::memory_order_relaxed);
+  if (hint == 0 || period_ns <= 0) return 0;
+  int64_t due = hint + period_ns;
+  if (due + cover_ns_ <= now) due += ((now - due - cover_ns_) / period_ns + 1) * period_ns;
+  return due + cover_ns_;
+}
+
+bool RsiEndpoint::sendCover(const char* ipoc, std::size_t ipoc_len, uint32_t addr, uint16_t port, char* buf) noexcept {
+  HoldAnswer a;
+  if (!hold_answer_.tryLoad(a) || a.prefix_len == 0) return false;
+  static constexpr char kSuffix[] = "</IPOC></Sen>";
+  std::memcpy(buf, a.prefix, a.prefix_len);
+  std::memcpy(buf + a.prefix_len, ipoc, ipoc_len);
+  std::memcpy(buf + a.prefix_len + ipoc_len, kSuffix, sizeof kSuffix - 1);
+  const std::size_t n = a.prefix_len + ipoc_len + sizeof kSuffix - 1;
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_addr.s_addr = addr;
+  to.sin_port = port;
+  if (::sendto(fd_, buf, n, 0, reinterpret_cast<const sockaddr*>(&to), sizeof to) != static_cast<ssize_t>(n)) return false;
+  covered_.fetch_add(1, std::memory_order_relaxed);
+  uint64_t v = 0;
+  for (std::size_t i = 0; i < ipoc_len; ++i) v = v * 10 + static_cast<uint64_t>(ipoc[i] - '0');
+  uint64_t prev = covered_ipoc_.load(std::memory_order_relaxed);
+  while (v > prev && !covered_ipoc_.compare_exchange_weak(prev, v, std::memory_order_acq_rel)) {}
+  return true;
+}
+
+void RsiEndpoint::tryCover(RxBuffers& b) noexcept {
+  if (cover_ns_ == 0) return;
+  const uint64_t t = turn_.load(std::memory_order_acquire);
+  if ((t & 3) == kPending) {
+    PendingCycle p;
+    if (!pending_.tryLoad(p) || p.seq != t >> 2 || steadyClock().nowNs() - p.rx_ns < cover_ns_) return;
+    HoldAnswer a;
+    if (!hold_answer_.tryLoad(a) || a.prefix_len == 0 || a.session != p.session) {
+      b.no_cover_seq = p.seq;  // none to repeat yet this session: do not look again for this one
+      return;
+    }
+    // Whoever moves the turn on sends; the holder checks the same word before its own send.
+    uint64_t expect = t;
+    if (!turn_.compare_exchange_strong(expect, (t & ~uint64_t{3}) | kCovered, std::memory_order_acq_rel)) return;
+    sendCover(p.ipoc, p.ipoc_len, p.addr, p.port, b.cover);
+    return;
+  }
+  if ((t & 3) != kCovered) return;
+  // The holder is still away: what the robot sends meanwhile is answered the same way (the newest).
+  int newest = -1;
+  std::size_t newest_len = 0;
+  int k = 0;
+  while (true) {
+    socklen_t sl = sizeof(sockaddr_in);
+    const ssize_t n = ::recvfrom(fd_, b.rx[k], kMaxPacket + 1, MSG_DONTWAIT, reinterpret_cast<sockaddr*>(&b.src[k]), &sl);
+    if (n < 0) break;
+    if (b.src[k].sin_addr.s_addr != robot_addr_) {
+      covered_foreign_.fetch_add(1, std::memory_order_relaxed);
+      continue;
+    }
+    covered_rx_.fetch_add(1, std::memory_order_relaxed);
+    newest = k;
+    newest_len = static_cast<std::size_t>(n);
+    k ^= 1;
+  }
+  if (newest < 0) return;
+  RobFrame f;
+  parseRob(b.rx[newest], newest_len, rob_schema_, f);
+  if (f.ipoc_len > 0) sendCover(f.ipoc.data(), f.ipoc_len, b.src[newest].sin_addr.s_addr, b.src[newest].sin_port, b.cover);
 }
 
 void RsiEndpoint::reply(const void* src, unsigned src_len, int64_t rx_ns, std::size_t n) noexcept {

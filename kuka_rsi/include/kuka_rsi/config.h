@@ -52,6 +52,11 @@ struct RsiConfig {
   /// packets and whichever sees one first answers it, so a core taken away for a while (a
   /// hypervisor's steal, an SMI) delays the answer by the other thread's wake-up, not the stall.
   int standby_cpu = -1;
+  /// With a standby: a cycle whose thread has not answered this long after its packet arrived
+  /// (the thread was stopped mid-cycle) is answered by the other thread with the last answer sent,
+  /// its IPOC replaced, so the robot holds for that cycle instead of counting it late. 0: a
+  /// quarter of cycle_ms; -1: never.
+  int cover_after_us = 0;
   /// Busy-poll the socket from this long before the next packet is due (last packet + cycle_ms)
   /// until as long after it, instead of sleeping in poll(): no wake-up latency on the answer, at
   /// the price of 2 * busy_poll_us of CPU per cycle. 0 = always sleep.
@@ -77,6 +82,9 @@ struct RsiConfig {
     if (standby_cpu >= 0 && standby_cpu == cpu)
       throw ConfigError("rsi.standby_cpu: " + std::to_string(standby_cpu) +
                         " is rsi.cpu; the standby thread is there for when that CPU is taken away, so it needs another");
+    if (cover_after_us >= cycle_ms * 1000.0)
+      throw ConfigError("rsi.cover_after_us: " + std::to_string(cover_after_us) + " is not inside the cycle (rsi.cycle_ms: " +
+                        std::to_string(static_cast<int>(cycle_ms * 1000.0)) + " us); the cover answer must reach the robot in the same cycle");
     for (std::size_t i = 0; i < 6; ++i)
       if (kinematics.min_deg[i] >= kinematics.max_deg[i])
         throw ConfigError("rsi.kinematics.min_deg[" + std::to_string(i) + "] must be below max_deg");
@@ -104,6 +112,7 @@ struct RsiConfig {
     v("cpu", cpu, -1, 1023);
     v("standby_cpu", standby_cpu, -1, 1023);
     v("busy_poll_us", busy_poll_us, 0, 2000);
+    v("cover_after_us", cover_after_us, -1, 20000);
     v("lock_memory", lock_memory);
     v("workspace_min_m", workspace_min_m, -5.0, 5.0);
     v("workspace_max_m", workspace_max_m, -5.0, 5.0);

@@ -63,6 +63,16 @@ class SeqLock {
     }
   }
 
+  /// One attempt, never waits: false when the writer was in the middle of a store (for a reader
+  /// that must not spin on a writer that may be stopped there).
+  bool tryLoad(T& out) const noexcept {
+    const uint64_t s0 = seq_.load(std::memory_order_acquire);
+    if (s0 & 1) return false;
+    copyOut(out);
+    std::atomic_thread_fence(std::memory_order_acquire);
+    return seq_.load(std::memory_order_relaxed) == s0;
+  }
+
  private:
   // Word-wise atomic copies keep the data race formally defined.
   static constexpr std::size_t kWords = (sizeof(T) + 7) / 8;

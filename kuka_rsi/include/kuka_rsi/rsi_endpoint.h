@@ -12,6 +12,12 @@
 // turns through one atomic claim: the thread that gets it drains the socket and runs the cycle;
 // the other does not touch the cycle's state and never blocks on the claim (it naps 20 us and
 // looks at the socket again). One of them at a time is "the RT thread" of every hand-off above.
+// A cycle its thread has not answered rsi.cover_after_us after the packet arrived (the thread
+// was stopped mid-cycle) is covered by the other: it sends the last answer again with this
+// packet's IPOC (the robot holds), and one compare-exchange decides which of the two sends; the
+// covering thread reads the cycle's state only through seqlocks and never waits on them. The
+// thread that comes back to a covered cycle takes back its motion step, so what the robot got
+// is what the next cycle's step clamp starts from.
 //
 // Non-real-time side (any other thread): start/stop, sendTrajectory, hold, requestStop,
 // setVacuum, state(), health(), popPose(). start() throws std::runtime_error on setup errors
@@ -43,6 +49,7 @@ struct CycleSample {
   int64_t reply_ns = 0;  ///< reception to send
   bool standby = false;  ///< answered by the standby thread
   bool busy_polled = false;  ///< seen while busy polling
+  bool covered = false;  ///< not sent by this thread: the other covered the cycle (reply_ns: until the thread was back)
 };
 
 /// Published by the RT thread every cycle.
@@ -74,6 +81,7 @@ struct EndpointHealth {
   uint64_t stale_skipped = 0;     ///< older queued packets skipped for the newest
   uint64_t busy_polled = 0;       ///< packets seen while busy polling (rsi.busy_poll_us): the window caught them
   uint64_t standby_answered = 0;  ///< cycles the standby thread (rsi.standby_cpu) answered
+  uint64_t covered = 0;           ///< answers the other thread sent for a held-up cycle (rsi.cover_after_us): the last answer again
   uint64_t late_seen = 0;         ///< packets whose Delay > 0
   int64_t max_delay = 0;
   uint64_t ipoc_gaps = 0;         ///< IPOC did not advance by the usual step
@@ -102,7 +110,9 @@ enum class PacketWait { Timeout, Readable, ReadableInWindow };
 /// once that window has passed, the window of the packet due a whole period later (Timeout when
 /// a window passes empty).
 /// No allocation, no lock: the RSI thread's wait, and the floor answerer's in rsi-bench.
-PacketWait waitForPacket(int fd, int64_t last_rx_ns, int64_t period_ns, int64_t window_ns, int poll_ms) noexcept;
+/// wake_ns > 0 (steady clock): a sleep ends there at the latest (Timeout).
+PacketWait waitForPacket(int fd, int64_t last_rx_ns, int64_t period_ns, int64_t window_ns, int poll_ms,
+                         int64_t wake_ns = 0) noexcept;
 
 /// The robot's schedule, for the wait's window: the slot on it (steady clock) in which the packet
 /// seen at rx_ns was due, given the previous slot anchor_ns (0: none yet). A packet seen while
@@ -139,7 +149,7 @@ class RsiEndpoint {
   void setVacuum(bool on) { vacuum_.store(on, std::memory_order_release); }
 
   EndpointState state() const { return state_.load(); }
-  EndpointHealth health() const { return health_.load(); }
+  EndpointHealth health() const;
   bool popPose(PoseSample& s) { return poses_.pop(s); }
   /// Per-cycle timings (dropped when nobody reads them).
   bool popCycle(CycleSample& s) { return cycles_.pop(s); }
@@ -148,6 +158,12 @@ class RsiEndpoint {
   const Kinematics& kinematics() const { return kin_; }
   /// Why the last sendTrajectory() returned 0 (caller's thread only).
   const std::string& lastRefusal() const { return refusal_; }
+  /// Fault injection for tests: the thread serving the n-th fresh cycle from now (1: the next)
+  /// stops for stall_us in the middle of it, as a core taken away would.
+  void injectStall(uint64_t nth_cycle, int stall_us) noexcept {
+    stall_us_.store(stall_us, std::memory_order_relaxed);
+    stall_at_.store(seq_now_.load(std::memory_order_relaxed) + nth_cycle, std::memory_order_release);
+  }
 
  private:
   void run(bool standby) noexcept;
@@ -157,6 +173,12 @@ class RsiEndpoint {
   /// One turn of a thread that holds the claim: the link watch, draining the socket, the cycle.
   struct RxBuffers;  // one per thread, on its stack
   void serve(bool readable, bool busy_polled, bool standby, RxBuffers& b) noexcept;
+  /// The thread without the claim: cover the holder's cycle when it is held up (see above).
+  void tryCover(RxBuffers& b) noexcept;
+  /// When the thread without the claim must look again for a held-up cycle (0: no need).
+  int64_t coverWake(int64_t now, int64_t period_ns, uint64_t no_cover_seq) const noexcept;
+  /// Send the last answer again with this IPOC to addr:port; true when sent.
+  bool sendCover(const char* ipoc, std::size_t ipoc_len, uint32_t addr, uint16_t port, char* buf) noexcept;
   void cycle(const char* data, std::size_t len, const void* src, unsigned src_len, int64_t rx_ns) noexcept;
   /// Send the n bytes of tx_ to src and count the answer.
   void reply(const void* src, unsigned src_len, int64_t rx_ns, std::size_t n) noexcept;
@@ -207,6 +229,38 @@ class RsiEndpoint {
   bool serving_standby_ = false;      ///< the cycle being served: by the standby thread,
   bool serving_busy_polled_ = false;  ///< and seen while busy polling (for its CycleSample)
   std::size_t tx_len_ = 0;  ///< the last answer in tx_, for a duplicate of its packet (0: none this session)
+
+  // Cover (rsi.cover_after_us). turn_ is (cycle seq << 2) | TurnState of the last fresh cycle:
+  // the holder publishes Pending, then one compare-exchange makes it Sent (the holder sends) or
+  // Covered (the other thread does); the holder coming back to a covered cycle marks it Back.
+  enum TurnState : uint64_t { kPending = 0, kSent = 1, kCovered = 2, kBack = 3 };
+  struct PendingCycle {
+    uint64_t seq = 0;
+    uint64_t session = 0;
+    int64_t rx_ns = 0;
+    uint32_t addr = 0;  ///< the packet's source, network order
+    uint16_t port = 0;
+    uint8_t ipoc_len = 0;
+    char ipoc[24] = {};
+  };
+  struct HoldAnswer {  ///< the last answer sent, up to its IPOC
+    uint64_t session = 0;
+    uint32_t prefix_len = 0;  ///< 0: none yet this session
+    char prefix[1000] = {};
+  };
+  int64_t cover_ns_ = 0;  ///< 0: no cover
+  uint64_t seq_ = 0;      ///< the holder's count of fresh cycles (with cover)
+  uint64_t fresh_ = 0;    ///< and without (for injectStall)
+  std::atomic<uint64_t> turn_{kBack};
+  std::atomic<uint64_t> seq_now_{0};
+  SeqLock<PendingCycle> pending_;
+  SeqLock<HoldAnswer> hold_answer_;
+  std::atomic<uint64_t> covered_{0};       ///< cover answers sent
+  std::atomic<uint64_t> covered_rx_{0};    ///< packets the covering thread received itself
+  std::atomic<uint64_t> covered_ipoc_{0};  ///< the last IPOC covered, for the holder's IPOC check
+  std::atomic<uint64_t> covered_foreign_{0};  ///< foreign datagrams the covering thread dropped
+  std::atomic<uint64_t> stall_at_{0};
+  std::atomic<int> stall_us_{0};
 };
 
 /// Per-cycle clamp of a correction change and the workspace box (exposed for tests).
