@@ -311,7 +311,7 @@ nlohmann::json percentiles(const std::vector<int64_t>& v) {
 
 int main(int argc, char** argv) {
   auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("rsi-bench", common.rest, "usage: rsi-bench [--config FILE] [--set k=v]... [--cycles N] [--period-us P] [--stress] [--cpu N] [--robot-cpu M] [--standby-cpu K] [--trace CSV] --json OUT");
+  io::ToolArgs args("rsi-bench", common.rest, "usage: rsi-bench [--config FILE] [--set k=v]... [--cycles N] [--period-us P] [--stress] [--cpu N] [--robot-cpu M] [--standby-cpu K] [--trace CSV] [--stall-every N --stall-us U] --json OUT");
   const auto cycles = static_cast<uint64_t>(args.integer("--cycles", 100000));
   const auto period_us = args.integer("--period-us", 4000);
   const bool stress = args.flag("--stress");
@@ -322,7 +322,11 @@ int main(int argc, char** argv) {
   const int robot_cpu_arg = static_cast<int>(args.integer("--robot-cpu", -2));
   const int standby_cpu_arg = static_cast<int>(args.integer("--standby-cpu", -2));
   const std::string json_out = args.value("--json");
-  const std::string trace_out = args.value("--trace");  // per-cycle CSV of both runs, for a look at the tail
+  const std::string trace_out = args.value("--trace");
+  // Fault injection: every N cycles the endpoint's thread stops U us in the middle of a cycle
+  // (what a core taken away does), to see what the cover (rsi.cover_after_us) makes of it.
+  const auto stall_every = args.integer("--stall-every", 0);
+  const auto stall_us = static_cast<int>(args.integer("--stall-us", 6000));  // per-cycle CSV of both runs, for a look at the tail
   args.finish();
   if (json_out.empty()) args.die("--json OUT is required");
   if (common.log_level.empty()) common.overrides.push_back("logging.level=warn");
@@ -397,10 +401,25 @@ int main(int argc, char** argv) {
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
   });
+  std::atomic<bool> stalling{stall_every > 0};
+  int64_t stalls = 0;
+  std::thread staller([&] {
+    const auto every = std::chrono::nanoseconds(period_ns * std::max<int64_t>(1, stall_every));
+    auto next = std::chrono::steady_clock::now() + every;
+    while (stalling.load()) {
+      std::this_thread::sleep_until(next);
+      next += every;
+      if (!stalling.load()) break;
+      ep.injectStall(1, stall_us);
+      ++stalls;
+    }
+  });
   const auto steal1 = stealMs();
   bench::startCounting();
   robot(ep.port(), cycles, period_ns, robot_prio, robot_cpu, ours);
   bench::stopCounting();
+  stalling.store(false);
+  staller.join();
   draining.store(false);
   drain.join();
   const nlohmann::json ours_steal = stealSince(steal1);
@@ -432,6 +451,7 @@ int main(int argc, char** argv) {
                             {"endpoint_busy_polled", h.busy_polled},
                             {"endpoint_standby_answered", h.standby_answered},
                             {"endpoint_covered", h.covered},
+                            {"injected_stalls", stalls},
                             {"endpoint_max_reply_us", static_cast<double>(h.max_reply_ns) * 1e-3},
                             {"harness_send_late_us", percentiles(ours.send_late_ns)},
                             {"harness_observed_latency_us", percentiles(ours.observed_ns)},

@@ -99,6 +99,8 @@ int main(int argc, char** argv) {
                             {"missing_elements", missing},
                             {"packets_without_rist", h.missing_rist},
                             {"max_reply_us", static_cast<double>(h.max_reply_ns) * 1e-3},
+                            {"standby_answered", h.standby_answered},
+                            {"covered", h.covered},
                             {"scheduling", ep.schedulingReport()}};
   std::ofstream(json_out) << j.dump(1) << "\n";
   std::cout << j.dump(1) << std::endl;

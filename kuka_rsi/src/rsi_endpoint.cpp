@@ -315,7 +315,7 @@ struct RsiEndpoint::RxBuffers {
   alignas(64) char rx[2][kMaxPacket + 1];
   sockaddr_in src[2];
   char cover[sizeof(HoldAnswer::prefix) + 48];
-  uint64_t no_cover_seq = 0;  ///< a held-up cycle this thread found it cannot cover (no answer to repeat yet)
+  int64_t handled_claim_ns = 0;  ///< the held-up claim this thread has covered what it could of
 };
 
 void RsiEndpoint::run(bool standby) noexcept {
@@ -329,7 +329,7 @@ void RsiEndpoint::run(bool standby) noexcept {
   const int64_t window_ns = standby ? 0 : static_cast<int64_t>(cfg_.busy_poll_us) * 1000;
   while (running_.load(std::memory_order_acquire)) {
     const PacketWait w = waitForPacket(fd_, wait_hint_ns_.load(std::memory_order_relaxed), period_ns, window_ns, poll_ms,
-                                       coverWake(steadyClock().nowNs(), period_ns, b.no_cover_seq));
+                                       coverWake(steadyClock().nowNs(), period_ns, b.handled_claim_ns));
     if (!claim()) {
       // The other thread is serving (or about to drain what woke us): cover its cycle if it is
       // held up, and look again shortly.
@@ -610,13 +610,11 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
   }
 }
 
-int64_t RsiEndpoint::coverWake(int64_t now, int64_t period_ns, uint64_t no_cover_seq) const noexcept {
+int64_t RsiEndpoint::coverWake(int64_t now, int64_t period_ns, int64_t handled_claim_ns) const noexcept {
   if (cover_ns_ == 0) return 0;
-  const uint64_t t = turn_.load(std::memory_order_acquire);
-  PendingCycle p;
-  // A cycle in progress: look when it is due for a cover (at once if that has passed).
-  if ((t & 3) == kPending && (t >> 2) != no_cover_seq && pending_.tryLoad(p) && p.seq == t >> 2)
-    return std::max(p.rx_ns + cover_ns_, now + 1);
+  // The other thread at it: look when it has held the claim too long (at once if that has passed).
+  const int64_t since = claim_ns_.load(std::memory_order_relaxed);
+  if (since != kNotClaimed && since != handled_claim_ns) return std::max(since + cover_ns_, now + 1);
   // Else a cover_after after the next packet is due: by then its cycle should have been answered.
   const int64_t hint = wait_hint_ns_.load(std::memory_order_relaxed);
   if (hint == 0 || period_ns <= 0) return 0;
@@ -648,23 +646,22 @@ bool RsiEndpoint::sendCover(const char* ipoc, std::size_t ipoc_len, uint32_t add
 
 void RsiEndpoint::tryCover(RxBuffers& b) noexcept {
   if (cover_ns_ == 0) return;
+  // Only a holder stopped for cover_after: a thread at work answers within microseconds.
+  const int64_t since = claim_ns_.load(std::memory_order_relaxed);
+  if (since == kNotClaimed || steadyClock().nowNs() - since < cover_ns_) return;
+  b.handled_claim_ns = since;
+  HoldAnswer a;
+  if (!hold_answer_.tryLoad(a) || a.prefix_len == 0) return;  // nothing to repeat yet this session
   const uint64_t t = turn_.load(std::memory_order_acquire);
-  if ((t & 3) == kPending) {
-    PendingCycle p;
-    if (!pending_.tryLoad(p) || p.seq != t >> 2 || steadyClock().nowNs() - p.rx_ns < cover_ns_) return;
-    HoldAnswer a;
-    if (!hold_answer_.tryLoad(a) || a.prefix_len == 0 || a.session != p.session) {
-      b.no_cover_seq = p.seq;  // none to repeat yet this session: do not look again for this one
-      return;
-    }
+  PendingCycle p;
+  if ((t & 3) == kPending && pending_.tryLoad(p) && p.seq == t >> 2 && a.session == p.session) {
     // Whoever moves the turn on sends; the holder checks the same word before its own send.
     uint64_t expect = t;
-    if (!turn_.compare_exchange_strong(expect, (t & ~uint64_t{3}) | kCovered, std::memory_order_acq_rel)) return;
-    sendCover(p.ipoc, p.ipoc_len, p.addr, p.port, b.cover);
-    return;
+    if (turn_.compare_exchange_strong(expect, (t & ~uint64_t{3}) | kCovered, std::memory_order_acq_rel))
+      sendCover(p.ipoc, p.ipoc_len, p.addr, p.port, b.cover);
   }
-  if ((t & 3) != kCovered) return;
-  // The holder is still away: what the robot sends meanwhile is answered the same way (the newest).
+  // What the robot sends while the holder is away is answered the same way (the newest): also
+  // when the holder was stopped after its own send had begun, whose cycle is not covered.
   int newest = -1;
   std::size_t newest_len = 0;
   int k = 0;

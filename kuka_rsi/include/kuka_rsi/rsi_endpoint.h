@@ -12,12 +12,12 @@
 // turns through one atomic claim: the thread that gets it drains the socket and runs the cycle;
 // the other does not touch the cycle's state and never blocks on the claim (it naps 20 us and
 // looks at the socket again). One of them at a time is "the RT thread" of every hand-off above.
-// A cycle its thread has not answered rsi.cover_after_us after the packet arrived (the thread
-// was stopped mid-cycle) is covered by the other: it sends the last answer again with this
-// packet's IPOC (the robot holds), and one compare-exchange decides which of the two sends; the
-// covering thread reads the cycle's state only through seqlocks and never waits on them. The
-// thread that comes back to a covered cycle takes back its motion step, so what the robot got
-// is what the next cycle's step clamp starts from.
+// A thread that has held the claim rsi.cover_after_us (it was stopped mid-cycle) is covered by
+// the other: the cycle it has not answered yet, and the packets that come meanwhile, get the
+// last answer again with their own IPOC (the robot holds). One compare-exchange decides which of
+// the two sends a cycle's answer; the covering thread reads the cycle's state only through
+// seqlocks and never waits on them. The thread that comes back to a covered cycle takes back its
+// motion step, so what the robot got is what the next cycle's step clamp starts from.
 //
 // Non-real-time side (any other thread): start/stop, sendTrajectory, hold, requestStop,
 // setVacuum, state(), health(), popPose(). start() throws std::runtime_error on setup errors
@@ -168,15 +168,22 @@ class RsiEndpoint {
  private:
   void run(bool standby) noexcept;
   /// Take the cycle's state (false: the other thread has it).
-  bool claim() noexcept { return !claimed_.exchange(true, std::memory_order_acquire); }
-  void release() noexcept { claimed_.store(false, std::memory_order_release); }
+  bool claim() noexcept {
+    if (claimed_.exchange(true, std::memory_order_acquire)) return false;
+    claim_ns_.store(steadyClock().nowNs(), std::memory_order_relaxed);
+    return true;
+  }
+  void release() noexcept {
+    claim_ns_.store(kNotClaimed, std::memory_order_relaxed);
+    claimed_.store(false, std::memory_order_release);
+  }
   /// One turn of a thread that holds the claim: the link watch, draining the socket, the cycle.
   struct RxBuffers;  // one per thread, on its stack
   void serve(bool readable, bool busy_polled, bool standby, RxBuffers& b) noexcept;
   /// The thread without the claim: cover the holder's cycle when it is held up (see above).
   void tryCover(RxBuffers& b) noexcept;
   /// When the thread without the claim must look again for a held-up cycle (0: no need).
-  int64_t coverWake(int64_t now, int64_t period_ns, uint64_t no_cover_seq) const noexcept;
+  int64_t coverWake(int64_t now, int64_t period_ns, int64_t handled_claim_ns) const noexcept;
   /// Send the last answer again with this IPOC to addr:port; true when sent.
   bool sendCover(const char* ipoc, std::size_t ipoc_len, uint32_t addr, uint16_t port, char* buf) noexcept;
   void cycle(const char* data, std::size_t len, const void* src, unsigned src_len, int64_t rx_ns) noexcept;
@@ -203,6 +210,8 @@ class RsiEndpoint {
   std::thread standby_;
   std::atomic<bool> running_{false};
   std::atomic<bool> claimed_{false};
+  static constexpr int64_t kNotClaimed = INT64_MAX;
+  std::atomic<int64_t> claim_ns_{kNotClaimed};  ///< when the claim was taken (steady clock): how long its holder has been at it
   std::atomic<int64_t> wait_hint_ns_{0};  ///< the last packet's slot on the robot's schedule while the link is up (else 0), for the wait
   std::atomic<bool> hold_request_{false};
   std::atomic<bool> stop_request_{false};
