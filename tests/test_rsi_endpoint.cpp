@@ -566,6 +566,48 @@ TEST_CASE("A cycle held up mid-way is covered by the other thread: the robot hol
   CHECK(h.parse_errors == 0);
 }
 
+TEST_CASE("A cover never repeats an answer across RSI sessions: a held-up first cycle of a returning robot is not covered") {
+  RsiConfig c = testConfig();
+  c.standby_cpu = 0;
+  c.cover_after_us = 1000;
+  c.link_timeout_ms = 60;
+  RsiEndpoint ep(c, steadyClock());
+  ep.start();
+  RsiPeer peer(ep.port());
+  unsigned long long ipoc = 5000;
+  for (int i = 0; i < 10; ++i) {
+    peer.send(RsiPeer::rob(ipoc += 4, 500));
+    REQUIRE(!answerTo(peer, ipoc, 500).empty());
+  }
+  const Pose target = poseFromKuka({505, 0, 700, 0, 0, 180});
+  REQUIRE(ep.sendTrajectory(&target, 1) != 0);
+  std::string last;
+  for (int i = 0; i < 400 && !ep.state().trajectory_done; ++i) {
+    peer.send(RsiPeer::rob(ipoc += 4, 500));
+    last = answerTo(peer, ipoc, 500);
+    std::this_thread::sleep_for(std::chrono::milliseconds(4));
+  }
+  REQUIRE(std::stod(between(last, "X=\"", "\"")) == Approx(5.0).margin(1e-6));  // the answer a cover would repeat
+  const uint64_t session = ep.state().session;
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // silent: the link is lost
+  REQUIRE_FALSE(ep.state().link_up);
+  ep.injectStall(1, 15000);  // the returning robot's first cycle stops mid-way
+  int with_old_correction = 0, answered = 0;
+  for (int i = 0; i < 8; ++i) {
+    const auto t0 = std::chrono::steady_clock::now();
+    peer.send(RsiPeer::rob(ipoc += 4, 505));
+    const std::string a = answerTo(peer, ipoc, 3);
+    if (!a.empty()) {
+      ++answered;
+      if (std::abs(std::stod(between(a, "X=\"", "\""))) > 1e-9) ++with_old_correction;
+    }
+    std::this_thread::sleep_until(t0 + std::chrono::milliseconds(4));
+  }
+  CHECK(ep.state().session == session + 1);
+  CHECK(with_old_correction == 0);  // the new session starts from its own pose: zero correction
+  CHECK(answered >= 3);  // once the thread is back
+}
+
 TEST_CASE("The busy-poll wait: a window that passed empty moves a whole period on instead of sleeping the poll timeout") {
   // A socket of our own, bound on loopback; the "robot" is a plain socket sending to it.
   const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);

@@ -623,9 +623,8 @@ int64_t RsiEndpoint::coverWake(int64_t now, int64_t period_ns, int64_t handled_c
   return due + cover_ns_;
 }
 
-bool RsiEndpoint::sendCover(const char* ipoc, std::size_t ipoc_len, uint32_t addr, uint16_t port, char* buf) noexcept {
-  HoldAnswer a;
-  if (!hold_answer_.tryLoad(a) || a.prefix_len == 0) return false;
+bool RsiEndpoint::sendCover(const HoldAnswer& a, const char* ipoc, std::size_t ipoc_len, uint32_t addr, uint16_t port,
+                            char* buf) noexcept {
   static constexpr char kSuffix[] = "</IPOC></Sen>";
   std::memcpy(buf, a.prefix, a.prefix_len);
   std::memcpy(buf + a.prefix_len, ipoc, ipoc_len);
@@ -650,15 +649,17 @@ void RsiEndpoint::tryCover(RxBuffers& b) noexcept {
   const int64_t since = claim_ns_.load(std::memory_order_relaxed);
   if (since == kNotClaimed || steadyClock().nowNs() - since < cover_ns_) return;
   b.handled_claim_ns = since;
-  HoldAnswer a;
-  if (!hold_answer_.tryLoad(a) || a.prefix_len == 0) return;  // nothing to repeat yet this session
+  // The last answer is repeated only inside its RSI session: a new one starts from a new pose,
+  // against which the old correction would be a jump.
   const uint64_t t = turn_.load(std::memory_order_acquire);
   PendingCycle p;
-  if ((t & 3) == kPending && pending_.tryLoad(p) && p.seq == t >> 2 && a.session == p.session) {
+  HoldAnswer a;
+  if (!pending_.tryLoad(p) || !hold_answer_.tryLoad(a) || a.prefix_len == 0 || a.session != p.session) return;
+  if ((t & 3) == kPending && p.seq == t >> 2) {
     // Whoever moves the turn on sends; the holder checks the same word before its own send.
     uint64_t expect = t;
     if (turn_.compare_exchange_strong(expect, (t & ~uint64_t{3}) | kCovered, std::memory_order_acq_rel))
-      sendCover(p.ipoc, p.ipoc_len, p.addr, p.port, b.cover);
+      sendCover(a, p.ipoc, p.ipoc_len, p.addr, p.port, b.cover);
   }
   // What the robot sends while the holder is away is answered the same way (the newest): also
   // when the holder was stopped after its own send had begun, whose cycle is not covered.
@@ -681,7 +682,7 @@ void RsiEndpoint::tryCover(RxBuffers& b) noexcept {
   if (newest < 0) return;
   RobFrame f;
   parseRob(b.rx[newest], newest_len, rob_schema_, f);
-  if (f.ipoc_len > 0) sendCover(f.ipoc.data(), f.ipoc_len, b.src[newest].sin_addr.s_addr, b.src[newest].sin_port, b.cover);
+  if (f.ipoc_len > 0) sendCover(a, f.ipoc.data(), f.ipoc_len, b.src[newest].sin_addr.s_addr, b.src[newest].sin_port, b.cover);
 }
 
 void RsiEndpoint::reply(const void* src, unsigned src_len, int64_t rx_ns, std::size_t n) noexcept {

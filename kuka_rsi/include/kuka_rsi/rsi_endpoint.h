@@ -184,8 +184,9 @@ class RsiEndpoint {
   void tryCover(RxBuffers& b) noexcept;
   /// When the thread without the claim must look again for a held-up cycle (0: no need).
   int64_t coverWake(int64_t now, int64_t period_ns, int64_t handled_claim_ns) const noexcept;
-  /// Send the last answer again with this IPOC to addr:port; true when sent.
-  bool sendCover(const char* ipoc, std::size_t ipoc_len, uint32_t addr, uint16_t port, char* buf) noexcept;
+  struct HoldAnswer;
+  /// Send the last answer `a` again with this IPOC to addr:port; true when sent.
+  bool sendCover(const HoldAnswer& a, const char* ipoc, std::size_t ipoc_len, uint32_t addr, uint16_t port, char* buf) noexcept;
   void cycle(const char* data, std::size_t len, const void* src, unsigned src_len, int64_t rx_ns) noexcept;
   /// Send the n bytes of tx_ to src and count the answer.
   void reply(const void* src, unsigned src_len, int64_t rx_ns, std::size_t n) noexcept;
@@ -252,7 +253,7 @@ class RsiEndpoint {
     uint8_t ipoc_len = 0;
     char ipoc[24] = {};
   };
-  struct HoldAnswer {  ///< the last answer sent, up to its IPOC
+  struct HoldAnswer {  // the last answer sent, up to its IPOC
     uint64_t session = 0;
     uint32_t prefix_len = 0;  ///< 0: none yet this session
     char prefix[1000] = {};
