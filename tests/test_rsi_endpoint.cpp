@@ -430,16 +430,18 @@ class ThreadFreezer {
   bool made_ = false, ok_ = false;
 };
 
-bool answeredWithin(const RsiPeer& peer, unsigned long long ipoc, int ms) {
+// The answer to `ipoc` (older answers skipped), or "" when none comes within ms.
+std::string answerTo(const RsiPeer& peer, unsigned long long ipoc, int ms) {
   char buf[2048];
   const std::string want = "<IPOC>" + std::to_string(ipoc) + "</IPOC>";
   const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
   while (std::chrono::steady_clock::now() < until) {
-    if (peer.recv(buf, sizeof buf, ms) == 0) return false;
-    if (std::strstr(buf, want.c_str())) return true;  // older answers are skipped
+    if (peer.recv(buf, sizeof buf, ms) == 0) return "";
+    if (std::strstr(buf, want.c_str())) return buf;
   }
-  return false;
+  return "";
 }
+bool answeredWithin(const RsiPeer& peer, unsigned long long ipoc, int ms) { return !answerTo(peer, ipoc, ms).empty(); }
 }  // namespace
 
 TEST_CASE("A standby RSI thread answers while the RSI thread cannot run, and without it the answers stop") {
@@ -487,19 +489,6 @@ TEST_CASE("A standby RSI thread answers while the RSI thread cannot run, and wit
   CHECK(ep.health().answered == ep.health().packets - ep.health().stale_skipped);
 }
 
-namespace {
-// The answer to `ipoc` (older answers skipped), or "" when none comes within ms.
-std::string answerTo(const RsiPeer& peer, unsigned long long ipoc, int ms) {
-  char buf[2048];
-  const std::string want = "<IPOC>" + std::to_string(ipoc) + "</IPOC>";
-  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
-  while (std::chrono::steady_clock::now() < until) {
-    if (peer.recv(buf, sizeof buf, ms) == 0) return "";
-    if (std::strstr(buf, want.c_str())) return buf;
-  }
-  return "";
-}
-}  // namespace
 
 TEST_CASE("A cycle held up mid-way is covered by the other thread: the robot holds for it and the step clamp still holds") {
   const bool with_standby = GENERATE(true, false);

@@ -318,6 +318,24 @@ struct RsiEndpoint::RxBuffers {
   int64_t handled_claim_ns = 0;  ///< the held-up claim this thread has covered what it could of
 };
 
+int RsiEndpoint::drainNewest(RxBuffers& b, std::size_t& len, uint64_t& robot, uint64_t& foreign) noexcept {
+  int newest = -1;
+  int k = 0;
+  while (true) {
+    socklen_t sl = sizeof(sockaddr_in);
+    const ssize_t n = ::recvfrom(fd_, b.rx[k], kMaxPacket + 1, MSG_DONTWAIT, reinterpret_cast<sockaddr*>(&b.src[k]), &sl);
+    if (n < 0) return newest;
+    if (b.src[k].sin_addr.s_addr != robot_addr_) {
+      ++foreign;
+      continue;
+    }
+    ++robot;
+    newest = k;
+    len = static_cast<std::size_t>(n);
+    k ^= 1;
+  }
+}
+
 void RsiEndpoint::run(bool standby) noexcept {
   // Touch the stack the loop will use so that no page fault happens on the first packets.
   volatile char prefault[32 * 1024];
@@ -362,23 +380,12 @@ void RsiEndpoint::serve(bool readable, bool busy_polled, bool standby, RxBuffers
     }
     return;
   }
-  int newest = -1;
   std::size_t newest_len = 0;
-  int k = 0;
-  while (true) {
-    socklen_t sl = sizeof(sockaddr_in);
-    const ssize_t n = ::recvfrom(fd_, b.rx[k], kMaxPacket + 1, MSG_DONTWAIT, reinterpret_cast<sockaddr*>(&b.src[k]), &sl);
-    if (n < 0) break;
-    if (b.src[k].sin_addr.s_addr != robot_addr_) {
-      ++h_.dropped_foreign;
-      continue;
-    }
-    ++h_.packets;
-    if (newest >= 0) ++h_.stale_skipped;
-    newest = k;
-    newest_len = static_cast<std::size_t>(n);
-    k ^= 1;
-  }
+  uint64_t robot = 0, foreign = 0;
+  const int newest = drainNewest(b, newest_len, robot, foreign);
+  h_.packets += robot;
+  h_.dropped_foreign += foreign;
+  if (robot > 1) h_.stale_skipped += robot - 1;
   if (newest < 0) {
     health_.store(h_);  // foreign datagrams only, or the other thread drained it first
     return;
@@ -663,22 +670,11 @@ void RsiEndpoint::tryCover(RxBuffers& b) noexcept {
   }
   // What the robot sends while the holder is away is answered the same way (the newest): also
   // when the holder was stopped after its own send had begun, whose cycle is not covered.
-  int newest = -1;
   std::size_t newest_len = 0;
-  int k = 0;
-  while (true) {
-    socklen_t sl = sizeof(sockaddr_in);
-    const ssize_t n = ::recvfrom(fd_, b.rx[k], kMaxPacket + 1, MSG_DONTWAIT, reinterpret_cast<sockaddr*>(&b.src[k]), &sl);
-    if (n < 0) break;
-    if (b.src[k].sin_addr.s_addr != robot_addr_) {
-      covered_foreign_.fetch_add(1, std::memory_order_relaxed);
-      continue;
-    }
-    covered_rx_.fetch_add(1, std::memory_order_relaxed);
-    newest = k;
-    newest_len = static_cast<std::size_t>(n);
-    k ^= 1;
-  }
+  uint64_t robot = 0, foreign = 0;
+  const int newest = drainNewest(b, newest_len, robot, foreign);
+  covered_rx_.fetch_add(robot, std::memory_order_relaxed);
+  covered_foreign_.fetch_add(foreign, std::memory_order_relaxed);
   if (newest < 0) return;
   RobFrame f;
   parseRob(b.rx[newest], newest_len, rob_schema_, f);

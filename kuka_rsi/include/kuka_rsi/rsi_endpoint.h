@@ -180,6 +180,9 @@ class RsiEndpoint {
   /// One turn of a thread that holds the claim: the link watch, draining the socket, the cycle.
   struct RxBuffers;  // one per thread, on its stack
   void serve(bool readable, bool busy_polled, bool standby, RxBuffers& b) noexcept;
+  /// Read every queued datagram; the index in b of the newest from the robot (-1: none) and its
+  /// length; counts the robot's and the foreign ones.
+  int drainNewest(RxBuffers& b, std::size_t& len, uint64_t& robot, uint64_t& foreign) noexcept;
   /// The thread without the claim: cover the holder's cycle when it is held up (see above).
   void tryCover(RxBuffers& b) noexcept;
   /// When the thread without the claim must look again for a held-up cycle (0: no need).
