@@ -479,13 +479,13 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
     else if (step != ipoc_step_) ++h_.ipoc_gaps;
   }
   last_ipoc_ = ipoc;
+  ++fresh_;
   uint64_t turn = 0;  // this cycle's turn_ (0: no cover)
   if (cover_ns_ > 0) {
-    turn = ++seq_ << 2;
+    turn = fresh_ << 2;
     PendingCycle p;
-    p.seq = seq_;
+    p.seq = fresh_;
     p.session = rt_.session;
-    p.rx_ns = rx_ns;
     p.addr = static_cast<const sockaddr_in*>(src)->sin_addr.s_addr;
     p.port = static_cast<const sockaddr_in*>(src)->sin_port;
     p.ipoc_len = static_cast<uint8_t>(std::min<std::size_t>(f.ipoc_len, sizeof p.ipoc - 1));
@@ -493,7 +493,7 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
     pending_.store(p);
     turn_.store(turn | kPending, std::memory_order_release);
   }
-  if (stall_at_.load(std::memory_order_acquire) == ++fresh_) {  // fault injection (tests)
+  if (stall_at_.load(std::memory_order_acquire) == fresh_) {  // fault injection (tests)
     const int us = stall_us_.load(std::memory_order_relaxed);
     const timespec stall{us / 1'000'000, (us % 1'000'000) * 1000L};
     ::nanosleep(&stall, nullptr);
@@ -597,7 +597,6 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
       rt_.joints_commanded = joints_before;
       rt_.trajectory_done = done_before;
       tx_len_ = 0;
-      turn_.store(turn | kBack, std::memory_order_release);
       state_.store(rt_);
       cycles_.push(CycleSample{rx_ns, steadyClock().nowNs() - rx_ns, serving_standby_, serving_busy_polled_, true});
       health_.store(h_);

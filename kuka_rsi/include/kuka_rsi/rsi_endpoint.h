@@ -243,14 +243,13 @@ class RsiEndpoint {
   bool serving_busy_polled_ = false;  ///< and seen while busy polling (for its CycleSample)
   std::size_t tx_len_ = 0;  ///< the last answer in tx_, for a duplicate of its packet (0: none this session)
 
-  // Cover (rsi.cover_after_us). turn_ is (cycle seq << 2) | TurnState of the last fresh cycle:
-  // the holder publishes Pending, then one compare-exchange makes it Sent (the holder sends) or
-  // Covered (the other thread does); the holder coming back to a covered cycle marks it Back.
-  enum TurnState : uint64_t { kPending = 0, kSent = 1, kCovered = 2, kBack = 3 };
+  // Cover (rsi.cover_after_us). turn_ is (fresh cycle count << 2) | TurnState of the last fresh
+  // cycle: the holder publishes Pending, then one compare-exchange makes it Sent (the holder
+  // sends) or Covered (the other thread does).
+  enum TurnState : uint64_t { kPending = 0, kSent = 1, kCovered = 2 };
   struct PendingCycle {
     uint64_t seq = 0;
     uint64_t session = 0;
-    int64_t rx_ns = 0;
     uint32_t addr = 0;  ///< the packet's source, network order
     uint16_t port = 0;
     uint8_t ipoc_len = 0;
@@ -262,9 +261,8 @@ class RsiEndpoint {
     char prefix[1000] = {};
   };
   int64_t cover_ns_ = 0;  ///< 0: no cover
-  uint64_t seq_ = 0;      ///< the holder's count of fresh cycles (with cover)
-  uint64_t fresh_ = 0;    ///< and without (for injectStall)
-  std::atomic<uint64_t> turn_{kBack};
+  uint64_t fresh_ = 0;    ///< the holder's count of fresh cycles
+  std::atomic<uint64_t> turn_{kSent};
   std::atomic<uint64_t> seq_now_{0};
   SeqLock<PendingCycle> pending_;
   SeqLock<HoldAnswer> hold_answer_;
