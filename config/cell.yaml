@@ -148,8 +148,9 @@ rsi:                         # the robot link (see config/rsi/ for the robot sid
   rt_priority: 80            # SCHED_FIFO priority of the RSI thread (needs CAP_SYS_NICE)
   cpu: -1                    # pin the RSI thread to this CPU; -1: no pinning
   standby_cpu: -1            # a standby answer thread on another CPU, for when rsi.cpu is taken away; -1: none
-  cover_after_us: 0          # with a standby: a cycle not answered this long after its packet is answered by the
-                             # other thread with the last answer again (the robot holds); 0: cycle_ms / 4; -1: never
+  cover_after_us: 0          # with a standby: a cycle its thread has not answered this long after taking the packet
+                             # is answered by the other thread with the last answer again (the robot holds);
+                             # 0: cycle_ms / 4; -1: never
   busy_poll_us: 200          # poll without sleeping from this long before each packet is due (last + cycle_ms)
                              # until as long after: no wake-up latency, 2 x 200 us of CPU per cycle; 0: sleep
   lock_memory: true          # mlockall (needs CAP_IPC_LOCK)

@@ -69,6 +69,8 @@ inline std::vector<std::pair<std::string, std::vector<uint8_t>>> scriptedTelemet
     r.link_up = up;
     r.packets = r.answered = 1000 + t / 1000;
     r.late_seen = late;
+    r.standby_answered = 40 + t / 1'000'000;
+    r.covered = t / 1'000'000;  // grows with the run: the summary keeps the newest
     r.max_reply_us = 412.5;
     r.reply_hist[5] = 900;  // [32, 64) us
     r.reply_hist[7] = 99;   // [128, 256) us: the p99 bin

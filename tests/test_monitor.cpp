@@ -72,6 +72,7 @@ TEST_CASE("Every telemetry type round-trips through an LCM log read by cell-repl
   CHECK(s["rsi_max_reply_us"].get<double>() == Approx(412.5));  // a double: the coder must keep it
   CHECK(s["rsi_late_seen"] == 3);
   CHECK(s["rsi_link_drops"] == 1);
+  CHECK(s["rsi_covered"] == 16);
   CHECK(s["final_state"] == "Done");
   CHECK(s["cycle_s_median"].get<double>() == Approx(8.0));
   CHECK(s["events"].get<int>() >= 2);  // the EVENT message and the failed pick
@@ -152,6 +153,8 @@ TEST_CASE("Telemetry model over memq: a full status set from a scripted publishe
   CHECK(j["detections"].size() == 2);
   CHECK(j["rsi"]["link_up"] == true);
   CHECK(j["rsi"]["p99_reply_us"].get<double>() == 256.0);
+  CHECK(j["rsi"]["covered"] == 16);  // the newest health message's counters
+  CHECK(j["rsi"]["standby_answered"] == 56);
   CHECK(j["stage_ms"]["fit"].get<double>() == Approx(11.5));
   CHECK(j["last_events"].size() >= 2);
   // A message that does not decode is counted, not trusted.

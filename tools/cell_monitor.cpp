@@ -35,6 +35,9 @@ void draw(const monitor::TelemetryModel& m, const std::string& url) {
     mvprintw(row++, 0, "RSI link %s  packets %lld  answered %lld  late %lld  parse errors %lld  max reply %.0f us  p99 <= %.0f us",
              r.link_up ? "UP" : "DOWN", static_cast<long long>(r.packets), static_cast<long long>(r.answered),
              static_cast<long long>(r.late_seen), static_cast<long long>(r.parse_errors), r.max_reply_us, r.p99_reply_us);
+    mvprintw(row++, 0, "         standby answered %lld  covered %lld  duplicates %lld  IPOC gaps %lld  link losses %lld  send errors %lld",
+             static_cast<long long>(r.standby_answered), static_cast<long long>(r.covered), static_cast<long long>(r.duplicates),
+             static_cast<long long>(r.ipoc_gaps), static_cast<long long>(r.link_losses), static_cast<long long>(r.send_errors));
     int64_t peak = 1;
     for (auto h : r.hist) peak = std::max(peak, h);
     for (int i = 0; i < 12; ++i) {

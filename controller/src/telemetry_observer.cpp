@@ -174,6 +174,12 @@ void publishRsiHealth(Telemetry& tm, const rsi::RsiEndpoint& ep) {
   m.late_seen = static_cast<int64_t>(h.late_seen);
   m.dropped_foreign = static_cast<int64_t>(h.dropped_foreign);
   m.stale_skipped = static_cast<int64_t>(h.stale_skipped);
+  m.standby_answered = static_cast<int64_t>(h.standby_answered);
+  m.covered = static_cast<int64_t>(h.covered);
+  m.duplicates = static_cast<int64_t>(h.duplicates);
+  m.ipoc_gaps = static_cast<int64_t>(h.ipoc_gaps);
+  m.link_losses = static_cast<int64_t>(h.link_losses);
+  m.send_errors = static_cast<int64_t>(h.send_errors);
   m.max_reply_us = static_cast<double>(h.max_reply_ns) * 1e-3;
   for (int i = 0; i < 16; ++i) m.reply_hist[i] = static_cast<int64_t>(h.reply_hist[static_cast<std::size_t>(i)]);
   tm.publishMsg("RSI", m);

@@ -96,6 +96,12 @@ bool TelemetryModel::feed(const std::string& channel, const void* data, int size
       s.answered = m.answered;
       s.late_seen = m.late_seen;
       s.parse_errors = m.parse_errors;
+      s.standby_answered = m.standby_answered;
+      s.covered = m.covered;
+      s.duplicates = m.duplicates;
+      s.ipoc_gaps = m.ipoc_gaps;
+      s.link_losses = m.link_losses;
+      s.send_errors = m.send_errors;
       s.max_reply_us = m.max_reply_us;
       std::copy(m.reply_hist, m.reply_hist + 16, s.hist.begin());
       s.p99_reply_us = histQuantileUs(s.hist, 0.99);
@@ -173,6 +179,8 @@ nlohmann::json TelemetryModel::statusJson() const {
     const auto& r = rsi.back();
     j["rsi"] = {{"link_up", r.link_up},     {"packets", r.packets},       {"answered", r.answered},
                 {"late_seen", r.late_seen}, {"max_reply_us", r.max_reply_us}, {"p99_reply_us", r.p99_reply_us},
+                {"standby_answered", r.standby_answered}, {"covered", r.covered}, {"duplicates", r.duplicates},
+                {"ipoc_gaps", r.ipoc_gaps}, {"link_losses", r.link_losses}, {"send_errors", r.send_errors},
                 {"reply_hist", r.hist}};
   }
   nlohmann::json ev = nlohmann::json::array();
@@ -200,11 +208,13 @@ nlohmann::json TelemetryModel::summaryJson() const {
     }
   }
   double max_reply = 0;
-  int64_t late = 0;
+  int64_t late = 0, covered = 0, send_errors = 0;
   int link_drops = 0;
   for (std::size_t i = 0; i < rsi.size(); ++i) {
     max_reply = std::max(max_reply, rsi[i].max_reply_us);
     late = std::max(late, rsi[i].late_seen);
+    covered = std::max(covered, rsi[i].covered);
+    send_errors = std::max(send_errors, rsi[i].send_errors);
     if (i > 0 && rsi[i - 1].link_up && !rsi[i].link_up) ++link_drops;
   }
   return {{"messages", counts},
@@ -219,6 +229,8 @@ nlohmann::json TelemetryModel::summaryJson() const {
             {"rsi_max_reply_us", max_reply},
             {"rsi_late_seen", late},
             {"rsi_link_drops", link_drops},
+            {"rsi_covered", covered},
+            {"rsi_send_errors", send_errors},
             {"final_state", state},
             {"events", events.size()}}}};
 }

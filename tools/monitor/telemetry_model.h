@@ -34,6 +34,7 @@ struct RsiSample {
   int64_t utime = 0;
   bool link_up = false;
   int64_t packets = 0, answered = 0, late_seen = 0, parse_errors = 0;
+  int64_t standby_answered = 0, covered = 0, duplicates = 0, ipoc_gaps = 0, link_losses = 0, send_errors = 0;
   double max_reply_us = 0;
   double p99_reply_us = 0;  ///< from the histogram (upper bin edge)
   std::array<int64_t, 16> hist{};

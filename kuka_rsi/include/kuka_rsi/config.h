@@ -52,7 +52,7 @@ struct RsiConfig {
   /// packets and whichever sees one first answers it, so a core taken away for a while (a
   /// hypervisor's steal, an SMI) delays the answer by the other thread's wake-up, not the stall.
   int standby_cpu = -1;
-  /// With a standby: a cycle whose thread has not answered this long after its packet arrived
+  /// With a standby: a cycle whose thread has not answered this long after it took the packet
   /// (the thread was stopped mid-cycle) is answered by the other thread with the last answer sent,
   /// its IPOC replaced, so the robot holds for that cycle instead of counting it late. 0: a
   /// quarter of cycle_ms; -1: never.
