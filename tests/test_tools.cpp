@@ -130,6 +130,34 @@ TEST_CASE("bench-accuracy --quick runs and reports every experiment (smoke)") {
   CHECK(j["pick_accuracy"]["general"].get<double>() > 0.5);
 }
 
+TEST_CASE("rsi-bench runs both answerers, counts every cycle and writes its trace (smoke)") {
+  // 400 cycles of 4 ms each for the floor and for the endpoint, a 3 ms stop injected every 100.
+  const Run r = run(kBin + "/rsi-bench --cycles 400 --stall-every 100 --stall-us 3000 --trace /tmp/bincell_rsib.csv "
+                           "--json /tmp/bincell_rsib.json");
+  REQUIRE(r.status == 0);
+  const auto j = nlohmann::json::parse(slurp("/tmp/bincell_rsib.json"));
+  CHECK(j["cycles"] == 400);
+  CHECK(j["allocations_after_start"] == 0);
+  CHECK(j["mutex_locks_after_start"] == 0);
+  // Every cycle is answered in time or counted missed (a busy test machine may take a few away).
+  CHECK(j["missed"].get<int>() <= 20);
+  CHECK(j["endpoint_answered"].get<int>() >= 400 + 200 - 20);  // the measured run and the warm-up
+  CHECK(j["reply_latency_us"]["p50"].get<double>() > 0.0);
+  CHECK(j["floor_latency_us"]["p50"].get<double>() > 0.0);
+  CHECK(j["reply_latency_us"]["p50"].get<double>() <= j["reply_latency_us"]["max"].get<double>());
+  CHECK(j["injected_stalls"].get<int>() >= 2);
+  CHECK(j["harness_send_stalls"].get<int>() >= 0);
+  CHECK(j["harness_tx_stamped_cycles"].get<int>() >= 1);
+  std::ifstream t("/tmp/bincell_rsib.csv");
+  std::string line;
+  REQUIRE(std::getline(t, line));
+  CHECK(line.rfind("run,cycle,send_late_us,send_call_us,latency_us", 0) == 0);
+  int floor_rows = 0, ours_rows = 0;
+  while (std::getline(t, line)) (line.rfind("floor,", 0) == 0 ? floor_rows : ours_rows)++;
+  CHECK(floor_rows == 400);
+  CHECK(ours_rows == 400);
+}
+
 TEST_CASE("rsi-probe in axis and cartesian mode against mock-krc in the same mode - and a tag mismatch is seen") {
   struct Case {
     std::string probe_args, krc_args;

@@ -151,6 +151,7 @@ struct HarnessResult {
   std::vector<int64_t> observed_ns;  // -1 = missed; when the harness itself read the answer
   std::vector<int64_t> send_late_ns;  // how late the harness itself sent each packet
   std::vector<int64_t> sent_ns;       // when it sent each packet (steady clock)
+  std::vector<int64_t> send_call_ns;  // how long its own send() took: its CPU taken away inside it holds the packet back
   uint64_t missed = 0;
   uint64_t late = 0;  // answers that arrived for an earlier cycle
   uint64_t tx_stamped = 0;  // cycles timed from the kernel's transmit stamp (else from before send())
@@ -164,6 +165,7 @@ void robot(int target_port, uint64_t cycles, int64_t period_ns, int prio, int cp
   std::fill(r.latency_ns.begin(), r.latency_ns.end(), -1);
   std::fill(r.observed_ns.begin(), r.observed_ns.end(), -1);
   std::fill(r.send_late_ns.begin(), r.send_late_ns.end(), 0);
+  std::fill(r.send_call_ns.begin(), r.send_call_ns.end(), 0);
   r.missed = r.late = r.tx_stamped = 0;
   r.max_send_gap_ns = 0;
   pinTo(cpu);
@@ -207,6 +209,9 @@ void robot(int target_port, uint64_t cycles, int64_t period_ns, int prio, int cp
     const int64_t sent = nowNs();
     int64_t sent_rt = nowNs(CLOCK_REALTIME);  // the kernel stamps packets on this clock
     ::send(fd, tx, k, 0);
+    // On loopback the datagram is handed to the receiving socket inside send(), on this CPU: a
+    // send() that took milliseconds held the packet back that long in the harness's own kernel.
+    r.send_call_ns[c] = nowNs() - sent;
     const int64_t tx_rt = txStamp(fd);
     int64_t send_gap = 0;
     if (tx_rt >= 0) {
@@ -284,17 +289,28 @@ nlohmann::json stealSince(const std::vector<double>& before) {
   return j;
 }
 
+// A send() of the harness's that took longer than this held its packet back in the harness's own
+// kernel for a part of the cycle that no answerer can make up.
+int64_t sendStallNs(int64_t period_ns) { return period_ns / 4; }
+
 // Missed cycles around which the harness itself could not run: its send of the cycle or of the
-// next was more than a period late, so its CPU was taken away then as well.
+// next was more than a period late, or its own send() of the cycle stalled (sendStallNs), so its
+// CPU was taken away then as well.
 uint64_t missedWhileHarnessFrozen(const HarnessResult& r, int64_t period_ns) {
   uint64_t n = 0;
   for (std::size_t c = 0; c < r.latency_ns.size(); ++c) {
     if (r.latency_ns[c] >= 0) continue;
     const bool late_here = r.send_late_ns[c] > period_ns;
     const bool late_next = c + 1 < r.send_late_ns.size() && r.send_late_ns[c + 1] > period_ns;
-    if (late_here || late_next) ++n;
+    const bool stalled_send = r.send_call_ns[c] > sendStallNs(period_ns);
+    if (late_here || late_next || stalled_send) ++n;
   }
   return n;
+}
+
+uint64_t sendStalls(const HarnessResult& r, int64_t period_ns) {
+  return static_cast<uint64_t>(std::count_if(r.send_call_ns.begin(), r.send_call_ns.end(),
+                                             [&](int64_t d) { return d > sendStallNs(period_ns); }));
 }
 
 nlohmann::json percentiles(const std::vector<int64_t>& v) {
@@ -377,6 +393,7 @@ int main(int argc, char** argv) {
     h->send_late_ns.resize(h->latency_ns.size());
     h->observed_ns.resize(h->latency_ns.size());
     h->sent_ns.resize(h->latency_ns.size());
+    h->send_call_ns.resize(h->latency_ns.size());
   }
   const auto steal0 = stealMs();
   robot(floor_port, cycles, period_ns, robot_prio, robot_cpu, floor);
@@ -457,6 +474,9 @@ int main(int argc, char** argv) {
                             {"harness_observed_latency_us", percentiles(ours.observed_ns)},
                             {"harness_tx_stamped_cycles", ours.tx_stamped},
                             {"harness_max_send_gap_us", static_cast<double>(ours.max_send_gap_ns) * 1e-3},
+                            {"harness_send_call_us", percentiles(ours.send_call_ns)},
+                            {"harness_send_stalls", sendStalls(ours, period_ns)},
+                            {"floor_harness_send_stalls", sendStalls(floor, period_ns)},
                             {"floor_harness_max_send_gap_us", static_cast<double>(floor.max_send_gap_ns) * 1e-3},
                             {"steal_ms_per_cpu", ours_steal},
                             {"floor_steal_ms_per_cpu", floor_steal},
@@ -471,11 +491,11 @@ int main(int argc, char** argv) {
       if (it != ours.sent_ns.begin()) by_cycle[static_cast<std::size_t>(it - ours.sent_ns.begin() - 1)] = &e;
     }
     std::ofstream t(trace_out);
-    t << "run,cycle,send_late_us,latency_us,observed_us,endpoint_wake_us,endpoint_reply_us,standby,busy_polled,covered\n";
+    t << "run,cycle,send_late_us,send_call_us,latency_us,observed_us,endpoint_wake_us,endpoint_reply_us,standby,busy_polled,covered\n";
     for (const auto& [name, hr] : {std::pair<const char*, const HarnessResult*>{"floor", &floor}, {"ours", &ours}})
       for (std::size_t c = 0; c < hr->latency_ns.size(); ++c) {
         t << name << ',' << c << ',' << static_cast<double>(hr->send_late_ns[c]) * 1e-3 << ','
-          << static_cast<double>(hr->latency_ns[c]) * 1e-3 << ',' << static_cast<double>(hr->observed_ns[c]) * 1e-3;
+          << static_cast<double>(hr->send_call_ns[c]) * 1e-3 << ',' << static_cast<double>(hr->latency_ns[c]) * 1e-3 << ',' << static_cast<double>(hr->observed_ns[c]) * 1e-3;
         const rsi::CycleSample* e = hr == &ours ? by_cycle[c] : nullptr;
         if (e)
           t << ',' << static_cast<double>(e->rx_ns - hr->sent_ns[c]) * 1e-3 << ',' << static_cast<double>(e->reply_ns) * 1e-3
