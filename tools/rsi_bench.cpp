@@ -327,7 +327,7 @@ nlohmann::json percentiles(const std::vector<int64_t>& v) {
 
 int main(int argc, char** argv) {
   auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("rsi-bench", common.rest, "usage: rsi-bench [--config FILE] [--set k=v]... [--cycles N] [--period-us P] [--stress] [--cpu N] [--robot-cpu M] [--standby-cpu K] [--trace CSV] [--stall-every N --stall-us U] --json OUT");
+  io::ToolArgs args("rsi-bench", common.rest, "usage: rsi-bench [--config FILE] [--set k=v]... [--cycles N] [--period-us P] [--stress] [--cpu N] [--robot-cpu M] [--robot-prio R] [--standby-cpu K] [--trace CSV] [--stall-every N --stall-us U] --json OUT");
   const auto cycles = static_cast<uint64_t>(args.integer("--cycles", 100000));
   const auto period_us = args.integer("--period-us", 4000);
   const bool stress = args.flag("--stress");
@@ -337,6 +337,7 @@ int main(int argc, char** argv) {
   const int cpu_arg = static_cast<int>(args.integer("--cpu", -2));
   const int robot_cpu_arg = static_cast<int>(args.integer("--robot-cpu", -2));
   const int standby_cpu_arg = static_cast<int>(args.integer("--standby-cpu", -2));
+  const int robot_prio_arg = static_cast<int>(args.integer("--robot-prio", -2));
   const std::string json_out = args.value("--json");
   const std::string trace_out = args.value("--trace");
   // Fault injection: every N cycles the endpoint's thread stops U us in the middle of a cycle
@@ -384,7 +385,11 @@ int main(int argc, char** argv) {
   std::atomic<bool> floor_run{true};
   std::thread floor_thread([&] { floorAnswerer(floor_fd, floor_run, prio, cpu, period_ns,
                                                        static_cast<int64_t>(cfg.rsi.busy_poll_us) * 1000); });
-  const int robot_prio = prio > 0 ? std::min(99, prio + 5) : 0;
+  // The harness is a separate machine in a real cell: on the CPU it shares with the standby it runs
+  // below the endpoint's threads (SCHED_FIFO, above the stress load), so that its own work after a
+  // send (reading its transmit stamp, setting up its wait) never holds back the standby's answer.
+  // Its being preempted costs nothing: each cycle is timed from kernel stamps.
+  const int robot_prio = robot_prio_arg != -2 ? robot_prio_arg : prio > 5 ? prio - 5 : prio > 1 ? prio - 1 : 0;
   HarnessResult floor, ours, warm;
   floor.latency_ns.resize(cycles);
   ours.latency_ns.resize(cycles);
@@ -480,7 +485,7 @@ int main(int argc, char** argv) {
                             {"floor_harness_max_send_gap_us", static_cast<double>(floor.max_send_gap_ns) * 1e-3},
                             {"steal_ms_per_cpu", ours_steal},
                             {"floor_steal_ms_per_cpu", floor_steal},
-                            {"placement", {{"endpoint_cpu", cpu}, {"robot_cpu", robot_cpu}, {"standby_cpu", cfg.rsi.standby_cpu}, {"busy_poll_us", cfg.rsi.busy_poll_us}}},
+                            {"placement", {{"endpoint_cpu", cpu}, {"robot_cpu", robot_cpu}, {"robot_priority", robot_prio}, {"standby_cpu", cfg.rsi.standby_cpu}, {"busy_poll_us", cfg.rsi.busy_poll_us}}},
                             {"scheduling", sched}};
   std::ofstream(json_out) << j.dump(1) << "\n";
   if (!trace_out.empty()) {
