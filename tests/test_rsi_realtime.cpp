@@ -6,12 +6,35 @@
 #include <atomic>
 #include <chrono>
 #include <cstdlib>
+#include <mutex>
 #include <thread>
 #include <vector>
 
 #include "bench/alloc_counter.h"
 #include "kuka_rsi/rsi_endpoint.h"
 #include "rsi_peer.h"
+
+TEST_CASE("The counting hooks see an allocation and a lock in their window, and nothing outside it") {
+  // The zeros below mean something only if the hooks count at all.
+  static_assert(cell::bench::hooked(), "this test is built only where the hooks are");
+  // Called through a volatile pointer: the compiler may not elide these allocations.
+  void* (*volatile allocate)(std::size_t) = std::malloc;
+  std::mutex m;
+  cell::bench::startCounting();
+  void* a = allocate(64);
+  void* b = allocate(4096);
+  { std::lock_guard<std::mutex> g(m); }
+  cell::bench::stopCounting();
+  std::free(a);
+  std::free(b);
+  CHECK(cell::bench::allocations() == 2);
+  CHECK(cell::bench::mutexLocks() == 1);
+  void* c = allocate(64);
+  { std::lock_guard<std::mutex> g(m); }
+  std::free(c);
+  CHECK(cell::bench::allocations() == 2);
+  CHECK(cell::bench::mutexLocks() == 1);
+}
 
 TEST_CASE("The RSI thread allocates nothing and takes no lock after start - sleeping and busy polling, with and without a standby thread (covering held-up cycles)") {
   const int busy_poll_us = GENERATE(0, 400);

@@ -137,8 +137,12 @@ TEST_CASE("rsi-bench runs both answerers, counts every cycle and writes its trac
   REQUIRE(r.status == 0);
   const auto j = nlohmann::json::parse(slurp("/tmp/bincell_rsib.json"));
   CHECK(j["cycles"] == 400);
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  CHECK(j["allocations_after_start"].is_null());  // the sanitizer owns malloc: not counted, and says so
+#else
   CHECK(j["allocations_after_start"] == 0);
   CHECK(j["mutex_locks_after_start"] == 0);
+#endif
   // Every cycle is answered in time or counted missed (a busy test machine may take a few away).
   CHECK(j["missed"].get<int>() <= 20);
   CHECK(j["endpoint_answered"].get<int>() >= 400 + 200 - 20);  // the measured run and the warm-up

@@ -467,8 +467,9 @@ int main(int argc, char** argv) {
                             {"floor_missed", floor.missed},
                             {"missed_while_harness_frozen", missedWhileHarnessFrozen(ours, period_ns)},
                             {"floor_missed_while_harness_frozen", missedWhileHarnessFrozen(floor, period_ns)},
-                            {"allocations_after_start", allocs},
-                            {"mutex_locks_after_start", locks},
+                            // null in a sanitizer build, where the counting hooks cannot be
+                            {"allocations_after_start", bench::hooked() ? nlohmann::json(allocs) : nlohmann::json(nullptr)},
+                            {"mutex_locks_after_start", bench::hooked() ? nlohmann::json(locks) : nlohmann::json(nullptr)},
                             {"endpoint_answered", h.answered},
                             {"endpoint_busy_polled", h.busy_polled},
                             {"endpoint_standby_answered", h.standby_answered},

@@ -6,14 +6,18 @@
 #include <atomic>
 #include <cstddef>
 
+namespace {
+std::atomic<bool> g_counting{false};
+std::atomic<uint64_t> g_allocs{0};
+std::atomic<uint64_t> g_locks{0};
+}  // namespace
+
+#if CELL_BENCH_HOOKS
 extern "C" void* __libc_malloc(size_t);
 extern "C" void* __libc_calloc(size_t, size_t);
 extern "C" void* __libc_realloc(void*, size_t);
 
 namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<uint64_t> g_allocs{0};
-std::atomic<uint64_t> g_locks{0};
 using LockFn = int (*)(pthread_mutex_t*);
 LockFn realLock() {
   static LockFn fn = reinterpret_cast<LockFn>(dlsym(RTLD_NEXT, "pthread_mutex_lock"));
@@ -40,13 +44,16 @@ extern "C" int pthread_mutex_lock(pthread_mutex_t* m) {
   count(g_locks);
   return realLock()(m);
 }
+#endif
 
 namespace cell::bench {
 void startCounting() {
-  realLock();
+#if CELL_BENCH_HOOKS
+  realLock();  // resolved before the window: dlsym may allocate
+#endif
   g_allocs.store(0);
   g_locks.store(0);
-  g_counting.store(true);
+  g_counting.store(hooked());
 }
 void stopCounting() { g_counting.store(false); }
 uint64_t allocations() { return g_allocs.load(); }
