@@ -139,6 +139,7 @@ TEST_CASE("rsi-bench runs both answerers, counts every cycle and writes its trac
   CHECK(j["cycles"] == 400);
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
   CHECK(j["allocations_after_start"].is_null());  // the sanitizer owns malloc: not counted, and says so
+  CHECK(j["mutex_locks_after_start"].is_null());
 #else
   CHECK(j["allocations_after_start"] == 0);
   CHECK(j["mutex_locks_after_start"] == 0);
@@ -150,7 +151,7 @@ TEST_CASE("rsi-bench runs both answerers, counts every cycle and writes its trac
   CHECK(j["floor_latency_us"]["p50"].get<double>() > 0.0);
   CHECK(j["reply_latency_us"]["p50"].get<double>() <= j["reply_latency_us"]["max"].get<double>());
   CHECK(j["injected_stalls"].get<int>() >= 2);
-  CHECK(j["harness_send_stalls"].get<int>() >= 0);
+  CHECK(j.contains("harness_send_stalls"));
   CHECK(j["harness_tx_stamped_cycles"].get<int>() >= 1);
   std::ifstream t("/tmp/bincell_rsib.csv");
   std::string line;

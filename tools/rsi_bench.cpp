@@ -467,7 +467,7 @@ int main(int argc, char** argv) {
                             {"floor_missed", floor.missed},
                             {"missed_while_harness_frozen", missedWhileHarnessFrozen(ours, period_ns)},
                             {"floor_missed_while_harness_frozen", missedWhileHarnessFrozen(floor, period_ns)},
-                            // null in a sanitizer build, where the counting hooks cannot be
+                            // null in a sanitizer build: the sanitizer owns malloc, so there are no counting hooks
                             {"allocations_after_start", bench::hooked() ? nlohmann::json(allocs) : nlohmann::json(nullptr)},
                             {"mutex_locks_after_start", bench::hooked() ? nlohmann::json(locks) : nlohmann::json(nullptr)},
                             {"endpoint_answered", h.answered},
