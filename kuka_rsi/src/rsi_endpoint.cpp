@@ -479,12 +479,13 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
     else if (step != ipoc_step_) ++h_.ipoc_gaps;
   }
   last_ipoc_ = ipoc;
-  ++fresh_;
+  const uint64_t fresh = fresh_.load(std::memory_order_relaxed) + 1;  // one writer: no read-modify-write
+  fresh_.store(fresh, std::memory_order_relaxed);
   uint64_t turn = 0;  // this cycle's turn_ (0: no cover)
   if (cover_ns_ > 0) {
-    turn = fresh_ << 2;
+    turn = fresh << 2;
     PendingCycle p;
-    p.seq = fresh_;
+    p.seq = fresh;
     p.session = rt_.session;
     p.addr = static_cast<const sockaddr_in*>(src)->sin_addr.s_addr;
     p.port = static_cast<const sockaddr_in*>(src)->sin_port;
@@ -493,12 +494,11 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
     pending_.store(p);
     turn_.store(turn | kPending, std::memory_order_release);
   }
-  if (stall_at_.load(std::memory_order_acquire) == fresh_) {  // fault injection (tests)
+  if (stall_at_.load(std::memory_order_acquire) == fresh) {  // fault injection (tests)
     const int us = stall_us_.load(std::memory_order_relaxed);
     const timespec stall{us / 1'000'000, (us % 1'000'000) * 1000L};
     ::nanosleep(&stall, nullptr);
   }
-  seq_now_.store(fresh_, std::memory_order_relaxed);
   // What the robot holds if this cycle is covered: the step is taken back (see below).
   const std::array<double, 6> corr_before = last_corr_;
   const std::array<double, 6> commanded_before = rt_.commanded;

@@ -162,7 +162,7 @@ class RsiEndpoint {
   /// stops for stall_us in the middle of it, as a core taken away would.
   void injectStall(uint64_t nth_cycle, int stall_us) noexcept {
     stall_us_.store(stall_us, std::memory_order_relaxed);
-    stall_at_.store(seq_now_.load(std::memory_order_relaxed) + nth_cycle, std::memory_order_release);
+    stall_at_.store(fresh_.load(std::memory_order_relaxed) + nth_cycle, std::memory_order_release);
   }
 
  private:
@@ -261,9 +261,9 @@ class RsiEndpoint {
     char prefix[1000] = {};
   };
   int64_t cover_ns_ = 0;  ///< 0: no cover
-  uint64_t fresh_ = 0;    ///< the holder's count of fresh cycles
+  /// The count of fresh cycles: written by the claim's holder only, read by injectStall().
+  std::atomic<uint64_t> fresh_{0};
   std::atomic<uint64_t> turn_{kSent};
-  std::atomic<uint64_t> seq_now_{0};
   SeqLock<PendingCycle> pending_;
   SeqLock<HoldAnswer> hold_answer_;
   std::atomic<uint64_t> covered_{0};       ///< cover answers sent
