@@ -1,8 +1,9 @@
 // rsi-bench: reply latency of the RSI endpoint against a minimal answerer measured in the same
 // run and harness. A robot harness (SCHED_FIFO when permitted) sends one <Rob> per period from
 // absolute deadlines over loopback UDP and times each answer; --stress loads both cores with
-// busy threads of lower priority. Allocations in the endpoint's window are counted by hooks.
+// busy threads of lower priority (busy --stress-duty percent of each 10 ms). Allocations in the endpoint's window are counted by hooks.
 #include <arpa/inet.h>
+#include <fcntl.h>
 #include <linux/errqueue.h>
 #include <linux/net_tstamp.h>
 #include <netinet/in.h>
@@ -289,6 +290,109 @@ nlohmann::json stealSince(const std::vector<double>& before) {
   return j;
 }
 
+// The --stress load: one busy thread per core, pinned, at normal priority (below every real-time
+// thread), busy `duty` percent of each 10 ms. Each thread also watches its own clock between
+// bursts of work: a gap that the guest's scheduler did not give to another thread (the thread's
+// run delay in /proc/thread-self/schedstat did not grow by it) is time its whole CPU was stopped,
+// by the hypervisor or in an interrupt. Such stops of 1 ms and more are counted per CPU; gaps
+// while the thread was preempted are not seen, so the counts are a lower bound.
+class StressLoad {
+ public:
+  struct Stops {
+    uint64_t over_1ms = 0, over_period = 0;  // period: the RSI cycle; no answer beats such a stop
+    int64_t total_ns = 0, max_ns = 0;
+  };
+
+  StressLoad(unsigned n, int duty_pct, int64_t period_ns) : cpus_(n) {
+    for (unsigned i = 0; i < n; ++i) threads_.emplace_back([this, i, duty_pct, period_ns] { run(i, duty_pct, period_ns); });
+  }
+  ~StressLoad() { stop(); }
+  void stop() {
+    run_.store(false);
+    for (auto& t : threads_)
+      if (t.joinable()) t.join();
+  }
+  std::vector<Stops> stops() const {
+    std::vector<Stops> out(cpus_.size());
+    for (std::size_t i = 0; i < cpus_.size(); ++i) {
+      out[i].over_1ms = cpus_[i].over_1ms.load();
+      out[i].over_period = cpus_[i].over_period.load();
+      out[i].total_ns = cpus_[i].total_ns.load();
+      out[i].max_ns = cpus_[i].max_ns.load();
+    }
+    return out;
+  }
+  // Per CPU between two snapshots (max: the largest seen up to the second).
+  static nlohmann::json since(const std::vector<Stops>& a, const std::vector<Stops>& b) {
+    if (b.empty()) return nullptr;
+    nlohmann::json over1 = nlohmann::json::array(), overp = nlohmann::json::array(), total = nlohmann::json::array(),
+                   mx = nlohmann::json::array();
+    for (std::size_t i = 0; i < b.size(); ++i) {
+      over1.push_back(b[i].over_1ms - a[i].over_1ms);
+      overp.push_back(b[i].over_period - a[i].over_period);
+      total.push_back(static_cast<double>(b[i].total_ns - a[i].total_ns) * 1e-6);
+      mx.push_back(static_cast<double>(b[i].max_ns) * 1e-3);
+    }
+    return {{"over_1ms", over1}, {"over_period", overp}, {"total_ms", total}, {"max_us_so_far", mx}};
+  }
+
+ private:
+  struct Cpu {
+    std::atomic<uint64_t> over_1ms{0}, over_period{0};
+    std::atomic<int64_t> total_ns{0}, max_ns{0};
+  };
+  static int64_t runDelayNs(int fd) {
+    char b[96];
+    const ssize_t n = ::pread(fd, b, sizeof b - 1, 0);
+    if (n <= 0) return -1;
+    b[n] = 0;
+    unsigned long long exec = 0, delay = 0;
+    return std::sscanf(b, "%llu %llu", &exec, &delay) == 2 ? static_cast<int64_t>(delay) : -1;
+  }
+  void run(unsigned i, int duty_pct, int64_t period_ns) {
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    CPU_SET(i % std::max(1u, std::thread::hardware_concurrency()), &set);
+    pthread_setaffinity_np(pthread_self(), sizeof set, &set);
+    const int fd = ::open("/proc/thread-self/schedstat", O_RDONLY | O_CLOEXEC);
+    constexpr int64_t kSlot = 10'000'000, kSeen = 50'000, kStop = 1'000'000;
+    const int64_t busy = kSlot * duty_pct / 100;
+    Cpu& c = cpus_[i];
+    volatile double x = 1.0;
+    int64_t delay = fd >= 0 ? runDelayNs(fd) : -1;
+    int64_t slot = nowNs(), prev = slot;
+    while (run_.load(std::memory_order_relaxed)) {
+      for (int k = 0; k < 64; ++k) x = std::sqrt(x + 1.0);
+      int64_t t = nowNs();
+      if (t - prev > kSeen && delay >= 0) {
+        const int64_t d = runDelayNs(fd);
+        const int64_t stopped = (t - prev) - (d - delay);  // not given to another thread
+        delay = d;
+        if (stopped >= kStop) {
+          c.over_1ms.fetch_add(1, std::memory_order_relaxed);
+          if (stopped >= period_ns) c.over_period.fetch_add(1, std::memory_order_relaxed);
+          c.total_ns.fetch_add(stopped, std::memory_order_relaxed);
+          if (stopped > c.max_ns.load(std::memory_order_relaxed)) c.max_ns.store(stopped, std::memory_order_relaxed);
+        }
+        t = nowNs();
+      }
+      if (busy < kSlot && t - slot >= busy) {
+        const int64_t wake = slot + kSlot;
+        const timespec ts{static_cast<time_t>(wake / 1'000'000'000), static_cast<long>(wake % 1'000'000'000)};
+        ::clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr);
+        t = nowNs();
+        slot = t > wake + kSlot ? t : wake;  // far behind (after a stop): the next slot starts now
+        if (delay >= 0) delay = runDelayNs(fd);
+      }
+      prev = t;
+    }
+    if (fd >= 0) ::close(fd);
+  }
+  std::atomic<bool> run_{true};
+  std::vector<Cpu> cpus_;
+  std::vector<std::thread> threads_;
+};
+
 // A send() of the harness's that took longer than this held its packet back in the harness's own
 // kernel for a part of the cycle that no answerer can make up.
 int64_t sendStallNs(int64_t period_ns) { return period_ns / 4; }
@@ -327,10 +431,14 @@ nlohmann::json percentiles(const std::vector<int64_t>& v) {
 
 int main(int argc, char** argv) {
   auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("rsi-bench", common.rest, "usage: rsi-bench [--config FILE] [--set k=v]... [--cycles N] [--period-us P] [--stress] [--cpu N] [--robot-cpu M] [--robot-prio R] [--standby-cpu K] [--trace CSV] [--stall-every N --stall-us U] --json OUT");
+  io::ToolArgs args("rsi-bench", common.rest, "usage: rsi-bench [--config FILE] [--set k=v]... [--cycles N] [--period-us P] [--stress [--stress-duty PCT]] [--cpu N] [--robot-cpu M] [--robot-prio R] [--standby-cpu K] [--trace CSV] [--stall-every N --stall-us U] --json OUT");
   const auto cycles = static_cast<uint64_t>(args.integer("--cycles", 100000));
   const auto period_us = args.integer("--period-us", 4000);
   const bool stress = args.flag("--stress");
+  // Busy 90 % of the time by default: on a VM, a guest that keeps every vCPU busy all the time runs
+  // into the host's CPU quota, which stops a whole vCPU for milliseconds whatever the priority of
+  // the thread on it (cpu_stops in the JSON counts them); --stress-duty 100 measures that too.
+  const auto stress_duty = static_cast<int>(args.integer("--stress-duty", 90));
   // Placement: the harness stands in for the robot, a separate machine whose packets arrive from
   // the network, so by default it gets a CPU of its own and the endpoint (and the floor) another.
   const int ncpu = static_cast<int>(std::thread::hardware_concurrency());
@@ -346,6 +454,7 @@ int main(int argc, char** argv) {
   const auto stall_us = static_cast<int>(args.integer("--stall-us", 6000));  // per-cycle CSV of both runs, for a look at the tail
   args.finish();
   if (json_out.empty()) args.die("--json OUT is required");
+  if (stress_duty < 1 || stress_duty > 100) args.die("--stress-duty must be 1..100 (percent of each 10 ms the load is busy)");
   if (common.log_level.empty()) common.overrides.push_back("logging.level=warn");
   CellConfig cfg = loadConfigOrExit(common, "rsi-bench");
   cfg.rsi.listen_address = "127.0.0.1";
@@ -368,17 +477,7 @@ int main(int argc, char** argv) {
   const int64_t period_ns = period_us * 1000;
   const int prio = cfg.rsi.rt_priority;
 
-  std::atomic<bool> stress_run{true};
-  std::vector<std::thread> load;
-  if (stress) {
-    // Busy threads at normal (lower) priority on every core, bounded by the run.
-    for (unsigned i = 0; i < std::max(2u, std::thread::hardware_concurrency()); ++i) {
-      load.emplace_back([&stress_run] {
-        volatile double x = 1.0;
-        while (stress_run.load(std::memory_order_relaxed)) x = std::sqrt(x + 1.0);
-      });
-    }
-  }
+  StressLoad load(stress ? std::max(2u, std::thread::hardware_concurrency()) : 0u, stress_duty, period_ns);
   // Floor first.
   int floor_port = 0;
   const int floor_fd = udpSocket(&floor_port);
@@ -401,8 +500,10 @@ int main(int argc, char** argv) {
     h->send_call_ns.resize(h->latency_ns.size());
   }
   const auto steal0 = stealMs();
+  const auto stops0 = load.stops();
   robot(floor_port, cycles, period_ns, robot_prio, robot_cpu, floor);
   const nlohmann::json floor_steal = stealSince(steal0);
+  const nlohmann::json floor_stops = StressLoad::since(stops0, load.stops());
   floor_run.store(false);
   floor_thread.join();
   ::close(floor_fd);
@@ -437,6 +538,7 @@ int main(int argc, char** argv) {
     }
   });
   const auto steal1 = stealMs();
+  const auto stops1 = load.stops();
   bench::startCounting();
   robot(ep.port(), cycles, period_ns, robot_prio, robot_cpu, ours);
   bench::stopCounting();
@@ -445,13 +547,13 @@ int main(int argc, char** argv) {
   draining.store(false);
   drain.join();
   const nlohmann::json ours_steal = stealSince(steal1);
+  const nlohmann::json ours_stops = StressLoad::since(stops1, load.stops());
   const uint64_t allocs = bench::allocations();
   const uint64_t locks = bench::mutexLocks();
   const auto h = ep.health();
   const std::string sched = ep.schedulingReport();
   ep.stop();
-  stress_run.store(false);
-  for (auto& t : load) t.join();
+  load.stop();
 
   const nlohmann::json ro = percentiles(ours.latency_ns);
   const nlohmann::json rf = percentiles(floor.latency_ns);
@@ -486,6 +588,9 @@ int main(int argc, char** argv) {
                             {"floor_harness_max_send_gap_us", static_cast<double>(floor.max_send_gap_ns) * 1e-3},
                             {"steal_ms_per_cpu", ours_steal},
                             {"floor_steal_ms_per_cpu", floor_steal},
+                            {"cpu_stops", ours_stops},
+                            {"floor_cpu_stops", floor_stops},
+                            {"stress_duty_pct", stress ? nlohmann::json(stress_duty) : nlohmann::json(nullptr)},
                             {"placement", {{"endpoint_cpu", cpu}, {"robot_cpu", robot_cpu}, {"robot_priority", robot_prio}, {"standby_cpu", cfg.rsi.standby_cpu}, {"busy_poll_us", cfg.rsi.busy_poll_us}}},
                             {"scheduling", sched}};
   std::ofstream(json_out) << j.dump(1) << "\n";
