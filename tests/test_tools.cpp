@@ -6,7 +6,10 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+#include <signal.h>
+#include <spawn.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <thread>
@@ -161,6 +164,37 @@ TEST_CASE("rsi-bench runs both answerers, counts every cycle and writes its trac
   while (std::getline(t, line)) (line.rfind("floor,", 0) == 0 ? floor_rows : ours_rows)++;
   CHECK(floor_rows == 400);
   CHECK(ours_rows == 400);
+}
+
+TEST_CASE("rsi-bench --stress counts a stop of its CPUs: the whole process stopped 40 ms is seen on every core") {
+  CHECK(run(kBin + "/rsi-bench --stress --stress-duty 0 --json /tmp/bincell_rsis.json").status == 2);
+  CHECK(run(kBin + "/rsi-bench --stress --stress-duty 101 --json /tmp/bincell_rsis.json").status == 2);
+  std::remove("/tmp/bincell_rsis.json");
+  // 750 cycles (3 s) of each answerer; SIGSTOP stops every thread at once, as a host taking the
+  // vCPUs away does: the load threads see the time pass without any thread of the guest given it.
+  const std::string bin = kBin + "/rsi-bench";
+  const char* argv[] = {bin.c_str(), "--cycles", "750", "--stress", "--stress-duty", "100", "--json", "/tmp/bincell_rsis.json", nullptr};
+  pid_t pid = -1;
+  REQUIRE(posix_spawn(&pid, bin.c_str(), nullptr, nullptr, const_cast<char* const*>(argv), environ) == 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  REQUIRE(::kill(pid, SIGSTOP) == 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(40));
+  REQUIRE(::kill(pid, SIGCONT) == 0);
+  int st = 0;
+  REQUIRE(::waitpid(pid, &st, 0) == pid);
+  REQUIRE(WIFEXITED(st));
+  REQUIRE(WEXITSTATUS(st) == 0);
+  const auto j = nlohmann::json::parse(slurp("/tmp/bincell_rsis.json"));
+  CHECK(j["stress_duty_pct"] == 100);
+  const auto& stops = j["cpu_stops"];
+  const auto ncpu = std::max(2u, std::thread::hardware_concurrency());
+  REQUIRE(stops["max_us_so_far"].size() == ncpu);
+  CHECK(j["floor_cpu_stops"]["over_1ms"].size() == ncpu);
+  for (std::size_t i = 0; i < ncpu; ++i) {
+    INFO("cpu " << i);
+    CHECK(stops["max_us_so_far"][i].get<double>() >= 30'000.0);
+    CHECK(stops["max_us_so_far"][i].get<double>() < 2'000'000.0);
+  }
 }
 
 TEST_CASE("rsi-probe in axis and cartesian mode against mock-krc in the same mode - and a tag mismatch is seen") {
