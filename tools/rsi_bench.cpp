@@ -1,7 +1,8 @@
 // rsi-bench: reply latency of the RSI endpoint against a minimal answerer measured in the same
 // run and harness. A robot harness (SCHED_FIFO when permitted) sends one <Rob> per period from
 // absolute deadlines over loopback UDP and times each answer; --stress loads both cores with
-// busy threads of lower priority (busy --stress-duty percent of each 10 ms). Allocations in the endpoint's window are counted by hooks.
+// busy threads of lower priority (busy --stress-duty percent of each 10 ms). Allocations in the
+// endpoint's window are counted by hooks.
 #include <arpa/inet.h>
 #include <fcntl.h>
 #include <linux/errqueue.h>
