@@ -25,6 +25,7 @@ cell_add_test(test_perception SOURCES test_perception_stages.cpp test_perception
 # perception/src: the private neighbour lists are checked against a brute-force search.
 target_include_directories(test_perception PRIVATE ${PROJECT_SOURCE_DIR}/tools ${PROJECT_SOURCE_DIR}/perception/src)
 cell_add_test(test_tools SOURCES test_tools.cpp LIBS cell_controller nlohmann_json::nlohmann_json)
+target_include_directories(test_tools PRIVATE ${PROJECT_SOURCE_DIR}/tools)  # bench/alloc_counter.h
 add_dependencies(test_tools cell-controller cell-perceive cell-sim-scene bench-fit bench-accuracy rsi-bench rsi-probe mock-krc fit-radius-prior fit-uncertainty)
 cell_add_test(test_rsi SOURCES test_rsi_message.cpp test_rsi_endpoint.cpp test_kinematics.cpp test_rsi_axis.cpp LIBS cell_kuka_rsi)
 # The allocation and lock hooks replace malloc: not under the sanitizers, which own malloc.

@@ -16,6 +16,7 @@
 
 #include <random>
 
+#include "bench/alloc_counter.h"  // hooked(): whether rsi-bench counts in this build
 #include "common/rng.h"
 #include "controller/config_loader.h"
 
@@ -140,13 +141,13 @@ TEST_CASE("rsi-bench runs both answerers, counts every cycle and writes its trac
   REQUIRE(r.status == 0);
   const auto j = nlohmann::json::parse(slurp("/tmp/bincell_rsib.json"));
   CHECK(j["cycles"] == 400);
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-  CHECK(j["allocations_after_start"].is_null());  // the sanitizer owns malloc: not counted, and says so
-  CHECK(j["mutex_locks_after_start"].is_null());
-#else
-  CHECK(j["allocations_after_start"] == 0);
-  CHECK(j["mutex_locks_after_start"] == 0);
-#endif
+  if (cell::bench::hooked()) {
+    CHECK(j["allocations_after_start"] == 0);
+    CHECK(j["mutex_locks_after_start"] == 0);
+  } else {  // a sanitizer owns malloc: not counted, and the JSON says so
+    CHECK(j["allocations_after_start"].is_null());
+    CHECK(j["mutex_locks_after_start"].is_null());
+  }
   // Every cycle is answered in time or counted missed (a busy test machine may take a few away).
   CHECK(j["missed"].get<int>() <= 20);
   CHECK(j["endpoint_answered"].get<int>() >= 400 + 200 - 20);  // the measured run and the warm-up
@@ -186,14 +187,18 @@ TEST_CASE("rsi-bench --stress counts a stop of its CPUs: the whole process stopp
   REQUIRE(WEXITSTATUS(st) == 0);
   const auto j = nlohmann::json::parse(slurp("/tmp/bincell_rsis.json"));
   CHECK(j["stress_duty_pct"] == 100);
-  const auto& stops = j["cpu_stops"];
-  const auto ncpu = std::max(2u, std::thread::hardware_concurrency());
-  REQUIRE(stops["max_us_so_far"].size() == ncpu);
-  CHECK(j["floor_cpu_stops"]["over_1ms"].size() == ncpu);
+  // Each window counts its own stops; the stop lands in the floor's (or, on a slow start, in ours).
+  const auto& floor = j["floor_cpu_stops"];
+  const auto& ours = j["cpu_stops"];
+  const auto ncpu = std::max(1u, std::thread::hardware_concurrency());
+  REQUIRE(floor["max_us"].size() == ncpu);
+  REQUIRE(ours["max_us"].size() == ncpu);
   for (std::size_t i = 0; i < ncpu; ++i) {
     INFO("cpu " << i);
-    CHECK(stops["max_us_so_far"][i].get<double>() >= 30'000.0);
-    CHECK(stops["max_us_so_far"][i].get<double>() < 2'000'000.0);
+    const double longest = std::max(floor["max_us"][i].get<double>(), ours["max_us"][i].get<double>());
+    CHECK(longest >= 30'000.0);
+    CHECK(longest < 2'000'000.0);
+    CHECK(floor["over_1ms"][i].get<int>() + ours["over_1ms"][i].get<int>() >= 1);
   }
 }
 

@@ -299,11 +299,6 @@ nlohmann::json stealSince(const std::vector<double>& before) {
 // while the thread was preempted are not seen, so the counts are a lower bound.
 class StressLoad {
  public:
-  struct Stops {
-    uint64_t over_1ms = 0, over_period = 0;  // period: the RSI cycle; no answer beats such a stop
-    int64_t total_ns = 0, max_ns = 0;
-  };
-
   StressLoad(unsigned n, int duty_pct, int64_t period_ns) : cpus_(n) {
     for (unsigned i = 0; i < n; ++i) threads_.emplace_back([this, i, duty_pct, period_ns] { run(i, duty_pct, period_ns); });
   }
@@ -313,28 +308,18 @@ class StressLoad {
     for (auto& t : threads_)
       if (t.joinable()) t.join();
   }
-  std::vector<Stops> stops() const {
-    std::vector<Stops> out(cpus_.size());
-    for (std::size_t i = 0; i < cpus_.size(); ++i) {
-      out[i].over_1ms = cpus_[i].over_1ms.load();
-      out[i].over_period = cpus_[i].over_period.load();
-      out[i].total_ns = cpus_[i].total_ns.load();
-      out[i].max_ns = cpus_[i].max_ns.load();
-    }
-    return out;
-  }
-  // Per CPU between two snapshots (max: the largest seen up to the second).
-  static nlohmann::json since(const std::vector<Stops>& a, const std::vector<Stops>& b) {
-    if (b.empty()) return nullptr;
+  // The stops per CPU since the last call (null without a load), and a fresh count from here.
+  nlohmann::json take() {
+    if (cpus_.empty()) return nullptr;
     nlohmann::json over1 = nlohmann::json::array(), overp = nlohmann::json::array(), total = nlohmann::json::array(),
                    mx = nlohmann::json::array();
-    for (std::size_t i = 0; i < b.size(); ++i) {
-      over1.push_back(b[i].over_1ms - a[i].over_1ms);
-      overp.push_back(b[i].over_period - a[i].over_period);
-      total.push_back(static_cast<double>(b[i].total_ns - a[i].total_ns) * 1e-6);
-      mx.push_back(static_cast<double>(b[i].max_ns) * 1e-3);
+    for (Cpu& c : cpus_) {
+      over1.push_back(c.over_1ms.exchange(0));
+      overp.push_back(c.over_period.exchange(0));
+      total.push_back(static_cast<double>(c.total_ns.exchange(0)) * 1e-6);
+      mx.push_back(static_cast<double>(c.max_ns.exchange(0)) * 1e-3);
     }
-    return {{"over_1ms", over1}, {"over_period", overp}, {"total_ms", total}, {"max_us_so_far", mx}};
+    return {{"over_1ms", over1}, {"over_period", overp}, {"total_ms", total}, {"max_us", mx}};
   }
 
  private:
@@ -353,7 +338,7 @@ class StressLoad {
   void run(unsigned i, int duty_pct, int64_t period_ns) {
     cpu_set_t set;
     CPU_ZERO(&set);
-    CPU_SET(i % std::max(1u, std::thread::hardware_concurrency()), &set);
+    CPU_SET(i, &set);
     pthread_setaffinity_np(pthread_self(), sizeof set, &set);
     const int fd = ::open("/proc/thread-self/schedstat", O_RDONLY | O_CLOEXEC);
     constexpr int64_t kSlot = 10'000'000, kSeen = 50'000, kStop = 1'000'000;
@@ -478,7 +463,7 @@ int main(int argc, char** argv) {
   const int64_t period_ns = period_us * 1000;
   const int prio = cfg.rsi.rt_priority;
 
-  StressLoad load(stress ? std::max(2u, std::thread::hardware_concurrency()) : 0u, stress_duty, period_ns);
+  StressLoad load(stress ? std::max(1u, std::thread::hardware_concurrency()) : 0u, stress_duty, period_ns);
   // Floor first.
   int floor_port = 0;
   const int floor_fd = udpSocket(&floor_port);
@@ -501,10 +486,10 @@ int main(int argc, char** argv) {
     h->send_call_ns.resize(h->latency_ns.size());
   }
   const auto steal0 = stealMs();
-  const auto stops0 = load.stops();
+  load.take();  // from here: the floor's
   robot(floor_port, cycles, period_ns, robot_prio, robot_cpu, floor);
   const nlohmann::json floor_steal = stealSince(steal0);
-  const nlohmann::json floor_stops = StressLoad::since(stops0, load.stops());
+  const nlohmann::json floor_stops = load.take();
   floor_run.store(false);
   floor_thread.join();
   ::close(floor_fd);
@@ -539,7 +524,7 @@ int main(int argc, char** argv) {
     }
   });
   const auto steal1 = stealMs();
-  const auto stops1 = load.stops();
+  load.take();  // from here: ours (the warm-up's are dropped)
   bench::startCounting();
   robot(ep.port(), cycles, period_ns, robot_prio, robot_cpu, ours);
   bench::stopCounting();
@@ -548,7 +533,7 @@ int main(int argc, char** argv) {
   draining.store(false);
   drain.join();
   const nlohmann::json ours_steal = stealSince(steal1);
-  const nlohmann::json ours_stops = StressLoad::since(stops1, load.stops());
+  const nlohmann::json ours_stops = load.take();
   const uint64_t allocs = bench::allocations();
   const uint64_t locks = bench::mutexLocks();
   const auto h = ep.health();
