@@ -2,7 +2,9 @@
 add_library(cell_kuka_rsi STATIC
   src/rsi_parser.cpp
   src/rsi_writer.cpp
+  src/sen_parser.cpp
   src/trajectory.cpp
+  src/rsi_cycle.cpp
   src/rsi_endpoint.cpp
   src/sim_robot.cpp
   src/kinematics.cpp)

@@ -27,7 +27,7 @@ target_include_directories(test_perception PRIVATE ${PROJECT_SOURCE_DIR}/tools $
 cell_add_test(test_tools SOURCES test_tools.cpp LIBS cell_controller nlohmann_json::nlohmann_json)
 target_include_directories(test_tools PRIVATE ${PROJECT_SOURCE_DIR}/tools)  # bench/alloc_counter.h
 add_dependencies(test_tools cell-controller cell-perceive cell-sim-scene bench-fit bench-accuracy rsi-bench rsi-probe mock-krc fit-radius-prior fit-uncertainty)
-cell_add_test(test_rsi SOURCES test_rsi_message.cpp test_rsi_endpoint.cpp test_kinematics.cpp test_rsi_axis.cpp LIBS cell_kuka_rsi)
+cell_add_test(test_rsi SOURCES test_rsi_message.cpp test_rsi_cycle.cpp test_rsi_endpoint.cpp test_kinematics.cpp test_rsi_axis.cpp LIBS cell_kuka_rsi)
 # The allocation and lock hooks replace malloc: not under the sanitizers, which own malloc.
 if(NOT CMAKE_CXX_FLAGS MATCHES "sanitize")
   cell_add_test(test_rsi_realtime SOURCES test_rsi_realtime.cpp ${PROJECT_SOURCE_DIR}/tools/bench/alloc_counter.cpp LIBS cell_kuka_rsi ${CMAKE_DL_LIBS})

@@ -39,7 +39,7 @@ double rotDeg(const Pose& a, const Pose& b) { return rad2deg(Eigen::AngleAxisd(a
 
 // Drive a lockstep cell until the trajectory is done and the arm has settled.
 void runTo(ManualClock& clock, RsiEndpoint& ep, uint64_t id) {
-  for (int i = 0; i < 20000 && !(ep.state().trajectory_id == id && (ep.state().trajectory_done || ep.state().trajectory_aborted)); ++i)
+  for (int i = 0; i < 20000 && !(ep.state().trajectory_id == id && (ep.state().trajectory_done || ep.state().trajectory_failed)); ++i)
     clock.sleepUntilNs(clock.nowNs() + 4'000'000);
   clock.sleepUntilNs(clock.nowNs() + 400'000'000);
 }
@@ -102,7 +102,7 @@ TEST_CASE("Axis mode: the default tag is AK and a Cartesian plan is executed in 
   CHECK(ep.health().missing_axis == 0);
 }
 
-TEST_CASE("Axis mode: AKorr tag and the per-axis step clamp as the robot sees them") {
+TEST_CASE("Axis mode: AKorr tag, and a path planned below the per-axis step limit as the robot sees it") {
   RsiConfig c = rosStyleAxis();
   c.correction_tag = "AKorr";
   c.limits.max_axis_step_deg = 0.1;
@@ -136,13 +136,16 @@ TEST_CASE("Axis mode: AKorr tag and the per-axis step clamp as the robot sees th
     }
   }
   CHECK(max_step <= 0.1 + 1e-6);
-  CHECK(max_step > 0.05);  // it did move, at the clamp
-  CHECK(ep.health().clamped_steps > 0);
+  CHECK(max_step > 0.05);  // it did move, close to the limit
+  // The joints' step limit slowed the whole path down when it was handed over: the clamp is a
+  // guard and never shaped it.
+  CHECK(ep.health().clamped_steps == 0);
 }
 
 TEST_CASE("Axis mode: a path through an unreachable pose is refused with the reason") {
   ManualClock clock(0);
-  const RsiConfig c = rosStyleAxis();
+  RsiConfig c = rosStyleAxis();
+  c.workspace_max_m[0] = 2.5;  // the box lets it through: the arm's reach refuses it
   RsiEndpoint ep(c, clock);
   ep.start();
   SimRobotConfig rc;
@@ -153,6 +156,9 @@ TEST_CASE("Axis mode: a path through an unreachable pose is refused with the rea
   const Pose far = poseFromKuka({1900, 0, 600, 0, 0, 180});
   CHECK(ep.sendTrajectory(&far, 1) == 0);
   CHECK(ep.lastRefusal().find("out_of_reach") != std::string::npos);
+  const Pose beyond_box = poseFromKuka({650, 0, 1500, 0, 0, 180});  // z above workspace_max_m 1.4
+  CHECK(ep.sendTrajectory(&beyond_box, 1) == 0);
+  CHECK(ep.lastRefusal().find("outside the workspace box") != std::string::npos);
   // Flange pointing straight along the forearm at home: A5 = 0, the wrist singularity.
   const Pose singular = ep.kinematics().forward({0, -90, 90, 0, 0, 0});
   CHECK(ep.sendTrajectory(&singular, 1) == 0);
@@ -161,22 +167,8 @@ TEST_CASE("Axis mode: a path through an unreachable pose is refused with the rea
   robot.join();
 }
 
-TEST_CASE("Axis mode: joint limits clamp the correction and packets without axis data hold") {
+TEST_CASE("Axis mode: packets without axis data hold") {
   RsiConfig c = rosStyleAxis();
-  c.kinematics.max_deg[0] = 10;
-  std::array<double, 6> prev{}, next{};
-  next[0] = 0.4;  // start A1 = 9.8: 10.2 would pass the limit
-  bool step = false, limit = false;
-  clampAxisCorrection({9.8, -90, 90, 0, 45, 0}, prev, next, c, step, limit);
-  CHECK(limit);
-  CHECK_FALSE(step);
-  CHECK(next[0] == Approx(0.2));
-  next = {2, 0, 0, 0, 0, std::nan("")};
-  clampAxisCorrection({0, -90, 90, 0, 45, 0}, prev, next, c, step, limit);
-  CHECK(step);
-  CHECK(next[0] == Approx(0.5));
-  CHECK(next[5] == 0.0);
-
   RsiEndpoint ep(c, steadyClock());
   ep.start();
   RsiPeer peer(ep.port());

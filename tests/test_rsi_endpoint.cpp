@@ -91,6 +91,46 @@ TEST_CASE("Packets from another address are dropped and counted") {
   CHECK(ep.health().packets == 0);
 }
 
+TEST_CASE("After the first valid packet only the robot's port is answered; a flood is drained a bounded batch at a time") {
+  RsiConfig c = testConfig();
+  c.link_timeout_ms = 5000;  // the stall below is not a lost link
+  RsiEndpoint ep(c, steadyClock());
+  ep.start();
+  RsiPeer robot(ep.port()), other(ep.port());  // the same address, two ports
+  robot.send(RsiPeer::rob(100));
+  REQUIRE(between(robot.recv(500), "<IPOC>", "</IPOC>") == "100");
+  // Another process on the robot's address: never answered, never sets anything, counted.
+  for (unsigned long long i = 0; i < 5; ++i) other.send(RsiPeer::rob(200 + i, 900));
+  CHECK(other.recv(100).empty());
+  waitFor([&] { return ep.health().dropped_foreign == 5; });
+  CHECK(ep.health().dropped_foreign == 5);
+  CHECK(ep.state().actual[0] == Approx(500));
+  robot.send(RsiPeer::rob(104));
+  CHECK(between(robot.recv(500), "<IPOC>", "</IPOC>") == "104");
+  // A flood queued while the RSI thread is held up (an injected 300 ms stall in the next cycle):
+  // each turn drains at most kMaxDrain datagrams, and the robot's next packet is answered.
+  ep.injectStall(1, 300000);
+  robot.send(RsiPeer::rob(108));
+  const auto t0 = std::chrono::steady_clock::now();
+  constexpr int kFlood = 2 * kMaxDrain + 10;  // within the socket buffer: nothing lost in the kernel
+  for (int i = 0; i < kFlood; ++i) other.send(RsiPeer::rob(300 + static_cast<unsigned long long>(i)));
+  const bool queued_in_stall = std::chrono::steady_clock::now() - t0 < std::chrono::milliseconds(250);
+  robot.send(RsiPeer::rob(112));
+  std::string last;
+  for (std::string a = robot.recv(1000); !a.empty(); a = robot.recv(200)) last = a;
+  CHECK(between(last, "<IPOC>", "</IPOC>") == "112");
+  waitFor([&] { return ep.health().dropped_foreign == 5 + kFlood; });
+  CHECK(ep.health().dropped_foreign == 5 + kFlood);
+  CHECK(other.recv(50).empty());
+  if (queued_in_stall) CHECK(ep.health().drain_bounded >= 1);  // they were all queued at once
+  // After a lost link, a robot that comes back from another port starts a new session.
+  waitFor([&] { return !ep.state().link_up; }, 7000);
+  REQUIRE_FALSE(ep.state().link_up);
+  other.send(RsiPeer::rob(500, 650));
+  CHECK(between(other.recv(500), "<IPOC>", "</IPOC>") == "500");
+  CHECK(ep.state().start[0] == Approx(650));
+}
+
 TEST_CASE("Duplicated and reordered packets: each answered with its own IPOC / gaps counted - bursts answer the newest") {
   RsiEndpoint ep(testConfig(), steadyClock());
   ep.start();
@@ -212,38 +252,6 @@ TEST_CASE("Link loss mid-motion: hold / then a returning robot starts a new sess
   const std::string s = peer.recv(100);
   CHECK(s.find("<Stop>1</Stop>") != std::string::npos);
   CHECK(ep.sendTrajectory(&target, 1) == 0);  // stopping: no new motion
-}
-
-TEST_CASE("Corrections never exceed the step limit or leave the workspace (property test)") {
-  RsiConfig c;
-  c.limits.max_step_mm = 0.8;
-  c.limits.max_step_deg = 0.1;
-  c.workspace_min_m = {0.3, -0.4, 0.1};
-  c.workspace_max_m = {1.0, 0.4, 1.2};
-  Rng rng(17);
-  const std::array<double, 6> start{600, 0, 700, 0, 0, 180};
-  for (int run = 0; run < 200; ++run) {
-    std::array<double, 6> prev{};
-    for (int k = 0; k < 500; ++k) {
-      std::array<double, 6> next;
-      // Random wild targets, including jumps far outside the workspace and non-finite values.
-      for (std::size_t i = 0; i < 6; ++i) next[i] = rng.uniform(-3000, 3000);
-      if (k % 97 == 0) next[1] = std::numeric_limits<double>::infinity();
-      bool sc = false, wc = false;
-      clampCorrection(start, prev, next, c, sc, wc);
-      double d2 = 0;
-      for (std::size_t i = 0; i < 3; ++i) d2 += (next[i] - prev[i]) * (next[i] - prev[i]);
-      for (std::size_t i = 0; i < 3; ++i) {
-        REQUIRE(start[i] + next[i] >= c.workspace_min_m[i] * 1e3 - 1e-9);
-        REQUIRE(start[i] + next[i] <= c.workspace_max_m[i] * 1e3 + 1e-9);
-      }
-      // The workspace clamp may shorten a step further but never lengthen it beyond the limit
-      // unless the previous command was outside (it never is).
-      REQUIRE(std::sqrt(d2) <= c.limits.max_step_mm + 1e-9);
-      for (std::size_t i = 3; i < 6; ++i) REQUIRE(std::abs(next[i] - prev[i]) <= c.limits.max_step_deg + 1e-12);
-      prev = next;
-    }
-  }
 }
 
 TEST_CASE("Trajectories keep velocity / acceleration and jerk within the limits") {

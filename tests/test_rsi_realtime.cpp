@@ -54,6 +54,10 @@ TEST_CASE("The RSI thread allocates nothing and takes no lock after start - slee
   std::vector<std::string> packets;
   for (unsigned long long i = 0; i < 2000; ++i) packets.push_back(cell::test::RsiPeer::rob(1000 + 4 * i, 500.0 + 0.01 * static_cast<double>(i % 100), static_cast<int>(i % 3)));
   packets.push_back("<Rob><IPOC>1</IPOC><Broken");  // a malformed packet on the way
+  // Bad values on the way (two, below rsi.bad_packets_to_stop): held and counted, no allocation.
+  packets[300] = "<Rob><RIst X=\"inf\" Y=\"0\" Z=\"700\" A=\"0\" B=\"0\" C=\"180\"/><IPOC>2200</IPOC></Rob>";
+  packets[301] = "<Rob><RIst X=\"500\" Y=\"1e300\" Z=\"700\" A=\"0\" B=\"0\" C=\"180\"/><IPOC>2204</IPOC></Rob>";
+  cell::test::RsiPeer foreign(ep.port());  // the robot's address, another port: dropped
   char buf[2048];
   for (int i = 0; i < 50; ++i) {  // warm-up: first packets, start pose latched
     peer.send(packets[static_cast<std::size_t>(i)]);
@@ -69,8 +73,9 @@ TEST_CASE("The RSI thread allocates nothing and takes no lock after start - slee
     // With a standby, two cycles stop mid-way for 3 ms (a core taken away): the other thread
     // covers them and what comes meanwhile, also without allocating or locking.
     if (standby_cpu >= 0 && (i == 600 || i == 1200)) ep.injectStall(1, 3000);
-    if (i == 1500) ep.hold();
-    if (i == 1800) ep.requestStop();
+    if (i == 80) ep.hold();  // while moving: the hold ramp
+    if (i == 1800) ep.requestStop();  // the stop: Stop=1 once at rest
+    if (i % 100 == 0) foreign.send(packets[i]);
     if (busy_poll_us > 0) std::this_thread::sleep_for(std::chrono::microseconds(900));
     peer.send(packets[i]);
     answered += peer.recv(buf, sizeof buf, 100) > 0 ? 1 : 0;
@@ -91,9 +96,12 @@ TEST_CASE("The RSI thread allocates nothing and takes no lock after start - slee
   if (standby_cpu < 0) CHECK(ep.health().covered == 0);
   else CHECK(ep.health().covered >= 2);
   CHECK(ep.state().stopping);
-  // Busy polling caught packets in its window (and sleeping never counts any).
-  if (busy_poll_us > 0) CHECK(ep.health().busy_polled > 100);
-  else CHECK(ep.health().busy_polled == 0);
+  CHECK(ep.health().bad_values == 2);
+  CHECK(ep.health().dropped_foreign == 20);
+  CHECK(ep.state().trajectory_failed);  // the hold ended it
+  // Sleeping never counts a packet as busy polled (how many the window caught depends on the
+  // scheduler: rsi-bench reports it, no test asserts it).
+  if (busy_poll_us == 0) CHECK(ep.health().busy_polled == 0);
 }
 
 TEST_CASE("Axis mode: IK on the RSI thread allocates nothing and takes no lock") {

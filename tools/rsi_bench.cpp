@@ -1,7 +1,9 @@
 // rsi-bench: reply latency of the RSI endpoint against a minimal answerer measured in the same
 // run and harness. A robot harness (SCHED_FIFO when permitted) sends one <Rob> per period from
 // absolute deadlines over loopback UDP and times each answer; --stress loads both cores with
-// busy threads of lower priority (busy --stress-duty percent of each 10 ms). Allocations in the
+// busy threads of lower priority (busy --stress-duty percent of each 10 ms); --flood-pps N sends
+// N datagrams/s of well-formed <Rob> from the robot's address on another port to the endpoint
+// during its window (a foreign sender, dropped by the port filter). Allocations in the
 // endpoint's window are counted by hooks.
 #include <arpa/inet.h>
 #include <fcntl.h>
@@ -386,6 +388,60 @@ int64_t sendStallNs(int64_t period_ns) { return period_ns / 4; }
 // Missed cycles around which the harness itself could not run: its send of the cycle or of the
 // next was more than a period late, or its own send() of the cycle stalled (sendStallNs), so its
 // CPU was taken away then as well.
+// --flood-pps: a foreign sender on the robot's address (127.0.0.1) but its own port, sending
+// ordinary <Rob> packets at `pps` from absolute 1 ms deadlines, SCHED_FIFO 1 when permitted
+// (above the stress load, below the robot and the endpoint). Loopback only; it stops by itself
+// when the window ends.
+class ForeignFlood {
+ public:
+  ForeignFlood(int target_port, int pps, int cpu) {
+    if (pps <= 0) return;
+    thread_ = std::thread([this, target_port, pps, cpu] { run(target_port, pps, cpu); });
+  }
+  ~ForeignFlood() { stop(); }
+  // Datagrams sent per second over the flood's life (0 without one).
+  double stop() {
+    run_.store(false);
+    if (thread_.joinable()) thread_.join();
+    return t1_ > t0_ ? static_cast<double>(sent_) * 1e9 / static_cast<double>(t1_ - t0_) : 0.0;
+  }
+  uint64_t sent() const { return sent_; }
+
+ private:
+  void run(int target_port, int pps, int cpu) {
+    pinTo(cpu);
+    setFifo(1);
+    const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+    sockaddr_in to{};
+    to.sin_family = AF_INET;
+    to.sin_port = htons(static_cast<uint16_t>(target_port));
+    inet_pton(AF_INET, "127.0.0.1", &to.sin_addr);
+    char b[256];
+    t0_ = nowNs();
+    int64_t next = t0_;
+    uint64_t owed = 0;
+    while (run_.load(std::memory_order_relaxed)) {
+      next += 1'000'000;
+      const timespec ts{static_cast<time_t>(next / 1'000'000'000), static_cast<long>(next % 1'000'000'000)};
+      clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr);
+      // What the rate owes by now (catches up after a stop of this thread).
+      const auto due = static_cast<uint64_t>(static_cast<double>(nowNs() - t0_) * 1e-9 * pps);
+      for (owed = due > sent_ ? due - sent_ : 0; owed > 0 && run_.load(std::memory_order_relaxed); --owed) {
+        const int n = std::snprintf(b, sizeof b, "<Rob Type=\"KUKA\"><RIst X=\"900.0\" Y=\"0.0\" Z=\"500.0\" A=\"0.0\" B=\"0.0\" C=\"180.0\"/><IPOC>%llu</IPOC></Rob>",
+                                    static_cast<unsigned long long>(sent_ + 1));
+        ::sendto(fd, b, static_cast<std::size_t>(n), 0, reinterpret_cast<const sockaddr*>(&to), sizeof to);
+        ++sent_;
+      }
+    }
+    t1_ = nowNs();
+    ::close(fd);
+  }
+  std::thread thread_;
+  std::atomic<bool> run_{true};
+  uint64_t sent_ = 0;
+  int64_t t0_ = 0, t1_ = 0;
+};
+
 uint64_t missedWhileHarnessFrozen(const HarnessResult& r, int64_t period_ns) {
   uint64_t n = 0;
   for (std::size_t c = 0; c < r.latency_ns.size(); ++c) {
@@ -417,7 +473,7 @@ nlohmann::json percentiles(const std::vector<int64_t>& v) {
 
 int main(int argc, char** argv) {
   auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("rsi-bench", common.rest, "usage: rsi-bench [--config FILE] [--set k=v]... [--cycles N] [--period-us P] [--stress [--stress-duty PCT]] [--cpu N] [--robot-cpu M] [--robot-prio R] [--standby-cpu K] [--trace CSV] [--stall-every N --stall-us U] --json OUT");
+  io::ToolArgs args("rsi-bench", common.rest, "usage: rsi-bench [--config FILE] [--set k=v]... [--cycles N] [--period-us P] [--stress [--stress-duty PCT]] [--cpu N] [--robot-cpu M] [--robot-prio R] [--standby-cpu K] [--trace CSV] [--stall-every N --stall-us U] [--flood-pps N] --json OUT");
   const auto cycles = static_cast<uint64_t>(args.integer("--cycles", 100000));
   const auto period_us = args.integer("--period-us", 4000);
   const bool stress = args.flag("--stress");
@@ -438,7 +494,9 @@ int main(int argc, char** argv) {
   // (what a core taken away does), to see what the cover (rsi.cover_after_us) makes of it.
   const auto stall_every = args.integer("--stall-every", 0);
   const auto stall_us = static_cast<int>(args.integer("--stall-us", 6000));  // per-cycle CSV of both runs, for a look at the tail
+  const auto flood_pps = args.integer("--flood-pps", 0);
   args.finish();
+  if (flood_pps < 0 || flood_pps > 200000) args.die("--flood-pps must be 0..200000 datagrams per second");
   if (json_out.empty()) args.die("--json OUT is required");
   if (stress_duty < 1 || stress_duty > 100) args.die("--stress-duty must be 1..100 (percent of each 10 ms the load is busy)");
   if (common.log_level.empty()) common.overrides.push_back("logging.level=warn");
@@ -525,9 +583,11 @@ int main(int argc, char** argv) {
   });
   const auto steal1 = stealMs();
   load.take();  // from here: ours (the warm-up's are dropped)
+  ForeignFlood flood(ep.port(), static_cast<int>(flood_pps), robot_cpu);  // allocates its thread before counting starts
   bench::startCounting();
   robot(ep.port(), cycles, period_ns, robot_prio, robot_cpu, ours);
   bench::stopCounting();
+  const double flood_rate = flood.stop();
   stalling.store(false);
   staller.join();
   draining.store(false);
@@ -563,6 +623,11 @@ int main(int argc, char** argv) {
                             {"endpoint_standby_answered", h.standby_answered},
                             {"endpoint_covered", h.covered},
                             {"injected_stalls", stalls},
+                            {"foreign_flood_pps", flood_pps > 0 ? nlohmann::json(std::round(flood_rate)) : nlohmann::json(nullptr)},
+                            {"foreign_flood_sent", flood.sent()},
+                            {"endpoint_dropped_foreign", h.dropped_foreign},
+                            {"endpoint_drain_bounded", h.drain_bounded},
+                            {"endpoint_bad_values", h.bad_values},
                             {"endpoint_max_reply_us", static_cast<double>(h.max_reply_ns) * 1e-3},
                             {"harness_send_late_us", percentiles(ours.send_late_ns)},
                             {"harness_observed_latency_us", percentiles(ours.observed_ns)},

@@ -157,9 +157,24 @@ State CellController::run(const std::atomic<bool>& stop, const std::atomic<bool>
 void CellController::holdAndStop(int timeout_ms) {
   dev_.robot->hold();
   dev_.robot->requestStop();
-  // Keep answering (the RSI thread does) until the robot has seen Stop=1 and gone silent.
+  // The arm ramps to rest within its limits, then Stop=1 goes out; the RSI thread keeps
+  // answering until the robot has seen it and gone silent. Waiting on the cell clock lets the
+  // robot's cycles run in lockstep (and a clock that no longer moves gives up in real time).
+  const int64_t until = dev_.clock->nowNs() + static_cast<int64_t>(timeout_ms) * 1'000'000;
   const auto t0 = std::chrono::steady_clock::now();
-  while (msSince(t0) < timeout_ms && dev_.robot->state().link_up) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  while (dev_.robot->state().link_up && dev_.clock->nowNs() < until && msSince(t0) < timeout_ms + 2000.0) sleepMs(2);
+}
+
+void CellController::haltMotion() {
+  dev_.robot->hold();
+  const int64_t until = dev_.clock->nowNs() + 2'000'000'000;
+  const auto t0 = std::chrono::steady_clock::now();
+  sleepMs(2);  // the hold is taken at the next cycle
+  while (dev_.clock->nowNs() < until && msSince(t0) < 4000.0) {
+    const auto s = dev_.robot->state();
+    if (!s.link_up || !s.ramping) return;
+    sleepMs(2);
+  }
 }
 
 bool CellController::move(const std::vector<Pose>& targets) {
@@ -180,8 +195,10 @@ bool CellController::move(const std::vector<Pose>& targets) {
                                : "robot link lost during motion";
       return false;
     }
-    if (s.trajectory_id == id && s.trajectory_aborted) {
-      stats_.fault = "motion aborted: a pose on the path has no IK solution";
+    if (s.trajectory_id == id && s.trajectory_failed) {
+      // Refused by the endpoint or ended short of its target (a limit, bad values from the
+      // robot, a hold): never reported as reached.
+      stats_.fault = std::string("motion failed: ") + rsi::describe(s.failure);
       return false;
     }
     if (s.trajectory_id == id && s.trajectory_done) {
@@ -336,6 +353,11 @@ State CellController::doScan() {
       lost_link = true;
       break;
     }
+    if (s.trajectory_id == id && s.trajectory_failed) {
+      dev_.scanner->stop();
+      stats_.fault = std::string("the scan sweep failed: ") + rsi::describe(s.failure);
+      return State::Fault;
+    }
     // Done when the sweep has ended and the scanner has delivered every profile up to then.
     if (s.trajectory_id == id && s.trajectory_done && sweep_end_ns < 0) sweep_end_ns = dev_.clock->nowNs();
     if (sweep_end_ns >= 0 && (n == 0 || profiles_[n - 1].stamp_ns >= sweep_end_ns)) break;
@@ -345,10 +367,17 @@ State CellController::doScan() {
     const DriverStatus st = dev_.scanner->grab(profiles_[n], cfg_.scanner.timeout_ms);
     if (st == DriverStatus::Ok) ++n;
     else if (st == DriverStatus::Timeout && sweep_end_ns >= 0) break;
-    else if (st != DriverStatus::Timeout) ++failures;
+    else if (st != DriverStatus::Timeout) {
+      // A scanner fault ends the sweep at once (no spinning on a driver that fails at once):
+      // the arm decelerates, and the scan is judged (and re-done) below.
+      ++failures;
+      spdlog::warn("cell: the scanner failed during the sweep ({}): {}", toString(st), dev_.scanner->lastError());
+      break;
+    }
     while (dev_.robot->popPose(ps)) poses_.push_back({ps.stamp_ns, poseFromKuka({ps.xyzabc[0], ps.xyzabc[1], ps.xyzabc[2], ps.xyzabc[3], ps.xyzabc[4], ps.xyzabc[5]})});
   }
   dev_.scanner->stop();
+  if (!lost_link && sweep_end_ns < 0) haltMotion();  // the sweep ended early: the arm comes to rest first
   while (dev_.robot->popPose(ps)) poses_.push_back({ps.stamp_ns, poseFromKuka({ps.xyzabc[0], ps.xyzabc[1], ps.xyzabc[2], ps.xyzabc[3], ps.xyzabc[4], ps.xyzabc[5]})});
   if (lost_link) {
     stats_.fault = "robot link lost during the scan";

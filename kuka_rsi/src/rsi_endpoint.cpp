@@ -22,103 +22,12 @@ void tagOrThrow(std::array<char, kMaxTag>& dst, const std::string& name, const c
   if (!setTag(dst, name.c_str())) throw std::runtime_error(std::string("rsi.") + key + ": '" + name + "' is not a valid XML tag name");
 }
 
-uint64_t ipocValue(const RobFrame& f) noexcept {
-  uint64_t v = 0;
-  for (uint8_t i = 0; i < f.ipoc_len; ++i) v = v * 10 + static_cast<uint64_t>(f.ipoc[i] - '0');
-  return v;
-}
-
 }  // namespace
 
-std::array<double, 6> xyzabcNear(const Pose& p, const std::array<double, 6>& ref) noexcept {
-  const KukaPose k = kukaFromPose(p);
-  std::array<double, 6> v{k.x_mm, k.y_mm, k.z_mm, k.a_deg, k.b_deg, k.c_deg};
-  for (int i = 3; i < 6; ++i) {
-    while (v[static_cast<std::size_t>(i)] - ref[static_cast<std::size_t>(i)] > 180.0) v[static_cast<std::size_t>(i)] -= 360.0;
-    while (v[static_cast<std::size_t>(i)] - ref[static_cast<std::size_t>(i)] < -180.0) v[static_cast<std::size_t>(i)] += 360.0;
-  }
-  return v;
-}
-
-void clampCorrection(const std::array<double, 6>& start, const std::array<double, 6>& prev, std::array<double, 6>& next,
-                     const RsiConfig& cfg, bool& step_clamped, bool& ws_clamped) noexcept {
-  step_clamped = false;
-  ws_clamped = false;
-  // Translation: the step is limited as a vector, so the direction of motion is kept.
-  double d[3];
-  double n2 = 0;
-  for (int i = 0; i < 3; ++i) {
-    d[i] = next[static_cast<std::size_t>(i)] - prev[static_cast<std::size_t>(i)];
-    n2 += d[i] * d[i];
-  }
-  const double n = std::sqrt(n2);
-  if (!std::isfinite(n)) {
-    for (int i = 0; i < 3; ++i) next[static_cast<std::size_t>(i)] = prev[static_cast<std::size_t>(i)];  // hold
-    step_clamped = true;
-  } else if (n > cfg.limits.max_step_mm) {
-    const double s = cfg.limits.max_step_mm / n;
-    for (int i = 0; i < 3; ++i) next[static_cast<std::size_t>(i)] = prev[static_cast<std::size_t>(i)] + d[i] * s;
-    step_clamped = true;
-  }
-  for (std::size_t i = 3; i < 6; ++i) {
-    double a = next[i] - prev[i];
-    if (!std::isfinite(a)) a = 0;
-    if (std::abs(a) > cfg.limits.max_step_deg) {
-      a = std::copysign(cfg.limits.max_step_deg, a);
-      step_clamped = true;
-    }
-    next[i] = prev[i] + a;
-  }
-  // Workspace: the flange position start + correction stays inside the box.
-  for (std::size_t i = 0; i < 3; ++i) {
-    const double lo = cfg.workspace_min_m[i] * 1e3;
-    const double hi = cfg.workspace_max_m[i] * 1e3;
-    const double abs_mm = start[i] + next[i];
-    if (abs_mm < lo || abs_mm > hi) {
-      next[i] = std::min(std::max(abs_mm, lo), hi) - start[i];
-      ws_clamped = true;
-    }
-  }
-}
-
-void clampAxisCorrection(const std::array<double, 6>& start, const std::array<double, 6>& prev, std::array<double, 6>& next,
-                         const RsiConfig& cfg, bool& step_clamped, bool& limit_clamped) noexcept {
-  step_clamped = false;
-  limit_clamped = false;
-  const double step = cfg.limits.max_axis_step_deg;
-  for (std::size_t i = 0; i < 6; ++i) {
-    double d = next[i] - prev[i];
-    if (!std::isfinite(d)) {
-      d = 0;
-      step_clamped = true;
-    }
-    if (std::abs(d) > step) {
-      d = std::copysign(step, d);
-      step_clamped = true;
-    }
-    next[i] = prev[i] + d;
-    const double abs_deg = start[i] + next[i];
-    const double lo = cfg.kinematics.min_deg[i], hi = cfg.kinematics.max_deg[i];
-    if (abs_deg < lo || abs_deg > hi) {
-      next[i] = std::min(std::max(abs_deg, lo), hi) - start[i];
-      limit_clamped = true;
-    }
-  }
-}
-
-RsiEndpoint::RsiEndpoint(const RsiConfig& cfg, const Clock& clock) : cfg_(cfg), clock_(clock), kin_(cfg.kinematics) {
-  cfg.validate();
+RsiEndpoint::RsiEndpoint(const RsiConfig& cfg, const Clock& clock)
+    : cfg_(cfg), clock_(clock), kin_(cfg.kinematics), rsi_(cfg, kin_) {
   tagOrThrow(rob_schema_.digin_tag, cfg.digin_tag, "digin_tag");
-  tagOrThrow(sen_schema_.sentype, cfg.sentype, "sentype");
-  tagOrThrow(sen_schema_.correction_tag, cfg.correctionTag(), "correction_tag");
-  tagOrThrow(sen_schema_.stop_tag, cfg.stop_tag, "stop_tag");
-  if (cfg.digout_tag.empty()) sen_schema_.digout_tag[0] = 0;
-  else tagOrThrow(sen_schema_.digout_tag, cfg.digout_tag, "digout_tag");
-  sen_schema_.axis = cfg.mode == "axis";
-  rt_.axis_mode = sen_schema_.axis;
-  state_.store(rt_);
-  sen_schema_.send_stop = cfg.send_stop;
-  std::memset(tx_, 0, sizeof tx_);
+  publishState();
   if (cfg.standby_cpu >= 0 && cfg.cover_after_us >= 0)
     cover_ns_ = (cfg.cover_after_us > 0 ? cfg.cover_after_us : static_cast<int64_t>(cfg.cycle_ms * 250.0)) * 1000;
 }
@@ -217,9 +126,10 @@ uint64_t RsiEndpoint::sendTrajectory(const Pose* targets, int n, double max_velo
   refusal_.clear();
   if (!s.link_up) refusal_ = "link down";
   else if (!s.have_start) refusal_ = "no RSI start pose yet";
-  else if (s.stopping) refusal_ = "stopping";
+  else if (s.stopping || stop_request_.load(std::memory_order_acquire)) refusal_ = "stopping";
+  else if (s.ramping) refusal_ = "the arm is still decelerating from a hold";
   else if (n < 1 || n > Trajectory::kMaxSegments) refusal_ = "waypoint count " + std::to_string(n) + " outside 1.." + std::to_string(Trajectory::kMaxSegments);
-  if (!refusal_.empty()) return 0;
+  if (!refusal_.empty() || !targetsInside(targets, n)) return 0;
   const Pose from = poseFromKuka({s.commanded[0], s.commanded[1], s.commanded[2], s.commanded[3], s.commanded[4], s.commanded[5]});
   int slot = -1;
   Trajectory* t = mailbox_.beginWrite(slot);
@@ -228,57 +138,81 @@ uint64_t RsiEndpoint::sendTrajectory(const Pose* targets, int n, double max_velo
     return 0;
   }
   const uint64_t id = next_id_.fetch_add(1);
-  MotionLimits limits = cfg_.limits;
-  if (max_velocity_mps > 0) limits.max_velocity_mps = std::min(limits.max_velocity_mps, max_velocity_mps);
+  const MotionLimits limits = rsi_.trajectoryLimits(max_velocity_mps);
   if (!t->build(from, targets, n, limits, id)) {
     refusal_ = "trajectory could not be built";
     return 0;
   }
-  if (s.axis_mode && !pathReachable(*t, s.joints_commanded)) return 0;  // the slot stays unpublished
+  if (s.axis_mode) {
+    // The joints too stay below their step limit: a path that asks a joint to move faster
+    // (near the wrist singularity a small turn of the flange is a large one of A4 and A6) is
+    // slowed down as a whole, so the clamp never shapes it.
+    double rate = 0;
+    if (!axisPathReachable(kin_, *t, s.joints_commanded, refusal_, &rate)) return 0;  // the slot stays unpublished
+    const double allowed = 0.9 * cfg_.limits.max_axis_step_deg / (cfg_.cycle_ms * 1e-3);
+    if (rate > allowed) {
+      const double f = allowed / rate;
+      MotionLimits slow = limits;
+      slow.max_velocity_mps *= f;
+      slow.max_angular_velocity_dps *= f;
+      slow.max_acceleration_mps2 *= f * f;
+      slow.max_angular_acceleration_dps2 *= f * f;
+      slow.max_jerk_mps3 *= f * f * f;
+      slow.max_angular_jerk_dps3 *= f * f * f;
+      if (!t->build(from, targets, n, slow, id) || !axisPathReachable(kin_, *t, s.joints_commanded, refusal_)) return 0;
+    }
+  }
   mailbox_.publish(slot);
   return id;
 }
 
-bool RsiEndpoint::pathReachable(const Trajectory& t, const std::array<double, 6>& from_joints) {
-  // The RT thread follows the nearest IK branch cycle by cycle; check here, at a finer step
-  // than any joint could jump, that such a chain exists without a branch change.
-  Joints q = from_joints;
-  const double dt = std::max(0.002, std::min(0.02, t.duration() / 2000.0));
-  for (double ts = 0;; ts += dt) {
-    const double tc = std::min(ts, t.duration());
-    Joints next{};
-    const IkStatus st = kin_.inverse(t.sample(tc), q, next);
-    if (st != IkStatus::Ok) {
-      refusal_ = std::string("pose at t=") + std::to_string(tc) + " s has no IK solution (" + toString(st) + ")";
+bool RsiEndpoint::targetsInside(const Pose* targets, int n) {
+  // Refused, not clamped: a target the workspace box would cut is not the target.
+  const CycleLimits& l = rsi_.limits();
+  for (int i = 0; i < n; ++i) {
+    if (!targets[i].matrix().allFinite()) {
+      refusal_ = "target " + std::to_string(i + 1) + " is not finite";
       return false;
     }
-    for (std::size_t i = 0; i < 6; ++i) {
-      if (std::abs(next[i] - q[i]) > 30.0 && ts > 0) {
-        refusal_ = "IK branch change at t=" + std::to_string(tc) + " s (A" + std::to_string(i + 1) + " jumps " +
-                   std::to_string(next[i] - q[i]) + " deg)";
+    const Eigen::Vector3d p = targets[i].translation() * 1e3;
+    for (Eigen::Index k = 0; k < 3; ++k) {
+      const auto j = static_cast<std::size_t>(k);
+      if (p[k] < l.box_min_mm[j] - 1e-6 || p[k] > l.box_max_mm[j] + 1e-6) {
+        char b[200];
+        std::snprintf(b, sizeof b, "target %d at (%.1f, %.1f, %.1f) mm is outside the workspace box (rsi.workspace_min_m/max_m, %c in [%.1f, %.1f] mm)",
+                      i + 1, p[0], p[1], p[2], "XYZ"[k], l.box_min_mm[j], l.box_max_mm[j]);
+        refusal_ = b;
         return false;
       }
     }
-    q = next;
-    if (tc >= t.duration()) return true;
   }
+  return true;
 }
 
-void RsiEndpoint::axisCorrection(int64_t now, std::array<double, 6>& next) noexcept {
-  const double ts = static_cast<double>(now - traj_t0_ns_) * 1e-9;
-  Joints q{};
-  const IkStatus st = kin_.inverse(active_->sample(ts), rt_.joints_commanded, q);
-  if (st != IkStatus::Ok) {
-    // Unreachable (sendTrajectory checked the path, so this is a changed start): hold.
-    ++h_.ik_failures;
-    active_ = nullptr;
-    mailbox_.clearActive();
-    rt_.trajectory_active = false;
-    rt_.trajectory_aborted = true;
-    return;
-  }
-  for (std::size_t i = 0; i < 6; ++i) next[i] = q[i] - rt_.joints_start[i];
-  if (ts >= active_->duration()) rt_.trajectory_done = true;
+void RsiEndpoint::publishState() noexcept {
+  EndpointState e;
+  e.link_up = link_up_;
+  e.session = session_;
+  e.have_start = cs_.have_start;
+  e.trajectory_active = cs_.m.active != nullptr;
+  e.trajectory_id = cs_.m.trajectory_id;
+  e.trajectory_done = cs_.m.trajectory_done;
+  e.trajectory_failed = cs_.m.trajectory_failed;
+  e.failure = cs_.m.failure;
+  e.hold_reason = cs_.hold_reason;
+  e.outside_limits = cs_.outside_limits;
+  e.ramping = cs_.m.ramping;
+  e.stopping = cs_.m.stopping;
+  e.vacuum_sensor = cs_.vacuum_sensor;
+  e.actual = cs_.actual;
+  e.commanded = cs_.m.commanded;
+  e.start = cs_.start;
+  e.axis_mode = rsi_.axisMode();
+  e.joints_actual = cs_.joints_actual;
+  e.joints_commanded = cs_.m.joints_commanded;
+  e.joints_start = cs_.joints_start;
+  e.last_rx_ns = last_rx_ns_;
+  state_.store(e);
 }
 
 PacketWait waitForPacket(int fd, int64_t last_rx_ns, int64_t period_ns, int64_t window_ns, int poll_ms,
@@ -318,22 +252,27 @@ struct RsiEndpoint::RxBuffers {
   int64_t handled_claim_ns = 0;  ///< the held-up claim this thread has covered what it could of
 };
 
-int RsiEndpoint::drainNewest(RxBuffers& b, std::size_t& len, uint64_t& robot, uint64_t& foreign) noexcept {
+int RsiEndpoint::drainNewest(RxBuffers& b, std::size_t& len, Drained& d) noexcept {
+  // At most kMaxDrain datagrams a turn: a flood cannot keep this thread here. Once the
+  // session's first valid packet has set the robot's port, only that address and port count.
+  const uint16_t port = robot_port_.load(std::memory_order_relaxed);
   int newest = -1;
   int k = 0;
-  while (true) {
+  for (int i = 0; i < kMaxDrain; ++i) {
     socklen_t sl = sizeof(sockaddr_in);
     const ssize_t n = ::recvfrom(fd_, b.rx[k], kMaxPacket + 1, MSG_DONTWAIT, reinterpret_cast<sockaddr*>(&b.src[k]), &sl);
     if (n < 0) return newest;
-    if (b.src[k].sin_addr.s_addr != robot_addr_) {
-      ++foreign;
+    if (b.src[k].sin_addr.s_addr != robot_addr_ || (port != 0 && b.src[k].sin_port != port)) {
+      ++d.foreign;
       continue;
     }
-    ++robot;
+    ++d.robot;
     newest = k;
     len = static_cast<std::size_t>(n);
     k ^= 1;
   }
+  d.bounded = true;
+  return newest;
 }
 
 void RsiEndpoint::run(bool standby) noexcept {
@@ -365,27 +304,29 @@ void RsiEndpoint::serve(bool readable, bool busy_polled, bool standby, RxBuffers
   const int64_t link_timeout_ns = static_cast<int64_t>(cfg_.link_timeout_ms) * 1'000'000;
   const int64_t now_steady = steadyClock().nowNs();
   if (!readable) {
-    if (rt_.link_up && now_steady - last_rx_ns_ > link_timeout_ns) {
-      // The robot went silent: hold. A returning robot starts a new RSI session.
-      rt_.link_up = false;
-      rt_.have_start = false;
-      active_ = nullptr;
+    if (link_up_ && now_steady - last_rx_ns_ > link_timeout_ns) {
+      // The robot went silent: it stops on its own (RSI's timeout). A returning robot starts a
+      // new RSI session, from any port of its address.
+      link_up_ = false;
+      cs_.have_start = false;
+      cs_.m.active = nullptr;
       mailbox_.clearActive();
-      rt_.trajectory_active = false;
+      robot_port_.store(0, std::memory_order_relaxed);
       ++h_.link_losses;
       wait_hint_ns_.store(0, std::memory_order_relaxed);
       anchor_ns_ = 0;
-      state_.store(rt_);
+      publishState();
       health_.store(h_);
     }
     return;
   }
   std::size_t newest_len = 0;
-  uint64_t robot = 0, foreign = 0;
-  const int newest = drainNewest(b, newest_len, robot, foreign);
-  h_.packets += robot;
-  h_.dropped_foreign += foreign;
-  if (robot > 1) h_.stale_skipped += robot - 1;
+  Drained d;
+  const int newest = drainNewest(b, newest_len, d);
+  h_.packets += d.robot;
+  h_.dropped_foreign += d.foreign;
+  if (d.bounded) ++h_.drain_bounded;
+  if (d.robot > 1) h_.stale_skipped += d.robot - 1;
   if (newest < 0) {
     health_.store(h_);  // foreign datagrams only, or the other thread drained it first
     return;
@@ -393,9 +334,9 @@ void RsiEndpoint::serve(bool readable, bool busy_polled, bool standby, RxBuffers
   if (cover_ns_ > 0) {
     // Packets the other thread covered while this one was away were never seen here.
     const uint64_t c = covered_ipoc_.exchange(0, std::memory_order_acq_rel);
-    if (c > last_ipoc_) {
-      last_ipoc_ = c;
-      tx_len_ = 0;
+    if (c > cs_.last_ipoc) {
+      cs_.last_ipoc = c;
+      cs_.tx_len = 0;
     }
   }
   if (busy_polled) ++h_.busy_polled;
@@ -403,7 +344,7 @@ void RsiEndpoint::serve(bool readable, bool busy_polled, bool standby, RxBuffers
   serving_standby_ = standby;
   serving_busy_polled_ = busy_polled;
   cycle(b.rx[newest], newest_len, &b.src[newest], sizeof(sockaddr_in), now_steady);
-  wait_hint_ns_.store(rt_.link_up ? scheduleAnchor(now_steady, busy_polled) : 0, std::memory_order_relaxed);
+  wait_hint_ns_.store(link_up_ ? scheduleAnchor(now_steady, busy_polled) : 0, std::memory_order_relaxed);
 }
 
 int64_t RsiEndpoint::scheduleAnchor(int64_t rx_ns, bool busy_polled) noexcept {
@@ -439,46 +380,24 @@ int64_t nextScheduleAnchor(int64_t anchor_ns, int64_t rx_ns, bool busy_polled, i
 void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsigned src_len, int64_t rx_ns) noexcept {
   RobFrame f;
   const ParseResult pr = parseRob(data, len, rob_schema_, f);
-  ++h_.parse_result[static_cast<std::size_t>(pr)];
   const int64_t now = clock_.nowNs();
   if (last_rx_ns_ != 0) h_.max_gap_ns = std::max(h_.max_gap_ns, rx_ns - last_rx_ns_);
   last_rx_ns_ = rx_ns;
-  rt_.last_rx_ns = rx_ns;
-  if (!rt_.link_up) {
-    rt_.link_up = true;
-    ++rt_.session;
-    rt_.have_start = false;
-    tx_len_ = 0;
+  if (!link_up_) {
+    link_up_ = true;
+    ++session_;
+    RsiCycle::newSession(cs_);
   }
-  bool answerable = pr == ParseResult::Ok;
-  if (pr != ParseResult::Ok) {
-    ++h_.parse_errors;
-    answerable = f.ipoc_len > 0;  // still answer a packet whose IPOC we have, holding position
-  }
-  if (!answerable) {
-    state_.store(rt_);
+  const auto* from = static_cast<const sockaddr_in*>(src);
+  if (pr == ParseResult::Ok && robot_port_.load(std::memory_order_relaxed) == 0)
+    robot_port_.store(from->sin_port, std::memory_order_relaxed);
+  if (f.ipoc_len == 0) {  // no IPOC: nothing can be answered; counted
+    rsi_.step(cs_, pr, f, CycleRequests{});
+    static_cast<CycleCounters&>(h_) = cs_.n;
+    publishState();
     health_.store(h_);
     return;
   }
-  if (f.has_delay && f.delay > 0) {
-    ++h_.late_seen;
-    h_.max_delay = std::max(h_.max_delay, f.delay);
-  }
-  const uint64_t ipoc = ipocValue(f);
-  // The packet just answered, again (a duplicated datagram; a lockstep keep-alive): the same
-  // cycle, so the same answer, with nothing stepped on. A pending stop is the exception.
-  if (last_ipoc_ != 0 && ipoc == last_ipoc_) {
-    ++h_.duplicates;
-    if (pr == ParseResult::Ok && tx_len_ > 0 && !(stop_request_.load(std::memory_order_acquire) && !rt_.stopping)) {
-      reply(src, src_len, rx_ns, tx_len_);
-      return;
-    }
-  } else if (last_ipoc_ != 0) {
-    const int64_t step = static_cast<int64_t>(ipoc - last_ipoc_);
-    if (ipoc_step_ == 0 && step > 0) ipoc_step_ = step;
-    else if (step != ipoc_step_) ++h_.ipoc_gaps;
-  }
-  last_ipoc_ = ipoc;
   const uint64_t fresh = fresh_.load(std::memory_order_relaxed) + 1;  // one writer: no read-modify-write
   fresh_.store(fresh, std::memory_order_relaxed);
   uint64_t turn = 0;  // this cycle's turn_ (0: no cover)
@@ -486,9 +405,9 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
     turn = fresh << 2;
     PendingCycle p;
     p.seq = fresh;
-    p.session = rt_.session;
-    p.addr = static_cast<const sockaddr_in*>(src)->sin_addr.s_addr;
-    p.port = static_cast<const sockaddr_in*>(src)->sin_port;
+    p.session = session_;
+    p.addr = from->sin_addr.s_addr;
+    p.port = from->sin_port;
     p.ipoc_len = static_cast<uint8_t>(std::min<std::size_t>(f.ipoc_len, sizeof p.ipoc - 1));
     std::memcpy(p.ipoc, f.ipoc.data(), p.ipoc_len);
     pending_.store(p);
@@ -499,119 +418,49 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
     const timespec stall{us / 1'000'000, (us % 1'000'000) * 1000L};
     ::nanosleep(&stall, nullptr);
   }
-  // What the robot holds if this cycle is covered: the step is taken back (see below).
-  const std::array<double, 6> corr_before = last_corr_;
-  const std::array<double, 6> commanded_before = rt_.commanded;
-  const std::array<double, 6> joints_before = rt_.joints_commanded;
-  const bool done_before = rt_.trajectory_done;
-  const bool ok = pr == ParseResult::Ok;
-  if (sen_schema_.axis) {
-    const bool have_axis = ok && (f.has_aipos || f.has_aspos);
-    if (have_axis) {
-      rt_.joints_actual = f.has_aipos ? f.aipos : f.aspos;
-      if (!rt_.have_start) {
-        rt_.joints_start = f.has_aspos ? f.aspos : f.aipos;
-        rt_.joints_commanded = rt_.joints_start;
-        const Pose start = kin_.forward(rt_.joints_start);
-        rt_.start = xyzabcNear(start, f.has_rist ? f.rist : std::array<double, 6>{});
-        rt_.commanded = rt_.start;
-        last_corr_ = {};
-        rt_.have_start = true;
-      }
-      rt_.actual = f.has_rist ? f.rist : xyzabcNear(kin_.forward(rt_.joints_actual), rt_.start);
-      if (!poses_.push(PoseSample{now, rt_.actual})) poses_dropped_.fetch_add(1, std::memory_order_relaxed);
-    } else if (ok) {
-      ++h_.missing_axis;
-    }
-    if (ok && !f.has_rist) ++h_.missing_rist;
-  } else if (ok && f.has_rist) {
-    rt_.actual = f.rist;
-    if (!poses_.push(PoseSample{now, f.rist})) poses_dropped_.fetch_add(1, std::memory_order_relaxed);
-    if (!rt_.have_start) {
-      rt_.start = f.rist;
-      rt_.commanded = f.rist;
-      last_corr_ = {};
-      rt_.have_start = true;
-    }
-  } else if (ok) {
-    ++h_.missing_rist;
-  }
-  if (ok && f.has_digin) rt_.vacuum_sensor = ((f.digin >> cfg_.digin_bit) & 1u) != 0;
-  if (stop_request_.load(std::memory_order_acquire)) rt_.stopping = true;
-  if (hold_request_.exchange(false, std::memory_order_acq_rel) || rt_.stopping) {
-    active_ = nullptr;
-    mailbox_.clearActive();
-    rt_.trajectory_active = false;
-  }
   bool changed = false;
-  const Trajectory* t = rt_.stopping ? nullptr : mailbox_.take(changed);
-  if (changed && t) {
-    active_ = t;
-    traj_t0_ns_ = now;
-    rt_.trajectory_id = t->id();
-    rt_.trajectory_done = false;
-    rt_.trajectory_aborted = false;
-    rt_.trajectory_active = true;
-  }
-  std::array<double, 6> next = last_corr_;
-  if (active_ && rt_.have_start && sen_schema_.axis) {
-    axisCorrection(now, next);
-  } else if (active_ && rt_.have_start) {
-    const double ts = static_cast<double>(now - traj_t0_ns_) * 1e-9;
-    const std::array<double, 6> target = xyzabcNear(active_->sample(ts), rt_.start);
-    for (std::size_t i = 0; i < 6; ++i) next[i] = target[i] - rt_.start[i];
-    if (ts >= active_->duration()) rt_.trajectory_done = true;
-  }
-  bool step_clamped = false, ws_clamped = false;
-  if (rt_.have_start && sen_schema_.axis) {
-    clampAxisCorrection(rt_.joints_start, last_corr_, next, cfg_, step_clamped, ws_clamped);
-    h_.clamped_joint_limits += ws_clamped ? 1 : 0;
-  } else if (rt_.have_start) {
-    clampCorrection(rt_.start, last_corr_, next, cfg_, step_clamped, ws_clamped);
-    h_.clamped_workspace += ws_clamped ? 1 : 0;
-  }
-  h_.clamped_steps += step_clamped ? 1 : 0;
-  // A trajectory is done only when the clamped command has reached its end.
-  if (rt_.trajectory_done && step_clamped) rt_.trajectory_done = false;
-  last_corr_ = next;
-  if (sen_schema_.axis) {
-    if (rt_.have_start) {
-      for (std::size_t i = 0; i < 6; ++i) rt_.joints_commanded[i] = rt_.joints_start[i] + next[i];
-      rt_.commanded = xyzabcNear(kin_.forward(rt_.joints_commanded), rt_.start);
-    }
-  } else {
-    for (std::size_t i = 0; i < 6; ++i) rt_.commanded[i] = rt_.start[i] + next[i];
-  }
-  SenFrame sen;
-  if (rt_.have_start) sen.correction = next;
-  sen.digout = vacuum_.load(std::memory_order_acquire);
-  sen.stop = rt_.stopping;
-  const std::size_t n = writeSen(sen_schema_, sen, f.ipoc.data(), f.ipoc_len, tx_, sizeof tx_);
+  const Trajectory* mailbox_active = mailbox_.take(changed);
+  CycleRequests req;
+  req.offered = changed ? mailbox_active : nullptr;
+  req.hold = hold_request_.load(std::memory_order_acquire);
+  req.stop = stop_request_.load(std::memory_order_acquire);
+  req.vacuum = vacuum_.load(std::memory_order_acquire);
+  const MotionState before = cs_.m;  // what the robot holds if this cycle is covered
+  const CycleResult r = rsi_.step(cs_, pr, f, req);
+  if (r.fresh && req.hold) hold_request_.store(false, std::memory_order_release);
+  if (mailbox_active && cs_.m.active != mailbox_active) mailbox_.clearActive();
+  if (r.pose_valid && !poses_.push(PoseSample{now, cs_.actual})) poses_dropped_.fetch_add(1, std::memory_order_relaxed);
+  static_cast<CycleCounters&>(h_) = cs_.n;
   if (turn != 0) {
     uint64_t expect = turn | kPending;
     if (!turn_.compare_exchange_strong(expect, turn | kSent, std::memory_order_acq_rel, std::memory_order_acquire)) {
       // Covered while this thread was away: the robot got the last answer again, so the step
-      // is taken back and the next cycle's clamp starts from what the robot holds.
-      last_corr_ = corr_before;
-      rt_.commanded = commanded_before;
-      rt_.joints_commanded = joints_before;
-      rt_.trajectory_done = done_before;
-      tx_len_ = 0;
-      state_.store(rt_);
+      // is taken back and the next cycle's clamp starts from what the robot holds. The
+      // decisions of the cycle (a hold, a refusal, the trajectory taken) stand.
+      MotionState& m = cs_.m;
+      m.corr = before.corr;
+      m.vel = before.vel;
+      m.acc = before.acc;
+      m.commanded = before.commanded;
+      m.joints_commanded = before.joints_commanded;
+      if (m.active && m.traj_cycles > 0) --m.traj_cycles;
+      m.trajectory_done = before.trajectory_done && before.trajectory_id == m.trajectory_id;
+      cs_.tx_len = 0;
+      publishState();
       cycles_.push(CycleSample{rx_ns, steadyClock().nowNs() - rx_ns, serving_standby_, serving_busy_polled_, true});
       health_.store(h_);
       return;
     }
   }
-  state_.store(rt_);  // before the answer leaves: what observers read matches what the robot gets
-  tx_len_ = n;
+  publishState();  // before the answer leaves: what observers read matches what the robot gets
+  const std::size_t n = r.len;
   reply(src, src_len, rx_ns, n);
   constexpr std::size_t kSuffix = sizeof("</IPOC></Sen>") - 1;
   if (turn != 0 && n > f.ipoc_len + kSuffix && n - f.ipoc_len - kSuffix <= sizeof(HoldAnswer::prefix)) {
     HoldAnswer a;
-    a.session = rt_.session;
+    a.session = session_;
     a.prefix_len = static_cast<uint32_t>(n - f.ipoc_len - kSuffix);
-    std::memcpy(a.prefix, tx_, a.prefix_len);
+    std::memcpy(a.prefix, cs_.tx, a.prefix_len);
     hold_answer_.store(a);
   }
 }
@@ -670,10 +519,10 @@ void RsiEndpoint::tryCover(RxBuffers& b) noexcept {
   // What the robot sends while the holder is away is answered the same way (the newest): also
   // when the holder was stopped after its own send had begun, whose cycle is not covered.
   std::size_t newest_len = 0;
-  uint64_t robot = 0, foreign = 0;
-  const int newest = drainNewest(b, newest_len, robot, foreign);
-  covered_rx_.fetch_add(robot, std::memory_order_relaxed);
-  covered_foreign_.fetch_add(foreign, std::memory_order_relaxed);
+  Drained d;
+  const int newest = drainNewest(b, newest_len, d);
+  covered_rx_.fetch_add(d.robot, std::memory_order_relaxed);
+  covered_foreign_.fetch_add(d.foreign, std::memory_order_relaxed);
   if (newest < 0) return;
   RobFrame f;
   parseRob(b.rx[newest], newest_len, rob_schema_, f);
@@ -681,7 +530,7 @@ void RsiEndpoint::tryCover(RxBuffers& b) noexcept {
 }
 
 void RsiEndpoint::reply(const void* src, unsigned src_len, int64_t rx_ns, std::size_t n) noexcept {
-  const ssize_t sent = n ? ::sendto(fd_, tx_, n, 0, static_cast<const sockaddr*>(src), src_len) : -1;
+  const ssize_t sent = n ? ::sendto(fd_, cs_.tx, n, 0, static_cast<const sockaddr*>(src), src_len) : -1;
   if (sent == static_cast<ssize_t>(n) && n > 0) ++h_.answered;
   else ++h_.send_errors;
   const int64_t took = steadyClock().nowNs() - rx_ns;

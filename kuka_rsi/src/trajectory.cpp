@@ -26,7 +26,9 @@ double Trajectory::segmentDuration(double length_m, double angle_rad, const Moti
 }
 
 bool Trajectory::build(const Pose& start, const Pose* targets, int n, const MotionLimits& limits, uint64_t id) {
-  if (n < 1 || n > kMaxSegments) return false;
+  if (n < 1 || n > kMaxSegments || !start.matrix().allFinite()) return false;
+  for (int i = 0; i < n; ++i)
+    if (!targets[i].matrix().allFinite()) return false;
   n_ = n;
   id_ = id;
   Pose prev = start;
@@ -60,6 +62,14 @@ Pose Trajectory::sample(double t_s) const {
 }
 
 Pose Trajectory::endPose() const { return sample(duration() + 1.0); }
+Pose Trajectory::waypoint(int i) const {
+  const Segment& s = segs_[static_cast<std::size_t>(std::clamp(i, 0, kMaxSegments - 1))];
+  Pose p = Pose::Identity();
+  p.translation() = s.p1;
+  p.linear() = s.q1.toRotationMatrix();
+  return p;
+}
+
 Pose Trajectory::startPose() const { return sample(0.0); }
 
 }  // namespace cell::rsi

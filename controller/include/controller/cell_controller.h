@@ -69,6 +69,9 @@ class CellController {
   /// Bring the robot to hold and send the clean stop; keep the link answered until the robot
   /// stops or `timeout_ms` passes.
   void holdAndStop(int timeout_ms);
+  /// Hold the robot and wait (on the cell clock, bounded) until the arm is at rest: the motion
+  /// in progress decelerates within its limits; the next one can start from where it stopped.
+  void haltMotion();
 
  private:
   struct Candidate {

@@ -62,6 +62,9 @@ struct RsiConfig {
   /// the price of 2 * busy_poll_us of CPU per cycle. 0 = always sleep.
   int busy_poll_us = 0;
   bool lock_memory = true;                   ///< mlockall at start
+  /// Packets in a row with a non-finite or impossible number (or unparsable with an IPOC) after
+  /// which the session holds and stops; each one alone is answered with the hold ramp.
+  int bad_packets_to_stop = 3;
   std::array<double, 3> workspace_min_m{0.2, -0.6, 0.0};   ///< box for the flange position in B
   std::array<double, 3> workspace_max_m{1.2, 0.6, 1.4};
   MotionLimits limits;
@@ -114,6 +117,7 @@ struct RsiConfig {
     v("busy_poll_us", busy_poll_us, 0, 2000);
     v("cover_after_us", cover_after_us, -1, 20000);
     v("lock_memory", lock_memory);
+    v("bad_packets_to_stop", bad_packets_to_stop, 1, 1000);
     v("workspace_min_m", workspace_min_m, -5.0, 5.0);
     v("workspace_max_m", workspace_max_m, -5.0, 5.0);
     v("limits", limits);

@@ -2,8 +2,8 @@
 // The real-time RSI endpoint: its own thread answers every <Rob> packet of the configured
 // robot with one <Sen> that echoes its IPOC.
 //
-// Real-time path (the RSI thread, after start()): receives, parses, samples the active
-// trajectory, clamps, formats and sends. It allocates nothing, takes no lock, logs nothing and
+// Real-time path (the RSI thread, after start()): receives, parses, runs the pure cycle
+// function (kuka_rsi/rsi_cycle.h: checks, trajectory, ramps, limits, the <Sen> text) and sends. It allocates nothing, takes no lock, logs nothing and
 // throws nothing; it blocks only in poll() on its socket. Hand-offs are lock-free: the
 // trajectory mailbox, atomics for commands and counters, a seqlock for the published state
 // and an SPSC ring of pose samples.
@@ -32,6 +32,7 @@
 #include "kuka_rsi/config.h"
 #include "kuka_rsi/kinematics.h"
 #include "kuka_rsi/lockfree.h"
+#include "kuka_rsi/rsi_cycle.h"
 #include "kuka_rsi/rsi_message.h"
 #include "kuka_rsi/trajectory.h"
 
@@ -60,7 +61,11 @@ struct EndpointState {
   bool trajectory_active = false;
   uint64_t trajectory_id = 0;       ///< the active (or last finished) trajectory
   bool trajectory_done = false;
-  bool trajectory_aborted = false;  ///< axis mode: a pose on the path had no IK solution
+  bool trajectory_failed = false;   ///< refused or ended short of its target: `failure` says why
+  HoldReason failure = HoldReason::None;
+  HoldReason hold_reason = HoldReason::None;  ///< why the session holds (start outside, bad values, a stop)
+  bool outside_limits = false;      ///< the session started outside the workspace box or the joint limits
+  bool ramping = false;             ///< decelerating to rest (hold, stop, a refused motion)
   bool stopping = false;            ///< Stop=1 is being sent
   bool vacuum_sensor = false;
   std::array<double, 6> actual{};   ///< last RIst, mm / deg
@@ -73,30 +78,23 @@ struct EndpointState {
   int64_t last_rx_ns = 0;
 };
 
-struct EndpointHealth {
+/// The cycle function's counters (parse errors, bad values, duplicates, clamps ...) and those
+/// of the socket and the threads.
+struct EndpointHealth : CycleCounters {
   uint64_t packets = 0;           ///< datagrams from the robot
   uint64_t answered = 0;
-  uint64_t parse_errors = 0;
-  uint64_t dropped_foreign = 0;   ///< datagrams from other addresses
+  /// Datagrams from another address, or (once a session's first valid packet has set it) from
+  /// the robot's address but another port: never answered.
+  uint64_t dropped_foreign = 0;
   uint64_t stale_skipped = 0;     ///< older queued packets skipped for the newest
+  uint64_t drain_bounded = 0;     ///< drains that stopped at the per-turn bound (kMaxDrain) with more queued
   uint64_t busy_polled = 0;       ///< packets seen while busy polling (rsi.busy_poll_us): the window caught them
   uint64_t standby_answered = 0;  ///< cycles the standby thread (rsi.standby_cpu) answered
   uint64_t covered = 0;           ///< answers the other thread sent for a held-up cycle (rsi.cover_after_us): the last answer again
-  uint64_t late_seen = 0;         ///< packets whose Delay > 0
-  int64_t max_delay = 0;
-  uint64_t ipoc_gaps = 0;         ///< IPOC did not advance by the usual step
-  uint64_t duplicates = 0;        ///< the last packet again (same IPOC): its answer sent again, nothing recomputed
-  uint64_t missing_rist = 0;      ///< packets without RIst (held position)
-  uint64_t missing_axis = 0;      ///< axis mode: packets without AIPos/ASPos (held position)
-  uint64_t ik_failures = 0;       ///< axis mode: trajectories aborted for an unreachable pose
-  uint64_t clamped_joint_limits = 0;
-  uint64_t clamped_steps = 0;     ///< corrections limited by the step clamp
-  uint64_t clamped_workspace = 0;
   uint64_t link_losses = 0;
   uint64_t send_errors = 0;
   int64_t max_gap_ns = 0;         ///< longest time between two packets
   int64_t max_reply_ns = 0;       ///< receive to send
-  std::array<uint64_t, kParseResultCount> parse_result{};
   std::array<uint64_t, 16> reply_hist{};  ///< reply latency, bin i: [2^i, 2^(i+1)) us
 };
 
@@ -122,6 +120,9 @@ PacketWait waitForPacket(int fd, int64_t last_rx_ns, int64_t period_ns, int64_t 
 int64_t nextScheduleAnchor(int64_t anchor_ns, int64_t rx_ns, bool busy_polled, int64_t period_ns, int64_t window_ns,
                            int& late_run) noexcept;
 
+/// Datagrams one turn reads at most: a flood cannot keep the RSI thread in its drain.
+constexpr int kMaxDrain = 64;
+
 class RsiEndpoint {
  public:
   RsiEndpoint(const RsiConfig& cfg, const Clock& clock);
@@ -138,13 +139,17 @@ class RsiEndpoint {
   const std::string& schedulingReport() const { return sched_report_; }
 
   /// Queue a trajectory from the current commanded pose through `targets`. Returns its id,
-  /// 0 when refused (no start pose yet, link down, stopping, too many waypoints, or in axis
-  /// mode a pose on the path without a continuous IK solution); lastRefusal() says which.
-  /// `max_velocity_mps` > 0 lowers the configured peak speed for this trajectory.
+  /// 0 when refused (no start pose yet, link down, stopping or still decelerating, too many
+  /// waypoints, a target that is not finite or outside the workspace box, or in axis mode a
+  /// pose on the path without a continuous IK solution); lastRefusal() says which. Nothing is
+  /// clamped silently. The peak speeds are lowered so that no cycle's step reaches the step
+  /// limit; `max_velocity_mps` > 0 lowers the peak speed further for this trajectory.
   uint64_t sendTrajectory(const Pose* targets, int n, double max_velocity_mps = 0);
-  /// Stop following the trajectory; hold the commanded pose.
+  /// Stop following the trajectory and decelerate to rest within the acceleration and jerk
+  /// limits (the trajectory ends as failed, HoldReason::Requested).
   void hold() { hold_request_.store(true, std::memory_order_release); }
-  /// Hold, then send Stop=1 (if configured) while answering until the robot stops.
+  /// Hold (decelerating), then, at rest, send Stop=1 (if configured) while answering until the
+  /// robot stops.
   void requestStop() { stop_request_.store(true, std::memory_order_release); }
   void setVacuum(bool on) { vacuum_.store(on, std::memory_order_release); }
 
@@ -180,9 +185,13 @@ class RsiEndpoint {
   /// One turn of a thread that holds the claim: the link watch, draining the socket, the cycle.
   struct RxBuffers;  // one per thread, on its stack
   void serve(bool readable, bool busy_polled, bool standby, RxBuffers& b) noexcept;
-  /// Read every queued datagram; the index in b of the newest from the robot (-1: none) and its
-  /// length; counts the robot's and the foreign ones.
-  int drainNewest(RxBuffers& b, std::size_t& len, uint64_t& robot, uint64_t& foreign) noexcept;
+  struct Drained {
+    uint64_t robot = 0, foreign = 0;
+    bool bounded = false;  ///< stopped at kMaxDrain: more may be queued
+  };
+  /// Read the queued datagrams, at most kMaxDrain; the index in b of the newest from the robot
+  /// (-1: none) and its length; counts the robot's and the foreign ones.
+  int drainNewest(RxBuffers& b, std::size_t& len, Drained& d) noexcept;
   /// The thread without the claim: cover the holder's cycle when it is held up (see above).
   void tryCover(RxBuffers& b) noexcept;
   /// When the thread without the claim must look again for a held-up cycle (0: no need).
@@ -197,18 +206,21 @@ class RsiEndpoint {
   /// nextScheduleAnchor() on this endpoint's state.
   int64_t scheduleAnchor(int64_t rx_ns, bool busy_polled) noexcept;
 
-  bool pathReachable(const Trajectory& t, const std::array<double, 6>& from_joints);
-  void axisCorrection(int64_t now, std::array<double, 6>& next) noexcept;
+  bool targetsInside(const Pose* targets, int n);
+  void publishState() noexcept;
 
   RsiConfig cfg_;
   const Clock& clock_;
   Kinematics kin_;
+  RsiCycle rsi_;
   std::string refusal_;
   RobSchema rob_schema_;
-  SenSchema sen_schema_;
   int fd_ = -1;
   int port_ = 0;
   uint32_t robot_addr_ = 0;
+  /// The robot's port, network order, set by the session's first valid packet (0: not yet);
+  /// datagrams from another port are foreign from then on. Written by the claim's holder.
+  std::atomic<uint16_t> robot_port_{0};
   std::string sched_report_;
   std::thread thread_;
   std::thread standby_;
@@ -228,20 +240,15 @@ class RsiEndpoint {
   SpscRing<PoseSample, 8192> poses_;
   SpscRing<CycleSample, 4096> cycles_;
   // RT-thread-only state (the thread holding the claim).
-  EndpointState rt_;
+  CycleState cs_;
+  bool link_up_ = false;
+  uint64_t session_ = 0;
   EndpointHealth h_;
-  const Trajectory* active_ = nullptr;
-  int64_t traj_t0_ns_ = 0;
   int64_t last_rx_ns_ = 0;
-  uint64_t last_ipoc_ = 0;
-  int64_t ipoc_step_ = 0;
-  std::array<double, 6> last_corr_{};
-  char tx_[1024];
   int64_t anchor_ns_ = 0;  ///< see scheduleAnchor()
   int late_run_ = 0;
   bool serving_standby_ = false;      ///< the cycle being served: by the standby thread,
   bool serving_busy_polled_ = false;  ///< and seen while busy polling (for its CycleSample)
-  std::size_t tx_len_ = 0;  ///< the last answer in tx_, for a duplicate of its packet (0: none this session)
 
   // Cover (rsi.cover_after_us). turn_ is (fresh cycle count << 2) | TurnState of the last fresh
   // cycle: the holder publishes Pending, then one compare-exchange makes it Sent (the holder
@@ -273,19 +280,5 @@ class RsiEndpoint {
   std::atomic<uint64_t> stall_at_{0};
   std::atomic<int> stall_us_{0};
 };
-
-/// Per-cycle clamp of a correction change and the workspace box (exposed for tests).
-/// `prev` and `next` are corrections (mm / deg) relative to `start`.
-void clampCorrection(const std::array<double, 6>& start, const std::array<double, 6>& prev,
-                     std::array<double, 6>& next, const RsiConfig& cfg, bool& step_clamped, bool& ws_clamped) noexcept;
-
-/// Axis mode: per-axis step clamp and joint limits; `prev`, `next` are AK corrections (deg)
-/// relative to `start` joints.
-void clampAxisCorrection(const std::array<double, 6>& start, const std::array<double, 6>& prev,
-                         std::array<double, 6>& next, const RsiConfig& cfg, bool& step_clamped,
-                         bool& limit_clamped) noexcept;
-
-/// KUKA X Y Z A B C (mm, deg) of a pose with A, B, C unwrapped to lie within 180 deg of `ref`.
-std::array<double, 6> xyzabcNear(const Pose& p, const std::array<double, 6>& ref) noexcept;
 
 }  // namespace cell::rsi

@@ -73,6 +73,12 @@ struct SenFrame {
 std::size_t writeSen(const SenSchema& schema, const SenFrame& sen, const char* ipoc, std::size_t ipoc_len,
                      char* buf, std::size_t cap);
 
+/// Read back an answer exactly as writeSen() formats it for `schema` (tests, the fuzzer, the
+/// simulated robot): every number finite, the IPOC digits copied to `ipoc` (NUL-terminated).
+/// Strict: any other byte sequence is Malformed (or Truncated when it stops early).
+ParseResult parseSen(const char* data, std::size_t len, const SenSchema& schema, SenFrame& out,
+                     std::array<char, 24>& ipoc, uint8_t& ipoc_len);
+
 /// Copy a tag name into a schema field; false if too long or not a valid XML name.
 bool setTag(std::array<char, kMaxTag>& dst, const char* name);
 

@@ -17,12 +17,15 @@ class Trajectory {
  public:
   static constexpr int kMaxSegments = 16;
 
-  /// Build from `start` through `targets` (n <= kMaxSegments). False if n is out of range.
+  /// Build from `start` through `targets` (n <= kMaxSegments). False if n is out of range or a
+  /// pose is not finite.
   bool build(const Pose& start, const Pose* targets, int n, const MotionLimits& limits, uint64_t id);
   /// Flange pose t seconds after the trajectory started (clamped to [0, duration]).
   Pose sample(double t_s) const;
   double duration() const { return n_ ? segs_[n_ - 1].t0 + segs_[n_ - 1].T : 0.0; }
   Pose endPose() const;
+  /// The i-th target (0 <= i < segments()).
+  Pose waypoint(int i) const;
   Pose startPose() const;
   uint64_t id() const { return id_; }
   int segments() const { return n_; }

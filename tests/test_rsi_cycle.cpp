@@ -1,0 +1,369 @@
+// The pure RSI cycle function: the seeded property test over generated sequences, and the
+// cases the invariants are about (bad values, starts outside the limits, refused targets, the
+// hold and stop ramps, axis mode inside the box).
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <vector>
+
+#include "common/rng.h"
+#include "kuka_rsi/rsi_cycle.h"
+#include "rsi_cycle_harness.h"
+
+using namespace cell;
+using namespace cell::rsi;
+
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+const double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+void setIpoc(RobFrame& f, uint64_t v) {
+  f.ipoc_len = static_cast<uint8_t>(std::snprintf(f.ipoc.data(), f.ipoc.size(), "%llu", static_cast<unsigned long long>(v)));
+}
+
+// One cycle at a time against the pure function, as the endpoint would call it.
+struct Bench {
+  RsiConfig cfg;
+  Kinematics kin;
+  RsiCycle cyc;
+  CycleState s;
+  uint64_t ipoc = 100;
+  explicit Bench(const RsiConfig& c) : cfg(c), kin(c.kinematics), cyc(c, kin) {}
+  RobFrame frame(const Vec6& rist) {
+    RobFrame f;
+    f.has_rist = true;
+    f.rist = rist;
+    setIpoc(f, ipoc += 4);
+    return f;
+  }
+  RobFrame axisFrame(const Vec6& q) {
+    RobFrame f;
+    f.has_aipos = f.has_aspos = true;
+    f.aipos = f.aspos = q;
+    setIpoc(f, ipoc += 4);
+    return f;
+  }
+  CycleResult step(const RobFrame& f, const CycleRequests& r = {}, ParseResult pr = ParseResult::Ok) {
+    return cyc.step(s, pr, f, r);
+  }
+  // The robot follows the command exactly.
+  CycleResult follow(const CycleRequests& r = {}) {
+    return cyc.axisMode() ? step(axisFrame(s.m.joints_commanded), r) : step(frame(s.m.commanded), r);
+  }
+  SenFrame answer(const CycleResult& r) const {
+    SenFrame sen;
+    std::array<char, 24> ip{};
+    uint8_t n = 0;
+    REQUIRE(parseSen(s.tx, r.len, cyc.senSchema(), sen, ip, n) == ParseResult::Ok);
+    return sen;
+  }
+  Pose commandedPose() const {
+    const Vec6& c = s.m.commanded;
+    return poseFromKuka({c[0], c[1], c[2], c[3], c[4], c[5]});
+  }
+};
+
+RsiConfig cellConfig() {
+  RsiConfig c;  // config/cell.yaml's limits: 0.25 m/s, 1 m/s^2, 10 m/s^3, 1.2 mm per 4 ms
+  c.lock_memory = false;
+  return c;
+}
+
+}  // namespace
+
+TEST_CASE("Property: 300,000 generated cycles keep every invariant (seeded, both modes, random limits)") {
+  uint64_t cycles = 0, done = 0, ramps = 0, axis_runs = 0;
+  std::vector<uint8_t> bytes;
+  for (uint64_t seed = 1; cycles < 300000; ++seed) {
+    Rng rng(seed);
+    bytes.resize(static_cast<std::size_t>(rng.integer(32, 1500)));
+    for (auto& b : bytes) b = static_cast<uint8_t>(rng.integer(0, 255));
+    test::ByteSource in(bytes.data(), bytes.size());
+    const RsiConfig cfg = test::CycleHarness::config(in);
+    test::CycleHarness h(cfg);
+    const bool ok = h.run(in, 4000);
+    INFO("seed " << seed << ": " << h.violation());
+    REQUIRE(ok);
+    cycles += h.cycles();
+    done += h.trajectoriesDone();
+    ramps += h.ramps();
+    axis_runs += cfg.mode == "axis" ? 1 : 0;
+  }
+  std::printf("property: %llu cycles, %llu motions finished, %llu ramp cycles, %llu axis-mode runs\n",
+              static_cast<unsigned long long>(cycles), static_cast<unsigned long long>(done), static_cast<unsigned long long>(ramps),
+              static_cast<unsigned long long>(axis_runs));
+  // The sequences did what they are for: motions finished, ramps ran, both modes were driven.
+  CHECK(done > 50);
+  CHECK(ramps > 2000);
+  CHECK(axis_runs > 50);
+}
+
+TEST_CASE("Non-finite and impossible values in RIst, RSol, AIPos and ASPos are not used: held, counted, three in a row stop") {
+  const double bad[] = {kInf, -kInf, kNaN, 1e300, 1e15, -1e15};
+  for (int element = 0; element < 4; ++element) {
+    for (double v : bad) {
+      RsiConfig c = cellConfig();
+      c.mode = element >= 2 ? "axis" : "cartesian";
+      Bench b(c);
+      const Vec6 home{650, 0, 900, 0, 0, 180};
+      const Vec6 q{0, -90, 90, 0, 90, 0};
+      auto good = [&] { return element >= 2 ? b.axisFrame(q) : b.frame(home); };
+      REQUIRE(b.step(good()).len > 0);
+      REQUIRE(b.s.have_start);
+      const Vec6 start = b.s.start;
+      for (int k = 0; k < 3; ++k) {
+        RobFrame f = good();
+        Vec6* el[4] = {&f.rist, &f.rsol, &f.aipos, &f.aspos};
+        bool* has[4] = {&f.has_rist, &f.has_rsol, &f.has_aipos, &f.has_aspos};
+        *has[element] = true;
+        (*el[element])[static_cast<std::size_t>(k % 6)] = v;
+        const CycleResult r = b.step(f);
+        INFO("element " << element << " value " << v);
+        REQUIRE(r.len > 0);  // answered, with the held correction
+        for (double x : b.answer(r).correction) CHECK(x == 0.0);
+        CHECK(b.s.n.bad_values == static_cast<uint64_t>(k + 1));
+        CHECK(b.s.start == start);  // nothing taken from it
+        CHECK_FALSE(r.pose_valid);
+      }
+      // Three in a row (rsi.bad_packets_to_stop): the session holds and stops, with the reason.
+      CHECK(b.s.hold_reason == HoldReason::BadValues);
+      CHECK(b.s.m.stopping);
+      CHECK(b.answer(b.step(good())).stop);
+    }
+  }
+}
+
+TEST_CASE("Extreme values written as text reach the cycle as bad values, never as a hang") {
+  Bench b(cellConfig());
+  REQUIRE(b.step(b.frame({650, 0, 900, 0, 0, 180})).len > 0);
+  for (const char* v : {"inf", "-inf", "nan", "1e300", "1e15"}) {
+    char text[300];
+    const int n = std::snprintf(text, sizeof text, "<Rob Type=\"KUKA\"><RIst X=\"650\" Y=\"0\" Z=\"900\" A=\"%s\" B=\"0\" C=\"180\"/><IPOC>%llu</IPOC></Rob>", v,
+                                static_cast<unsigned long long>(b.ipoc += 4));
+    RobFrame f;
+    const ParseResult pr = parseRob(text, static_cast<std::size_t>(n), RobSchema{}, f);
+    const CycleResult r = b.cyc.step(b.s, pr, f, {});
+    REQUIRE(r.len > 0);
+    b.s.bad_run = 0;  // one at a time here
+  }
+  CHECK(b.s.n.bad_values == 5);
+  // Arithmetic unwrapping: any finite angle, in bounded time.
+  const Vec6 r = xyzabcNear(poseFromKuka({0, 0, 0, 30, 0, 0}), {0, 0, 0, 1e15, -1e15, 1e300});
+  CHECK(std::isfinite(r[3]));
+  CHECK(std::abs(r[3] - 1e15) <= 180.0 + 1.0);  // 1e15 is not exact in steps of 360, within a turn
+  const Vec6 r2 = xyzabcNear(poseFromKuka({0, 0, 0, 30, 0, 0}), {0, 0, 0, kInf, kNaN, 0});
+  CHECK(r2[3] == Approx(30));
+}
+
+TEST_CASE("A session that starts outside the workspace box holds, says why, and only moves inwards") {
+  RsiConfig c = cellConfig();
+  c.workspace_max_m = {1.2, 0.6, 0.8};  // the robot starts at z = 0.9 m: 100 mm above the box
+  Bench b(c);
+  const CycleResult r0 = b.step(b.frame({650, 0, 900, 0, 0, 180}));
+  for (double x : b.answer(r0).correction) CHECK(x == 0.0);  // no jump to the box face
+  CHECK(b.s.outside_limits);
+  CHECK(b.s.hold_reason == HoldReason::StartOutside);
+  for (int i = 0; i < 50; ++i) {
+    b.follow();
+    CHECK(b.s.m.corr[2] == 0.0);
+  }
+  // A trajectory further out is refused when it is taken; one that goes in is followed.
+  Trajectory up, down;
+  const Pose from = b.commandedPose();
+  Pose above = from, inside = from;
+  above.translation().z() = 1.0;
+  inside.translation().z() = 0.7;
+  REQUIRE(up.build(from, &above, 1, b.cyc.trajectoryLimits(), 1));
+  CycleRequests req;
+  req.offered = &up;
+  b.follow(req);
+  CHECK(b.s.m.trajectory_failed);
+  CHECK(b.s.m.failure == HoldReason::WorkspaceLimit);
+  REQUIRE(down.build(from, &inside, 1, b.cyc.trajectoryLimits(), 2));
+  req.offered = &down;
+  b.follow(req);
+  double excess = b.cyc.boxExcess(b.s.m.commanded.data());
+  for (int i = 0; i < 2000 && !b.s.m.trajectory_done; ++i) {
+    b.follow();
+    const double e = b.cyc.boxExcess(b.s.m.commanded.data());
+    REQUIRE(e <= excess + 1e-9);  // never further out
+    excess = e;
+  }
+  CHECK(b.s.m.trajectory_done);
+  CHECK_FALSE(b.s.outside_limits);  // inside now
+  CHECK(b.s.m.commanded[2] == Approx(700).margin(1e-6));
+}
+
+TEST_CASE("Axis mode: a start outside the joint limits holds with the reason, and the Cartesian box holds too") {
+  RsiConfig c = cellConfig();
+  c.mode = "axis";
+  c.kinematics.max_deg[0] = 10;
+  Bench b(c);
+  const Vec6 q{12, -90, 90, 0, 90, 0};  // A1 2 deg beyond its limit
+  const CycleResult r = b.step(b.axisFrame(q));
+  for (double x : b.answer(r).correction) CHECK(x == 0.0);
+  CHECK(b.s.outside_limits);
+  CHECK(b.s.hold_reason == HoldReason::StartOutside);
+  // No path from there passes the hand-over check: every IK solution of the start is outside.
+  Trajectory t;
+  Pose target = b.commandedPose();
+  target.translation().x() -= 0.02;
+  REQUIRE(t.build(b.commandedPose(), &target, 1, b.cyc.trajectoryLimits(), 1));
+  std::string why;
+  CHECK_FALSE(axisPathReachable(b.kin, t, b.s.m.joints_commanded, why));
+  CHECK(why.find("joint_limit") != std::string::npos);
+
+  // Inside the joint limits, a target above the box is refused when taken: the box binds the
+  // flange in axis mode as well (forward kinematics of the commanded joints).
+  RsiConfig c2 = cellConfig();
+  c2.mode = "axis";
+  Bench a(c2);
+  a.step(a.axisFrame({0, -90, 90, 0, 90, 0}));
+  REQUIRE(a.s.have_start);
+  CHECK_FALSE(a.s.outside_limits);
+  Pose high = a.commandedPose();
+  high.translation().z() = 1.45;  // workspace_max_m z = 1.4
+  REQUIRE(t.build(a.commandedPose(), &high, 1, a.cyc.trajectoryLimits(), 2));
+  CycleRequests req;
+  req.offered = &t;
+  a.follow(req);
+  CHECK(a.s.m.trajectory_failed);
+  CHECK(a.s.m.failure == HoldReason::WorkspaceLimit);
+  for (int i = 0; i < 100; ++i) {
+    a.follow();
+    CHECK(a.cyc.boxExcess(a.s.m.commanded.data()) == 0.0);
+  }
+}
+
+TEST_CASE("A target the box would cut is never reported reached, and a trajectory from elsewhere is refused") {
+  Bench b(cellConfig());
+  b.step(b.frame({650, 0, 900, 0, 0, 180}));
+  Trajectory t;
+  Pose from = b.commandedPose(), target = from;
+  target.translation().x() = 1.5;  // beyond workspace_max_m x = 1.2
+  REQUIRE(t.build(from, &target, 1, b.cyc.trajectoryLimits(), 7));
+  CycleRequests req;
+  req.offered = &t;
+  b.follow(req);
+  CHECK(b.s.m.trajectory_id == 7);
+  CHECK(b.s.m.trajectory_failed);
+  CHECK_FALSE(b.s.m.trajectory_done);
+  Pose elsewhere = from;
+  elsewhere.translation().y() += 0.05;  // not where the arm is: a jump
+  target = from;
+  target.translation().x() += 0.01;
+  REQUIRE(t.build(elsewhere, &target, 1, b.cyc.trajectoryLimits(), 8));
+  b.follow(req);
+  CHECK(b.s.m.failure == HoldReason::StartMismatch);
+  CHECK(b.s.n.refused_trajectories == 2);
+  // A non-finite target cannot even be built.
+  target.translation().x() = kNaN;
+  CHECK_FALSE(t.build(from, &target, 1, b.cyc.trajectoryLimits(), 9));
+}
+
+namespace {
+struct Ramp {
+  double distance_mm = 0, duration_s = 0, max_acc = 0, max_jerk = 0;
+};
+// From full speed on a long move, hold (or stop), and measure the ramp as the robot sees it.
+Ramp rampFromFullSpeed(const RsiConfig& c, bool stop) {
+  Bench b(c);
+  b.step(b.frame({300, -500, 900, 0, 0, 180}));
+  Trajectory t;
+  Pose target = b.commandedPose();
+  target.translation() = Eigen::Vector3d(1.1, 0.5, 0.9);
+  REQUIRE(t.build(b.commandedPose(), &target, 1, b.cyc.trajectoryLimits(), 1));
+  CycleRequests req;
+  req.offered = &t;
+  b.follow(req);
+  const double vmax = b.cyc.trajectoryLimits().max_velocity_mps * 1e3 * c.cycle_ms * 1e-3;
+  for (int i = 0; i < 100000; ++i) {
+    b.follow();
+    double v = 0;
+    for (std::size_t k = 0; k < 3; ++k) v += b.s.m.vel[k] * b.s.m.vel[k];
+    if (std::sqrt(v) >= vmax * 0.999) break;  // at full speed
+  }
+  REQUIRE_FALSE(b.s.m.trajectory_done);
+  Ramp r;
+  const Vec6 at = b.s.m.commanded;
+  Vec6 acc_prev = b.s.m.acc;
+  CycleRequests hold;
+  (stop ? hold.stop : hold.hold) = true;
+  int cycles = 0;
+  for (; cycles < 100000; ++cycles) {
+    const CycleResult cr = b.follow(hold);
+    if (stop && b.s.m.stopping) {
+      CHECK(b.answer(cr).stop);
+      break;
+    }
+    if (!stop && !b.s.m.ramping && cycles > 0) break;
+    if (!stop) hold.hold = false;
+    CHECK_FALSE(b.answer(cr).stop);  // Stop=1 only at rest
+    double a = 0, j = 0;
+    for (std::size_t k = 0; k < 3; ++k) {
+      a += b.s.m.acc[k] * b.s.m.acc[k];
+      j += (b.s.m.acc[k] - acc_prev[k]) * (b.s.m.acc[k] - acc_prev[k]);
+    }
+    acc_prev = b.s.m.acc;
+    r.max_acc = std::max(r.max_acc, std::sqrt(a));
+    r.max_jerk = std::max(r.max_jerk, std::sqrt(j));
+  }
+  double d = 0;
+  for (std::size_t k = 0; k < 3; ++k) d += (b.s.m.commanded[k] - at[k]) * (b.s.m.commanded[k] - at[k]);
+  r.distance_mm = std::sqrt(d);
+  r.duration_s = cycles * c.cycle_ms * 1e-3;
+  CHECK(b.s.m.trajectory_failed);
+  CHECK(b.s.m.failure == HoldReason::Requested);
+  return r;
+}
+}  // namespace
+
+TEST_CASE("Hold and stop from full speed decelerate within the acceleration and jerk limits, then Stop=1") {
+  for (const char* which : {"cell", "sim"}) {
+    RsiConfig c = cellConfig();
+    if (std::string(which) == "sim") {  // config/sim.yaml's limits
+      c.limits.max_velocity_mps = 0.8;
+      c.limits.max_acceleration_mps2 = 3.0;
+      c.limits.max_jerk_mps3 = 30.0;
+      c.limits.max_step_mm = 4.0;
+    }
+    const double dt = c.cycle_ms * 1e-3;
+    const double acc = c.limits.max_acceleration_mps2 * 1e3 * dt * dt, jerk = c.limits.max_jerk_mps3 * 1e3 * dt * dt * dt;
+    for (bool stop : {false, true}) {
+      const Ramp r = rampFromFullSpeed(c, stop);
+      INFO(which << (stop ? " stop" : " hold") << ": " << r.distance_mm << " mm in " << r.duration_s << " s");
+      CHECK(r.max_acc <= acc * (1 + 1e-9));
+      // The jerk limit holds until the last cycle, where the remaining speed (below one cycle's
+      // acceleration) is taken at once.
+      CHECK(r.max_jerk <= std::max(jerk * (1 + 1e-6), acc));
+      const double v = std::min(c.limits.max_velocity_mps, 0.95 * c.limits.max_step_mm * 1e-3 / dt);
+      // No shorter than the acceleration allows, and no longer than with a jerk ramp on top.
+      CHECK(r.distance_mm >= 0.9 * 1e3 * v * v / (2 * c.limits.max_acceleration_mps2));
+      CHECK(r.duration_s <= v / c.limits.max_acceleration_mps2 + c.limits.max_acceleration_mps2 / c.limits.max_jerk_mps3 + 0.05);
+      std::printf("ramp %s %s from %.3f m/s: %.1f mm in %.3f s\n", which, stop ? "stop" : "hold", v, r.distance_mm, r.duration_s);
+    }
+  }
+}
+
+TEST_CASE("Sen read back: our answers parse, anything else is refused") {
+  SenSchema s;
+  SenFrame f;
+  f.correction = {1.5, -2.25, 0, 0.1, -0.2, 0.3};
+  f.stop = true;
+  char buf[512];
+  const std::size_t n = writeSen(s, f, "123", 3, buf, sizeof buf);
+  SenFrame back;
+  std::array<char, 24> ip{};
+  uint8_t ipl = 0;
+  REQUIRE(parseSen(buf, n, s, back, ip, ipl) == ParseResult::Ok);
+  CHECK(back.correction == f.correction);
+  CHECK(back.stop);
+  CHECK(std::string(ip.data()) == "123");
+  for (std::size_t cut = 0; cut < n; ++cut) CHECK(parseSen(buf, cut, s, back, ip, ipl) != ParseResult::Ok);
+  std::string bad(buf, n);
+  bad.replace(bad.find("1.500000"), 8, "inf     ");
+  CHECK(parseSen(bad.data(), bad.size(), s, back, ip, ipl) != ParseResult::Ok);
+}
