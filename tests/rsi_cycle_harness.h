@@ -201,7 +201,15 @@ class CycleHarness {
     }
     const double vmax = (in.u8() & 1) ? in.range(0.05, 2.0) : 0.0;
     if (!t->build(start, targets, n, cyc_.trajectoryLimits(vmax), next_id_++)) return;
-    if (cyc_.axisMode() && !reachable(*t, s_.have_start ? s_.m.joints_commanded : session_joints_)) return;
+    if (cyc_.axisMode()) {
+      // As the endpoint plans it: reachable, and slowed down below the joints' step limit.
+      const rsi::Joints from_q = s_.have_start ? s_.m.joints_commanded : session_joints_;
+      double rate = 0;
+      if (!reachable(*t, from_q, rate)) return;
+      const double f = rsi::axisSlowdown(cfg_, rate);
+      if (f < 1.0 && (!t->build(start, targets, n, rsi::slowedBy(cyc_.trajectoryLimits(vmax), f), next_id_++) || !reachable(*t, from_q, rate)))
+        return;
+    }
     offered_ = t;
   }
 
@@ -281,16 +289,20 @@ class CycleHarness {
   // branch IK chain from the arm's joints, within the limits, no joint jumping), but at the
   // cycle's own sample times and only over the part this run can reach: a short run does not pay
   // for checking a long path.
-  bool reachable(const rsi::Trajectory& t, const rsi::Joints& from) const {
+  bool reachable(const rsi::Trajectory& t, const rsi::Joints& from, double& max_rate_dps) const {
+    max_rate_dps = 0;
+    const double dt = cfg_.cycle_ms * 1e-3;
     const double horizon = static_cast<double>(max_cycles_ - std::min(max_cycles_, cycles_) + 2) * cfg_.cycle_ms * 1e-3;
     const double end = std::min(t.duration(), horizon);
     rsi::Joints q = from;
     for (int k = 0;; ++k) {
-      const double tc = std::min(k * cfg_.cycle_ms * 1e-3, end);
+      const double tc = std::min(k * dt, end);
       rsi::Joints next{};
       if (kin_.inverse(t.sample(tc), q, next) != rsi::IkStatus::Ok) return false;
-      for (std::size_t i = 0; i < 6; ++i)
+      for (std::size_t i = 0; i < 6; ++i) {
         if (std::abs(next[i] - q[i]) > (k > 0 ? 30.0 : 0.01)) return false;
+        if (k > 0) max_rate_dps = std::max(max_rate_dps, std::abs(next[i] - q[i]) / dt);
+      }
       q = next;
       if (tc >= end) return true;
     }

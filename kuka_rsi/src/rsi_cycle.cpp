@@ -535,6 +535,22 @@ CycleResult RsiCycle::step(CycleState& s, ParseResult parse, const RobFrame& f, 
 
 namespace cell::rsi {
 
+MotionLimits slowedBy(const MotionLimits& l, double f) {
+  MotionLimits s = l;
+  s.max_velocity_mps *= f;
+  s.max_angular_velocity_dps *= f;
+  s.max_acceleration_mps2 *= f * f;
+  s.max_angular_acceleration_dps2 *= f * f;
+  s.max_jerk_mps3 *= f * f * f;
+  s.max_angular_jerk_dps3 *= f * f * f;
+  return s;
+}
+
+double axisSlowdown(const RsiConfig& cfg, double max_rate_dps) {
+  const double allowed = 0.9 * cfg.limits.max_axis_step_deg / (cfg.cycle_ms * 1e-3);
+  return max_rate_dps > allowed ? allowed / max_rate_dps : 1.0;
+}
+
 bool axisPathReachable(const Kinematics& kin, const Trajectory& t, const Joints& from, std::string& why, double* max_rate_dps) {
   // The RT thread follows the nearest IK branch cycle by cycle; check here, at a finer step
   // than any joint could jump, that such a chain exists without a branch change and within

@@ -149,16 +149,9 @@ uint64_t RsiEndpoint::sendTrajectory(const Pose* targets, int n, double max_velo
     // slowed down as a whole, so the clamp never shapes it.
     double rate = 0;
     if (!axisPathReachable(kin_, *t, s.joints_commanded, refusal_, &rate)) return 0;  // the slot stays unpublished
-    const double allowed = 0.9 * cfg_.limits.max_axis_step_deg / (cfg_.cycle_ms * 1e-3);
-    if (rate > allowed) {
-      const double f = allowed / rate;
-      MotionLimits slow = limits;
-      slow.max_velocity_mps *= f;
-      slow.max_angular_velocity_dps *= f;
-      slow.max_acceleration_mps2 *= f * f;
-      slow.max_angular_acceleration_dps2 *= f * f;
-      slow.max_jerk_mps3 *= f * f * f;
-      slow.max_angular_jerk_dps3 *= f * f * f;
+    const double f = axisSlowdown(cfg_, rate);
+    if (f < 1.0) {
+      const MotionLimits slow = slowedBy(limits, f);
       if (!t->build(from, targets, n, slow, id) || !axisPathReachable(kin_, *t, s.joints_commanded, refusal_)) return 0;
     }
   }

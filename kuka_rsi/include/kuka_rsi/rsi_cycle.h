@@ -195,6 +195,14 @@ class RsiCycle {
 bool axisPathReachable(const Kinematics& kin, const Trajectory& t, const Joints& from, std::string& why,
                        double* max_rate_dps = nullptr);
 
+/// The same motion slower by `f` (0 < f <= 1): every velocity times f, acceleration f^2, jerk
+/// f^3, so a trajectory built with them takes exactly 1/f as long along the same path.
+MotionLimits slowedBy(const MotionLimits& l, double f);
+
+/// Axis mode: the factor that brings a path whose fastest joint moves at `max_rate_dps` below
+/// 90 % of the joint step limit (1 when it is below already).
+double axisSlowdown(const RsiConfig& cfg, double max_rate_dps);
+
 /// KUKA X Y Z A B C (mm, deg) of a pose with A, B, C brought within 180 deg of `ref`
 /// (arithmetic, no loop: any finite input in bounded time; non-finite values pass through).
 Vec6 xyzabcNear(const Pose& p, const Vec6& ref) noexcept;
