@@ -12,6 +12,7 @@
 #include <Eigen/Core>
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -21,6 +22,7 @@
 #include "controller/cell_controller.h"
 #include "controller/reachability.h"
 #include "controller/config_loader.h"
+#include "controller/control_socket.h"
 #include "controller/sim_rig.h"
 
 using namespace cell;
@@ -256,14 +258,18 @@ TEST_CASE("Scanner profile loss rejects the scan and re-scans") {
   CHECK(r.stats.rescans >= 1);
 }
 
-TEST_CASE("A stop request mid-motion holds and stops cleanly") {
+TEST_CASE("A stop request mid-motion holds and stops cleanly - during a pick and during the scan sweep") {
+  const State during = GENERATE(State::Pick, State::Scan);
+  CAPTURE(static_cast<int>(during));
   const CellConfig cfg = testConfig();
-  const Result r = runCell(cfg, [](SimRig&, CellController& ctl, std::atomic<bool>& stop) {
-    while (ctl.state() != State::Pick && ctl.state() != State::Done) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  const Result r = runCell(cfg, [during](SimRig&, CellController& ctl, std::atomic<bool>& stop) {
+    while (ctl.state() != during && ctl.state() != State::Done) std::this_thread::sleep_for(std::chrono::milliseconds(1));
     stop.store(true);
   });
   CHECK(r.state == State::Fault);
   CHECK_THAT(r.stats.fault, Catch::Contains("stop"));
+  CHECK(r.stats.picked == 0);  // nothing journaled as a pick
+  // The fault names the stop, not "motion timed out": the sweep did not run to its end first.
 }
 
 TEST_CASE("The transition table allows the documented cycle and nothing else") {
@@ -428,4 +434,83 @@ TEST_CASE("Control socket: status / pause / resume and stop through cellctl") {
   CHECK(waitExit(pid, 30) == 0);
   struct stat sb {};
   CHECK(::stat(sock.c_str(), &sb) != 0);  // removed on exit
+}
+
+namespace {
+// One request to a control socket as the given user (a forked child drops to it); the answer,
+// or "connect failed".
+std::string askAs(const std::string& path, uid_t uid, gid_t gid, const std::string& cmd) {
+  int fds[2];
+  REQUIRE(::pipe(fds) == 0);
+  const pid_t pid = fork();
+  if (pid == 0) {
+    ::close(fds[0]);
+    std::string out = "connect failed";
+    if (::setgid(gid) == 0 && ::setuid(uid) == 0) {
+      const int c = ::socket(AF_UNIX, SOCK_STREAM, 0);
+      sockaddr_un a{};
+      a.sun_family = AF_UNIX;
+      std::snprintf(a.sun_path, sizeof a.sun_path, "%s", path.c_str());
+      if (::connect(c, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0) {
+        const std::string line = cmd + "\n";
+        (void)!::write(c, line.data(), line.size());
+        char buf[512];
+        const ssize_t n = ::read(c, buf, sizeof buf);
+        out = n > 0 ? std::string(buf, static_cast<std::size_t>(n)) : "";
+      }
+    }
+    (void)!::write(fds[1], out.data(), out.size());
+    _exit(0);
+  }
+  ::close(fds[1]);
+  std::string out;
+  char buf[512];
+  for (ssize_t n; (n = ::read(fds[0], buf, sizeof buf)) > 0;) out.append(buf, static_cast<std::size_t>(n));
+  ::close(fds[0]);
+  int st = 0;
+  ::waitpid(pid, &st, 0);
+  return out;
+}
+}  // namespace
+
+TEST_CASE("Control socket: never replaces a file or a live daemon's socket, replaces a stale one, answers only its users") {
+  const std::string dir = "out/test/ctlsock";
+  std::filesystem::create_directories(dir);
+  const std::string path = dir + "/cell.sock";
+  std::filesystem::remove(path);
+  std::atomic<bool> pause{false}, stop{false};
+  auto status = [] { return std::string(R"({"state":"Idle"})"); };
+  {  // a file where the socket should be (a path set to the journal by mistake): kept, refused
+    std::ofstream(path) << "journal line\n";
+    ControlServer s(path, pause, stop, status);
+    CHECK_THROWS_WITH(s.start(), Catch::Contains("is not a socket"));
+    std::ifstream in(path);
+    std::string line;
+    std::getline(in, line);
+    CHECK(line == "journal line");
+    std::filesystem::remove(path);
+  }
+  {  // a stale socket (its process died without removing it) is replaced
+    const int fd = ::socket(AF_UNIX, SOCK_STREAM, 0);
+    sockaddr_un a{};
+    a.sun_family = AF_UNIX;
+    std::snprintf(a.sun_path, sizeof a.sun_path, "%s", path.c_str());
+    REQUIRE(::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0);
+    ::close(fd);
+    ControlServer s(path, pause, stop, status);
+    CHECK_NOTHROW(s.start());
+    // ... and a second daemon on the same path is refused while the first listens.
+    ControlServer second(path, pause, stop, status);
+    CHECK_THROWS_WITH(second.start(), Catch::Contains("another daemon is listening"));
+    CHECK(askAs(path, ::geteuid(), ::getegid(), "status").find("Idle") != std::string::npos);
+    // Someone else, even with the mode loosened by hand: not answered, nothing changes. (Only
+    // root can become another user for this.)
+    if (::geteuid() == 0) {
+      ::chmod(path.c_str(), 0666);
+      const std::string other = askAs(path, 65534, 65534, "stop");
+      CHECK(other.find("not permitted") != std::string::npos);
+      CHECK_FALSE(stop.load());
+    }
+  }
+  CHECK_FALSE(std::filesystem::exists(path));  // removed at stop
 }

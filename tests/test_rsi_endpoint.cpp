@@ -2,6 +2,7 @@
 #include <array>
 #include <map>
 #include <cmath>
+#include <limits>
 #include <vector>
 #include <atomic>
 #include <cstring>
@@ -218,6 +219,18 @@ TEST_CASE("Motion: a trajectory is streamed as absolute corrections within the s
   CHECK(x == Approx(20.0).margin(1e-6));  // 20 mm in +X, relative to the start pose
   CHECK(max_step <= 0.5 + 1e-9);
   CHECK(ep.state().trajectory_done);
+  CHECK(ep.health().clamped_steps == 0);  // planned below the step limit: the clamp only guards
+  // Targets that are not finite, or outside the workspace box, are refused with the reason.
+  Pose bad = target;
+  bad.translation().x() = std::numeric_limits<double>::infinity();
+  CHECK(ep.sendTrajectory(&bad, 1) == 0);
+  CHECK(ep.lastRefusal().find("not finite") != std::string::npos);
+  bad.translation().x() = 1e300;
+  CHECK(ep.sendTrajectory(&bad, 1) == 0);
+  CHECK(ep.lastRefusal().find("outside the workspace box") != std::string::npos);
+  bad.translation().x() = 1.3;  // workspace_max_m x = 1.2
+  CHECK(ep.sendTrajectory(&bad, 1) == 0);
+  CHECK(ep.lastRefusal().find("X in [200.0, 1200.0] mm") != std::string::npos);
 }
 
 TEST_CASE("Link loss mid-motion: hold / then a returning robot starts a new session - clean stop sends Stop=1") {

@@ -389,7 +389,7 @@ int64_t sendStallNs(int64_t period_ns) { return period_ns / 4; }
 // next was more than a period late, or its own send() of the cycle stalled (sendStallNs), so its
 // CPU was taken away then as well.
 // --flood-pps: a foreign sender on the robot's address (127.0.0.1) but its own port, sending
-// ordinary <Rob> packets at `pps` from absolute 1 ms deadlines, SCHED_FIFO 1 when permitted
+// ordinary <Rob> packets at `pps` from absolute 1 ms deadlines, from 200 ms into the window, SCHED_FIFO 1 when permitted
 // (above the stress load, below the robot and the endpoint). Loopback only; it stops by itself
 // when the window ends.
 class ForeignFlood {
@@ -411,6 +411,9 @@ class ForeignFlood {
   void run(int target_port, int pps, int cpu) {
     pinTo(cpu);
     setFifo(1);
+    // It starts once the robot's session is up: the session's first valid packet sets the port
+    // that is answered, and a sender that came first would be taken for the robot.
+    for (int i = 0; i < 50 && run_.load(std::memory_order_relaxed); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(4));
     const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
     sockaddr_in to{};
     to.sin_family = AF_INET;
@@ -555,6 +558,10 @@ int main(int argc, char** argv) {
   rsi::RsiEndpoint ep(cfg.rsi, steadyClock());
   ep.start();
   robot(ep.port(), 200, period_ns, robot_prio, robot_cpu, warm);
+  // Each harness run sends from a socket (a port) of its own, like a robot whose RSI was
+  // restarted: the endpoint answers a new port only after the link was lost (the port latch), so
+  // the warm-up's session is let time out first.
+  std::this_thread::sleep_for(std::chrono::milliseconds(cfg.rsi.link_timeout_ms + 50));
   // With --trace, the endpoint's own account of each cycle (which thread, busy polled, its
   // reception-to-send time) is drained from its ring into room reserved beforehand.
   std::vector<rsi::CycleSample> ep_cycles;

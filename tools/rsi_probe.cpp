@@ -93,6 +93,8 @@ int main(int argc, char** argv) {
                             {"ipoc_errors", h.ipoc_gaps + h.duplicates},
                             {"parse_errors", h.parse_errors},
                             {"dropped_foreign", h.dropped_foreign},
+                            {"bad_values", h.bad_values},
+                            {"hold_reason", rsi::toString(ep.state().hold_reason)},
                             {"late_seen", h.late_seen},
                             {"max_gap_ms", static_cast<double>(h.max_gap_ns) * 1e-6},
                             {"jitter_us", {{"p50", q(0.5)}, {"p99", q(0.99)}, {"max", jitter_us.empty() ? 0.0 : jitter_us.back()}}},

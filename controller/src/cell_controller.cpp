@@ -353,6 +353,12 @@ State CellController::doScan() {
       lost_link = true;
       break;
     }
+    if (stop_ && stop_->load()) {  // SIGTERM or cellctl stop during the sweep: end it now
+      dev_.scanner->stop();
+      haltMotion();
+      stats_.fault = "stopped during the scan";
+      return State::Fault;
+    }
     if (s.trajectory_id == id && s.trajectory_failed) {
       dev_.scanner->stop();
       stats_.fault = std::string("the scan sweep failed: ") + rsi::describe(s.failure);

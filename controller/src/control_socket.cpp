@@ -25,14 +25,30 @@ void ControlServer::start() {
   if (fd_ < 0) throw std::runtime_error("control socket: " + std::string(std::strerror(errno)));
   addr.sun_family = AF_UNIX;
   std::memcpy(addr.sun_path, path_.c_str(), path_.size() + 1);
-  ::unlink(path_.c_str());
-  if (::bind(fd_, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0 || ::listen(fd_, 4) != 0) {
-    const int e = errno;
+  auto fail = [&](const std::string& why) {
     ::close(fd_);
     fd_ = -1;
-    throw std::runtime_error("controller.control_socket: cannot listen on " + path_ + ": " + std::strerror(e));
+    throw std::runtime_error("controller.control_socket: " + path_ + ": " + why);
+  };
+  // Only a stale socket of ours is replaced: never a file (a path set to the journal by mistake
+  // must not delete it), and never the socket of a daemon that is still running.
+  struct stat st {};
+  if (::lstat(path_.c_str(), &st) == 0) {
+    if (!S_ISSOCK(st.st_mode)) fail("exists and is not a socket; refusing to replace it (check the path)");
+    const int probe = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    const bool live = probe >= 0 && ::connect(probe, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0;
+    if (probe >= 0) ::close(probe);
+    if (live) fail("another daemon is listening there");
+    ::unlink(path_.c_str());
   }
-  ::chmod(path_.c_str(), 0660);
+  if (::bind(fd_, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0 || ::listen(fd_, 4) != 0)
+    fail(std::string("cannot listen: ") + std::strerror(errno));
+  if (::chmod(path_.c_str(), 0660) != 0) {
+    const std::string why = std::string("cannot set mode 0660: ") + std::strerror(errno);
+    ::unlink(path_.c_str());
+    fail(why);
+  }
+  if (::stat(path_.c_str(), &st) == 0) socket_gid_ = st.st_gid;
   running_.store(true);
   thread_ = std::thread([this] { run(); });
 }
@@ -61,12 +77,27 @@ std::string ControlServer::handle(const std::string& cmd) {
   return R"j({"ok":false,"error":"unknown command (status, pause, resume, stop)"})j";
 }
 
+bool ControlServer::peerAllowed(int fd) const {
+  // The file mode already limits who can connect; the kernel's peer credentials say it again,
+  // for a socket whose directory or mode an administrator loosened.
+  ucred peer{};
+  socklen_t len = sizeof peer;
+  if (::getsockopt(fd, SOL_SOCKET, SO_PEERCRED, &peer, &len) != 0) return false;
+  return peer.uid == 0 || peer.uid == ::geteuid() || peer.gid == socket_gid_;
+}
+
 void ControlServer::run() {
   while (running_.load()) {
     pollfd p{fd_, POLLIN, 0};
     if (::poll(&p, 1, 50) <= 0) continue;
     const int c = ::accept4(fd_, nullptr, nullptr, SOCK_CLOEXEC);
     if (c < 0) continue;
+    if (!peerAllowed(c)) {
+      static constexpr char kDenied[] = "{\"ok\":false,\"error\":\"not permitted: root, the daemon's user or the socket's group only\"}\n";
+      (void)!::write(c, kDenied, sizeof kDenied - 1);
+      ::close(c);
+      continue;
+    }
     // One short request per connection, bounded in size and time.
     std::string req;
     char buf[256];

@@ -1,7 +1,9 @@
 #pragma once
 // The local control socket (Unix stream socket, mode 0660): one command per line —
 // status, pause, resume, stop — answered with one JSON line. Its own thread; nothing from
-// the network controls the cell.
+// the network controls the cell. It replaces only a stale socket (never a file, never the socket
+// of a running daemon) and answers only root, the daemon's own user and the socket's group
+// (SO_PEERCRED).
 #include <atomic>
 #include <functional>
 #include <mutex>
@@ -15,18 +17,20 @@ class ControlServer {
   /// `status()` returns the status JSON (called on the control thread).
   ControlServer(std::string path, std::atomic<bool>& pause, std::atomic<bool>& stop, std::function<std::string()> status);
   ~ControlServer();
-  /// Bind and listen; throws std::runtime_error naming the path on failure.
+  /// Bind and listen; throws std::runtime_error naming the path and the reason on failure.
   void start();
   void stop();
 
  private:
   void run();
+  bool peerAllowed(int fd) const;
   std::string handle(const std::string& cmd);
   std::string path_;
   std::atomic<bool>& pause_;
   std::atomic<bool>& stop_;
   std::function<std::string()> status_;
   int fd_ = -1;
+  unsigned socket_gid_ = 0;
   std::atomic<bool> running_{false};
   std::thread thread_;
 };
