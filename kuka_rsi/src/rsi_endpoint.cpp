@@ -172,7 +172,7 @@ bool RsiEndpoint::targetsInside(const Pose* targets, int n) {
       const auto j = static_cast<std::size_t>(k);
       if (p[k] < l.box_min_mm[j] - 1e-6 || p[k] > l.box_max_mm[j] + 1e-6) {
         char b[200];
-        std::snprintf(b, sizeof b, "target %d at (%.1f, %.1f, %.1f) mm is outside the workspace box (rsi.workspace_min_m/max_m, %c in [%.1f, %.1f] mm)",
+        std::snprintf(b, sizeof b, "target %d at (%.6g, %.6g, %.6g) mm is outside the workspace box (rsi.workspace_min_m/max_m, %c in [%.1f, %.1f] mm)",
                       i + 1, p[0], p[1], p[2], "XYZ"[k], l.box_min_mm[j], l.box_max_mm[j]);
         refusal_ = b;
         return false;
