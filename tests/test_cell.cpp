@@ -442,24 +442,27 @@ namespace {
 std::string askAs(const std::string& path, uid_t uid, gid_t gid, const std::string& cmd) {
   int fds[2];
   REQUIRE(::pipe(fds) == 0);
+  char line[64];
+  const int line_len = std::snprintf(line, sizeof line, "%s\n", cmd.c_str());
+  sockaddr_un a{};
+  a.sun_family = AF_UNIX;
+  std::snprintf(a.sun_path, sizeof a.sun_path, "%s", path.c_str());
   const pid_t pid = fork();
   if (pid == 0) {
+    // The child of a threaded process: system calls and stack buffers only (another thread may
+    // have held the allocator's lock at the fork).
     ::close(fds[0]);
-    std::string out = "connect failed";
+    char buf[512];
+    ssize_t n = -1;
     if (::setgid(gid) == 0 && ::setuid(uid) == 0) {
       const int c = ::socket(AF_UNIX, SOCK_STREAM, 0);
-      sockaddr_un a{};
-      a.sun_family = AF_UNIX;
-      std::snprintf(a.sun_path, sizeof a.sun_path, "%s", path.c_str());
       if (::connect(c, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0) {
-        const std::string line = cmd + "\n";
-        (void)!::write(c, line.data(), line.size());
-        char buf[512];
-        const ssize_t n = ::read(c, buf, sizeof buf);
-        out = n > 0 ? std::string(buf, static_cast<std::size_t>(n)) : "";
+        (void)!::write(c, line, static_cast<std::size_t>(line_len));
+        n = ::read(c, buf, sizeof buf);
       }
     }
-    (void)!::write(fds[1], out.data(), out.size());
+    if (n > 0) (void)!::write(fds[1], buf, static_cast<std::size_t>(n));
+    else (void)!::write(fds[1], "connect failed", 14);
     _exit(0);
   }
   ::close(fds[1]);

@@ -94,7 +94,7 @@ void ControlServer::run() {
     if (c < 0) continue;
     if (!peerAllowed(c)) {
       static constexpr char kDenied[] = "{\"ok\":false,\"error\":\"not permitted: root, the daemon's user or the socket's group only\"}\n";
-      (void)!::write(c, kDenied, sizeof kDenied - 1);
+      (void)!::send(c, kDenied, sizeof kDenied - 1, MSG_NOSIGNAL);
       ::close(c);
       continue;
     }
@@ -110,7 +110,7 @@ void ControlServer::run() {
     }
     while (!req.empty() && (req.back() == '\n' || req.back() == '\r' || req.back() == ' ')) req.pop_back();
     const std::string resp = handle(req) + "\n";
-    (void)!::write(c, resp.data(), resp.size());
+    (void)!::send(c, resp.data(), resp.size(), MSG_NOSIGNAL);  // a client that hung up early costs nothing
     ::close(c);
   }
 }
