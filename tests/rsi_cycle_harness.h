@@ -53,7 +53,7 @@ class ByteSource {
     return q;
   }
 
- public:
+ private:
   const uint8_t* p_;
   std::size_t n_;
   std::size_t i_ = 0;
@@ -99,7 +99,7 @@ class CycleHarness {
   uint64_t trajectoriesDone() const { return done_; }
   uint64_t ramps() const { return ramps_; }
 
- public:
+ private:
   void fail(const char* what, double a = 0, double b = 0) {
     if (failed_) return;
     failed_ = true;

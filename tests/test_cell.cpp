@@ -457,7 +457,7 @@ std::string askAs(const std::string& path, uid_t uid, gid_t gid, const std::stri
     if (::setgid(gid) == 0 && ::setuid(uid) == 0) {
       const int c = ::socket(AF_UNIX, SOCK_STREAM, 0);
       if (::connect(c, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0) {
-        (void)!::write(c, line, static_cast<std::size_t>(line_len));
+        (void)!::send(c, line, static_cast<std::size_t>(line_len), MSG_NOSIGNAL);
         n = ::read(c, buf, sizeof buf);
       }
     }

@@ -92,12 +92,6 @@ void ControlServer::run() {
     if (::poll(&p, 1, 50) <= 0) continue;
     const int c = ::accept4(fd_, nullptr, nullptr, SOCK_CLOEXEC);
     if (c < 0) continue;
-    if (!peerAllowed(c)) {
-      static constexpr char kDenied[] = "{\"ok\":false,\"error\":\"not permitted: root, the daemon's user or the socket's group only\"}\n";
-      (void)!::send(c, kDenied, sizeof kDenied - 1, MSG_NOSIGNAL);
-      ::close(c);
-      continue;
-    }
     // One short request per connection, bounded in size and time.
     std::string req;
     char buf[256];
@@ -109,7 +103,10 @@ void ControlServer::run() {
       req.append(buf, static_cast<std::size_t>(n));
     }
     while (!req.empty() && (req.back() == '\n' || req.back() == '\r' || req.back() == ' ')) req.pop_back();
-    const std::string resp = handle(req) + "\n";
+    // A denied peer's request is read too: closing with it unread would reset the connection
+    // and lose the answer.
+    const std::string resp =
+        (peerAllowed(c) ? handle(req) : R"({"ok":false,"error":"not permitted: root, the daemon's user or the socket's group only"})") + "\n";
     (void)!::send(c, resp.data(), resp.size(), MSG_NOSIGNAL);  // a client that hung up early costs nothing
     ::close(c);
   }

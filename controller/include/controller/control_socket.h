@@ -4,6 +4,8 @@
 // the network controls the cell. It replaces only a stale socket (never a file, never the socket
 // of a running daemon) and answers only root, the daemon's own user and the socket's group
 // (SO_PEERCRED).
+#include <sys/types.h>
+
 #include <atomic>
 #include <functional>
 #include <mutex>
@@ -30,7 +32,7 @@ class ControlServer {
   std::atomic<bool>& stop_;
   std::function<std::string()> status_;
   int fd_ = -1;
-  unsigned socket_gid_ = 0;
+  gid_t socket_gid_ = 0;
   std::atomic<bool> running_{false};
   std::thread thread_;
 };
