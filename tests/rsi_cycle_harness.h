@@ -262,7 +262,7 @@ class CycleHarness {
         std::size_t n = in.u8() % 96;
         const uint8_t* b = in.take(n);
         rsi::RobFrame f;
-        const rsi::ParseResult pr = rsi::parseRob(reinterpret_cast<const char*>(b), n, rsi::RobSchema{}, f);
+        const rsi::ParseResult pr = rsi::parseRob(reinterpret_cast<const char*>(b), n, cyc_.robSchema(), f);
         packet(f, pr);
         break;
       }
@@ -277,7 +277,7 @@ class CycleHarness {
                                     cyc_.axisMode() ? "A2=\"-90\" A3=\"90\" A4=\"0\" A5=\"90\" A6=\"0\"" : "Y=\"0\" Z=\"700\" A=\"0\" B=\"0\" C=\"180\"",
                                     static_cast<unsigned long long>(ipoc_));
         rsi::RobFrame f;
-        const rsi::ParseResult pr = rsi::parseRob(b, static_cast<std::size_t>(n), rsi::RobSchema{}, f);
+        const rsi::ParseResult pr = rsi::parseRob(b, static_cast<std::size_t>(n), cyc_.robSchema(), f);
         packet(f, pr);
         break;
       }

@@ -16,6 +16,10 @@ bool finite6(const Vec6& v) {
   return true;
 }
 
+void tagOrThrow(std::array<char, kMaxTag>& dst, const std::string& name, const char* key) {
+  if (!setTag(dst, name.c_str())) throw ConfigError(std::string("rsi.") + key + ": '" + name + "' is not a valid XML tag name");
+}
+
 bool atRest(const Vec6& v) {
   for (double x : v)
     if (std::abs(x) > kRestEps) return false;
@@ -116,13 +120,12 @@ CycleLimits CycleLimits::from(const RsiConfig& cfg) {
 RsiCycle::RsiCycle(const RsiConfig& cfg, const Kinematics& kin)
     : lim_(CycleLimits::from(cfg)), motion_(cfg.limits), kin_(kin) {
   cfg.validate();
-  if (!setTag(schema_.sentype, cfg.sentype.c_str())) throw ConfigError("rsi.sentype: '" + cfg.sentype + "' is not a valid XML tag name");
-  if (!setTag(schema_.correction_tag, cfg.correctionTag().c_str()))
-    throw ConfigError("rsi.correction_tag: '" + cfg.correctionTag() + "' is not a valid XML tag name");
-  if (!setTag(schema_.stop_tag, cfg.stop_tag.c_str())) throw ConfigError("rsi.stop_tag: '" + cfg.stop_tag + "' is not a valid XML tag name");
+  tagOrThrow(rob_schema_.digin_tag, cfg.digin_tag, "digin_tag");
+  tagOrThrow(schema_.sentype, cfg.sentype, "sentype");
+  tagOrThrow(schema_.correction_tag, cfg.correctionTag(), "correction_tag");
+  tagOrThrow(schema_.stop_tag, cfg.stop_tag, "stop_tag");
   if (cfg.digout_tag.empty()) schema_.digout_tag[0] = 0;
-  else if (!setTag(schema_.digout_tag, cfg.digout_tag.c_str()))
-    throw ConfigError("rsi.digout_tag: '" + cfg.digout_tag + "' is not a valid XML tag name");
+  else tagOrThrow(schema_.digout_tag, cfg.digout_tag, "digout_tag");
   schema_.axis = cfg.mode == "axis";
   schema_.send_stop = cfg.send_stop;
   digin_bit_ = static_cast<unsigned>(cfg.digin_bit);

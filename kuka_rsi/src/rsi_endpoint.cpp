@@ -16,17 +16,9 @@
 #include <stdexcept>
 
 namespace cell::rsi {
-namespace {
-
-void tagOrThrow(std::array<char, kMaxTag>& dst, const std::string& name, const char* key) {
-  if (!setTag(dst, name.c_str())) throw std::runtime_error(std::string("rsi.") + key + ": '" + name + "' is not a valid XML tag name");
-}
-
-}  // namespace
 
 RsiEndpoint::RsiEndpoint(const RsiConfig& cfg, const Clock& clock)
     : cfg_(cfg), clock_(clock), kin_(cfg.kinematics), rsi_(cfg, kin_) {
-  tagOrThrow(rob_schema_.digin_tag, cfg.digin_tag, "digin_tag");
   publishState();
   if (cfg.standby_cpu >= 0 && cfg.cover_after_us >= 0)
     cover_ns_ = (cfg.cover_after_us > 0 ? cfg.cover_after_us : static_cast<int64_t>(cfg.cycle_ms * 250.0)) * 1000;
@@ -372,7 +364,7 @@ int64_t nextScheduleAnchor(int64_t anchor_ns, int64_t rx_ns, bool busy_polled, i
 
 void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsigned src_len, int64_t rx_ns) noexcept {
   RobFrame f;
-  const ParseResult pr = parseRob(data, len, rob_schema_, f);
+  const ParseResult pr = parseRob(data, len, rsi_.robSchema(), f);
   const int64_t now = clock_.nowNs();
   if (last_rx_ns_ != 0) h_.max_gap_ns = std::max(h_.max_gap_ns, rx_ns - last_rx_ns_);
   last_rx_ns_ = rx_ns;
@@ -518,7 +510,7 @@ void RsiEndpoint::tryCover(RxBuffers& b) noexcept {
   covered_foreign_.fetch_add(d.foreign, std::memory_order_relaxed);
   if (newest < 0) return;
   RobFrame f;
-  parseRob(b.rx[newest], newest_len, rob_schema_, f);
+  parseRob(b.rx[newest], newest_len, rsi_.robSchema(), f);
   if (f.ipoc_len > 0) sendCover(a, f.ipoc.data(), f.ipoc_len, b.src[newest].sin_addr.s_addr, b.src[newest].sin_port, b.cover);
 }
 

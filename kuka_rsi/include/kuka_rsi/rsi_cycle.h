@@ -158,6 +158,8 @@ class RsiCycle {
   MotionLimits trajectoryLimits(double max_velocity_mps = 0) const;
   bool axisMode() const { return schema_.axis; }
   const SenSchema& senSchema() const { return schema_; }
+  /// What the robot's packets are parsed with (the configured digital-input tag).
+  const RobSchema& robSchema() const { return rob_schema_; }
 
   /// The frame's numbers are all finite and physically possible (RIst, RSol, AIPos, ASPos).
   bool plausible(const RobFrame& f) const noexcept;
@@ -184,6 +186,7 @@ class RsiCycle {
   CycleLimits lim_;
   MotionLimits motion_;
   SenSchema schema_;
+  RobSchema rob_schema_;
   const Kinematics& kin_;
   unsigned digin_bit_ = 0;
 };

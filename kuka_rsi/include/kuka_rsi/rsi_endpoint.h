@@ -214,7 +214,6 @@ class RsiEndpoint {
   Kinematics kin_;
   RsiCycle rsi_;
   std::string refusal_;
-  RobSchema rob_schema_;
   int fd_ = -1;
   int port_ = 0;
   uint32_t robot_addr_ = 0;
