@@ -367,3 +367,19 @@ TEST_CASE("Sen read back: our answers parse, anything else is refused") {
   bad.replace(bad.find("1.500000"), 8, "inf     ");
   CHECK(parseSen(bad.data(), bad.size(), s, back, ip, ipl) != ParseResult::Ok);
 }
+
+TEST_CASE("A tag that is not an XML name is refused at start - naming its key") {
+  for (const char* key : {"sentype", "stop_tag", "digout_tag", "digin_tag", "correction_tag"}) {
+    RsiConfig c = cellConfig();
+    const std::string bad = "1<bad";
+    if (std::string(key) == "sentype") c.sentype = bad;
+    if (std::string(key) == "stop_tag") c.stop_tag = bad;
+    if (std::string(key) == "digout_tag") c.digout_tag = bad;
+    if (std::string(key) == "digin_tag") c.digin_tag = bad;
+    if (std::string(key) == "correction_tag") c.correction_tag = "RKorr<";
+    const Kinematics kin(c.kinematics);
+    INFO(key);
+    if (std::string(key) == "correction_tag") CHECK_THROWS_AS(RsiCycle(c, kin), ConfigError);  // validate() names it
+    else CHECK_THROWS_WITH(RsiCycle(c, kin), Catch::Contains(std::string("rsi.") + key + ": '1<bad' is not a valid XML tag name"));
+  }
+}
