@@ -357,92 +357,69 @@ bool RsiCycle::clampStep(const Vec6& prev, Vec6& next) const noexcept {
   return cut;
 }
 
-bool RsiCycle::contain(const CycleState& s, const Vec6& prev, Vec6& next) const noexcept {
-  // A last line: the motions are refused before they could leave (follow() ends them), so this
-  // only cuts a ramp that would overshoot a limit. A session that started outside may stay
-  // where it is or go inwards, never further out.
-  constexpr double kEps = 1e-9;
-  if (!schema_.axis) {
-    double pn[3], pp[3];
-    for (std::size_t i = 0; i < 3; ++i) pn[i] = s.start[i] + next[i], pp[i] = s.start[i] + prev[i];
-    const double en = boxExcess(pn), ep = boxExcess(pp);
-    if (en <= kEps || en <= ep + kEps) return false;
-    for (std::size_t i = 0; i < 3; ++i)
-      next[i] = ep > kEps ? prev[i] : std::clamp(pn[i], lim_.box_min_mm[i], lim_.box_max_mm[i]) - s.start[i];
-    return true;
-  }
-  Vec6 qn{}, qp{};
-  for (std::size_t i = 0; i < 6; ++i) qn[i] = s.joints_start[i] + next[i], qp[i] = s.joints_start[i] + prev[i];
-  bool cut = false;
-  for (std::size_t i = 0; i < 6; ++i) {
-    // Per joint: inside its limits, or no further out than before.
-    const double lo = std::min(lim_.joint_min_deg[i], qp[i]), hi = std::max(lim_.joint_max_deg[i], qp[i]);
-    if (qn[i] < lo || qn[i] > hi) {
-      next[i] = std::clamp(qn[i], lo, hi) - s.joints_start[i];
-      cut = true;
-    }
-  }
-  return cut;
+HoldReason RsiCycle::limitCrossed(const CycleState& s, const Vec6& next, Vec6& pose) const noexcept {
+  // Inside, or (a session that started outside) no further out than the arm is now.
+  auto furtherOut = [](double after, double before) { return after > 1e-9 && after > before + 1e-9; };
+  pose = commandedPose(s, next);
+  if (furtherOut(boxExcess(pose.data()), boxExcess(s.m.commanded.data()))) return HoldReason::WorkspaceLimit;
+  if (!schema_.axis) return HoldReason::None;
+  Vec6 q{};
+  for (std::size_t i = 0; i < 6; ++i) q[i] = s.joints_start[i] + next[i];
+  return furtherOut(jointExcess(q), jointExcess(s.m.joints_commanded)) ? HoldReason::JointLimit : HoldReason::None;
 }
 
-CycleResult RsiCycle::step(CycleState& s, ParseResult parse, const RobFrame& f, const CycleRequests& req) const noexcept {
-  CycleResult r;
-  CycleCounters& n = s.n;
-  ++n.parse_result[static_cast<std::size_t>(parse) % kParseResultCount];
-  const bool ok = parse == ParseResult::Ok;
-  if (!ok) ++n.parse_errors;
-  if (f.ipoc_len == 0) return r;  // nothing to echo: no answer is possible
-  if (f.has_delay && f.delay > 0) {
-    ++n.late_seen;
-    n.max_delay = std::max(n.max_delay, f.delay);
-  }
-  const uint64_t ipoc = ipocValue(f.ipoc.data(), f.ipoc_len);
-  MotionState& m = s.m;
+void RsiCycle::countLimit(CycleState& s, HoldReason why) noexcept {
+  if (why == HoldReason::WorkspaceLimit) ++s.n.clamped_workspace;
+  if (why == HoldReason::JointLimit) ++s.n.clamped_joint_limits;
+}
+
+bool RsiCycle::answerAgain(CycleState& s, uint64_t ipoc, const CycleRequests& req) const noexcept {
   // The packet just answered, again (a duplicated datagram; a lockstep keep-alive): the same
   // cycle, so the same answer, with nothing stepped on. A stop not yet begun is the exception.
+  CycleCounters& n = s.n;
   if (s.tx_len > 0 && ipoc == s.last_ipoc) {
     ++n.duplicates;
-    if (!(req.stop && !m.stop_pending && !m.stopping)) {
-      r.len = s.tx_len;
-      r.duplicate = true;
-      return r;
-    }
+    if (!(req.stop && !s.m.stop_pending && !s.m.stopping)) return true;
   } else if (s.last_ipoc != 0) {
     const int64_t step = static_cast<int64_t>(ipoc - s.last_ipoc);
     if (s.ipoc_step == 0 && step > 0) s.ipoc_step = step;
     else if (step != s.ipoc_step) ++n.ipoc_gaps;
   }
   s.last_ipoc = ipoc;
-  r.fresh = true;
+  return false;
+}
 
+bool RsiCycle::readRobot(CycleState& s, bool parsed, const RobFrame& f, CycleResult& r) const noexcept {
   // What the robot says, checked where it enters: nothing not finite or impossible is used.
-  const bool had_start = s.have_start;  // the cycle that latches the start answers 0, always
-  const bool sane = ok && plausible(f);
-  if (ok && !sane) ++n.bad_values;
+  CycleCounters& n = s.n;
+  const bool sane = parsed && plausible(f);
+  if (parsed && !sane) ++n.bad_values;
   s.bad_run = sane ? 0 : s.bad_run + 1;
-  if (sane) {
-    const bool have_axis = f.has_aipos || f.has_aspos;
-    if (schema_.axis) {
-      if (have_axis) {
-        if (!s.have_start) latchStart(s, f);
-        s.joints_actual = f.has_aipos ? f.aipos : f.aspos;
-        s.actual = f.has_rist ? f.rist : xyzabcNear(kin_.forward(s.joints_actual), s.start);
-        r.pose_valid = true;
-      } else {
-        ++n.missing_axis;
-      }
-      if (!f.has_rist) ++n.missing_rist;
-    } else if (f.has_rist) {
+  if (!sane) return false;
+  if (schema_.axis) {
+    if (f.has_aipos || f.has_aspos) {
       if (!s.have_start) latchStart(s, f);
-      s.actual = f.rist;
+      s.joints_actual = f.has_aipos ? f.aipos : f.aspos;
+      s.actual = f.has_rist ? f.rist : xyzabcNear(kin_.forward(s.joints_actual), s.start);
       r.pose_valid = true;
     } else {
-      ++n.missing_rist;
+      ++n.missing_axis;
     }
-    if (f.has_digin) s.vacuum_sensor = ((f.digin >> digin_bit_) & 1u) != 0;
+    if (!f.has_rist) ++n.missing_rist;
+  } else if (f.has_rist) {
+    if (!s.have_start) latchStart(s, f);
+    s.actual = f.rist;
+    r.pose_valid = true;
+  } else {
+    ++n.missing_rist;
   }
+  if (f.has_digin) s.vacuum_sensor = ((f.digin >> digin_bit_) & 1u) != 0;
+  return true;
+}
 
-  // Requests and refusals: each ends the motion and ramps down.
+void RsiCycle::applyRequests(CycleState& s, bool sane, bool had_start, const CycleRequests& req, CycleResult& r) const noexcept {
+  // Bad values, a hold and a stop each end the motion, which then ramps down.
+  MotionState& m = s.m;
   if (!sane) {
     endMotion(s, HoldReason::BadValues, true, r);
     if (s.bad_run >= lim_.bad_packets_to_stop && !m.stop_pending && !m.stopping) {
@@ -456,75 +433,85 @@ CycleResult RsiCycle::step(CycleState& s, ParseResult parse, const RobFrame& f, 
   }
   if (req.hold || m.stop_pending) endMotion(s, HoldReason::Requested, true, r);
   if (req.offered) takeTrajectory(s, req.offered, had_start, r);
+}
 
+Vec6 RsiCycle::nextCorrection(CycleState& s, CycleResult& r) const noexcept {
+  MotionState& m = s.m;
   Vec6 next = m.corr;
-  if (s.have_start && m.active && !m.ramping) {
+  if (m.active && !m.ramping) {
     HoldReason why = HoldReason::None;
-    bool go = follow(s, next, why);
-    if (go) {
-      // Inside the box and the joint limits, or (a start outside) no further out.
-      const Vec6 pn = commandedPose(s, next), pp = m.commanded;
-      if (boxExcess(pn.data()) > 1e-9 && boxExcess(pn.data()) > boxExcess(pp.data()) + 1e-9) {
-        why = HoldReason::WorkspaceLimit;
-        ++n.clamped_workspace;
-        go = false;
-      } else if (schema_.axis) {
-        Vec6 qn{};
-        for (std::size_t i = 0; i < 6; ++i) qn[i] = s.joints_start[i] + next[i];
-        if (jointExcess(qn) > 1e-9 && jointExcess(qn) > jointExcess(m.joints_commanded) + 1e-9) {
-          why = HoldReason::JointLimit;
-          ++n.clamped_joint_limits;
-          go = false;
-        }
-      }
-    }
-    if (!go) {
+    Vec6 pose{};
+    if (follow(s, next, why)) why = limitCrossed(s, next, pose);
+    if (why != HoldReason::None) {
+      // The motion cannot go on: it ends as failed and ramps down from here.
+      countLimit(s, why);
       m.trajectory_done = false;
       endMotion(s, why, true, r);
       next = m.corr;
     }
   }
-  if (m.ramping && !ramp(s, next)) ++n.ik_failures;
-  if (s.have_start) {
-    if (contain(s, m.corr, next)) {
-      if (schema_.axis) ++n.clamped_joint_limits;
-      else ++n.clamped_workspace;
-    }
-    if (clampStep(m.corr, next)) {
-      ++n.clamped_steps;
-      m.trajectory_done = false;  // done only when the clamped command has reached the end
-    }
-    Vec6 commanded = commandedPose(s, next);
-    if (schema_.axis) {
-      // The flange in the box too: a joint step that would take it further out is not taken.
-      const double en = boxExcess(commanded.data());
-      if (en > 1e-9 && en > boxExcess(m.commanded.data()) + 1e-9) {
-        next = m.corr;
-        commanded = m.commanded;
-        ++n.clamped_workspace;
-        if (m.active) {
-          m.trajectory_done = false;
-          endMotion(s, HoldReason::WorkspaceLimit, true, r);
-        }
-      }
-    }
-    Vec6 vel{};
-    for (std::size_t i = 0; i < 6; ++i) vel[i] = commanded[i] - m.commanded[i];
-    for (std::size_t i = 0; i < 6; ++i) m.acc[i] = vel[i] - m.vel[i];
-    m.vel = vel;
-    m.corr = next;
-    m.commanded = commanded;
-    if (schema_.axis)
-      for (std::size_t i = 0; i < 6; ++i) m.joints_commanded[i] = s.joints_start[i] + next[i];
-    if (m.ramping && atRest(m.vel)) m.ramping = false;
-    const bool inside = boxExcess(m.commanded.data()) <= 0 && (!schema_.axis || jointExcess(m.joints_commanded) <= 0);
-    if (s.outside_limits && inside) {
-      s.outside_limits = false;  // moved inside
-      if (s.hold_reason == HoldReason::StartOutside) s.hold_reason = HoldReason::None;
+  if (m.ramping && !ramp(s, next)) ++s.n.ik_failures;
+  return next;
+}
+
+void RsiCycle::commit(CycleState& s, Vec6 next, CycleResult& r) const noexcept {
+  MotionState& m = s.m;
+  if (clampStep(m.corr, next)) {
+    ++s.n.clamped_steps;
+    m.trajectory_done = false;  // done only when the clamped command has reached the end
+  }
+  // The last guard: motions that would leave a limit end before (nextCorrection), so this only
+  // stops a ramp or a clamped step that would still cross one; that step is not taken.
+  Vec6 commanded{};
+  const HoldReason crossed = limitCrossed(s, next, commanded);
+  if (crossed != HoldReason::None) {
+    countLimit(s, crossed);
+    next = m.corr;
+    commanded = m.commanded;
+    if (m.active) {
+      m.trajectory_done = false;
+      endMotion(s, crossed, true, r);
     }
   }
-  if (m.stop_pending && !m.ramping && !m.active && atRest(m.vel)) m.stopping = true;
+  for (std::size_t i = 0; i < 6; ++i) {
+    const double vel = commanded[i] - m.commanded[i];
+    m.acc[i] = vel - m.vel[i];
+    m.vel[i] = vel;
+  }
+  m.corr = next;
+  m.commanded = commanded;
+  if (schema_.axis)
+    for (std::size_t i = 0; i < 6; ++i) m.joints_commanded[i] = s.joints_start[i] + next[i];
+  if (m.ramping && atRest(m.vel)) m.ramping = false;
+  const bool inside = boxExcess(m.commanded.data()) <= 0 && (!schema_.axis || jointExcess(m.joints_commanded) <= 0);
+  if (s.outside_limits && inside) {
+    s.outside_limits = false;  // moved inside
+    if (s.hold_reason == HoldReason::StartOutside) s.hold_reason = HoldReason::None;
+  }
+}
 
+CycleResult RsiCycle::step(CycleState& s, ParseResult parse, const RobFrame& f, const CycleRequests& req) const noexcept {
+  CycleResult r;
+  CycleCounters& n = s.n;
+  ++n.parse_result[static_cast<std::size_t>(parse) % kParseResultCount];
+  if (parse != ParseResult::Ok) ++n.parse_errors;
+  if (f.ipoc_len == 0) return r;  // nothing to echo: no answer is possible
+  if (f.has_delay && f.delay > 0) {
+    ++n.late_seen;
+    n.max_delay = std::max(n.max_delay, f.delay);
+  }
+  if (answerAgain(s, ipocValue(f.ipoc.data(), f.ipoc_len), req)) {
+    r.len = s.tx_len;
+    r.duplicate = true;
+    return r;
+  }
+  r.fresh = true;
+  const bool had_start = s.have_start;  // the cycle that latches the start answers 0, always
+  const bool sane = readRobot(s, parse == ParseResult::Ok, f, r);
+  applyRequests(s, sane, had_start, req, r);
+  if (s.have_start) commit(s, nextCorrection(s, r), r);
+  MotionState& m = s.m;
+  if (m.stop_pending && !m.ramping && !m.active && atRest(m.vel)) m.stopping = true;
   SenFrame sen;
   if (s.have_start) sen.correction = m.corr;
   sen.digout = req.vacuum;

@@ -179,8 +179,16 @@ class RsiCycle {
   bool ramp(const CycleState& s, Vec6& next) const noexcept;
   /// The step limit, last: next moves from prev by at most the limits. True when it cut.
   bool clampStep(const Vec6& prev, Vec6& next) const noexcept;
-  /// Keep next inside the box and joint limits (or no further out than prev). True when it cut.
-  bool contain(const CycleState& s, const Vec6& prev, Vec6& next) const noexcept;
+  /// Why the correction `next` would take the arm further outside the box or a joint limit
+  /// than it is now (None: it does not); `pose` gets the flange pose it commands.
+  HoldReason limitCrossed(const CycleState& s, const Vec6& next, Vec6& pose) const noexcept;
+  static void countLimit(CycleState& s, HoldReason why) noexcept;
+  // The stages of step(), in order.
+  bool answerAgain(CycleState& s, uint64_t ipoc, const CycleRequests& req) const noexcept;
+  bool readRobot(CycleState& s, bool parsed, const RobFrame& f, CycleResult& r) const noexcept;
+  void applyRequests(CycleState& s, bool sane, bool had_start, const CycleRequests& req, CycleResult& r) const noexcept;
+  Vec6 nextCorrection(CycleState& s, CycleResult& r) const noexcept;
+  void commit(CycleState& s, Vec6 next, CycleResult& r) const noexcept;
   Vec6 commandedPose(const CycleState& s, const Vec6& corr) const noexcept;
 
   CycleLimits lim_;
