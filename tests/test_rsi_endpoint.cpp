@@ -233,6 +233,37 @@ TEST_CASE("Motion: a trajectory is streamed as absolute corrections within the s
   CHECK(ep.lastRefusal().find("X in [200.0, 1200.0] mm") != std::string::npos);
 }
 
+TEST_CASE("A trajectory handed over while the robot repeats a packet is still taken at the next fresh one") {
+  // The repeated packet (a keep-alive in lockstep, a duplicate on the wire) answers again and
+  // decides nothing; the trajectory stays on offer instead of being dropped unseen (which left
+  // the motion "not taken" until the motion timeout).
+  RsiEndpoint ep(testConfig(), steadyClock());
+  ep.start();
+  RsiPeer peer(ep.port());
+  peer.send(RsiPeer::rob(100, 500));
+  peer.recv(100);
+  peer.send(RsiPeer::rob(104, 500));
+  peer.recv(100);
+  const Pose target = poseFromKuka({505, 0, 700, 0, 0, 180});
+  const uint64_t id = ep.sendTrajectory(&target, 1);
+  REQUIRE(id != 0);
+  for (int k = 0; k < 3; ++k) {  // the same packet again, three times
+    peer.send(RsiPeer::rob(104, 500));
+    CHECK(between(peer.recv(100), "<IPOC>", "</IPOC>") == "104");
+  }
+  waitFor([&] { return ep.health().duplicates == 3; });
+  CHECK(ep.state().trajectory_id != id);  // not decided yet
+  double x = 0;
+  for (unsigned long long i = 0; i < 200 && !ep.state().trajectory_done; ++i) {
+    peer.send(RsiPeer::rob(108 + 4 * i, 500 + x));
+    x = std::stod(between(peer.recv(100), "X=\"", "\""));
+  }
+  CHECK(ep.state().trajectory_id == id);
+  CHECK_FALSE(ep.state().trajectory_failed);
+  CHECK(ep.state().trajectory_done);
+  CHECK(x == Approx(5.0).margin(1e-6));
+}
+
 TEST_CASE("Link loss mid-motion: hold / then a returning robot starts a new session - clean stop sends Stop=1") {
   RsiEndpoint ep(testConfig(), steadyClock());
   ep.start();

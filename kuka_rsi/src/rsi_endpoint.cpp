@@ -295,7 +295,7 @@ void RsiEndpoint::serve(bool readable, bool busy_polled, bool standby, RxBuffers
       link_up_ = false;
       cs_.have_start = false;
       cs_.m.active = nullptr;
-      mailbox_.clearActive();
+      mailbox_.settle(nullptr);
       robot_port_.store(0, std::memory_order_relaxed);
       ++h_.link_losses;
       wait_hint_ns_.store(0, std::memory_order_relaxed);
@@ -403,17 +403,19 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
     const timespec stall{us / 1'000'000, (us % 1'000'000) * 1000L};
     ::nanosleep(&stall, nullptr);
   }
-  bool changed = false;
-  const Trajectory* mailbox_active = mailbox_.take(changed);
+  // A trajectory stays on offer until a fresh cycle decides on it (takes or refuses it): a
+  // repeated packet (a keep-alive, a duplicate) answers again and decides nothing.
+  bool newly = false;
+  const Trajectory* on_offer = mailbox_.offer(newly);
   CycleRequests req;
-  req.offered = changed ? mailbox_active : nullptr;
+  req.offered = on_offer;
   req.hold = hold_request_.load(std::memory_order_acquire);
   req.stop = stop_request_.load(std::memory_order_acquire);
   req.vacuum = vacuum_.load(std::memory_order_acquire);
   const MotionState before = cs_.m;  // what the robot holds if this cycle is covered
   const CycleResult r = rsi_.step(cs_, pr, f, req);
   if (r.fresh && req.hold) hold_request_.store(false, std::memory_order_release);
-  if (mailbox_active && cs_.m.active != mailbox_active) mailbox_.clearActive();
+  if (r.fresh) mailbox_.settle(cs_.m.active);
   if (r.pose_valid && !poses_.push(PoseSample{now, cs_.actual})) poses_dropped_.fetch_add(1, std::memory_order_relaxed);
   static_cast<CycleCounters&>(h_) = cs_.n;
   if (turn != 0) {

@@ -91,19 +91,24 @@ class SeqLock {
 };
 
 /// Hand-off of pre-allocated immutable objects: the writer fills a free slot and publishes
-/// its index; the RT reader takes the pending index as active. Slot state lives in one atomic
-/// word (pending << 8 | active), so a slot is never written while the reader may use it.
+/// its index (pending); the RT reader moves the pending index to "offered", and after the
+/// cycle that decided on the offer, settles on the object it now follows ("active") or none.
+/// An offer survives cycles that decide nothing (a repeated packet): it is never lost between
+/// the hand-over and the decision. Slot state lives in one atomic word (offered << 16 |
+/// pending << 8 | active), so a slot is never written while the reader may use it.
 template <class T, int N>
 class Mailbox {
-  static_assert(N >= 3 && N < 255);
+  static_assert(N >= 4 && N < 255);
 
  public:
   static constexpr uint32_t kNone = 0xFF;
-  /// Writer side: a slot that is neither active nor pending, to fill. Not for the RT thread.
+  /// Writer side: a slot that is neither active, pending nor offered, to fill. Not for the
+  /// RT thread.
   T* beginWrite(int& slot) noexcept {
     const uint32_t s = state_.load(std::memory_order_acquire);
     for (int i = 0; i < N; ++i) {
-      if (static_cast<uint32_t>(i) != (s & 0xFF) && static_cast<uint32_t>(i) != (s >> 8)) {
+      const auto u = static_cast<uint32_t>(i);
+      if (u != active(s) && u != pending(s) && u != offered(s)) {
         slot = i;
         return &slots_[static_cast<std::size_t>(i)];
       }
@@ -114,33 +119,39 @@ class Mailbox {
   /// Writer side: publish the filled slot (replaces a pending one not yet taken).
   void publish(int slot) noexcept {
     uint32_t s = state_.load(std::memory_order_acquire);
-    while (!state_.compare_exchange_weak(s, (static_cast<uint32_t>(slot) << 8) | (s & 0xFF), std::memory_order_acq_rel)) {
+    while (!state_.compare_exchange_weak(s, (s & 0xFF00FFu) | (static_cast<uint32_t>(slot) << 8), std::memory_order_acq_rel)) {
     }
   }
-  /// RT side: take the pending slot if any; returns the active object (or null).
-  const T* take(bool& changed) noexcept {
+  /// RT side: the object on offer: the pending one, newly taken (`fresh`), else the one
+  /// offered before and not yet decided on, else null.
+  const T* offer(bool& fresh) noexcept {
     uint32_t s = state_.load(std::memory_order_acquire);
-    changed = false;
-    while ((s >> 8) != kNone) {
-      if (state_.compare_exchange_weak(s, (kNone << 8) | (s >> 8), std::memory_order_acq_rel)) {
-        changed = true;
-        s = (kNone << 8) | (s >> 8);
+    fresh = false;
+    while (pending(s) != kNone) {
+      const uint32_t next = (pending(s) << 16) | (kNone << 8) | active(s);
+      if (state_.compare_exchange_weak(s, next, std::memory_order_acq_rel)) {
+        s = next;
+        fresh = true;
         break;
       }
     }
-    const uint32_t a = s & 0xFF;
-    return a == kNone ? nullptr : &slots_[a];
+    return offered(s) == kNone ? nullptr : &slots_[offered(s)];
   }
-  /// RT side: drop the active object (hold).
-  void clearActive() noexcept {
+  /// RT side: the offer is decided on; `now_active` is what the reader follows from here
+  /// (one of the slots, or null).
+  void settle(const T* now_active) noexcept {
+    const uint32_t a = now_active ? static_cast<uint32_t>(now_active - slots_.data()) : kNone;
     uint32_t s = state_.load(std::memory_order_acquire);
-    while (!state_.compare_exchange_weak(s, (s & 0xFF00) | kNone, std::memory_order_acq_rel)) {
+    while (!state_.compare_exchange_weak(s, (kNone << 16) | (s & 0xFF00u) | a, std::memory_order_acq_rel)) {
     }
   }
 
  private:
+  static uint32_t active(uint32_t s) noexcept { return s & 0xFF; }
+  static uint32_t pending(uint32_t s) noexcept { return (s >> 8) & 0xFF; }
+  static uint32_t offered(uint32_t s) noexcept { return (s >> 16) & 0xFF; }
   std::array<T, N> slots_{};
-  std::atomic<uint32_t> state_{(kNone << 8) | kNone};
+  std::atomic<uint32_t> state_{(kNone << 16) | (kNone << 8) | kNone};
 };
 
 }  // namespace cell::rsi
