@@ -205,7 +205,8 @@ controller:
                              # ellipsoid, most likely first; fixed: retry_offset_m steps
   max_scans_without_pick: 2  # stop when fresh scans keep finding nothing pickable
   robot_timeout_ms: 5000     # waiting for the first RSI packet
-  motion_timeout_s: 60
+  motion_timeout_s: 60       # the longest any one motion may take
+  stall_timeout_s: 3.0       # a motion whose command and arm stand still this long has stalled (fails, with the reason)
   journal: /var/lib/bincell/journal.jsonl   # append-only, fsync per pick; counters resume from it
   place_pose: {xyz_m: [0.65, 0.42, 0.45], abc_deg: [0, 0, 180]}   # flange pose where parts are released
   control_socket: /run/bincell/control.sock   # cellctl status|pause|resume|stop ("" = none)

@@ -34,6 +34,10 @@ add_library(cell_controller STATIC
   src/sim_rig.cpp
   src/cell_rig.cpp
   src/cell_controller.cpp
+  src/robot.cpp
+  src/cell_wait.cpp
+  src/scan_acquisition.cpp
+  src/pick_record.cpp
   src/control_socket.cpp
   src/telemetry.cpp
   src/telemetry_observer.cpp

@@ -182,7 +182,7 @@ TEST_CASE("Failed picks walk the correction grid inside the confidence ellipsoid
   // 8.5 mm short: the first press stops 6.5 mm off the surface (tolerance 6 mm); one grid step
   // (0.75 mm) into the surface, inside the ellipsoid, holds.
   const CellConfig cfg = testConfig({"sim.tool_offset_error_m=[0, 0, -0.0085]", "controller.max_retries=16", "sim.objects=2"});
-  REQUIRE(cfg.controller.retry_mode == "grid");
+  REQUIRE(cfg.controller.retry_mode == RetryMode::Grid);
   const Result r = runCell(cfg);
   CHECK(r.state == State::Done);
   CHECK(r.remaining == 0);

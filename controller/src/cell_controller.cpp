@@ -9,6 +9,8 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "controller/pick_record.h"
+#include "controller/scan_acquisition.h"
 #include "controller/scan_plan.h"
 #include "perception/disturbance.h"
 #include "perception/scan_assembler.h"
@@ -57,166 +59,183 @@ namespace {
 double msSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
-nlohmann::json vec3(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
-
-// The estimate's covariance and its confidence ellipsoid, for the journal.
-nlohmann::json uncertaintyJson(const perception::Detection& d, double level) {
-  if (!d.has_uncertainty) return nullptr;
-  const auto e = perception::confidenceEllipsoid(d.centroid, d.centroid_cov, level);
-  nlohmann::json cov = nlohmann::json::array(), axes = nlohmann::json::array();
-  for (int r = 0; r < 3; ++r)
-    for (int k = 0; k < 3; ++k) {
-      cov.push_back(d.centroid_cov(r, k));
-      axes.push_back(e.axes(k, r));  // rows: the unit axes
-    }
-  return {{"centroid_cov_m2", cov},
-          {"level", level},
-          {"semi_axes_mm", {e.semi_axes_m[0] * 1e3, e.semi_axes_m[1] * 1e3, e.semi_axes_m[2] * 1e3}},
-          {"axes", axes}};
-}
 }  // namespace
 
 CellController::CellController(const CellConfig& cfg, CellDevices dev, Journal& journal, CellObserver obs)
-    : cfg_(cfg), dev_(dev), journal_(journal), obs_(std::move(obs)), camera_model_(cfg.camera.intrinsics.k) {
+    : cfg_(cfg), dev_(dev), journal_(journal), obs_(std::move(obs)), wait_(*dev.clock),
+      camera_model_(cfg.camera.intrinsics.k) {
   T_E_T_ = cfg.frames.T_E_T.pose();
   T_T_E_ = T_E_T_.inverse();
 }
 
 void CellController::transition(State to, const std::string& why) {
-  if (!transitionAllowed(state_, to)) {
-    const std::string msg = std::string("illegal transition ") + toString(state_) + " -> " + toString(to);
+  const State from = state();
+  if (!transitionAllowed(from, to)) {
+    const std::string msg = std::string("illegal transition ") + toString(from) + " -> " + toString(to);
     spdlog::error("cell: {}", msg);
     stats_.fault = msg;
     to = State::Fault;
   }
-  spdlog::info("cell: {} -> {}{}{}", toString(state_), toString(to), why.empty() ? "" : ": ", why);
-  if (obs_.on_transition) obs_.on_transition(state_, to, why);
+  spdlog::info("cell: {} -> {}{}{}", toString(from), toString(to), why.empty() ? "" : ": ", why);
+  if (obs_.on_transition) obs_.on_transition(from, to, why);
   ++stats_.transitions;
-  state_ = to;
+  state_.store(to, std::memory_order_release);
 }
 
-void CellController::sleepMs(double ms) const {
-  const_cast<CellController*>(this)->beat();
-  dev_.clock->sleepUntilNs(dev_.clock->nowNs() + static_cast<int64_t>(ms * 1e6));
+State CellController::act(State s) {
+  switch (s) {
+    case State::Init: return doInit();
+    case State::WaitRobot: return doWaitRobot();
+    case State::Scan: return doScan();
+    case State::Segment: return doSegment();
+    case State::Fit: return doFit();
+    case State::Check: return doCheck();
+    case State::Pick: return doPick();
+    case State::Place: return doPlace();
+    case State::DisturbanceCheck: return doDisturbance();
+    case State::Done:
+    case State::Fault:
+    case State::Paused: return s;
+  }
+  return s;
 }
 
 State CellController::step() {
-  beat();
+  wait_.beat();
+  const State s = state();
+  if (s == State::Done || s == State::Fault || s == State::Paused) return s;
   try {
-    State next = state_;
-    std::string why;
-    switch (state_) {
-      case State::Init: next = doInit(); break;
-      case State::WaitRobot: next = doWaitRobot(); break;
-      case State::Scan: next = doScan(); break;
-      case State::Segment: next = doSegment(); break;
-      case State::Fit: next = State::Check; break;  // fitting runs inside the pipeline (Segment)
-      case State::Check: next = doCheck(); break;
-      case State::Pick: next = doPick(); break;
-      case State::Place: next = doPlace(); break;
-      case State::DisturbanceCheck: next = doDisturbance(); break;
-      case State::Done:
-      case State::Fault:
-      case State::Paused: return state_;
-    }
-    if (next != state_ || state_ == State::Scan) transition(next, next == State::Fault ? stats_.fault : "");
+    const State next = act(s);
+    if (next != s || s == State::Scan) transition(next, next == State::Fault ? stats_.fault : "");
   } catch (const std::exception& e) {
     stats_.fault = std::string("exception: ") + e.what();
     transition(State::Fault, stats_.fault);
   }
-  if (state_ == State::Fault) dev_.robot->hold();
-  return state_;
+  if (state() == State::Fault) dev_.robot->hold();
+  return state();
 }
 
 State CellController::run(const std::atomic<bool>& stop, const std::atomic<bool>* pause) {
   stop_ = &stop;
-  while (state_ != State::Done && state_ != State::Fault) {
+  while (state() != State::Done && state() != State::Fault) {
     if (stop.load()) {
-      spdlog::info("cell: stop requested in {}", toString(state_));
+      spdlog::info("cell: stop requested in {}", toString(state()));
       stats_.fault = "stopped by request";
       transition(State::Fault, stats_.fault);
       break;
     }
     if (pause && pause->load()) {
       // Pause between steps: a motion in progress finishes first, the robot holds.
-      if (state_ != State::Paused) {
-        paused_from_ = state_;
+      if (state() != State::Paused) {
+        paused_from_ = state();
         transition(State::Paused, "pause requested");
       }
-      beat();
+      wait_.beat();
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
       continue;
     }
-    if (state_ == State::Paused) transition(paused_from_, "resumed");
+    if (state() == State::Paused) transition(paused_from_, "resumed");
     step();
   }
   holdAndStop(2000);
-  return state_;
+  return state();
 }
 
 void CellController::holdAndStop(int timeout_ms) {
   dev_.robot->hold();
   dev_.robot->requestStop();
-  // The arm ramps to rest within its limits, then Stop=1 goes out; the RSI thread keeps
-  // answering until the robot has seen it and gone silent. Waiting on the cell clock lets the
-  // robot's cycles run in lockstep (and a clock that no longer moves gives up in real time).
-  const int64_t until = dev_.clock->nowNs() + static_cast<int64_t>(timeout_ms) * 1'000'000;
-  const auto t0 = std::chrono::steady_clock::now();
-  while (dev_.robot->state().link_up && dev_.clock->nowNs() < until && msSince(t0) < timeout_ms + 2000.0) sleepMs(2);
-}
-
-void CellController::haltMotion() {
-  dev_.robot->hold();
-  const int64_t until = dev_.clock->nowNs() + 2'000'000'000;
-  const auto t0 = std::chrono::steady_clock::now();
-  sleepMs(2);  // the hold is taken at the next cycle
-  while (dev_.clock->nowNs() < until && msSince(t0) < 4000.0) {
-    const auto s = dev_.robot->state();
-    if (!s.link_up || !s.ramping) return;
-    sleepMs(2);
+  // The arm ramps to rest within its limits, then the robot's stop goes out; the link is kept
+  // answered until the robot has seen it and gone silent.
+  const int64_t until = wait_.nowNs() + static_cast<int64_t>(timeout_ms) * 1'000'000;
+  try {
+    while (dev_.robot->state().link_up && wait_.nowNs() < until) wait_.sleepMs(2);
+  } catch (const ClockStopped& e) {
+    spdlog::warn("cell: {}", e.what());
   }
 }
 
+namespace {
+// A motion makes progress while its command or the arm moves; both standing still short of
+// the end for long enough is a stall (a robot that stopped following, a command that stopped
+// advancing).
+class ProgressWatch {
+ public:
+  ProgressWatch(const RobotState& s, int64_t now_ns) { mark(s, now_ns); }
+  /// How long nothing has moved, in seconds.
+  double stillFor(const RobotState& s, int64_t now_ns) {
+    constexpr double kMoveM = 1e-4, kTurnRad = 2e-4;
+    if ((s.actual.translation() - actual_.translation()).norm() > kMoveM ||
+        (s.commanded.translation() - commanded_.translation()).norm() > kMoveM ||
+        Eigen::AngleAxisd(s.commanded.linear().transpose() * commanded_.linear()).angle() > kTurnRad)
+      mark(s, now_ns);
+    return static_cast<double>(now_ns - since_ns_) * 1e-9;
+  }
+
+ private:
+  void mark(const RobotState& s, int64_t now_ns) {
+    actual_ = s.actual;
+    commanded_ = s.commanded;
+    since_ns_ = now_ns;
+  }
+  Pose actual_, commanded_;
+  int64_t since_ns_ = 0;
+};
+}  // namespace
+
 bool CellController::move(const std::vector<Pose>& targets) {
-  const uint64_t id = dev_.robot->sendTrajectory(targets.data(), static_cast<int>(targets.size()));
+  const uint64_t id = dev_.robot->sendMotion(targets);
   if (id == 0) {
     stats_.fault = "the robot refused the motion: " + dev_.robot->lastRefusal();
     return false;
   }
-  const auto t0 = std::chrono::steady_clock::now();
-  const int64_t v0 = dev_.clock->nowNs();
-  const uint64_t session = dev_.robot->state().session;
+  return waitMotion(id);
+}
+
+bool CellController::waitMotion(uint64_t id) {
+  const int64_t t0 = wait_.nowNs();
+  const int64_t timeout_ns = static_cast<int64_t>(cfg_.controller.motion_timeout_s) * 1'000'000'000;
+  RobotState s = dev_.robot->state();
+  const uint64_t session = s.session;
+  ProgressWatch watch(s, t0);
   while (true) {
-    const auto s = dev_.robot->state();
+    s = dev_.robot->state();
     // A robot that went silent and came back between two looks has started a new RSI session
-    // (the endpoint dropped the trajectory and latched a new start pose): a lost link too.
+    // (the endpoint dropped the motion and latched a new start pose): a lost link too.
     if (!s.link_up || s.session != session) {
       stats_.fault = s.link_up ? "robot link lost during motion (the robot went silent and came back)"
                                : "robot link lost during motion";
       return false;
     }
-    if (s.trajectory_id == id && s.trajectory_failed) {
+    if (s.motion_id == id && s.motion == MotionStatus::Failed) {
       // Refused by the endpoint or ended short of its target (a limit, bad values from the
       // robot, a hold): never reported as reached.
-      stats_.fault = std::string("motion failed: ") + rsi::describe(s.failure);
+      stats_.fault = "motion failed: " + s.failure;
       return false;
     }
-    if (s.trajectory_id == id && s.trajectory_done) {
-      // Wait until the arm has followed (its own speed limit may lag the command).
-      double d2 = 0;
-      for (int i = 0; i < 3; ++i) d2 += std::pow(s.actual[static_cast<std::size_t>(i)] - s.commanded[static_cast<std::size_t>(i)], 2);
-      if (d2 < 0.05 * 0.05) return true;
-    }
-    if (stop_ && stop_->load()) {
+    if (s.motion_id == id && s.motion == MotionStatus::Done && s.followed()) return true;
+    if (stopRequested()) {
       stats_.fault = "stopped during motion";
       return false;
     }
-    if (msSince(t0) > cfg_.controller.motion_timeout_s * 1000.0 ||
-        dev_.clock->nowNs() - v0 > static_cast<int64_t>(cfg_.controller.motion_timeout_s) * 1'000'000'000) {
-      stats_.fault = "motion timed out";
+    const int64_t now = wait_.nowNs();
+    const double still = watch.stillFor(s, now);
+    if (still > cfg_.controller.stall_timeout_s) {
+      char buf[200];
+      std::snprintf(buf, sizeof buf,
+                    "motion stalled: neither the command nor the arm moved for %.1f s (motion %s, the arm %.1f mm "
+                    "from the command)",
+                    still, s.motion_id == id ? toString(s.motion) : "not taken",
+                    (s.actual.translation() - s.commanded.translation()).norm() * 1e3);
+      stats_.fault = buf;
+      bringToRest(*dev_.robot, wait_);
       return false;
     }
-    sleepMs(1.0);  // on the cell clock: in lockstep this is what lets time pass
+    if (now - t0 > timeout_ns) {
+      stats_.fault = "motion timed out";
+      bringToRest(*dev_.robot, wait_);
+      return false;
+    }
+    wait_.sleepMs(1.0);  // on the cell clock: in lockstep this is what lets time pass
   }
 }
 
@@ -228,17 +247,19 @@ bool CellController::moveTool(const std::vector<Pose>& tool_targets) {
 }
 
 bool CellController::waitVacuum(bool expect, int ms) {
-  const int64_t until = dev_.clock->nowNs() + static_cast<int64_t>(ms) * 1'000'000;
-  const auto real_limit = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms + 2000);
-  while (dev_.clock->nowNs() < until && std::chrono::steady_clock::now() < real_limit) {
+  const int64_t until = wait_.nowNs() + static_cast<int64_t>(ms) * 1'000'000;
+  while (wait_.nowNs() < until) {
     if (dev_.robot->state().vacuum_sensor == expect) return true;
-    sleepMs(2);
+    wait_.sleepMs(2);
   }
   return dev_.robot->state().vacuum_sensor == expect;
 }
 
 bool CellController::grabView(Image& out) {
-  if (!move({viewPose()})) return false;
+  if (!move({viewPose()})) {
+    spdlog::warn("cell: cannot reach the view pose: {}", stats_.fault);
+    return false;
+  }
   for (int attempt = 0; attempt < 2; ++attempt) {
     const DriverStatus st = dev_.camera->grab(out, cfg_.camera.timeout_ms);
     if (st == DriverStatus::Ok) return true;
@@ -267,10 +288,10 @@ State CellController::doInit() {
 }
 
 State CellController::doWaitRobot() {
-  const auto t0 = std::chrono::steady_clock::now();
-  while (msSince(t0) < cfg_.controller.robot_timeout_ms) {
-    const auto s = dev_.robot->state();
-    if (s.link_up && s.have_start) {
+  const int64_t until = wait_.nowNs() + static_cast<int64_t>(cfg_.controller.robot_timeout_ms) * 1'000'000;
+  while (wait_.nowNs() < until) {
+    const RobotState s = dev_.robot->state();
+    if (s.link_up && s.ready) {
       // The fixed poses of the cell must be in reach, or nothing can work: say which.
       Pose from;
       const rsi::Joints q = currentJoints(from);
@@ -284,10 +305,33 @@ State CellController::doWaitRobot() {
       }
       return State::Scan;
     }
-    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    wait_.sleepMs(2);
   }
   stats_.fault = "no robot: no RSI packet within controller.robot_timeout_ms";
   return State::Fault;
+}
+
+bool CellController::goToSweepStart(const ScanSweep& sweep) {
+  Pose from;
+  const rsi::Joints q = currentJoints(from);
+  ReachCheck r = checkReach(dev_.robot->kinematics(), from, q, {sweep.start, sweep.end});
+  if (!r.ok) {
+    // The arm may have come out of a pick in a configuration (joint branch) from which the
+    // sweep is not continuous: go through the view pose, which is checked at start.
+    const ReachCheck via = checkReach(dev_.robot->kinematics(), from, q, {viewPose(), sweep.start, sweep.end});
+    if (via.ok) {
+      spdlog::info("cell: the scan sweep is not continuous from the current pose ({}); going through the view pose",
+                   r.reason());
+      if (!move({viewPose()})) return false;
+      r = via;
+    }
+  }
+  if (!r.ok) {
+    stats_.fault = std::string("the ") + (complementary_ ? "complementary " : "") + "scan sweep is out of the arm's reach: " +
+                   r.reason() + " (check scan.flange_height_m, scan.abc_deg and rsi.kinematics)";
+    return false;
+  }
+  return move({sweep.start});
 }
 
 State CellController::doScan() {
@@ -295,108 +339,34 @@ State CellController::doScan() {
   const ScanSweep sweep = planSweep(cfg_.bin, cfg_.scan, complementary_);
   last_sweep_complementary_ = complementary_;
   if (complementary_) ++stats_.complementary_scans;
-  {
-    Pose from;
-    const rsi::Joints q = currentJoints(from);
-    ReachCheck r = checkReach(dev_.robot->kinematics(), from, q, {sweep.start, sweep.end});
-    if (!r.ok) {
-      // The arm may have come out of a pick in a configuration (joint branch) from which the
-      // sweep is not continuous: go through the view pose, which is checked at start.
-      const ReachCheck via = checkReach(dev_.robot->kinematics(), from, q, {viewPose(), sweep.start, sweep.end});
-      if (via.ok) {
-        spdlog::info("cell: the scan sweep is not continuous from the current pose ({}); going through the view pose",
-                     r.reason());
-        if (!move({viewPose()})) return State::Fault;
-        r = via;
-      }
-    }
-    if (!r.ok) {
-      stats_.fault = std::string("the ") + (complementary_ ? "complementary " : "") + "scan sweep is out of the arm's reach: " +
-                     r.reason() + " (check scan.flange_height_m, scan.abc_deg and rsi.kinematics)";
-      return State::Fault;
-    }
-  }
-  if (!move({sweep.start})) return State::Fault;
+  if (!goToSweepStart(sweep)) return State::Fault;
   scan_geo_.T_B_E_start = sweep.start;
   scan_geo_.direction = (sweep.end.translation() - sweep.start.translation()).normalized();
   scan_geo_.T_E_L = cfg_.frames.T_E_L.pose();
   have_scan_geo_ = true;
-  // Drain stale pose samples, then record the sweep.
-  rsi::PoseSample ps;
-  while (dev_.robot->popPose(ps)) {
-  }
-  poses_.clear();
-  const std::size_t expected = static_cast<std::size_t>(sweep.duration_s * 2.0 * cfg_.scanner.rate_hz) + 64;
-  if (profiles_.size() < expected) profiles_.resize(expected);
-  if (dev_.scanner->start() != DriverStatus::Ok) {
-    ++stats_.scan_failures;
-    stats_.fault = "the scanner does not start";
-    return stats_.scan_failures > 3 ? State::Fault : State::Scan;
-  }
-  const ScannerCounters c0 = dev_.scanner->counters();
+  return acquireScan(sweep);
+}
+
+State CellController::acquireScan(const ScanSweep& sweep) {
   // The quintic's peak speed is 1.875x its mean: cap it so that the mean is the scan speed.
-  const uint64_t id = dev_.robot->sendTrajectory(&sweep.end, 1, 1.875 * cfg_.scan.speed_mps);
-  const int64_t sweep_start_ns = dev_.clock->nowNs();
-  if (id == 0) {
-    stats_.fault = "the robot refused the sweep: " + dev_.robot->lastRefusal();
-    return State::Fault;
+  const SweepPlanned plan{sweep.end, 1.875 * cfg_.scan.speed_mps, sweep.duration_s};
+  const SweepLimits lim{cfg_.scanner.rate_hz, cfg_.scanner.timeout_ms, static_cast<double>(cfg_.controller.motion_timeout_s)};
+  const SweepRecord rec = recordSweep(*dev_.robot, *dev_.scanner, wait_, plan, lim, stop_, profiles_);
+  switch (rec.end) {
+    case SweepEnd::Complete:
+    case SweepEnd::ScannerFailed: break;  // judged below: re-scanned
+    case SweepEnd::NoScanner:
+      ++stats_.scan_failures;
+      stats_.fault = rec.reason;
+      return stats_.scan_failures > 3 ? State::Fault : State::Scan;
+    default: stats_.fault = rec.reason; return State::Fault;
   }
-  std::size_t n = 0;
-  int failures = 0;
-  bool lost_link = false;
-  const auto t0 = std::chrono::steady_clock::now();
-  int64_t sweep_end_ns = -1;
-  const uint64_t session = dev_.robot->state().session;
-  while (true) {
-    const auto s = dev_.robot->state();
-    if (!s.link_up || s.session != session) {
-      lost_link = true;
-      break;
-    }
-    if (stop_ && stop_->load()) {  // SIGTERM or cellctl stop during the sweep: end it now
-      dev_.scanner->stop();
-      haltMotion();
-      stats_.fault = "stopped during the scan";
-      return State::Fault;
-    }
-    if (s.trajectory_id == id && s.trajectory_failed) {
-      dev_.scanner->stop();
-      stats_.fault = std::string("the scan sweep failed: ") + rsi::describe(s.failure);
-      return State::Fault;
-    }
-    // Done when the sweep has ended and the scanner has delivered every profile up to then.
-    if (s.trajectory_id == id && s.trajectory_done && sweep_end_ns < 0) sweep_end_ns = dev_.clock->nowNs();
-    if (sweep_end_ns >= 0 && (n == 0 || profiles_[n - 1].stamp_ns >= sweep_end_ns)) break;
-    if (msSince(t0) > cfg_.controller.motion_timeout_s * 1000.0) break;
-    beat();
-    if (n >= profiles_.size()) profiles_.resize(profiles_.size() * 2);
-    const DriverStatus st = dev_.scanner->grab(profiles_[n], cfg_.scanner.timeout_ms);
-    if (st == DriverStatus::Ok) ++n;
-    else if (st == DriverStatus::Timeout && sweep_end_ns >= 0) break;
-    else if (st != DriverStatus::Timeout) {
-      // A scanner fault ends the sweep at once (no spinning on a driver that fails at once):
-      // the arm decelerates, and the scan is judged (and re-done) below.
-      ++failures;
-      spdlog::warn("cell: the scanner failed during the sweep ({}): {}", toString(st), dev_.scanner->lastError());
-      break;
-    }
-    while (dev_.robot->popPose(ps)) poses_.push_back({ps.stamp_ns, poseFromKuka({ps.xyzabc[0], ps.xyzabc[1], ps.xyzabc[2], ps.xyzabc[3], ps.xyzabc[4], ps.xyzabc[5]})});
-  }
-  dev_.scanner->stop();
-  if (!lost_link && sweep_end_ns < 0) haltMotion();  // the sweep ended early: the arm comes to rest first
-  while (dev_.robot->popPose(ps)) poses_.push_back({ps.stamp_ns, poseFromKuka({ps.xyzabc[0], ps.xyzabc[1], ps.xyzabc[2], ps.xyzabc[3], ps.xyzabc[4], ps.xyzabc[5]})});
-  if (lost_link) {
-    stats_.fault = "robot link lost during the scan";
-    return State::Fault;
-  }
-  const ScannerCounters c1 = dev_.scanner->counters();
-  const uint64_t lost = c1.lost - c0.lost;
-  const double expected_profiles =
-      static_cast<double>(std::max<int64_t>(0, sweep_end_ns - sweep_start_ns)) * 1e-9 * cfg_.scanner.rate_hz;
-  // A scan with gaps is not trusted: profile loss, disconnects or corrupt frames -> re-scan.
-  if (static_cast<double>(lost) > 0.02 * expected_profiles || failures > 0 || static_cast<double>(n) < 0.9 * expected_profiles) {
+  if (rec.end == SweepEnd::ScannerFailed) spdlog::warn("cell: {}", rec.reason);
+  const std::string rejected = judgeSweep(rec, cfg_.scanner.rate_hz);
+  if (!rejected.empty()) {
     ++stats_.scan_failures;
-    spdlog::warn("cell: scan rejected ({} profiles, {} lost, {} failures); re-scanning", n, lost, failures);
+    spdlog::warn("cell: scan rejected ({} profiles, {} lost, {} failures: {}); re-scanning", rec.profiles, rec.lost,
+                 rec.failures, rejected);
     if (stats_.scan_failures > 5) {
       stats_.fault = "the scanner keeps losing profiles";
       return State::Fault;
@@ -405,20 +375,19 @@ State CellController::doScan() {
     return State::Scan;
   }
   std::vector<perception::ProfileView> views;
-  views.reserve(n);
-  for (std::size_t i = 0; i < n; ++i) {
+  views.reserve(rec.profiles);
+  for (std::size_t i = 0; i < rec.profiles; ++i) {
     const Profile& p = profiles_[i];
     views.push_back({p.stamp_ns, p.x_m.data(), p.z_m.data(), p.intensity.data(), static_cast<int>(p.size())});
   }
-  perception::ScanAssembler(cfg_.frames.T_E_L.pose()).assemble(views, poses_, cloud_);
+  perception::ScanAssembler(cfg_.frames.T_E_L.pose()).assemble(views, rec.poses, cloud_);
   have_view_ = grabView(view_image_);
   if (!have_view_) spdlog::warn("cell: no view image; top faces fall back to the laser patch");
-  else if (obs_.on_view) obs_.on_view(view_image_, viewPose() * cfg_.frames.T_E_C.pose());
+  else if (obs_.on_view) obs_.on_view(view_image_, cameraPose());
   return State::Segment;
 }
 
-State CellController::doSegment() {
-  const auto t0 = std::chrono::steady_clock::now();
+perception::PerceptionInput CellController::perceptionInput() const {
   perception::PerceptionInput in;
   in.cloud = &cloud_;
   in.bin = &cfg_.bin;
@@ -426,20 +395,21 @@ State CellController::doSegment() {
   if (have_view_) {
     in.image = {view_image_.width, view_image_.height, view_image_.data.data()};
     in.camera = &camera_model_;
-    in.T_B_C = viewPose() * cfg_.frames.T_E_C.pose();
+    in.T_B_C = cameraPose();
   }
   if (have_scan_geo_) in.scan = &scan_geo_;
-  perception_ = perception::perceive(in, cfg_.perception);
+  return in;
+}
+
+State CellController::doSegment() {
+  const auto t0 = std::chrono::steady_clock::now();
+  perception_ = perception::segment(perceptionInput(), cfg_.perception);
   perception_ms_since_pick_ += msSince(t0);
-  if (obs_.on_perception) obs_.on_perception(perception_);
   point_alive_.assign(perception_.cloud.size(), 1);
   candidates_.clear();
-  for (const auto& d : perception_.detections) candidates_.push_back({d, Candidate::Pending});
-  // Top first: the highest objects are the least occluded and block the others.
-  std::stable_sort(candidates_.begin(), candidates_.end(),
-                   [](const Candidate& a, const Candidate& b) { return a.det.centroid.z() > b.det.centroid.z(); });
   picked_since_scan_ = false;
   if (perception_.patches.empty()) {
+    if (obs_.on_perception) obs_.on_perception(perception_);
     // Empty from this side: confirm from the other side before stopping (wall blind zones).
     if (!complementary_) {
       complementary_ = true;
@@ -452,6 +422,18 @@ State CellController::doSegment() {
   }
   complementary_ = false;
   return State::Fit;
+}
+
+State CellController::doFit() {
+  const auto t0 = std::chrono::steady_clock::now();
+  perception::fitPatches(perception_, perceptionInput(), cfg_.perception);
+  perception_ms_since_pick_ += msSince(t0);
+  if (obs_.on_perception) obs_.on_perception(perception_);
+  for (const auto& d : perception_.detections) candidates_.push_back({d, Candidate::Pending});
+  // Top first: the highest objects are the least occluded and block the others.
+  std::stable_sort(candidates_.begin(), candidates_.end(),
+                   [](const Candidate& a, const Candidate& b) { return a.det.centroid.z() > b.det.centroid.z(); });
+  return State::Check;
 }
 
 std::vector<Eigen::Vector3f> CellController::livePoints() const {
@@ -477,19 +459,18 @@ State CellController::doCheck() {
     std::string reach_why;
     const auto a = findApproach(c.det, cfg_.bin, cfg_.gripper, cfg_.controller, pts, &why,
                                 [&](const Pose& T) { return pickReachable(T, 0, reach_why); });
-    if (!a && why == RodHit::Unreachable) {
-      c.status = Candidate::Skipped;
-      ++stats_.skipped_kinematics;
-      spdlog::info("cell: candidate {} ({}, at {:.3f} {:.3f} {:.3f}) out of the arm's reach at every tilt: {}", i, c.det.kind,
-                   c.det.centroid.x(), c.det.centroid.y(), c.det.centroid.z(), reach_why);
-      continue;
-    }
     if (!a) {
       c.status = Candidate::Skipped;
-      ++stats_.skipped_unreachable;
-      spdlog::debug("cell: candidate {} ({}, r {:.1f} mm, at {:.3f} {:.3f} {:.3f}, normal z {:.2f}) not approachable ({})", i,
-                    c.det.kind, c.det.radius_m * 1e3, c.det.centroid.x(), c.det.centroid.y(), c.det.centroid.z(),
-                    c.det.approach_normal.z(), why == RodHit::Wall ? "wall" : "object");
+      if (why == RodHit::Unreachable) {
+        ++stats_.skipped_kinematics;
+        spdlog::info("cell: candidate {} ({}, at {:.3f} {:.3f} {:.3f}) out of the arm's reach at every tilt: {}", i,
+                     c.det.kind, c.det.centroid.x(), c.det.centroid.y(), c.det.centroid.z(), reach_why);
+      } else {
+        ++stats_.skipped_unreachable;
+        spdlog::debug("cell: candidate {} ({}, r {:.1f} mm, at {:.3f} {:.3f} {:.3f}, normal z {:.2f}) not approachable ({})",
+                      i, c.det.kind, c.det.radius_m * 1e3, c.det.centroid.x(), c.det.centroid.y(), c.det.centroid.z(),
+                      c.det.approach_normal.z(), why == RodHit::Wall ? "wall" : "object");
+      }
       continue;
     }
     current_ = static_cast<int>(i);
@@ -527,7 +508,7 @@ std::array<Pose, 3> CellController::pickPoses(const Pose& contact, int attempt) 
 }
 
 Eigen::Vector3d CellController::retryOffset(const Pose& contact, int attempt) const {
-  if (cfg_.controller.retry_mode == "grid" && !retry_grid_.empty())
+  if (cfg_.controller.retry_mode == RetryMode::Grid && !retry_grid_.empty())
     return retry_grid_[static_cast<std::size_t>(attempt - 1) % retry_grid_.size()];
   // Fixed steps: deeper first (an estimate that is too high is the usual miss), then offsets
   // in the tangent plane.
@@ -540,10 +521,9 @@ Eigen::Vector3d CellController::retryOffset(const Pose& contact, int attempt) co
 }
 
 rsi::Joints CellController::currentJoints(Pose& flange) const {
-  const auto s = dev_.robot->state();
-  const auto& c = s.commanded;
-  flange = poseFromKuka({c[0], c[1], c[2], c[3], c[4], c[5]});
-  if (s.axis_mode && s.have_start) return s.joints_commanded;
+  const RobotState s = dev_.robot->state();
+  flange = s.commanded;
+  if (s.axis_mode && s.ready) return s.joints_commanded;
   const rsi::Kinematics& k = dev_.robot->kinematics();
   rsi::Joints q = k.config().reference_deg;
   rsi::Joints out{};
@@ -563,9 +543,21 @@ bool CellController::pickReachable(const Pose& contact, int attempt, std::string
   return r.ok;
 }
 
+bool CellController::pickAttempt(const Pose& contact, int attempt, bool& ok) {
+  const auto [safe, above, press] = pickPoses(contact, attempt);
+  ++stats_.pick_attempts;
+  ok = moveTool({safe, above, press});
+  if (!ok) return false;
+  dev_.robot->setVacuum(true);
+  const bool held = waitVacuum(true, cfg_.gripper.vacuum_confirm_ms);
+  if (!held) dev_.robot->setVacuum(false);
+  ok = moveTool({above, safe});
+  return held && ok;
+}
+
 State CellController::doPick() {
   Candidate& c = candidates_[static_cast<std::size_t>(current_)];
-  pick_started_ns_ = dev_.clock->nowNs();
+  pick_started_ns_ = wait_.nowNs();
   const Pose contact = approach_.T_B_T;
   retry_grid_.clear();
   if (c.det.has_uncertainty) {
@@ -586,38 +578,30 @@ State CellController::doPick() {
       spdlog::info("cell: retry {} of candidate {} skipped, out of reach: {}", attempt, current_, why_not);
       continue;
     }
-    const auto [safe, above, press] = pickPoses(contact, attempt);
-    ++stats_.pick_attempts;
-    if (!moveTool({safe, above, press})) return State::Fault;
-    dev_.robot->setVacuum(true);
-    held = waitVacuum(true, cfg_.gripper.vacuum_confirm_ms);
-    if (!held) dev_.robot->setVacuum(false);
-    if (!moveTool({above, safe})) return State::Fault;
+    bool ok = true;
+    held = pickAttempt(contact, attempt, ok);
+    if (!ok) return State::Fault;
     if (!held) {
       ++stats_.failed_picks;
       spdlog::info("cell: pick attempt {} of candidate {} failed (no vacuum)", attempt + 1, current_);
     }
   }
+  c.attempts = attempt;
   if (!held) {
     c.status = Candidate::Failed;
-    nlohmann::json j = {{"success", false},
-                        {"kind", c.det.kind},
-                        {"centroid_m", vec3(c.det.centroid)},
-                        {"approach_normal", vec3(c.det.approach_normal)},
-                        {"radius_m", c.det.radius_m},
-                        {"attempts", attempt},
-                        {"tilt_deg", approach_.tilt_deg},
-                        {"uncertainty", uncertaintyJson(c.det, cfg_.perception.uncertainty.level)},
-                        {"t_ns", dev_.clock->nowNs()}};
-    journal_.append(j.dump(), false);
-    if (obs_.on_pick) obs_.on_pick(j.dump(), false);
+    PickRecord rec;
+    rec.det = &c.det;
+    rec.attempts = attempt;
+    rec.tilt_deg = approach_.tilt_deg;
+    rec.uncertainty_level = cfg_.perception.uncertainty.level;
+    rec.t_ns = wait_.nowNs();
+    journalPick(journalLine(rec), false);
     return State::Check;
   }
   held_offset_ = attempt > 1 ? retryOffset(contact, attempt - 1) : Eigen::Vector3d::Zero();
   if (attempt == 1) ++stats_.first_attempt_success;
   else ++stats_.picks_with_retry;
   c.status = Candidate::Picked;
-  c.det.inliers = attempt;  // attempts used, for the journal
   return State::Place;
 }
 
@@ -630,28 +614,41 @@ State CellController::doPlace() {
   picked_since_scan_ = true;
   stats_.perception_ms_between_picks.push_back(perception_ms_since_pick_);
   perception_ms_since_pick_ = 0;
-  const KukaPose k = kukaFromPose(approach_.T_B_T);
-  nlohmann::json j = {{"success", true},
-                      {"pick", journal_.counters().picks + 1},
-                      {"kind", c.det.kind},
-                      {"centroid_m", vec3(c.det.centroid)},
-                      {"axis", vec3(c.det.axis)},
-                      {"approach_normal", vec3(c.det.approach_normal)},
-                      {"radius_m", c.det.radius_m},
-                      {"length_m", c.det.length_m},
-                      {"pick_pose_kuka", {k.x_mm, k.y_mm, k.z_mm, k.a_deg, k.b_deg, k.c_deg}},
-                      {"tilt_deg", approach_.tilt_deg},
-                      {"attempts", c.det.inliers},
-                      {"pick_s", static_cast<double>(dev_.clock->nowNs() - pick_started_ns_) * 1e-9},
-                      {"uncertainty", uncertaintyJson(c.det, cfg_.perception.uncertainty.level)},
-                      {"success_offset_m", vec3(held_offset_)},
-                      {"patch_size_m", c.det.patch_size_m},
-                      {"radius_from_image", c.det.radius_from_image},
-                      {"t_ns", dev_.clock->nowNs()}};
+  PickRecord rec;
+  rec.success = true;
+  rec.pick = journal_.nextPick();
+  rec.det = &c.det;
+  rec.attempts = c.attempts;
+  rec.tilt_deg = approach_.tilt_deg;
+  rec.contact = approach_.T_B_T;
+  rec.pick_s = static_cast<double>(wait_.nowNs() - pick_started_ns_) * 1e-9;
+  rec.success_offset_m = held_offset_;
+  rec.uncertainty_level = cfg_.perception.uncertainty.level;
+  rec.t_ns = wait_.nowNs();
   // The journal line is on disk before the next pick starts.
-  journal_.append(j.dump(), true);
-  if (obs_.on_pick) obs_.on_pick(j.dump(), true);
+  journalPick(journalLine(rec), true);
   return State::DisturbanceCheck;
+}
+
+void CellController::journalPick(const std::string& line, bool success) {
+  if (!journal_.append(line, success)) {
+    // The part is placed (or the attempt is over) but the record is not on disk: the robot
+    // holds where it is, the record stays in memory, and the write is retried each second
+    // until it succeeds (a full disk freed, a remounted filesystem) or a stop is requested.
+    ++stats_.journal_write_errors;
+    spdlog::error("cell: journal write failed ({}); holding the robot until the record is written", journal_.lastError());
+    dev_.robot->hold();
+    while (!journal_.flushPending()) {
+      if (stopRequested()) {
+        spdlog::error("cell: stopping with {} journal record(s) not written: {}", journal_.pendingCount(),
+                      journal_.pendingText());
+        break;
+      }
+      wait_.sleepMs(1000);
+    }
+    if (journal_.pendingCount() == 0) spdlog::info("cell: journal written again");
+  }
+  if (obs_.on_pick) obs_.on_pick(line, success);
 }
 
 State CellController::doDisturbance() {
@@ -665,7 +662,7 @@ State CellController::doDisturbance() {
   const perception::ImageView before{view_image_.width, view_image_.height, view_image_.data.data()};
   const perception::ImageView after{now.width, now.height, now.data.data()};
   perception::Mask mask = perception::changedPixels(before, after, cfg_.perception.disturbance);
-  const Pose T_B_C = viewPose() * cfg_.frames.T_E_C.pose();
+  const Pose T_B_C = cameraPose();
   // The picked object's own area is masked too, so occluded remnants below it are skipped.
   const Candidate& picked = candidates_[static_cast<std::size_t>(current_)];
   perception::markDisc(mask, camera_model_, T_B_C, picked.det.centroid,
@@ -685,7 +682,7 @@ State CellController::doDisturbance() {
   if (touched > 0) stats_.disturbances_detected += static_cast<uint64_t>(touched);
   view_image_ = std::move(now);
   perception_ms_since_pick_ += msSince(t0);
-  if (obs_.on_view) obs_.on_view(view_image_, viewPose() * cfg_.frames.T_E_C.pose());
+  if (obs_.on_view) obs_.on_view(view_image_, T_B_C);
   return State::Check;
 }
 

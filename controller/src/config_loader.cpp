@@ -69,6 +69,23 @@ class YamlReader {
     fail(n, key, "'" + value + "' is not one of {" + allowed + "}");
   }
 
+  /// An enum spelled as one of its names.
+  template <class E>
+  void choice(const char* key, E& value, std::initializer_list<std::pair<const char*, E>> options) {
+    const YAML::Node n = child(key);
+    if (!n) return;
+    std::string name;
+    decodeScalar(n, key, name);
+    for (const auto& [o, e] : options)
+      if (name == o) {
+        value = e;
+        return;
+      }
+    std::string allowed;
+    for (const auto& o : options) allowed += std::string(allowed.empty() ? "" : ", ") + o.first;
+    fail(n, key, "'" + name + "' is not one of {" + allowed + "}");
+  }
+
   /// After visiting: every key the schema did not name is an error.
   void finish() const {
     for (const auto& kv : node_) {

@@ -6,6 +6,7 @@ namespace cell {
 
 HardwareRig::HardwareRig(const CellConfig& cfg) : cfg_(cfg) {
   endpoint_ = std::make_unique<rsi::RsiEndpoint>(cfg.rsi, steadyClock());
+  robot_link_ = std::make_unique<RsiRobot>(*endpoint_);
   camera_ = std::make_unique<AravisCamera>(cfg.camera);
   scanner_ = std::make_unique<ScanControlScanner>(cfg.scanner);
 }
@@ -22,7 +23,7 @@ void HardwareRig::stop() {
   if (endpoint_) endpoint_->stop();
 }
 
-CellDevices HardwareRig::devices() { return {endpoint_.get(), camera_.get(), scanner_.get(), &steadyClock()}; }
+CellDevices HardwareRig::devices() { return {robot_link_.get(), camera_.get(), scanner_.get(), &steadyClock()}; }
 
 void HardwareRig::report(nlohmann::json& j) {
   const auto c = camera_->counters();

@@ -18,6 +18,7 @@ SimRig::SimRig(const CellConfig& cfg) : cfg_(cfg) {
   rc.robot_address = "127.0.0.1";  // the simulated robot is on loopback
   rc.listen_address = "127.0.0.1";
   endpoint_ = std::make_unique<rsi::RsiEndpoint>(rc, *clock_);
+  robot_link_ = std::make_unique<RsiRobot>(*endpoint_);
 }
 
 SimRig::~SimRig() { stop(); }
@@ -77,7 +78,7 @@ void SimRig::stop() {
   if (endpoint_) endpoint_->stop();
 }
 
-CellDevices SimRig::devices() { return {endpoint_.get(), camera_.get(), scanner_.get(), clock_}; }
+CellDevices SimRig::devices() { return {robot_link_.get(), camera_.get(), scanner_.get(), clock_}; }
 
 void SimRig::report(nlohmann::json& j) {
   const auto rc = counters();

@@ -99,7 +99,7 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
   return d;
 }
 
-PerceptionOutput perceive(const PerceptionInput& in, const PerceptionConfig& cfg) {
+PerceptionOutput segment(const PerceptionInput& in, const PerceptionConfig& cfg) {
   PerceptionOutput out;
   StageTimer timer(out.timings_ms);
   Cloud all = cropAndVoxelize(*in.cloud, in.bin, cfg.crop, cfg.voxel_m);
@@ -127,10 +127,21 @@ PerceptionOutput perceive(const PerceptionInput& in, const PerceptionConfig& cfg
     for (int& k : patch) k = renum[static_cast<std::size_t>(k)];
   out.patches = std::move(patches);
   timer.lap("regions");
+  return out;
+}
+
+void fitPatches(PerceptionOutput& out, const PerceptionInput& in, const PerceptionConfig& cfg) {
+  StageTimer timer(out.timings_ms);
+  out.detections.clear();
   for (std::size_t p = 0; p < out.patches.size(); ++p) {
     if (auto d = detectPatch(out.cloud, out.patches[p], static_cast<int>(p), in, cfg)) out.detections.push_back(*d);
   }
   timer.lap("fit");
+}
+
+PerceptionOutput perceive(const PerceptionInput& in, const PerceptionConfig& cfg) {
+  PerceptionOutput out = segment(in, cfg);
+  fitPatches(out, in, cfg);
   return out;
 }
 

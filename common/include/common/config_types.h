@@ -6,6 +6,7 @@
 //   v("key", field, lo, hi)           optional numeric with an allowed range [lo, hi]
 //   v.required("key", field[, lo, hi]) must be present
 //   v.choice("key", string_field, {"a", "b"})
+//   v.choice("key", enum_field, {{"a", E::A}, {"b", E::B}})
 // Nested structs with their own visit() are visited recursively. The one YAML loader
 // (controller/config_loader) turns this schema into strict parsing: unknown keys, missing
 // required keys, wrong types and out-of-range values are errors naming file, line and key path.

@@ -3,8 +3,6 @@
 // Fault; perception runs here. Every transition is checked against the table, logged and
 // counted; exceptions are caught at this boundary and become Fault (hold, then clean stop).
 #include <atomic>
-
-#include "common/clock.h"
 #include <functional>
 #include <memory>
 #include <string>
@@ -13,8 +11,10 @@
 #include "common/camera_model.h"
 #include "controller/approachability.h"
 #include "controller/cell_config.h"
+#include "controller/cell_wait.h"
 #include "controller/devices.h"
 #include "controller/journal.h"
+#include "controller/scan_plan.h"
 #include "drivers/types.h"
 #include "perception/pipeline.h"
 
@@ -40,6 +40,7 @@ struct CellStats {
   uint64_t skipped_unreachable = 0;  ///< no collision-free approach
   uint64_t skipped_kinematics = 0;   ///< approach, pick, lift or place out of the arm's reach
   uint64_t transitions = 0;
+  uint64_t journal_write_errors = 0;  ///< journal writes that failed (the robot held until written)
   bool bin_empty_seen = false;     ///< a fresh scan found no region
   std::string fault;               ///< why the cell went to Fault
   std::vector<double> perception_ms_between_picks;
@@ -61,35 +62,44 @@ class CellController {
   State step();
   /// Step until Done or Fault, or until `stop` turns true (then hold and clean stop).
   State run(const std::atomic<bool>& stop, const std::atomic<bool>* pause = nullptr);
-  State state() const { return state_; }
-  /// Steady-clock time of the last sign of life of the state-machine loop (each step and each
-  /// wait iteration): the systemd watchdog is fed only while this is recent.
-  int64_t heartbeatNs() const { return heartbeat_ns_.load(std::memory_order_acquire); }
+  /// The current state (any thread).
+  State state() const { return state_.load(std::memory_order_acquire); }
+  /// Steady-clock time of the last sign of life of the state machine (each step and each
+  /// wait): the systemd watchdog is fed only while this is recent (any thread).
+  int64_t heartbeatNs() const { return wait_.heartbeatNs(); }
   const CellStats& stats() const { return stats_; }
   /// Bring the robot to hold and send the clean stop; keep the link answered until the robot
-  /// stops or `timeout_ms` passes.
+  /// stops or `timeout_ms` passes on the cell clock.
   void holdAndStop(int timeout_ms);
-  /// Hold the robot and wait (on the cell clock, bounded) until the arm is at rest: the motion
-  /// in progress decelerates within its limits; the next one can start from where it stopped.
-  void haltMotion();
 
  private:
   struct Candidate {
     perception::Detection det;
     enum Status { Pending, Picked, Skipped, Touched, Failed } status = Pending;
+    int attempts = 0;  ///< pick attempts made on it
   };
 
   void transition(State to, const std::string& why);
+  State act(State s);
   State doInit();
   State doWaitRobot();
   State doScan();
   State doSegment();
+  State doFit();
   State doCheck();
   State doPick();
   State doPlace();
   State doDisturbance();
+  /// Check the reach of the sweep from the current pose (through the view pose if needed)
+  /// and move to its start. False with stats_.fault set when it cannot.
+  bool goToSweepStart(const ScanSweep& sweep);
+  /// Record the planned sweep, judge it and assemble the cloud: the next state.
+  State acquireScan(const ScanSweep& sweep);
+  /// Send a motion through flange targets and wait until the arm has followed it. False with
+  /// stats_.fault set when refused, failed, stopped, lost, stalled or timed out.
   bool move(const std::vector<Pose>& flange_targets);
   bool moveTool(const std::vector<Pose>& tool_targets);
+  bool waitMotion(uint64_t id);
   /// Tool poses of one pick attempt at `contact`: safe, above, press.
   std::array<Pose, 3> pickPoses(const Pose& contact, int attempt) const;
   /// Offset of the contact point for retry `attempt` (>= 1) of the current candidate.
@@ -97,25 +107,33 @@ class CellController {
   /// Can the arm go from where it is through a pick at `contact` (attempt `attempt`), lift
   /// and place? The reason when not.
   bool pickReachable(const Pose& contact, int attempt, std::string& why) const;
+  /// One pick attempt: approach, press, vacuum, lift. Held? False in `ok` on a failed motion.
+  bool pickAttempt(const Pose& contact, int attempt, bool& ok);
   rsi::Joints currentJoints(Pose& flange) const;
   bool grabView(Image& out);
   bool waitVacuum(bool expect, int ms);
-  void sleepMs(double ms) const;
+  /// Write a journal line; on a write error hold the robot and retry until it is written or
+  /// a stop is requested (the record stays in memory meanwhile).
+  void journalPick(const std::string& line, bool success);
+  bool stopRequested() const { return stop_ && stop_->load(); }
   std::vector<Eigen::Vector3f> livePoints() const;
+  /// What perception gets: the assembled cloud, the bin, the view image when there is one.
+  perception::PerceptionInput perceptionInput() const;
   Pose viewPose() const { return cfg_.camera.view_pose.pose(); }
+  Pose cameraPose() const { return viewPose() * cfg_.frames.T_E_C.pose(); }
 
   CellConfig cfg_;
   CellDevices dev_;
   Journal& journal_;
   CellObserver obs_;
+  CellWait wait_;
   CameraModel camera_model_;
   Pose T_E_T_, T_T_E_;
-  State state_ = State::Init;
+  std::atomic<State> state_{State::Init};
   State paused_from_ = State::Init;
   CellStats stats_;
   // Scan and perception state.
   std::vector<Profile> profiles_;
-  std::vector<StampedPose> poses_;
   perception::OrganizedCloud cloud_;
   Image view_image_;
   bool have_view_ = false;
@@ -123,8 +141,8 @@ class CellController {
   std::vector<uint8_t> point_alive_;
   std::vector<Candidate> candidates_;
   int current_ = -1;
-  std::vector<Eigen::Vector3d> retry_grid_;
-  Eigen::Vector3d held_offset_ = Eigen::Vector3d::Zero();  ///< the correction the pick held with  ///< correction grid of the current candidate
+  std::vector<Eigen::Vector3d> retry_grid_;  ///< correction grid of the current candidate
+  Eigen::Vector3d held_offset_ = Eigen::Vector3d::Zero();  ///< the correction the pick held with
   perception::ScanGeometry scan_geo_;
   bool have_scan_geo_ = false;
   Approach approach_;
@@ -135,8 +153,6 @@ class CellController {
   double perception_ms_since_pick_ = 0;
   int64_t pick_started_ns_ = 0;
   const std::atomic<bool>* stop_ = nullptr;
-  std::atomic<int64_t> heartbeat_ns_{0};
-  void beat() { heartbeat_ns_.store(steadyClock().nowNs(), std::memory_order_release); }
 };
 
 }  // namespace cell

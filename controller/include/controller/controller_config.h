@@ -1,6 +1,7 @@
 #pragma once
 // Config of the cell controller: gripper, pick motions, approachability, retries, journal.
 #include <array>
+#include <utility>
 #include <string>
 
 #include "common/config_types.h"
@@ -21,6 +22,9 @@ struct GripperConfig {
   }
 };
 
+/// How a failed pick is retried (controller.retry_mode).
+enum class RetryMode { Grid, Fixed };
+
 struct ControllerConfig {
   double approach_distance_m = 0.06;   ///< start of the straight descent along the normal
   double press_depth_m = 0.002;        ///< the cup goes this far past the estimated surface
@@ -37,10 +41,13 @@ struct ControllerConfig {
   /// Retries: "grid" walks the correction grid inside the estimate's confidence ellipsoid
   /// (perception.uncertainty), most likely first; "fixed" uses retry_offset_m steps (deeper,
   /// then sideways), for estimates without a covariance or a known systematic miss.
-  std::string retry_mode = "grid";
+  RetryMode retry_mode = RetryMode::Grid;
   int max_scans_without_pick = 2;      ///< stop when fresh scans keep finding nothing pickable
   int robot_timeout_ms = 5000;         ///< waiting for the robot link at start
   int motion_timeout_s = 60;
+  /// A motion whose command and arm have both stood still this long (cell clock) short of its
+  /// end has stalled: it ends as failed, with how far the arm is from the command.
+  double stall_timeout_s = 3.0;
   std::string journal = "out/journal.jsonl";
   PoseConfig place_pose{{0.65, 0.42, 0.45}, {0, 0, 180}};  ///< flange pose T_B_E where parts are released
   std::string control_socket = "";     ///< Unix socket path ("" = none)
@@ -55,10 +62,11 @@ struct ControllerConfig {
     v("max_off_normal_deg", max_off_normal_deg, 0.0, 30.0);
     v("max_retries", max_retries, 0, 20);
     v("retry_offset_m", retry_offset_m, 0.0, 0.02);
-    v.choice("retry_mode", retry_mode, {"grid", "fixed"});
+    v.choice("retry_mode", retry_mode, {{"grid", RetryMode::Grid}, {"fixed", RetryMode::Fixed}});
     v("max_scans_without_pick", max_scans_without_pick, 1, 100);
     v("robot_timeout_ms", robot_timeout_ms, 100, 600000);
     v("motion_timeout_s", motion_timeout_s, 1, 3600);
+    v("stall_timeout_s", stall_timeout_s, 0.1, 600.0);
     v("journal", journal);
     v("place_pose", place_pose);
     v("control_socket", control_socket);

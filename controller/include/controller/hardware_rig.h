@@ -4,6 +4,7 @@
 #include <memory>
 
 #include "controller/cell_rig.h"
+#include "kuka_rsi/rsi_endpoint.h"
 #include "drivers/aravis/aravis_camera.h"
 #include "drivers/aravis/scancontrol.h"
 
@@ -25,6 +26,7 @@ class HardwareRig : public CellRig {
  private:
   CellConfig cfg_;
   std::unique_ptr<rsi::RsiEndpoint> endpoint_;
+  std::unique_ptr<RsiRobot> robot_link_;  ///< the endpoint as the controller's Robot
   std::unique_ptr<AravisCamera> camera_;
   std::unique_ptr<ScanControlScanner> scanner_;
 };

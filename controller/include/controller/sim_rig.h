@@ -6,6 +6,7 @@
 
 #include "controller/cell_config.h"
 #include "controller/cell_rig.h"
+#include "kuka_rsi/rsi_endpoint.h"
 #include "controller/devices.h"
 #include "drivers/mock/mock_sensors.h"
 #include "kuka_rsi/sim_robot.h"
@@ -45,6 +46,7 @@ class SimRig : public CellRig {
   const Clock* clock_ = nullptr;
   std::unique_ptr<sim::SimCell> cell_;
   std::unique_ptr<rsi::RsiEndpoint> endpoint_;
+  std::unique_ptr<RsiRobot> robot_link_;  ///< the endpoint as the controller's Robot
   std::unique_ptr<rsi::SimRobotController> robot_;
   std::unique_ptr<MockScanner> scanner_;
   std::unique_ptr<MockCamera> camera_;

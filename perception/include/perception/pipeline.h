@@ -60,6 +60,11 @@ struct PerceptionOutput {
 };
 
 PerceptionOutput perceive(const PerceptionInput& in, const PerceptionConfig& cfg);
+/// The two halves of perceive(), for the controller's Segment and Fit states: the cloud
+/// preprocessed and grown into patches (no detections yet) ...
+PerceptionOutput segment(const PerceptionInput& in, const PerceptionConfig& cfg);
+/// ... and a detection for each patch a model fits (replaces out.detections).
+void fitPatches(PerceptionOutput& out, const PerceptionInput& in, const PerceptionConfig& cfg);
 
 /// Fit the detection of one patch (used by perceive and by the controller after a
 /// disturbance removed part of a patch). Empty when no model fits.

@@ -1,0 +1,268 @@
+// The controller's state machine in-process: the fake robot (tests/fake_robot.h) runs its
+// cycles inside the controller's own waits, the mock sensors render the simulated bin; no UDP,
+// no threads. The decisions (retries, complementary sweeps, stops, sensor and robot faults,
+// journal errors) are checked here; tests/test_cell.cpp runs the same cell over real sockets.
+#include <catch2/catch.hpp>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "controller/cell_controller.h"
+#include "controller/config_loader.h"
+#include "drivers/mock/mock_sensors.h"
+#include "drivers/sim/sim_cell.h"
+#include "fake_robot.h"
+
+using namespace cell;
+using cell::test::FakeRobot;
+
+namespace {
+std::string tempPath(const char* what) {
+  static int n = 0;
+  return "/tmp/bincell_ctl_" + std::to_string(::getpid()) + "_" + std::to_string(++n) + "_" + what;
+}
+
+CellConfig testConfig(std::vector<std::string> sets = {}) {
+  sets.push_back("controller.journal=" + tempPath("journal.jsonl"));
+  return loadConfig(BINCELL_SOURCE_DIR "/tests/data/cell_test.yaml", sets);
+}
+
+// The simulated bin, the fake robot, the mock sensors and the controller, in one thread.
+struct Cell {
+  explicit Cell(const CellConfig& c)
+      : cfg(c),
+        sim(cfg.bin, cfg.frames, cfg.camera, cfg.scanner, cfg.sim),
+        robot(cfg.rsi, cfg.sim_robot.home_xyzabc),
+        journal(cfg.controller.journal) {
+    objects = sim.generate(cfg.sim.seed);
+    auto flange = [this](int64_t t) { return robot.flangeAt(t); };
+    scanner = std::make_unique<MockScanner>(sim, cfg.scanner, flange, robot, cfg.sim.seed ^ 0x5CA11ull);
+    camera = std::make_unique<MockCamera>(sim, cfg.camera, flange, robot, cfg.sim.seed ^ 0xCA3Eull);
+    const Pose T_E_T = cfg.frames.T_E_T.pose();
+    const sim::GripperGeometry g{cfg.gripper.rod_radius_m, cfg.gripper.rod_length_m};
+    robot.setVacuumFn([this, T_E_T, g](bool on, const Pose& T_B_E) {
+      if (!on) return false;
+      if (refuse_grasps > 0) {
+        --refuse_grasps;
+        return false;
+      }
+      return sim.grasp(T_B_E * T_E_T, g, rng).result == sim::GraspResult::Ok;
+    });
+    ctl = std::make_unique<CellController>(cfg, CellDevices{&robot, camera.get(), scanner.get(), &robot}, journal);
+  }
+  State run() { return ctl->run(stop); }
+  int remaining() {
+    std::lock_guard<std::mutex> lock(sim.mutex());
+    return sim.world().presentCount();
+  }
+  std::vector<nlohmann::json> journalLines() const {
+    std::vector<nlohmann::json> out;
+    std::ifstream in(cfg.controller.journal);
+    for (std::string line; std::getline(in, line);)
+      if (!line.empty()) out.push_back(nlohmann::json::parse(line));
+    return out;
+  }
+
+  CellConfig cfg;
+  sim::SimCell sim;
+  FakeRobot robot;
+  Journal journal;
+  std::unique_ptr<MockScanner> scanner;
+  std::unique_ptr<MockCamera> camera;
+  std::unique_ptr<CellController> ctl;
+  std::atomic<bool> stop{false};
+  Rng rng{7};
+  int objects = 0;
+  int refuse_grasps = 0;
+};
+
+// The scan sweep is the motion sent with a speed cap: the only one with a single target after
+// the sweep start.
+bool sweeping(const FakeRobot& r, const Cell& c) {
+  return r.state().motion == MotionStatus::Moving && c.ctl->state() == State::Scan && !r.motions().empty() &&
+         r.motions().size() >= 2 && r.motions().back().size() == 1 &&
+         r.motions()[r.motions().size() - 2].size() == 1;
+}
+}  // namespace
+
+TEST_CASE("In-process: the state machine empties the bin, one journal line per pick") {
+  Cell c(testConfig());
+  REQUIRE(c.objects == 4);
+  CHECK(c.run() == State::Done);
+  CHECK(c.remaining() == 0);
+  CHECK(c.ctl->stats().picked == 4);
+  CHECK(c.ctl->stats().bin_empty_seen);
+  const auto lines = c.journalLines();
+  REQUIRE(lines.size() == 4);
+  for (std::size_t i = 0; i < lines.size(); ++i) {
+    CHECK(lines[i]["success"] == true);
+    CHECK(lines[i]["pick"] == i + 1);
+    CHECK(lines[i]["attempts"] == 1);
+  }
+  CHECK(c.robot.counters().stops == 1);  // the clean stop at the end
+  CHECK_FALSE(c.robot.state().link_up);
+}
+
+TEST_CASE("In-process: an empty bin is confirmed from the other side before Done") {
+  Cell c(testConfig({"sim.objects=0"}));
+  CHECK(c.run() == State::Done);
+  CHECK(c.ctl->stats().scans == 2);
+  CHECK(c.ctl->stats().complementary_scans == 1);
+  CHECK(c.ctl->stats().bin_empty_seen);
+  CHECK(c.journalLines().empty());
+}
+
+TEST_CASE("In-process: a pick that fails is retried on the correction grid and journaled with its attempts") {
+  Cell c(testConfig({"sim.objects=1"}));
+  c.refuse_grasps = 2;  // the first two presses find no vacuum
+  CHECK(c.run() == State::Done);
+  CHECK(c.ctl->stats().picked == 1);
+  CHECK(c.ctl->stats().failed_picks == 2);
+  CHECK(c.ctl->stats().picks_with_retry == 1);
+  const auto lines = c.journalLines();
+  REQUIRE(lines.size() == 1);
+  CHECK(lines[0]["attempts"] == 3);
+  // The correction that held is the grid's second point, not zero.
+  const auto& o = lines[0]["success_offset_m"];
+  CHECK(std::hypot(o[0].get<double>(), o[1].get<double>(), o[2].get<double>()) > 0);
+}
+
+TEST_CASE("In-process: a candidate whose every attempt fails is journaled as failed and the cell goes on") {
+  Cell c(testConfig({"sim.objects=1", "controller.max_retries=1", "controller.max_scans_without_pick=1"}));
+  c.refuse_grasps = 1000;
+  CHECK(c.run() == State::Done);
+  CHECK(c.ctl->stats().picked == 0);
+  const auto lines = c.journalLines();
+  REQUIRE_FALSE(lines.empty());
+  CHECK(lines[0]["success"] == false);
+  CHECK(lines[0]["attempts"] == 2);
+  CHECK_FALSE(lines[0].contains("pick"));
+}
+
+TEST_CASE("In-process: a stop during the sweep ends it at once - the arm held, no pick journaled") {
+  Cell c(testConfig());
+  int64_t stopped_at = -1;
+  uint64_t motions_at_stop = 0;
+  c.robot.onCycle([&](FakeRobot& r) {
+    if (stopped_at < 0 && sweeping(r, c)) {
+      c.stop.store(true);
+      stopped_at = r.nowNs();
+      motions_at_stop = r.counters().motions;
+    }
+  });
+  CHECK(c.run() == State::Fault);
+  REQUIRE(stopped_at > 0);
+  CHECK(c.ctl->stats().fault == "stopped during the scan");
+  CHECK(c.robot.counters().motions == motions_at_stop);  // nothing moved the arm after the stop
+  CHECK(c.robot.counters().holds >= 1);
+  CHECK(c.journalLines().empty());
+  CHECK(c.ctl->stats().picked == 0);
+}
+
+TEST_CASE("In-process: the scanner dropping mid-sweep ends the sweep with its reason, the re-scan empties the bin") {
+  Cell c(testConfig({"sim.scanner_faults.disconnect_after=150", "sim.scanner_faults.reconnect_after_ms=200"}));
+  CHECK(c.run() == State::Done);
+  CHECK(c.remaining() == 0);
+  CHECK(c.ctl->stats().scan_failures == 1);
+  CHECK(c.ctl->stats().rescans >= 1);
+  CHECK(c.scanner->counters().profiles > 0);
+}
+
+TEST_CASE("In-process: a scanner that never comes back faults with the reason, promptly") {
+  Cell c(testConfig({"sim.scanner_faults.disconnect_after=150", "sim.scanner_faults.reconnect_after_ms=600000"}));
+  CHECK(c.run() == State::Fault);
+  CHECK_THAT(c.ctl->stats().fault, Catch::Contains("scanner"));
+  // A handful of attempts, not a motion timeout's worth of spinning.
+  CHECK(c.robot.nowNs() - 1'000'000'000 < 120'000'000'000);
+}
+
+TEST_CASE("In-process: an arm that stops following mid-motion is a stalled motion within the stall timeout") {
+  Cell c(testConfig({"controller.stall_timeout_s=2.0"}));
+  int64_t frozen_at = -1;
+  c.robot.onCycle([&](FakeRobot& r) {
+    if (frozen_at < 0 && c.ctl->state() == State::Pick && r.state().motion == MotionStatus::Moving) {
+      r.freeze(true);
+      frozen_at = r.nowNs();
+    }
+  });
+  CHECK(c.run() == State::Fault);
+  REQUIRE(frozen_at > 0);
+  CHECK_THAT(c.ctl->stats().fault, Catch::Contains("motion stalled"));
+  // Noticed after the stall timeout, not after the 60 s motion timeout.
+  const double after_s = static_cast<double>(c.robot.nowNs() - frozen_at) * 1e-9;
+  CHECK(after_s >= 2.0);
+  CHECK(after_s < 10.0);
+  CHECK(c.journalLines().empty());
+}
+
+TEST_CASE("In-process: a link lost mid-pick faults at once with the reason") {
+  Cell c(testConfig());
+  c.robot.onCycle([&](FakeRobot& r) {
+    if (r.state().link_up && c.ctl->state() == State::Pick && r.state().motion == MotionStatus::Moving) r.dropLink();
+  });
+  CHECK(c.run() == State::Fault);
+  CHECK(c.ctl->stats().fault == "robot link lost during motion");
+  CHECK(c.ctl->stats().picked == 0);
+}
+
+TEST_CASE("In-process: a motion the robot refuses faults with the robot's reason") {
+  Cell c(testConfig());
+  c.robot.refuseMotions("target 0 is outside the workspace box");
+  CHECK(c.run() == State::Fault);
+  CHECK(c.ctl->stats().fault == "the robot refused the motion: target 0 is outside the workspace box");
+  CHECK(c.robot.counters().motions == 0);
+}
+
+TEST_CASE("In-process: a journal write error holds the robot and keeps the record until it is written") {
+  Cell c(testConfig({"sim.objects=2"}));
+  c.journal.injectWriteFailures(3);  // the first pick's record fails three times, then the disk is back
+  CHECK(c.run() == State::Done);
+  CHECK(c.ctl->stats().picked == 2);
+  CHECK(c.ctl->stats().journal_write_errors == 1);
+  CHECK(c.journal.pendingCount() == 0);
+  CHECK(c.journal.counters().write_errors == 3);
+  // Both records are on disk, numbered in order; the half-written attempt is a torn line that
+  // a reader skips.
+  const Journal again(c.cfg.controller.journal);
+  CHECK(again.counters().picks == 2);
+  CHECK(again.counters().torn_lines == 3);  // each failed attempt left half a line
+  CHECK(c.robot.counters().holds >= 2);  // held while the write failed (and at the end)
+}
+
+TEST_CASE("In-process: a stop while the journal cannot be written ends the run, the record in the log") {
+  Cell c(testConfig({"sim.objects=1"}));
+  c.journal.injectWriteFailures(1000000);
+  c.robot.onCycle([&](FakeRobot&) {
+    if (c.ctl->stats().journal_write_errors > 0) c.stop.store(true);
+  });
+  CHECK(c.run() == State::Fault);
+  CHECK(c.journal.pendingCount() == 1);
+  CHECK_THAT(c.journal.pendingText(), Catch::Contains("\"success\":true"));
+}
+
+TEST_CASE("Journal: a last record without its newline, and torn lines, are not glued to the next record") {
+  const std::string path = tempPath("torn.jsonl");
+  {
+    std::ofstream out(path);
+    out << "{\"success\":true,\"pick\":1}\n{\"success\":tr\n{\"success\":false}";  // torn middle, no final newline
+  }
+  {
+    Journal j(path);
+    CHECK(j.counters().picks == 1);
+    CHECK(j.counters().failures == 1);
+    CHECK(j.counters().torn_lines == 1);
+    REQUIRE(j.append("{\"success\":true,\"pick\":2}", true));
+  }
+  const Journal j(path);
+  CHECK(j.counters().picks == 2);
+  CHECK(j.counters().failures == 1);
+  CHECK(j.counters().torn_lines == 1);
+  std::filesystem::remove(path);
+}
+
+TEST_CASE("Journal: a path that is not a regular file is refused with the reason") {
+  CHECK_THROWS_WITH(Journal("/tmp"), Catch::Contains("not a regular file"));
+}
