@@ -38,6 +38,7 @@ add_library(cell_controller STATIC
   src/cell_wait.cpp
   src/scan_acquisition.cpp
   src/pick_record.cpp
+  src/daemon.cpp
   src/control_socket.cpp
   src/telemetry.cpp
   src/telemetry_observer.cpp
@@ -45,7 +46,7 @@ add_library(cell_controller STATIC
 target_include_directories(cell_controller PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(cell_controller
   PUBLIC cell_common cell_drivers cell_drivers_mock cell_perception cell_kuka_rsi
-  PRIVATE yaml-cpp spdlog::spdlog nlohmann_json::nlohmann_json PkgConfig::LCM opencv_imgproc opencv_imgcodecs)
+  PRIVATE yaml-cpp spdlog::spdlog nlohmann_json::nlohmann_json PkgConfig::LCM PkgConfig::SYSTEMD opencv_imgproc opencv_imgcodecs)
 target_link_libraries(cell_controller PUBLIC cell_lcmtypes_headers)
 add_dependencies(cell_controller cell_lcmtypes)
 cell_set_warnings(cell_controller)

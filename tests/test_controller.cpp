@@ -3,7 +3,12 @@
 // no threads. The decisions (retries, complementary sweeps, stops, sensor and robot faults,
 // journal errors) are checked here; tests/test_cell.cpp runs the same cell over real sockets.
 #include <catch2/catch.hpp>
+#include <sys/socket.h>
+#include <sys/un.h>
 #include <unistd.h>
+
+#include <algorithm>
+#include <cstdlib>
 
 #include <chrono>
 #include <filesystem>
@@ -12,6 +17,7 @@
 
 #include "controller/cell_controller.h"
 #include "controller/config_loader.h"
+#include "controller/daemon.h"
 #include "drivers/mock/mock_sensors.h"
 #include "drivers/sim/sim_cell.h"
 #include "fake_robot.h"
@@ -265,4 +271,58 @@ TEST_CASE("Journal: a last record without its newline, and torn lines, are not g
 
 TEST_CASE("Journal: a path that is not a regular file is refused with the reason") {
   CHECK_THROWS_WITH(Journal("/tmp"), Catch::Contains("not a regular file"));
+}
+
+TEST_CASE("Watchdog: WATCHDOG=1 while the state machine beats, none once a state hangs - within 3/4 of the interval") {
+  // A NOTIFY_SOCKET of the test's own; the feeder is looked at with the test's times, so what
+  // is checked is the rule, not how the scheduler ran.
+  const std::string path = tempPath("notify.sock");
+  const int fd = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  sockaddr_un addr{};
+  addr.sun_family = AF_UNIX;
+  std::snprintf(addr.sun_path, sizeof addr.sun_path, "%s", path.c_str());
+  REQUIRE(::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0);
+  ::setenv("NOTIFY_SOCKET", path.c_str(), 1);
+  const int64_t interval_ns = 2'000'000'000;  // WatchdogSec=2s
+  int64_t heartbeat = 0;
+  bool faulted = false, stopping = false;
+  WatchdogFeeder f(static_cast<uint64_t>(interval_ns / 1000),
+                   {[&] { return heartbeat; }, [&] { return !faulted; }, [&] { return stopping; }, {}});
+  auto received = [&] {
+    std::vector<std::string> out;
+    char buf[256];
+    for (ssize_t n; (n = ::recv(fd, buf, sizeof buf - 1, MSG_DONTWAIT)) > 0;) out.emplace_back(buf, static_cast<std::size_t>(n));
+    return out;
+  };
+  // 10 s of a healthy loop that beats every 100 ms: a ping every second (half the interval).
+  const int64_t step = 50'000'000;
+  int64_t t = 1'000'000'000;
+  uint64_t pings = 0;
+  for (; t < 11'000'000'000; t += step) {
+    if (t % 100'000'000 == 0) heartbeat = t;
+    pings += f.check(t) ? 1 : 0;
+  }
+  CHECK(pings == 10);
+  CHECK(received() == std::vector<std::string>(10, "WATCHDOG=1"));
+  // The state hangs: the heartbeat stays; the pings stop once it is 3/4 of the interval old.
+  const int64_t hung_at = heartbeat;
+  int64_t last_ping = 0;
+  for (; t < 21'000'000'000; t += step)
+    if (f.check(t)) last_ping = t;
+  CHECK(last_ping < hung_at + interval_ns * 3 / 4);
+  CHECK(received().size() <= 2);  // at most two pings, a second apart, inside those 1.5 s
+  // So systemd ends a hung daemon at most 1.5 s + WatchdogSec after its last sign of life.
+  // It comes back, then faults: no pings from a faulted cell either.
+  heartbeat = t;
+  CHECK(f.check(t));
+  faulted = true;
+  heartbeat = t + interval_ns;
+  CHECK_FALSE(f.check(t + interval_ns));
+  stopping = true;
+  f.check(t + interval_ns + step);
+  const auto tail = received();
+  CHECK(std::count(tail.begin(), tail.end(), "STOPPING=1") == 1);
+  ::unsetenv("NOTIFY_SOCKET");
+  ::close(fd);
+  ::unlink(path.c_str());
 }

@@ -1,0 +1,128 @@
+#include "controller/daemon.h"
+
+#include <signal.h>
+#include <systemd/sd-daemon.h>
+
+#include <algorithm>
+#include <chrono>
+#include <vector>
+
+#include "common/clock.h"
+#include "controller/cell_controller.h"
+#include "controller/cell_rig.h"
+#include "kuka_rsi/rsi_endpoint.h"
+
+namespace cell {
+namespace {
+std::atomic<bool>* g_stop = nullptr;
+std::atomic<int>* g_signal = nullptr;
+
+void onSignal(int sig) {
+  if (g_signal) g_signal->store(sig);
+  if (g_stop) g_stop->store(true);
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+}
+}  // namespace
+
+void installStopSignals(std::atomic<bool>& stop, std::atomic<int>& signal_seen) {
+  g_stop = &stop;
+  g_signal = &signal_seen;
+  struct sigaction sa {};
+  sa.sa_handler = onSignal;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGTERM, &sa, nullptr);
+  sigaction(SIGINT, &sa, nullptr);
+  signal(SIGPIPE, SIG_IGN);
+}
+
+WatchdogFeeder::WatchdogFeeder(uint64_t interval_us, Hooks hooks) : interval_us_(interval_us), hooks_(std::move(hooks)) {}
+
+WatchdogFeeder::~WatchdogFeeder() { stop(); }
+
+uint64_t WatchdogFeeder::intervalFromEnvironment() {
+  uint64_t usec = 0;
+  return sd_watchdog_enabled(0, &usec) > 0 ? usec : 0;
+}
+
+void WatchdogFeeder::start() {
+  done_.store(false);
+  thread_ = std::thread([this] { run(); });
+}
+
+void WatchdogFeeder::stop() {
+  done_.store(true);
+  if (thread_.joinable()) thread_.join();
+}
+
+bool WatchdogFeeder::check(int64_t now_ns) {
+  if (!stopping_sent_ && hooks_.stopping && hooks_.stopping()) {
+    sd_notify(0, "STOPPING=1");
+    stopping_sent_ = true;
+  }
+  if (interval_us_ == 0) return false;
+  const auto interval_ns = static_cast<int64_t>(interval_us_) * 1000;
+  const bool alive = now_ns - hooks_.heartbeat_ns() < interval_ns * 3 / 4;
+  if (!alive || !hooks_.healthy() || (last_ping_ns_ != 0 && now_ns - last_ping_ns_ < interval_ns / 2)) return false;
+  sd_notify(0, "WATCHDOG=1");
+  pings_.fetch_add(1);
+  last_ping_ns_ = now_ns;
+  return true;
+}
+
+void WatchdogFeeder::run() {
+  while (!done_.load()) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    check(steadyClock().nowNs());
+    if (hooks_.tick) hooks_.tick();
+  }
+}
+
+StatusBoard::StatusBoard(int objects_total) : status_({{"state", "Init"}, {"picked", 0}, {"objects", objects_total}}) {}
+
+void StatusBoard::set(const std::string& key, nlohmann::json value) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  status_[key] = std::move(value);
+}
+
+nlohmann::json StatusBoard::snapshot() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return status_;
+}
+
+nlohmann::json runSummary(const CellStats& st, const std::string& final_state, CellRig& rig, double sim_s, double wall_s,
+                          uint64_t telemetry_sent, uint64_t telemetry_dropped) {
+  const auto h = rig.endpoint().health();
+  nlohmann::json summary = {{"picked", st.picked},
+                            {"pick_attempts", st.pick_attempts},
+                            {"failed_picks", st.failed_picks},
+                            {"first_attempt_success", st.first_attempt_success},
+                            {"rescans", st.rescans},
+                            {"complementary_scans", st.complementary_scans},
+                            {"scans", st.scans},
+                            {"scan_failures", st.scan_failures},
+                            {"disturbances_detected", st.disturbances_detected},
+                            {"skipped_unreachable", st.skipped_unreachable},
+                            {"skipped_kinematics", st.skipped_kinematics},
+                            {"journal_write_errors", st.journal_write_errors},
+                            {"final_state", final_state},
+                            {"telemetry", {{"sent", telemetry_sent}, {"dropped", telemetry_dropped}}},
+                            {"fault", st.fault},
+                            {"sim_duration_s", sim_s},
+                            {"wall_duration_s", wall_s},
+                            {"perception_ms_median_between_picks", median(st.perception_ms_between_picks)},
+                            {"rsi",
+                             {{"cycles", h.packets},
+                              {"answered", h.answered},
+                              {"max_reply_us", static_cast<double>(h.max_reply_ns) * 1e-3},
+                              {"parse_errors", h.parse_errors}}}};
+  rig.report(summary);
+  if (summary.contains("rsi_late_answers")) summary["rsi"]["late_answers"] = summary["rsi_late_answers"];
+  return summary;
+}
+
+}  // namespace cell
