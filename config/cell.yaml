@@ -50,7 +50,7 @@ camera:
   view_pose:                 # flange pose T_B_E from which the camera images the whole bin
     xyz_m: [0.65, 0.10, 0.95]
     abc_deg: [0, 0, 180]
-  pixel_format: Mono8        # Mono8 | BayerRG8 | BayerGR8 | BayerGB8 | BayerBG8 (converted to grey)
+  pixel_format: Mono8        # Mono8 | Mono16 | RGB8 | BGR8 | BayerRG8 | BayerGR8 | BayerGB8 | BayerBG8 (converted to grey; others refused)
   hardware_trigger_source: Line1   # the input line used with trigger: hardware
   frame_rate_hz: 0           # free-run rate; 0 keeps the camera's own
   packet_size: 0             # GigE packet size in bytes; 0 negotiates the largest that passes

@@ -20,6 +20,7 @@ if(WITH_ARAVIS)
   add_library(cell_drivers_aravis STATIC
     aravis/arv_link.cpp
     aravis/aravis_camera.cpp
+    aravis/pixel_convert.cpp
     aravis/scancontrol.cpp
     aravis/scancontrol_profile.cpp)
   target_link_libraries(cell_drivers_aravis PUBLIC cell_drivers PRIVATE PkgConfig::ARAVIS opencv_core opencv_imgproc)

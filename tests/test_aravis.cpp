@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "drivers/aravis/aravis_camera.h"
+#include "drivers/aravis/pixel_convert.h"
 #include "drivers/aravis/scancontrol.h"
 #include "drivers/aravis/scancontrol_profile.h"
 
@@ -396,4 +397,35 @@ TEST_CASE("Bayer frames are converted to grey - software trigger gives one frame
   CHECK(late_ok == 0);  // no line pulse, no frame
   cam.close();
   g_object_unref(gv);
+}
+
+TEST_CASE("Pixel formats: Mono16, RGB8, BGR8 are converted to grey; others are refused with their name") {
+  Image out;
+  std::string err;
+  // Mono16 (little-endian): the high byte.
+  std::vector<uint8_t> m16 = {0x34, 0x12, 0xFF, 0xAB, 0x00, 0x00, 0x01, 0x80};
+  REQUIRE(frameToGrey(static_cast<uint32_t>(ARV_PIXEL_FORMAT_MONO_16), m16.data(), m16.size(), 2, 2, out, err));
+  CHECK(out.data == std::vector<uint8_t>{0x12, 0xAB, 0x00, 0x80});
+  // RGB8 and BGR8: the same red pixel in each order gives the same luminance (0.299 * 255).
+  const std::vector<uint8_t> rgb = {255, 0, 0, 0, 255, 0}, bgr = {0, 0, 255, 0, 255, 0};
+  REQUIRE(frameToGrey(static_cast<uint32_t>(ARV_PIXEL_FORMAT_RGB_8_PACKED), rgb.data(), rgb.size(), 2, 1, out, err));
+  const std::vector<uint8_t> from_rgb = out.data;
+  REQUIRE(frameToGrey(static_cast<uint32_t>(ARV_PIXEL_FORMAT_BGR_8_PACKED), bgr.data(), bgr.size(), 2, 1, out, err));
+  CHECK(out.data == from_rgb);
+  CHECK(std::abs(from_rgb[0] - 76) <= 1);
+  CHECK(std::abs(from_rgb[1] - 150) <= 1);
+  // Mono8 is copied.
+  const std::vector<uint8_t> m8 = {1, 2, 3, 4};
+  REQUIRE(frameToGrey(static_cast<uint32_t>(ARV_PIXEL_FORMAT_MONO_8), m8.data(), m8.size(), 2, 2, out, err));
+  CHECK(out.data == m8);
+  // A format we do not convert: refused with its name, the image untouched.
+  std::vector<uint8_t> yuv(8, 9);
+  CHECK_FALSE(frameToGrey(static_cast<uint32_t>(ARV_PIXEL_FORMAT_YUV_422_PACKED), yuv.data(), yuv.size(), 2, 2, out, err));
+  CHECK_THAT(err, Catch::Contains("YUV422Packed") && Catch::Contains("not converted"));
+  CHECK(out.data == m8);
+  CHECK_FALSE(frameToGrey(0x12345678u, yuv.data(), yuv.size(), 2, 2, out, err));
+  CHECK_THAT(err, Catch::Contains("0x12345678"));
+  // A buffer shorter than the format needs.
+  CHECK_FALSE(frameToGrey(static_cast<uint32_t>(ARV_PIXEL_FORMAT_RGB_8_PACKED), rgb.data(), 5, 2, 1, out, err));
+  CHECK_THAT(err, Catch::Contains("needs 6 bytes, got 5"));
 }

@@ -12,7 +12,17 @@ if [ -n "$out" ]; then echo "verify: $out"; exit 1; fi
 sec=$(systemd-analyze security --offline=yes "$dir/cell-controller.service" 2>&1 | grep 'Overall exposure level')
 echo "$sec"
 score=$(echo "$sec" | sed -E 's/.*: ([0-9.]+).*/\1/')
-awk -v s="$score" 'BEGIN { exit !(s <= 3.0) }' || { echo "exposure $score is above 3.0"; exit 1; }
+awk -v s="$score" 'BEGIN { exit !(s <= 2.0) }' || { echo "exposure $score is above 2.0"; exit 1; }
+# No cell-network address in the unit itself: they come from the config (--print-unit-dropin).
+if grep -E '^IPAddressAllow=.*[0-9]+\.[0-9]+' "$src/tools/cell-controller.service"; then echo "an address is hard-coded in the unit"; exit 1; fi
+grep -q '^IPAddressAllow=localhost multicast$' "$src/tools/cell-controller.service"
+# The drop-in from a real-cell config names its robot, camera and scanner, and verifies.
+mkdir -p "$dir/cell-controller.service.d"
+"$bin/cell-controller" --config "$src/config/cell.yaml" --print-unit-dropin > "$dir/cell-controller.service.d/addresses.conf"
+grep -q '^IPAddressAllow=192.168.10.11 192.168.10.20 192.168.10.21$' "$dir/cell-controller.service.d/addresses.conf" ||
+  { echo "drop-in:"; cat "$dir/cell-controller.service.d/addresses.conf"; exit 1; }
+out=$(systemd-analyze verify "$dir/cell-controller.service" 2>&1 || true)
+if [ -n "$out" ]; then echo "verify with the drop-in: $out"; exit 1; fi
 grep -q '^Type=notify' "$src/tools/cell-controller.service"
 grep -q '^CapabilityBoundingSet=CAP_SYS_NICE CAP_IPC_LOCK$' "$src/tools/cell-controller.service"
 echo "unit ok"

@@ -263,7 +263,8 @@ bool CellController::grabView(Image& out) {
   for (int attempt = 0; attempt < 2; ++attempt) {
     const DriverStatus st = dev_.camera->grab(out, cfg_.camera.timeout_ms);
     if (st == DriverStatus::Ok) return true;
-    spdlog::warn("cell: camera grab failed: {}", toString(st));
+    const std::string why = dev_.camera->lastError();
+    spdlog::warn("cell: camera grab failed: {}{}{}", toString(st), why.empty() ? "" : ": ", why);
     if (st == DriverStatus::Disconnected || st == DriverStatus::NotStarted) dev_.camera->start();
   }
   ++stats_.camera_failures;

@@ -1,10 +1,9 @@
 #include "drivers/aravis/aravis_camera.h"
 
-#include <opencv2/imgproc.hpp>
-
 #include <cstring>
 
 #include "arv_link.h"
+#include "drivers/aravis/pixel_convert.h"
 #include "drivers/aravis/scancontrol_profile.h"
 
 namespace cell {
@@ -141,24 +140,13 @@ DriverStatus AravisCamera::grab(Image& out, int timeout_ms) {
   size_t size = 0;
   const auto* data = static_cast<const uint8_t*>(arv_buffer_get_image_data(b, &size));
   const ArvPixelFormat pf = arv_buffer_get_image_pixel_format(b);
-  if (w <= 0 || h <= 0 || !data || size < static_cast<size_t>(w) * static_cast<size_t>(h)) {
+  if (!frameToGrey(static_cast<uint32_t>(pf), data, size, w, h, out, d.error)) {
+    // A format we do not convert, or a buffer short of its size: an error with the format's
+    // name, never a frame of the wrong pixels.
     ++d.counters.corrupt;
     d.link.push(b);
     return DriverStatus::Corrupt;
   }
-  if (out.width != w || out.height != h) out.resize(w, h);
-  const cv::Mat src(h, w, CV_8UC1, const_cast<uint8_t*>(data));
-  cv::Mat dst(h, w, CV_8UC1, out.data.data());
-  int code = -1;
-  switch (pf) {
-    case ARV_PIXEL_FORMAT_BAYER_RG_8: code = cv::COLOR_BayerBG2GRAY; break;  // OpenCV names the 2x2 block from its second row
-    case ARV_PIXEL_FORMAT_BAYER_GR_8: code = cv::COLOR_BayerGB2GRAY; break;
-    case ARV_PIXEL_FORMAT_BAYER_GB_8: code = cv::COLOR_BayerGR2GRAY; break;
-    case ARV_PIXEL_FORMAT_BAYER_BG_8: code = cv::COLOR_BayerRG2GRAY; break;
-    default: break;
-  }
-  if (code >= 0) cv::cvtColor(src, dst, code);
-  else std::memcpy(out.data.data(), data, static_cast<size_t>(w) * static_cast<size_t>(h));
   out.frame_id = static_cast<uint16_t>(arv_buffer_get_frame_id(b) & 0xFFFF);
   const auto dev_ts = static_cast<int64_t>(arv_buffer_get_timestamp(b));
   out.stamp_ns = (dev_ts > 0 ? d.clock.map(dev_ts, host) : host) + static_cast<int64_t>(d.cfg.exposure_us * 500.0);

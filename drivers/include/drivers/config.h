@@ -37,7 +37,7 @@ struct CameraConfig {
   int timeout_ms = 1000;
   PoseConfig view_pose{{0.65, 0.10, 0.95}, {0, 0, 180}};  ///< T_B_E where the camera images the bin
   // aravis backend
-  std::string pixel_format = "Mono8";  ///< Mono8 or a Bayer8 format (converted to grey)
+  std::string pixel_format = "Mono8";  ///< Mono8, Mono16, RGB8, BGR8 or a Bayer8 format (converted to grey)
   std::string hardware_trigger_source = "Line1";  ///< the input line of trigger: hardware
   double frame_rate_hz = 0;            ///< free-run rate; 0 leaves the camera's setting
   int packet_size = 0;                 ///< GigE packet size in bytes; 0 negotiates the largest
@@ -59,7 +59,7 @@ struct CameraConfig {
     v.choice("trigger", trigger, {"software", "hardware", "free_run"});
     v("timeout_ms", timeout_ms, 1, 60000);
     v("view_pose", view_pose);
-    v.choice("pixel_format", pixel_format, {"Mono8", "BayerRG8", "BayerGR8", "BayerGB8", "BayerBG8"});
+    v.choice("pixel_format", pixel_format, {"Mono8", "Mono16", "RGB8", "BGR8", "BayerRG8", "BayerGR8", "BayerGB8", "BayerBG8"});
     v("hardware_trigger_source", hardware_trigger_source);
     v("frame_rate_hz", frame_rate_hz, 0.0, 1000.0);
     v("packet_size", packet_size, 0, 16384);
