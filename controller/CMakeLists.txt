@@ -31,8 +31,6 @@ add_library(cell_controller STATIC
   src/approachability.cpp
   src/reachability.cpp
   src/journal.cpp
-  src/sim_rig.cpp
-  src/cell_rig.cpp
   src/cell_controller.cpp
   src/robot.cpp
   src/cell_wait.cpp
@@ -45,18 +43,24 @@ add_library(cell_controller STATIC
   ${CMAKE_CURRENT_BINARY_DIR}/embedded_sim_yaml.cpp)
 target_include_directories(cell_controller PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(cell_controller
-  PUBLIC cell_common cell_drivers cell_drivers_mock cell_perception cell_kuka_rsi
+  PUBLIC cell_common cell_drivers cell_perception cell_kuka_rsi
   PRIVATE yaml-cpp spdlog::spdlog nlohmann_json::nlohmann_json PkgConfig::LCM PkgConfig::SYSTEMD opencv_imgproc opencv_imgcodecs)
 target_link_libraries(cell_controller PUBLIC cell_lcmtypes_headers)
 add_dependencies(cell_controller cell_lcmtypes)
 cell_set_warnings(cell_controller)
 
+# What the daemon runs on: the simulated cell (SimRig, on the mock drivers) or the real one
+# (HardwareRig, on Aravis). The state machine above links neither.
+add_library(cell_rigs STATIC src/sim_rig.cpp src/cell_rig.cpp)
+target_link_libraries(cell_rigs PUBLIC cell_controller cell_drivers_mock PRIVATE spdlog::spdlog nlohmann_json::nlohmann_json)
+cell_set_warnings(cell_rigs)
+
 add_executable(cell-controller src/main.cpp)
-target_link_libraries(cell-controller PRIVATE cell_controller spdlog::spdlog nlohmann_json::nlohmann_json PkgConfig::SYSTEMD PkgConfig::LCM)
+target_link_libraries(cell-controller PRIVATE cell_rigs cell_controller spdlog::spdlog nlohmann_json::nlohmann_json PkgConfig::SYSTEMD PkgConfig::LCM)
 cell_set_warnings(cell-controller)
 
 if(WITH_ARAVIS)
-  target_sources(cell_controller PRIVATE src/hardware_rig.cpp)
-  target_compile_definitions(cell_controller PRIVATE BINCELL_WITH_ARAVIS)
-  target_link_libraries(cell_controller PUBLIC cell_drivers_aravis)
+  target_sources(cell_rigs PRIVATE src/hardware_rig.cpp)
+  target_compile_definitions(cell_rigs PRIVATE BINCELL_WITH_ARAVIS)
+  target_link_libraries(cell_rigs PUBLIC cell_drivers_aravis)
 endif()

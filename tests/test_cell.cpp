@@ -210,7 +210,7 @@ TEST_CASE("Robot link lost mid-pick: hold and a clean stop / the journal intact"
   const Result r = runCell(cfg, [](SimRig& rig, CellController& ctl, std::atomic<bool>&) {
     while (ctl.state() != State::Pick && ctl.state() != State::Fault && ctl.state() != State::Done)
       std::this_thread::sleep_for(std::chrono::milliseconds(1));
-    rig.robot().shutdown();  // the robot goes silent
+    rig.robot().silenceFor(3'600'000);  // the robot goes silent (in simulated time: lockstep)
   });
   CHECK(r.state == State::Fault);
   CHECK_THAT(r.stats.fault, Catch::Contains("link lost"));

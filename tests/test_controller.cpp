@@ -12,6 +12,7 @@
 
 #include <chrono>
 #include <filesystem>
+#include <thread>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
@@ -325,4 +326,31 @@ TEST_CASE("Watchdog: WATCHDOG=1 while the state machine beats, none once a state
   ::unsetenv("NOTIFY_SOCKET");
   ::close(fd);
   ::unlink(path.c_str());
+}
+
+TEST_CASE("CellWait: every wait beats; a virtual clock that nobody advances is an error, not a hang") {
+  ManualClock frozen(5);
+  CellWait w(frozen, 0.3);
+  const int64_t b0 = w.heartbeatNs();
+  CHECK_THROWS_AS(
+      [&] {
+        for (int i = 0; i < 1000; ++i) w.sleepMs(1);  // each gives up after 100 ms of real time
+      }(),
+      ClockStopped);
+  CHECK(w.heartbeatNs() > b0);
+  // A clock that moves is never an error, however slowly it moves.
+  ManualClock moving(0);
+  CellWait m(moving, 0.3);
+  std::atomic<bool> done{false};
+  std::thread advancer([&] {
+    while (!done.load()) {
+      moving.advanceNs(1'000'000);
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  });
+  CHECK_NOTHROW([&] {
+    for (int i = 0; i < 30; ++i) m.sleepMs(1);
+  }());
+  done.store(true);
+  advancer.join();
 }

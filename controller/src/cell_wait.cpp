@@ -14,9 +14,9 @@ void CellWait::sleepMs(double ms) {
   }
   const int64_t real = steadyClock().nowNs();
   if (still_since_ns_ < 0) still_since_ns_ = real;
-  if (static_cast<double>(real - still_since_ns_) * 1e-9 > kClockStoppedS)
-    throw ClockStopped("the cell clock has not moved for " + std::to_string(static_cast<int>(kClockStoppedS)) +
-                       " s (lockstep: the simulated robot no longer runs)");
+  if (static_cast<double>(real - still_since_ns_) * 1e-9 > clock_stopped_s_)
+    throw ClockStopped("the cell clock has not moved for " + std::to_string(clock_stopped_s_) +
+                       " s of real time (lockstep: the simulated robot no longer runs)");
 }
 
 }  // namespace cell

@@ -82,8 +82,10 @@ DriverStatus MockScanner::grab(Profile& out, int timeout_ms) {
     ++counters_.timeouts;
     return DriverStatus::Timeout;
   }
-  // Wait for the profile's time; a clock that stops (a dead simulated robot) is a timeout.
-  const auto real_deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+  // Wait for the profile's time; a clock that stops for good (a dead simulated robot) is a
+  // timeout. Not sooner: in lockstep a busy machine slows virtual time down, and a timeout of
+  // something that did happen would change what the run does.
+  const auto real_deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(std::max(timeout_ms, 10000));
   while (clock_.nowNs() < stamp) {
     clock_.sleepUntilNs(stamp);
     if (std::chrono::steady_clock::now() > real_deadline) {

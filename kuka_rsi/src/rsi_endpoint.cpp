@@ -285,24 +285,29 @@ void RsiEndpoint::run(bool standby) noexcept {
   }
 }
 
+void RsiEndpoint::loseLink() noexcept {
+  // The robot went silent: it stops on its own (RSI's timeout). A returning robot starts a new
+  // RSI session, from any port of its address.
+  link_up_ = false;
+  cs_.have_start = false;
+  cs_.m.active = nullptr;
+  mailbox_.settle(nullptr);
+  robot_port_.store(0, std::memory_order_relaxed);
+  ++h_.link_losses;
+  wait_hint_ns_.store(0, std::memory_order_relaxed);
+  anchor_ns_ = 0;
+  publishState();
+  health_.store(h_);
+}
+
 void RsiEndpoint::serve(bool readable, bool busy_polled, bool standby, RxBuffers& b) noexcept {
   const int64_t link_timeout_ns = static_cast<int64_t>(cfg_.link_timeout_ms) * 1'000'000;
   const int64_t now_steady = steadyClock().nowNs();
   if (!readable) {
-    if (link_up_ && now_steady - last_rx_ns_ > link_timeout_ns) {
-      // The robot went silent: it stops on its own (RSI's timeout). A returning robot starts a
-      // new RSI session, from any port of its address.
-      link_up_ = false;
-      cs_.have_start = false;
-      cs_.m.active = nullptr;
-      mailbox_.settle(nullptr);
-      robot_port_.store(0, std::memory_order_relaxed);
-      ++h_.link_losses;
-      wait_hint_ns_.store(0, std::memory_order_relaxed);
-      anchor_ns_ = 0;
-      publishState();
-      health_.store(h_);
-    }
+    // Silence is measured on the cell clock: in real time the same as the steady clock; in
+    // lockstep, virtual time, so a simulated robot that was only not scheduled (a busy
+    // machine) is not a lost link, while one that is silent in simulated time is.
+    if (link_up_ && clock_.nowNs() - last_rx_cell_ns_ > link_timeout_ns) loseLink();
     return;
   }
   std::size_t newest_len = 0;
@@ -366,8 +371,13 @@ void RsiEndpoint::cycle(const char* data, std::size_t len, const void* src, unsi
   RobFrame f;
   const ParseResult pr = parseRob(data, len, rsi_.robSchema(), f);
   const int64_t now = clock_.nowNs();
+  // A packet after a silence longer than the link timeout (on the cell clock) begins a new
+  // session even when no wait timed out in between (a thread that was not scheduled, or
+  // lockstep, where a silence in simulated time can pass between two real-time wake-ups).
+  if (link_up_ && now - last_rx_cell_ns_ > static_cast<int64_t>(cfg_.link_timeout_ms) * 1'000'000) loseLink();
   if (last_rx_ns_ != 0) h_.max_gap_ns = std::max(h_.max_gap_ns, rx_ns - last_rx_ns_);
   last_rx_ns_ = rx_ns;
+  last_rx_cell_ns_ = now;
   if (!link_up_) {
     link_up_ = true;
     ++session_;

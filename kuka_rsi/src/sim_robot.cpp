@@ -146,7 +146,13 @@ void SimRobotController::run(uint64_t max_cycles) {
   uint64_t last_ipoc = 0;
   while (!shutdown_.load()) {
     if (max_cycles > 0 && cycles_.load() >= max_cycles) break;
-    if (steadyClock().nowNs() < silent_until_ns_.load()) {  // silenceFor(): nothing on the wire
+    if (vclock_ && vclock_->nowNs() < silent_until_ns_.load()) {
+      // silenceFor() in lockstep: silent in simulated time, which goes on while the cell waits.
+      if (vclock_->waitedFor()) vclock_->advanceNs(period_ns);
+      else std::this_thread::sleep_for(std::chrono::microseconds(20));
+      continue;
+    }
+    if (!vclock_ && steadyClock().nowNs() < silent_until_ns_.load()) {  // silenceFor(): nothing on the wire
       std::this_thread::sleep_for(std::chrono::milliseconds(1));
       deadline = steadyClock().nowNs();
       continue;
@@ -305,7 +311,8 @@ void SimRobotController::run(uint64_t max_cycles) {
 }
 
 void SimRobotController::silenceFor(int ms) {
-  silent_until_ns_.store(steadyClock().nowNs() + static_cast<int64_t>(ms) * 1'000'000);
+  const int64_t now = vclock_ ? vclock_->nowNs() : steadyClock().nowNs();
+  silent_until_ns_.store(now + static_cast<int64_t>(ms) * 1'000'000);
 }
 
 Pose SimRobotController::flangeAt(int64_t t_ns) const {

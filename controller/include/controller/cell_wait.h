@@ -19,11 +19,14 @@ struct ClockStopped : std::runtime_error {
 class CellWait {
  public:
   static constexpr double kClockStoppedS = 10.0;
-  explicit CellWait(const Clock& clock) : clock_(clock) { beat(); }
+  explicit CellWait(const Clock& clock, double clock_stopped_s = kClockStoppedS)
+      : clock_(clock), clock_stopped_s_(clock_stopped_s) {
+    beat();
+  }
   int64_t nowNs() const { return clock_.nowNs(); }
   const Clock& clock() const { return clock_; }
   /// Sleep `ms` on the cell clock (shorter when the clock gives up early); beats. Throws
-  /// ClockStopped when the clock has not moved for kClockStoppedS of real time.
+  /// ClockStopped when the clock has not moved for clock_stopped_s of real time.
   void sleepMs(double ms);
   /// A sign of life of the state machine (each step, each wait).
   void beat() { heartbeat_ns_.store(steadyClock().nowNs(), std::memory_order_release); }
@@ -33,6 +36,7 @@ class CellWait {
  private:
   const Clock& clock_;
   std::atomic<int64_t> heartbeat_ns_{0};
+  double clock_stopped_s_;
   int64_t still_since_ns_ = -1;  ///< steady clock: since when the cell clock has not moved
 };
 

@@ -185,6 +185,7 @@ class RsiEndpoint {
   /// One turn of a thread that holds the claim: the link watch, draining the socket, the cycle.
   struct RxBuffers;  // one per thread, on its stack
   void serve(bool readable, bool busy_polled, bool standby, RxBuffers& b) noexcept;
+  void loseLink() noexcept;
   struct Drained {
     uint64_t robot = 0, foreign = 0;
     bool bounded = false;  ///< stopped at kMaxDrain: more may be queued
@@ -243,7 +244,8 @@ class RsiEndpoint {
   bool link_up_ = false;
   uint64_t session_ = 0;
   EndpointHealth h_;
-  int64_t last_rx_ns_ = 0;
+  int64_t last_rx_ns_ = 0;       ///< steady clock: the last packet (the wait's schedule)
+  int64_t last_rx_cell_ns_ = 0;  ///< cell clock: the last packet (the link watch)
   int64_t anchor_ns_ = 0;  ///< see scheduleAnchor()
   int late_run_ = 0;
   bool serving_standby_ = false;      ///< the cycle being served: by the standby thread,

@@ -59,8 +59,9 @@ class SimRobotController {
   void start(uint64_t max_cycles = 0);
   void shutdown();
   void join();
-  /// A glitch on the wire: send nothing for `ms` of real time, then carry on (cycle, IPOC and
-  /// arm where they were), as a robot whose cable was out for a moment.
+  /// A glitch on the wire: send nothing for `ms` (real time, or in lockstep simulated time,
+  /// which moves on while the cell waits), then carry on (cycle, IPOC and arm where they
+  /// were), as a robot whose cable was out for a moment.
   void silenceFor(int ms);
 
   SimRobotStop stopReason() const { return stop_.load(); }
