@@ -149,6 +149,15 @@ TEST_CASE("In-process: a candidate whose every attempt fails is journaled as fai
   CHECK_FALSE(lines[0].contains("pick"));
 }
 
+TEST_CASE("In-process: neighbours moved by a pick are found in the image difference and skipped without a re-scan") {
+  Cell c(testConfig({"sim.objects=10", "sim.nudge_probability=1.0", "sim.seed=11"}));
+  CHECK(c.run() == State::Done);
+  CHECK(c.remaining() == 0);
+  CHECK(c.ctl->stats().picked == 10);
+  CHECK(c.ctl->stats().disturbances_detected > 0);
+  CHECK(c.ctl->stats().scans < c.ctl->stats().picked);  // several picks per scan
+}
+
 TEST_CASE("In-process: a stop during the sweep ends it at once - the arm held, no pick journaled") {
   Cell c(testConfig());
   int64_t stopped_at = -1;
