@@ -56,7 +56,7 @@ ArvGvFakeCamera* startFake(int width, int height, ArvFakeCameraFillPattern fill,
 
 CameraConfig fakeCameraConfig() {
   CameraConfig c;
-  c.backend = "aravis";
+  c.backend = CameraBackend::Aravis;
   c.address = "127.0.0.1";
   c.trigger = "free_run";
   c.exposure_us = 1000;
@@ -272,7 +272,7 @@ TEST_CASE("scanCONTROL end to end through the GigE fake: pure and container fram
     src.rows = container ? 8 : 1;
     ArvGvFakeCamera* gv = startFake(src.points * 4, src.rows, profileFill, &src, 100);
     ScannerConfig c;
-    c.backend = "scancontrol";
+    c.backend = ScannerBackend::ScanControl;
     c.address = "127.0.0.1";
     c.points_per_profile = src.points;
     c.profile_mode = container ? "container" : "pure";

@@ -123,7 +123,7 @@ TEST_CASE("Fixed poses out of the arm's reach fault before any motion - with the
 
 TEST_CASE("The approach search accepts only reachable tilts and says when reach alone failed") {
   perception::Detection d;
-  d.kind = "top_face";
+  d.kind = perception::DetectionKind::TopFace;
   d.centroid = {0.65, 0.0, 0.05};
   d.approach_normal = {0, 0, 1};  // the outward surface normal
   d.axis = {0, 0, 1};

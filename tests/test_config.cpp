@@ -29,7 +29,7 @@ TEST_CASE("The embedded sim.yaml and the shipped configs load") {
   const cell::CellConfig sim = cell::loadConfig(BINCELL_SOURCE_DIR "/config/sim.yaml", {});
   CHECK(sim.camera.intrinsics.k.width == 2448);
   const cell::CellConfig real = cell::loadConfig(BINCELL_SOURCE_DIR "/config/cell.yaml", {});
-  CHECK(real.camera.backend == "aravis");
+  CHECK(real.camera.backend == cell::CameraBackend::Aravis);
 }
 
 TEST_CASE("Unknown key names the key path / file and line") {

@@ -72,7 +72,7 @@ TEST_CASE("Top-face path finds standing pellets in the rendered image") {
   int found = 0;
   for (const auto& top : tops) {
     for (const auto& d : out.detections) {
-      if (d.kind == "top_face" && (d.centroid - top).norm() < 0.002) {
+      if (d.kind == perception::DetectionKind::TopFace && (d.centroid - top).norm() < 0.002) {
         ++found;
         CHECK(d.approach_normal.dot(Eigen::Vector3d::UnitZ()) > 0.99);
         CHECK(d.radius_m == Approx(0.012).margin(0.0025));

@@ -86,7 +86,7 @@ BinStats pickAccuracy(const CellConfig& base, const std::string& mix, int seeds,
         double dist = 0;
         const int obj = nearestObject(cell.world(), d.centroid, &dist);
         const auto& o = cell.world().objects()[static_cast<std::size_t>(std::max(0, obj))];
-        std::cerr << mix << " seed " << seed0 + static_cast<uint64_t>(s) << ": " << d.kind << " " << sim::toString(g.result)
+        std::cerr << mix << " seed " << seed0 + static_cast<uint64_t>(s) << ": " << toString(d.kind) << " " << sim::toString(g.result)
                   << " dist_mm " << g.distance_m * 1e3 << " angle " << g.angle_deg << " r_est " << d.radius_m * 1e3
                   << " len " << d.length_m * 1e3 << " inl " << d.inliers << " | nearest " << sim::toString(o.kind) << "/"
                   << sim::toString(o.material) << " r " << o.radius * 1e3 << " L " << o.length * 1e3
@@ -198,7 +198,7 @@ int main(int argc, char** argv) {
         const Eigen::Vector3d top = objs[i].T_B_O * Eigen::Vector3d(0, 0, (axis.z() > 0 ? 1 : -1) * objs[i].length / 2);
         double best = 1e9;
         for (const auto& d : out.detections)
-          if (d.kind == "top_face") best = std::min(best, (d.centroid - top).norm());
+          if (d.kind == perception::DetectionKind::TopFace) best = std::min(best, (d.centroid - top).norm());
         if (best < 0.008) {
           ++detected;
           centre_mm.push_back(best * 1e3);

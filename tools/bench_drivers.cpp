@@ -42,7 +42,7 @@ int main(int argc, char** argv) {
   arv_fake_camera_write_register(f, ARV_FAKE_CAMERA_REGISTER_ACQUISITION_FRAME_PERIOD_US, 1000);  // as fast as it goes
   arv_fake_camera_set_fill_pattern(f, noFill, nullptr);
   CameraConfig cc;
-  cc.backend = "aravis";
+  cc.backend = CameraBackend::Aravis;
   cc.address = "127.0.0.1";
   cc.trigger = "free_run";
   cc.buffers = 16;

@@ -141,7 +141,7 @@ int main(int argc, char** argv) {
       Estimate e;
       double best = 0.02;
       for (const auto& d : out.detections) {
-        if (d.kind != "cylinder" || !d.has_uncertainty) continue;
+        if (d.kind != perception::DetectionKind::Cylinder || !d.has_uncertainty) continue;
         const double dist = (d.centroid - truth).norm();
         if (dist < best) {
           best = dist;

@@ -30,9 +30,9 @@ int main(int argc, char** argv) {
     common.overrides.push_back("camera.address=" + address);
   }
   CellConfig cfg = loadConfigOrExit(common, "camera-probe");
-  if (cfg.camera.backend != "aravis") {
+  if (cfg.camera.backend != CameraBackend::Aravis) {
     std::fprintf(stderr, "camera-probe: camera.backend is '%s'; give --address IP or a config with camera.backend: aravis\n",
-                 cfg.camera.backend.c_str());
+                 toString(cfg.camera.backend));
     return 2;
   }
   AravisCamera cam(cfg.camera);

@@ -80,7 +80,7 @@ int main(int argc, char** argv) {
   j["objects"] = nlohmann::json::array();
   for (const auto& d : out.detections) {
     const cell::KukaPose k = cell::kukaFromPose(d.T_B_T);
-    j["objects"].push_back({{"kind", d.kind},
+    j["objects"].push_back({{"kind", toString(d.kind)},
                             {"centroid_m", vec(d.centroid)},
                             {"axis", vec(d.axis)},
                             {"approach_normal", vec(d.approach_normal)},

@@ -72,7 +72,7 @@ int main(int argc, char** argv) {
       in.viewpoint = (c.bin.T_B_bin.pose() * Eigen::Vector3d(0, 0, 1)).cast<float>();
       const auto res = perception::perceive(in, c.perception);
       for (const auto& d : res.detections) {
-        if (d.kind != "top_face") continue;
+        if (d.kind != perception::DetectionKind::TopFace) continue;
         for (const auto& o : cell.world().objects()) {
           const Eigen::Vector3d top = o.T_B_O * Eigen::Vector3d(0, 0, o.length / 2);
           if ((d.centroid - top).norm() < 0.6 * o.radius) data.emplace_back(d.patch_size_m, o.radius);

@@ -36,7 +36,7 @@ RodHit rodCollision(const Pose& T_B_T, const BinGeometry& bin, const GripperConf
 std::optional<Approach> findApproach(const perception::Detection& d, const BinGeometry& bin, const GripperConfig& g,
                                      const ControllerConfig& c, const std::vector<Eigen::Vector3f>& points, RodHit* why,
                                      const std::function<bool(const Pose&)>& reachable) {
-  const bool cylinder = d.kind == "cylinder";
+  const bool cylinder = d.kind == perception::DetectionKind::Cylinder;
   bool unreachable = false;
   auto free = [&](const Pose& T, RodHit& h) {
     h = rodCollision(T, bin, g, points);

@@ -452,7 +452,7 @@ State CellController::doCheck() {
     if (c.status != Candidate::Pending) continue;
     if (!c.det.graspable) {
       c.status = Candidate::Skipped;
-      spdlog::debug("cell: candidate {} ({}) not graspable: extent {:.1f} x {:.1f} mm", i, c.det.kind,
+      spdlog::debug("cell: candidate {} ({}) not graspable: extent {:.1f} x {:.1f} mm", i, toString(c.det.kind),
                     c.det.extent_along_m * 1e3, c.det.extent_across_m * 1e3);
       continue;
     }
@@ -465,11 +465,11 @@ State CellController::doCheck() {
       if (why == RodHit::Unreachable) {
         ++stats_.skipped_kinematics;
         spdlog::info("cell: candidate {} ({}, at {:.3f} {:.3f} {:.3f}) out of the arm's reach at every tilt: {}", i,
-                     c.det.kind, c.det.centroid.x(), c.det.centroid.y(), c.det.centroid.z(), reach_why);
+                     toString(c.det.kind), c.det.centroid.x(), c.det.centroid.y(), c.det.centroid.z(), reach_why);
       } else {
         ++stats_.skipped_unreachable;
         spdlog::debug("cell: candidate {} ({}, r {:.1f} mm, at {:.3f} {:.3f} {:.3f}, normal z {:.2f}) not approachable ({})",
-                      i, c.det.kind, c.det.radius_m * 1e3, c.det.centroid.x(), c.det.centroid.y(), c.det.centroid.z(),
+                      i, toString(c.det.kind), c.det.radius_m * 1e3, c.det.centroid.x(), c.det.centroid.y(), c.det.centroid.z(),
                       c.det.approach_normal.z(), why == RodHit::Wall ? "wall" : "object");
       }
       continue;
@@ -568,7 +568,7 @@ State CellController::doPick() {
   }
   spdlog::debug("cell: picking candidate {} ({}, r {:.1f} mm, length {:.0f} mm, centroid {:.4f} {:.4f} {:.4f}, axis {:.3f} "
                 "{:.3f} {:.3f}, contact {:.4f} {:.4f} {:.4f}, {} inliers)",
-                current_, c.det.kind, c.det.radius_m * 1e3, c.det.length_m * 1e3, c.det.centroid.x(), c.det.centroid.y(),
+                current_, toString(c.det.kind), c.det.radius_m * 1e3, c.det.length_m * 1e3, c.det.centroid.x(), c.det.centroid.y(),
                 c.det.centroid.z(), c.det.axis.x(), c.det.axis.y(), c.det.axis.z(), contact.translation().x(),
                 contact.translation().y(), contact.translation().z(), c.det.inliers);
   bool held = false;

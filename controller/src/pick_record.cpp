@@ -28,7 +28,7 @@ nlohmann::json uncertaintyJson(const perception::Detection& d, double level) {
 std::string journalLine(const PickRecord& r) {
   const perception::Detection& d = *r.det;
   nlohmann::json j = {{"success", r.success},
-                      {"kind", d.kind},
+                      {"kind", toString(d.kind)},
                       {"centroid_m", vec3(d.centroid)},
                       {"approach_normal", vec3(d.approach_normal)},
                       {"radius_m", d.radius_m},

@@ -65,7 +65,7 @@ CellObserver telemetryObserver(Telemetry& tm, int objects, CellObserver next, co
     m.utime = utime();
     for (const auto& d : out.detections) {
       bincell::detection_t x;
-      x.kind = d.kind;
+      x.kind = toString(d.kind);
       copy3(x.centroid_m, d.centroid);
       copy3(x.axis, d.axis);
       copy3(x.normal, d.approach_normal);

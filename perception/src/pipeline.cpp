@@ -40,7 +40,7 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     // planes are the end caps of lying cylinders, which the gripper cannot reach.
     const Eigen::Vector3d to_view = (in.viewpoint.cast<double>() - pca.mean).normalized();
     if (pca.normal.dot(to_view) < std::cos(deg2rad(cfg.top_face.max_tilt_deg))) return std::nullopt;
-    d.kind = "top_face";
+    d.kind = DetectionKind::TopFace;
     d.axis = pca.normal;
     d.approach_normal = pca.normal;
     d.centroid = pca.mean;
@@ -67,7 +67,7 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     const auto est = makeEstimator(cfg.estimator);
     const auto fit = est->fit(patch);
     if (!fit) return std::nullopt;
-    d.kind = "cylinder";
+    d.kind = DetectionKind::Cylinder;
     d.axis = fit->axis;
     d.approach_normal = fit->approach_normal;
     d.centroid = fit->centroid;
@@ -87,15 +87,15 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
   }
   d.graspable = graspable(d.extent_along_m, d.extent_across_m, cfg.graspability);
   if (in.scan) {
-    const bool from_image = d.kind == "top_face" && in.camera && !in.image.empty();
+    const bool from_image = d.kind == DetectionKind::TopFace && in.camera && !in.image.empty();
     const auto u = analyticUncertainty(d.centroid, d.approach_normal, d.inliers, d.extent_across_m / std::sqrt(12.0), *in.scan,
                                        cfg.uncertainty, from_image ? &in.T_B_C : nullptr,
-                                       d.kind == "cylinder" ? d.radius_m : 0.0, d.axis);
+                                       d.kind == DetectionKind::Cylinder ? d.radius_m : 0.0, d.axis);
     d.centroid_cov = u.centroid_cov;
     d.normal_cov = u.normal_cov;
     d.has_uncertainty = true;
   }
-  d.T_B_T = approachPose(d.centroid, d.approach_normal, d.kind == "cylinder" ? d.axis : pca.major);
+  d.T_B_T = approachPose(d.centroid, d.approach_normal, d.kind == DetectionKind::Cylinder ? d.axis : pca.major);
   return d;
 }
 

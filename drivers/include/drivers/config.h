@@ -25,8 +25,14 @@ struct IntrinsicsConfig {
   }
 };
 
+/// Which driver runs the camera (camera.backend) and the scanner (scanner.backend).
+enum class CameraBackend { Sim, Aravis };
+enum class ScannerBackend { Sim, ScanControl };
+inline const char* toString(CameraBackend b) { return b == CameraBackend::Sim ? "sim" : "aravis"; }
+inline const char* toString(ScannerBackend b) { return b == ScannerBackend::Sim ? "sim" : "scancontrol"; }
+
 struct CameraConfig {
-  std::string backend = "sim";  ///< sim | aravis
+  CameraBackend backend = CameraBackend::Sim;
   std::string address;          ///< numeric IPv4 of a GigE camera (aravis)
   std::string serial;           ///< or its serial number (aravis, needs discovery)
   bool allow_discovery = false; ///< aravis: permit broadcast discovery to find `serial`
@@ -47,11 +53,11 @@ struct CameraConfig {
 
   template <class V>
   void visit(V& v) {
-    v.choice("backend", backend, {"sim", "aravis"});
+    v.choice("backend", backend, {{"sim", CameraBackend::Sim}, {"aravis", CameraBackend::Aravis}});
     v("serial", serial);
     v("allow_discovery", allow_discovery);
     // A real camera is opened by numeric IP (no broadcast) unless a serial is given.
-    if (backend == "aravis" && serial.empty()) v.required("address", address);
+    if (backend == CameraBackend::Aravis && serial.empty()) v.required("address", address);
     else v("address", address);
     v("intrinsics", intrinsics);
     v("exposure_us", exposure_us, 1.0, 1e6);
@@ -70,7 +76,7 @@ struct CameraConfig {
 };
 
 struct ScannerConfig {
-  std::string backend = "sim";  ///< sim | scancontrol
+  ScannerBackend backend = ScannerBackend::Sim;
   std::string address;          ///< numeric IPv4 of the scanCONTROL sensor
   int points_per_profile = 1280;
   double rate_hz = 300.0;
@@ -91,7 +97,7 @@ struct ScannerConfig {
 
   template <class V>
   void visit(V& v) {
-    v.choice("backend", backend, {"sim", "scancontrol"});
+    v.choice("backend", backend, {{"sim", ScannerBackend::Sim}, {"scancontrol", ScannerBackend::ScanControl}});
     v.choice("profile_mode", profile_mode, {"full", "quarter", "pure", "container"});
     v("container_profiles", container_profiles, 1, 4096);
     v("scale_mm", scale_mm, 1e-6, 1.0);
@@ -100,7 +106,7 @@ struct ScannerConfig {
     v("idle_us", idle_us, 0.0, 40950.0);
     v.choice("trigger", trigger, {"internal", "external"});
     v("buffers", buffers, 2, 1024);
-    if (backend == "scancontrol") v.required("address", address);
+    if (backend == ScannerBackend::ScanControl) v.required("address", address);
     else v("address", address);
     v("points_per_profile", points_per_profile, 16, 4096);
     v("rate_hz", rate_hz, 1.0, 10000.0);

@@ -17,8 +17,13 @@
 
 namespace cell::perception {
 
+/// What a detection is: a lying cylinder's curved surface, or a standing object's top face.
+enum class DetectionKind { Cylinder, TopFace };
+/// "cylinder" | "top_face", as the journal, the telemetry and the tools write it.
+inline const char* toString(DetectionKind k) { return k == DetectionKind::Cylinder ? "cylinder" : "top_face"; }
+
 struct Detection {
-  std::string kind;  ///< "cylinder" | "top_face"
+  DetectionKind kind = DetectionKind::Cylinder;
   Eigen::Vector3d centroid{0, 0, 0};         ///< B [m]
   Eigen::Vector3d axis{0, 0, 1};             ///< cylinder axis, or the plane normal
   Eigen::Vector3d approach_normal{0, 0, 1};  ///< outward surface normal at the centroid
