@@ -2,8 +2,11 @@
 set(SIM_YAML ${PROJECT_SOURCE_DIR}/config/sim.yaml)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${SIM_YAML})
 file(READ ${SIM_YAML} SIM_YAML_TEXT)
-file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/embedded_sim_yaml.cpp
+# Written through configure_file so that the file (and every program linking it) is only
+# rebuilt when config/sim.yaml changed, not at each configure.
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/embedded_sim_yaml.cpp.new
   "// Generated from config/sim.yaml by CMake.\nnamespace cell {\nconst char* embeddedSimYaml() {\n  return R\"bincell_yaml(${SIM_YAML_TEXT})bincell_yaml\";\n}\n}  // namespace cell\n")
+configure_file(${CMAKE_CURRENT_BINARY_DIR}/embedded_sim_yaml.cpp.new ${CMAKE_CURRENT_BINARY_DIR}/embedded_sim_yaml.cpp COPYONLY)
 
 # LCM telemetry types, generated at build time.
 file(GLOB LCM_TYPES ${CMAKE_CURRENT_SOURCE_DIR}/lcmtypes/*.lcm)
