@@ -307,6 +307,15 @@ void SimRobotController::run(uint64_t max_cycles) {
       else deadline = now;  // overran: re-anchor rather than burst
     }
   }
+  // Lockstep: a robot that has ended RSI (a stop, a limit, a timeout) is silent, but simulated
+  // time goes on while the cell waits, so the endpoint's link watch sees the silence, until
+  // the simulation shuts down.
+  if (vclock_ && stop_.load() != SimRobotStop::Running) {
+    while (!shutdown_.load()) {
+      if (vclock_->waitedFor()) vclock_->advanceNs(period_ns);
+      else std::this_thread::sleep_for(std::chrono::microseconds(20));
+    }
+  }
   if (stop_.load() == SimRobotStop::Running) stop_.store(SimRobotStop::Shutdown);
 }
 
