@@ -66,7 +66,7 @@ class CycleHarness {
   /// A config with limits drawn from the bytes (the cycle must hold for any valid config).
   static RsiConfig config(ByteSource& in) {
     RsiConfig c;
-    c.mode = (in.u8() & 1) ? "axis" : "cartesian";
+    c.mode = (in.u8() & 1) ? RsiMode::Axis : RsiMode::Cartesian;
     c.cycle_ms = (in.u8() & 1) ? 12.0 : 4.0;
     MotionLimits& l = c.limits;
     l.max_velocity_mps = in.range(0.05, 2.0);

@@ -22,7 +22,7 @@ RsiConfig rosStyleAxis() {
   c.lock_memory = false;
   c.rt_priority = 0;
   c.link_timeout_ms = 200;
-  c.mode = "axis";
+  c.mode = RsiMode::Axis;
   c.sentype = "ImFree";
   c.send_stop = false;
   c.limits.max_axis_step_deg = 0.5;
@@ -183,10 +183,10 @@ TEST_CASE("Axis mode: packets without axis data hold") {
 
 TEST_CASE("Mode and correction tag that contradict each other are refused") {
   RsiConfig c;
-  c.mode = "axis";
+  c.mode = RsiMode::Axis;
   c.correction_tag = "RKorr";
   CHECK_THROWS_WITH(RsiEndpoint(c, steadyClock()), Catch::Contains("rsi.mode axis needs AK or AKorr"));
-  c.mode = "cartesian";
+  c.mode = RsiMode::Cartesian;
   c.correction_tag = "AK";
   CHECK_THROWS_WITH(RsiEndpoint(c, steadyClock()), Catch::Contains("rsi.mode cartesian needs RKorr"));
   c.correction_tag = "";

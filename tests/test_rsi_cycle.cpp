@@ -90,7 +90,7 @@ TEST_CASE("Property: 300,000 generated cycles keep every invariant (seeded, both
     cycles += h.cycles();
     done += h.trajectoriesDone();
     ramps += h.ramps();
-    axis_runs += cfg.mode == "axis" ? 1 : 0;
+    axis_runs += cfg.mode == RsiMode::Axis ? 1 : 0;
   }
   std::printf("property: %llu cycles, %llu motions finished, %llu ramp cycles, %llu axis-mode runs\n",
               static_cast<unsigned long long>(cycles), static_cast<unsigned long long>(done), static_cast<unsigned long long>(ramps),
@@ -106,7 +106,7 @@ TEST_CASE("Non-finite and impossible values in RIst, RSol, AIPos and ASPos are n
   for (int element = 0; element < 4; ++element) {
     for (double v : bad) {
       RsiConfig c = cellConfig();
-      c.mode = element >= 2 ? "axis" : "cartesian";
+      c.mode = element >= 2 ? RsiMode::Axis : RsiMode::Cartesian;
       Bench b(c);
       const Vec6 home{650, 0, 900, 0, 0, 180};
       const Vec6 q{0, -90, 90, 0, 90, 0};
@@ -199,7 +199,7 @@ TEST_CASE("A session that starts outside the workspace box holds, says why, and 
 
 TEST_CASE("Axis mode: a start outside the joint limits holds with the reason, and the Cartesian box holds too") {
   RsiConfig c = cellConfig();
-  c.mode = "axis";
+  c.mode = RsiMode::Axis;
   c.kinematics.max_deg[0] = 10;
   Bench b(c);
   const Vec6 q{12, -90, 90, 0, 90, 0};  // A1 2 deg beyond its limit
@@ -219,7 +219,7 @@ TEST_CASE("Axis mode: a start outside the joint limits holds with the reason, an
   // Inside the joint limits, a target above the box is refused when taken: the box binds the
   // flange in axis mode as well (forward kinematics of the commanded joints).
   RsiConfig c2 = cellConfig();
-  c2.mode = "axis";
+  c2.mode = RsiMode::Axis;
   Bench a(c2);
   a.step(a.axisFrame({0, -90, 90, 0, 90, 0}));
   REQUIRE(a.s.have_start);

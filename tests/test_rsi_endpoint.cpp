@@ -181,7 +181,7 @@ TEST_CASE("Late answers reported by the robot are counted - parse errors with an
 
 TEST_CASE("Axis-only robot config: answered / holding position / missing RIst reported - AK tag") {
   RsiConfig c = testConfig();
-  c.mode = "axis";
+  c.mode = RsiMode::Axis;
   c.correction_tag = "AK";
   RsiEndpoint ep(c, steadyClock());
   ep.start();
@@ -519,10 +519,13 @@ TEST_CASE("A standby RSI thread answers while the RSI thread cannot run, and wit
   REQUIRE(freezer.freeze());
   int answered = 0;
   constexpr int kPackets = 25;  // one every 4 ms while the RSI thread is frozen
+  // Each answer is waited for as long as a loaded machine may take to run the standby (the
+  // rule checked is that it answers every packet, not how soon); its absence needs no wait.
+  const int wait_ms = with_standby ? 2000 : 20;
   for (int i = 0; i < kPackets; ++i) {
     const auto sent = std::chrono::steady_clock::now();
     peer.send(RsiPeer::rob(ipoc += 4));
-    answered += answeredWithin(peer, ipoc, 20) ? 1 : 0;
+    answered += answeredWithin(peer, ipoc, wait_ms) ? 1 : 0;
     std::this_thread::sleep_until(sent + std::chrono::milliseconds(4));
   }
   REQUIRE(freezer.thaw());

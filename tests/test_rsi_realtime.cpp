@@ -109,7 +109,7 @@ TEST_CASE("Axis mode: IK on the RSI thread allocates nothing and takes no lock")
   c.listen_port = 0;
   c.lock_memory = false;
   c.rt_priority = 0;
-  c.mode = "axis";
+  c.mode = cell::RsiMode::Axis;
   cell::ManualClock clock(0);  // one cycle per packet, so that the arm moves through the plan
   cell::rsi::RsiEndpoint ep(c, clock);
   ep.start();

@@ -65,7 +65,7 @@ int main(int argc, char** argv) {
   robot.join();
   const auto st = robot.stats();
   const nlohmann::json j = {{"cycles", st.cycles}, {"answers", st.answers}, {"late", st.late}, {"wrong_ipoc", st.wrong_ipoc},
-                            {"corrections_missing", st.corrections_missing}, {"mode", cfg.rsi.mode},
+                            {"corrections_missing", st.corrections_missing}, {"mode", toString(cfg.rsi.mode)},
                             {"max_reply_us", static_cast<double>(st.max_reply_ns) * 1e-3},
                             {"late_sends", st.late_sends}, {"max_send_delay_us", static_cast<double>(st.max_send_delay_ns) * 1e-3},
                             {"stop", rsi::toString(robot.stopReason())}};

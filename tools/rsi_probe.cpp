@@ -86,7 +86,7 @@ int main(int argc, char** argv) {
   nlohmann::json missing = nlohmann::json::array();
   if (h.missing_rist > 0) missing.push_back("RIst");
   if (h.missing_axis > 0) missing.push_back("AIPos");
-  const nlohmann::json j = {{"mode", cfg.rsi.mode},
+  const nlohmann::json j = {{"mode", toString(cfg.rsi.mode)},
                             {"correction_tag", cfg.rsi.correctionTag()},
                             {"packets", h.packets},
                             {"answered", h.answered},

@@ -126,7 +126,7 @@ RsiCycle::RsiCycle(const RsiConfig& cfg, const Kinematics& kin)
   tagOrThrow(schema_.stop_tag, cfg.stop_tag, "stop_tag");
   if (cfg.digout_tag.empty()) schema_.digout_tag[0] = 0;
   else tagOrThrow(schema_.digout_tag, cfg.digout_tag, "digout_tag");
-  schema_.axis = cfg.mode == "axis";
+  schema_.axis = cfg.mode == RsiMode::Axis;
   schema_.send_stop = cfg.send_stop;
   digin_bit_ = static_cast<unsigned>(cfg.digin_bit);
 }

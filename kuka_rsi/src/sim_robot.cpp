@@ -64,7 +64,7 @@ SimRobotController::SimRobotController(const SimRobotConfig& cfg, const RsiConfi
       tags_(tags),
       vclock_(virtual_clock),
       clock_(virtual_clock ? static_cast<const Clock&>(*virtual_clock) : steadyClock()),
-      axis_(tags.mode == "axis"),
+      axis_(tags.mode == RsiMode::Axis),
       kin_(tags.kinematics) {
   if (tags_.correction_tag.empty()) tags_.correction_tag = tags.correctionTag();
   for (std::size_t i = 0; i < 6; ++i) start_[i] = actual_[i] = commanded_[i] = cfg.home_xyzabc[i];

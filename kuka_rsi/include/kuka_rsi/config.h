@@ -32,12 +32,16 @@ struct MotionLimits {
   }
 };
 
+/// What the corrections are (rsi.mode): Cartesian RKorr, or axis AK/AKorr.
+enum class RsiMode { Cartesian, Axis };
+inline const char* toString(RsiMode m) { return m == RsiMode::Axis ? "axis" : "cartesian"; }
+
 struct RsiConfig {
   std::string listen_address = "127.0.0.1";
   int listen_port = 49152;
   std::string robot_address = "127.0.0.1";  ///< packets from any other address are dropped
   std::string sentype = "ImFree";            ///< must equal the robot-side SENTYPE
-  std::string mode = "cartesian";            ///< cartesian | axis
+  RsiMode mode = RsiMode::Cartesian;
   std::string correction_tag;                ///< RKorr (cartesian); AK or AKorr (axis); empty: RKorr or AK by mode
   bool send_stop = true;                     ///< the robot config declares <Stop>
   std::string stop_tag = "Stop";
@@ -73,14 +77,14 @@ struct RsiConfig {
   /// The correction element actually written: the configured one, or the mode's default.
   std::string correctionTag() const {
     if (!correction_tag.empty()) return correction_tag;
-    return mode == "axis" ? "AK" : "RKorr";
+    return mode == RsiMode::Axis ? "AK" : "RKorr";
   }
   /// Cross-key checks. Throws ConfigError naming the keys.
   void validate() const {
     const std::string tag = correctionTag();
-    if (mode == "axis" && tag == "RKorr")
+    if (mode == RsiMode::Axis && tag == "RKorr")
       throw ConfigError("rsi.correction_tag: RKorr carries Cartesian corrections; rsi.mode axis needs AK or AKorr");
-    if (mode == "cartesian" && tag != "RKorr")
+    if (mode == RsiMode::Cartesian && tag != "RKorr")
       throw ConfigError("rsi.correction_tag: " + tag + " carries axis corrections; rsi.mode cartesian needs RKorr");
     if (standby_cpu >= 0 && standby_cpu == cpu)
       throw ConfigError("rsi.standby_cpu: " + std::to_string(standby_cpu) +
@@ -102,7 +106,7 @@ struct RsiConfig {
     v("listen_port", listen_port, 0, 65535);
     v("robot_address", robot_address);
     v("sentype", sentype);
-    v.choice("mode", mode, {"cartesian", "axis"});
+    v.choice("mode", mode, {{"cartesian", RsiMode::Cartesian}, {"axis", RsiMode::Axis}});
     v.choice("correction_tag", correction_tag, {"", "RKorr", "AK", "AKorr"});
     v("send_stop", send_stop);
     v("stop_tag", stop_tag);
