@@ -183,15 +183,17 @@ void SimRobotController::run(uint64_t max_cycles) {
     last_sent = sent_at;
     ::send(fd_, pkt.data(), pkt.size(), 0);
     cycles_.fetch_add(1);
-    // Wait for the answer to this cycle until the deadline (lockstep: a generous 1 s). A real
+    // Wait for the answer to this cycle until the deadline. A real
     // controller sends on its clock; when this one was itself scheduled late the endpoint still
     // gets a whole cycle from the send, so the simulator's own delays are not the endpoint's late.
     bool got = false;
     std::string ans;
     const int64_t send_delay = sent_at - (deadline - period_ns);
-    const int64_t wait_until = vclock_ ? sent_at + 1'000'000'000 : std::max(deadline, sent_at + period_ns);
-    while (!got) {
-      const int64_t left_ms = (wait_until - steadyClock().nowNs()) / 1'000'000;
+    // Lockstep waits as long as a busy machine may take to run the endpoint (10 s): an answer
+    // that comes is never counted late there, or the run would depend on the machine's load.
+    const int64_t wait_until = vclock_ ? sent_at + 10'000'000'000 : std::max(deadline, sent_at + period_ns);
+    while (!got && !shutdown_.load()) {
+      const int64_t left_ms = std::min<int64_t>(100, (wait_until - steadyClock().nowNs()) / 1'000'000);
       pollfd pfd{fd_, POLLIN, 0};
       const int pr = ::poll(&pfd, 1, static_cast<int>(std::max<int64_t>(0, left_ms)));
       if (pr <= 0) {
