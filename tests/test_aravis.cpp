@@ -399,7 +399,7 @@ TEST_CASE("Bayer frames are converted to grey - software trigger gives one frame
   g_object_unref(gv);
 }
 
-TEST_CASE("Pixel formats: Mono16, RGB8, BGR8 are converted to grey; others are refused with their name") {
+TEST_CASE("Pixel formats: Mono16, RGB8, BGR8 are converted to grey - others are refused with their name") {
   Image out;
   std::string err;
   // Mono16 (little-endian): the high byte.

@@ -337,7 +337,7 @@ TEST_CASE("Watchdog: WATCHDOG=1 while the state machine beats, none once a state
   ::unlink(path.c_str());
 }
 
-TEST_CASE("CellWait: every wait beats; a virtual clock that nobody advances is an error, not a hang") {
+TEST_CASE("CellWait: every wait beats - a virtual clock that nobody advances is an error, not a hang") {
   ManualClock frozen(5);
   CellWait w(frozen, 0.3);
   const int64_t b0 = w.heartbeatNs();

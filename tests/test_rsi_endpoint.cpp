@@ -92,7 +92,7 @@ TEST_CASE("Packets from another address are dropped and counted") {
   CHECK(ep.health().packets == 0);
 }
 
-TEST_CASE("After the first valid packet only the robot's port is answered; a flood is drained a bounded batch at a time") {
+TEST_CASE("After the first valid packet only the robot's port is answered - a flood is drained a bounded batch at a time") {
   RsiConfig c = testConfig();
   c.link_timeout_ms = 5000;  // the stall below is not a lost link
   RsiEndpoint ep(c, steadyClock());
@@ -706,7 +706,7 @@ TEST_CASE("The busy-poll wait: a window that passed empty moves a whole period o
   ::close(fd);
 }
 
-TEST_CASE("The wait's schedule: a late packet does not move the next window; three late in a row or an early one do") {
+TEST_CASE("The wait's schedule: a late packet does not move the next window - three late in a row or an early one do") {
   const int64_t P = 4'000'000, W = 200'000, us = 1000;
   int late = 0;
   int64_t a = nextScheduleAnchor(0, 1'000'000'000, false, P, W, late);  // the first packet anchors
