@@ -52,6 +52,8 @@ class FakeRobot final : public Robot, public Clock {
   const Counters& counters() const { return n_; }
   /// Every motion taken: its flange targets.
   const std::vector<std::vector<Pose>>& motions() const { return motions_log_; }
+  /// The speed cap each motion was sent with (0: none).
+  const std::vector<double>& speedCaps() const { return speed_caps_; }
 
  private:
   void cycle();
@@ -76,6 +78,7 @@ class FakeRobot final : public Robot, public Clock {
   std::deque<StampedPose> queue_;
   std::vector<StampedPose> history_;
   std::vector<std::vector<Pose>> motions_log_;
+  std::vector<double> speed_caps_;
   Counters n_;
   uint64_t next_id_ = 1;
 };

@@ -86,12 +86,10 @@ struct Cell {
   int refuse_grasps = 0;
 };
 
-// The scan sweep is the motion sent with a speed cap: the only one with a single target after
-// the sweep start.
+// The scan sweep is the only motion sent with a speed cap.
 bool sweeping(const FakeRobot& r, const Cell& c) {
-  return r.state().motion == MotionStatus::Moving && c.ctl->state() == State::Scan && !r.motions().empty() &&
-         r.motions().size() >= 2 && r.motions().back().size() == 1 &&
-         r.motions()[r.motions().size() - 2].size() == 1;
+  return r.state().motion == MotionStatus::Moving && c.ctl->state() == State::Scan && !r.speedCaps().empty() &&
+         r.speedCaps().back() > 0;
 }
 }  // namespace
 
@@ -347,19 +345,19 @@ TEST_CASE("CellWait: every wait beats - a virtual clock that nobody advances is 
       }(),
       ClockStopped);
   CHECK(w.heartbeatNs() > b0);
-  // A clock that moves is never an error, however slowly it moves.
-  ManualClock moving(0);
-  CellWait m(moving, 0.3);
-  std::atomic<bool> done{false};
-  std::thread advancer([&] {
-    while (!done.load()) {
-      moving.advanceNs(1'000'000);
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  // A clock that moves is never an error, however slowly: this one moves 1 ns per sleep, never
+  // as far as asked, and a real second passes in sleeps without a throw.
+  struct Crawling final : Clock {
+    mutable int64_t t = 0;
+    int64_t nowNs() const override { return t; }
+    void sleepUntilNs(int64_t) const override {
+      ++t;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
-  });
+  } crawling;
+  CellWait m(crawling, 0.3);
   CHECK_NOTHROW([&] {
-    for (int i = 0; i < 30; ++i) m.sleepMs(1);
+    for (int i = 0; i < 100; ++i) m.sleepMs(1);
   }());
-  done.store(true);
-  advancer.join();
+  CHECK(crawling.t == 100);
 }

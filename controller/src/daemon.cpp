@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "common/clock.h"
+#include "common/stats.h"
 #include "controller/cell_controller.h"
 #include "controller/cell_rig.h"
 #include "kuka_rsi/rsi_endpoint.h"
@@ -20,12 +21,6 @@ std::atomic<int>* g_signal = nullptr;
 void onSignal(int sig) {
   if (g_signal) g_signal->store(sig);
   if (g_stop) g_stop->store(true);
-}
-
-double median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
 }
 }  // namespace
 

@@ -4,16 +4,12 @@
 #include <cmath>
 
 #include "common/geometry.h"
+#include "common/stats.h"
 #include "perception/preprocess.h"
 
 namespace cell::io {
 
-double median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const std::size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
+double median(std::vector<double> v) { return cell::median(std::move(v)); }
 
 // A sleeping pellet patch as the scanner sees it from above: the visible half-surface
 // (+-70 deg about up) with Gaussian noise, plus a fraction of uniform outliers in the box
