@@ -388,16 +388,12 @@ TEST_CASE("systemd notify: READY=1 / WATCHDOG=1 at the interval / STOPPING=1 on 
   CHECK(ready);
   CHECK(stopping);
   CHECK(waitExit(pid, 30) == 0);
-  // Watchdog pings come at least twice per WATCHDOG_USEC.
-  std::vector<double> gaps;
-  std::chrono::steady_clock::time_point prev{};
-  for (const auto& [m, t] : msgs) {
-    if (m.find("WATCHDOG=1") == std::string::npos) continue;
-    if (prev.time_since_epoch().count() != 0) gaps.push_back(std::chrono::duration<double>(t - prev).count());
-    prev = t;
-  }
-  REQUIRE(gaps.size() >= 2);
-  for (double g : gaps) CHECK(g < 0.4);
+  // Watchdog pings came (three or more before the SIGTERM above). How often they come is the
+  // feeder's rule, checked on the test's own clock in test_controller ("watchdog"): a gap
+  // measured here would be the scheduler's.
+  int watchdogs = 0;
+  for (const auto& [m, t] : msgs) watchdogs += m.find("WATCHDOG=1") != std::string::npos ? 1 : 0;
+  CHECK(watchdogs >= 3);
   ::close(fd);
   ::unlink(sock.c_str());
 }

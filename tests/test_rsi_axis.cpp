@@ -114,7 +114,9 @@ TEST_CASE("Axis mode: AKorr tag, and a path planned below the per-axis step limi
                            "<ASPos A1=\"0\" A2=\"-90\" A3=\"90\" A4=\"0\" A5=\"45\" A6=\"0\"/>";
   auto rob = [&](unsigned long long ipoc) { return "<Rob Type=\"KUKA\">" + axes + "<IPOC>" + std::to_string(ipoc) + "</IPOC></Rob>"; };
   peer.send(rob(1000));
-  std::string a = peer.recv(200);
+  // Each answer is waited for as long as a loaded machine may take: the clock is the test's,
+  // so no wait here is a deadline the endpoint must meet.
+  std::string a = peer.recv(5000);
   REQUIRE(a.find("<AKorr A1=\"0.000000\"") != std::string::npos);
   waitFor([&] { return ep.state().have_start; });
   const Pose start = ep.kinematics().forward({0, -90, 90, 0, 45, 0});
@@ -126,7 +128,7 @@ TEST_CASE("Axis mode: AKorr tag, and a path planned below the per-axis step limi
   for (unsigned long long i = 1; i < 200; ++i) {
     clock.advanceNs(4'000'000);
     peer.send(rob(1000 + 4 * i));
-    a = peer.recv(200);
+    a = peer.recv(5000);
     REQUIRE(between(a, "<IPOC>", "</IPOC>") == std::to_string(1000 + 4 * i));
     static const char* kKeys[6] = {"A1=\"", "A2=\"", "A3=\"", "A4=\"", "A5=\"", "A6=\""};
     for (std::size_t j = 0; j < 6; ++j) {

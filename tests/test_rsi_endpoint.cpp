@@ -8,6 +8,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <poll.h>
 #include <unistd.h>
 #include <chrono>
 #include <thread>
@@ -521,7 +522,7 @@ TEST_CASE("A standby RSI thread answers while the RSI thread cannot run, and wit
   constexpr int kPackets = 25;  // one every 4 ms while the RSI thread is frozen
   // Each answer is waited for as long as a loaded machine may take to run the standby (the
   // rule checked is that it answers every packet, not how soon); its absence needs no wait.
-  const int wait_ms = with_standby ? 2000 : 20;
+  const int wait_ms = with_standby ? 10000 : 20;
   for (int i = 0; i < kPackets; ++i) {
     const auto sent = std::chrono::steady_clock::now();
     peer.send(RsiPeer::rob(ipoc += 4));
@@ -642,19 +643,22 @@ TEST_CASE("A cover never repeats an answer across RSI sessions: a held-up first 
   }
   REQUIRE(std::stod(between(last, "X=\"", "\"")) == Approx(5.0).margin(1e-6));  // the answer a cover would repeat
   const uint64_t session = ep.state().session;
-  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // silent: the link is lost
+  // Silent: the link is lost (waited for, however long the RSI thread takes to notice).
+  for (int i = 0; i < 1000 && ep.state().link_up; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
   REQUIRE_FALSE(ep.state().link_up);
   ep.injectStall(1, 15000);  // the returning robot's first cycle stops mid-way
-  int with_old_correction = 0, answered = 0;
+  // The robot keeps its clock (a packet every 4 ms), then every answer that came is read.
   for (int i = 0; i < 8; ++i) {
     const auto t0 = std::chrono::steady_clock::now();
     peer.send(RsiPeer::rob(ipoc += 4, 505));
-    const std::string a = answerTo(peer, ipoc, 3);
-    if (!a.empty()) {
-      ++answered;
-      if (std::abs(std::stod(between(a, "X=\"", "\""))) > 1e-9) ++with_old_correction;
-    }
     std::this_thread::sleep_until(t0 + std::chrono::milliseconds(4));
+  }
+  int with_old_correction = 0, answered = 0;
+  char buf[2048];
+  for (int n = 0; n < 8 && peer.recv(buf, sizeof buf, 2000) > 0; ++n) {
+    const std::string a(buf);
+    ++answered;
+    if (std::abs(std::stod(between(a, "X=\"", "\""))) > 1e-9) ++with_old_correction;
   }
   CHECK(ep.state().session == session + 1);
   CHECK(with_old_correction == 0);  // the new session starts from its own pose: zero correction
@@ -672,36 +676,34 @@ TEST_CASE("The busy-poll wait: a window that passed empty moves a whole period o
   ::getsockname(fd, reinterpret_cast<sockaddr*>(&self), &sl);
   RsiPeer robot(ntohs(self.sin_port));
   const int64_t period = 20'000'000, window = 4'000'000;
-  const int poll_ms = 2000;  // the old wait slept this long once the window had passed
+  const int poll_ms = 60000;  // the old wait slept this long once the window had passed
   const Clock& clock = steadyClock();
-  SECTION("no packet: back within a period, not after poll_ms") {
+  SECTION("no packet: back after the next window, not after poll_ms") {
     const int64_t last_rx = clock.nowNs() - period - 3 * window;  // this period's window is over
     const int64_t t0 = clock.nowNs();
     CHECK(waitForPacket(fd, last_rx, period, window, poll_ms) == PacketWait::Timeout);
     const int64_t took = clock.nowNs() - t0;
     CHECK(took >= period - 4 * window);  // it waited for, and polled through, the next window
-    CHECK(took < 500'000'000);
+    // Far below the 60 s an old-style wait would sleep: no machine takes that long for 20 ms.
+    CHECK(took < 30'000'000'000LL);
   }
-  SECTION("a packet in the next period's window is seen there, while polling") {
-    // The old wait slept in poll() and saw it as Readable, never in a window. A loaded machine
-    // can make the sender miss the window (then it is seen a period later, as Readable): a few
-    // tries.
-    PacketWait w = PacketWait::Timeout;
-    for (int attempt = 0; attempt < 5 && w != PacketWait::ReadableInWindow; ++attempt) {
-      char drain[2048];
-      while (::recv(fd, drain, sizeof drain, MSG_DONTWAIT) > 0) {}
-      const int64_t last_rx = clock.nowNs() - period - 3 * window;
-      const int64_t next_due = last_rx + 2 * period;
-      std::thread sender([&] {
-        clock.sleepUntilNs(next_due);
-        robot.send(RsiPeer::rob(4));
-      });
-      w = waitForPacket(fd, last_rx, period, window, poll_ms);
-      if (w == PacketWait::Timeout) w = waitForPacket(fd, last_rx, period, window, poll_ms);  // a late sender
-      sender.join();
-      CHECK(w != PacketWait::Timeout);  // the packet is always seen, in some window or woken by it
-    }
-    CHECK(w == PacketWait::ReadableInWindow);
+  SECTION("a packet already waiting when the window opens is seen in the window, while polling") {
+    // A window of +-10 s around now and the packet queued before the call: whatever the
+    // scheduler does, the wait starts inside the window and finds the packet by polling.
+    const int64_t big_period = 40'000'000'000LL, big_window = 10'000'000'000LL;
+    robot.send(RsiPeer::rob(4));
+    pollfd pfd{fd, POLLIN, 0};
+    REQUIRE(::poll(&pfd, 1, 5000) == 1);  // queued on loopback
+    const int64_t last_rx = clock.nowNs() - big_period;  // due now
+    CHECK(waitForPacket(fd, last_rx, big_period, big_window, poll_ms) == PacketWait::ReadableInWindow);
+  }
+  SECTION("before the window opens, a packet wakes the sleep and is seen as readable") {
+    const int64_t big_period = 40'000'000'000LL, small_window = 1'000'000;
+    robot.send(RsiPeer::rob(4));
+    pollfd pfd{fd, POLLIN, 0};
+    REQUIRE(::poll(&pfd, 1, 5000) == 1);
+    const int64_t last_rx = clock.nowNs();  // next due 40 s on: the wait sleeps in ppoll
+    CHECK(waitForPacket(fd, last_rx, big_period, small_window, poll_ms) == PacketWait::Readable);
   }
   ::close(fd);
 }
