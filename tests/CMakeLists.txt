@@ -24,6 +24,11 @@ cell_add_test(test_sim SOURCES test_sim_world.cpp test_sim_sensors.cpp LIBS cell
 cell_add_test(test_perception SOURCES test_perception_stages.cpp test_perception_images.cpp test_uncertainty.cpp ${PROJECT_SOURCE_DIR}/tools/io/synthetic_patch.cpp LIBS cell_perception cell_sim)
 # perception/src: the private neighbour lists are checked against a brute-force search.
 target_include_directories(test_perception PRIVATE ${PROJECT_SOURCE_DIR}/tools ${PROJECT_SOURCE_DIR}/perception/src)
+# Cloud files written by PCL itself (PCL's io is private to cloud_io.cpp; the test uses it to write).
+cell_add_test(test_cloud_io SOURCES test_cloud_io.cpp LIBS cell_tools_io ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBRARIES})
+target_include_directories(test_cloud_io SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+target_compile_definitions(test_cloud_io PRIVATE ${PCL_DEFINITIONS})
+set_source_files_properties(test_cloud_io.cpp PROPERTIES COMPILE_OPTIONS "-Wno-conversion;-Wno-shadow;-Wno-pedantic;-Wno-sign-compare")
 cell_add_test(test_tools SOURCES test_tools.cpp LIBS cell_controller nlohmann_json::nlohmann_json)
 target_include_directories(test_tools PRIVATE ${PROJECT_SOURCE_DIR}/tools)  # bench/alloc_counter.h
 add_dependencies(test_tools cell-controller cell-perceive cell-sim-scene bench-fit bench-accuracy rsi-bench rsi-probe mock-krc fit-radius-prior fit-uncertainty)

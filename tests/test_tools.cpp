@@ -112,6 +112,31 @@ TEST_CASE("cell-sim-scene: outputs exist and the same seed gives identical files
   CHECK(run(kBin + "/cell-sim-scene --objects 3").status == 2);  // --out missing
 }
 
+TEST_CASE("cell-perceive finds the same objects in a bin scan written in each PCD encoding") {
+  std::vector<nlohmann::json> found;
+  for (const std::string e : {"ascii", "binary", "binary_compressed"}) {
+    const std::string dir = "/tmp/bincell_enc_" + e;
+    REQUIRE(run(kBin + "/cell-sim-scene --seed 3 --objects 6 --no-image --pcd-encoding " + e + " --out " + dir).status == 0);
+    CHECK_THAT(slurp(dir + "/scan.pcd").substr(0, 400), Catch::Contains("DATA " + e + "\n"));
+    const Run r = run(kBin + "/cell-perceive --cloud " + dir + "/scan.pcd --json -");
+    REQUIRE(r.status == 0);
+    found.push_back(nlohmann::json::parse(r.out));
+  }
+  REQUIRE(found[0]["objects"].size() >= 3);
+  for (std::size_t k = 1; k < found.size(); ++k) {
+    REQUIRE(found[k]["objects"].size() == found[0]["objects"].size());
+    CHECK(found[k]["points"] == found[0]["points"]);
+    for (std::size_t i = 0; i < found[0]["objects"].size(); ++i) {
+      const auto& a = found[0]["objects"][i];
+      const auto& b = found[k]["objects"][i];
+      CHECK(a["kind"] == b["kind"]);
+      for (int c = 0; c < 3; ++c)  // ascii keeps 8 digits: the same points to 1e-7 m
+        CHECK(std::abs(a["centroid_m"][c].get<double>() - b["centroid_m"][c].get<double>()) < 1e-5);
+    }
+  }
+  CHECK(run(kBin + "/cell-sim-scene --objects 3 --out /tmp/bincell_enc_x --pcd-encoding lzf").status == 2);
+}
+
 TEST_CASE("bench-fit --quick runs and reports every case (smoke)") {
   const Run r = run(kBin + "/bench-fit --quick --json /tmp/bincell_fit.json");
   REQUIRE(r.status == 0);

@@ -1,8 +1,12 @@
-# Tool support: cloud files and tool arguments (PCD/PLY without PCL io).
+# Tool support: cloud files (PCD / PLY through PCL's io, private to cloud_io.cpp) and tool arguments.
 add_library(cell_tools_io STATIC io/cloud_io.cpp io/sim_scan.cpp io/plot.cpp io/synthetic_patch.cpp)
 target_include_directories(cell_tools_io PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(cell_tools_io PUBLIC cell_perception cell_sim cell_controller PRIVATE opencv_imgproc opencv_imgcodecs)
+target_include_directories(cell_tools_io SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+target_compile_definitions(cell_tools_io PRIVATE ${PCL_DEFINITIONS})
+target_link_libraries(cell_tools_io PUBLIC cell_perception cell_sim cell_controller
+  PRIVATE opencv_imgproc opencv_imgcodecs ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBRARIES})
 cell_set_warnings(cell_tools_io)
+set_source_files_properties(io/cloud_io.cpp PROPERTIES COMPILE_OPTIONS "-Wno-conversion;-Wno-shadow;-Wno-pedantic;-Wno-sign-compare")
 
 function(cell_add_tool name)
   add_executable(${name} ${ARGN})

@@ -10,6 +10,7 @@
 
 #include "controller/config_loader.h"
 #include "io/cloud_io.h"
+#include "io/output_path.h"
 #include "io/tool_args.h"
 #include "perception/pipeline.h"
 
@@ -38,6 +39,11 @@ int main(int argc, char** argv) {
   if (cloud_path.empty()) args.die("--cloud is required");
   if (json_out.empty()) args.die("--json OUT (or -) is required");
   if (!method.empty()) common.overrides.push_back("perception.estimator.method=" + method);
+  for (const std::string& out : {json_out == "-" ? std::string() : json_out, png, ply}) {
+    if (out.empty()) continue;
+    if (const std::string why = cell::io::outputPathProblem(out); !why.empty()) args.die(why);
+  }
+  if (!png.empty() && image_path.empty()) args.die("--png draws on the view image: give --image as well");
   const cell::CellConfig cfg = cell::loadConfigOrExit(common, "cell-perceive");
 
   cell::perception::OrganizedCloud cloud;
@@ -97,7 +103,12 @@ int main(int argc, char** argv) {
   if (json_out == "-") {
     std::cout << j.dump(1) << std::endl;
   } else {
-    std::ofstream(json_out) << j.dump(1) << "\n";
+    std::ofstream f(json_out);
+    f << j.dump(1) << "\n";
+    if (!f.flush()) {
+      std::cerr << "cell-perceive: " << json_out << ": write failed\n";
+      return 1;
+    }
   }
 
   if (!ply.empty()) {
@@ -107,7 +118,12 @@ int main(int argc, char** argv) {
                                      static_cast<uint8_t>(60 + (p * 151) % 190)};
       for (int i : out.patches[p]) rgb[static_cast<std::size_t>(i)] = c;
     }
-    cell::io::writePly(ply, out.cloud.xyz, &rgb);
+    try {
+      cell::io::writePly(ply, out.cloud.xyz, &rgb);
+    } catch (const std::exception& e) {
+      std::cerr << "cell-perceive: " << e.what() << "\n";
+      return 1;
+    }
   }
   if (!png.empty() && !image.empty()) {
     cv::Mat vis;
@@ -122,7 +138,10 @@ int main(int argc, char** argv) {
       cv::line(vis, cv::Point(static_cast<int>(c->x()), static_cast<int>(c->y())),
                cv::Point(static_cast<int>(tip->x()), static_cast<int>(tip->y())), col, 2);
     }
-    cv::imwrite(png, vis);
+    if (!cv::imwrite(png, vis)) {
+      std::cerr << "cell-perceive: " << png << ": write failed\n";
+      return 1;
+    }
   }
   return 0;
 }

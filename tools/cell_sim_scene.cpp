@@ -24,15 +24,29 @@ int main(int argc, char** argv) {
   const auto common = cell::parseCommonArgs(argc, argv);
   cell::io::ToolArgs args("cell-sim-scene", common.rest,
                           "usage: cell-sim-scene [--config FILE] [--set k=v]... [--seed N] "
-                          "[--objects K] --out DIR [--no-image]");
+                          "[--objects K] --out DIR [--no-image]\n"
+                          "                      [--pcd-encoding ascii|binary|binary_compressed]");
   const cell::CellConfig cfg = cell::loadConfigOrExit(common, "cell-sim-scene");
   const auto seed = static_cast<uint64_t>(args.integer("--seed", static_cast<long long>(cfg.sim.seed)));
   const int objects = static_cast<int>(args.integer("--objects", cfg.sim.objects));
   const std::string out_dir = args.value("--out");
   const bool no_image = args.flag("--no-image");
+  const std::string encoding_name = args.value("--pcd-encoding", "binary");
   args.finish();
+  cell::io::PcdEncoding encoding{};
+  try {
+    encoding = cell::io::pcdEncodingFromString(encoding_name);
+  } catch (const std::exception& e) {
+    args.die(std::string("--pcd-encoding: ") + e.what());
+  }
   if (out_dir.empty()) args.die("--out DIR is required");
-  std::filesystem::create_directories(out_dir);
+  std::error_code ec;
+  std::filesystem::create_directories(out_dir, ec);
+  if (ec || !std::filesystem::is_directory(out_dir)) {
+    std::cerr << "cell-sim-scene: " << out_dir << ": cannot create the output folder"
+              << (ec ? ": " + ec.message() : std::string(" (a file of that name exists)")) << "\n";
+    return 2;
+  }
 
   cell::SimConfig sim = cfg.sim;
   sim.objects = objects;
@@ -48,7 +62,12 @@ int main(int argc, char** argv) {
   const cell::perception::OrganizedCloud& cloud = scan.cloud;
   int visible = 0;
   for (int h : scan.hits_per_object) visible += h >= 50 ? 1 : 0;
-  cell::io::writePcd(out_dir + "/scan.pcd", cloud);
+  try {
+    cell::io::writePcd(out_dir + "/scan.pcd", cloud, encoding);
+  } catch (const std::exception& e) {
+    std::cerr << "cell-sim-scene: " << e.what() << "\n";
+    return 1;
+  }
 
   double image_ms = 0;
   if (!no_image) {
