@@ -87,6 +87,12 @@ scan:                        # the laser sweep over the bin (along bin y; the li
 
 perception:
   crop: {wall_margin_m: 0.006, floor_margin_m: 0.003}   # drop points near inner walls / below this height
+  scale: auto                # auto: voxel_m, normal_radius_m and estimator.inlier_m below are the
+                             # finest used; a sparser or noisier cloud (measured: point spacing from
+                             # points per voxel, noise from second differences along the rows) enlarges
+                             # them by scale_rule. fixed: exactly as given
+  scale_rule: {voxel_per_spacing: 1.0, voxel_per_noise: 2.5, normal_radius_per_noise: 6,
+               inlier_per_noise: 3, max_voxel_m: 0.01}
   voxel_m: 0.002             # voxel down-sampling edge
   outliers: {k: 8, std_mul: 2.0}   # statistical outlier removal: k neighbours, mean + std_mul * sigma
   normal_radius_m: 0.005     # PCA normals and curvature from neighbours within this radius
@@ -114,6 +120,14 @@ perception:
     canny_high: 60
     accumulator: 12
     max_tilt_deg: 35         # steeper planar patches are end caps, not top faces
+    max_coplanar_ring: 0.5   # a face whose surroundings (ring_per_voxel voxels wide) continue its
+    ring_per_voxel: 2.5      # plane for more than this share is a piece of a larger plane (a table)
+    rim_drop_per_noise: 4.0  # "continue": within max(this x noise, rim_drop_per_voxel x voxel)
+    rim_drop_per_voxel: 1.5
+  quality:                   # every cylinder fit, before it may be picked (else "refusal" says why)
+    min_inlier_ratio: 0.4    # inliers / patch points
+    min_arc_deg: 30          # visible arc of the section
+    flat_ratio: 4.0          # the patch's plane RMS must exceed this x max(fit RMS, measured noise)
   graspability: {cup_diameter_m: 0.016, min_extent_factor: 1.0}
   disturbance: {threshold: 25, open_px: 2, dilate_px: 6, min_changed_px: 30}
   uncertainty:               # the pose covariance of each estimate (first-order propagation);

@@ -29,7 +29,7 @@ cell_add_test(test_cloud_io SOURCES test_cloud_io.cpp LIBS cell_tools_io ${PCL_I
 target_include_directories(test_cloud_io SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(test_cloud_io PRIVATE ${PCL_DEFINITIONS})
 set_source_files_properties(test_cloud_io.cpp PROPERTIES COMPILE_OPTIONS "-Wno-conversion;-Wno-shadow;-Wno-pedantic;-Wno-sign-compare")
-cell_add_test(test_tools SOURCES test_tools.cpp LIBS cell_controller nlohmann_json::nlohmann_json)
+cell_add_test(test_tools SOURCES test_tools.cpp LIBS cell_controller cell_tools_io nlohmann_json::nlohmann_json)
 target_include_directories(test_tools PRIVATE ${PROJECT_SOURCE_DIR}/tools)  # bench/alloc_counter.h
 add_dependencies(test_tools cell-controller cell-perceive cell-sim-scene bench-fit bench-accuracy rsi-bench rsi-probe mock-krc fit-radius-prior fit-uncertainty)
 cell_add_test(test_rsi SOURCES test_rsi_message.cpp test_rsi_cycle.cpp test_rsi_endpoint.cpp test_kinematics.cpp test_rsi_axis.cpp LIBS cell_kuka_rsi)

@@ -69,6 +69,7 @@ TEST_CASE("Top-face path finds standing pellets in the rendered image") {
   in.camera = &cam;
   in.T_B_C = s.T_B_C();
   const auto out = perceive(in, cfg);
+  CAPTURE(out.scale.voxel_m, out.scale.spacing_m, out.scale.noise_m, out.scale.normal_radius_m, out.scale.region_min_size);
   int found = 0;
   for (const auto& top : tops) {
     for (const auto& d : out.detections) {

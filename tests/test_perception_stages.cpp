@@ -321,3 +321,82 @@ TEST_CASE("MSAC on a voxel-down-sampled patch keeps the whole visible length") {
   CHECK(fit->inliers.size() > vox.size() * 8 / 10);
   CHECK(fit->radius == Approx(0.012).margin(0.0003));
 }
+
+namespace {
+// An organized grid of a tilted plane seen from the origin, `spacing` apart, range noise sigma.
+OrganizedCloud noisyPlane(double spacing, double sigma, uint64_t seed, int n = 120) {
+  Rng rng(seed);
+  OrganizedCloud c;
+  c.resize(n, n);
+  for (int r = 0; r < n; ++r) {
+    for (int k = 0; k < n; ++k) {
+      const Eigen::Vector3d p((k - n / 2) * spacing, (r - n / 2) * spacing, 0.7 + 0.2 * (k - n / 2) * spacing);
+      c.xyz[static_cast<std::size_t>(r * n + k)] = (p + rng.normal(0.0, sigma) * p.normalized()).cast<float>();
+    }
+  }
+  return c;
+}
+}  // namespace
+
+TEST_CASE("Scale: the rows' noise measure follows the true noise over two decades (seeded)") {
+  CropConfig crop;
+  for (const double sigma : {0.0001, 0.0003, 0.001, 0.003}) {
+    for (uint64_t seed = 1; seed <= 3; ++seed) {
+      CAPTURE(sigma, seed);
+      const double measured = organizedNoise(noisyPlane(0.001, sigma, seed), nullptr, crop);
+      // Off the plane, the range noise is scaled by the cosine of the incidence (~0.98 here).
+      CHECK(measured == Approx(sigma).epsilon(0.2));
+    }
+  }
+  OrganizedCloud flat;
+  flat.resize(1, 5000);
+  CHECK(std::isnan(organizedNoise(flat, nullptr, crop)));  // unorganized: not measured here
+}
+
+TEST_CASE("Scale: auto keeps the configured scales for the cell's scanner and enlarges them for sparser or noisier clouds") {
+  PerceptionConfig cfg;
+  ScaleChoice laser;
+  laser.spacing_m = 0.0008;
+  laser.noise_m = 0.00012;
+  CHECK(autoVoxel(laser, cfg) == Approx(cfg.voxel_m));
+  const ScaleChoice l = scalesAt(laser, autoVoxel(laser, cfg), cfg);
+  CHECK(l.normal_radius_m == Approx(cfg.normal_radius_m));
+  CHECK(l.inlier_m == Approx(cfg.estimator.inlier_m));
+  CHECK(l.min_size_factor == Approx(1.0));
+  ScaleChoice stereo;
+  stereo.spacing_m = 0.0015;
+  stereo.noise_m = 0.0014;
+  const double v = autoVoxel(stereo, cfg);
+  CHECK(v == Approx(2.5 * 0.0014));
+  const ScaleChoice s = scalesAt(stereo, v, cfg);
+  CHECK(s.normal_radius_m >= 6 * 0.0014 - 1e-12);
+  CHECK(s.inlier_m == Approx(3 * 0.0014));
+  CHECK(s.min_size_factor < 1.0);
+  ScaleChoice sparse;
+  sparse.spacing_m = 0.006;
+  CHECK(autoVoxel(sparse, cfg) == Approx(0.006));
+  sparse.spacing_m = 0.05;
+  CHECK(autoVoxel(sparse, cfg) == Approx(cfg.scale_rule.max_voxel_m));  // never coarser than the cap
+  // Property over seeded random measures: never finer than configured, never above the cap,
+  // monotone in the noise.
+  Rng rng(11);
+  for (int i = 0; i < 2000; ++i) {
+    ScaleChoice m;
+    m.spacing_m = rng.uniform(0.0001, 0.02);
+    m.noise_m = rng.uniform(0.00001, 0.005);
+    const double a = autoVoxel(m, cfg);
+    CHECK(a >= cfg.voxel_m);
+    CHECK(a <= std::max(cfg.voxel_m, cfg.scale_rule.max_voxel_m) + 1e-12);
+    ScaleChoice noisier = m;
+    noisier.noise_m *= 1.5;
+    CHECK(autoVoxel(noisier, cfg) >= a);
+    const ScaleChoice sc = scalesAt(m, a, cfg);
+    CHECK(sc.inlier_m >= cfg.estimator.inlier_m);
+    CHECK(sc.normal_radius_m >= cfg.normal_radius_m);
+  }
+  cfg.scale = "fixed";
+  const ScaleChoice f = scalesAt(stereo, cfg.voxel_m, cfg);
+  CHECK_FALSE(f.automatic);
+  CHECK(f.inlier_m == Approx(cfg.estimator.inlier_m));
+  CHECK(f.normal_radius_m == Approx(cfg.normal_radius_m));
+}

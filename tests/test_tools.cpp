@@ -19,6 +19,8 @@
 #include "bench/alloc_counter.h"  // hooked(): whether rsi-bench counts in this build
 #include "common/rng.h"
 #include "controller/config_loader.h"
+#include "io/cloud_io.h"
+#include "io/depth_scene.h"
 
 namespace {
 const std::string kBin = BINCELL_BIN_DIR;
@@ -135,6 +137,72 @@ TEST_CASE("cell-perceive finds the same objects in a bin scan written in each PC
     }
   }
   CHECK(run(kBin + "/cell-sim-scene --objects 3 --out /tmp/bincell_enc_x --pcd-encoding lzf").status == 2);
+}
+
+TEST_CASE("The shipped config finds cylinders in a laser bin scan and in a millimetre-noise depth camera's cloud (scale auto)") {
+  // The laser bin: the scale stays the configured one.
+  REQUIRE(run(kBin + "/cell-sim-scene --config config/cell.yaml --set camera.backend=sim --set scanner.backend=sim "
+                     "--seed 4 --objects 8 --no-image --out /tmp/bincell_scale_laser").status == 0);
+  const Run laser = run(kBin + "/cell-perceive --config config/cell.yaml --cloud /tmp/bincell_scale_laser/scan.pcd --json -");
+  REQUIRE(laser.status == 0);
+  const auto jl = nlohmann::json::parse(laser.out);
+  CHECK(jl["scale"]["mode"] == "auto");
+  CHECK(jl["scale"]["voxel_m"].get<double>() == Approx(0.002));
+  CHECK(jl["scale"]["noise_m"].get<double>() < 0.0003);
+  int laser_graspable = 0;
+  for (const auto& o : jl["objects"]) laser_graspable += o["graspable"].get<bool>() ? 1 : 0;
+  CHECK(laser_graspable >= 4);
+  // A stereo-like camera 0.5-1 m above a table (its own frame, 1-2 mm noise): a standing can
+  // and a lying tube, each found within 2 mm of its radius and 1.5 deg of its axis, and every
+  // graspable detection is one of them.
+  for (const double dist : {0.5, 0.7, 1.0}) {
+    CAPTURE(dist);
+    cell::io::DepthSensorModel m;
+    m.distance_m = dist;
+    m.noise_m = 0.0015;
+    m.tilt_deg = 25;
+    std::vector<cell::sim::SimObject> objs;
+    objs.push_back(cell::sim::SimObject::cylinder(0, cell::sim::ObjectKind::Can, cell::sim::Material::DarkMatte, 0.033, 0.11));
+    objs[0].T_B_O = Eigen::Translation3d(-0.06, 0.01, 0.055) * Eigen::Isometry3d::Identity();
+    objs.push_back(cell::sim::SimObject::cylinder(1, cell::sim::ObjectKind::Tube, cell::sim::Material::DarkMatte, 0.03, 0.16));
+    objs[1].T_B_O = Eigen::Translation3d(0.08, -0.01, 0.03) * Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ()) *
+                    Eigen::AngleAxisd(cell::kPi / 2, Eigen::Vector3d::UnitY());
+    const cell::io::DepthScene scene = cell::io::renderDepthScene(m, objs, 7);
+    const std::string pcd = "/tmp/bincell_scale_depth.pcd";
+    cell::io::writePcd(pcd, scene.cloud, cell::io::PcdEncoding::BinaryCompressed);
+    const Run r = run(kBin + "/cell-perceive --config config/cell.yaml --no-crop --cloud " + pcd + " --json -");
+    REQUIRE(r.status == 0);
+    const auto j = nlohmann::json::parse(r.out);
+    CHECK(j["scale"]["noise_m"].get<double>() > 0.0005);  // it saw the sensor's noise
+    bool found[2] = {false, false};
+    int graspable = 0, graspable_ok = 0;
+    for (const auto& o : j["objects"]) {
+      const Eigen::Vector3d c = scene.T_W_S * Eigen::Vector3d(o["centroid_m"][0], o["centroid_m"][1], o["centroid_m"][2]);
+      const Eigen::Vector3d a = scene.T_W_S.linear() * Eigen::Vector3d(o["axis"][0], o["axis"][1], o["axis"][2]);
+      bool ok = false;
+      for (int k = 0; k < 2; ++k) {
+        const auto& t = objs[static_cast<std::size_t>(k)];
+        const double ang = cell::rad2deg(std::acos(std::min(1.0, std::abs(a.dot(t.axis())))));
+        const double dr = std::abs(o["radius_m"].get<double>() - t.radius);
+        const bool surface = o["kind"] == "cylinder" ? std::abs(t.surfaceDistance(c)) < 0.003
+                                                     : (c - t.T_B_O * Eigen::Vector3d(0, 0, t.length / 2)).norm() < t.radius;
+        if (surface && ang < 5 && dr < 0.004) ok = true;
+        if (o["kind"] == "cylinder" && surface && ang < 1.5 && dr < 0.002) found[k] = true;
+      }
+      if (o["graspable"].get<bool>()) {
+        ++graspable;
+        graspable_ok += ok ? 1 : 0;
+      }
+    }
+    CHECK(found[0]);
+    CHECK(found[1]);
+    CHECK(graspable >= 2);
+    CHECK(graspable_ok == graspable);
+    // The same cloud at the fixed laser scales: what a user of another sensor met before.
+    const Run fixed = run(kBin + "/cell-perceive --config config/cell.yaml --set perception.scale=fixed --no-crop --cloud " + pcd + " --json -");
+    REQUIRE(fixed.status == 0);
+    CHECK(nlohmann::json::parse(fixed.out)["scale"]["mode"] == "fixed");
+  }
 }
 
 TEST_CASE("bench-fit --quick runs and reports every case (smoke)") {

@@ -1,5 +1,5 @@
 # Tool support: cloud files (PCD / PLY through PCL's io, private to cloud_io.cpp) and tool arguments.
-add_library(cell_tools_io STATIC io/cloud_io.cpp io/sim_scan.cpp io/plot.cpp io/synthetic_patch.cpp)
+add_library(cell_tools_io STATIC io/cloud_io.cpp io/sim_scan.cpp io/plot.cpp io/synthetic_patch.cpp io/depth_scene.cpp)
 target_include_directories(cell_tools_io PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_include_directories(cell_tools_io SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(cell_tools_io PRIVATE ${PCL_DEFINITIONS})

@@ -9,6 +9,7 @@
 
 #include "controller/config_loader.h"
 #include "drivers/sim/grasp.h"
+#include "io/depth_scene.h"
 #include "io/plot.h"
 #include "io/sim_scan.h"
 #include "io/synthetic_patch.h"
@@ -96,6 +97,85 @@ BinStats pickAccuracy(const CellConfig& base, const std::string& mix, int seeds,
     }
   }
   return st;
+}
+
+
+// Other sensors: stereo / time-of-flight clouds of objects on a table at 0.5-1 m with
+// millimetre noise, in the sensor's frame, through the same configuration as the bin scans.
+struct DepthStats {
+  int lying = 0, lying_found = 0, standing = 0, standing_found = 0, graspable = 0, graspable_ok = 0;
+  std::vector<double> radius_err_mm, axis_err_deg;
+  std::vector<nlohmann::json> scales;
+};
+
+void depthSensorScenes(const CellConfig& cfg, uint64_t seed, int scenes, bool verbose, DepthStats& st) {
+  const double distances[3] = {0.5, 0.7, 1.0};
+  for (int s = 0; s < scenes; ++s) {
+    Rng rng(seed * 613 + static_cast<uint64_t>(s));
+    io::DepthSensorModel m;
+    m.distance_m = distances[s % 3];
+    m.noise_m = rng.uniform(0.0008, 0.002);
+    m.tilt_deg = rng.uniform(15.0, 35.0);
+    std::vector<sim::SimObject> objs;
+    // A standing can and a lying cylinder, apart from each other.
+    const double rs = rng.uniform(0.025, 0.04), hs = rng.uniform(0.09, 0.13);
+    sim::SimObject stand = sim::SimObject::cylinder(0, sim::ObjectKind::Can, sim::Material::DarkMatte, rs, hs);
+    stand.T_B_O = Eigen::Translation3d(rng.uniform(-0.08, -0.04), rng.uniform(-0.03, 0.03), hs / 2) * Eigen::Isometry3d::Identity();
+    const double rl = rng.uniform(0.025, 0.04), ll = rng.uniform(0.12, 0.18);
+    sim::SimObject lie = sim::SimObject::cylinder(1, sim::ObjectKind::Tube, sim::Material::DarkMatte, rl, ll);
+    const double yaw = rng.uniform(-0.6, 0.6);
+    lie.T_B_O = Eigen::Translation3d(rng.uniform(0.05, 0.1), rng.uniform(-0.03, 0.03), rl) *
+                Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(kPi / 2, Eigen::Vector3d::UnitY());
+    objs.push_back(stand);
+    objs.push_back(lie);
+    const io::DepthScene scene = io::renderDepthScene(m, objs, seed * 97 + static_cast<uint64_t>(s));
+    perception::PerceptionInput in;
+    in.cloud = &scene.cloud;
+    in.viewpoint = Eigen::Vector3f::Zero();
+    const auto out = perception::perceive(in, cfg.perception);
+    st.scales.push_back({{"distance_m", m.distance_m}, {"noise_mm", m.noise_m * 1e3}, {"voxel_mm", out.scale.voxel_m * 1e3},
+                         {"spacing_mm", out.scale.spacing_m * 1e3}, {"measured_noise_mm", out.scale.noise_m * 1e3}});
+    const Pose T_S_W = scene.T_W_S.inverse();
+    bool found[2] = {false, false};
+    for (const auto& d : out.detections) {
+      // Detections back in the table frame.
+      const Eigen::Vector3d c = scene.T_W_S * d.centroid;
+      const Eigen::Vector3d a = scene.T_W_S.linear() * d.axis;
+      bool ok = false;
+      for (int k = 0; k < 2; ++k) {
+        const auto& o = objs[static_cast<std::size_t>(k)];
+        const double surf = std::abs(o.surfaceDistance(c));
+        const double ang = rad2deg(std::acos(std::min(1.0, std::abs(a.dot(o.axis())))));
+        const double dr = std::abs(d.radius_m - o.radius);
+        bool match = false;
+        if (d.kind == perception::DetectionKind::Cylinder) match = surf < 0.003 && ang < 5.0 && dr < 0.002;
+        else match = k == 0 && (c - o.T_B_O * Eigen::Vector3d(0, 0, o.length / 2)).norm() < 0.005 + o.radius && ang < 5.0 && dr < 0.002;
+        if (verbose)
+          std::cerr << "depth scene " << s << " d " << m.distance_m << ": " << toString(d.kind) << " r " << d.radius_m * 1e3
+                    << " vs obj " << k << " r " << o.radius * 1e3 << " surf_mm " << surf * 1e3 << " ang " << ang
+                    << " graspable " << d.graspable << " arc " << d.quality.arc_deg << " inl " << d.quality.inlier_ratio
+                    << " rms " << d.quality.rms_m * 1e3 << " plane " << d.quality.plane_rms_m * 1e3
+                    << (d.refusal ? d.refusal : "") << (match ? " MATCH" : "") << "\n";
+        if (match) {
+          ok = true;
+          if (!found[k]) {
+            st.radius_err_mm.push_back(dr * 1e3);
+            st.axis_err_deg.push_back(ang);
+          }
+          found[k] = true;
+        }
+      }
+      if (d.graspable) {
+        ++st.graspable;
+        st.graspable_ok += ok ? 1 : 0;
+      }
+    }
+    (void)T_S_W;
+    ++st.standing;
+    ++st.lying;
+    st.standing_found += found[0] ? 1 : 0;
+    st.lying_found += found[1] ? 1 : 0;
+  }
 }
 
 }  // namespace
@@ -208,6 +288,20 @@ int main(int argc, char** argv) {
     j["standing"] = {{"detection_rate", visible ? static_cast<double>(detected) / visible : 0.0},
                      {"centre_mm", io::median(centre_mm)},
                      {"visible", visible}};
+  }
+  // Other sensors through the same configuration.
+  {
+    DepthStats d;
+    depthSensorScenes(cfg, seed, quick ? 3 : 12, verbose, d);
+    auto rate = [](int a, int b) { return b ? static_cast<double>(a) / b : 0.0; };
+    j["depth_sensor"] = {{"scenes", quick ? 3 : 12},
+                         {"lying_found", rate(d.lying_found, d.lying)},
+                         {"standing_found", rate(d.standing_found, d.standing)},
+                         {"graspable_correct", rate(d.graspable_ok, d.graspable)},
+                         {"graspable_detections", d.graspable},
+                         {"radius_err_mm_median", io::median(d.radius_err_mm)},
+                         {"axis_err_deg_median", io::median(d.axis_err_deg)},
+                         {"scales", d.scales}};
   }
   // Pick accuracy over full bins.
   {

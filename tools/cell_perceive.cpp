@@ -94,8 +94,20 @@ int main(int argc, char** argv) {
                             {"length_m", d.length_m},
                             {"inliers", d.inliers},
                             {"graspable", d.graspable},
+                            {"refusal", d.refusal ? d.refusal : ""},
+                            {"quality", {{"inlier_ratio", d.quality.inlier_ratio}, {"arc_deg", d.quality.arc_deg},
+                                         {"rms_m", d.quality.rms_m}, {"plane_rms_m", d.quality.plane_rms_m}}},
                             {"kuka_xyzabc", {k.x_mm, k.y_mm, k.z_mm, k.a_deg, k.b_deg, k.c_deg}}});
   }
+  const auto& sc = out.scale;
+  j["scale"] = {{"mode", sc.automatic ? "auto" : "fixed"},
+                {"spacing_m", sc.spacing_m},
+                {"noise_m", sc.noise_m},
+                {"voxel_m", sc.voxel_m},
+                {"normal_radius_m", sc.normal_radius_m},
+                {"region_radius_m", sc.region_radius_m},
+                {"inlier_m", sc.inlier_m},
+                {"region_min_size", sc.region_min_size}};
   j["timings_ms"] = nlohmann::json::object();
   for (const auto& [stage, ms] : out.timings_ms) j["timings_ms"][stage] = ms;
   j["timings_ms"]["total"] = out.totalMs();

@@ -2,6 +2,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <cmath>
 
 namespace cell::perception {
 
@@ -40,6 +41,7 @@ PatchPca patchPca(const Cloud& patch) {
   const auto& ev = es.eigenvalues();
   const double tr = 2 * ev(1) + ev(0);
   out.surface_variation = tr > 0 ? ev(0) / tr : 0.0;
+  out.plane_rms = std::sqrt(std::max(0.0, ev(0)) / static_cast<double>(patch.size()));
   Eigen::Vector3d nsum = Eigen::Vector3d::Zero();
   for (const auto& v : patch.normals)
     if (!std::isnan(v.x())) nsum += v.cast<double>();

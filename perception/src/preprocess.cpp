@@ -1,8 +1,13 @@
 #include "perception/preprocess.h"
 
 #include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
+#include <optional>
+#include <type_traits>
+#include <vector>
 
 #include "parallel.h"
 #include "neighbours.h"
@@ -31,7 +36,9 @@ struct CropBox {
 bool valid(const Eigen::Vector3f& p) { return !std::isnan(p.x()) && !std::isnan(p.y()) && !std::isnan(p.z()); }
 
 // Open-addressing hash of voxel keys accumulating sums: no sort. It starts small (a scan has
-// far fewer voxels than points) and doubles at half load.
+// far fewer voxels than points) and doubles at half load. With Moments, each voxel also keeps
+// the second moments of its points (for the noise measure of VoxelStats).
+template <bool Moments>
 class VoxelTable {
  public:
   VoxelTable(float inv, std::size_t expected) : inv_(inv) {
@@ -39,22 +46,54 @@ class VoxelTable {
     while (cap < expected) cap <<= 1;
     table_.resize(cap);
   }
-  void add(const Eigen::Vector3f& p) { add(key(p), p.cast<double>(), 1); }
+  void add(const Eigen::Vector3f& p) {
+    Slot one;
+    one.sum = p.template cast<double>();
+    one.n = 1;
+    if constexpr (Moments) one.sq = {one.sum.x() * one.sum.x(), one.sum.x() * one.sum.y(), one.sum.x() * one.sum.z(),
+                                     one.sum.y() * one.sum.y(), one.sum.y() * one.sum.z(), one.sum.z() * one.sum.z()};
+    add(key(p), one);
+  }
   void merge(const VoxelTable& o) {
     for (const Slot& s : o.table_)
-      if (s.n > 0) add(s.key, s.sum, s.n);
+      if (s.n > 0) add(s.key, s);
   }
   void emit(Cloud& out) const {
     out.xyz.reserve(used_);
     for (const Slot& s : table_)
-      if (s.n > 0) out.xyz.push_back((s.sum / s.n).cast<float>());
+      if (s.n > 0) out.xyz.push_back((s.sum / s.n).template cast<float>());
+  }
+  std::size_t voxels() const { return used_; }
+  /// sqrt(smallest eigenvalue) of the points' covariance in up to `max_voxels` voxels (evenly
+  /// spread over the table) that hold at least `min_points`: the spread off the local plane.
+  std::vector<double> planeResiduals(int min_points, std::size_t max_voxels) const {
+    std::vector<double> out;
+    if constexpr (Moments) {
+      std::size_t eligible = 0;
+      for (const Slot& s : table_) eligible += s.n >= min_points ? 1 : 0;
+      const std::size_t step = std::max<std::size_t>(1, eligible / std::max<std::size_t>(1, max_voxels));
+      std::size_t k = 0;
+      for (const Slot& s : table_) {
+        if (s.n < min_points || (k++ % step) != 0) continue;
+        const Eigen::Vector3d m = s.sum / s.n;
+        Eigen::Matrix3d c;
+        c << s.sq[0], s.sq[1], s.sq[2], s.sq[1], s.sq[3], s.sq[4], s.sq[2], s.sq[4], s.sq[5];
+        c = c / s.n - m * m.transpose();
+        Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+        es.computeDirect(c, Eigen::EigenvaluesOnly);
+        out.push_back(std::sqrt(std::max(0.0, es.eigenvalues()(0))));
+      }
+    }
+    return out;
   }
 
  private:
+  struct Empty {};
   struct Slot {
     uint64_t key = ~0ull;
     Eigen::Vector3d sum{0, 0, 0};
     int n = 0;
+    std::conditional_t<Moments, std::array<double, 6>, Empty> sq{};
   };
   uint64_t key(const Eigen::Vector3f& p) const {
     const auto c = [&](float v) {
@@ -69,20 +108,21 @@ class VoxelTable {
       if (s.key == k || s.n == 0) return s;
     }
   }
-  void add(uint64_t k, const Eigen::Vector3d& sum, int n) {
+  void add(uint64_t k, const Slot& o) {
     Slot& s = find(table_, k);
     if (s.n > 0) {
-      s.sum += sum;
-      s.n += n;
+      s.sum += o.sum;
+      s.n += o.n;
+      if constexpr (Moments)
+        for (std::size_t q = 0; q < 6; ++q) s.sq[q] += o.sq[q];
       return;
     }
+    s = o;
     s.key = k;
-    s.sum = sum;
-    s.n = n;
     if (++used_ * 2 > table_.size()) {
       std::vector<Slot> bigger(table_.size() * 2);
-      for (const Slot& o : table_)
-        if (o.n > 0) find(bigger, o.key) = o;
+      for (const Slot& e : table_)
+        if (e.n > 0) find(bigger, e.key) = e;
       table_.swap(bigger);
     }
   }
@@ -94,20 +134,36 @@ class VoxelTable {
 
 // Voxel centroids of the accepted points. Two halves are accumulated in parallel and merged;
 // the split is fixed (not the machine's core count), so the output order is the same everywhere.
-template <class Accept>
-Cloud voxelize(const std::vector<Eigen::Vector3f>& pts, double voxel_m, Accept accept) {
+template <bool Moments, class Accept>
+Cloud voxelize(const std::vector<Eigen::Vector3f>& pts, double voxel_m, Accept accept, VoxelStats* stats = nullptr) {
   const std::size_t tasks = pts.size() < 65536 ? 1 : 2;
   const auto inv = static_cast<float>(1.0 / voxel_m);
-  std::vector<VoxelTable> tables(tasks, VoxelTable(inv, pts.size() / 16 / tasks));
+  std::vector<VoxelTable<Moments>> tables(tasks, VoxelTable<Moments>(inv, pts.size() / 16 / tasks));
+  std::vector<std::size_t> accepted(tasks, 0);
   const std::size_t per = (pts.size() + tasks - 1) / tasks;
   runTasks(tasks, [&](std::size_t t) {
     const std::size_t e = std::min(pts.size(), (t + 1) * per);
-    for (std::size_t i = t * per; i < e; ++i)
-      if (accept(pts[i])) tables[t].add(pts[i]);
+    for (std::size_t i = t * per; i < e; ++i) {
+      if (!accept(pts[i])) continue;
+      tables[t].add(pts[i]);
+      ++accepted[t];
+    }
   });
   for (std::size_t t = 1; t < tasks; ++t) tables[0].merge(tables[t]);
   Cloud out;
   tables[0].emit(out);
+  if (stats) {
+    stats->voxel_m = voxel_m;
+    stats->points = 0;
+    for (std::size_t a : accepted) stats->points += a;
+    stats->voxels = tables[0].voxels();
+    std::vector<double> r = tables[0].planeResiduals(8, 4000);
+    stats->residual_voxels = r.size();
+    if (!r.empty()) {
+      std::nth_element(r.begin(), r.begin() + static_cast<long>(r.size() / 2), r.end());
+      stats->median_residual_m = r[r.size() / 2];
+    }
+  }
   return out;
 }
 
@@ -139,13 +195,83 @@ Cloud validPoints(const OrganizedCloud& in, std::vector<int>* kept_index) {
 }
 
 Cloud voxelDownsample(const Cloud& in, double voxel_m) {
-  return voxelize(in.xyz, voxel_m, [](const Eigen::Vector3f&) { return true; });
+  return voxelize<false>(in.xyz, voxel_m, [](const Eigen::Vector3f&) { return true; });
 }
 
-Cloud cropAndVoxelize(const OrganizedCloud& in, const BinGeometry* bin, const CropConfig& cfg, double voxel_m) {
-  if (!bin) return voxelize(in.xyz, voxel_m, valid);
+Cloud cropAndVoxelize(const OrganizedCloud& in, const BinGeometry* bin, const CropConfig& cfg, double voxel_m,
+                      VoxelStats* stats) {
+  if (!bin) {
+    return stats ? voxelize<true>(in.xyz, voxel_m, valid, stats) : voxelize<false>(in.xyz, voxel_m, valid);
+  }
   const CropBox box(*bin, cfg);
-  return voxelize(in.xyz, voxel_m, [&box](const Eigen::Vector3f& p) { return box.inside(p); });
+  const auto inside = [&box](const Eigen::Vector3f& p) { return box.inside(p); };
+  return stats ? voxelize<true>(in.xyz, voxel_m, inside, stats) : voxelize<false>(in.xyz, voxel_m, inside);
+}
+
+double organizedNoise(const OrganizedCloud& in, const BinGeometry* bin, const CropConfig& crop) {
+  if (in.rows < 2 || in.cols < 3) return std::numeric_limits<double>::quiet_NaN();
+  std::optional<CropBox> box;
+  if (bin) box.emplace(*bin, crop);
+  const auto ok = [&](const Eigen::Vector3f& p) { return box ? box->inside(p) : valid(p); };
+  // Second differences of neighbours along a row: on a smooth surface, sampled about evenly,
+  // p[i-1] - 2 p[i] + p[i+1] is the noise (times sqrt 6) plus a curvature term far below it.
+  // Triples with very uneven gaps (a depth step) are left out (a tighter test would drop the
+  // noisiest triples too and measure too little); the median ignores the rest.
+  const int kRowsWanted = 64;
+  const int stride = std::max(1, in.rows / kRowsWanted);
+  std::vector<double> d;
+  d.reserve(static_cast<std::size_t>(kRowsWanted + 1) * static_cast<std::size_t>(in.cols));
+  for (int r = stride / 2; r < in.rows; r += stride) {
+    const Eigen::Vector3f* row = in.xyz.data() + static_cast<std::size_t>(r) * static_cast<std::size_t>(in.cols);
+    for (int c = 1; c + 1 < in.cols; ++c) {
+      const Eigen::Vector3f &a = row[c - 1], &b = row[c], &e = row[c + 1];
+      if (!ok(a) || !ok(b) || !ok(e)) continue;
+      const float g0 = (b - a).norm(), g1 = (e - b).norm();
+      if (g0 <= 0 || g1 <= 0 || std::max(g0, g1) > 8.0f * std::min(g0, g1)) continue;
+      d.push_back(static_cast<double>((a - 2.0f * b + e).norm()));
+    }
+  }
+  if (d.size() < 1000) return std::numeric_limits<double>::quiet_NaN();
+  std::nth_element(d.begin(), d.begin() + static_cast<long>(d.size() / 2), d.end());
+  // |N(0, 6 sigma^2)| has its median at 0.6745 sqrt(6) sigma.
+  return d[d.size() / 2] / (0.6745 * std::sqrt(6.0));
+}
+
+ScaleChoice measureScale(const VoxelStats& st) {
+  ScaleChoice c;
+  if (st.voxels > 0 && st.points > 0)
+    c.spacing_m = st.voxel_m / std::sqrt(static_cast<double>(st.points) / static_cast<double>(st.voxels));
+  c.noise_m = st.residual_voxels >= 20 ? st.median_residual_m : std::numeric_limits<double>::quiet_NaN();
+  return c;
+}
+
+double autoVoxel(const ScaleChoice& measured, const PerceptionConfig& cfg) {
+  const ScaleRule& r = cfg.scale_rule;
+  // The configured scales are the finest used; a sparser or noisier cloud enlarges them.
+  double v = std::max(cfg.voxel_m, r.voxel_per_spacing * measured.spacing_m);
+  if (std::isfinite(measured.noise_m)) v = std::max(v, r.voxel_per_noise * measured.noise_m);
+  return std::min(std::max(v, cfg.voxel_m), std::max(cfg.voxel_m, r.max_voxel_m));
+}
+
+ScaleChoice scalesAt(const ScaleChoice& measured, double voxel_m, const PerceptionConfig& cfg) {
+  ScaleChoice c = measured;
+  c.automatic = cfg.scale == "auto";
+  c.voxel_m = voxel_m;
+  c.normal_radius_m = cfg.normal_radius_m;
+  c.inlier_m = cfg.estimator.inlier_m;
+  c.min_size_factor = 1.0;
+  if (c.automatic) {
+    const ScaleRule& r = cfg.scale_rule;
+    const double grow = voxel_m / cfg.voxel_m;
+    c.normal_radius_m = cfg.normal_radius_m * grow;
+    if (std::isfinite(c.noise_m)) {
+      c.normal_radius_m = std::max(c.normal_radius_m, r.normal_radius_per_noise * c.noise_m);
+      c.inlier_m = std::max(c.inlier_m, r.inlier_per_noise * c.noise_m);
+    }
+    c.min_size_factor = 1.0 / (grow * grow);  // the same area in fewer, larger voxels
+  }
+  c.region_radius_m = 1.8 * c.voxel_m;
+  return c;
 }
 
 Cloud removeStatisticalOutliers(const Cloud& in, const OutlierConfig& cfg, double search_radius_m) {

@@ -78,9 +78,20 @@ struct TopFaceConfig {
   double canny_high = 60;
   double accumulator = 12;
   double max_tilt_deg = 35;       ///< planar patches tilted more than this are end caps, not top faces
+  /// Around a top face (within ring_per_voxel voxels of it) at most this share of the points
+  /// may continue its plane (within max(rim_drop_per_noise x noise, rim_drop_per_voxel x
+  /// voxel)): a face drops away at its rim; a piece of a table does not.
+  double max_coplanar_ring = 0.5;
+  double ring_per_voxel = 2.5;
+  double rim_drop_per_noise = 4.0;
+  double rim_drop_per_voxel = 1.5;
   template <class V>
   void visit(V& v) {
     v("max_tilt_deg", max_tilt_deg, 0.0, 90.0);
+    v("max_coplanar_ring", max_coplanar_ring, 0.0, 1.0);
+    v("ring_per_voxel", ring_per_voxel, 0.5, 20.0);
+    v("rim_drop_per_noise", rim_drop_per_noise, 0.5, 50.0);
+    v("rim_drop_per_voxel", rim_drop_per_voxel, 0.1, 50.0);
     v("prior_slope", prior_slope, 0.0, 10.0);
     v("prior_intercept", prior_intercept, -1.0, 1.0);
     v("prior_tolerance", prior_tolerance, 0.01, 1.0);
@@ -88,6 +99,22 @@ struct TopFaceConfig {
     v("clahe_clip", clahe_clip, 0.1, 40.0);
     v("canny_high", canny_high, 1.0, 500.0);
     v("accumulator", accumulator, 1.0, 500.0);
+  }
+};
+
+/// The quality gate every cylinder fit passes before it may be picked.
+struct QualityConfig {
+  double min_inlier_ratio = 0.4;  ///< inliers / patch points
+  double min_arc_deg = 30;        ///< the visible arc of the section: less leaves the radius loose
+  /// Not a cylinder when the patch's plane RMS < this x max(the fit's RMS, the cloud's noise):
+  /// the curvature must stand out of the noise, whatever the sensor.
+  double flat_ratio = 4.0;
+  double noise_m = 0;             ///< set from the cloud's measured scale (not a setting)
+  template <class V>
+  void visit(V& v) {
+    v("min_inlier_ratio", min_inlier_ratio, 0.0, 1.0);
+    v("min_arc_deg", min_arc_deg, 0.0, 360.0);
+    v("flat_ratio", flat_ratio, 0.0, 100.0);
   }
 };
 
@@ -115,8 +142,30 @@ struct DisturbanceConfig {
   }
 };
 
+/// How "auto" scales follow the cloud: each is the configured value or, when the cloud is
+/// sparser or noisier than that value suits, the measured spacing or noise times a factor.
+struct ScaleRule {
+  double voxel_per_spacing = 1.0;       ///< voxel >= this x the point spacing (finer holds nothing more)
+  double voxel_per_noise = 2.5;         ///< voxel >= this x the noise (voxel centroids average it)
+  double normal_radius_per_noise = 6;   ///< normal radius >= this x the noise (normals within a few degrees)
+  double inlier_per_noise = 3;          ///< inlier threshold >= this x the noise
+  double max_voxel_m = 0.01;            ///< never coarser than this
+  template <class V>
+  void visit(V& v) {
+    v("voxel_per_spacing", voxel_per_spacing, 0.5, 20.0);
+    v("voxel_per_noise", voxel_per_noise, 0.5, 20.0);
+    v("normal_radius_per_noise", normal_radius_per_noise, 1.0, 50.0);
+    v("inlier_per_noise", inlier_per_noise, 0.5, 20.0);
+    v("max_voxel_m", max_voxel_m, 0.0005, 0.05);
+  }
+};
+
 struct PerceptionConfig {
   CropConfig crop;
+  /// "auto": voxel_m, normal_radius_m and estimator.inlier_m are the finest scales used, and
+  /// grow with the cloud's measured point spacing and noise (scale_rule); "fixed": as given.
+  std::string scale = "auto";
+  ScaleRule scale_rule;
   double voxel_m = 0.002;
   OutlierConfig outliers;
   double normal_radius_m = 0.005;
@@ -126,6 +175,7 @@ struct PerceptionConfig {
   double planar_curvature_max = 0.004;  ///< patch PCA surface variation below this: planar
   EstimatorConfig estimator;
   TopFaceConfig top_face;
+  QualityConfig quality;
   GraspabilityConfig graspability;
   DisturbanceConfig disturbance;
   UncertaintyConfig uncertainty;
@@ -135,6 +185,8 @@ struct PerceptionConfig {
   template <class V>
   void visit(V& v) {
     v("crop", crop);
+    v.choice("scale", scale, {"auto", "fixed"});
+    v("scale_rule", scale_rule);
     v("voxel_m", voxel_m, 0.0001, 0.05);
     v("outliers", outliers);
     v("normal_radius_m", normal_radius_m, 0.0005, 0.1);
@@ -145,6 +197,7 @@ struct PerceptionConfig {
     v("uncertainty", uncertainty);
     v("estimator", estimator);
     v("top_face", top_face);
+    v("quality", quality);
     v("graspability", graspability);
     v("disturbance", disturbance);
   }

@@ -15,6 +15,7 @@ struct PatchPca {
   double surface_variation = 0;      ///< lambda_min / (2 lambda_mid + lambda_min): length-blind
   double length = 0;                 ///< extent along major [m]
   double breadth = 0;                ///< extent along the middle eigenvector [m]
+  double plane_rms = 0;              ///< RMS distance of the points to their PCA plane [m]
 };
 
 /// Points (and normals) of `indices` copied out of `cloud`.

@@ -22,6 +22,14 @@ enum class DetectionKind { Cylinder, TopFace };
 /// "cylinder" | "top_face", as the journal, the telemetry and the tools write it.
 inline const char* toString(DetectionKind k) { return k == DetectionKind::Cylinder ? "cylinder" : "top_face"; }
 
+/// How well a fit is supported (cylinders; top faces: inlier_ratio 1 and the rim's coverage).
+struct FitQuality {
+  double inlier_ratio = 0;  ///< inliers / patch points
+  double arc_deg = 0;       ///< visible arc of the section (cylinders) or of the rim (top faces)
+  double rms_m = 0;         ///< RMS residual of the inliers to the model
+  double plane_rms_m = 0;   ///< RMS of the patch to its best plane (a cylinder must beat it)
+};
+
 struct Detection {
   DetectionKind kind = DetectionKind::Cylinder;
   Eigen::Vector3d centroid{0, 0, 0};         ///< B [m]
@@ -34,6 +42,10 @@ struct Detection {
   int inliers = 0;
   int patch = -1;  ///< index into PerceptionOutput::patches
   bool graspable = false;
+  /// Why it is not graspable (a static string; null when graspable): "too small for the cup",
+  /// "few inliers", "arc too short", "flat, not a cylinder", ...
+  const char* refusal = nullptr;
+  FitQuality quality;
   Pose T_B_T = Pose::Identity();  ///< tool pose of the grasp
   double patch_size_m = 0;         ///< top faces: the laser patch's size for the radius prior
   bool radius_from_image = false;  ///< top faces: the radius is the camera's circle (else the prior)
@@ -52,7 +64,17 @@ struct PerceptionInput {
   const ScanGeometry* scan = nullptr;  ///< optional: for the analytic pose covariance
 };
 
+/// The scales a cloud was processed at (PerceptionConfig::scale) and what was measured.
+struct Scale {
+  bool automatic = false;
+  double spacing_m = 0;    ///< measured mean point spacing
+  double noise_m = 0;      ///< measured noise (0: not measurable, too sparse)
+  double voxel_m = 0, normal_radius_m = 0, region_radius_m = 0, inlier_m = 0;
+  int region_min_size = 0;
+};
+
 struct PerceptionOutput {
+  Scale scale;
   Cloud cloud;  ///< preprocessed points with normals (indices of patches refer to it)
   std::vector<std::vector<int>> patches;
   std::vector<Detection> detections;
@@ -71,9 +93,12 @@ PerceptionOutput segment(const PerceptionInput& in, const PerceptionConfig& cfg)
 /// ... and a detection for each patch a model fits (replaces out.detections).
 void fitPatches(PerceptionOutput& out, const PerceptionInput& in, const PerceptionConfig& cfg);
 
-/// Fit the detection of one patch (used by perceive and by the controller after a
-/// disturbance removed part of a patch). Empty when no model fits.
+/// Fit the detection of one patch. `cfg` is the configuration at the cloud's scale
+/// (scaledConfig). Empty when no model fits.
 std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>& patch, int patch_index,
                                      const PerceptionInput& in, const PerceptionConfig& cfg);
+/// The configuration with the scales of `scale` put in (voxel, normal radius, inlier threshold,
+/// region min_size): what segment() and fitPatches() run with.
+PerceptionConfig scaledConfig(const PerceptionConfig& cfg, const Scale& scale);
 
 }  // namespace cell::perception
