@@ -22,6 +22,9 @@ struct Collector {
   std::vector<std::string> states;
   int picks_ok = 0;
   int detections = 0;
+  std::string scale_mode;
+  double voxel_m = 0, noise_m = 0;
+  int refused_with_reason = 0, refused = 0;
   int health = 0;
   int corrupt = 0;
   static void onState(const lcm::ReceiveBuffer*, const std::string&, const bincell::cell_state_t* m, Collector* c) {
@@ -32,6 +35,14 @@ struct Collector {
   }
   static void onDet(const lcm::ReceiveBuffer*, const std::string&, const bincell::detections_t* m, Collector* c) {
     c->detections += m->n;
+    c->scale_mode = m->scale_mode;
+    c->voxel_m = m->voxel_m;
+    c->noise_m = std::max(c->noise_m, m->noise_m);  // 0 on a scan with too few points to measure
+    for (const auto& d : m->items) {
+      if (d.graspable) continue;
+      ++c->refused;
+      c->refused_with_reason += d.refusal.empty() ? 0 : 1;
+    }
     if (m->stages < 5) ++c->corrupt;
   }
   static void onHealth(const lcm::ReceiveBuffer*, const std::string&, const bincell::rsi_health_t*, Collector* c) { ++c->health; }
@@ -65,6 +76,12 @@ TEST_CASE("Telemetry over memq: transitions / picks / detections and RSI health 
   handler.join();
   CHECK(col.picks_ok == 2);
   CHECK(col.detections >= 2);
+  // The scale the scans were processed at: the simulated laser's, measured (auto).
+  CHECK(col.scale_mode == "auto");
+  CHECK(col.voxel_m == Approx(0.002));
+  CHECK(col.noise_m > 0.0);
+  CHECK(col.noise_m < 0.0005);
+  CHECK(col.refused_with_reason == col.refused);  // every refusal says why
   CHECK(col.corrupt == 0);
   CHECK(col.health == 1);
   REQUIRE_FALSE(col.states.empty());

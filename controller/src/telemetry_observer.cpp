@@ -72,6 +72,7 @@ CellObserver telemetryObserver(Telemetry& tm, int objects, CellObserver next, co
       x.radius_m = d.radius_m;
       x.length_m = d.length_m;
       x.graspable = d.graspable;
+      x.refusal = d.refusal ? d.refusal : "";
       for (int r = 0; r < 3; ++r)
         for (int k = 0; k < 3; ++k) x.centroid_cov[r * 3 + k] = d.has_uncertainty ? d.centroid_cov(r, k) : 0.0;
       m.items.push_back(x);
@@ -82,6 +83,12 @@ CellObserver telemetryObserver(Telemetry& tm, int objects, CellObserver next, co
       m.stage_ms.push_back(ms);
     }
     m.stages = static_cast<int32_t>(m.stage.size());
+    m.scale_mode = out.scale.automatic ? "auto" : "fixed";
+    m.spacing_m = out.scale.spacing_m;
+    m.noise_m = out.scale.noise_m;
+    m.voxel_m = out.scale.voxel_m;
+    m.normal_radius_m = out.scale.normal_radius_m;
+    m.inlier_m = out.scale.inlier_m;
     tm.publishMsg("DETECTIONS", m);
     // The cloud with region labels, subsampled evenly.
     bincell::cloud_t c;
