@@ -124,6 +124,10 @@ perception:
     ring_per_voxel: 2.5      # plane for more than this share is a piece of a larger plane (a table)
     rim_drop_per_noise: 4.0  # "continue": within max(this x noise, rim_drop_per_voxel x voxel)
     rim_drop_per_voxel: 1.5
+    rim_min_points: 8        # laser only: the face's circle through its rim points that nothing higher
+    rim_min_coverage: 0.25   # covers (seeded robust fit), when 8+ of 72 sectors give such points
+    rim_tolerance_per_voxel: 1.0   # covering a quarter of the circle; points off it by a voxel left out
+    rim_bias_per_voxel: 0.85       # outermost voxel centroids lie inside the rim: added to the radius
   quality:                   # every cylinder fit, before it may be picked (else "refusal" says why)
     min_inlier_ratio: 0.4    # inliers / patch points
     min_arc_deg: 30          # visible arc of the section

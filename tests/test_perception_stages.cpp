@@ -4,6 +4,7 @@
 #include "common/rng.h"
 #include "perception/cylinder.h"
 #include "perception/patch.h"
+#include "perception/pipeline.h"
 #include "perception/preprocess.h"
 #include "perception/region_growing.h"
 #include "perception/scan_assembler.h"
@@ -399,4 +400,79 @@ TEST_CASE("Scale: auto keeps the configured scales for the cell's scanner and en
   CHECK_FALSE(f.automatic);
   CHECK(f.inlier_m == Approx(cfg.estimator.inlier_m));
   CHECK(f.normal_radius_m == Approx(cfg.normal_radius_m));
+}
+
+namespace {
+// A standing object's top face (a disc of radius r at height h) seen from above, sampled on a
+// 0.3 mm grid with 0.05 mm noise, nothing around it but, when `cover` is set, a higher
+// neighbour's face hiding the disc beyond x > cover.
+OrganizedCloud topFaceScene(double r, double h, double cover, uint64_t seed) {
+  Rng rng(seed);
+  std::vector<Eigen::Vector3f> pts;
+  const double step = 0.0003;
+  for (double x = -0.04; x <= 0.04; x += step) {
+    for (double y = -0.04; y <= 0.04; y += step) {
+      if (cover > 0 && x > cover && x < cover + 0.03 && std::abs(y) < 0.03) {
+        pts.emplace_back(Eigen::Vector3d(x, y, h + 0.03 + rng.normal(0, 0.00005)).cast<float>());
+        continue;
+      }
+      if (x * x + y * y < r * r) pts.emplace_back(Eigen::Vector3d(x, y, h + rng.normal(0, 0.00005)).cast<float>());
+    }
+  }
+  // The side wall below the rim, as a sensor a little off the vertical sees it (10 mm of it).
+  for (double a = 0; a < 2 * kPi; a += step / r) {
+    const Eigen::Vector2d u(std::cos(a), std::sin(a));
+    if (cover > 0 && r * u.x() > cover && std::abs(r * u.y()) < 0.03) continue;
+    for (double z = h - 0.0003; z > h - 0.01; z -= step)
+      pts.emplace_back(Eigen::Vector3d(r * u.x(), r * u.y(), z).cast<float>());
+  }
+  OrganizedCloud c;
+  c.resize(1, static_cast<int>(pts.size()));
+  c.xyz = pts;
+  return c;
+}
+}  // namespace
+
+TEST_CASE("Top face from the laser alone: centre and radius from the rim, also with part of it hidden by a higher neighbour") {
+  PerceptionConfig cfg;
+  cfg.region_profile = "pellets";
+  for (const double cover : {0.0, 0.008}) {
+    for (uint64_t seed = 1; seed <= 3; ++seed) {
+      CAPTURE(cover, seed);
+      const OrganizedCloud oc = topFaceScene(0.02, 0.05, cover, seed);
+      PerceptionInput in;
+      in.cloud = &oc;
+      in.viewpoint = Eigen::Vector3f(0, 0, 1);
+      const auto out = perceive(in, cfg);
+      const Detection* face = nullptr;
+      for (const auto& d : out.detections)
+        if (d.kind == DetectionKind::TopFace && std::abs(d.centroid.z() - 0.05) < 0.002 && d.centroid.head<2>().norm() < 0.01) face = &d;
+      REQUIRE(face != nullptr);
+      CHECK(face->radius_from_rim);
+      // A whole rim: within half a millimetre. A rim a fifth hidden: within 1.5 mm (the fit
+      // through what remains is still off by about a millimetre; the centre is not the middle
+      // of the visible part, which is 3 mm off here).
+      CHECK(face->radius_m == Approx(0.02).margin(cover > 0 ? 0.0015 : 0.0005));
+      CHECK(face->centroid.head<2>().norm() < 0.001);
+      if (cover > 0) CHECK(face->quality.arc_deg < 300);  // the hidden part is not counted as seen
+    }
+  }
+}
+
+TEST_CASE("A piece of a large plane is no top face") {
+  PerceptionConfig cfg;
+  Rng rng(5);
+  std::vector<Eigen::Vector3f> pts;
+  for (double x = -0.15; x <= 0.15; x += 0.001)
+    for (double y = -0.15; y <= 0.15; y += 0.001) pts.emplace_back(Eigen::Vector3d(x, y, 0.01 + rng.normal(0, 0.0015)).cast<float>());
+  OrganizedCloud oc;
+  oc.resize(1, static_cast<int>(pts.size()));
+  oc.xyz = pts;
+  PerceptionInput in;
+  in.cloud = &oc;
+  in.viewpoint = Eigen::Vector3f(0, 0, 1);
+  const auto out = perceive(in, cfg);
+  int graspable = 0;
+  for (const auto& d : out.detections) graspable += d.graspable ? 1 : 0;
+  CHECK(graspable == 0);
 }

@@ -251,8 +251,8 @@ int main(int argc, char** argv) {
     c.sim.big_pellet_fraction = 0.0;
     c.sim.objects = 12;
     c.perception.region_profile = "pellets";
-    int visible = 0, detected = 0;
-    std::vector<double> centre_mm;
+    int visible = 0, detected = 0, detected_laser = 0, from_rim = 0;
+    std::vector<double> centre_mm, radius_mm, centre_laser_mm, radius_laser_mm;
     const int scenes = quick ? 1 : 6;
     for (int s = 0; s < scenes; ++s) {
       sim::SimCell cell(c.bin, c.frames, c.camera, c.scanner, c.sim);
@@ -270,24 +270,48 @@ int main(int argc, char** argv) {
       in.camera = &cam;
       in.T_B_C = c.camera.view_pose.pose() * c.frames.T_E_C.pose();
       const auto out = perception::perceive(in, c.perception);
+      perception::PerceptionInput laser_only = in;
+      laser_only.image = {};
+      laser_only.camera = nullptr;
+      const auto out_laser = perception::perceive(laser_only, c.perception);
       const auto& objs = cell.world().objects();
       for (std::size_t i = 0; i < objs.size(); ++i) {
         const Eigen::Vector3d axis = objs[i].axis();
         if (std::abs(axis.z()) < 0.9 || scan.hits_per_object[i] < 50) continue;  // standing and seen
         ++visible;
         const Eigen::Vector3d top = objs[i].T_B_O * Eigen::Vector3d(0, 0, (axis.z() > 0 ? 1 : -1) * objs[i].length / 2);
-        double best = 1e9;
-        for (const auto& d : out.detections)
-          if (d.kind == perception::DetectionKind::TopFace) best = std::min(best, (d.centroid - top).norm());
-        if (best < 0.008) {
+        auto nearest = [&](const perception::PerceptionOutput& o) -> const perception::Detection* {
+          const perception::Detection* best = nullptr;
+          double bd = 0.008;
+          for (const auto& d : o.detections)
+            if (d.kind == perception::DetectionKind::TopFace && (d.centroid - top).norm() < bd) {
+              bd = (d.centroid - top).norm();
+              best = &d;
+            }
+          return best;
+        };
+        if (const auto* d = nearest(out)) {
           ++detected;
-          centre_mm.push_back(best * 1e3);
+          centre_mm.push_back((d->centroid - top).norm() * 1e3);
+          radius_mm.push_back(std::abs(d->radius_m - objs[i].radius) * 1e3);
+        }
+        if (const auto* d = nearest(out_laser)) {
+          ++detected_laser;
+          centre_laser_mm.push_back((d->centroid - top).norm() * 1e3);
+          radius_laser_mm.push_back(std::abs(d->radius_m - objs[i].radius) * 1e3);
+          from_rim += d->radius_from_rim ? 1 : 0;
         }
       }
     }
     j["standing"] = {{"detection_rate", visible ? static_cast<double>(detected) / visible : 0.0},
                      {"centre_mm", io::median(centre_mm)},
+                     {"radius_err_mm", io::median(radius_mm)},
                      {"visible", visible}};
+    j["standing_laser_only"] = {{"detection_rate", visible ? static_cast<double>(detected_laser) / visible : 0.0},
+                                {"centre_mm", io::median(centre_laser_mm)},
+                                {"radius_err_mm", io::median(radius_laser_mm)},
+                                {"from_rim", detected_laser ? static_cast<double>(from_rim) / detected_laser : 0.0},
+                                {"visible", visible}};
   }
   // Other sensors through the same configuration.
   {

@@ -1,7 +1,9 @@
 #include "perception/pipeline.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
+#include <random>
 #include <unordered_map>
 #include <cmath>
 
@@ -57,43 +59,65 @@ FitQuality cylinderQuality(const Cloud& patch, const CylinderFit& fit, const Pat
   return q;
 }
 
-// Share of the points around a planar patch (within `ring` of it in its plane) that continue
-// its plane (within `band` of it): a standing object's top face drops away at its rim, a piece
-// of a table or of a larger face does not.
-double coplanarRingShare(const Cloud& cloud, const std::vector<int>& patch_idx, const PatchPca& pca, double band,
-                         double ring) {
-  if (patch_idx.empty()) return 0;
+// What lies around a planar patch (the points within `ring` of it in its plane): the share
+// that continues its plane (within `band`), and per angular sector about the patch's centre the
+// patch's outermost point and whether the surface beyond it drops away (lower points, none
+// higher: a true edge of the face), is covered (higher points: an occluder) or is not seen.
+constexpr int kRimSectors = 72;
+struct RimSurvey {
+  double coplanar_share = 0;
+  Eigen::Vector3d e1{1, 0, 0}, e2{0, 1, 0};  ///< in-plane axes about pca.mean
+  std::array<Eigen::Vector2d, kRimSectors> outer{};
+  std::array<double, kRimSectors> outer_r{};
+  std::array<bool, kRimSectors> lower{}, higher{};
+};
+
+int sectorOf(const Eigen::Vector2d& q) {
+  const double a = std::atan2(q.y(), q.x()) + kPi;
+  return std::min(kRimSectors - 1, static_cast<int>(a / (2 * kPi) * kRimSectors));
+}
+
+RimSurvey surveyRim(const Cloud& cloud, const std::vector<int>& patch_idx, const PatchPca& pca, double band,
+                    double ring) {
+  RimSurvey out;
+  out.outer_r.fill(-1.0);
+  if (patch_idx.empty()) return out;
   const Eigen::Vector3d n = pca.normal;
-  const Eigen::Vector3d e1 = n.unitOrthogonal(), e2 = n.cross(e1);
+  out.e1 = n.unitOrthogonal();
+  out.e2 = n.cross(out.e1);
+  const auto inPlane = [&](const Eigen::Vector3f& p) {
+    const Eigen::Vector3d d = p.cast<double>() - pca.mean;
+    return std::pair{Eigen::Vector2d(d.dot(out.e1), d.dot(out.e2)), d.dot(n)};
+  };
   // The patch's points on a 2-D grid of cell `ring` in its plane.
   std::unordered_map<uint64_t, std::vector<Eigen::Vector2d>> grid;
-  const auto cell = [&](const Eigen::Vector2d& q) {
-    const auto ix = static_cast<int64_t>(std::floor(q.x() / ring)), iy = static_cast<int64_t>(std::floor(q.y() / ring));
-    return std::pair{ix, iy};
+  const auto key = [&](const Eigen::Vector2d& q, int dx, int dy) {
+    const auto ix = static_cast<int64_t>(std::floor(q.x() / ring)) + dx, iy = static_cast<int64_t>(std::floor(q.y() / ring)) + dy;
+    return (static_cast<uint64_t>(ix + (1 << 30)) << 32) | static_cast<uint64_t>(iy + (1 << 30));
   };
-  const auto key = [](int64_t ix, int64_t iy) { return (static_cast<uint64_t>(ix + (1 << 30)) << 32) | static_cast<uint64_t>(iy + (1 << 30)); };
   std::vector<char> in_patch(cloud.size(), 0);
   double rmax = 0;
   for (int i : patch_idx) {
     in_patch[static_cast<std::size_t>(i)] = 1;
-    const Eigen::Vector3d d = cloud.xyz[static_cast<std::size_t>(i)].cast<double>() - pca.mean;
-    const Eigen::Vector2d q(d.dot(e1), d.dot(e2));
+    const Eigen::Vector2d q = inPlane(cloud.xyz[static_cast<std::size_t>(i)]).first;
     rmax = std::max(rmax, q.norm());
-    const auto [ix, iy] = cell(q);
-    grid[key(ix, iy)].push_back(q);
+    grid[key(q, 0, 0)].push_back(q);
+    const int k = sectorOf(q);
+    if (q.norm() > out.outer_r[static_cast<std::size_t>(k)]) {
+      out.outer_r[static_cast<std::size_t>(k)] = q.norm();
+      out.outer[static_cast<std::size_t>(k)] = q;
+    }
   }
   int coplanar = 0, other = 0;
   const double reach = rmax + ring;
   for (std::size_t j = 0; j < cloud.size(); ++j) {
     if (in_patch[j]) continue;
-    const Eigen::Vector3d d = cloud.xyz[j].cast<double>() - pca.mean;
-    const Eigen::Vector2d q(d.dot(e1), d.dot(e2));
+    const auto [q, h] = inPlane(cloud.xyz[j]);
     if (q.squaredNorm() > reach * reach) continue;
-    const auto [ix, iy] = cell(q);
     bool near = false;
-    for (int64_t dx = -1; dx <= 1 && !near; ++dx) {
-      for (int64_t dy = -1; dy <= 1 && !near; ++dy) {
-        const auto it = grid.find(key(ix + dx, iy + dy));
+    for (int dx = -1; dx <= 1 && !near; ++dx) {
+      for (int dy = -1; dy <= 1 && !near; ++dy) {
+        const auto it = grid.find(key(q, dx, dy));
         if (it == grid.end()) continue;
         for (const auto& p : it->second)
           if ((p - q).squaredNorm() < ring * ring) {
@@ -103,10 +127,89 @@ double coplanarRingShare(const Cloud& cloud, const std::vector<int>& patch_idx, 
       }
     }
     if (!near) continue;
-    if (std::abs(d.dot(n)) < band) ++coplanar;
-    else ++other;
+    const auto k = static_cast<std::size_t>(sectorOf(q));
+    if (std::abs(h) < band) {
+      ++coplanar;
+    } else {
+      ++other;
+      if (q.norm() > out.outer_r[k]) (h < 0 ? out.lower : out.higher)[k] = true;
+    }
   }
-  return coplanar + other > 0 ? static_cast<double>(coplanar) / (coplanar + other) : 0.0;
+  out.coplanar_share = coplanar + other > 0 ? static_cast<double>(coplanar) / (coplanar + other) : 0.0;
+  return out;
+}
+
+struct RimCircle {
+  Eigen::Vector2d centre{0, 0};
+  double radius = 0;
+  double coverage = 0;  ///< share of the sectors whose edge is a true edge of the face
+  int points = 0;
+};
+
+// Least-squares circle x^2 + y^2 + D x + E y + F = 0 through the used points.
+bool kasaCircle(const std::vector<Eigen::Vector2d>& pts, const std::vector<char>& use, Eigen::Vector2d& centre, double& radius) {
+  Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d bvec = Eigen::Vector3d::Zero();
+  int m = 0;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    if (!use[i]) continue;
+    const Eigen::Vector3d row(pts[i].x(), pts[i].y(), 1.0);
+    A += row * row.transpose();
+    bvec -= row * pts[i].squaredNorm();
+    ++m;
+  }
+  if (m < 3) return false;
+  const Eigen::Vector3d sol = A.ldlt().solve(bvec);
+  centre = Eigen::Vector2d(-sol(0) / 2, -sol(1) / 2);
+  const double r2 = centre.squaredNorm() - sol(2);
+  if (!(r2 > 0) || !std::isfinite(r2)) return false;
+  radius = std::sqrt(r2);
+  return true;
+}
+
+// The face's circle from its rim: the outermost patch point of every sector that nothing
+// higher covers (a true edge, or no data beyond: the floor is cropped away), fitted robustly
+// (seeded three-point samples, the most points within `tol`; a cut chord or a stray point does
+// not pull it), then by least squares on those points. `bias` is added to the radius: the
+// outermost voxel centroids lie inside the true rim.
+std::optional<RimCircle> fitRim(const RimSurvey& r, double tol, double bias, int min_points) {
+  std::vector<Eigen::Vector2d> pts;
+  for (std::size_t k = 0; k < static_cast<std::size_t>(kRimSectors); ++k)
+    if (r.outer_r[k] > 0 && !r.higher[k]) pts.push_back(r.outer[k]);
+  if (static_cast<int>(pts.size()) < min_points) return std::nullopt;
+  std::mt19937_64 rng(pts.size());
+  std::uniform_int_distribution<std::size_t> pick(0, pts.size() - 1);
+  std::vector<char> use(pts.size(), 0), best(pts.size(), 0);
+  int best_n = 0;
+  for (int t = 0; t < 200; ++t) {
+    const std::size_t i = pick(rng), j = pick(rng), k = pick(rng);
+    if (i == j || j == k || i == k) continue;
+    std::fill(use.begin(), use.end(), 0);
+    use[i] = use[j] = use[k] = 1;
+    Eigen::Vector2d c;
+    double rad = 0;
+    if (!kasaCircle(pts, use, c, rad)) continue;
+    int n = 0;
+    for (std::size_t q = 0; q < pts.size(); ++q) {
+      use[q] = std::abs((pts[q] - c).norm() - rad) < tol;
+      n += use[q];
+    }
+    if (n > best_n) {
+      best_n = n;
+      best = use;
+    }
+  }
+  if (best_n < min_points) return std::nullopt;
+  RimCircle c;
+  if (!kasaCircle(pts, best, c.centre, c.radius)) return std::nullopt;
+  c.points = best_n;
+  c.radius += bias;
+  // Coverage: the sectors about the fitted centre that hold a point on the circle.
+  std::array<bool, kRimSectors> seen{};
+  for (std::size_t i = 0; i < pts.size(); ++i)
+    if (best[i]) seen[static_cast<std::size_t>(sectorOf(pts[i] - c.centre))] = true;
+  c.coverage = static_cast<double>(std::count(seen.begin(), seen.end(), true)) / kRimSectors;
+  return c;
 }
 
 }  // namespace
@@ -124,14 +227,24 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     if (pca.normal.dot(to_view) < std::cos(deg2rad(cfg.top_face.max_tilt_deg))) return std::nullopt;
     // A piece of a larger plane (a table, a bin floor, a big face split by noise) is no top face.
     const double band = std::max(cfg.top_face.rim_drop_per_noise * cfg.quality.noise_m, cfg.top_face.rim_drop_per_voxel * cfg.voxel_m);
-    if (coplanarRingShare(cloud, patch_idx, pca, band, cfg.top_face.ring_per_voxel * cfg.voxel_m) > cfg.top_face.max_coplanar_ring)
-      return std::nullopt;
+    const RimSurvey rim = surveyRim(cloud, patch_idx, pca, band, cfg.top_face.ring_per_voxel * cfg.voxel_m);
+    if (rim.coplanar_share > cfg.top_face.max_coplanar_ring) return std::nullopt;
     d.kind = DetectionKind::TopFace;
     d.axis = pca.normal;
     d.approach_normal = pca.normal;
     d.centroid = pca.mean;
     d.radius_m = radiusPrior(pca, cfg.top_face);
     d.patch_size_m = topFacePatchSize(pca);
+    // From the laser alone: the circle through the face's true edges (where it drops away).
+    const auto circle = fitRim(rim, cfg.top_face.rim_tolerance_per_voxel * cfg.voxel_m,
+                               cfg.top_face.rim_bias_per_voxel * cfg.voxel_m, cfg.top_face.rim_min_points);
+    if (circle && circle->coverage >= cfg.top_face.rim_min_coverage &&
+        std::abs(circle->radius - d.radius_m) < 0.5 * d.radius_m + 2 * cfg.voxel_m) {
+      d.centroid = pca.mean + circle->centre.x() * rim.e1 + circle->centre.y() * rim.e2;
+      d.radius_m = circle->radius;
+      d.quality.arc_deg = 360.0 * circle->coverage;
+      d.radius_from_rim = true;
+    }
     if (in.camera && !in.image.empty()) {
       const auto tf = detectTopFace(patch, pca, in.image, *in.camera, in.T_B_C, cfg.top_face);
       if (tf) {

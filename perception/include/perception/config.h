@@ -85,6 +85,13 @@ struct TopFaceConfig {
   double ring_per_voxel = 2.5;
   double rim_drop_per_noise = 4.0;
   double rim_drop_per_voxel = 1.5;
+  /// The face's circle from the laser alone, through the rim points where the surface drops
+  /// away (not where a neighbour covers it or nothing is seen): used when at least
+  /// rim_min_points sectors (of 72) give such points, covering rim_min_coverage of the circle.
+  int rim_min_points = 8;
+  double rim_min_coverage = 0.25;
+  double rim_tolerance_per_voxel = 1.0;  ///< rim points off the circle by more are left out
+  double rim_bias_per_voxel = 0.85;      ///< added to the radius: outermost voxel centroids lie inside the rim
   template <class V>
   void visit(V& v) {
     v("max_tilt_deg", max_tilt_deg, 0.0, 90.0);
@@ -92,6 +99,10 @@ struct TopFaceConfig {
     v("ring_per_voxel", ring_per_voxel, 0.5, 20.0);
     v("rim_drop_per_noise", rim_drop_per_noise, 0.5, 50.0);
     v("rim_drop_per_voxel", rim_drop_per_voxel, 0.1, 50.0);
+    v("rim_min_points", rim_min_points, 3, 72);
+    v("rim_min_coverage", rim_min_coverage, 0.0, 1.0);
+    v("rim_tolerance_per_voxel", rim_tolerance_per_voxel, 0.1, 20.0);
+    v("rim_bias_per_voxel", rim_bias_per_voxel, -5.0, 5.0);
     v("prior_slope", prior_slope, 0.0, 10.0);
     v("prior_intercept", prior_intercept, -1.0, 1.0);
     v("prior_tolerance", prior_tolerance, 0.01, 1.0);
