@@ -351,52 +351,59 @@ TEST_CASE("Scale: the rows' noise measure follows the true noise over two decade
   }
   OrganizedCloud flat;
   flat.resize(1, 5000);
-  CHECK(std::isnan(organizedNoise(flat, nullptr, crop)));  // unorganized: not measured here
+  CHECK(organizedNoise(flat, nullptr, crop) == 0.0);  // unorganized: not measured here
 }
 
 TEST_CASE("Scale: auto keeps the configured scales for the cell's scanner and enlarges them for sparser or noisier clouds") {
   PerceptionConfig cfg;
-  ScaleChoice laser;
+  Scale laser;
   laser.spacing_m = 0.0008;
   laser.noise_m = 0.00012;
   CHECK(autoVoxel(laser, cfg) == Approx(cfg.voxel_m));
-  const ScaleChoice l = scalesAt(laser, autoVoxel(laser, cfg), cfg);
+  const Scale l = scalesAt(laser, autoVoxel(laser, cfg), cfg);
   CHECK(l.normal_radius_m == Approx(cfg.normal_radius_m));
   CHECK(l.inlier_m == Approx(cfg.estimator.inlier_m));
-  CHECK(l.min_size_factor == Approx(1.0));
-  ScaleChoice stereo;
+  CHECK(l.region_min_size == cfg.region().min_size);
+  Scale stereo;
   stereo.spacing_m = 0.0015;
   stereo.noise_m = 0.0014;
   const double v = autoVoxel(stereo, cfg);
   CHECK(v == Approx(2.5 * 0.0014));
-  const ScaleChoice s = scalesAt(stereo, v, cfg);
+  const Scale s = scalesAt(stereo, v, cfg);
   CHECK(s.normal_radius_m >= 6 * 0.0014 - 1e-12);
   CHECK(s.inlier_m == Approx(3 * 0.0014));
-  CHECK(s.min_size_factor < 1.0);
-  ScaleChoice sparse;
+  CHECK(s.region_min_size < cfg.region().min_size);
+  Scale sparse;
   sparse.spacing_m = 0.006;
   CHECK(autoVoxel(sparse, cfg) == Approx(0.006));
   sparse.spacing_m = 0.05;
   CHECK(autoVoxel(sparse, cfg) == Approx(cfg.scale_rule.max_voxel_m));  // never coarser than the cap
+  Scale garbage;  // a cloud of kilometre-sized noise
+  garbage.spacing_m = 1e3;
+  garbage.noise_m = 1e28;
+  CHECK(autoVoxel(garbage, cfg) == Approx(cfg.scale_rule.max_voxel_m));
+  CHECK(scalesAt(garbage, cfg.scale_rule.max_voxel_m, cfg).inlier_m < 0.05);
   // Property over seeded random measures: never finer than configured, never above the cap,
   // monotone in the noise.
   Rng rng(11);
   for (int i = 0; i < 2000; ++i) {
-    ScaleChoice m;
+    Scale m;
     m.spacing_m = rng.uniform(0.0001, 0.02);
     m.noise_m = rng.uniform(0.00001, 0.005);
     const double a = autoVoxel(m, cfg);
     CHECK(a >= cfg.voxel_m);
     CHECK(a <= std::max(cfg.voxel_m, cfg.scale_rule.max_voxel_m) + 1e-12);
-    ScaleChoice noisier = m;
+    Scale noisier = m;
     noisier.noise_m *= 1.5;
     CHECK(autoVoxel(noisier, cfg) >= a);
-    const ScaleChoice sc = scalesAt(m, a, cfg);
+    const Scale sc = scalesAt(m, a, cfg);
     CHECK(sc.inlier_m >= cfg.estimator.inlier_m);
     CHECK(sc.normal_radius_m >= cfg.normal_radius_m);
+    // Bounded by the cap whatever the noise: at most what max_voxel_m allows.
+    CHECK(sc.inlier_m <= std::max(cfg.estimator.inlier_m, cfg.scale_rule.inlier_per_noise * cfg.scale_rule.max_voxel_m / cfg.scale_rule.voxel_per_noise) + 1e-12);
   }
   cfg.scale = "fixed";
-  const ScaleChoice f = scalesAt(stereo, cfg.voxel_m, cfg);
+  const Scale f = scalesAt(stereo, cfg.voxel_m, cfg);
   CHECK_FALSE(f.automatic);
   CHECK(f.inlier_m == Approx(cfg.estimator.inlier_m));
   CHECK(f.normal_radius_m == Approx(cfg.normal_radius_m));
@@ -475,4 +482,55 @@ TEST_CASE("A piece of a large plane is no top face") {
   int graspable = 0;
   for (const auto& d : out.detections) graspable += d.graspable ? 1 : 0;
   CHECK(graspable == 0);
+}
+
+TEST_CASE("Scale: an unorganized cloud's noise comes from the voxels' off-plane spread") {
+  CropConfig crop;
+  for (const double sigma : {0.0001, 0.0003}) {
+    CAPTURE(sigma);
+    OrganizedCloud grid = noisyPlane(0.0003, sigma, 9, 300);
+    OrganizedCloud flat;  // the same points with no rows
+    flat.resize(1, grid.rows * grid.cols);
+    flat.xyz = grid.xyz;
+    VoxelStats st;
+    st.want_residuals = true;
+    cropAndVoxelize(flat, nullptr, crop, 0.002, &st);
+    const Scale m = measureScale(st);
+    CHECK(m.noise_m == Approx(sigma).epsilon(0.35));
+    CHECK(m.spacing_m == Approx(0.0003).epsilon(0.35));
+  }
+}
+
+TEST_CASE("Perception takes clouds with NaN, infinite and absurd coordinates without harm") {
+  // A pellet-sized lying cylinder patch among points at +-inf, NaN and +-1e30 (float range):
+  // the absurd points are no points (or land in far voxels) and the object is still found.
+  PerceptionConfig cfg;
+  for (const char* mode : {"auto", "fixed"}) {
+    CAPTURE(mode);
+    cfg.scale = mode;
+    Rng rng(17);
+    std::vector<Eigen::Vector3f> pts;
+    for (double x = -0.03; x <= 0.03; x += 0.0004)
+      for (double a = -1.2; a <= 1.2; a += 0.02)
+        pts.emplace_back(Eigen::Vector3d(x, 0.012 * std::sin(a), 0.012 * std::cos(a) + rng.normal(0, 0.0001)).cast<float>());
+    const float inf = std::numeric_limits<float>::infinity(), nan = std::numeric_limits<float>::quiet_NaN();
+    const float absurd[] = {inf, -inf, nan, 1e30f, -1e30f, 3.4e38f};
+    for (int i = 0; i < 3000; ++i)
+      pts.emplace_back(absurd[rng.engine()() % 6], absurd[rng.engine()() % 6], static_cast<float>(rng.uniform(-1e30, 1e30)));
+    OrganizedCloud oc;
+    oc.resize(1, static_cast<int>(pts.size()));
+    oc.xyz = pts;
+    PerceptionInput in;
+    in.cloud = &oc;
+    in.viewpoint = Eigen::Vector3f(0, 0, 1);
+    const auto out = perceive(in, cfg);
+    CHECK(std::isfinite(out.scale.voxel_m));
+    CHECK(out.scale.voxel_m <= std::max(cfg.voxel_m, cfg.scale_rule.max_voxel_m));
+    bool found = false;
+    for (const auto& d : out.detections) {
+      CHECK(d.centroid.allFinite());
+      if (d.kind == DetectionKind::Cylinder && std::abs(d.radius_m - 0.012) < 0.001) found = true;
+    }
+    CHECK(found);
+  }
 }

@@ -135,7 +135,6 @@ void depthSensorScenes(const CellConfig& cfg, uint64_t seed, int scenes, bool ve
     const auto out = perception::perceive(in, cfg.perception);
     st.scales.push_back({{"distance_m", m.distance_m}, {"noise_mm", m.noise_m * 1e3}, {"voxel_mm", out.scale.voxel_m * 1e3},
                          {"spacing_mm", out.scale.spacing_m * 1e3}, {"measured_noise_mm", out.scale.noise_m * 1e3}});
-    const Pose T_S_W = scene.T_W_S.inverse();
     bool found[2] = {false, false};
     for (const auto& d : out.detections) {
       // Detections back in the table frame.
@@ -170,7 +169,6 @@ void depthSensorScenes(const CellConfig& cfg, uint64_t seed, int scenes, bool ve
         st.graspable_ok += ok ? 1 : 0;
       }
     }
-    (void)T_S_W;
     ++st.standing;
     ++st.lying;
     st.standing_found += found[0] ? 1 : 0;

@@ -61,15 +61,15 @@ FitQuality cylinderQuality(const Cloud& patch, const CylinderFit& fit, const Pat
 
 // What lies around a planar patch (the points within `ring` of it in its plane): the share
 // that continues its plane (within `band`), and per angular sector about the patch's centre the
-// patch's outermost point and whether the surface beyond it drops away (lower points, none
-// higher: a true edge of the face), is covered (higher points: an occluder) or is not seen.
+// patch's outermost point and whether something higher lies beyond it (an occluder covers the
+// rim there). Lower points and no points beyond are not told apart: the floor is cropped away.
 constexpr int kRimSectors = 72;
 struct RimSurvey {
   double coplanar_share = 0;
   Eigen::Vector3d e1{1, 0, 0}, e2{0, 1, 0};  ///< in-plane axes about pca.mean
   std::array<Eigen::Vector2d, kRimSectors> outer{};
   std::array<double, kRimSectors> outer_r{};
-  std::array<bool, kRimSectors> lower{}, higher{};
+  std::array<bool, kRimSectors> higher{};  ///< something higher lies beyond the outer point
 };
 
 int sectorOf(const Eigen::Vector2d& q) {
@@ -132,7 +132,7 @@ RimSurvey surveyRim(const Cloud& cloud, const std::vector<int>& patch_idx, const
       ++coplanar;
     } else {
       ++other;
-      if (q.norm() > out.outer_r[k]) (h < 0 ? out.lower : out.higher)[k] = true;
+      if (h > 0 && q.norm() > out.outer_r[k]) out.higher[k] = true;
     }
   }
   out.coplanar_share = coplanar + other > 0 ? static_cast<double>(coplanar) / (coplanar + other) : 0.0;
@@ -142,8 +142,7 @@ RimSurvey surveyRim(const Cloud& cloud, const std::vector<int>& patch_idx, const
 struct RimCircle {
   Eigen::Vector2d centre{0, 0};
   double radius = 0;
-  double coverage = 0;  ///< share of the sectors whose edge is a true edge of the face
-  int points = 0;
+  double coverage = 0;  ///< share of the sectors about the centre that hold a point on the circle
 };
 
 // Least-squares circle x^2 + y^2 + D x + E y + F = 0 through the used points.
@@ -202,7 +201,6 @@ std::optional<RimCircle> fitRim(const RimSurvey& r, double tol, double bias, int
   if (best_n < min_points) return std::nullopt;
   RimCircle c;
   if (!kasaCircle(pts, best, c.centre, c.radius)) return std::nullopt;
-  c.points = best_n;
   c.radius += bias;
   // Coverage: the sectors about the fitted centre that hold a point on the circle.
   std::array<bool, kRimSectors> seen{};
@@ -215,7 +213,7 @@ std::optional<RimCircle> fitRim(const RimSurvey& r, double tol, double bias, int
 }  // namespace
 
 std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>& patch_idx, int patch_index,
-                                     const PerceptionInput& in, const PerceptionConfig& cfg) {
+                                     const PerceptionInput& in, const PerceptionConfig& cfg, const Scale& scale) {
   const Cloud patch = extractPatch(cloud, patch_idx);
   const PatchPca pca = patchPca(patch);
   Detection d;
@@ -226,7 +224,7 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     const Eigen::Vector3d to_view = (in.viewpoint.cast<double>() - pca.mean).normalized();
     if (pca.normal.dot(to_view) < std::cos(deg2rad(cfg.top_face.max_tilt_deg))) return std::nullopt;
     // A piece of a larger plane (a table, a bin floor, a big face split by noise) is no top face.
-    const double band = std::max(cfg.top_face.rim_drop_per_noise * cfg.quality.noise_m, cfg.top_face.rim_drop_per_voxel * cfg.voxel_m);
+    const double band = std::max(cfg.top_face.rim_drop_per_noise * scale.noise_m, cfg.top_face.rim_drop_per_voxel * cfg.voxel_m);
     const RimSurvey rim = surveyRim(cloud, patch_idx, pca, band, cfg.top_face.ring_per_voxel * cfg.voxel_m);
     if (rim.coplanar_share > cfg.top_face.max_coplanar_ring) return std::nullopt;
     d.kind = DetectionKind::TopFace;
@@ -235,7 +233,8 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     d.centroid = pca.mean;
     d.radius_m = radiusPrior(pca, cfg.top_face);
     d.patch_size_m = topFacePatchSize(pca);
-    // From the laser alone: the circle through the face's true edges (where it drops away).
+    // From the laser alone: the circle through the rim where nothing covers it, taken when its
+    // radius is not far from the patch-size prior (a fit to a few stray sectors is not).
     const auto circle = fitRim(rim, cfg.top_face.rim_tolerance_per_voxel * cfg.voxel_m,
                                cfg.top_face.rim_bias_per_voxel * cfg.voxel_m, cfg.top_face.rim_min_points);
     if (circle && circle->coverage >= cfg.top_face.rim_min_coverage &&
@@ -295,7 +294,7 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     const char* why = nullptr;
     if (d.quality.inlier_ratio < q.min_inlier_ratio) why = "few inliers";
     else if (d.quality.arc_deg < q.min_arc_deg) why = "arc too short for its radius";
-    else if (d.quality.plane_rms_m < q.flat_ratio * std::max(d.quality.rms_m, q.noise_m)) why = "flat, not a cylinder";
+    else if (d.quality.plane_rms_m < q.flat_ratio * std::max(d.quality.rms_m, scale.noise_m)) why = "flat, not a cylinder";
     if (why) {
       d.graspable = false;
       d.refusal = why;
@@ -322,43 +321,33 @@ PerceptionConfig scaledConfig(const PerceptionConfig& base, const Scale& scale) 
   cfg.estimator.inlier_m = scale.inlier_m;
   RegionConfig& r = cfg.region_profile == "pellets" ? cfg.pellets : cfg.general;
   r.min_size = scale.region_min_size;
-  cfg.quality.noise_m = scale.noise_m;
   return cfg;
 }
 
 namespace {
 
 // Crop and voxelize at the configured voxel; with scale "auto", measure the cloud there and,
-// when it is sparser or noisier than that voxel suits, do it again at the voxel it asks for
-// (at most twice more: the measure of a sparse cloud is better at the coarser voxel).
+// when it is sparser or noisier than that voxel suits, do it again at the voxel it asks for.
 Cloud preprocessAtScale(const PerceptionInput& in, const PerceptionConfig& cfg, Scale& scale) {
-  const bool automatic = cfg.scale == "auto";
-  VoxelStats st;
-  double v = cfg.voxel_m;
-  Cloud all = cropAndVoxelize(*in.cloud, in.bin, cfg.crop, v, automatic ? &st : nullptr);
-  ScaleChoice measured;
-  if (automatic) {
-    measured = measureScale(st);
-    // An organized cloud's rows give the noise directly; the voxels' off-plane spread is the
-    // measure for unorganized clouds (it saturates once the noise nears a quarter voxel).
-    const double row_noise = organizedNoise(*in.cloud, in.bin, cfg.crop);
-    if (std::isfinite(row_noise)) measured.noise_m = row_noise;
-    const double want = autoVoxel(measured, cfg);
-    if (want > 1.2 * v) {
-      v = want;
-      all = cropAndVoxelize(*in.cloud, in.bin, cfg.crop, v);
-    }
+  if (cfg.scale != "auto") {
+    scale = scalesAt(Scale{}, cfg.voxel_m, cfg);
+    return cropAndVoxelize(*in.cloud, in.bin, cfg.crop, cfg.voxel_m);
   }
-  const ScaleChoice c = scalesAt(measured, v, cfg);
-  scale.automatic = c.automatic;
-  scale.spacing_m = c.spacing_m;
-  scale.noise_m = std::isfinite(c.noise_m) ? c.noise_m : 0.0;
-  scale.voxel_m = c.voxel_m;
-  scale.normal_radius_m = c.normal_radius_m;
-  scale.region_radius_m = c.region_radius_m;
-  scale.inlier_m = c.inlier_m;
-  scale.region_min_size = std::max(10, static_cast<int>(std::lround(cfg.region().min_size * c.min_size_factor)));
-  if (!automatic) scale.region_min_size = cfg.region().min_size;
+  // An organized cloud's rows give the noise directly; the voxels' off-plane spread is the
+  // measure for unorganized clouds (it saturates once the noise nears a quarter voxel).
+  const double row_noise = organizedNoise(*in.cloud, in.bin, cfg.crop);
+  VoxelStats st;
+  st.want_residuals = row_noise <= 0;
+  Cloud all = cropAndVoxelize(*in.cloud, in.bin, cfg.crop, cfg.voxel_m, &st);
+  Scale measured = measureScale(st);
+  if (row_noise > 0) measured.noise_m = row_noise;
+  double v = cfg.voxel_m;
+  const double want = autoVoxel(measured, cfg);
+  if (want > 1.2 * v) {
+    v = want;
+    all = cropAndVoxelize(*in.cloud, in.bin, cfg.crop, v);
+  }
+  scale = scalesAt(measured, v, cfg);
   return all;
 }
 
@@ -401,7 +390,7 @@ void fitPatches(PerceptionOutput& out, const PerceptionInput& in, const Percepti
   const PerceptionConfig cfg = scaledConfig(base, out.scale);
   out.detections.clear();
   for (std::size_t p = 0; p < out.patches.size(); ++p) {
-    if (auto d = detectPatch(out.cloud, out.patches[p], static_cast<int>(p), in, cfg)) out.detections.push_back(*d);
+    if (auto d = detectPatch(out.cloud, out.patches[p], static_cast<int>(p), in, cfg, out.scale)) out.detections.push_back(*d);
   }
   timer.lap("fit");
 }

@@ -33,7 +33,8 @@ struct CropBox {
   float hx, hy, zmin, zmax;
 };
 
-bool valid(const Eigen::Vector3f& p) { return !std::isnan(p.x()) && !std::isnan(p.y()) && !std::isnan(p.z()); }
+// NaN is "no point"; an infinite coordinate is no point either.
+bool valid(const Eigen::Vector3f& p) { return p.allFinite(); }
 
 // Open-addressing hash of voxel keys accumulating sums: no sort. It starts small (a scan has
 // far fewer voxels than points) and doubles at half load. With Moments, each voxel also keeps
@@ -96,8 +97,11 @@ class VoxelTable {
     std::conditional_t<Moments, std::array<double, 6>, Empty> sq{};
   };
   uint64_t key(const Eigen::Vector3f& p) const {
+    // Clamped before the cast: a coordinate beyond +-2^20 voxels (kilometres) lands in the
+    // outermost voxel instead of overflowing the integer.
     const auto c = [&](float v) {
-      return static_cast<uint64_t>(static_cast<int64_t>(std::floor(v * inv_)) + (1 << 20)) & 0x1FFFFF;
+      const float f = std::clamp(std::floor(v * inv_), -1048576.0f, 1048575.0f);
+      return static_cast<uint64_t>(static_cast<int64_t>(f) + (1 << 20)) & 0x1FFFFF;
     };
     return (c(p.x()) << 42) | (c(p.y()) << 21) | c(p.z());
   }
@@ -135,7 +139,7 @@ class VoxelTable {
 // Voxel centroids of the accepted points. Two halves are accumulated in parallel and merged;
 // the split is fixed (not the machine's core count), so the output order is the same everywhere.
 template <bool Moments, class Accept>
-Cloud voxelize(const std::vector<Eigen::Vector3f>& pts, double voxel_m, Accept accept, VoxelStats* stats = nullptr) {
+Cloud voxelizeWith(const std::vector<Eigen::Vector3f>& pts, double voxel_m, Accept accept, VoxelStats* stats) {
   const std::size_t tasks = pts.size() < 65536 ? 1 : 2;
   const auto inv = static_cast<float>(1.0 / voxel_m);
   std::vector<VoxelTable<Moments>> tables(tasks, VoxelTable<Moments>(inv, pts.size() / 16 / tasks));
@@ -159,12 +163,19 @@ Cloud voxelize(const std::vector<Eigen::Vector3f>& pts, double voxel_m, Accept a
     stats->voxels = tables[0].voxels();
     std::vector<double> r = tables[0].planeResiduals(8, 4000);
     stats->residual_voxels = r.size();
+    stats->median_residual_m = 0;
     if (!r.empty()) {
       std::nth_element(r.begin(), r.begin() + static_cast<long>(r.size() / 2), r.end());
       stats->median_residual_m = r[r.size() / 2];
     }
   }
   return out;
+}
+
+template <class Accept>
+Cloud voxelize(const std::vector<Eigen::Vector3f>& pts, double voxel_m, Accept accept, VoxelStats* stats = nullptr) {
+  if (stats && stats->want_residuals) return voxelizeWith<true>(pts, voxel_m, accept, stats);
+  return voxelizeWith<false>(pts, voxel_m, accept, stats);
 }
 
 }  // namespace
@@ -195,21 +206,18 @@ Cloud validPoints(const OrganizedCloud& in, std::vector<int>* kept_index) {
 }
 
 Cloud voxelDownsample(const Cloud& in, double voxel_m) {
-  return voxelize<false>(in.xyz, voxel_m, [](const Eigen::Vector3f&) { return true; });
+  return voxelize(in.xyz, voxel_m, valid);
 }
 
 Cloud cropAndVoxelize(const OrganizedCloud& in, const BinGeometry* bin, const CropConfig& cfg, double voxel_m,
                       VoxelStats* stats) {
-  if (!bin) {
-    return stats ? voxelize<true>(in.xyz, voxel_m, valid, stats) : voxelize<false>(in.xyz, voxel_m, valid);
-  }
+  if (!bin) return voxelize(in.xyz, voxel_m, valid, stats);
   const CropBox box(*bin, cfg);
-  const auto inside = [&box](const Eigen::Vector3f& p) { return box.inside(p); };
-  return stats ? voxelize<true>(in.xyz, voxel_m, inside, stats) : voxelize<false>(in.xyz, voxel_m, inside);
+  return voxelize(in.xyz, voxel_m, [&box](const Eigen::Vector3f& p) { return box.inside(p); }, stats);
 }
 
 double organizedNoise(const OrganizedCloud& in, const BinGeometry* bin, const CropConfig& crop) {
-  if (in.rows < 2 || in.cols < 3) return std::numeric_limits<double>::quiet_NaN();
+  if (in.rows < 2 || in.cols < 3) return 0.0;
   std::optional<CropBox> box;
   if (bin) box.emplace(*bin, crop);
   const auto ok = [&](const Eigen::Vector3f& p) { return box ? box->inside(p) : valid(p); };
@@ -231,47 +239,53 @@ double organizedNoise(const OrganizedCloud& in, const BinGeometry* bin, const Cr
       d.push_back(static_cast<double>((a - 2.0f * b + e).norm()));
     }
   }
-  if (d.size() < 1000) return std::numeric_limits<double>::quiet_NaN();
+  if (d.size() < 1000) return 0.0;
   std::nth_element(d.begin(), d.begin() + static_cast<long>(d.size() / 2), d.end());
   // |N(0, 6 sigma^2)| has its median at 0.6745 sqrt(6) sigma.
   return d[d.size() / 2] / (0.6745 * std::sqrt(6.0));
 }
 
-ScaleChoice measureScale(const VoxelStats& st) {
-  ScaleChoice c;
+Scale measureScale(const VoxelStats& st) {
+  Scale m;
   if (st.voxels > 0 && st.points > 0)
-    c.spacing_m = st.voxel_m / std::sqrt(static_cast<double>(st.points) / static_cast<double>(st.voxels));
-  c.noise_m = st.residual_voxels >= 20 ? st.median_residual_m : std::numeric_limits<double>::quiet_NaN();
-  return c;
+    m.spacing_m = st.voxel_m / std::sqrt(static_cast<double>(st.points) / static_cast<double>(st.voxels));
+  m.noise_m = st.residual_voxels >= 20 ? st.median_residual_m : 0.0;
+  return m;
 }
 
-double autoVoxel(const ScaleChoice& measured, const PerceptionConfig& cfg) {
+namespace {
+// The measured noise as far as the scales may follow it: beyond what max_voxel_m allows, the
+// scales stop growing (a garbage cloud does not make a metre-wide inlier band).
+double usableNoise(const Scale& measured, const ScaleRule& r) {
+  return std::min(measured.noise_m, r.max_voxel_m / r.voxel_per_noise);
+}
+}  // namespace
+
+double autoVoxel(const Scale& measured, const PerceptionConfig& cfg) {
   const ScaleRule& r = cfg.scale_rule;
   // The configured scales are the finest used; a sparser or noisier cloud enlarges them.
-  double v = std::max(cfg.voxel_m, r.voxel_per_spacing * measured.spacing_m);
-  if (std::isfinite(measured.noise_m)) v = std::max(v, r.voxel_per_noise * measured.noise_m);
-  return std::min(std::max(v, cfg.voxel_m), std::max(cfg.voxel_m, r.max_voxel_m));
+  const double v = std::max({cfg.voxel_m, r.voxel_per_spacing * measured.spacing_m, r.voxel_per_noise * usableNoise(measured, r)});
+  return std::min(v, std::max(cfg.voxel_m, r.max_voxel_m));
 }
 
-ScaleChoice scalesAt(const ScaleChoice& measured, double voxel_m, const PerceptionConfig& cfg) {
-  ScaleChoice c = measured;
-  c.automatic = cfg.scale == "auto";
-  c.voxel_m = voxel_m;
-  c.normal_radius_m = cfg.normal_radius_m;
-  c.inlier_m = cfg.estimator.inlier_m;
-  c.min_size_factor = 1.0;
-  if (c.automatic) {
+Scale scalesAt(const Scale& measured, double voxel_m, const PerceptionConfig& cfg) {
+  Scale s = measured;
+  s.automatic = cfg.scale == "auto";
+  s.voxel_m = voxel_m;
+  s.normal_radius_m = cfg.normal_radius_m;
+  s.inlier_m = cfg.estimator.inlier_m;
+  s.region_min_size = cfg.region().min_size;
+  if (s.automatic) {
     const ScaleRule& r = cfg.scale_rule;
     const double grow = voxel_m / cfg.voxel_m;
-    c.normal_radius_m = cfg.normal_radius_m * grow;
-    if (std::isfinite(c.noise_m)) {
-      c.normal_radius_m = std::max(c.normal_radius_m, r.normal_radius_per_noise * c.noise_m);
-      c.inlier_m = std::max(c.inlier_m, r.inlier_per_noise * c.noise_m);
-    }
-    c.min_size_factor = 1.0 / (grow * grow);  // the same area in fewer, larger voxels
+    const double noise = usableNoise(measured, r);
+    s.normal_radius_m = std::max(cfg.normal_radius_m * grow, r.normal_radius_per_noise * noise);
+    s.inlier_m = std::max(cfg.estimator.inlier_m, r.inlier_per_noise * noise);
+    // The same area in fewer, larger voxels.
+    s.region_min_size = std::max(10, static_cast<int>(std::lround(cfg.region().min_size / (grow * grow))));
   }
-  c.region_radius_m = 1.8 * c.voxel_m;
-  return c;
+  s.region_radius_m = 1.8 * s.voxel_m;
+  return s;
 }
 
 Cloud removeStatisticalOutliers(const Cloud& in, const OutlierConfig& cfg, double search_radius_m) {

@@ -120,7 +120,6 @@ struct QualityConfig {
   /// Not a cylinder when the patch's plane RMS < this x max(the fit's RMS, the cloud's noise):
   /// the curvature must stand out of the noise, whatever the sensor.
   double flat_ratio = 4.0;
-  double noise_m = 0;             ///< set from the cloud's measured scale (not a setting)
   template <class V>
   void visit(V& v) {
     v("min_inlier_ratio", min_inlier_ratio, 0.0, 1.0);

@@ -12,6 +12,7 @@
 #include "common/geometry.h"
 #include "perception/cloud.h"
 #include "perception/config.h"
+#include "perception/preprocess.h"
 #include "perception/uncertainty.h"
 #include "perception/image.h"
 
@@ -22,7 +23,8 @@ enum class DetectionKind { Cylinder, TopFace };
 /// "cylinder" | "top_face", as the journal, the telemetry and the tools write it.
 inline const char* toString(DetectionKind k) { return k == DetectionKind::Cylinder ? "cylinder" : "top_face"; }
 
-/// How well a fit is supported (cylinders; top faces: inlier_ratio 1 and the rim's coverage).
+/// How well a fit is supported. Cylinders: all four. Top faces: arc_deg is the share of the rim
+/// the laser saw as a circle (0 without a rim fit), the rest 0.
 struct FitQuality {
   double inlier_ratio = 0;  ///< inliers / patch points
   double arc_deg = 0;       ///< visible arc of the section (cylinders) or of the rim (top faces)
@@ -65,15 +67,6 @@ struct PerceptionInput {
   const ScanGeometry* scan = nullptr;  ///< optional: for the analytic pose covariance
 };
 
-/// The scales a cloud was processed at (PerceptionConfig::scale) and what was measured.
-struct Scale {
-  bool automatic = false;
-  double spacing_m = 0;    ///< measured mean point spacing
-  double noise_m = 0;      ///< measured noise (0: not measurable, too sparse)
-  double voxel_m = 0, normal_radius_m = 0, region_radius_m = 0, inlier_m = 0;
-  int region_min_size = 0;
-};
-
 struct PerceptionOutput {
   Scale scale;
   Cloud cloud;  ///< preprocessed points with normals (indices of patches refer to it)
@@ -95,9 +88,9 @@ PerceptionOutput segment(const PerceptionInput& in, const PerceptionConfig& cfg)
 void fitPatches(PerceptionOutput& out, const PerceptionInput& in, const PerceptionConfig& cfg);
 
 /// Fit the detection of one patch. `cfg` is the configuration at the cloud's scale
-/// (scaledConfig). Empty when no model fits.
+/// (scaledConfig(base, scale)); `scale` gives the measured noise. Empty when no model fits.
 std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>& patch, int patch_index,
-                                     const PerceptionInput& in, const PerceptionConfig& cfg);
+                                     const PerceptionInput& in, const PerceptionConfig& cfg, const Scale& scale);
 /// The configuration with the scales of `scale` put in (voxel, normal radius, inlier threshold,
 /// region min_size): what segment() and fitPatches() run with.
 PerceptionConfig scaledConfig(const PerceptionConfig& cfg, const Scale& scale);

@@ -6,7 +6,6 @@
 #include "perception/config.h"
 
 #include <cstddef>
-#include <limits>
 
 namespace cell::perception {
 
@@ -24,38 +23,40 @@ Cloud voxelDownsample(const Cloud& in, double voxel_m);
 
 /// What the voxel pass saw of the cloud's own scale.
 struct VoxelStats {
+  bool want_residuals = false;  ///< in: also measure the off-plane spread (second moments per voxel)
   double voxel_m = 0;
   std::size_t points = 0;   ///< points accepted (inside the crop)
   std::size_t voxels = 0;   ///< occupied voxels
-  double median_residual_m = std::numeric_limits<double>::quiet_NaN();  ///< off-plane spread in a voxel
+  double median_residual_m = 0;     ///< median off-plane spread in a voxel (0: not measured)
   std::size_t residual_voxels = 0;  ///< voxels the median is over (those with >= 8 points)
 };
 
 /// cropToBin (or validPoints when `bin` is null) then voxelDownsample in one pass, without the
-/// intermediate cloud: the same voxels. With `stats`, the pass also measures the cloud's point
-/// spacing (points per voxel) and noise (median off-plane spread of the voxels' points).
+/// intermediate cloud: the same voxels. With `stats`, the pass also counts points and voxels
+/// (the point spacing) and, when asked, the median off-plane spread of the voxels' points.
 Cloud cropAndVoxelize(const OrganizedCloud& in, const BinGeometry* bin, const CropConfig& cfg, double voxel_m,
                       VoxelStats* stats = nullptr);
 
-/// The scales the pipeline runs at (see PerceptionConfig::scale): the configured values, or
-/// with "auto" those enlarged to the cloud's measured spacing and noise.
-struct ScaleChoice {
+/// The scales a cloud is processed at (PerceptionConfig::scale) and what was measured of it.
+struct Scale {
   bool automatic = false;
   double spacing_m = 0;  ///< measured mean point spacing (0: not measured)
-  double noise_m = std::numeric_limits<double>::quiet_NaN();  ///< measured noise (NaN: too few dense voxels)
+  double noise_m = 0;    ///< measured noise (0: not measured or not measurable)
   double voxel_m = 0, normal_radius_m = 0, region_radius_m = 0, inlier_m = 0;
-  double min_size_factor = 1;  ///< region min_size is multiplied by this
+  int region_min_size = 0;
 };
 /// Range noise of an organized cloud (rows of neighbouring points, e.g. laser profiles or image
-/// rows) from second differences along its rows, inside the crop when `bin` is given; NaN for
-/// an unorganized cloud or too few usable neighbours.
+/// rows) from second differences along its rows, inside the crop when `bin` is given; 0 for an
+/// unorganized cloud or too few usable neighbours.
 double organizedNoise(const OrganizedCloud& in, const BinGeometry* bin, const CropConfig& crop);
-/// Spacing and noise from one voxel pass (noise NaN with fewer than 20 voxels of >= 8 points).
-ScaleChoice measureScale(const VoxelStats& stats);
-/// The voxel "auto" asks for, given what was measured (never below the configured one).
-double autoVoxel(const ScaleChoice& measured, const PerceptionConfig& cfg);
-/// Every scale for a cloud voxelized at `voxel_m` (the configured ones with "fixed").
-ScaleChoice scalesAt(const ScaleChoice& measured, double voxel_m, const PerceptionConfig& cfg);
+/// Spacing and noise from one voxel pass (noise 0 with fewer than 20 voxels of >= 8 points).
+Scale measureScale(const VoxelStats& stats);
+/// The voxel "auto" asks for, given what was measured: never below the configured one, never
+/// above scale_rule.max_voxel_m.
+double autoVoxel(const Scale& measured, const PerceptionConfig& cfg);
+/// Every scale for a cloud voxelized at `voxel_m`: the configured ones with "fixed", grown with
+/// the voxel and the measured noise (noise capped at what max_voxel_m allows) with "auto".
+Scale scalesAt(const Scale& measured, double voxel_m, const PerceptionConfig& cfg);
 
 /// Drop points whose mean distance to their k nearest neighbours exceeds
 /// mean + std_mul * sigma over the cloud (neighbours searched within 3 voxels).
