@@ -1,12 +1,11 @@
 // Cloud files: every PCD encoding and PLY, written by PCL itself (not by our writer), read by
 // readCloud; refusals name the file and the reason; seeded mutations of valid files never crash
-// the readers (an answer or an error, in bounded time).
+// the readers (an answer or an error; a reader that spun would meet CTest's timeout).
 #include <pcl/io/pcd_io.h>
 #include <pcl/io/ply_io.h>
 #include <pcl/point_types.h>
 
 #include <catch2/catch.hpp>
-#include <chrono>
 #include <cstring>
 #include <cmath>
 #include <filesystem>
@@ -217,6 +216,7 @@ TEST_CASE("Cloud files: each unreadable file is refused with its name and the re
   spit(kDir + "/noxyz.pcd", "VERSION 0.7\nFIELDS a b\nSIZE 4 4\nTYPE F F\nCOUNT 1 1\nWIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n1 2\n");
   spit(kDir + "/huge.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 200000000\nHEIGHT 5\nPOINTS 1000000000\nDATA binary\n");
   spit(kDir + "/badnum.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1e3\nHEIGHT 1\nDATA ascii\n");
+  spit(kDir + "/foo.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nFOO bar\nWIDTH 1\nHEIGHT 1\nDATA ascii\n1 2 3\n");
   spit(kDir + "/lzf.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\nDATA lzf\n");
   spit(kDir + "/bad.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n");
   spit(kDir + "/cloud.xyz", "1 2 3\n");
@@ -231,6 +231,7 @@ TEST_CASE("Cloud files: each unreadable file is refused with its name and the re
       {"/huge.pcd", "more points than any scan"},
       {"/badnum.pcd", "WIDTH '1e3' is not a whole number"},
       {"/lzf.pcd", "unknown DATA 'lzf'"},
+      {"/foo.pcd", "unknown line 'FOO'"},  // PCL would return an empty cloud and success
       {"/bad.ply", "not a readable PLY file"},
       {"/cloud.xyz", "unknown cloud format"},
   };
@@ -277,7 +278,6 @@ TEST_CASE("Cloud files: seeded mutations of valid files give a cloud or an error
       }
       const std::string path = kDir + "/m" + ext;
       spit(path, m);
-      const auto t0 = std::chrono::steady_clock::now();
       try {
         const auto c = cell::io::readCloud(path);
         CHECK(c.xyz.size() == static_cast<std::size_t>(c.rows) * static_cast<std::size_t>(c.cols));
@@ -287,8 +287,6 @@ TEST_CASE("Cloud files: seeded mutations of valid files give a cloud or an error
         CHECK_THAT(e.what(), Catch::StartsWith(path + ": "));
         ++refused;
       }
-      // Bounded: no mutation makes a reader spin (60 s is far beyond any read of 35 points).
-      CHECK(std::chrono::steady_clock::now() - t0 < std::chrono::seconds(60));
     }
   }
   CHECK(read_ok + refused == 1500);

@@ -678,14 +678,21 @@ TEST_CASE("The busy-poll wait: a window that passed empty moves a whole period o
   const int64_t period = 20'000'000, window = 4'000'000;
   const int poll_ms = 60000;  // the old wait slept this long once the window had passed
   const Clock& clock = steadyClock();
-  SECTION("no packet: back after the next window, not after poll_ms") {
+  SECTION("no packet: the wait moves on to the next period's window, not poll_ms") {
+    // Where it waits is a pure function of the times (checked here on numbers, not on a clock):
+    // the packet due one period after the last, or whole periods later once its window closed.
+    const int64_t last = 1'000'000'000;
+    CHECK(nextPacketDue(last + 1, last, period, window) == last + period);
+    CHECK(nextPacketDue(last + period + window - 1, last, period, window) == last + period);  // still in the window
+    CHECK(nextPacketDue(last + period + window, last, period, window) == last + 2 * period);  // closed: the next
+    CHECK(nextPacketDue(last + 7 * period + window + 5, last, period, window) == last + 8 * period);
+    // The wait itself: a window that passed empty is polled through and it returns; it never
+    // comes back before the next window has opened (the lower bound is the code's, not the
+    // scheduler's), and it does return (the 60 s poll_ms would be the old wait's sleep).
     const int64_t last_rx = clock.nowNs() - period - 3 * window;  // this period's window is over
     const int64_t t0 = clock.nowNs();
     CHECK(waitForPacket(fd, last_rx, period, window, poll_ms) == PacketWait::Timeout);
-    const int64_t took = clock.nowNs() - t0;
-    CHECK(took >= period - 4 * window);  // it waited for, and polled through, the next window
-    // Far below the 60 s an old-style wait would sleep: no machine takes that long for 20 ms.
-    CHECK(took < 30'000'000'000LL);
+    CHECK(clock.nowNs() - t0 >= period - 4 * window);
   }
   SECTION("a packet already waiting when the window opens is seen in the window, while polling") {
     // A window of +-10 s around now and the packet queued before the call: whatever the

@@ -199,9 +199,16 @@ TEST_CASE("The shipped config finds cylinders in a laser bin scan and in a milli
     CHECK(graspable >= 2);
     CHECK(graspable_ok == graspable);
     // The same cloud at the fixed laser scales: what a user of another sensor met before.
+    // Auto grew the scales from the configured ones (at least the inlier band, for 1.5 mm noise);
+    // fixed runs exactly at the configured ones.
+    CHECK(j["scale"]["inlier_m"].get<double>() > 0.0008);
     const Run fixed = run(kBin + "/cell-perceive --config config/cell.yaml --set perception.scale=fixed --no-crop --cloud " + pcd + " --json -");
     REQUIRE(fixed.status == 0);
-    CHECK(nlohmann::json::parse(fixed.out)["scale"]["mode"] == "fixed");
+    const auto jf = nlohmann::json::parse(fixed.out);
+    CHECK(jf["scale"]["mode"] == "fixed");
+    CHECK(jf["scale"]["voxel_m"].get<double>() == Approx(0.002));
+    CHECK(jf["scale"]["normal_radius_m"].get<double>() == Approx(0.005));
+    CHECK(jf["scale"]["inlier_m"].get<double>() == Approx(0.0008));
   }
 }
 

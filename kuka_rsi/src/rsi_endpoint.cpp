@@ -200,6 +200,12 @@ void RsiEndpoint::publishState() noexcept {
   state_.store(e);
 }
 
+int64_t nextPacketDue(int64_t now_ns, int64_t last_rx_ns, int64_t period_ns, int64_t window_ns) noexcept {
+  int64_t due = last_rx_ns + period_ns;
+  if (period_ns > 0 && now_ns >= due + window_ns) due += ((now_ns - due - window_ns) / period_ns + 1) * period_ns;
+  return due;
+}
+
 PacketWait waitForPacket(int fd, int64_t last_rx_ns, int64_t period_ns, int64_t window_ns, int poll_ms,
                          int64_t wake_ns) noexcept {
   pollfd pfd{fd, POLLIN, 0};
@@ -208,11 +214,10 @@ PacketWait waitForPacket(int fd, int64_t last_rx_ns, int64_t period_ns, int64_t 
   int64_t max_sleep = static_cast<int64_t>(poll_ms) * 1'000'000;
   if (wake_ns > 0) max_sleep = std::max<int64_t>(0, std::min(max_sleep, wake_ns - now));
   if (window_ns > 0 && last_rx_ns != 0) {
-    int64_t due = last_rx_ns + period_ns;
-    // Past that window (the packet came late, or another thread took it): the robot's next is
-    // due whole periods on. Sleeping in poll() instead would not wake for packets that another
-    // thread drains first, and would miss the windows until its timeout.
-    if (now >= due + window_ns) due += ((now - due - window_ns) / period_ns + 1) * period_ns;
+    // Past the expected packet's window (it came late, or another thread took it), the robot's
+    // next is due whole periods on. Sleeping in poll() instead would not wake for packets that
+    // another thread drains first, and would miss the windows until its timeout.
+    const int64_t due = nextPacketDue(now, last_rx_ns, period_ns, window_ns);
     if (now < due - window_ns) {
       const int64_t sleep = std::min(due - window_ns - now, max_sleep);
       const timespec ts{static_cast<time_t>(sleep / 1'000'000'000), static_cast<long>(sleep % 1'000'000'000)};

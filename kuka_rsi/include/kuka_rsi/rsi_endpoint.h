@@ -112,6 +112,11 @@ enum class PacketWait { Timeout, Readable, ReadableInWindow };
 PacketWait waitForPacket(int fd, int64_t last_rx_ns, int64_t period_ns, int64_t window_ns, int poll_ms,
                          int64_t wake_ns = 0) noexcept;
 
+/// The time the wait above expects the robot's next packet (steady clock), at `now_ns`: one
+/// period after the last arrival, or, once that packet's window (+-window_ns) has passed, whole
+/// periods later: the first slot whose window has not closed yet.
+int64_t nextPacketDue(int64_t now_ns, int64_t last_rx_ns, int64_t period_ns, int64_t window_ns) noexcept;
+
 /// The robot's schedule, for the wait's window: the slot on it (steady clock) in which the packet
 /// seen at rx_ns was due, given the previous slot anchor_ns (0: none yet). A packet seen while
 /// busy polling is its own time, and so is an early one; one seen after a wake-up but inside the
