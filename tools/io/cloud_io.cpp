@@ -137,6 +137,8 @@ void checkPcdHeader(const std::string& path) {
     else if (key == "HEIGHT") height = whole(key, one());
     else if (key == "POINTS") points = whole(key, one());
     else if (key == "DATA") data = one();
+    // PCL stops reading its header at a line it does not know and returns an empty cloud with
+    // success: such a file is refused here by name instead.
     else if (key != "VERSION" && key != "TYPE" && key != "VIEWPOINT") fail(path, "PCD header: unknown line '" + key + "'");
   }
   if (data.empty()) fail(path, "not a PCD file (no DATA line in its header)");
