@@ -44,6 +44,7 @@ struct Result {
   SimRigCounters rig;
   uint64_t journal_lines;
   bool robot_link_after;
+  double cell_s = 0;  ///< how long the run took on the cell's clock (virtual in lockstep)
 };
 
 Result runCell(const CellConfig& cfg, const std::function<void(SimRig&, CellController&, std::atomic<bool>&)>& during = {}) {
@@ -54,9 +55,11 @@ Result runCell(const CellConfig& cfg, const std::function<void(SimRig&, CellCont
   std::atomic<bool> stop{false};
   std::thread side;
   if (during) side = std::thread([&] { during(rig, ctl, stop); });
+  const int64_t t0 = rig.clock().nowNs();
   const State s = ctl.run(stop);
+  const double cell_s = static_cast<double>(rig.clock().nowNs() - t0) * 1e-9;
   if (side.joinable()) side.join();
-  Result r{s, ctl.stats(), 0, rig.counters(), journal.counters().lines, rig.endpoint().state().link_up};
+  Result r{s, ctl.stats(), 0, rig.counters(), journal.counters().lines, rig.endpoint().state().link_up, cell_s};
   std::lock_guard<std::mutex> lock(rig.cell().mutex());
   r.remaining = rig.cell().world().presentCount();
   return r;
@@ -227,7 +230,6 @@ TEST_CASE("A robot silent for longer than the link timeout mid-motion is a lost 
   // (an hour of virtual time here: minutes of real time).
   CellConfig cfg = testConfig({"rsi.link_timeout_ms=20"});
   cfg.controller.motion_timeout_s = 3600;
-  const auto t0 = std::chrono::steady_clock::now();
   const Result r = runCell(cfg, [&](SimRig& rig, CellController& ctl, std::atomic<bool>&) {
     while (ctl.state() != State::Pick && ctl.state() != State::Fault && ctl.state() != State::Done)
       std::this_thread::sleep_for(std::chrono::milliseconds(1));
@@ -235,7 +237,8 @@ TEST_CASE("A robot silent for longer than the link timeout mid-motion is a lost 
   });
   CHECK(r.state == State::Fault);
   CHECK_THAT(r.stats.fault, Catch::Contains("link lost"));
-  CHECK(std::chrono::steady_clock::now() - t0 < std::chrono::seconds(60));
+  // The link rule ended it, not the motion timeout: on the cell's clock the run is far shorter.
+  CHECK(r.cell_s < cfg.controller.motion_timeout_s / 2);
   for (const auto& j : readJournal(cfg.controller.journal)) CHECK(j.contains("success"));
 }
 

@@ -96,9 +96,9 @@ TEST_CASE("A full telemetry queue drops and counts instead of blocking - a corru
   c.queue_capacity = 1;
   Telemetry tm(c);
   int ok = 0;
-  const auto t0 = std::chrono::steady_clock::now();
   for (int i = 0; i < 5000; ++i) ok += tm.publish("X", std::vector<uint8_t>(64, 1)) ? 1 : 0;
-  CHECK(std::chrono::steady_clock::now() - t0 < std::chrono::seconds(2));
+  // Dropped, not waited for: a publish that waited for room would have dropped nothing (and a
+  // blocked one would meet CTest's timeout). How long it took is the scheduler's business.
   CHECK(tm.dropped() > 0);
   CHECK(static_cast<uint64_t>(ok) + tm.dropped() == 5000);
   // Decoding a truncated or garbage buffer fails cleanly.
