@@ -51,8 +51,8 @@ TEST_CASE("Ray-cylinder intersection matches the analytic distance") {
 
 TEST_CASE("Ray-cone segment and plane intersections") {
   // A frustum from r = 0.04 at z = -0.05 to r = 0.01 at z = 0.05: at z = 0 the radius is 0.025.
-  SimObject b = SimObject::bottle(1, Material::WhiteGlossy, 0.04, 0.1, 0.01, 0.1, 0.0);
-  b.segments = {{-0.05, 0.05, 0.04, 0.01}};
+  SimObject b = SimObject::revolve(1, ObjectKind::Bottle, Material::WhiteGlossy, 0.04,
+                                   {{0, -0.05}, {0.04, -0.05}, {0.01, 0.05}, {0, 0.05}});
   b.T_B_O = Pose::Identity();
   double t;
   Eigen::Vector3d n;
@@ -84,6 +84,73 @@ TEST_CASE("Surface distance is exact for cylinders") {
   CHECK(n.z() == Approx(1.0));
   CHECK(o.surfaceDistance({0.08, 0, 0.14}) == Approx(std::hypot(0.03, 0.04)));
   CHECK(o.surfaceDistance({0.04, 0, 0}) == Approx(-0.01));
+}
+
+TEST_CASE("Real shapes: open tubes, cans with rims, lids and domes, chamfered pellets") {
+  const SimObject tube = SimObject::cylinder(0, ObjectKind::Tube, Material::DarkMatte, 0.02, 0.1, {.wall_m = 0.002});
+  const SimObject can = SimObject::cylinder(1, ObjectKind::Can, Material::Metal, 0.03, 0.1,
+                                            {.rim_bead_m = 0.0006, .lid_recess_m = 0.003, .dome_m = 0.006});
+  const SimObject pellet = SimObject::cylinder(2, ObjectKind::Pellet, Material::DarkMatte, 0.012, 0.05, {.chamfer_m = 0.001});
+  double t;
+  Eigen::Vector3d n;
+  // Down the tube's axis: through the hole, no hit; into the wall's top ring: hit at z = 0.05.
+  CHECK_FALSE(intersectObject(tube, {0, 0, 1}, {0, 0, -1}, 0, 10, t, n));
+  REQUIRE(intersectObject(tube, {0.019, 0, 1}, {0, 0, -1}, 0, 10, t, n));
+  CHECK(t == Approx(0.95).margin(1e-12));
+  // Into the hole at a slant: the inner wall, its normal towards the axis.
+  const Eigen::Vector3d o(0.0, 0, 0.06), d = Eigen::Vector3d(0.018, 0, -0.04).normalized();
+  REQUIRE(intersectObject(tube, o, d, 0, 10, t, n));
+  CHECK((o + t * d).x() == Approx(0.018).margin(1e-9));
+  CHECK(n.x() == Approx(-1.0).margin(1e-9));
+  CHECK(tube.surfaceDistance({0, 0, 0}) == Approx(0.018));  // the middle of the hole is outside
+  CHECK(tube.contains({0.019, 0, 0}));
+  CHECK_FALSE(tube.contains({0.01, 0, 0}));
+  // The can: its lid 3 mm under the rim, the bead stands out 0.6 mm, the bottom is domed.
+  REQUIRE(intersectObject(can, {0, 0, 1}, {0, 0, -1}, 0, 10, t, n));
+  CHECK(t == Approx(1 - 0.047).margin(1e-12));
+  CHECK(n.z() == Approx(1.0));
+  REQUIRE(intersectObject(can, {-1, 0, 0.0485}, {1, 0, 0}, 0, 10, t, n));
+  CHECK(t == Approx(1 - 0.0306).margin(1e-9));
+  REQUIRE(intersectObject(can, {-1, 0, 0}, {1, 0, 0}, 0, 10, t, n));
+  CHECK(t == Approx(1 - 0.03).margin(1e-12));
+  // The dome: 6 mm above the bottom rim at the axis, falling to the rim (inset 1.8 mm).
+  REQUIRE(intersectObject(can, {0.0141, 0, -1}, {0, 0, 1}, 0, 10, t, n));
+  CHECK(t == Approx(1 - 0.047).margin(1e-9));
+  CHECK(n.z() < -0.9);
+  CHECK(can.boundingRadius() == Approx(std::hypot(0.03, 0.05)));  // the rim's top corner
+  // The pellet's chamfer: a 45-degree ring between r - c and r.
+  REQUIRE(intersectObject(pellet, {0.0115, 0, 1}, {0, 0, -1}, 0, 10, t, n));
+  CHECK(t == Approx(1 - 0.0245).margin(1e-12));
+  CHECK(n.z() == Approx(std::sqrt(0.5)).margin(1e-9));
+  CHECK(n.x() == Approx(std::sqrt(0.5)).margin(1e-9));
+  // Every shape: seeded random rays agree with a march on contains(), the hit lies on the
+  // surface and both normals agree.
+  Rng rng(11);
+  for (const SimObject* base : {&tube, &can, &pellet}) {
+    SimObject obj = *base;
+    obj.T_B_O.linear() = rotationFromAbc(0.4, -0.9, 0.3);
+    obj.T_B_O.translation() = Eigen::Vector3d(0.01, -0.02, 0.03);
+    int hits = 0;
+    for (int k = 0; k < 300; ++k) {
+      const Eigen::Vector3d from = obj.T_B_O.translation() + 0.3 * Eigen::Vector3d(rng.normal(0, 1), rng.normal(0, 1), rng.normal(0, 1)).normalized();
+      const Eigen::Vector3d target = obj.T_B_O.translation() + Eigen::Vector3d(rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), rng.uniform(-0.05, 0.05));
+      const Eigen::Vector3d dir = (target - from).normalized();
+      const bool hit = intersectObject(obj, from, dir, 0, 10, t, n);
+      double march = 0;
+      while (march < 0.6 && !obj.contains(from + march * dir)) march += 2e-5;
+      if (!hit) {
+        CHECK(march >= 0.6);
+        continue;
+      }
+      ++hits;
+      CHECK(t == Approx(march).margin(4e-5));
+      Eigen::Vector3d n_sd;
+      CHECK(std::abs(obj.surfaceDistance(from + t * dir, &n_sd)) < 1e-9);
+      CHECK(n.dot(dir) <= 1e-9);  // the outward normal faces the ray
+      CHECK(n.dot(n_sd) > 0.7);   // (differs only on an edge)
+    }
+    CHECK(hits > 50);
+  }
 }
 
 TEST_CASE("Scanner: a flat floor gives the analytic range / and occlusion hides points") {

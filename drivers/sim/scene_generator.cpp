@@ -45,14 +45,10 @@ double lowestOffset(const SimObject& o, const Pose& T_bin_O) {
   const double s = std::sqrt(std::max(0.0, 1.0 - a.z() * a.z()));
   double low = 0;
   bool first = true;
-  for (const auto& seg : o.segments) {
-    for (int e = 0; e < 2; ++e) {
-      const double z = e ? seg.z1 : seg.z0;
-      const double r = e ? seg.r1 : seg.r0;
-      const double v = z * a.z() - r * s;
-      low = first ? v : std::min(low, v);
-      first = false;
-    }
+  for (const auto& p : o.outline) {
+    const double v = p.y() * a.z() - p.x() * s;
+    low = first ? v : std::min(low, v);
+    first = false;
   }
   return low;
 }

@@ -12,6 +12,7 @@ SimCell::SimCell(const BinGeometry& bin, const FramesConfig& frames, const Camer
   world_.setObjectAlbedo(Material::DarkMatte, sim.dark_matte.albedo);
   world_.setObjectAlbedo(Material::WhiteGlossy, sim.white_glossy.albedo);
   world_.setObjectAlbedo(Material::Transparent, sim.transparent.albedo);
+  world_.setObjectAlbedo(Material::Metal, sim.metal.albedo);
 }
 
 int SimCell::generate(uint64_t seed) {

@@ -23,6 +23,7 @@ const MaterialConfig& SimScannerModel::material(Material m) const {
     case Material::DarkMatte: return sim_.dark_matte;
     case Material::WhiteGlossy: return sim_.white_glossy;
     case Material::Transparent: return sim_.transparent;
+    case Material::Metal: return sim_.metal;
   }
   return sim_.dark_matte;
 }

@@ -24,90 +24,115 @@ const char* toString(Material m) {
     case Material::DarkMatte: return "dark_matte";
     case Material::WhiteGlossy: return "white_glossy";
     case Material::Transparent: return "transparent";
+    case Material::Metal: return "metal";
   }
   return "?";
 }
 
 namespace {
 
-// The meridian profile of a solid of revolution as a closed polyline in (rho, z):
-// axis bottom -> rim points of every segment -> axis top.
-std::vector<Eigen::Vector2d> meridian(const SimObject& o) {
-  std::vector<Eigen::Vector2d> pts;
-  pts.emplace_back(0.0, o.segments.front().z0);
-  for (const auto& s : o.segments) {
-    pts.emplace_back(s.r0, s.z0);
-    pts.emplace_back(s.r1, s.z1);
+// Outward unit normal of the outline edge a -> b in (rho, z) (the outline runs counter-clockwise).
+Eigen::Vector2d edgeNormal(const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  return Eigen::Vector2d(b.y() - a.y(), a.x() - b.x()).normalized();
+}
+
+bool onAxis(const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return a.x() <= 0 && b.x() <= 0; }
+
+// Even-odd test of q in the closed outline.
+bool insideOutline(const std::vector<Eigen::Vector2d>& poly, const Eigen::Vector2d& q) {
+  bool in = false;
+  for (std::size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++) {
+    const Eigen::Vector2d& a = poly[i];
+    const Eigen::Vector2d& b = poly[j];
+    if ((a.y() > q.y()) != (b.y() > q.y())) {
+      const double x = a.x() + (q.y() - a.y()) * (b.x() - a.x()) / (b.y() - a.y());
+      if (q.x() < x) in = !in;
+    }
   }
-  pts.emplace_back(0.0, o.segments.back().z1);
-  return pts;
+  return in;
 }
 
 }  // namespace
 
-SimObject SimObject::cylinder(int id, ObjectKind kind, Material m, double radius, double length) {
+SimObject SimObject::revolve(int id, ObjectKind kind, Material m, double radius,
+                             std::vector<Eigen::Vector2d> outline) {
   SimObject o;
   o.id = id;
   o.kind = kind;
   o.material = m;
   o.radius = radius;
-  o.length = length;
-  o.segments = {{-length / 2, length / 2, radius, radius}};
+  o.outline = std::move(outline);
+  double zlo = 1e9, zhi = -1e9;
+  for (const auto& p : o.outline) {
+    zlo = std::min(zlo, p.y());
+    zhi = std::max(zhi, p.y());
+    o.bound_radius = std::max(o.bound_radius, p.norm());
+  }
+  o.length = zhi - zlo;
   return o;
+}
+
+SimObject SimObject::cylinder(int id, ObjectKind kind, Material m, double r, double length,
+                              const ShapeDetail& sd) {
+  const double h = length / 2;
+  std::vector<Eigen::Vector2d> pts;
+  if (sd.wall_m > 0) {  // open tube: the wall's cross-section
+    const double ri = std::max(1e-4, r - sd.wall_m);
+    pts = {{ri, -h}, {r, -h}, {r, h}, {ri, h}};
+  } else if (sd.rim_bead_m > 0 || sd.lid_recess_m > 0 || sd.dome_m > 0) {  // can
+    const double b = sd.rim_bead_m;
+    const double band = std::min(0.004, length / 8);  // axial extent of a rolled rim
+    const double inset = std::min(r / 2, 0.0012 + b);  // the lid's edge inside the rim
+    const double recess = std::min(sd.lid_recess_m, length / 4);
+    const double dome = std::min(sd.dome_m, length / 4);
+    pts = {{0, -h + dome},        {r - inset, -h},           {r, -h},
+           {r + b, -h + band / 3}, {r + b, -h + 2 * band / 3}, {r, -h + band},
+           {r, h - band},         {r + b, h - 2 * band / 3}, {r + b, h - band / 3},
+           {r, h},                {r - inset, h},            {r - inset - 0.0005, h - recess},
+           {0, h - recess}};
+  } else if (sd.chamfer_m > 0) {  // pellet with chamfered edges
+    const double c = std::min(sd.chamfer_m, std::min(r, h) / 2);
+    pts = {{0, -h}, {r - c, -h}, {r, -h + c}, {r, h - c}, {r - c, h}, {0, h}};
+  } else {
+    pts = {{0, -h}, {r, -h}, {r, h}, {0, h}};
+  }
+  return revolve(id, kind, m, r, std::move(pts));
 }
 
 SimObject SimObject::bottle(int id, Material m, double radius, double length, double neck_radius,
                             double shoulder_length, double neck_length) {
-  SimObject o;
-  o.id = id;
-  o.kind = ObjectKind::Bottle;
-  o.material = m;
-  o.radius = radius;
-  o.length = length;
   const double z_bottom = -length / 2;
   const double z_shoulder = length / 2 - neck_length - shoulder_length;
   const double z_neck = length / 2 - neck_length;
-  o.segments = {{z_bottom, z_shoulder, radius, radius},
-                {z_shoulder, z_neck, radius, neck_radius},
-                {z_neck, length / 2, neck_radius, neck_radius}};
-  return o;
-}
-
-double SimObject::boundingRadius() const { return std::hypot(radius, length / 2); }
-
-double SimObject::radiusAt(double z) const {
-  for (const auto& s : segments) {
-    if (z >= s.z0 && z <= s.z1) {
-      const double f = (s.z1 > s.z0) ? (z - s.z0) / (s.z1 - s.z0) : 0.0;
-      return s.r0 + f * (s.r1 - s.r0);
-    }
-  }
-  return -1.0;
+  return revolve(id, ObjectKind::Bottle, m, radius,
+                 {{0, z_bottom},
+                  {radius, z_bottom},
+                  {radius, z_shoulder},
+                  {neck_radius, z_neck},
+                  {neck_radius, length / 2},
+                  {0, length / 2}});
 }
 
 bool SimObject::contains(const Eigen::Vector3d& p_B, double margin) const {
-  const Eigen::Vector3d p = T_B_O.inverse() * p_B;
-  const double zlo = segments.front().z0 - margin;
-  const double zhi = segments.back().z1 + margin;
-  if (p.z() < zlo || p.z() > zhi) return false;
-  const double r = radiusAt(std::clamp(p.z(), segments.front().z0, segments.back().z1));
-  return std::hypot(p.x(), p.y()) < r + margin;
+  const Eigen::Vector3d oc = p_B - T_B_O.translation();
+  if (oc.squaredNorm() > (bound_radius + std::max(0.0, margin)) * (bound_radius + std::max(0.0, margin))) return false;
+  return surfaceDistance(p_B) < margin;
 }
 
 double SimObject::surfaceDistance(const Eigen::Vector3d& p_B, Eigen::Vector3d* normal_B) const {
   // Exact for a solid of revolution: the distance in the meridian half-plane (rho, z) to the
-  // profile polyline; inside when the point is inside the profile polygon.
+  // outline's surface edges; inside when the point is inside the outline polygon.
   const Eigen::Vector3d p = T_B_O.inverse() * p_B;
   const double rho = std::hypot(p.x(), p.y());
   const Eigen::Vector2d q(rho, p.z());
-  const auto poly = meridian(*this);
   double best = std::numeric_limits<double>::infinity();
-  Eigen::Vector2d best_dir(0, 1);
   Eigen::Vector2d best_foot(0, 0);
   std::size_t best_edge = 0;
-  for (std::size_t i = 0; i + 1 < poly.size(); ++i) {
-    const Eigen::Vector2d a = poly[i];
-    const Eigen::Vector2d b = poly[i + 1];
+  const std::size_t n = outline.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector2d& a = outline[i];
+    const Eigen::Vector2d& b = outline[(i + 1) % n];
+    if (onAxis(a, b)) continue;
     const Eigen::Vector2d ab = b - a;
     const double len2 = ab.squaredNorm();
     if (len2 < 1e-18) continue;
@@ -120,33 +145,33 @@ double SimObject::surfaceDistance(const Eigen::Vector3d& p_B, Eigen::Vector3d* n
       best_foot = c;
     }
   }
-  const bool inside = p.z() > segments.front().z0 && p.z() < segments.back().z1 &&
-                      rho < radiusAt(p.z());
-  if (best > 1e-9) {
-    best_dir = (q - best_foot) / best;
-    if (inside) best_dir = -best_dir;  // (q - c) points inward for an inside point
-  } else {
-    // On the surface: the outward normal of the edge (the polygon runs counter-clockwise).
-    const Eigen::Vector2d ab = poly[best_edge + 1] - poly[best_edge];
-    best_dir = Eigen::Vector2d(ab.y(), -ab.x()).normalized();
-  }
+  const bool inside = insideOutline(outline, q);
   if (normal_B) {
+    Eigen::Vector2d dir;
+    if (best > 1e-9) {
+      dir = (q - best_foot) / best;
+      if (inside) dir = -dir;  // (q - c) points inward for an inside point
+    } else {
+      dir = edgeNormal(outline[best_edge], outline[(best_edge + 1) % n]);
+    }
     const Eigen::Vector3d radial =
         rho > 1e-12 ? Eigen::Vector3d(p.x() / rho, p.y() / rho, 0) : Eigen::Vector3d::UnitX();
-    const Eigen::Vector3d n_O = (best_dir.x() * radial + best_dir.y() * Eigen::Vector3d::UnitZ()).normalized();
-    *normal_B = T_B_O.linear() * n_O;
+    *normal_B = T_B_O.linear() * (dir.x() * radial + dir.y() * Eigen::Vector3d::UnitZ()).normalized();
   }
   return inside ? -best : best;
 }
 
 std::vector<Eigen::Vector3d> SimObject::surfaceSamples(double spacing) const {
   std::vector<Eigen::Vector3d> out;
-  const auto poly = meridian(*this);
-  for (std::size_t i = 0; i + 1 < poly.size(); ++i) {
-    const Eigen::Vector2d a = poly[i];
-    const Eigen::Vector2d b = poly[i + 1];
+  const std::size_t n = outline.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector2d& a = outline[i];
+    const Eigen::Vector2d& b = outline[(i + 1) % n];
+    if (onAxis(a, b)) continue;
     const int steps = std::max(1, static_cast<int>(std::ceil((b - a).norm() / spacing)));
-    for (int k = 0; k < steps; ++k) {
+    // The edge's end is sampled by the next edge, or here when the next is on the axis.
+    const bool last = onAxis(b, outline[(i + 2) % n]);
+    for (int k = 0; k < steps + (last ? 1 : 0); ++k) {
       const Eigen::Vector2d q = a + (b - a) * (static_cast<double>(k) / steps);
       const int n_ang = std::max(1, static_cast<int>(std::ceil(2 * kPi * q.x() / spacing)));
       for (int j = 0; j < n_ang; ++j) {
@@ -155,7 +180,6 @@ std::vector<Eigen::Vector3d> SimObject::surfaceSamples(double spacing) const {
       }
     }
   }
-  out.emplace_back(0, 0, poly.back().y());
   return out;
 }
 
@@ -175,18 +199,35 @@ bool intersectObject(const SimObject& obj, const Eigen::Vector3d& o_B, const Eig
   double best = t_max;
   Eigen::Vector3d best_n(0, 0, 0);
   bool found = false;
-  auto consider = [&](double t, const Eigen::Vector3d& n) {
-    if (t > t_min && t < best) {
-      best = t;
-      best_n = n;
-      found = true;
-    }
+  auto consider = [&](double t, const Eigen::Vector3d& p, const Eigen::Vector2d& n2) {
+    if (t <= t_min || t >= best) return;
+    const double rho = std::hypot(p.x(), p.y());
+    const Eigen::Vector3d radial = rho > 1e-12 ? Eigen::Vector3d(p.x() / rho, p.y() / rho, 0) : Eigen::Vector3d::UnitX();
+    best = t;
+    best_n = n2.x() * radial + n2.y() * Eigen::Vector3d::UnitZ();
+    found = true;
   };
-  for (const auto& s : obj.segments) {
-    // Side: x^2 + y^2 = (a + k z)^2 with k the radius slope and a the radius at z = 0.
-    const double k = (s.r1 - s.r0) / (s.z1 - s.z0);
-    const double a = s.r0 - k * s.z0;
-    const double rz = a + k * o.z();
+  const std::size_t n = obj.outline.size();
+  for (std::size_t e = 0; e < n; ++e) {
+    const Eigen::Vector2d& a = obj.outline[e];
+    const Eigen::Vector2d& b = obj.outline[(e + 1) % n];
+    if (onAxis(a, b)) continue;
+    const Eigen::Vector2d n2 = edgeNormal(a, b);
+    if (std::abs(b.y() - a.y()) < 1e-15) {
+      // A flat ring (or disc) at z = a.z between the two radii.
+      if (std::abs(d.z()) < 1e-14) continue;
+      const double t = (a.y() - o.z()) / d.z();
+      const Eigen::Vector3d p = o + t * d;
+      const double r2 = p.x() * p.x() + p.y() * p.y();
+      const double lo = std::min(a.x(), b.x()), hi = std::max(a.x(), b.x());
+      if (r2 >= lo * lo && r2 <= hi * hi) consider(t, p, n2);
+      continue;
+    }
+    // A cone frustum: x^2 + y^2 = (c + k z)^2 with k the radius slope, z between the ends.
+    const double k = (b.x() - a.x()) / (b.y() - a.y());
+    const double c = a.x() - k * a.y();
+    const double zlo = std::min(a.y(), b.y()), zhi = std::max(a.y(), b.y());
+    const double rz = c + k * o.z();
     const double A = d.x() * d.x() + d.y() * d.y() - k * k * d.z() * d.z();
     const double B = 2 * (o.x() * d.x() + o.y() * d.y() - k * d.z() * rz);
     const double C = o.x() * o.x() + o.y() * o.y() - rz * rz;
@@ -203,29 +244,15 @@ bool intersectObject(const SimObject& obj, const Eigen::Vector3d& o_B, const Eig
       }
     }
     for (int i = 0; i < nroots; ++i) {
-      const double t = roots[i];
-      const Eigen::Vector3d p = o + t * d;
-      if (p.z() < s.z0 || p.z() > s.z1) continue;
-      const double rho_z = a + k * p.z();
-      if (rho_z < 0) continue;  // the mirrored nappe of a cone
-      consider(t, Eigen::Vector3d(p.x(), p.y(), -rho_z * k).normalized());
-    }
-  }
-  // End caps (discs) at both ends of the profile.
-  const double caps_z[2] = {obj.segments.front().z0, obj.segments.back().z1};
-  const double caps_r[2] = {obj.segments.front().r0, obj.segments.back().r1};
-  if (std::abs(d.z()) > 1e-14) {
-    for (int c = 0; c < 2; ++c) {
-      const double t = (caps_z[c] - o.z()) / d.z();
-      const Eigen::Vector3d p = o + t * d;
-      if (p.x() * p.x() + p.y() * p.y() <= caps_r[c] * caps_r[c]) {
-        consider(t, Eigen::Vector3d(0, 0, c == 0 ? -1.0 : 1.0));
-      }
+      const Eigen::Vector3d p = o + roots[i] * d;
+      if (p.z() < zlo || p.z() > zhi) continue;
+      if (c + k * p.z() < 0) continue;  // the mirrored nappe of a cone
+      consider(roots[i], p, n2);
     }
   }
   if (!found) return false;
   t_out = best;
-  n_B = obj.T_B_O.linear() * best_n;
+  n_B = obj.T_B_O.linear() * best_n.normalized();
   return true;
 }
 

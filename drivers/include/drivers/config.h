@@ -180,6 +180,7 @@ struct SimConfig {
   MaterialConfig dark_matte{0.08, 0.03, 0.5, 1.0, 0.0, 0.0};
   MaterialConfig white_glossy{0.85, 0.05, 0.3, 3.0, 0.0, 0.01};
   MaterialConfig transparent{0.3, 0.05, 0.3, 2.0, 0.7, 0.005};
+  MaterialConfig metal{0.6, 0.05, 0.3, 1.5, 0.0, 0.01};
   double grasp_position_tol_m = 0.006;   ///< cup centre to true surface
   double grasp_angle_tol_deg = 12.0;     ///< approach vs surface normal
   double nudge_probability = 0.15;       ///< neighbours touching a lifted object move
@@ -206,6 +207,7 @@ struct SimConfig {
     v("dark_matte", dark_matte);
     v("white_glossy", white_glossy);
     v("transparent", transparent);
+    v("metal", metal);
     v("grasp_position_tol_m", grasp_position_tol_m, 0.0005, 0.05);
     v("grasp_angle_tol_deg", grasp_angle_tol_deg, 0.5, 60.0);
     v("nudge_probability", nudge_probability, 0.0, 1.0);

@@ -12,36 +12,46 @@
 namespace cell::sim {
 
 enum class ObjectKind { Pellet, StandingPellet, BigPellet, Can, Tube, Bottle };
-enum class Material { DarkMatte, WhiteGlossy, Transparent };
+enum class Material { DarkMatte, WhiteGlossy, Transparent, Metal };
 const char* toString(ObjectKind k);
 const char* toString(Material m);
 
-/// A frustum of the object's profile: radius r0 at axial z0 to r1 at z1 (object frame).
-struct Segment {
-  double z0, z1, r0, r1;
+/// Shape details of real objects (all in metres; 0 = the plain solid).
+struct ShapeDetail {
+  double chamfer_m = 0;     ///< pellets: 45-degree chamfer at both end edges
+  double rim_bead_m = 0;    ///< cans: rolled rim standing out of the body at both ends
+  double lid_recess_m = 0;  ///< cans: lid this far below the rim's top
+  double dome_m = 0;        ///< cans: concave bottom, this high at the axis
+  double wall_m = 0;        ///< tubes: open at both ends with this wall thickness
 };
 
 /// An object: solid of revolution about the z axis of its frame O, origin at the middle of its
-/// axial extent. Cylinders have one segment; bottles a body, a conical shoulder and a neck.
+/// axial extent. Its meridian `outline` is a closed, simple polygon in (rho, z), rho >= 0,
+/// counter-clockwise (outward normal of the edge a->b is (b.z - a.z, a.rho - b.rho)); edges on
+/// the axis are no surface. Cylinders, chamfered pellets, cans with rims and a domed bottom,
+/// open tubes (a polygon that does not touch the axis) and bottles are all outlines.
 struct SimObject {
   int id = 0;
   ObjectKind kind = ObjectKind::Pellet;
   Material material = Material::DarkMatte;
   Pose T_B_O = Pose::Identity();
-  double radius = 0.012;  ///< body radius [m]
+  double radius = 0.012;  ///< body radius [m] (the part a grasp takes)
   double length = 0.05;   ///< total axial length [m]
-  std::vector<Segment> segments;
+  std::vector<Eigen::Vector2d> outline;
+  double bound_radius = 0;  ///< largest distance of the surface from the origin
   bool present = true;
 
-  static SimObject cylinder(int id, ObjectKind kind, Material m, double radius, double length);
+  /// Any outline (closed implicitly from the last point to the first).
+  static SimObject revolve(int id, ObjectKind kind, Material m, double radius,
+                           std::vector<Eigen::Vector2d> outline);
+  static SimObject cylinder(int id, ObjectKind kind, Material m, double radius, double length,
+                            const ShapeDetail& detail = {});
   static SimObject bottle(int id, Material m, double radius, double length, double neck_radius,
                           double shoulder_length, double neck_length);
 
-  double boundingRadius() const;
+  double boundingRadius() const { return bound_radius; }
   Eigen::Vector3d axis() const { return T_B_O.linear().col(2); }
-  /// Radius of the profile at axial z, or -1 outside the object.
-  double radiusAt(double z_O) const;
-  /// True when p_B lies inside the solid (grown by `margin`).
+  /// True when p_B lies inside the solid (grown by `margin`, shrunk when negative).
   bool contains(const Eigen::Vector3d& p_B, double margin = 0.0) const;
   /// Distance from p_B to the surface (positive outside) and the outward normal at the
   /// nearest surface point.
@@ -96,7 +106,7 @@ class World {
   std::vector<SimObject> objects_;
   double floor_albedo_;
   double wall_albedo_;
-  double albedo_[3] = {0.08, 0.85, 0.3};
+  double albedo_[4] = {0.08, 0.85, 0.3, 0.6};
 };
 
 /// Ray / primitive intersections (exposed for tests). Return the smallest t in (t_min, t_max).
