@@ -1,4 +1,5 @@
 #include <catch2/catch.hpp>
+#include <algorithm>
 #include <cmath>
 
 #include "drivers/sim/grasp.h"
@@ -281,4 +282,178 @@ TEST_CASE("Lifting removes the object and settles what rested on it") {
   CHECK(moved[0] == 1);
   const double z_after = (w.T_B_bin().inverse() * w.objects()[1].T_B_O.translation()).z();
   CHECK(z_after == Approx(0.012).margin(0.001));  // fell onto the floor
+}
+
+namespace {
+// A scanner 0.6 m above the floor of a bin, looking down, with nothing random but `realism`.
+struct RealismRig {
+  ScannerConfig sc;
+  SimConfig simc;
+  BinGeometry bin;
+  RealismRig() {
+    sc.points_per_profile = 401;
+    sc.fan_angle_deg = 60;
+    simc.outlier_fraction = 0;
+    for (MaterialConfig* m : {&simc.dark_matte, &simc.metal, &simc.white_glossy}) {
+      m->dropout = 0;
+      m->grazing_dropout = 0;
+      m->spurious = 0;
+    }
+  }
+  Pose T_B_L(const World& w) const { return w.T_B_bin() * poseFromXyzAbc({0, 0, 0.6}, {0, 0, 180}); }
+};
+}  // namespace
+
+TEST_CASE("Scanner realism: fan edge, noise growing with range, dark dropout") {
+  RealismRig rig;
+  rig.simc.range_noise_m = 0;
+  rig.simc.realism.fan_edge_deg = 5;
+  World w(rig.bin, 0.5, 0.4);
+  SimScannerModel model(rig.sc, rig.simc);
+  Rng rng(5);
+  Profile p;
+  model.render(w, rig.T_B_L(w), rng, p);
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    const double th = rad2deg(std::asin(model.beam(static_cast<int>(i)).x()));
+    if (std::abs(th) > 25 + 1e-6) CHECK_FALSE(p.valid[i]);
+    if (std::abs(th) < 20) CHECK(p.valid[i]);
+  }
+  // Noise: measured on the floor at 0.6 m and on a table at 0.3 m; with exponent 2 the
+  // standard deviations differ by (0.6 / 0.3)^2 = 4.
+  auto floor_sigma = [&](double height, double exponent) {
+    RealismRig r2;
+    r2.simc.range_noise_m = 0.0002;
+    r2.simc.realism.noise_exponent = exponent;
+    World wf(r2.bin, 0.5, 0.4);
+    SimScannerModel m(r2.sc, r2.simc);
+    Rng rr(7);
+    std::vector<double> z;
+    for (int k = 0; k < 20; ++k) {
+      m.render(wf, wf.T_B_bin() * poseFromXyzAbc({0, 0, height}, {0, 0, 180}), rr, p);
+      for (std::size_t i = 150; i < 250; ++i)
+        if (p.valid[i]) z.push_back(p.z_m[i] - height);
+    }
+    double ss = 0;
+    for (double v : z) ss += v * v;
+    return std::sqrt(ss / static_cast<double>(z.size()));
+  };
+  const double mid = 0.5 * (rig.sc.z_min_m + rig.sc.z_max_m);
+  CHECK(floor_sigma(0.6, 0) == Approx(0.0002).epsilon(0.1));
+  CHECK(floor_sigma(0.6, 2) == Approx(0.0002 * (0.6 / mid) * (0.6 / mid)).epsilon(0.1));
+  CHECK(floor_sigma(0.6, 2) / floor_sigma(0.3, 2) == Approx(4.0).epsilon(0.15));
+  // Dark dropout: a dark cylinder under the scanner returns nothing at dark_dropout 1.
+  w.objects().push_back(uprightCylinder(0.04, 0.1, w.T_B_bin() * Eigen::Vector3d(0, 0, 0.05)));
+  std::vector<int> ids;
+  rig.simc.realism.dark_dropout = 1.0;
+  SimScannerModel dark(rig.sc, rig.simc);
+  dark.render(w, rig.T_B_L(w), rng, p, &ids);
+  for (std::size_t i = 0; i < p.size(); ++i) CHECK(ids[i] != 0);
+  CHECK(std::count(ids.begin(), ids.end(), -1) > 200);  // the floor still returns
+}
+
+TEST_CASE("Scanner realism: mixed pixels lie between the surfaces of a depth edge") {
+  RealismRig rig;
+  rig.simc.range_noise_m = 0.00005;
+  World w(rig.bin, 0.5, 0.4);
+  // A box-like step: a wide cylinder 0.1 m high; its top edge is a 100 mm depth edge.
+  w.objects().push_back(uprightCylinder(0.06, 0.1, w.T_B_bin() * Eigen::Vector3d(0, 0, 0.05)));
+  auto between = [&](double mixed) {
+    rig.simc.realism.mixed_pixels = mixed;
+    SimScannerModel m(rig.sc, rig.simc);
+    Rng rng(3);
+    Profile p;
+    int n = 0;
+    for (int k = 0; k < 50; ++k) {
+      m.render(w, rig.T_B_L(w), rng, p);
+      for (std::size_t i = 0; i < p.size(); ++i)
+        if (p.valid[i] && std::abs(p.x_m[i]) < 0.2 && p.z_m[i] > 0.501 && p.z_m[i] < 0.599) ++n;  // neither top nor floor
+    }
+    return n;
+  };
+  CHECK(between(0.0) == 0);
+  CHECK(between(1.0) >= 50);  // two edges per profile, one mixed point each
+}
+
+TEST_CASE("Scanner realism: glints on metal, ghosts from the walls") {
+  RealismRig rig;
+  rig.simc.range_noise_m = 0.00005;
+  World w(rig.bin, 0.5, 0.4);
+  SimObject can = uprightCylinder(0.05, 0.1, w.T_B_bin() * Eigen::Vector3d(0, 0, 0.05));
+  can.material = Material::Metal;
+  w.objects().push_back(can);
+  auto on_top = [&](double glint, int* bad) {
+    rig.simc.realism.glint = glint;
+    rig.simc.realism.glint_deg = 20;  // the receiver is 9.5 deg off the mirror direction of the top
+    SimScannerModel m(rig.sc, rig.simc);
+    Rng rng(9);
+    Profile p;
+    std::vector<int> ids;
+    int valid = 0;
+    *bad = 0;
+    for (int k = 0; k < 20; ++k) {
+      m.render(w, rig.T_B_L(w), rng, p, &ids);
+      for (std::size_t i = 0; i < p.size(); ++i) {
+        const double x = std::tan(std::asin(m.beam(static_cast<int>(i)).x())) * 0.5;
+        if (std::abs(x) > 0.04) continue;  // beams onto the top face
+        valid += p.valid[i];
+        if (p.valid[i] && std::abs(p.z_m[i] - 0.5) > 0.0005) ++*bad;
+      }
+    }
+    return valid;
+  };
+  int bad0 = 0, bad1 = 0;
+  const int v0 = on_top(0.0, &bad0);
+  const int v1 = on_top(1.0, &bad1);
+  CHECK(bad0 == 0);
+  CHECK(v1 < 0.7 * v0);  // half of the saturated spots give no peak
+  CHECK(bad1 > 0.2 * v1);  // the others a shifted one
+  // Ghosts: near a long wall the receiver sees the line's mirror image in it and triangulates
+  // points in the laser plane that lie on no surface (above the floor, inside the bin).
+  World empty(rig.bin, 0.5, 0.4);
+  rig.simc.realism.wall_ghost = 1.0;
+  SimScannerModel m(rig.sc, rig.simc);
+  Rng rng(2);
+  Profile p;
+  std::vector<int> ids;
+  int ghosts = 0, off_surface = 0;
+  for (double y : {-0.17, 0.17}) {
+    const Pose T_B_L = empty.T_B_bin() * poseFromXyzAbc({0, y, 0.6}, {0, 0, 180});
+    m.render(empty, T_B_L, rng, p, &ids);
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      if (ids[i] != -4) continue;
+      ++ghosts;
+      const Eigen::Vector3d g = empty.T_B_bin().inverse() * (T_B_L * Eigen::Vector3d(p.x_m[i], 0, p.z_m[i]));
+      CHECK(g.y() == Approx(y).margin(1e-6));  // in the laser plane
+      if (g.z() > 0.01 && std::abs(g.x()) < 0.29) ++off_surface;
+    }
+  }
+  CHECK(ghosts > 20);
+  CHECK(off_surface > ghosts / 2);  // (a spot right at the wall has its ghost close by)
+  rig.simc.realism.wall_ghost = 0.0;
+  SimScannerModel no_ghosts(rig.sc, rig.simc);
+  no_ghosts.render(empty, empty.T_B_bin() * poseFromXyzAbc({0, 0.17, 0.6}, {0, 0, 180}), rng, p, &ids);
+  CHECK(std::count(ids.begin(), ids.end(), -4) == 0);
+}
+
+TEST_CASE("Realistic bins: each has its share of standing objects, and real shapes") {
+  SimConfig cfg;
+  cfg.objects = 20;
+  cfg.mix = "mixed";
+  cfg.standing_fraction = 0.3;
+  cfg.realism = SimRealism::harsh();
+  BinGeometry bin;
+  for (uint64_t seed = 1; seed <= 5; ++seed) {
+    World w(bin, 0.5, 0.4);
+    const int placed = SceneGenerator(cfg).generate(w, seed);
+    int standing = 0, open_tubes = 0;
+    for (int i = 0; i < placed; ++i) {
+      const auto& o = w.objects()[i];
+      standing += std::abs(o.axis().z()) > 0.9 ? 1 : 0;
+      open_tubes += (o.kind == ObjectKind::Tube && o.outline.front().x() > 0) ? 1 : 0;
+      CHECK_FALSE(w.collides(o, i, 0.0005));
+    }
+    CHECK(standing >= 0.2 * placed);
+    INFO("seed " << seed);
+    CHECK(open_tubes + standing > 0);
+  }
 }

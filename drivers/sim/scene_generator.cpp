@@ -10,29 +10,43 @@ namespace {
 
 constexpr double kContactMargin = 0.0003;  // [m] tolerated overlap in the contact tests
 
-Material pickMaterial(Rng& rng) {
+Material pickMaterial(Rng& rng, bool metal) {
   const double u = rng.uniform();
   if (u < 0.45) return Material::DarkMatte;
   if (u < 0.75) return Material::WhiteGlossy;
+  if (metal && u < 0.9) return Material::Metal;
   return Material::Transparent;
 }
 
-SimObject makeObject(const SimConfig& cfg, Rng& rng, int id, bool general, bool* standing) {
-  *standing = rng.bernoulli(cfg.standing_fraction);
+// `standing` is decided by the caller; with realistic shapes the objects get their details.
+SimObject makeObject(const SimConfig& cfg, Rng& rng, int id, bool general, bool standing) {
+  const bool real = cfg.realism.shapes;
   if (!general) {
     const bool big = rng.bernoulli(cfg.big_pellet_fraction);
     const double r = cfg.pellet_radius_m * (big ? 1.5 : 1.0);
     const ObjectKind kind =
-        big ? ObjectKind::BigPellet : (*standing ? ObjectKind::StandingPellet : ObjectKind::Pellet);
-    return SimObject::cylinder(id, kind, Material::DarkMatte, r, cfg.pellet_length_m);
+        big ? ObjectKind::BigPellet : (standing ? ObjectKind::StandingPellet : ObjectKind::Pellet);
+    ShapeDetail sd;
+    if (real) sd.chamfer_m = rng.uniform(0.0003, 0.0008);
+    return SimObject::cylinder(id, kind, Material::DarkMatte, r, cfg.pellet_length_m, sd);
   }
   const double u = rng.uniform();
-  const Material m = pickMaterial(rng);
+  const Material m = pickMaterial(rng, real);
   if (u < 0.35) {  // can: short and wide
-    return SimObject::cylinder(id, ObjectKind::Can, m, rng.uniform(0.025, 0.045), rng.uniform(0.04, 0.14));
+    const double r = rng.uniform(0.025, 0.045), len = rng.uniform(0.04, 0.14);
+    ShapeDetail sd;
+    if (real) {
+      sd.rim_bead_m = rng.uniform(0.0004, 0.0008);
+      sd.lid_recess_m = rng.uniform(0.002, 0.004);
+      sd.dome_m = rng.uniform(0.004, 0.01);
+    }
+    return SimObject::cylinder(id, ObjectKind::Can, m, r, len, sd);
   }
   if (u < 0.7) {  // tube: long and thin
-    return SimObject::cylinder(id, ObjectKind::Tube, m, rng.uniform(0.015, 0.025), rng.uniform(0.08, 0.25));
+    const double r = rng.uniform(0.015, 0.025), len = rng.uniform(0.08, 0.25);
+    ShapeDetail sd;
+    if (real) sd.wall_m = rng.uniform(0.0015, 0.003);
+    return SimObject::cylinder(id, ObjectKind::Tube, m, r, len, sd);
   }
   const double r = rng.uniform(0.025, 0.04);
   const double len = rng.uniform(0.15, 0.25);
@@ -88,8 +102,12 @@ int SceneGenerator::generate(World& world, uint64_t seed) const {
   int placed = 0;
   for (int n = 0; n < cfg_.objects; ++n) {
     const bool general = cfg_.mix == "general" || (cfg_.mix == "mixed" && (n % 2 == 1));
-    bool standing = false;
-    SimObject obj = makeObject(cfg_, rng, n, general, &standing);
+    // Standing: a chance per object, or each bin's exact share (the n-th object stands when
+    // the running share falls behind).
+    const bool standing = cfg_.realism.standing_quota
+                              ? std::floor((n + 1) * cfg_.standing_fraction) > std::floor(n * cfg_.standing_fraction)
+                              : rng.bernoulli(cfg_.standing_fraction);
+    SimObject obj = makeObject(cfg_, rng, n, general, standing);
     bool ok = false;
     for (int attempt = 0; attempt < 40 && !ok; ++attempt) {
       // Orientation: standing (axis up, small tilt) or lying (axis horizontal with a tilt, as

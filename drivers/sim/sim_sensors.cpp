@@ -28,6 +28,44 @@ const MaterialConfig& SimScannerModel::material(Material m) const {
   return sim_.dark_matte;
 }
 
+namespace {
+
+constexpr double kGhostBand = 0.06;  // [m] spots farther from a wall than this leave no visible mirror image
+
+}  // namespace
+
+bool SimScannerModel::wallGhost(const World& world, const Pose& T_B_L, const Eigen::Vector3d& receiver,
+                                const Eigen::Vector3d& spot, Eigen::Vector3d& ghost_L) const {
+  // The receiver may see the spot's mirror image in a wall's inner face; it triangulates that
+  // image as if it lay in the laser plane, where the ray to it crosses the plane.
+  const Pose T_bin_B = world.T_B_bin().inverse();
+  const Eigen::Vector3d s = T_bin_B * spot;
+  const Eigen::Vector3d rx = T_bin_B * receiver;
+  const Eigen::Vector3d o = T_bin_B * T_B_L.translation();
+  const Eigen::Vector3d plane_n = T_bin_B.linear() * T_B_L.linear().col(1);
+  const double half[2] = {world.bin().inner_size_m[0] / 2, world.bin().inner_size_m[1] / 2};
+  for (int axis = 0; axis < 2; ++axis) {
+    for (double side : {-1.0, 1.0}) {
+      const double ds = half[axis] - side * s[axis];  // spot to the face, inside the bin
+      if (ds <= 0 || ds > kGhostBand) continue;
+      Eigen::Vector3d image = s;
+      image[axis] = side * half[axis] + side * ds;
+      const Eigen::Vector3d ray = image - rx;
+      if (std::abs(ray[axis]) < 1e-12) continue;
+      const double u = (side * half[axis] - rx[axis]) / ray[axis];
+      const Eigen::Vector3d m = rx + u * ray;  // where the receiver's ray meets the face
+      const int other = 1 - axis;
+      if (u <= 0 || u >= 1 || m.z() < 0 || m.z() > world.bin().wall_height_m || std::abs(m[other]) > half[other]) continue;
+      const double den = plane_n.dot(ray);
+      if (std::abs(den) < 1e-9) continue;
+      const Eigen::Vector3d g_bin = rx + ray * (plane_n.dot(o - rx) / den);
+      ghost_L = T_B_L.inverse() * (world.T_B_bin() * g_bin);
+      if (ghost_L.z() > sc_.z_min_m && ghost_L.z() < sc_.z_max_m) return true;
+    }
+  }
+  return false;
+}
+
 void SimScannerModel::render(const World& world, const Pose& T_B_L, Rng& rng, Profile& out,
                              std::vector<int>* hit_objects) const {
   const std::size_t n = beams_.size();
@@ -47,6 +85,17 @@ void SimScannerModel::render(const World& world, const Pose& T_B_L, Rng& rng, Pr
     }
   }
   const float nan = std::numeric_limits<float>::quiet_NaN();
+  const SimRealism& re = sim_.realism;
+  const double z_mid = 0.5 * (sc_.z_min_m + sc_.z_max_m);
+  // The receiver's field of view may be narrower than the fan: its ends return nothing.
+  const double seen_sin = std::sin(std::max(0.0, deg2rad(sc_.fan_angle_deg / 2 - re.fan_edge_deg)));
+  const Pose T_L_B = T_B_L.inverse();
+  auto visible_from_receiver = [&](const Eigen::Vector3d& p, const Eigen::Vector3d& n_p, int skip_obj) {
+    const Eigen::Vector3d to_rx = receiver - p;
+    const double dist = to_rx.norm();
+    Hit block;
+    return !world.raycast(p + n_p * 1e-6, to_rx / dist, 1e-6, dist - 1e-6, block, skip_obj);
+  };
   for (std::size_t i = 0; i < n; ++i) {
     const Eigen::Vector3d d = R * beams_[i];
     const double cos_th = beams_[i].z();
@@ -56,6 +105,7 @@ void SimScannerModel::render(const World& world, const Pose& T_B_L, Rng& rng, Pr
     out.x_m[i] = nan;
     out.z_m[i] = nan;
     out.intensity[i] = 0;
+    if (re.fan_edge_deg > 0 && std::abs(beams_[i].x()) > seen_sin + 1e-12) continue;
     Hit hit;
     int skip = -1;
     bool have = world.raycast(o, d, 1e-6, t_max, hit, -1, &in_plane);
@@ -71,25 +121,49 @@ void SimScannerModel::render(const World& world, const Pose& T_B_L, Rng& rng, Pr
     }
     if (!have || hit.t < t_min) continue;
     // Receiver occlusion: the spot must be visible from the receiver.
-    const Eigen::Vector3d to_rx = receiver - hit.p;
-    const double rx_dist = to_rx.norm();
-    Hit block;
-    if (world.raycast(hit.p + hit.n * 1e-6, to_rx / rx_dist, 1e-6, rx_dist - 1e-6, block, skip)) continue;
+    if (!visible_from_receiver(hit.p, hit.n, skip)) continue;
+    if (re.wall_ghost > 0 && hit.object != -2) {
+      Eigen::Vector3d g;
+      if (wallGhost(world, T_B_L, receiver, hit.p, g) && rng.bernoulli(re.wall_ghost)) {
+        out.valid[i] = 1;
+        if (hit_objects) (*hit_objects)[i] = -4;
+        out.x_m[i] = static_cast<float>(g.x());
+        out.z_m[i] = static_cast<float>(g.z() + rng.normal(0.0, sim_.range_noise_m));
+        out.intensity[i] = static_cast<uint16_t>(std::clamp(300.0 * hit.albedo, 1.0, 1023.0));
+        continue;
+      }
+    }
     const double cos_i = std::clamp(-hit.n.dot(d), 0.0, 1.0);
     double dropout = sim_.dark_matte.dropout * 0.3;  // floor and walls: bright, few drop-outs
     double grazing = 0.3;
     double noise_scale = extra_noise;
     double spurious = 0.0;
+    double range_error = 0.0;
     if (hit.object >= 0) {
-      const MaterialConfig& mat = material(world.objects()[hit.object].material);
+      const Material m = world.objects()[hit.object].material;
+      const MaterialConfig& mat = material(m);
       dropout = mat.dropout;
       grazing = mat.grazing_dropout;
       noise_scale *= mat.noise_scale;
       spurious = mat.spurious;
+      if (m == Material::DarkMatte) dropout += re.dark_dropout;
+      if ((m == Material::Metal || m == Material::WhiteGlossy) && re.glint > 0) {
+        // Near the mirror direction the receiver saturates: no peak, or a shifted one.
+        const Eigen::Vector3d mirror = d - 2 * d.dot(hit.n) * hit.n;
+        const double cos_g = mirror.dot((receiver - hit.p).normalized());
+        if (cos_g > std::cos(deg2rad(re.glint_deg)) && rng.bernoulli(re.glint)) {
+          if (rng.bernoulli(0.5)) continue;
+          range_error = rng.uniform(-0.002, 0.002);
+        }
+      }
     }
     const double g = 1.0 - cos_i;
-    if (rng.bernoulli(dropout + grazing * g * g * g)) continue;
-    double t = hit.t + rng.normal(0.0, sim_.range_noise_m * noise_scale);
+    const double incidence = std::acos(cos_i) / (kPi / 2);
+    if (rng.bernoulli(dropout + grazing * g * g * g + re.incidence_dropout * incidence * incidence)) continue;
+    const double z = hit.t * cos_th;
+    const double sigma = sim_.range_noise_m * noise_scale *
+                         (re.noise_exponent > 0 ? std::pow(z / z_mid, re.noise_exponent) : 1.0);
+    double t = hit.t + range_error + rng.normal(0.0, sigma);
     if (rng.bernoulli(spurious + sim_.outlier_fraction)) {
       t = rng.uniform(t_min, t_max);  // multi-path / speckle outlier along the beam
     }
@@ -98,6 +172,21 @@ void SimScannerModel::render(const World& world, const Pose& T_B_L, Rng& rng, Pr
     out.x_m[i] = static_cast<float>(t * beams_[i].x());
     out.z_m[i] = static_cast<float>(t * beams_[i].z());
     out.intensity[i] = static_cast<uint16_t>(std::clamp(1023.0 * hit.albedo * cos_i, 1.0, 1023.0));
+  }
+  if (re.mixed_pixels > 0) {
+    // Mixed pixels: a spot on a depth edge lies partly on both surfaces; its peak comes from
+    // in between. One of the two points beside each edge is moved along its beam.
+    for (std::size_t i = 0; i + 1 < n; ++i) {
+      if (!out.valid[i] || !out.valid[i + 1]) continue;
+      const double ti = std::hypot(out.x_m[i], out.z_m[i]);
+      const double tj = std::hypot(out.x_m[i + 1], out.z_m[i + 1]);
+      if (std::abs(ti - tj) < 0.002 || !rng.bernoulli(re.mixed_pixels)) continue;
+      const std::size_t k = rng.bernoulli(0.5) ? i : i + 1;
+      const double t_mix = ti + rng.uniform(0.1, 0.9) * (tj - ti);
+      out.x_m[k] = static_cast<float>(t_mix * beams_[k].x());
+      out.z_m[k] = static_cast<float>(t_mix * beams_[k].z());
+      ++i;  // the pair is done
+    }
   }
 }
 

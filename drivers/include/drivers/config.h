@@ -163,6 +163,51 @@ struct SensorFaults {
   }
 };
 
+/// What real scans and real bins have and our plain simulation leaves out (all off by
+/// default; bench-accuracy's `realistic` experiment turns them on).
+struct SimRealism {
+  // The scanner.
+  double mixed_pixels = 0.0;       ///< at a depth edge, probability that the spot returns a range between both surfaces
+  double incidence_dropout = 0.0;  ///< extra dropout, times (incidence angle / 90 deg)^2
+  double glint = 0.0;              ///< metal and glossy: saturation probability near the mirror direction to the receiver
+  double glint_deg = 10.0;         ///< ... within this angle
+  double dark_dropout = 0.0;       ///< extra random dropout on dark materials
+  double wall_ghost = 0.0;         ///< a beam on a wall: probability that its mirror spot is measured instead (a ghost)
+  double noise_exponent = 0.0;     ///< range noise grows as (z / mid-range)^exponent (triangulation: 2)
+  double fan_edge_deg = 0.0;       ///< the receiver sees this much less than the fan at each end
+  // The objects.
+  bool shapes = false;             ///< chamfered pellets, cans with rims, lids and domes, open tubes, metal
+  bool standing_quota = false;     ///< standing_fraction is each bin's share, not a per-object chance
+
+  template <class V>
+  void visit(V& v) {
+    v("mixed_pixels", mixed_pixels, 0.0, 1.0);
+    v("incidence_dropout", incidence_dropout, 0.0, 1.0);
+    v("glint", glint, 0.0, 1.0);
+    v("glint_deg", glint_deg, 0.0, 90.0);
+    v("dark_dropout", dark_dropout, 0.0, 1.0);
+    v("wall_ghost", wall_ghost, 0.0, 1.0);
+    v("noise_exponent", noise_exponent, 0.0, 4.0);
+    v("fan_edge_deg", fan_edge_deg, 0.0, 30.0);
+    v("shapes", shapes);
+    v("standing_quota", standing_quota);
+  }
+  /// The realistic experiment's settings.
+  static SimRealism harsh() {
+    SimRealism r;
+    r.mixed_pixels = 0.5;
+    r.incidence_dropout = 0.6;
+    r.glint = 0.7;
+    r.dark_dropout = 0.15;
+    r.wall_ghost = 0.3;
+    r.noise_exponent = 2.0;
+    r.fan_edge_deg = 4.0;
+    r.shapes = true;
+    r.standing_quota = true;
+    return r;
+  }
+};
+
 struct SimConfig {
   uint64_t seed = 1;
   int objects = 20;
@@ -188,6 +233,7 @@ struct SimConfig {
   std::array<double, 3> tool_offset_error_m{0, 0, 0};  ///< true cup position minus the calibrated one, in T
   SensorFaults scanner_faults;
   SensorFaults camera_faults;
+  SimRealism realism;
 
   template <class V>
   void visit(V& v) {
@@ -215,6 +261,7 @@ struct SimConfig {
     v("tool_offset_error_m", tool_offset_error_m, -0.05, 0.05);
     v("scanner_faults", scanner_faults);
     v("camera_faults", camera_faults);
+    v("realism", realism);
   }
 };
 

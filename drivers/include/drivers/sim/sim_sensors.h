@@ -27,6 +27,9 @@ class SimScannerModel {
 
  private:
   const MaterialConfig& material(Material m) const;
+  /// The ghost of `spot` (a mirror image in a wall seen by the receiver) in L, if any.
+  bool wallGhost(const World& world, const Pose& T_B_L, const Eigen::Vector3d& receiver,
+                 const Eigen::Vector3d& spot, Eigen::Vector3d& ghost_L) const;
   ScannerConfig sc_;
   SimConfig sim_;
   std::vector<Eigen::Vector3d> beams_;
