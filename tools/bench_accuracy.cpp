@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <nlohmann/json.hpp>
 
 #include "controller/config_loader.h"
@@ -176,18 +177,188 @@ void depthSensorScenes(const CellConfig& cfg, uint64_t seed, int scenes, bool ve
   }
 }
 
+
+// The realistic experiment: mixed bins with the scanner's and the objects' realism on
+// (sim.realism = harsh), each bin's share of standing objects, scored against the truth.
+struct ClassStats {
+  int graspable = 0, graspable_ok = 0, graspable_first = 0, visible = 0, recalled = 0;
+  nlohmann::json json() const {
+    auto rate = [](int a, int b) { return b ? static_cast<double>(a) / b : 0.0; };
+    return {{"pick_accuracy", rate(graspable_ok, graspable)}, {"precision", rate(graspable_first, graspable)},
+            {"recall", rate(recalled, visible)}, {"graspable_detections", graspable}, {"visible", visible}};
+  }
+  void add(const ClassStats& o) {
+    graspable += o.graspable;
+    graspable_ok += o.graspable_ok;
+    graspable_first += o.graspable_first;
+    visible += o.visible;
+    recalled += o.recalled;
+  }
+};
+
+struct RealisticStats {
+  ClassStats lying, standing;
+  int detections = 0, extra = 0, bins = 0, standing_objects = 0, objects = 0;
+  std::vector<double> rim60_radius_mm, rim60_centre_mm, rim60_coverage;
+  std::map<std::string, int> wrong;  ///< why graspable detections were wrong
+  nlohmann::json json() const {
+    ClassStats all = lying;
+    all.add(standing);
+    nlohmann::json j = all.json();
+    j["lying"] = lying.json();
+    j["standing"] = standing.json();
+    j["standing_rim60"] = {{"radius_err_mm_median", io::median(rim60_radius_mm)},
+                           {"centre_err_mm_median", io::median(rim60_centre_mm)},
+                           {"found", static_cast<int>(rim60_radius_mm.size())}};
+    j["detections"] = detections;
+    j["extra_detections"] = extra;
+    j["bins"] = bins;
+    j["standing_share"] = objects ? static_cast<double>(standing_objects) / objects : 0.0;
+    j["wrong"] = wrong;
+    return j;
+  }
+};
+
+bool isStanding(const sim::SimObject& o) { return std::abs(o.axis().z()) > 0.9; }
+
+// The fraction of a standing object's top rim that the scan saw: 72 sectors of the ring
+// [r - 2.5 mm, r + 1 mm] within 1.5 mm of the top plane, each with a point or not.
+double rimCoverage(const sim::SimObject& o, const perception::OrganizedCloud& cloud) {
+  const Eigen::Vector3d a = o.axis().z() > 0 ? o.axis() : Eigen::Vector3d(-o.axis());
+  const Eigen::Vector3d top = o.T_B_O.translation() + a * (o.length / 2);
+  const Eigen::Vector3d u = a.unitOrthogonal(), v = a.cross(u);
+  std::array<bool, 72> seen{};
+  for (std::size_t i = 0; i < cloud.xyz.size(); ++i) {
+    const Eigen::Vector3d q = cloud.xyz[i].cast<double>() - top;
+    if (!q.allFinite() || std::abs(q.dot(a)) > 0.0015) continue;
+    const double x = q.dot(u), y = q.dot(v), rho = std::hypot(x, y);
+    if (rho < o.radius - 0.0025 || rho > o.radius + 0.001) continue;
+    seen[static_cast<std::size_t>(std::clamp(static_cast<int>((std::atan2(y, x) + kPi) / (2 * kPi) * 72), 0, 71))] = true;
+  }
+  return static_cast<double>(std::count(seen.begin(), seen.end(), true)) / 72.0;
+}
+
+// Does detection d describe object o: centroid within 3 mm of its surface, axis within 5 deg,
+// radius within 1.5 mm of its body's (bottles: the body, not the neck)?
+bool describes(const perception::Detection& d, const sim::SimObject& o, std::string* why) {
+  const double surf = std::abs(o.surfaceDistance(d.centroid));
+  const double ang = rad2deg(std::acos(std::min(1.0, std::abs(d.axis.dot(o.axis())))));
+  const double dr = std::abs(d.radius_m - o.radius);
+  if (why) *why = surf >= 0.003 ? "centroid" : ang >= 5.0 ? "axis" : dr >= 0.0015 ? "radius" : "";
+  return surf < 0.003 && ang < 5.0 && dr < 0.0015;
+}
+
+void scoreBin(const sim::World& w, const perception::OrganizedCloud& cloud, const std::vector<int>& hits,
+              const perception::PerceptionOutput& out, RealisticStats& st, bool verbose, uint64_t seed) {
+  const auto& objs = w.objects();
+  std::vector<int> correct_any(objs.size(), 0), correct_graspable(objs.size(), 0);
+  ++st.bins;
+  for (const auto& d : out.detections) {
+    ++st.detections;
+    double dist = 0;
+    const int k = nearestObject(w, d.centroid, &dist);
+    if (k < 0) continue;
+    const sim::SimObject& o = objs[static_cast<std::size_t>(k)];
+    std::string why;
+    const bool ok = describes(d, o, &why);
+    ClassStats& cs = isStanding(o) ? st.standing : st.lying;
+    if (ok && correct_any[static_cast<std::size_t>(k)]++) ++st.extra;
+    if (!d.graspable) continue;
+    ++cs.graspable;
+    if (ok) {
+      ++cs.graspable_ok;
+      if (correct_graspable[static_cast<std::size_t>(k)]++ == 0) ++cs.graspable_first;
+    } else {
+      ++st.wrong[std::string(toString(d.kind)) + " " + sim::toString(o.kind) + " " + why];
+      if (verbose)
+        std::cerr << "realistic seed " << seed << ": " << toString(d.kind) << " wrong (" << why << ") r "
+                  << d.radius_m * 1e3 << " vs " << sim::toString(o.kind) << "/" << sim::toString(o.material)
+                  << " r " << o.radius * 1e3 << " L " << o.length * 1e3 << " axis_z " << o.axis().z()
+                  << " surf_mm " << dist * 1e3 << " rim_cov " << (isStanding(o) ? rimCoverage(o, cloud) : -1.0)
+                  << " from_rim " << d.radius_from_rim << " image " << d.radius_from_image << "\n";
+    }
+  }
+  for (std::size_t i = 0; i < objs.size(); ++i) {
+    if (!objs[i].present) continue;
+    ++st.objects;
+    st.standing_objects += isStanding(objs[i]) ? 1 : 0;
+    if (hits[i] < 500) continue;  // not visible enough to count
+    ClassStats& cs = isStanding(objs[i]) ? st.standing : st.lying;
+    ++cs.visible;
+    cs.recalled += correct_any[i] ? 1 : 0;
+    if (!isStanding(objs[i])) continue;
+    const double cov = rimCoverage(objs[i], cloud);
+    if (cov < 0.6) continue;
+    // The top-face detection nearest the top centre; the centre error across the axis.
+    const sim::SimObject& o = objs[i];
+    const Eigen::Vector3d a = o.axis().z() > 0 ? o.axis() : Eigen::Vector3d(-o.axis());
+    const Eigen::Vector3d top = o.T_B_O.translation() + a * (o.length / 2);
+    const perception::Detection* best = nullptr;
+    double bd = o.radius;
+    for (const auto& d : out.detections) {
+      if (d.kind != perception::DetectionKind::TopFace) continue;
+      const Eigen::Vector3d q = d.centroid - top;
+      const double lateral = (q - q.dot(a) * a).norm();
+      if (lateral < bd && std::abs(q.dot(a)) < 0.01) {
+        bd = lateral;
+        best = &d;
+      }
+    }
+    if (!best) continue;
+    st.rim60_centre_mm.push_back(bd * 1e3);
+    st.rim60_radius_mm.push_back(std::abs(best->radius_m - o.radius) * 1e3);
+    st.rim60_coverage.push_back(cov);
+  }
+}
+
+void realisticBins(const CellConfig& base, uint64_t seed0, int bins, double noise_scale, bool verbose,
+                   RealisticStats& laser, RealisticStats* with_image) {
+  for (int s = 0; s < bins; ++s) {
+    CellConfig cfg = base;
+    cfg.sim.mix = "mixed";
+    cfg.sim.standing_fraction = 0.3;
+    cfg.sim.realism = SimRealism::harsh();
+    cfg.sim.range_noise_m *= noise_scale;
+    cfg.perception.region_profile = "general";
+    sim::SimCell cell(cfg.bin, cfg.frames, cfg.camera, cfg.scanner, cfg.sim);
+    const uint64_t bin_seed = seed0 + static_cast<uint64_t>(s);
+    cell.generate(bin_seed);
+    Rng rng(bin_seed * 53 + 7);
+    const auto scan = io::simulateScan(cell, cfg, rng);
+    perception::PerceptionInput in;
+    in.cloud = &scan.cloud;
+    in.bin = &cfg.bin;
+    in.viewpoint = (cfg.bin.T_B_bin.pose() * Eigen::Vector3d(0, 0, 1)).cast<float>();
+    scoreBin(cell.world(), scan.cloud, scan.hits_per_object, perception::perceive(in, cfg.perception), laser, verbose, bin_seed);
+    if (!with_image) continue;
+    Image img;
+    io::simulateImage(cell, cfg, rng, img);
+    const CameraModel cam(cfg.camera.intrinsics.k);
+    in.image = {img.width, img.height, img.data.data()};
+    in.camera = &cam;
+    in.T_B_C = cfg.camera.view_pose.pose() * cfg.frames.T_E_C.pose();
+    scoreBin(cell.world(), scan.cloud, scan.hits_per_object, perception::perceive(in, cfg.perception), *with_image, verbose, bin_seed);
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   auto common = parseCommonArgs(argc, argv);
   io::ToolArgs args("bench-accuracy", common.rest,
-                    "usage: bench-accuracy [--config FILE] [--set k=v]... --seed S [--quick] [--verbose] --json OUT [--plots DIR]");
+                    "usage: bench-accuracy [--config FILE] [--set k=v]... --seed S [--quick] [--verbose] [--only SECTION] --json OUT [--plots DIR]\n"
+                    "  SECTION: single_pellet | outlier_sweep | standing | depth_sensor | realistic | pick_accuracy");
   const auto seed = static_cast<uint64_t>(args.integer("--seed", 1));
   const bool quick = args.flag("--quick");
   const bool verbose = args.flag("--verbose");
   const std::string json_out = args.value("--json");
   const std::string plots = args.value("--plots");
+  const std::string only = args.value("--only");
   args.finish();
+  const char* kSections[] = {"single_pellet", "outlier_sweep", "standing", "depth_sensor", "realistic", "pick_accuracy"};
+  if (!only.empty() && std::find(std::begin(kSections), std::end(kSections), only) == std::end(kSections))
+    args.die("--only: unknown section '" + only + "'");
+  auto want = [&](const char* section) { return only.empty() || only == section; };
   if (json_out.empty()) args.die("--json OUT is required");
   const CellConfig cfg = loadConfigOrExit(common, "bench-accuracy");
   const auto t_start = std::chrono::steady_clock::now();
@@ -206,7 +377,7 @@ int main(int argc, char** argv) {
   j["seed"] = seed;
   j["quick"] = quick;
   // Single sleeping pellet with the scanner's usual few outliers (5 %).
-  {
+  if (want("single_pellet")) {
     std::map<std::string, std::vector<io::FitErrors>> errs;
     for (int r = 0; r < reps; ++r) {
       Rng rng(seed * 1000 + static_cast<uint64_t>(r));
@@ -218,8 +389,8 @@ int main(int argc, char** argv) {
   }
   // Outlier sweep.
   std::map<std::string, std::array<io::Series, 3>> series;
-  j["outlier_sweep"] = nlohmann::json::array();
-  for (int k = 1; k <= 8; ++k) {
+  if (want("outlier_sweep")) j["outlier_sweep"] = nlohmann::json::array();
+  for (int k = 1; k <= 8 && want("outlier_sweep"); ++k) {
     const double f = 0.1 * k;
     nlohmann::json row = {{"outliers", f}};
     std::map<std::string, std::vector<io::FitErrors>> errs;
@@ -242,7 +413,7 @@ int main(int argc, char** argv) {
     j["outlier_sweep"].push_back(row);
   }
   // Standing pellets through the top-face path.
-  {
+  if (want("standing")) {
     CellConfig c = cfg;
     c.sim.mix = "pellets";
     c.sim.standing_fraction = 1.0;
@@ -312,7 +483,7 @@ int main(int argc, char** argv) {
                                 {"visible", visible}};
   }
   // Other sensors through the same configuration.
-  {
+  if (want("depth_sensor")) {
     DepthStats d;
     depthSensorScenes(cfg, seed, quick ? 3 : 12, verbose, d);
     auto rate = [](int a, int b) { return b ? static_cast<double>(a) / b : 0.0; };
@@ -325,8 +496,20 @@ int main(int argc, char** argv) {
                          {"axis_err_deg_median", io::median(d.axis_err_deg)},
                          {"scales", d.scales}};
   }
+  // Realistic bins: laser only, with the camera image, and at three times the range noise.
+  if (want("realistic")) {
+    const int bins = quick ? 2 : 10;
+    RealisticStats laser, image, noisy;
+    realisticBins(cfg, seed + 3000, bins, 1.0, verbose, laser, &image);
+    realisticBins(cfg, seed + 3000, bins, 3.0, verbose, noisy, nullptr);
+    j["realistic"] = laser.json();
+    j["realistic_image"] = image.json();
+    const nlohmann::json n3 = noisy.json();
+    j["noise_3x"] = {{"pick_accuracy", n3["pick_accuracy"]}, {"graspable_detections", n3["graspable_detections"]},
+                     {"recall", n3["recall"]}, {"wrong", n3["wrong"]}};
+  }
   // Pick accuracy over full bins.
-  {
+  if (want("pick_accuracy")) {
     const int seeds = quick ? 2 : 10;
     const BinStats p = pickAccuracy(cfg, "pellets", seeds, seed + 100, verbose);
     const BinStats g = pickAccuracy(cfg, "general", seeds, seed + 200, verbose);
@@ -338,7 +521,7 @@ int main(int argc, char** argv) {
                           {"bins", seeds}};
   }
   j["wall_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-  if (!plots.empty()) {
+  if (!plots.empty() && want("outlier_sweep")) {
     std::filesystem::create_directories(plots);
     const char* names[3] = {"centroid_mm", "axis_deg", "radius_mm"};
     for (int q = 0; q < 3; ++q) {
