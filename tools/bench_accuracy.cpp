@@ -238,12 +238,46 @@ double rimCoverage(const sim::SimObject& o, const perception::OrganizedCloud& cl
   return static_cast<double>(std::count(seen.begin(), seen.end(), true)) / 72.0;
 }
 
+// A top face's true radius: the object's outline seen along its axis within 3 mm of the flat
+// face (facing along the axis towards `p`'s side) nearest in height to p. A can's lid is
+// inside its rim: the rim is the top's circle; a chamfered pellet's top is its full radius; a
+// standing bottle's top is its cap.
+double faceRadius(const sim::SimObject& o, const Eigen::Vector3d& p_B) {
+  const Eigen::Vector3d p = o.T_B_O.inverse() * p_B;
+  const double up = p.z() >= 0 ? 1.0 : -1.0;
+  const std::size_t n = o.outline.size();
+  double face_z = up * o.length / 2, best_dz = 1e9;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector2d& a = o.outline[i];
+    const Eigen::Vector2d& b = o.outline[(i + 1) % n];
+    if (std::abs(a.y() - b.y()) > 1e-12 || (b.x() - a.x()) * up > 0) continue;  // flat and facing `up`
+    if (std::abs(a.y() - p.z()) < best_dz) {
+      best_dz = std::abs(a.y() - p.z());
+      face_z = a.y();
+    }
+  }
+  double r = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector2d& a = o.outline[i];
+    const Eigen::Vector2d& b = o.outline[(i + 1) % n];
+    // The edge's part within the window [face_z - 3 mm, face_z + 3 mm].
+    const double lo = face_z - 0.003, hi = face_z + 0.003;
+    for (double f : {0.0, 1.0, 0.25, 0.5, 0.75}) {
+      const Eigen::Vector2d q = a + f * (b - a);
+      if (q.y() >= lo && q.y() <= hi) r = std::max(r, q.x());
+    }
+  }
+  return r > 0 ? r : o.radius;
+}
+
 // Does detection d describe object o: centroid within 3 mm of its surface, axis within 5 deg,
-// radius within 1.5 mm of its body's (bottles: the body, not the neck)?
+// radius within 1.5 mm of its body's (bottles: the body, not the neck), or for a top face of
+// the face's?
 bool describes(const perception::Detection& d, const sim::SimObject& o, std::string* why) {
   const double surf = std::abs(o.surfaceDistance(d.centroid));
   const double ang = rad2deg(std::acos(std::min(1.0, std::abs(d.axis.dot(o.axis())))));
-  const double dr = std::abs(d.radius_m - o.radius);
+  const double truth_r = d.kind == perception::DetectionKind::TopFace ? faceRadius(o, d.centroid) : o.radius;
+  const double dr = std::abs(d.radius_m - truth_r);
   if (why) *why = surf >= 0.003 ? "centroid" : ang >= 5.0 ? "axis" : dr >= 0.0015 ? "radius" : "";
   return surf < 0.003 && ang < 5.0 && dr < 0.0015;
 }
@@ -273,7 +307,7 @@ void scoreBin(const sim::World& w, const perception::OrganizedCloud& cloud, cons
       if (verbose)
         std::cerr << "realistic seed " << seed << ": " << toString(d.kind) << " wrong (" << why << ") r "
                   << d.radius_m * 1e3 << " vs " << sim::toString(o.kind) << "/" << sim::toString(o.material)
-                  << " r " << o.radius * 1e3 << " L " << o.length * 1e3 << " axis_z " << o.axis().z()
+                  << " r " << o.radius * 1e3 << " face r " << faceRadius(o, d.centroid) * 1e3 << " L " << o.length * 1e3 << " axis_z " << o.axis().z()
                   << " surf_mm " << dist * 1e3 << " rim_cov " << (isStanding(o) ? rimCoverage(o, cloud) : -1.0)
                   << " from_rim " << d.radius_from_rim << " image " << d.radius_from_image << "\n";
     }
@@ -306,7 +340,7 @@ void scoreBin(const sim::World& w, const perception::OrganizedCloud& cloud, cons
     }
     if (!best) continue;
     st.rim60_centre_mm.push_back(bd * 1e3);
-    st.rim60_radius_mm.push_back(std::abs(best->radius_m - o.radius) * 1e3);
+    st.rim60_radius_mm.push_back(std::abs(best->radius_m - faceRadius(o, best->centroid)) * 1e3);
     st.rim60_coverage.push_back(cov);
   }
 }

@@ -70,6 +70,11 @@ struct RimSurvey {
   std::array<Eigen::Vector2d, kRimSectors> outer{};
   std::array<double, kRimSectors> outer_r{};
   std::array<bool, kRimSectors> higher{};  ///< something higher lies beyond the outer point
+  /// A low step up beyond the outer point (at most `step` higher: a can's rim around its
+  /// recessed lid), its outermost point, and whether something higher still lies there.
+  std::array<Eigen::Vector2d, kRimSectors> step_outer{};
+  std::array<double, kRimSectors> step_r{};
+  std::array<bool, kRimSectors> occluded{};
 };
 
 int sectorOf(const Eigen::Vector2d& q) {
@@ -78,9 +83,10 @@ int sectorOf(const Eigen::Vector2d& q) {
 }
 
 RimSurvey surveyRim(const Cloud& cloud, const std::vector<int>& patch_idx, const PatchPca& pca, double band,
-                    double ring) {
+                    double ring, double step) {
   RimSurvey out;
   out.outer_r.fill(-1.0);
+  out.step_r.fill(-1.0);
   if (patch_idx.empty()) return out;
   const Eigen::Vector3d n = pca.normal;
   out.e1 = n.unitOrthogonal();
@@ -132,7 +138,15 @@ RimSurvey surveyRim(const Cloud& cloud, const std::vector<int>& patch_idx, const
       ++coplanar;
     } else {
       ++other;
-      if (h > 0 && q.norm() > out.outer_r[k]) out.higher[k] = true;
+      if (h > 0 && q.norm() > out.outer_r[k]) {
+        out.higher[k] = true;
+        if (h > step) {
+          out.occluded[k] = true;
+        } else if (q.norm() > out.step_r[k]) {
+          out.step_r[k] = q.norm();
+          out.step_outer[k] = q;
+        }
+      }
     }
   }
   out.coplanar_share = coplanar + other > 0 ? static_cast<double>(coplanar) / (coplanar + other) : 0.0;
@@ -171,10 +185,7 @@ bool kasaCircle(const std::vector<Eigen::Vector2d>& pts, const std::vector<char>
 // (seeded three-point samples, the most points within `tol`; a cut chord or a stray point does
 // not pull it), then by least squares on those points. `bias` is added to the radius: the
 // outermost voxel centroids lie inside the true rim.
-std::optional<RimCircle> fitRim(const RimSurvey& r, double tol, double bias, int min_points) {
-  std::vector<Eigen::Vector2d> pts;
-  for (std::size_t k = 0; k < static_cast<std::size_t>(kRimSectors); ++k)
-    if (r.outer_r[k] > 0 && !r.higher[k]) pts.push_back(r.outer[k]);
+std::optional<RimCircle> fitRim(const std::vector<Eigen::Vector2d>& pts, double tol, double bias, int min_points) {
   if (static_cast<int>(pts.size()) < min_points) return std::nullopt;
   std::mt19937_64 rng(pts.size());
   std::uniform_int_distribution<std::size_t> pick(0, pts.size() - 1);
@@ -210,6 +221,36 @@ std::optional<RimCircle> fitRim(const RimSurvey& r, double tol, double bias, int
   return c;
 }
 
+// The rim points of a face: per sector its outermost point where nothing higher covers it. A
+// face recessed inside a low rim all around (higher beyond most of its edge, by no more than
+// the step, nothing higher still) is a lid: its circle is the rim's, through the outermost
+// step points.
+std::vector<Eigen::Vector2d> rimPoints(const RimSurvey& r, bool* recessed) {
+  std::vector<Eigen::Vector2d> edge, steps;
+  int sectors = 0;
+  for (std::size_t k = 0; k < static_cast<std::size_t>(kRimSectors); ++k) {
+    if (r.outer_r[k] <= 0) continue;
+    ++sectors;
+    if (!r.higher[k]) edge.push_back(r.outer[k]);
+    else if (r.step_r[k] > 0 && !r.occluded[k]) steps.push_back(r.step_outer[k]);
+  }
+  *recessed = sectors > 0 && steps.size() > 2 * edge.size() && static_cast<int>(steps.size()) >= sectors / 2;
+  return *recessed ? steps : edge;
+}
+
+// Share of a face's points within 0.35 of its radius from the centre, against that disc's
+// share of the area (0.1225): an open tube's end is a ring with nothing in the middle.
+double centreFill(const Cloud& patch, const Eigen::Vector3d& centre, const Eigen::Vector3d& normal, double radius) {
+  if (patch.size() == 0 || radius <= 0) return 0.0;
+  int in = 0;
+  for (const auto& p : patch.xyz) {
+    Eigen::Vector3d d = p.cast<double>() - centre;
+    d -= d.dot(normal) * normal;
+    in += d.norm() < 0.35 * radius ? 1 : 0;
+  }
+  return static_cast<double>(in) / static_cast<double>(patch.size()) / (0.35 * 0.35);
+}
+
 }  // namespace
 
 std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>& patch_idx, int patch_index,
@@ -225,7 +266,8 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     if (pca.normal.dot(to_view) < std::cos(deg2rad(cfg.top_face.max_tilt_deg))) return std::nullopt;
     // A piece of a larger plane (a table, a bin floor, a big face split by noise) is no top face.
     const double band = std::max(cfg.top_face.rim_drop_per_noise * scale.noise_m, cfg.top_face.rim_drop_per_voxel * cfg.voxel_m);
-    const RimSurvey rim = surveyRim(cloud, patch_idx, pca, band, cfg.top_face.ring_per_voxel * cfg.voxel_m);
+    const RimSurvey rim = surveyRim(cloud, patch_idx, pca, band, cfg.top_face.ring_per_voxel * cfg.voxel_m,
+                                    cfg.top_face.recess_max_m);
     if (rim.coplanar_share > cfg.top_face.max_coplanar_ring) return std::nullopt;
     d.kind = DetectionKind::TopFace;
     d.axis = pca.normal;
@@ -235,7 +277,8 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     d.patch_size_m = topFacePatchSize(pca);
     // From the laser alone: the circle through the rim where nothing covers it, taken when its
     // radius is not far from the patch-size prior (a fit to a few stray sectors is not).
-    const auto circle = fitRim(rim, cfg.top_face.rim_tolerance_per_voxel * cfg.voxel_m,
+    bool recessed = false;
+    const auto circle = fitRim(rimPoints(rim, &recessed), cfg.top_face.rim_tolerance_per_voxel * cfg.voxel_m,
                                cfg.top_face.rim_bias_per_voxel * cfg.voxel_m, cfg.top_face.rim_min_points);
     if (circle && circle->coverage >= cfg.top_face.rim_min_coverage &&
         std::abs(circle->radius - d.radius_m) < 0.5 * d.radius_m + 2 * cfg.voxel_m) {
@@ -243,6 +286,7 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
       d.radius_m = circle->radius;
       d.quality.arc_deg = 360.0 * circle->coverage;
       d.radius_from_rim = true;
+      d.recessed = recessed;
     }
     if (in.camera && !in.image.empty()) {
       const auto tf = detectTopFace(patch, pca, in.image, *in.camera, in.T_B_C, cfg.top_face);
@@ -289,6 +333,10 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
   }
   d.graspable = graspable(d.extent_along_m, d.extent_across_m, cfg.graspability);
   if (!d.graspable) d.refusal = "too small for the cup";
+  if (d.kind == DetectionKind::TopFace && d.graspable && centreFill(patch, d.centroid, d.axis, d.radius_m) < cfg.top_face.min_centre_fill) {
+    d.graspable = false;
+    d.refusal = "a ring, no face in the middle (an open end)";
+  }
   if (d.kind == DetectionKind::Cylinder && d.graspable) {
     const QualityConfig& q = cfg.quality;
     const char* why = nullptr;

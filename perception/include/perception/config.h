@@ -92,8 +92,16 @@ struct TopFaceConfig {
   double rim_min_coverage = 0.25;
   double rim_tolerance_per_voxel = 1.0;  ///< rim points off the circle by more are left out
   double rim_bias_per_voxel = 0.85;      ///< added to the radius: outermost voxel centroids lie inside the rim
+  /// A face inside a rim at most this much higher all around is a recessed lid: the top's
+  /// circle is the rim's.
+  double recess_max_m = 0.006;
+  /// The face's points within 0.35 radius of its centre, against that disc's share of the
+  /// area: below this the face is a ring (an open tube's end) and not graspable.
+  double min_centre_fill = 0.25;
   template <class V>
   void visit(V& v) {
+    v("recess_max_m", recess_max_m, 0.0, 0.1);
+    v("min_centre_fill", min_centre_fill, 0.0, 1.0);
     v("max_tilt_deg", max_tilt_deg, 0.0, 90.0);
     v("max_coplanar_ring", max_coplanar_ring, 0.0, 1.0);
     v("ring_per_voxel", ring_per_voxel, 0.5, 20.0);
