@@ -289,7 +289,8 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
       d.recessed = recessed;
     }
     if (in.camera && !in.image.empty()) {
-      const auto tf = detectTopFace(patch, pca, in.image, *in.camera, in.T_B_C, cfg.top_face);
+      const auto tf = detectTopFace(patch, pca, in.image, *in.camera, in.T_B_C, cfg.top_face,
+                                    d.radius_from_rim ? d.radius_m : 0.0);
       if (tf) {
         d.centroid = tf->centroid;
         d.radius_m = tf->radius_m;
@@ -318,6 +319,7 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     d.centroid = fit->centroid;
     d.radius_m = fit->radius;
     d.length_m = fit->length;
+    d.length_seen_m = fit->length;
     d.inliers = static_cast<int>(fit->inliers.size());
     // Extent across the axis: the chord of the visible arc.
     double amin = 1e9, amax = -1e9;
@@ -433,6 +435,52 @@ PerceptionOutput segment(const PerceptionInput& in, const PerceptionConfig& base
   return out;
 }
 
+namespace {
+
+// One detection per object: coaxial cylinder pieces of equal radius are merged into the piece
+// with the most inliers (its grasp stays; the length spans all pieces); a thinner coaxial
+// piece beside a thicker one is a neck and is not graspable.
+void mergeCoaxial(std::vector<Detection>& dets, const CoaxialConfig& cfg) {
+  const double cos_max = std::cos(deg2rad(cfg.angle_deg));
+  std::vector<char> gone(dets.size(), 0);
+  auto axisPoint = [](const Detection& d) { return d.centroid - d.radius_m * d.approach_normal; };
+  for (std::size_t i = 0; i < dets.size(); ++i) {
+    for (std::size_t j = 0; j < dets.size(); ++j) {
+      if (i == j || gone[i] || gone[j]) continue;
+      Detection& a = dets[i];
+      Detection& b = dets[j];
+      if (a.kind != DetectionKind::Cylinder || b.kind != DetectionKind::Cylinder) continue;
+      if (a.radius_m < b.radius_m || (a.radius_m == b.radius_m && i > j)) continue;  // a: the thicker
+      if (std::abs(a.axis.dot(b.axis)) < cos_max) continue;
+      const Eigen::Vector3d pa = axisPoint(a), pb = axisPoint(b);
+      const Eigen::Vector3d d = pb - pa;
+      const double offset = (d - d.dot(a.axis) * a.axis).norm();
+      if (offset > std::max(cfg.min_offset_m, cfg.offset_per_radius * a.radius_m)) continue;
+      const double sb = d.dot(a.axis);
+      const double lo = std::min(-a.length_m / 2, sb - b.length_m / 2), hi = std::max(a.length_m / 2, sb + b.length_m / 2);
+      const double gap = (hi - lo) - a.length_m - b.length_m;
+      if (gap > cfg.max_gap_per_radius * a.radius_m) continue;
+      if (b.radius_m >= (1 - cfg.same_radius_ratio) * a.radius_m) {
+        Detection& keep = a.inliers >= b.inliers ? a : b;
+        const std::size_t drop = a.inliers >= b.inliers ? j : i;
+        keep.length_seen_m = a.length_seen_m + b.length_seen_m;
+        keep.length_m = std::max(hi - lo, keep.length_m);
+        keep.pieces = a.pieces + b.pieces;
+        gone[drop] = 1;
+      } else if (b.radius_m < cfg.neck_ratio * a.radius_m && b.graspable) {
+        b.graspable = false;
+        b.refusal = "a neck beside a thicker body (the grasp goes on the body)";
+      }
+    }
+  }
+  std::size_t w = 0;
+  for (std::size_t i = 0; i < dets.size(); ++i)
+    if (!gone[i]) dets[w++] = std::move(dets[i]);
+  dets.resize(w);
+}
+
+}  // namespace
+
 void fitPatches(PerceptionOutput& out, const PerceptionInput& in, const PerceptionConfig& base) {
   StageTimer timer(out.timings_ms);
   const PerceptionConfig cfg = scaledConfig(base, out.scale);
@@ -440,6 +488,7 @@ void fitPatches(PerceptionOutput& out, const PerceptionInput& in, const Percepti
   for (std::size_t p = 0; p < out.patches.size(); ++p) {
     if (auto d = detectPatch(out.cloud, out.patches[p], static_cast<int>(p), in, cfg, out.scale)) out.detections.push_back(*d);
   }
+  if (cfg.coaxial.merge) mergeCoaxial(out.detections, cfg.coaxial);
   timer.lap("fit");
 }
 

@@ -20,7 +20,7 @@ double radiusPrior(const PatchPca& pca, const TopFaceConfig& cfg) {
 
 std::optional<TopFace> detectTopFace(const Cloud& patch, const PatchPca& pca, const ImageView& image,
                                      const CameraModel& camera, const Pose& T_B_C,
-                                     const TopFaceConfig& cfg) {
+                                     const TopFaceConfig& cfg, double rim_radius_m) {
   if (image.empty() || patch.size() < 3) return std::nullopt;
   const Pose T_C_B = T_B_C.inverse();
   // Project the patch and find its image footprint.
@@ -35,8 +35,12 @@ std::optional<TopFace> detectTopFace(const Cloud& patch, const PatchPca& pca, co
   const double depth = centre_C.z();
   if (depth <= 0) return std::nullopt;
   const double f = camera.intrinsics().fx;
-  const double prior_px = radiusPrior(pca, cfg) * f / depth;
-  const int margin = static_cast<int>(cfg.mask_margin_px + prior_px * (1 + cfg.prior_tolerance));
+  // The radius range: around the laser rim's circle when there is one; else from the patch
+  // size, which a cut patch makes too small, so the range reaches further up than down.
+  const double prior_px = (rim_radius_m > 0 ? rim_radius_m : radiusPrior(pca, cfg)) * f / depth;
+  const double lo_f = rim_radius_m > 0 ? 1 - cfg.rim_tolerance : 1 - cfg.prior_tolerance;
+  const double hi_f = rim_radius_m > 0 ? 1 + cfg.rim_tolerance : 1 + 2 * cfg.prior_tolerance;
+  const int margin = static_cast<int>(2 * cfg.mask_margin_px + prior_px * hi_f);
   cv::Rect box = cv::boundingRect(px);
   box.x -= margin;
   box.y -= margin;
@@ -54,21 +58,35 @@ std::optional<TopFace> detectTopFace(const Cloud& patch, const PatchPca& pca, co
   std::vector<cv::Point> hull;
   cv::convexHull(local, hull);
   cv::fillConvexPoly(mask, hull, 255);
-  const int grow = std::max(1, static_cast<int>(cfg.mask_margin_px));
+  // The mask reaches past the largest circle searched (a rim at the range's top must be inside
+  // it) and fades out smoothly over mask_margin_px: a hard mask edge is itself a circle-like
+  // edge that the search would find.
+  const int grow = std::max(1, static_cast<int>(cfg.mask_margin_px + prior_px * (hi_f - 1)));
   cv::dilate(mask, mask, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * grow + 1, 2 * grow + 1)));
-  // Local histogram equalisation inside the mask; outside set to the mask's mean level.
+  cv::Mat weight;
+  mask.convertTo(weight, CV_32F, 1.0 / 255.0);
+  const int feather = 2 * std::max(1, static_cast<int>(cfg.mask_margin_px)) + 1;
+  cv::GaussianBlur(weight, weight, cv::Size(feather, feather), 0);
+  // Local histogram equalisation; outside the mask the image fades to the mask's mean level.
   cv::Ptr<cv::CLAHE> clahe = cv::createCLAHE(cfg.clahe_clip, cv::Size(4, 4));
   cv::Mat eq;
   clahe->apply(roi, eq);
-  const cv::Scalar mean_in = cv::mean(eq, mask);
-  cv::Mat work(eq.size(), CV_8UC1, cv::Scalar(mean_in[0]));
-  eq.copyTo(work, mask);
+  const double mean_in = cv::mean(eq, mask)[0];
+  cv::Mat eq_f;
+  eq.convertTo(eq_f, CV_32F);
+  cv::Mat blended = (eq_f - mean_in).mul(weight) + mean_in;
+  cv::Mat work;
+  blended.convertTo(work, CV_8U);
   cv::GaussianBlur(work, work, cv::Size(5, 5), 1.2);
   std::vector<cv::Vec3f> circles;
-  const int rmin = std::max(2, static_cast<int>(prior_px * (1 - cfg.prior_tolerance)));
-  const int rmax = std::max(rmin + 1, static_cast<int>(prior_px * (1 + cfg.prior_tolerance)));
+  const int rmin = std::max(2, static_cast<int>(std::floor(prior_px * lo_f)));
+  const int rmax = std::max(rmin + 1, static_cast<int>(std::ceil(prior_px * hi_f)));
   cv::HoughCircles(work, circles, cv::HOUGH_GRADIENT, 1, std::max(4.0, prior_px), cfg.canny_high,
                    cfg.accumulator, rmin, rmax);
+  // A circle at the end of the range is the range's limit, not an edge found in the image.
+  circles.erase(std::remove_if(circles.begin(), circles.end(),
+                               [&](const cv::Vec3f& c) { return c[2] <= rmin + 0.5 || c[2] >= rmax - 0.5; }),
+                circles.end());
   if (circles.empty()) return std::nullopt;
   // The circle nearest to the projected patch centre wins.
   const auto uv_c = camera.project(centre_C);

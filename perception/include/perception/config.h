@@ -72,7 +72,8 @@ struct EstimatorConfig {
 struct TopFaceConfig {
   double prior_slope = 0.5;       ///< radius prior [m] = slope * patch size [m] + intercept
   double prior_intercept = 0.0005;
-  double prior_tolerance = 0.3;   ///< Hough radius range: prior * (1 +- tolerance)
+  double prior_tolerance = 0.3;   ///< Hough radius range from the patch size: prior * (1 - tol .. 1 + 2 tol)
+  double rim_tolerance = 0.08;    ///< ... and around the laser rim's circle: rim * (1 +- tol)
   double mask_margin_px = 12;     ///< dilation of the projected patch mask
   double clahe_clip = 2.0;
   double canny_high = 60;
@@ -114,6 +115,7 @@ struct TopFaceConfig {
     v("prior_slope", prior_slope, 0.0, 10.0);
     v("prior_intercept", prior_intercept, -1.0, 1.0);
     v("prior_tolerance", prior_tolerance, 0.01, 1.0);
+    v("rim_tolerance", rim_tolerance, 0.01, 1.0);
     v("mask_margin_px", mask_margin_px, 0.0, 500.0);
     v("clahe_clip", clahe_clip, 0.1, 40.0);
     v("canny_high", canny_high, 1.0, 500.0);
@@ -133,6 +135,31 @@ struct QualityConfig {
     v("min_inlier_ratio", min_inlier_ratio, 0.0, 1.0);
     v("min_arc_deg", min_arc_deg, 0.0, 360.0);
     v("flat_ratio", flat_ratio, 0.0, 100.0);
+  }
+};
+
+/// Cylinder pieces of one object: coaxial (axes within angle_deg, axis lines within
+/// max(min_offset_m, offset_per_radius x radius)) and not farther apart along the axis than
+/// max_gap_per_radius x the larger radius. Equal radii (within same_radius_ratio) are one
+/// object split by an occluder: merged. A piece thinner than neck_ratio x the other is a
+/// bottle's neck beside its body: not graspable (the grasp goes on the body).
+struct CoaxialConfig {
+  bool merge = true;
+  double angle_deg = 5.0;
+  double min_offset_m = 0.002;
+  double offset_per_radius = 0.12;
+  double max_gap_per_radius = 4.0;
+  double same_radius_ratio = 0.1;
+  double neck_ratio = 0.75;
+  template <class V>
+  void visit(V& v) {
+    v("merge", merge);
+    v("angle_deg", angle_deg, 0.0, 45.0);
+    v("min_offset_m", min_offset_m, 0.0, 0.1);
+    v("offset_per_radius", offset_per_radius, 0.0, 2.0);
+    v("max_gap_per_radius", max_gap_per_radius, 0.0, 100.0);
+    v("same_radius_ratio", same_radius_ratio, 0.0, 1.0);
+    v("neck_ratio", neck_ratio, 0.0, 1.0);
   }
 };
 
@@ -194,6 +221,7 @@ struct PerceptionConfig {
   EstimatorConfig estimator;
   TopFaceConfig top_face;
   QualityConfig quality;
+  CoaxialConfig coaxial;
   GraspabilityConfig graspability;
   DisturbanceConfig disturbance;
   UncertaintyConfig uncertainty;
@@ -216,6 +244,7 @@ struct PerceptionConfig {
     v("estimator", estimator);
     v("top_face", top_face);
     v("quality", quality);
+    v("coaxial", coaxial);
     v("graspability", graspability);
     v("disturbance", disturbance);
   }

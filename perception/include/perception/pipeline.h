@@ -38,7 +38,9 @@ struct Detection {
   Eigen::Vector3d axis{0, 0, 1};             ///< cylinder axis, or the plane normal
   Eigen::Vector3d approach_normal{0, 0, 1};  ///< outward surface normal at the centroid
   double radius_m = 0;
-  double length_m = 0;
+  double length_m = 0;       ///< cylinders: the object's length over all its pieces
+  double length_seen_m = 0;  ///< cylinders: how much of that length is seen
+  int pieces = 1;            ///< cylinders: coaxial pieces merged into this detection
   double extent_along_m = 0;
   double extent_across_m = 0;
   int inliers = 0;

@@ -28,8 +28,9 @@ double topFacePatchSize(const PatchPca& pca);
 /// Radius prior [m] of a top face from its patch: slope * patch size + intercept.
 double radiusPrior(const PatchPca& pca, const TopFaceConfig& cfg);
 
+/// `rim_radius_m` > 0: the laser rim's circle, around which the image circle is searched.
 std::optional<TopFace> detectTopFace(const Cloud& patch, const PatchPca& pca, const ImageView& image,
                                      const CameraModel& camera, const Pose& T_B_C,
-                                     const TopFaceConfig& cfg);
+                                     const TopFaceConfig& cfg, double rim_radius_m = 0);
 
 }  // namespace cell::perception
