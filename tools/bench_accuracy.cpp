@@ -199,7 +199,7 @@ struct ClassStats {
 struct RealisticStats {
   ClassStats lying, standing;
   int detections = 0, extra = 0, bins = 0, standing_objects = 0, objects = 0;
-  std::vector<double> rim60_radius_mm, rim60_centre_mm, rim60_coverage;
+  std::vector<double> rim60_radius_mm, rim60_signed_mm, rim60_centre_mm, rim60_coverage;
   std::map<std::string, int> wrong;  ///< why graspable detections were wrong
   nlohmann::json json() const {
     ClassStats all = lying;
@@ -208,6 +208,7 @@ struct RealisticStats {
     j["lying"] = lying.json();
     j["standing"] = standing.json();
     j["standing_rim60"] = {{"radius_err_mm_median", io::median(rim60_radius_mm)},
+                           {"radius_bias_mm_median", io::median(rim60_signed_mm)},
                            {"centre_err_mm_median", io::median(rim60_centre_mm)},
                            {"found", static_cast<int>(rim60_radius_mm.size())}};
     j["detections"] = detections;
@@ -287,6 +288,7 @@ void scoreBin(const sim::World& w, const perception::OrganizedCloud& cloud, cons
   const auto& objs = w.objects();
   std::vector<int> correct_any(objs.size(), 0), correct_graspable(objs.size(), 0);
   ++st.bins;
+  if (verbose) std::cerr << "scale seed " << seed << " voxel " << out.scale.voxel_m * 1e3 << " normal_r " << out.scale.normal_radius_m * 1e3 << " noise " << out.scale.noise_m * 1e3 << " spacing " << out.scale.spacing_m * 1e3 << "\n";
   for (const auto& d : out.detections) {
     ++st.detections;
     double dist = 0;
@@ -341,6 +343,12 @@ void scoreBin(const sim::World& w, const perception::OrganizedCloud& cloud, cons
     if (!best) continue;
     st.rim60_centre_mm.push_back(bd * 1e3);
     st.rim60_radius_mm.push_back(std::abs(best->radius_m - faceRadius(o, best->centroid)) * 1e3);
+    st.rim60_signed_mm.push_back((best->radius_m - faceRadius(o, best->centroid)) * 1e3);
+    if (verbose)
+      std::cerr << "rim60 seed " << seed << ": " << sim::toString(o.kind) << "/" << sim::toString(o.material) << " face r "
+                << faceRadius(o, best->centroid) * 1e3 << " err " << (best->radius_m - faceRadius(o, best->centroid)) * 1e3
+                << " centre " << bd * 1e3 << " cov " << cov << " from_rim " << best->radius_from_rim << " recessed "
+                << best->recessed << " image " << best->radius_from_image << "\n";
     st.rim60_coverage.push_back(cov);
   }
 }
@@ -352,6 +360,16 @@ void realisticBins(const CellConfig& base, uint64_t seed0, int bins, double nois
     cfg.sim.mix = "mixed";
     cfg.sim.standing_fraction = 0.3;
     cfg.sim.realism = SimRealism::harsh();
+    if (const char* e = getenv("XOFF")) {
+      std::string x = e;
+      if (x == "mixed") cfg.sim.realism.mixed_pixels = 0;
+      if (x == "shapes") cfg.sim.realism.shapes = false;
+      if (x == "noise") cfg.sim.realism.noise_exponent = 0;
+      if (x == "inc") cfg.sim.realism.incidence_dropout = 0;
+      if (x == "dark") cfg.sim.realism.dark_dropout = 0;
+      if (x == "ghost") cfg.sim.realism.wall_ghost = 0;
+      if (x == "all") { cfg.sim.realism = SimRealism{}; cfg.sim.realism.standing_quota = true; }
+    }
     cfg.sim.range_noise_m *= noise_scale;
     cfg.perception.region_profile = "general";
     sim::SimCell cell(cfg.bin, cfg.frames, cfg.camera, cfg.scanner, cfg.sim);
@@ -502,6 +520,7 @@ int main(int argc, char** argv) {
           ++detected_laser;
           centre_laser_mm.push_back((d->centroid - top).norm() * 1e3);
           radius_laser_mm.push_back(std::abs(d->radius_m - objs[i].radius) * 1e3);
+          if (verbose) std::cerr << "standing laser err " << (d->radius_m - objs[i].radius) * 1e3 << " voxel " << out_laser.scale.voxel_m * 1e3 << " spacing " << out_laser.scale.spacing_m * 1e3 << "\n";
           from_rim += d->radius_from_rim ? 1 : 0;
         }
       }

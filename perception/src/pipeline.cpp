@@ -75,6 +75,8 @@ struct RimSurvey {
   std::array<Eigen::Vector2d, kRimSectors> step_outer{};
   std::array<double, kRimSectors> step_r{};
   std::array<bool, kRimSectors> occluded{};
+  double step_h_sum = 0;
+  int step_n = 0;
 };
 
 int sectorOf(const Eigen::Vector2d& q) {
@@ -142,9 +144,13 @@ RimSurvey surveyRim(const Cloud& cloud, const std::vector<int>& patch_idx, const
         out.higher[k] = true;
         if (h > step) {
           out.occluded[k] = true;
-        } else if (q.norm() > out.step_r[k]) {
-          out.step_r[k] = q.norm();
-          out.step_outer[k] = q;
+        } else {
+          out.step_h_sum += h;
+          ++out.step_n;
+          if (q.norm() > out.step_r[k]) {
+            out.step_r[k] = q.norm();
+            out.step_outer[k] = q;
+          }
         }
       }
     }
@@ -287,6 +293,7 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
       d.quality.arc_deg = 360.0 * circle->coverage;
       d.radius_from_rim = true;
       d.recessed = recessed;
+      if (recessed && rim.step_n > 0) d.rim_height_m = rim.step_h_sum / rim.step_n;
     }
     if (in.camera && !in.image.empty()) {
       const auto tf = detectTopFace(patch, pca, in.image, *in.camera, in.T_B_C, cfg.top_face,
@@ -481,12 +488,99 @@ void mergeCoaxial(std::vector<Detection>& dets, const CoaxialConfig& cfg) {
 
 }  // namespace
 
+// Sub-voxel rims from the raw scan: a face's circle found on voxel centroids is refitted
+// through the outermost raw points of each sector that lie in its plane (within the band) with
+// nothing higher beyond them. The rows of the organized cloud whose bounding boxes meet the
+// face are the only ones read.
+class RawRims {
+ public:
+  explicit RawRims(const OrganizedCloud& c) : c_(c) {}
+
+  /// Refits d's circle; with `min_coverage` the refit is taken only when it covers that much.
+  void refine(Detection& d, const PerceptionConfig& cfg, const Scale& scale, double min_coverage) {
+    if (c_.rows < 2 || c_.cols < 2) return;
+    if (boxes_.empty()) buildBoxes();
+    const double v = cfg.voxel_m;
+    const double band = std::max(cfg.top_face.rim_drop_per_noise * scale.noise_m, cfg.top_face.rim_drop_per_voxel * v);
+    const Eigen::Vector3d n = d.axis;
+    const Eigen::Vector3d c = d.centroid + d.rim_height_m * n;
+    const Eigen::Vector3d e1 = n.unitOrthogonal(), e2 = n.cross(e1);
+    const double r_lo = d.radius_m - 2.5 * v, r_hi = d.radius_m + 2 * v;
+    const Eigen::Vector3f lo = (c - Eigen::Vector3d::Constant(r_hi + band)).cast<float>();
+    const Eigen::Vector3f hi = (c + Eigen::Vector3d::Constant(r_hi + band)).cast<float>();
+    std::array<double, kRimSectors> cop_r, high_r;
+    std::array<Eigen::Vector2d, kRimSectors> cop{};
+    cop_r.fill(-1.0);
+    high_r.fill(-1.0);
+    for (int row = 0; row < c_.rows; ++row) {
+      const auto& b = boxes_[static_cast<std::size_t>(row)];
+      if ((b.first.array() > hi.array()).any() || (b.second.array() < lo.array()).any()) continue;
+      for (int col = 0; col < c_.cols; ++col) {
+        const Eigen::Vector3f& p = c_.xyz[static_cast<std::size_t>(row) * c_.cols + col];
+        if (!std::isfinite(p.x())) continue;
+        const Eigen::Vector3d q = p.cast<double>() - c;
+        const double h = q.dot(n);
+        if (h < -band) continue;
+        const Eigen::Vector2d uv(q.dot(e1), q.dot(e2));
+        const double rho = uv.norm();
+        if (rho < r_lo || rho > r_hi) continue;
+        const auto k = static_cast<std::size_t>(sectorOf(uv));
+        if (h <= band) {
+          if (rho > cop_r[k]) {
+            cop_r[k] = rho;
+            cop[k] = uv;
+          }
+        } else {
+          high_r[k] = std::max(high_r[k], rho);
+        }
+      }
+    }
+    std::vector<Eigen::Vector2d> pts;
+    for (std::size_t k = 0; k < static_cast<std::size_t>(kRimSectors); ++k)
+      if (cop_r[k] > 0 && high_r[k] < cop_r[k]) pts.push_back(cop[k]);
+    const auto circle = fitRim(pts, cfg.top_face.rim_raw_tolerance_per_spacing * scale.spacing_m,
+                               cfg.top_face.rim_raw_bias_per_spacing * scale.spacing_m, cfg.top_face.rim_min_points);
+    if (!circle || circle->coverage < std::max(min_coverage, cfg.top_face.rim_min_coverage) ||
+        std::abs(circle->radius - d.radius_m) > 1.5 * v)
+      return;
+    d.radius_from_rim = true;
+    d.radius_from_image = false;
+    d.centroid += circle->centre.x() * e1 + circle->centre.y() * e2;
+    d.radius_m = circle->radius;
+    d.quality.arc_deg = 360.0 * circle->coverage;
+  }
+
+ private:
+  void buildBoxes() {
+    boxes_.assign(static_cast<std::size_t>(c_.rows),
+                  {Eigen::Vector3f::Constant(1e30f), Eigen::Vector3f::Constant(-1e30f)});
+    for (int row = 0; row < c_.rows; ++row) {
+      auto& b = boxes_[static_cast<std::size_t>(row)];
+      for (int col = 0; col < c_.cols; ++col) {
+        const Eigen::Vector3f& p = c_.xyz[static_cast<std::size_t>(row) * c_.cols + col];
+        if (!std::isfinite(p.x())) continue;
+        b.first = b.first.cwiseMin(p);
+        b.second = b.second.cwiseMax(p);
+      }
+    }
+  }
+  const OrganizedCloud& c_;
+  std::vector<std::pair<Eigen::Vector3f, Eigen::Vector3f>> boxes_;
+};
+
 void fitPatches(PerceptionOutput& out, const PerceptionInput& in, const PerceptionConfig& base) {
   StageTimer timer(out.timings_ms);
   const PerceptionConfig cfg = scaledConfig(base, out.scale);
   out.detections.clear();
   for (std::size_t p = 0; p < out.patches.size(); ++p) {
     if (auto d = detectPatch(out.cloud, out.patches[p], static_cast<int>(p), in, cfg, out.scale)) out.detections.push_back(*d);
+  }
+  if (in.cloud && cfg.top_face.rim_raw) {
+    RawRims raw(*in.cloud);
+    // The camera's circle gives way to the laser's where the laser saw most of the rim.
+    for (auto& d : out.detections)
+      if (d.kind == DetectionKind::TopFace && (d.radius_from_rim || d.radius_from_image))
+        raw.refine(d, cfg, out.scale, d.radius_from_image ? cfg.top_face.rim_raw_over_image : 0.0);
   }
   if (cfg.coaxial.merge) mergeCoaxial(out.detections, cfg.coaxial);
   timer.lap("fit");

@@ -93,6 +93,13 @@ struct TopFaceConfig {
   double rim_min_coverage = 0.25;
   double rim_tolerance_per_voxel = 1.0;  ///< rim points off the circle by more are left out
   double rim_bias_per_voxel = 0.85;      ///< added to the radius: outermost voxel centroids lie inside the rim
+  /// The rim's circle refitted through the raw scan points (sub-voxel; organized clouds, laser
+  /// only): the outermost in-plane point per sector, off the circle by at most
+  /// rim_raw_tolerance_per_spacing x the point spacing, plus rim_raw_bias_per_spacing x spacing.
+  bool rim_raw = true;
+  double rim_raw_tolerance_per_spacing = 1.0;
+  double rim_raw_bias_per_spacing = 0.0;
+  double rim_raw_over_image = 0.6;  ///< the raw rim replaces the camera's circle when it covers this much
   /// A face inside a rim at most this much higher all around is a recessed lid: the top's
   /// circle is the rim's.
   double recess_max_m = 0.006;
@@ -102,6 +109,10 @@ struct TopFaceConfig {
   template <class V>
   void visit(V& v) {
     v("recess_max_m", recess_max_m, 0.0, 0.1);
+    v("rim_raw", rim_raw);
+    v("rim_raw_tolerance_per_spacing", rim_raw_tolerance_per_spacing, 0.05, 20.0);
+    v("rim_raw_bias_per_spacing", rim_raw_bias_per_spacing, -5.0, 5.0);
+    v("rim_raw_over_image", rim_raw_over_image, 0.0, 1.01);
     v("min_centre_fill", min_centre_fill, 0.0, 1.0);
     v("max_tilt_deg", max_tilt_deg, 0.0, 90.0);
     v("max_coplanar_ring", max_coplanar_ring, 0.0, 1.0);

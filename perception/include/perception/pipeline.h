@@ -55,6 +55,7 @@ struct Detection {
   bool radius_from_image = false;  ///< top faces: the radius is the camera's circle (else the rim's or the prior)
   bool radius_from_rim = false;    ///< top faces: centre and radius from the laser's true rim edges
   bool recessed = false;           ///< top faces: a lid inside a low rim; the circle is the rim's
+  double rim_height_m = 0;         ///< ... the rim's height above the lid
   bool has_uncertainty = false;   ///< the covariances below are set (the scan geometry was given)
   Eigen::Matrix3d centroid_cov = Eigen::Matrix3d::Zero();  ///< analytic, m^2
   Eigen::Matrix3d normal_cov = Eigen::Matrix3d::Zero();
