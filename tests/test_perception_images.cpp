@@ -130,3 +130,139 @@ TEST_CASE("Disturbance mask covers the changed area and removes the points seen 
   // Mismatched images give an empty mask rather than a crash.
   CHECK(changedPixels({10, 10, before.data.data()}, {12, 10, after.data.data()}, cfg.disturbance).data.empty());
 }
+
+namespace {
+PerceptionInput binInput(const Scene& s, const OrganizedCloud& oc) {
+  PerceptionInput in;
+  in.cloud = &oc;
+  in.bin = &s.bin;
+  in.viewpoint = (s.bin.T_B_bin.pose() * Eigen::Vector3d(0, 0, 1)).cast<float>();
+  return in;
+}
+const Detection* nearestOfKind(const PerceptionOutput& out, DetectionKind kind, const Eigen::Vector3d& p, double within) {
+  const Detection* best = nullptr;
+  for (const auto& d : out.detections)
+    if (d.kind == kind && (d.centroid - p).norm() < within) {
+      within = (d.centroid - p).norm();
+      best = &d;
+    }
+  return best;
+}
+}  // namespace
+
+TEST_CASE("Real tops from the laser alone: a chamfered pellet, a can's rim around its recessed lid, an open tube's ring") {
+  Scene s;
+  sim::SimCell cell(s.bin, s.frames, s.camera, s.scanner, s.sim);
+  const Pose T_B_bin = s.bin.T_B_bin.pose();
+  auto pellet = sim::SimObject::cylinder(0, sim::ObjectKind::StandingPellet, sim::Material::DarkMatte, 0.012, 0.05, {.chamfer_m = 0.0006});
+  pellet.T_B_O = T_B_bin * poseFromXyzAbc({-0.12, 0.05, 0.025}, {0, 0, 0});
+  auto can = sim::SimObject::cylinder(1, sim::ObjectKind::Can, sim::Material::DarkMatte, 0.033, 0.1,
+                                      {.rim_bead_m = 0.0006, .lid_recess_m = 0.003, .dome_m = 0.006});
+  can.T_B_O = T_B_bin * poseFromXyzAbc({0.05, -0.05, 0.05}, {0, 0, 0});
+  auto tube = sim::SimObject::cylinder(2, sim::ObjectKind::Tube, sim::Material::DarkMatte, 0.022, 0.12, {.wall_m = 0.002});
+  tube.T_B_O = T_B_bin * poseFromXyzAbc({0.15, 0.08, 0.06}, {0, 0, 0});
+  cell.world().objects() = {pellet, can, tube};
+  PerceptionConfig cfg;
+  for (uint64_t seed = 1; seed <= 3; ++seed) {
+    CAPTURE(seed);
+    Rng rng(seed);
+    const OrganizedCloud oc = sweep(cell, s, rng);
+    const auto out = perceive(binInput(s, oc), cfg);
+    const Detection* p = nearestOfKind(out, DetectionKind::TopFace, T_B_bin * Eigen::Vector3d(-0.12, 0.05, 0.05), 0.003);
+    REQUIRE(p != nullptr);
+    CHECK(p->radius_from_rim);
+    CHECK(p->radius_m == Approx(0.012).margin(0.0004));  // the top's outline: the chamfer is part of it
+    CHECK((p->centroid - T_B_bin * Eigen::Vector3d(-0.12, 0.05, 0.05)).head<2>().norm() < 0.0005);
+    CHECK(p->graspable);
+    // The lid lies 3 mm under the rim: the top's circle is the rim's (bead included), whether
+    // the lid and the rim came as one face or the lid alone, recessed inside the rim.
+    const Detection* c = nearestOfKind(out, DetectionKind::TopFace, T_B_bin * Eigen::Vector3d(0.05, -0.05, 0.0985), 0.003);
+    REQUIRE(c != nullptr);
+    if (c->recessed) CHECK(c->rim_height_m == Approx(0.003).margin(0.0015));
+    CHECK(c->radius_m == Approx(0.0336).margin(0.0006));
+    CHECK((c->centroid - T_B_bin * Eigen::Vector3d(0.05, -0.05, 0.0985)).head<2>().norm() < 0.0008);
+    // The open tube's end is a ring: nothing for the cup at its middle.
+    for (const auto& d : out.detections) {
+      const Eigen::Vector3d q = T_B_bin.inverse() * d.centroid;
+      if (d.kind == DetectionKind::TopFace && std::hypot(q.x() - 0.15, q.y() - 0.08) < 0.022) {
+        CHECK_FALSE(d.graspable);
+        REQUIRE(d.refusal != nullptr);
+        CHECK(std::string(d.refusal).find("ring") != std::string::npos);
+      }
+    }
+  }
+}
+
+TEST_CASE("The camera's circle is the rim in the image, not the edge of the search mask") {
+  // A dark top on a bright floor: the circle found must not follow the mask's margin.
+  Scene s;
+  s.camera.intrinsics.k = {2448, 2048, 2400, 2400, 1223.5, 1023.5, 0, 0, 0, 0, 0};  // the real sensor: 0.3 mm a pixel here
+  s.sim.floor_albedo = 0.9;
+  sim::SimCell cell(s.bin, s.frames, s.camera, s.scanner, s.sim);
+  const Pose T_B_bin = s.bin.T_B_bin.pose();
+  auto o = sim::SimObject::cylinder(0, sim::ObjectKind::StandingPellet, sim::Material::DarkMatte, 0.015, 0.05);
+  o.T_B_O = T_B_bin * poseFromXyzAbc({0.02, 0.01, 0.025}, {0, 0, 0});
+  cell.world().objects() = {o};
+  Rng rng(4);
+  const OrganizedCloud oc = sweep(cell, s, rng);
+  Image img;
+  cell.camera().render(cell.world(), s.T_B_C(), rng, img);
+  const CameraModel cam(s.camera.intrinsics.k);
+  std::vector<double> radii;
+  for (double margin : {6.0, 12.0, 24.0}) {
+    PerceptionConfig cfg;
+    cfg.top_face.mask_margin_px = margin;
+    cfg.top_face.rim_raw_over_image = 1.01;  // the camera's answer, whatever the laser saw
+    PerceptionInput in = binInput(s, oc);
+    in.image = {img.width, img.height, img.data.data()};
+    in.camera = &cam;
+    in.T_B_C = s.T_B_C();
+    const auto out = perceive(in, cfg);
+    const Detection* d = nearestOfKind(out, DetectionKind::TopFace, T_B_bin * Eigen::Vector3d(0.02, 0.01, 0.05), 0.004);
+    REQUIRE(d != nullptr);
+    CAPTURE(margin);
+    CAPTURE(d->radius_m, d->radius_from_rim, d->patch_size_m);
+    CHECK(d->radius_from_image);
+    CHECK(d->radius_m == Approx(0.015).margin(0.0004));
+    radii.push_back(d->radius_m);
+  }
+  CHECK(*std::max_element(radii.begin(), radii.end()) - *std::min_element(radii.begin(), radii.end()) < 0.0004);
+}
+
+TEST_CASE("One detection per object: a tube split in two by another lying across it") {
+  Scene s;
+  sim::SimCell cell(s.bin, s.frames, s.camera, s.scanner, s.sim);
+  const Pose T_B_bin = s.bin.T_B_bin.pose();
+  auto lower = sim::SimObject::cylinder(0, sim::ObjectKind::Tube, sim::Material::DarkMatte, 0.02, 0.24);
+  lower.T_B_O = T_B_bin * poseFromXyzAbc({-0.05, -0.08, 0.02}, {0, 90, 0});
+  auto across = sim::SimObject::cylinder(1, sim::ObjectKind::Tube, sim::Material::DarkMatte, 0.018, 0.2);
+  across.T_B_O = T_B_bin * poseFromXyzAbc({-0.05, -0.08, 0.058}, {90, 90, 0});
+  cell.world().objects() = {lower, across};
+  for (uint64_t seed = 1; seed <= 2; ++seed) {
+    Rng rng(seed);
+    const OrganizedCloud oc = sweep(cell, s, rng);
+    for (bool merge : {false, true}) {
+      CAPTURE(seed, merge);
+      PerceptionConfig cfg;
+      cfg.coaxial.merge = merge;
+      const auto out = perceive(binInput(s, oc), cfg);
+      int lower_dets = 0, across_dets = 0;
+      for (const auto& d : out.detections) {
+        if (d.kind != DetectionKind::Cylinder) continue;
+        const Eigen::Vector3d a = T_B_bin.linear().transpose() * d.axis;
+        if (std::abs(a.x()) > 0.99 && std::abs(d.radius_m - 0.02) < 0.0015) {
+          ++lower_dets;
+          CHECK(d.graspable);
+          if (merge) {
+            CHECK(d.pieces == 2);
+            CHECK(d.length_m == Approx(0.24).margin(0.01));  // the object's length, over the gap
+            CHECK(d.length_seen_m < d.length_m - 0.03);      // less the part under the other tube
+          }
+        }
+        if (std::abs(a.y()) > 0.99 && std::abs(d.radius_m - 0.018) < 0.0015) ++across_dets;
+      }
+      CHECK(lower_dets == (merge ? 1 : 2));
+      CHECK(across_dets == 1);
+    }
+  }
+}

@@ -534,3 +534,51 @@ TEST_CASE("Perception takes clouds with NaN, infinite and absurd coordinates wit
     CHECK(found);
   }
 }
+
+TEST_CASE("Coaxial pieces: equal radii merge into one detection, a thinner one beside a body is a neck") {
+  Rng rng(21);
+  const Eigen::Vector3d x = Eigen::Vector3d::UnitX();
+  // A bottle lying along x: the body (r 30 mm) and, past a 35 mm shoulder, the neck (r 11 mm);
+  // a tube (r 20 mm) in two pieces with a 50 mm gap; a pellet (r 12 mm) coaxial with nothing.
+  const std::vector<Cloud> parts = {cylinderPatch(rng, {-0.03, 0, 0.03}, x, 0.03, 0.12, 3000, 0.0001, 0),
+                                    cylinderPatch(rng, {0.1, 0, 0.03}, x, 0.011, 0.04, 1200, 0.0001, 0),
+                                    cylinderPatch(rng, {-0.08, 0.12, 0.02}, x, 0.02, 0.07, 2000, 0.0001, 0),
+                                    cylinderPatch(rng, {0.04, 0.12, 0.02}, x, 0.02, 0.07, 2000, 0.0001, 0),
+                                    cylinderPatch(rng, {0.0, -0.12, 0.012}, x, 0.012, 0.05, 1500, 0.0001, 0)};
+  PerceptionOutput out;
+  for (const Cloud& c : parts) {
+    std::vector<int> idx;
+    for (std::size_t i = 0; i < c.size(); ++i) {
+      idx.push_back(static_cast<int>(out.cloud.xyz.size()));
+      out.cloud.xyz.push_back(c.xyz[i]);
+      out.cloud.normals.push_back(c.normals[i]);
+      out.cloud.curvature.push_back(0.05f);
+    }
+    out.patches.push_back(idx);
+  }
+  PerceptionInput in;
+  in.viewpoint = Eigen::Vector3f(0, 0, 1);
+  PerceptionConfig cfg;
+  cfg.coaxial.merge = false;
+  fitPatches(out, in, cfg);
+  REQUIRE(out.detections.size() == 5);
+  for (const auto& d : out.detections) CHECK(d.graspable);
+  cfg.coaxial.merge = true;
+  fitPatches(out, in, cfg);
+  REQUIRE(out.detections.size() == 4);
+  for (const auto& d : out.detections) {
+    CAPTURE(d.radius_m, d.centroid.transpose());
+    if (std::abs(d.radius_m - 0.011) < 0.001) {
+      CHECK_FALSE(d.graspable);
+      CHECK(std::string(d.refusal).find("neck") != std::string::npos);
+    } else if (std::abs(d.radius_m - 0.02) < 0.001) {
+      CHECK(d.pieces == 2);
+      CHECK(d.length_m == Approx(0.19).margin(0.006));
+      CHECK(d.length_seen_m == Approx(0.14).margin(0.006));
+      CHECK(d.graspable);
+    } else {
+      CHECK(d.pieces == 1);
+      CHECK(d.graspable);
+    }
+  }
+}

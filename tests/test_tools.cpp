@@ -153,8 +153,8 @@ TEST_CASE("The shipped config finds cylinders in a laser bin scan and in a milli
   for (const auto& o : jl["objects"]) laser_graspable += o["graspable"].get<bool>() ? 1 : 0;
   CHECK(laser_graspable >= 4);
   // A stereo-like camera 0.5-1 m above a table (its own frame, 1-2 mm noise): a standing can
-  // and a lying tube, each found within 2 mm of its radius and 1.5 deg of its axis, and every
-  // graspable detection is one of them.
+  // (by its top) and a lying tube, each found within 2 mm of its radius and 1.5 deg of its
+  // axis, and every graspable detection is one of them.
   for (const double dist : {0.5, 0.7, 1.0}) {
     CAPTURE(dist);
     cell::io::DepthSensorModel m;
@@ -187,7 +187,9 @@ TEST_CASE("The shipped config finds cylinders in a laser bin scan and in a milli
         const bool surface = o["kind"] == "cylinder" ? std::abs(t.surfaceDistance(c)) < 0.003
                                                      : (c - t.T_B_O * Eigen::Vector3d(0, 0, t.length / 2)).norm() < t.radius;
         if (surface && ang < 5 && dr < 0.004) ok = true;
-        if (o["kind"] == "cylinder" && surface && ang < 1.5 && dr < 0.002) found[k] = true;
+        // The lying tube by its side; the standing can by its top (its side, also seen, is the
+        // same object: one detection).
+        if (surface && ang < 1.5 && dr < 0.002 && (o["kind"] == "cylinder") == (k == 1)) found[k] = true;
       }
       if (o["graspable"].get<bool>()) {
         ++graspable;

@@ -16,6 +16,7 @@
 #include "io/synthetic_patch.h"
 #include "io/tool_args.h"
 #include "perception/cylinder.h"
+#include "perception/patch.h"
 #include "perception/pipeline.h"
 #include "perception/preprocess.h"
 
@@ -239,51 +240,62 @@ double rimCoverage(const sim::SimObject& o, const perception::OrganizedCloud& cl
   return static_cast<double>(std::count(seen.begin(), seen.end(), true)) / 72.0;
 }
 
-// A top face's true radius: the object's outline seen along its axis within 3 mm of the flat
-// face (facing along the axis towards `p`'s side) nearest in height to p. A can's lid is
-// inside its rim: the rim is the top's circle; a chamfered pellet's top is its full radius; a
-// standing bottle's top is its cap.
-double faceRadius(const sim::SimObject& o, const Eigen::Vector3d& p_B) {
-  const Eigen::Vector3d p = o.T_B_O.inverse() * p_B;
-  const double up = p.z() >= 0 ? 1.0 : -1.0;
+// A top face's truth: the height of the object's flat face (facing along the axis towards
+// `p`'s side) nearest to p, and the top's radius there: the outline seen along the axis within
+// 3 mm of that face. A can's lid is inside its rim: the rim is the top's circle; a chamfered
+// pellet's top is its full radius; a standing bottle's top is its cap; an open tube's is its
+// ring (with nothing at its centre).
+struct TopTruth {
+  double z = 0, radius = 0;
+};
+TopTruth topTruth(const sim::SimObject& o, const Eigen::Vector3d& p_O) {
+  const double up = p_O.z() >= 0 ? 1.0 : -1.0;
   const std::size_t n = o.outline.size();
-  double face_z = up * o.length / 2, best_dz = 1e9;
+  TopTruth t{up * o.length / 2, 0.0};
+  double best_dz = 1e9;
   for (std::size_t i = 0; i < n; ++i) {
     const Eigen::Vector2d& a = o.outline[i];
     const Eigen::Vector2d& b = o.outline[(i + 1) % n];
     if (std::abs(a.y() - b.y()) > 1e-12 || (b.x() - a.x()) * up > 0) continue;  // flat and facing `up`
-    if (std::abs(a.y() - p.z()) < best_dz) {
-      best_dz = std::abs(a.y() - p.z());
-      face_z = a.y();
+    if (std::abs(a.y() - p_O.z()) < best_dz) {
+      best_dz = std::abs(a.y() - p_O.z());
+      t.z = a.y();
     }
   }
-  double r = 0;
   for (std::size_t i = 0; i < n; ++i) {
     const Eigen::Vector2d& a = o.outline[i];
     const Eigen::Vector2d& b = o.outline[(i + 1) % n];
-    // The edge's part within the window [face_z - 3 mm, face_z + 3 mm].
-    const double lo = face_z - 0.003, hi = face_z + 0.003;
     for (double f : {0.0, 1.0, 0.25, 0.5, 0.75}) {
       const Eigen::Vector2d q = a + f * (b - a);
-      if (q.y() >= lo && q.y() <= hi) r = std::max(r, q.x());
+      if (std::abs(q.y() - t.z) <= 0.003) t.radius = std::max(t.radius, q.x());
     }
   }
-  return r > 0 ? r : o.radius;
+  if (t.radius <= 0) t.radius = o.radius;
+  return t;
 }
+double faceRadius(const sim::SimObject& o, const Eigen::Vector3d& p_B) { return topTruth(o, o.T_B_O.inverse() * p_B).radius; }
 
-// Does detection d describe object o: centroid within 3 mm of its surface, axis within 5 deg,
-// radius within 1.5 mm of its body's (bottles: the body, not the neck), or for a top face of
-// the face's?
+// Does detection d describe object o? Axis within 5 deg; a cylinder: centroid within 3 mm of
+// the surface, radius within 1.5 mm of the body's (a bottle: the body, not the neck); a top
+// face: centre within 3 mm of the top's centre (across the axis and in height), radius within
+// 1.5 mm of the top's.
 bool describes(const perception::Detection& d, const sim::SimObject& o, std::string* why) {
-  const double surf = std::abs(o.surfaceDistance(d.centroid));
   const double ang = rad2deg(std::acos(std::min(1.0, std::abs(d.axis.dot(o.axis())))));
-  const double truth_r = d.kind == perception::DetectionKind::TopFace ? faceRadius(o, d.centroid) : o.radius;
-  const double dr = std::abs(d.radius_m - truth_r);
-  if (why) *why = surf >= 0.003 ? "centroid" : ang >= 5.0 ? "axis" : dr >= 0.0015 ? "radius" : "";
-  return surf < 0.003 && ang < 5.0 && dr < 0.0015;
+  double off = 0, dr = 0;
+  if (d.kind == perception::DetectionKind::TopFace) {
+    const Eigen::Vector3d p = o.T_B_O.inverse() * d.centroid;
+    const TopTruth t = topTruth(o, p);
+    off = std::max(std::hypot(p.x(), p.y()), std::abs(p.z() - t.z));
+    dr = std::abs(d.radius_m - t.radius);
+  } else {
+    off = std::abs(o.surfaceDistance(d.centroid));
+    dr = std::abs(d.radius_m - o.radius);
+  }
+  if (why) *why = off >= 0.003 ? "centroid" : ang >= 5.0 ? "axis" : dr >= 0.0015 ? "radius" : "";
+  return off < 0.003 && ang < 5.0 && dr < 0.0015;
 }
 
-void scoreBin(const sim::World& w, const perception::OrganizedCloud& cloud, const std::vector<int>& hits,
+void scoreBin(const sim::World& w, const SimConfig& sim_cfg, const perception::OrganizedCloud& cloud, const std::vector<int>& hits,
               const perception::PerceptionOutput& out, RealisticStats& st, bool verbose, uint64_t seed) {
   const auto& objs = w.objects();
   std::vector<int> correct_any(objs.size(), 0), correct_graspable(objs.size(), 0);
@@ -300,8 +312,14 @@ void scoreBin(const sim::World& w, const perception::OrganizedCloud& cloud, cons
     ClassStats& cs = isStanding(o) ? st.standing : st.lying;
     if (ok && correct_any[static_cast<std::size_t>(k)]++) ++st.extra;
     if (!d.graspable) continue;
+    // A graspable detection must also put the cup on the object (an open tube's ring would not).
+    const auto g = sim::evaluateGrasp(w, d.T_B_T, sim::GripperGeometry{}, sim_cfg);
+    if (ok && (g.result == sim::GraspResult::NoObject || g.result == sim::GraspResult::PositionOff ||
+               g.result == sim::GraspResult::AngleOff))
+      why = std::string("grasp ") + sim::toString(g.result);
+    const bool correct = why.empty();
     ++cs.graspable;
-    if (ok) {
+    if (correct) {
       ++cs.graspable_ok;
       if (correct_graspable[static_cast<std::size_t>(k)]++ == 0) ++cs.graspable_first;
     } else {
@@ -322,6 +340,36 @@ void scoreBin(const sim::World& w, const perception::OrganizedCloud& cloud, cons
     ClassStats& cs = isStanding(objs[i]) ? st.standing : st.lying;
     ++cs.visible;
     cs.recalled += correct_any[i] ? 1 : 0;
+    if (verbose && !correct_any[i]) {
+      std::cerr << "missed seed " << seed << ": " << sim::toString(objs[i].kind) << "/" << sim::toString(objs[i].material)
+                << " r " << objs[i].radius * 1e3 << " L " << objs[i].length * 1e3 << " axis_z " << objs[i].axis().z() << " hits "
+                << hits[i] << " rim_cov " << (isStanding(objs[i]) ? rimCoverage(objs[i], cloud) : -1.0);
+      for (const auto& d : out.detections) {
+        double dd = 0;
+        if (nearestObject(w, d.centroid, &dd) != static_cast<int>(i)) continue;
+        std::string why;
+        describes(d, objs[i], &why);
+        std::cerr << " | " << toString(d.kind) << " r " << d.radius_m * 1e3 << " off:" << why << " " << (d.refusal ? d.refusal : "");
+      }
+      std::cerr << "\n";
+      if (isStanding(objs[i])) {
+        const Eigen::Vector3d a = objs[i].axis().z() > 0 ? objs[i].axis() : Eigen::Vector3d(-objs[i].axis());
+        const Eigen::Vector3d top = objs[i].T_B_O.translation() + a * (objs[i].length / 2);
+        for (const auto& idx : out.patches) {
+          const auto pca = perception::patchPca(perception::extractPatch(out.cloud, idx));
+          const Eigen::Vector3d q = pca.mean - top;
+          if ((q - q.dot(a) * a).norm() > objs[i].radius || std::abs(q.dot(a)) > 0.01) continue;
+          int a10 = 0, a20 = 0;
+          for (int k : idx) {
+            const double c = std::abs(out.cloud.normals[static_cast<std::size_t>(k)].cast<double>().dot(pca.normal));
+            a10 += c > std::cos(deg2rad(10)) ? 1 : 0;
+            a20 += c > std::cos(deg2rad(20)) ? 1 : 0;
+          }
+          std::cerr << "   patch n " << idx.size() << " a10 " << a10 * 1.0 / idx.size() << " a20 " << a20 * 1.0 / idx.size() << " rms " << pca.plane_rms * 1e3 << " sv " << pca.surface_variation << " h_mm " << q.dot(a) * 1e3
+                    << " tilt " << rad2deg(std::acos(std::abs(pca.normal.z()))) << " len " << pca.length * 1e3 << " br " << pca.breadth * 1e3 << "\n";
+        }
+      }
+    }
     if (!isStanding(objs[i])) continue;
     const double cov = rimCoverage(objs[i], cloud);
     if (cov < 0.6) continue;
@@ -381,7 +429,7 @@ void realisticBins(const CellConfig& base, uint64_t seed0, int bins, double nois
     in.cloud = &scan.cloud;
     in.bin = &cfg.bin;
     in.viewpoint = (cfg.bin.T_B_bin.pose() * Eigen::Vector3d(0, 0, 1)).cast<float>();
-    scoreBin(cell.world(), scan.cloud, scan.hits_per_object, perception::perceive(in, cfg.perception), laser, verbose, bin_seed);
+    scoreBin(cell.world(), cfg.sim, scan.cloud, scan.hits_per_object, perception::perceive(in, cfg.perception), laser, verbose, bin_seed);
     if (!with_image) continue;
     Image img;
     io::simulateImage(cell, cfg, rng, img);
@@ -389,7 +437,7 @@ void realisticBins(const CellConfig& base, uint64_t seed0, int bins, double nois
     in.image = {img.width, img.height, img.data.data()};
     in.camera = &cam;
     in.T_B_C = cfg.camera.view_pose.pose() * cfg.frames.T_E_C.pose();
-    scoreBin(cell.world(), scan.cloud, scan.hits_per_object, perception::perceive(in, cfg.perception), *with_image, verbose, bin_seed);
+    scoreBin(cell.world(), cfg.sim, scan.cloud, scan.hits_per_object, perception::perceive(in, cfg.perception), *with_image, verbose, bin_seed);
   }
 }
 

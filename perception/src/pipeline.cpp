@@ -136,7 +136,9 @@ RimSurvey surveyRim(const Cloud& cloud, const std::vector<int>& patch_idx, const
     }
     if (!near) continue;
     const auto k = static_cast<std::size_t>(sectorOf(q));
-    if (std::abs(h) < band) {
+    // A plane that goes on is level with the face (half the band: a voxel on an edge sinks
+    // by up to a band); a can's rim a few millimetres above its lid does not go on its plane.
+    if (std::abs(h) < band / 2) {
       ++coplanar;
     } else {
       ++other;
@@ -244,6 +246,20 @@ std::vector<Eigen::Vector2d> rimPoints(const RimSurvey& r, bool* recessed) {
   return *recessed ? steps : edge;
 }
 
+// The flat core of a patch that is not planar as a whole: the points whose normals agree with
+// the patch's plane (within step_normal_deg). A can's lid with its rim and bead, grown into
+// one region, is a face when that core is most of the patch and planar by itself; a curved
+// surface's core is a narrow strip and is not.
+std::vector<int> flatCore(const Cloud& cloud, const std::vector<int>& patch_idx, const PatchPca& pca, const PerceptionConfig& cfg) {
+  std::vector<int> core;
+  if (cloud.normals.size() != cloud.size()) return core;
+  const double cos_max = std::cos(deg2rad(cfg.top_face.step_normal_deg));
+  for (int k : patch_idx)
+    if (std::abs(cloud.normals[static_cast<std::size_t>(k)].cast<double>().dot(pca.normal)) >= cos_max) core.push_back(k);
+  if (static_cast<double>(core.size()) < cfg.top_face.min_flat_core * static_cast<double>(patch_idx.size())) core.clear();
+  return core;
+}
+
 // Share of a face's points within 0.35 of its radius from the centre, against that disc's
 // share of the area (0.1225): an open tube's end is a ring with nothing in the middle.
 double centreFill(const Cloud& patch, const Eigen::Vector3d& centre, const Eigen::Vector3d& normal, double radius) {
@@ -259,10 +275,25 @@ double centreFill(const Cloud& patch, const Eigen::Vector3d& centre, const Eigen
 
 }  // namespace
 
-std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>& patch_idx, int patch_index,
+std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>& region_idx, int patch_index,
                                      const PerceptionInput& in, const PerceptionConfig& cfg, const Scale& scale) {
-  const Cloud patch = extractPatch(cloud, patch_idx);
-  const PatchPca pca = patchPca(patch);
+  std::vector<int> core;
+  Cloud patch = extractPatch(cloud, region_idx);
+  PatchPca pca = patchPca(patch);
+  if (!isPlanar(pca, cfg.planar_curvature_max)) {
+    core = flatCore(cloud, region_idx, pca, cfg);
+    if (!core.empty()) {
+      Cloud core_patch = extractPatch(cloud, core);
+      const PatchPca core_pca = patchPca(core_patch);
+      if (isPlanar(core_pca, cfg.planar_curvature_max)) {
+        patch = std::move(core_patch);
+        pca = core_pca;
+      } else {
+        core.clear();
+      }
+    }
+  }
+  const std::vector<int>& patch_idx = core.empty() ? region_idx : core;
   Detection d;
   d.patch = patch_index;
   if (isPlanar(pca, cfg.planar_curvature_max)) {
@@ -342,9 +373,15 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
   }
   d.graspable = graspable(d.extent_along_m, d.extent_across_m, cfg.graspability);
   if (!d.graspable) d.refusal = "too small for the cup";
-  if (d.kind == DetectionKind::TopFace && d.graspable && centreFill(patch, d.centroid, d.axis, d.radius_m) < cfg.top_face.min_centre_fill) {
-    d.graspable = false;
-    d.refusal = "a ring, no face in the middle (an open end)";
+  if (d.kind == DetectionKind::TopFace && d.graspable) {
+    if (centreFill(patch, d.centroid, d.axis, d.radius_m) < cfg.top_face.min_centre_fill) {
+      d.graspable = false;
+      d.refusal = "a ring, no face in the middle (an open end)";
+    } else if (!d.radius_from_rim && !d.radius_from_image && cfg.top_face.require_rim) {
+      // Neither the rim nor the camera gave the circle: the patch's size is all there is.
+      d.graspable = false;
+      d.refusal = "too little of its rim seen (a neighbour or the shadow hides it)";
+    }
   }
   if (d.kind == DetectionKind::Cylinder && d.graspable) {
     const QualityConfig& q = cfg.quality;
@@ -446,7 +483,8 @@ namespace {
 
 // One detection per object: coaxial cylinder pieces of equal radius are merged into the piece
 // with the most inliers (its grasp stays; the length spans all pieces); a thinner coaxial
-// piece beside a thicker one is a neck and is not graspable.
+// piece beside a thicker one is a neck and is not graspable; a standing object's side goes
+// into its top face.
 void mergeCoaxial(std::vector<Detection>& dets, const CoaxialConfig& cfg) {
   const double cos_max = std::cos(deg2rad(cfg.angle_deg));
   std::vector<char> gone(dets.size(), 0);
@@ -456,6 +494,17 @@ void mergeCoaxial(std::vector<Detection>& dets, const CoaxialConfig& cfg) {
       if (i == j || gone[i] || gone[j]) continue;
       Detection& a = dets[i];
       Detection& b = dets[j];
+      if (a.kind == DetectionKind::TopFace && b.kind == DetectionKind::Cylinder) {
+        // A standing object's side and its top: one object. The top is the better grasp; the
+        // side stays only when the top may not be picked.
+        if (std::abs(a.axis.dot(b.axis)) < cos_max) continue;
+        const Eigen::Vector3d d = a.centroid - axisPoint(b);
+        const double offset = (d - d.dot(b.axis) * b.axis).norm();
+        if (offset > std::max(cfg.min_offset_m, cfg.offset_per_radius * b.radius_m)) continue;
+        if (std::abs(a.radius_m - b.radius_m) > cfg.same_radius_ratio * std::max(a.radius_m, b.radius_m)) continue;
+        gone[(a.graspable || !b.graspable) ? j : i] = 1;
+        continue;
+      }
       if (a.kind != DetectionKind::Cylinder || b.kind != DetectionKind::Cylinder) continue;
       if (a.radius_m < b.radius_m || (a.radius_m == b.radius_m && i > j)) continue;  // a: the thicker
       if (std::abs(a.axis.dot(b.axis)) < cos_max) continue;

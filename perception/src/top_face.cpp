@@ -79,8 +79,9 @@ std::optional<TopFace> detectTopFace(const Cloud& patch, const PatchPca& pca, co
   blended.convertTo(work, CV_8U);
   cv::GaussianBlur(work, work, cv::Size(5, 5), 1.2);
   std::vector<cv::Vec3f> circles;
-  const int rmin = std::max(2, static_cast<int>(std::floor(prior_px * lo_f)));
-  const int rmax = std::max(rmin + 1, static_cast<int>(std::ceil(prior_px * hi_f)));
+  // (at least 3 px either way: the range's ends are dropped below)
+  const int rmin = std::max(2, static_cast<int>(std::floor(std::min(prior_px * lo_f, prior_px - 3))));
+  const int rmax = std::max(rmin + 1, static_cast<int>(std::ceil(std::max(prior_px * hi_f, prior_px + 3))));
   cv::HoughCircles(work, circles, cv::HOUGH_GRADIENT, 1, std::max(4.0, prior_px), cfg.canny_high,
                    cfg.accumulator, rmin, rmax);
   // A circle at the end of the range is the range's limit, not an edge found in the image.

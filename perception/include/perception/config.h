@@ -103,17 +103,28 @@ struct TopFaceConfig {
   /// A face inside a rim at most this much higher all around is a recessed lid: the top's
   /// circle is the rim's.
   double recess_max_m = 0.006;
+  /// A region that is not planar as a whole is a face when at least min_flat_core of its
+  /// points have normals within step_normal_deg of its plane and they are planar by themselves
+  /// (a can's lid grown together with its rim and bead): the face is those points.
+  double step_normal_deg = 10.0;
+  double min_flat_core = 0.5;
   /// The face's points within 0.35 radius of its centre, against that disc's share of the
   /// area: below this the face is a ring (an open tube's end) and not graspable.
   double min_centre_fill = 0.25;
+  /// A face whose circle neither the rim nor the camera gave (only the patch's size) is not
+  /// graspable: the next scan, with its neighbours gone, sees more of it.
+  bool require_rim = true;
   template <class V>
   void visit(V& v) {
     v("recess_max_m", recess_max_m, 0.0, 0.1);
+    v("step_normal_deg", step_normal_deg, 0.0, 45.0);
+    v("min_flat_core", min_flat_core, 0.0, 1.0);
     v("rim_raw", rim_raw);
     v("rim_raw_tolerance_per_spacing", rim_raw_tolerance_per_spacing, 0.05, 20.0);
     v("rim_raw_bias_per_spacing", rim_raw_bias_per_spacing, -5.0, 5.0);
     v("rim_raw_over_image", rim_raw_over_image, 0.0, 1.01);
     v("min_centre_fill", min_centre_fill, 0.0, 1.0);
+    v("require_rim", require_rim);
     v("max_tilt_deg", max_tilt_deg, 0.0, 90.0);
     v("max_coplanar_ring", max_coplanar_ring, 0.0, 1.0);
     v("ring_per_voxel", ring_per_voxel, 0.5, 20.0);
