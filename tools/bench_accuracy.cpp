@@ -318,6 +318,10 @@ void scoreBin(const sim::World& w, const SimConfig& sim_cfg, const perception::O
                g.result == sim::GraspResult::AngleOff))
       why = std::string("grasp ") + sim::toString(g.result);
     const bool correct = why.empty();
+    if (verbose && d.kind == perception::DetectionKind::Cylinder)
+      std::cerr << "cylq " << (correct ? "ok" : "wrong") << " inl " << d.quality.inlier_ratio << " arc " << d.quality.arc_deg
+                << " rms/noise " << d.quality.rms_m / std::max(1e-9, out.scale.noise_m) << " plane/rms "
+                << d.quality.plane_rms_m / std::max(1e-9, d.quality.rms_m) << " r " << d.radius_m * 1e3 << " " << sim::toString(o.kind) << "\n";
     ++cs.graspable;
     if (correct) {
       ++cs.graspable_ok;
@@ -365,7 +369,7 @@ void scoreBin(const sim::World& w, const SimConfig& sim_cfg, const perception::O
             a10 += c > std::cos(deg2rad(10)) ? 1 : 0;
             a20 += c > std::cos(deg2rad(20)) ? 1 : 0;
           }
-          std::cerr << "   patch n " << idx.size() << " a10 " << a10 * 1.0 / idx.size() << " a20 " << a20 * 1.0 / idx.size() << " rms " << pca.plane_rms * 1e3 << " sv " << pca.surface_variation << " h_mm " << q.dot(a) * 1e3
+          std::cerr << "   patch n " << idx.size() << " a10 " << a10 / static_cast<double>(idx.size()) << " a20 " << a20 / static_cast<double>(idx.size()) << " rms " << pca.plane_rms * 1e3 << " sv " << pca.surface_variation << " h_mm " << q.dot(a) * 1e3
                     << " tilt " << rad2deg(std::acos(std::abs(pca.normal.z()))) << " len " << pca.length * 1e3 << " br " << pca.breadth * 1e3 << "\n";
         }
       }
@@ -408,16 +412,6 @@ void realisticBins(const CellConfig& base, uint64_t seed0, int bins, double nois
     cfg.sim.mix = "mixed";
     cfg.sim.standing_fraction = 0.3;
     cfg.sim.realism = SimRealism::harsh();
-    if (const char* e = getenv("XOFF")) {
-      std::string x = e;
-      if (x == "mixed") cfg.sim.realism.mixed_pixels = 0;
-      if (x == "shapes") cfg.sim.realism.shapes = false;
-      if (x == "noise") cfg.sim.realism.noise_exponent = 0;
-      if (x == "inc") cfg.sim.realism.incidence_dropout = 0;
-      if (x == "dark") cfg.sim.realism.dark_dropout = 0;
-      if (x == "ghost") cfg.sim.realism.wall_ghost = 0;
-      if (x == "all") { cfg.sim.realism = SimRealism{}; cfg.sim.realism.standing_quota = true; }
-    }
     cfg.sim.range_noise_m *= noise_scale;
     cfg.perception.region_profile = "general";
     sim::SimCell cell(cfg.bin, cfg.frames, cfg.camera, cfg.scanner, cfg.sim);

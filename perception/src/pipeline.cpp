@@ -142,7 +142,7 @@ RimSurvey surveyRim(const Cloud& cloud, const std::vector<int>& patch_idx, const
       ++coplanar;
     } else {
       ++other;
-      if (h > 0 && q.norm() > out.outer_r[k]) {
+      if (h > band / 2 && q.norm() > out.outer_r[k]) {
         out.higher[k] = true;
         if (h > step) {
           out.occluded[k] = true;
@@ -389,6 +389,7 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     if (d.quality.inlier_ratio < q.min_inlier_ratio) why = "few inliers";
     else if (d.quality.arc_deg < q.min_arc_deg) why = "arc too short for its radius";
     else if (d.quality.plane_rms_m < q.flat_ratio * std::max(d.quality.rms_m, scale.noise_m)) why = "flat, not a cylinder";
+    else if (scale.noise_m > 0 && d.quality.rms_m > q.max_rms_per_noise * scale.noise_m) why = "residual above the noise";
     if (why) {
       d.graspable = false;
       d.refusal = why;

@@ -147,14 +147,16 @@ struct TopFaceConfig {
 
 /// The quality gate every cylinder fit passes before it may be picked.
 struct QualityConfig {
-  double min_inlier_ratio = 0.4;  ///< inliers / patch points
+  double min_inlier_ratio = 0.5;  ///< inliers / patch points: at least half the patch on the surface
   double min_arc_deg = 30;        ///< the visible arc of the section: less leaves the radius loose
   /// Not a cylinder when the patch's plane RMS < this x max(the fit's RMS, the cloud's noise):
   /// the curvature must stand out of the noise, whatever the sensor.
   double flat_ratio = 4.0;
+  double max_rms_per_noise = 2.0;  ///< the fit's residual RMS at most this x the cloud's noise
   template <class V>
   void visit(V& v) {
     v("min_inlier_ratio", min_inlier_ratio, 0.0, 1.0);
+    v("max_rms_per_noise", max_rms_per_noise, 0.1, 100.0);
     v("min_arc_deg", min_arc_deg, 0.0, 360.0);
     v("flat_ratio", flat_ratio, 0.0, 100.0);
   }
