@@ -114,8 +114,9 @@ perception:
   top_face:                  # standing objects: circles in the camera image
     prior_slope: 0.5         # radius prior = slope * min(patch length, breadth) + intercept
     prior_intercept: 0.0005
-    prior_tolerance: 0.3     # Hough radius range: prior * (1 +- tolerance)
-    mask_margin_px: 12
+    prior_tolerance: 0.3     # Hough radius range from the patch size: prior * (1 - tol .. 1 + 2 tol)
+    rim_tolerance: 0.08      # ... and around the laser rim's circle, when there is one: rim * (1 +- tol)
+    mask_margin_px: 12       # the search mask reaches this far past the largest circle and fades out
     clahe_clip: 2.0
     canny_high: 60
     accumulator: 12
@@ -128,10 +129,30 @@ perception:
     rim_min_coverage: 0.25   # covers (seeded robust fit), when 8+ of 72 sectors give such points
     rim_tolerance_per_voxel: 1.0   # covering a quarter of the circle; points off it by a voxel left out
     rim_bias_per_voxel: 0.85       # outermost voxel centroids lie inside the rim: added to the radius
+    rim_raw: true            # then refitted through the raw scan's outermost in-plane points (sub-voxel)
+    rim_raw_tolerance_per_spacing: 1.0   # raw rim points off the circle by more than this x spacing left out
+    rim_raw_bias_per_spacing: 0.0
+    rim_raw_over_image: 0.6  # the raw rim replaces the camera's circle where it covers this share of it
+    recess_max_m: 0.006      # a face inside a rim at most this much higher all around is a lid: the
+                             # top's circle is the rim's
+    step_normal_deg: 10      # a region not planar as a whole is a face when min_flat_core of its points
+    min_flat_core: 0.5       # have normals within step_normal_deg of its plane (a lid with its rim)
+    min_centre_fill: 0.25    # points near the centre vs that disc's area share: below, a ring (an open
+                             # tube's end), not graspable
+    require_rim: true        # a face whose circle only the patch size gave (no rim, no image) is not graspable
   quality:                   # every cylinder fit, before it may be picked (else "refusal" says why)
-    min_inlier_ratio: 0.4    # inliers / patch points
+    min_inlier_ratio: 0.5    # inliers / patch points
     min_arc_deg: 30          # visible arc of the section
     flat_ratio: 4.0          # the patch's plane RMS must exceed this x max(fit RMS, measured noise)
+    max_rms_per_noise: 2.0   # the fit's residual RMS at most this x the measured noise
+  coaxial:                   # one detection per object: pieces coaxial within angle_deg and
+    merge: true              # max(min_offset_m, offset_per_radius x radius), at most
+    angle_deg: 5             # max_gap_per_radius x radius apart: equal radii (same_radius_ratio)
+    min_offset_m: 0.002      # merged (length over all pieces, length_seen), a piece thinner than
+    offset_per_radius: 0.12  # neck_ratio x the other is a neck (not graspable); a standing
+    max_gap_per_radius: 4.0  # object's side goes into its top face
+    same_radius_ratio: 0.1
+    neck_ratio: 0.75
   graspability: {cup_diameter_m: 0.016, min_extent_factor: 1.0}
   disturbance: {threshold: 25, open_px: 2, dilate_px: 6, min_changed_px: 30}
   uncertainty:               # the pose covariance of each estimate (first-order propagation);
@@ -239,3 +260,14 @@ sim:                         # used only by the simulated backends
   objects: 20                # 0 .. 200
   mix: mixed                 # pellets | general | mixed
   lockstep: false            # virtual time: the simulated robot advances the clock per cycle
+  realism:                   # what real scans and bins have (all off here; bench-accuracy's
+    mixed_pixels: 0.0        # realistic experiment turns them on): points between the surfaces of a
+    incidence_dropout: 0.0   # depth edge, dropout x (incidence / 90 deg)^2, saturation near the mirror
+    glint: 0.0               # direction on metal and gloss (within glint_deg), dark-material dropout,
+    glint_deg: 10            # ghosts (the line's mirror image in a wall), range noise x
+    dark_dropout: 0.0        # (z / mid-range)^noise_exponent, the receiver cutting fan_edge_deg off
+    wall_ghost: 0.0          # each end of the fan; shapes: chamfered pellets, cans with rims, lids
+    noise_exponent: 0.0      # and domes, open tubes, metal; standing_quota: standing_fraction is each
+    fan_edge_deg: 0.0        # bin's share
+    shapes: false
+    standing_quota: false

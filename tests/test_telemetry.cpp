@@ -24,7 +24,7 @@ struct Collector {
   int detections = 0;
   std::string scale_mode;
   double voxel_m = 0, noise_m = 0;
-  int refused_with_reason = 0, refused = 0;
+  int refused_with_reason = 0, refused = 0, bad_fields = 0;
   int health = 0;
   int corrupt = 0;
   static void onState(const lcm::ReceiveBuffer*, const std::string&, const bincell::cell_state_t* m, Collector* c) {
@@ -39,6 +39,11 @@ struct Collector {
     c->voxel_m = m->voxel_m;
     c->noise_m = std::max(c->noise_m, m->noise_m);  // 0 on a scan with too few points to measure
     for (const auto& d : m->items) {
+      // Cylinders say how many pieces they are and how much of them is seen; top faces where
+      // their circle came from.
+      const bool cylinder = d.kind == "cylinder";
+      if (cylinder ? (d.pieces < 1 || d.length_seen_m <= 0 || d.length_seen_m > d.length_m + 1e-9) : d.circle_from.empty())
+        ++c->bad_fields;
       if (d.graspable) continue;
       ++c->refused;
       c->refused_with_reason += d.refusal.empty() ? 0 : 1;
@@ -82,6 +87,7 @@ TEST_CASE("Telemetry over memq: transitions / picks / detections and RSI health 
   CHECK(col.noise_m > 0.0);
   CHECK(col.noise_m < 0.0005);
   CHECK(col.refused_with_reason == col.refused);  // every refusal says why
+  CHECK(col.bad_fields == 0);
   CHECK(col.corrupt == 0);
   CHECK(col.health == 1);
   REQUIRE_FALSE(col.states.empty());

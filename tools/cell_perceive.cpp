@@ -92,6 +92,13 @@ int main(int argc, char** argv) {
                             {"approach_normal", vec(d.approach_normal)},
                             {"radius_m", d.radius_m},
                             {"length_m", d.length_m},
+                            {"length_seen_m", d.length_seen_m},
+                            {"pieces", d.pieces},
+                            {"circle_from", d.kind != cell::perception::DetectionKind::TopFace ? ""
+                                            : d.radius_from_image                               ? "image"
+                                            : d.radius_from_rim                                 ? "rim"
+                                                                                                : "patch size"},
+                            {"recessed", d.recessed},
                             {"inliers", d.inliers},
                             {"graspable", d.graspable},
                             {"refusal", d.refusal ? d.refusal : ""},
