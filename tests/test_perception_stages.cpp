@@ -466,6 +466,34 @@ TEST_CASE("Top face from the laser alone: centre and radius from the rim, also w
   }
 }
 
+TEST_CASE("Top faces of any size from the laser alone: the raw rim gives the radius within a quarter millimetre (seeded)") {
+  PerceptionConfig cfg;
+  cfg.region_profile = "pellets";
+  Rng pick(77);
+  for (int k = 0; k < 6; ++k) {
+    const double r = pick.uniform(0.01, 0.038);
+    CAPTURE(k, r);
+    const OrganizedCloud oc = topFaceScene(r, 0.05, 0.0, 100 + static_cast<uint64_t>(k));
+    PerceptionInput in;
+    in.cloud = &oc;
+    in.viewpoint = Eigen::Vector3f(0, 0, 1);
+    const auto out = perceive(in, cfg);
+    const Detection* face = nullptr;
+    for (const auto& d : out.detections)
+      if (d.kind == DetectionKind::TopFace && d.centroid.head<2>().norm() < 0.003) face = &d;
+    REQUIRE(face != nullptr);
+    CHECK(face->radius_from_rim);
+    CHECK(face->radius_m == Approx(r).margin(0.00025));
+    CHECK(face->centroid.head<2>().norm() < 0.00025);
+    // Without the raw refit: the voxel centroids' circle, within a voxel.
+    PerceptionConfig coarse = cfg;
+    coarse.top_face.rim_raw = false;
+    const auto out_c = perceive(in, coarse);
+    for (const auto& d : out_c.detections)
+      if (d.kind == DetectionKind::TopFace && d.centroid.head<2>().norm() < 0.003) CHECK(d.radius_m == Approx(r).margin(out_c.scale.voxel_m));
+  }
+}
+
 TEST_CASE("A piece of a large plane is no top face") {
   PerceptionConfig cfg;
   Rng rng(5);

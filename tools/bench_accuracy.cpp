@@ -361,8 +361,14 @@ void scoreBin(const sim::World& w, const SimConfig& sim_cfg, const perception::O
         const Eigen::Vector3d top = objs[i].T_B_O.translation() + a * (objs[i].length / 2);
         for (const auto& idx : out.patches) {
           const auto pca = perception::patchPca(perception::extractPatch(out.cloud, idx));
+          int near_top = 0;
+          for (int k : idx) {
+            const Eigen::Vector3d qk = out.cloud.xyz[static_cast<std::size_t>(k)].cast<double>() - top;
+            near_top += ((qk - qk.dot(a) * a).norm() < objs[i].radius && std::abs(qk.dot(a)) < 0.003) ? 1 : 0;
+          }
+          if (near_top < 5) continue;
           const Eigen::Vector3d q = pca.mean - top;
-          if ((q - q.dot(a) * a).norm() > objs[i].radius || std::abs(q.dot(a)) > 0.01) continue;
+          std::cerr << "   near_top " << near_top << " of " << idx.size() << " mean_off_mm " << (q - q.dot(a) * a).norm() * 1e3;
           int a10 = 0, a20 = 0;
           for (int k : idx) {
             const double c = std::abs(out.cloud.normals[static_cast<std::size_t>(k)].cast<double>().dot(pca.normal));

@@ -548,7 +548,7 @@ class RawRims {
 
   /// Refits d's circle; with `min_coverage` the refit is taken only when it covers that much.
   void refine(Detection& d, const PerceptionConfig& cfg, const Scale& scale, double min_coverage) {
-    if (c_.rows < 2 || c_.cols < 2) return;
+    if (c_.xyz.empty() || c_.rows < 1) return;  // (an unorganized cloud is one row)
     if (boxes_.empty()) buildBoxes();
     const double v = cfg.voxel_m;
     const double band = std::max(cfg.top_face.rim_drop_per_noise * scale.noise_m, cfg.top_face.rim_drop_per_voxel * v);
