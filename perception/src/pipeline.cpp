@@ -627,7 +627,7 @@ void fitPatches(PerceptionOutput& out, const PerceptionInput& in, const Percepti
   }
   if (in.cloud && cfg.top_face.rim_raw) {
     RawRims raw(*in.cloud);
-    // The camera's circle gives way to the laser's where the laser saw most of the rim.
+    // The camera's circle gives way to the laser's where the laser saw enough of the rim.
     for (auto& d : out.detections)
       if (d.kind == DetectionKind::TopFace && (d.radius_from_rim || d.radius_from_image))
         raw.refine(d, cfg, out.scale, d.radius_from_image ? cfg.top_face.rim_raw_over_image : 0.0);

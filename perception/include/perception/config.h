@@ -99,7 +99,7 @@ struct TopFaceConfig {
   bool rim_raw = true;
   double rim_raw_tolerance_per_spacing = 1.0;
   double rim_raw_bias_per_spacing = 0.0;
-  double rim_raw_over_image = 0.6;  ///< the raw rim replaces the camera's circle when it covers this much
+  double rim_raw_over_image = 0.25;  ///< the raw rim replaces the camera's circle when it covers this much
   /// A face inside a rim at most this much higher all around is a recessed lid: the top's
   /// circle is the rim's.
   double recess_max_m = 0.006;
