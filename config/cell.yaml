@@ -145,6 +145,7 @@ perception:
     min_arc_deg: 30          # visible arc of the section
     flat_ratio: 4.0          # the patch's plane RMS must exceed this x max(fit RMS, measured noise)
     max_rms_per_noise: 2.0   # the fit's residual RMS at most this x the measured noise
+    max_axial_normal: 0.06   # median |inlier normal . axis| at most this (a cone's normals are not)
   coaxial:                   # one detection per object: pieces coaxial within angle_deg and
     merge: true              # max(min_offset_m, offset_per_radius x radius), at most
     angle_deg: 5             # max_gap_per_radius x radius apart: equal radii (same_radius_ratio)

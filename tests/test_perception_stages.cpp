@@ -610,3 +610,38 @@ TEST_CASE("Coaxial pieces: equal radii merge into one detection, a thinner one b
     }
   }
 }
+
+TEST_CASE("Quality gate: a fit whose normals do not cross its axis is no cylinder") {
+  Rng rng(5);
+  const Eigen::Vector3d x = Eigen::Vector3d::UnitX();
+  for (double tilt_deg : {0.0, 8.0}) {
+    CAPTURE(tilt_deg);
+    Cloud c = cylinderPatch(rng, {0, 0, 0.03}, x, 0.03, 0.1, 3000, 0.0001, 0);
+    // The points stay on the cylinder; their normals lean along the axis, as a cone's do.
+    for (auto& n : c.normals)
+      n = (n.cast<double>() * std::cos(deg2rad(tilt_deg)) + x * std::sin(deg2rad(tilt_deg))).normalized().cast<float>();
+    PerceptionOutput out;
+    out.cloud = c;
+    out.cloud.curvature.assign(c.size(), 0.05f);
+    std::vector<int> idx(c.size());
+    for (std::size_t i = 0; i < c.size(); ++i) idx[i] = static_cast<int>(i);
+    out.patches = {idx};
+    PerceptionInput in;
+    in.viewpoint = Eigen::Vector3f(0, 0, 1);
+    PerceptionConfig cfg;
+    cfg.estimator.normal_deg = 30;  // the fit itself still takes the leaning normals
+    fitPatches(out, in, cfg);
+    REQUIRE(out.detections.size() == 1);
+    const Detection& d = out.detections[0];
+    CHECK(d.radius_m == Approx(0.03).margin(0.001));
+    if (tilt_deg == 0) {
+      CHECK(d.quality.axial_normal < 0.03);
+      CHECK(d.graspable);
+    } else {
+      CHECK(d.quality.axial_normal == Approx(std::sin(deg2rad(tilt_deg))).margin(0.02));
+      CHECK_FALSE(d.graspable);
+      REQUIRE(d.refusal != nullptr);
+      CHECK(std::string(d.refusal).find("cone") != std::string::npos);
+    }
+  }
+}

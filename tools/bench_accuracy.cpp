@@ -321,7 +321,7 @@ void scoreBin(const sim::World& w, const SimConfig& sim_cfg, const perception::O
     if (verbose && d.kind == perception::DetectionKind::Cylinder)
       std::cerr << "cylq " << (correct ? "ok" : "wrong") << " inl " << d.quality.inlier_ratio << " arc " << d.quality.arc_deg
                 << " rms/noise " << d.quality.rms_m / std::max(1e-9, out.scale.noise_m) << " plane/rms "
-                << d.quality.plane_rms_m / std::max(1e-9, d.quality.rms_m) << " r " << d.radius_m * 1e3 << " " << sim::toString(o.kind) << "\n";
+                << d.quality.plane_rms_m / std::max(1e-9, d.quality.rms_m) << " axial " << d.quality.axial_normal << " r " << d.radius_m * 1e3 << " " << sim::toString(o.kind) << "\n";
     ++cs.graspable;
     if (correct) {
       ++cs.graspable_ok;

@@ -52,6 +52,13 @@ FitQuality cylinderQuality(const Cloud& patch, const CylinderFit& fit, const Pat
     ang.push_back(std::atan2(radial.dot(w), radial.dot(u)));
   }
   q.rms_m = std::sqrt(ss / static_cast<double>(fit.inliers.size()));
+  if (patch.normals.size() == patch.size()) {
+    std::vector<double> dots;
+    dots.reserve(fit.inliers.size());
+    for (int k : fit.inliers) dots.push_back(std::abs(patch.normals[static_cast<std::size_t>(k)].cast<double>().dot(fit.axis)));
+    std::nth_element(dots.begin(), dots.begin() + static_cast<std::ptrdiff_t>(dots.size() / 2), dots.end());
+    q.axial_normal = dots[dots.size() / 2];
+  }
   // The arc spanned by the middle 96 % of the angles (a stray inlier does not widen it).
   std::sort(ang.begin(), ang.end());
   const std::size_t lo = ang.size() / 50, hi = ang.size() - 1 - ang.size() / 50;
@@ -390,6 +397,7 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     else if (d.quality.arc_deg < q.min_arc_deg) why = "arc too short for its radius";
     else if (d.quality.plane_rms_m < q.flat_ratio * std::max(d.quality.rms_m, scale.noise_m)) why = "flat, not a cylinder";
     else if (scale.noise_m > 0 && d.quality.rms_m > q.max_rms_per_noise * scale.noise_m) why = "residual above the noise";
+    else if (d.quality.axial_normal > q.max_axial_normal) why = "normals not across the axis (a cone, not a cylinder)";
     if (why) {
       d.graspable = false;
       d.refusal = why;

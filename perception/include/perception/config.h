@@ -153,10 +153,14 @@ struct QualityConfig {
   /// the curvature must stand out of the noise, whatever the sensor.
   double flat_ratio = 4.0;
   double max_rms_per_noise = 2.0;  ///< the fit's residual RMS at most this x the cloud's noise
+  /// The inliers' normals cross the axis: median |normal . axis| at most this (a bottle's
+  /// conical shoulder fitted as a cylinder has its normals tilted along the axis).
+  double max_axial_normal = 0.06;
   template <class V>
   void visit(V& v) {
     v("min_inlier_ratio", min_inlier_ratio, 0.0, 1.0);
     v("max_rms_per_noise", max_rms_per_noise, 0.1, 100.0);
+    v("max_axial_normal", max_axial_normal, 0.0, 1.0);
     v("min_arc_deg", min_arc_deg, 0.0, 360.0);
     v("flat_ratio", flat_ratio, 0.0, 100.0);
   }

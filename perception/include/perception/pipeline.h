@@ -30,6 +30,7 @@ struct FitQuality {
   double arc_deg = 0;       ///< visible arc of the section (cylinders) or of the rim (top faces)
   double rms_m = 0;         ///< RMS residual of the inliers to the model
   double plane_rms_m = 0;   ///< RMS of the patch to its best plane (a cylinder must beat it)
+  double axial_normal = 0;  ///< cylinders: median |point normal . axis| of the inliers (0 on a cylinder)
 };
 
 struct Detection {
