@@ -88,7 +88,8 @@ struct RimSurvey {
 
 int sectorOf(const Eigen::Vector2d& q) {
   const double a = std::atan2(q.y(), q.x()) + kPi;
-  return std::min(kRimSectors - 1, static_cast<int>(a / (2 * kPi) * kRimSectors));
+  if (!std::isfinite(a)) return 0;
+  return std::clamp(static_cast<int>(a / (2 * kPi) * kRimSectors), 0, kRimSectors - 1);
 }
 
 RimSurvey surveyRim(const Cloud& cloud, const std::vector<int>& patch_idx, const PatchPca& pca, double band,
@@ -575,7 +576,7 @@ class RawRims {
       if ((b.first.array() > hi.array()).any() || (b.second.array() < lo.array()).any()) continue;
       for (int col = 0; col < c_.cols; ++col) {
         const Eigen::Vector3f& p = c_.xyz[static_cast<std::size_t>(row) * c_.cols + col];
-        if (!std::isfinite(p.x())) continue;
+        if (!p.allFinite()) continue;
         const Eigen::Vector3d q = p.cast<double>() - c;
         const double h = q.dot(n);
         if (h < -band) continue;
@@ -616,7 +617,7 @@ class RawRims {
       auto& b = boxes_[static_cast<std::size_t>(row)];
       for (int col = 0; col < c_.cols; ++col) {
         const Eigen::Vector3f& p = c_.xyz[static_cast<std::size_t>(row) * c_.cols + col];
-        if (!std::isfinite(p.x())) continue;
+        if (!p.allFinite()) continue;
         b.first = b.first.cwiseMin(p);
         b.second = b.second.cwiseMax(p);
       }
