@@ -142,7 +142,7 @@ perception:
     require_rim: true        # a face whose circle only the patch size gave (no rim, no image) is not graspable
   quality:                   # every cylinder fit, before it may be picked (else "refusal" says why)
     min_inlier_ratio: 0.5    # inliers / patch points
-    min_arc_deg: 30          # visible arc of the section
+    min_arc_deg: 40          # visible arc of the section
     flat_ratio: 4.0          # the patch's plane RMS must exceed this x max(fit RMS, measured noise)
     max_rms_per_noise: 2.0   # the fit's residual RMS at most this x the measured noise
     max_axial_normal: 0.06   # median |inlier normal . axis| at most this (a cone's normals are not)

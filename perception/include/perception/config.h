@@ -148,7 +148,7 @@ struct TopFaceConfig {
 /// The quality gate every cylinder fit passes before it may be picked.
 struct QualityConfig {
   double min_inlier_ratio = 0.5;  ///< inliers / patch points: at least half the patch on the surface
-  double min_arc_deg = 30;        ///< the visible arc of the section: less leaves the radius loose
+  double min_arc_deg = 40;        ///< the visible arc of the section: less leaves the radius loose
   /// Not a cylinder when the patch's plane RMS < this x max(the fit's RMS, the cloud's noise):
   /// the curvature must stand out of the noise, whatever the sensor.
   double flat_ratio = 4.0;
