@@ -234,6 +234,26 @@ TEST_CASE("bench-accuracy --quick runs and reports every experiment (smoke)") {
   CHECK(j["standing"].contains("detection_rate"));
   CHECK(j["pick_accuracy"]["pellets"].get<double>() > 0.5);
   CHECK(j["pick_accuracy"]["general"].get<double>() > 0.5);
+  // The realistic bins: every figure a share, the standing ones present in every bin.
+  for (const char* sec : {"realistic", "realistic_image"}) {
+    CAPTURE(sec);
+    for (const char* k : {"pick_accuracy", "precision", "recall"}) {
+      const double v = j[sec][k].get<double>();
+      CHECK(v > 0.5);
+      CHECK(v <= 1.0);
+    }
+    for (const char* part : {"lying", "standing"}) CHECK(j[sec][part]["visible"].get<int>() > 0);
+    CHECK(j[sec]["standing_share"].get<double>() >= 0.2);
+    CHECK(j[sec]["standing_rim60"].contains("radius_err_mm_median"));
+  }
+  CHECK(j["noise_3x"]["pick_accuracy"].get<double>() > 0.5);
+  // One section alone, and an unknown one refused.
+  const Run only = run(kBin + "/bench-accuracy --seed 1 --quick --only single_pellet --json /tmp/bincell_acc1.json");
+  REQUIRE(only.status == 0);
+  const auto j1 = nlohmann::json::parse(slurp("/tmp/bincell_acc1.json"));
+  CHECK(j1.contains("single_pellet"));
+  CHECK_FALSE(j1.contains("realistic"));
+  CHECK(run(kBin + "/bench-accuracy --seed 1 --only nonsense --json /tmp/bincell_acc2.json").status == 2);
 }
 
 TEST_CASE("rsi-bench runs both answerers, counts every cycle and writes its trace (smoke)") {
