@@ -470,9 +470,10 @@ TEST_CASE("Top faces of any size from the laser alone: the raw rim gives the rad
   PerceptionConfig cfg;
   cfg.region_profile = "pellets";
   Rng pick(77);
-  for (int k = 0; k < 6; ++k) {
+  for (int k = 0; k < 8; ++k) {
+    cfg.scale = k % 2 ? "fixed" : "auto";  // the raw rim needs the measured spacing in both modes
     const double r = pick.uniform(0.01, 0.038);
-    CAPTURE(k, r);
+    CAPTURE(k, r, cfg.scale);
     const OrganizedCloud oc = topFaceScene(r, 0.05, 0.0, 100 + static_cast<uint64_t>(k));
     PerceptionInput in;
     in.cloud = &oc;
@@ -567,11 +568,13 @@ TEST_CASE("Coaxial pieces: equal radii merge into one detection, a thinner one b
   Rng rng(21);
   const Eigen::Vector3d x = Eigen::Vector3d::UnitX();
   // A bottle lying along x: the body (r 30 mm) and, past a 35 mm shoulder, the neck (r 11 mm);
-  // a tube (r 20 mm) in two pieces with a 50 mm gap; a pellet (r 12 mm) coaxial with nothing.
+  // a tube (r 20 mm) in three pieces with 50 mm gaps (the last fitted with its axis reversed);
+  // a pellet (r 12 mm) coaxial with nothing.
   const std::vector<Cloud> parts = {cylinderPatch(rng, {-0.03, 0, 0.03}, x, 0.03, 0.12, 3000, 0.0001, 0),
                                     cylinderPatch(rng, {0.1, 0, 0.03}, x, 0.011, 0.04, 1200, 0.0001, 0),
                                     cylinderPatch(rng, {-0.08, 0.12, 0.02}, x, 0.02, 0.07, 2000, 0.0001, 0),
                                     cylinderPatch(rng, {0.04, 0.12, 0.02}, x, 0.02, 0.07, 2000, 0.0001, 0),
+                                    cylinderPatch(rng, {0.16, 0.12, 0.02}, -x, 0.02, 0.07, 2000, 0.0001, 0),
                                     cylinderPatch(rng, {0.0, -0.12, 0.012}, x, 0.012, 0.05, 1500, 0.0001, 0)};
   PerceptionOutput out;
   for (const Cloud& c : parts) {
@@ -589,7 +592,7 @@ TEST_CASE("Coaxial pieces: equal radii merge into one detection, a thinner one b
   PerceptionConfig cfg;
   cfg.coaxial.merge = false;
   fitPatches(out, in, cfg);
-  REQUIRE(out.detections.size() == 5);
+  REQUIRE(out.detections.size() == 6);
   for (const auto& d : out.detections) CHECK(d.graspable);
   cfg.coaxial.merge = true;
   fitPatches(out, in, cfg);
@@ -600,9 +603,9 @@ TEST_CASE("Coaxial pieces: equal radii merge into one detection, a thinner one b
       CHECK_FALSE(d.graspable);
       CHECK(std::string(d.refusal).find("neck") != std::string::npos);
     } else if (std::abs(d.radius_m - 0.02) < 0.001) {
-      CHECK(d.pieces == 2);
-      CHECK(d.length_m == Approx(0.19).margin(0.006));
-      CHECK(d.length_seen_m == Approx(0.14).margin(0.006));
+      CHECK(d.pieces == 3);
+      CHECK(d.length_m == Approx(0.31).margin(0.008));  // over all three pieces and both gaps
+      CHECK(d.length_seen_m == Approx(0.21).margin(0.008));
       CHECK(d.graspable);
     } else {
       CHECK(d.pieces == 1);

@@ -433,12 +433,10 @@ namespace {
 // Crop and voxelize at the configured voxel; with scale "auto", measure the cloud there and,
 // when it is sparser or noisier than that voxel suits, do it again at the voxel it asks for.
 Cloud preprocessAtScale(const PerceptionInput& in, const PerceptionConfig& cfg, Scale& scale) {
-  if (cfg.scale != "auto") {
-    scale = scalesAt(Scale{}, cfg.voxel_m, cfg);
-    return cropAndVoxelize(*in.cloud, in.bin, cfg.crop, cfg.voxel_m);
-  }
-  // An organized cloud's rows give the noise directly; the voxels' off-plane spread is the
-  // measure for unorganized clouds (it saturates once the noise nears a quarter voxel).
+  // The cloud is measured in both modes (the gates and the raw rims work from its spacing and
+  // noise); "fixed" only keeps the configured scales. An organized cloud's rows give the noise
+  // directly; the voxels' off-plane spread is the measure for unorganized clouds (it saturates
+  // once the noise nears a quarter voxel).
   const double row_noise = organizedNoise(*in.cloud, in.bin, cfg.crop);
   VoxelStats st;
   st.want_residuals = row_noise <= 0;
@@ -446,7 +444,7 @@ Cloud preprocessAtScale(const PerceptionInput& in, const PerceptionConfig& cfg, 
   Scale measured = measureScale(st);
   if (row_noise > 0) measured.noise_m = row_noise;
   double v = cfg.voxel_m;
-  const double want = autoVoxel(measured, cfg);
+  const double want = cfg.scale == "auto" ? autoVoxel(measured, cfg) : v;
   if (want > 1.2 * v) {
     v = want;
     all = cropAndVoxelize(*in.cloud, in.bin, cfg.crop, v);
@@ -499,40 +497,53 @@ void mergeCoaxial(std::vector<Detection>& dets, const CoaxialConfig& cfg) {
   const double cos_max = std::cos(deg2rad(cfg.angle_deg));
   std::vector<char> gone(dets.size(), 0);
   auto axisPoint = [](const Detection& d) { return d.centroid - d.radius_m * d.approach_normal; };
+  // Whether point p lies on the axis through q along `axis` (within the offset for `radius`).
+  auto onAxis = [&](const Eigen::Vector3d& p, const Eigen::Vector3d& q, const Eigen::Vector3d& axis, double radius) {
+    const Eigen::Vector3d d = p - q;
+    return (d - d.dot(axis) * axis).norm() <= std::max(cfg.min_offset_m, cfg.offset_per_radius * radius);
+  };
+  // Each cylinder's extent along its axis, from its axis point: grows as pieces join it.
+  std::vector<std::pair<double, double>> extent(dets.size());
+  for (std::size_t i = 0; i < dets.size(); ++i) extent[i] = {-dets[i].length_m / 2, dets[i].length_m / 2};
   for (std::size_t i = 0; i < dets.size(); ++i) {
     for (std::size_t j = 0; j < dets.size(); ++j) {
       if (i == j || gone[i] || gone[j]) continue;
       Detection& a = dets[i];
       Detection& b = dets[j];
+      if (std::abs(a.axis.dot(b.axis)) < cos_max) continue;
       if (a.kind == DetectionKind::TopFace && b.kind == DetectionKind::Cylinder) {
         // A standing object's side and its top: one object. The top is the better grasp; the
         // side stays only when the top may not be picked.
-        if (std::abs(a.axis.dot(b.axis)) < cos_max) continue;
-        const Eigen::Vector3d d = a.centroid - axisPoint(b);
-        const double offset = (d - d.dot(b.axis) * b.axis).norm();
-        if (offset > std::max(cfg.min_offset_m, cfg.offset_per_radius * b.radius_m)) continue;
+        if (!onAxis(a.centroid, axisPoint(b), b.axis, b.radius_m)) continue;
         if (std::abs(a.radius_m - b.radius_m) > cfg.same_radius_ratio * std::max(a.radius_m, b.radius_m)) continue;
         gone[(a.graspable || !b.graspable) ? j : i] = 1;
         continue;
       }
       if (a.kind != DetectionKind::Cylinder || b.kind != DetectionKind::Cylinder) continue;
       if (a.radius_m < b.radius_m || (a.radius_m == b.radius_m && i > j)) continue;  // a: the thicker
-      if (std::abs(a.axis.dot(b.axis)) < cos_max) continue;
       const Eigen::Vector3d pa = axisPoint(a), pb = axisPoint(b);
-      const Eigen::Vector3d d = pb - pa;
-      const double offset = (d - d.dot(a.axis) * a.axis).norm();
-      if (offset > std::max(cfg.min_offset_m, cfg.offset_per_radius * a.radius_m)) continue;
-      const double sb = d.dot(a.axis);
-      const double lo = std::min(-a.length_m / 2, sb - b.length_m / 2), hi = std::max(a.length_m / 2, sb + b.length_m / 2);
-      const double gap = (hi - lo) - a.length_m - b.length_m;
+      if (!onAxis(pb, pa, a.axis, a.radius_m)) continue;
+      // Both extents in t along a's axis from a's axis point (b's point u along b: t = sb + sign u).
+      const double sign = a.axis.dot(b.axis) < 0 ? -1.0 : 1.0;
+      const double sb = (pb - pa).dot(a.axis);
+      const double b0 = sb + sign * extent[j].first, b1 = sb + sign * extent[j].second;
+      const double blo = std::min(b0, b1), bhi = std::max(b0, b1);
+      const double lo = std::min(extent[i].first, blo), hi = std::max(extent[i].second, bhi);
+      const double gap = (hi - lo) - (extent[i].second - extent[i].first) - (bhi - blo);
       if (gap > cfg.max_gap_per_radius * a.radius_m) continue;
       if (b.radius_m >= (1 - cfg.same_radius_ratio) * a.radius_m) {
-        Detection& keep = a.inliers >= b.inliers ? a : b;
-        const std::size_t drop = a.inliers >= b.inliers ? j : i;
+        const bool keep_a = a.inliers >= b.inliers;
+        Detection& keep = keep_a ? a : b;
         keep.length_seen_m = a.length_seen_m + b.length_seen_m;
-        keep.length_m = std::max(hi - lo, keep.length_m);
+        keep.length_m = hi - lo;
         keep.pieces = a.pieces + b.pieces;
-        gone[drop] = 1;
+        if (keep_a) {
+          extent[i] = {lo, hi};
+        } else {
+          const double u0 = sign * (lo - sb), u1 = sign * (hi - sb);
+          extent[j] = {std::min(u0, u1), std::max(u0, u1)};
+        }
+        gone[keep_a ? j : i] = 1;
       } else if (b.radius_m < cfg.neck_ratio * a.radius_m && b.graspable) {
         b.graspable = false;
         b.refusal = "a neck beside a thicker body (the grasp goes on the body)";
@@ -553,11 +564,13 @@ void mergeCoaxial(std::vector<Detection>& dets, const CoaxialConfig& cfg) {
 // face are the only ones read.
 class RawRims {
  public:
-  explicit RawRims(const OrganizedCloud& c) : c_(c) {}
+  // Rows as the cloud says when they match its points, else one row (an unorganized cloud).
+  explicit RawRims(const OrganizedCloud& c)
+      : c_(c), rows_(rowsMatch(c) ? c.rows : 1), cols_(rowsMatch(c) ? c.cols : static_cast<int>(c.xyz.size())) {}
 
   /// Refits d's circle; with `min_coverage` the refit is taken only when it covers that much.
   void refine(Detection& d, const PerceptionConfig& cfg, const Scale& scale, double min_coverage) {
-    if (c_.xyz.empty() || c_.rows < 1) return;  // (an unorganized cloud is one row)
+    if (c_.xyz.empty()) return;
     if (boxes_.empty()) buildBoxes();
     const double v = cfg.voxel_m;
     const double band = std::max(cfg.top_face.rim_drop_per_noise * scale.noise_m, cfg.top_face.rim_drop_per_voxel * v);
@@ -571,11 +584,11 @@ class RawRims {
     std::array<Eigen::Vector2d, kRimSectors> cop{};
     cop_r.fill(-1.0);
     high_r.fill(-1.0);
-    for (int row = 0; row < c_.rows; ++row) {
+    for (int row = 0; row < rows_; ++row) {
       const auto& b = boxes_[static_cast<std::size_t>(row)];
       if ((b.first.array() > hi.array()).any() || (b.second.array() < lo.array()).any()) continue;
-      for (int col = 0; col < c_.cols; ++col) {
-        const Eigen::Vector3f& p = c_.xyz[static_cast<std::size_t>(row) * c_.cols + col];
+      for (int col = 0; col < cols_; ++col) {
+        const Eigen::Vector3f& p = c_.xyz[static_cast<std::size_t>(row) * cols_ + col];
         if (!p.allFinite()) continue;
         const Eigen::Vector3d q = p.cast<double>() - c;
         const double h = q.dot(n);
@@ -611,19 +624,23 @@ class RawRims {
 
  private:
   void buildBoxes() {
-    boxes_.assign(static_cast<std::size_t>(c_.rows),
+    boxes_.assign(static_cast<std::size_t>(rows_),
                   {Eigen::Vector3f::Constant(1e30f), Eigen::Vector3f::Constant(-1e30f)});
-    for (int row = 0; row < c_.rows; ++row) {
+    for (int row = 0; row < rows_; ++row) {
       auto& b = boxes_[static_cast<std::size_t>(row)];
-      for (int col = 0; col < c_.cols; ++col) {
-        const Eigen::Vector3f& p = c_.xyz[static_cast<std::size_t>(row) * c_.cols + col];
+      for (int col = 0; col < cols_; ++col) {
+        const Eigen::Vector3f& p = c_.xyz[static_cast<std::size_t>(row) * cols_ + col];
         if (!p.allFinite()) continue;
         b.first = b.first.cwiseMin(p);
         b.second = b.second.cwiseMax(p);
       }
     }
   }
+  static bool rowsMatch(const OrganizedCloud& c) {
+    return c.rows > 0 && c.cols > 0 && static_cast<std::size_t>(c.rows) * static_cast<std::size_t>(c.cols) == c.xyz.size();
+  }
   const OrganizedCloud& c_;
+  int rows_, cols_;
   std::vector<std::pair<Eigen::Vector3f, Eigen::Vector3f>> boxes_;
 };
 
