@@ -442,18 +442,26 @@ TEST_CASE("Realistic bins: each has its share of standing objects, and real shap
   cfg.standing_fraction = 0.3;
   cfg.realism = SimRealism::harsh();
   BinGeometry bin;
+  int open_tubes = 0, rimmed_cans = 0, chamfered = 0, metal = 0;
   for (uint64_t seed = 1; seed <= 5; ++seed) {
+    INFO("seed " << seed);
     World w(bin, 0.5, 0.4);
     const int placed = SceneGenerator(cfg).generate(w, seed);
-    int standing = 0, open_tubes = 0;
+    int standing = 0;
     for (int i = 0; i < placed; ++i) {
       const auto& o = w.objects()[i];
       standing += std::abs(o.axis().z()) > 0.9 ? 1 : 0;
-      open_tubes += (o.kind == ObjectKind::Tube && o.outline.front().x() > 0) ? 1 : 0;
+      open_tubes += (o.kind == ObjectKind::Tube && o.outline.front().x() > 0) ? 1 : 0;  // off the axis: a hole
+      rimmed_cans += (o.kind == ObjectKind::Can && o.outline.size() > 4) ? 1 : 0;  // rims, lid, dome
+      chamfered += (o.outline.size() == 6 && o.kind != ObjectKind::Bottle) ? 1 : 0;
+      metal += o.material == Material::Metal ? 1 : 0;
       CHECK_FALSE(w.collides(o, i, 0.0005));
     }
     CHECK(standing >= 0.2 * placed);
-    INFO("seed " << seed);
-    CHECK(open_tubes + standing > 0);
   }
+  // Every kind of real shape turns up in five bins.
+  CHECK(open_tubes > 0);
+  CHECK(chamfered > 0);
+  CHECK(metal > 0);
+  CHECK(rimmed_cans > 0);
 }
