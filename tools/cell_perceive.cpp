@@ -94,10 +94,7 @@ int main(int argc, char** argv) {
                             {"length_m", d.length_m},
                             {"length_seen_m", d.length_seen_m},
                             {"pieces", d.pieces},
-                            {"circle_from", d.kind != cell::perception::DetectionKind::TopFace ? ""
-                                            : d.radius_from_image                               ? "image"
-                                            : d.radius_from_rim                                 ? "rim"
-                                                                                                : "patch size"},
+                            {"circle_from", cell::perception::circleFrom(d)},
                             {"recessed", d.recessed},
                             {"inliers", d.inliers},
                             {"graspable", d.graspable},

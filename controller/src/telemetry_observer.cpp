@@ -73,7 +73,7 @@ CellObserver telemetryObserver(Telemetry& tm, int objects, CellObserver next, co
       x.length_m = d.length_m;
       x.length_seen_m = d.length_seen_m;
       x.pieces = d.pieces;
-      x.circle_from = d.kind != perception::DetectionKind::TopFace ? "" : d.radius_from_image ? "image" : d.radius_from_rim ? "rim" : "patch size";
+      x.circle_from = perception::circleFrom(d);
       x.graspable = d.graspable;
       x.refusal = d.refusal ? d.refusal : "";
       for (int r = 0; r < 3; ++r)

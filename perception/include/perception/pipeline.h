@@ -62,6 +62,13 @@ struct Detection {
   Eigen::Matrix3d normal_cov = Eigen::Matrix3d::Zero();
 };
 
+/// Where a top face's circle came from: "image" (camera), "rim" (laser) or "patch size";
+/// "" for a cylinder.
+inline const char* circleFrom(const Detection& d) {
+  if (d.kind != DetectionKind::TopFace) return "";
+  return d.radius_from_image ? "image" : d.radius_from_rim ? "rim" : "patch size";
+}
+
 struct PerceptionInput {
   const OrganizedCloud* cloud = nullptr;
   const BinGeometry* bin = nullptr;  ///< null: no crop (clouds that are not bin scans)
