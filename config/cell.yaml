@@ -171,13 +171,15 @@ perception:
     grid_max_points: 64
 
 rsi:                         # the robot link (see config/rsi/ for the robot side)
-  listen_address: 192.168.10.10   # this PC's address on the robot network (numeric)
+  listen_address: 192.168.10.10   # REQUIRED for a real cell: this PC's address on the robot network (numeric;
+                                  # 0.0.0.0: every interface); the default 127.0.0.1 serves the simulated robot
   listen_port: 49152
-  robot_address: 192.168.10.11    # only packets from here are answered; others dropped and counted
+  robot_address: 192.168.10.11    # REQUIRED for a real cell: only packets from here are answered; others dropped
+                                  # and counted (the default 127.0.0.1 is the simulated robot)
   sentype: ImFree            # = SENTYPE of the robot-side config
   mode: cartesian            # cartesian | axis
-  correction_tag: RKorr      # RKorr (cartesian); AK or AKorr (axis), as the robot config names it;
-                             # leave out for the mode's default (RKorr, or AK as ROS-style configs use)
+  correction_tag: ""         # RKorr (cartesian); AK or AKorr (axis), as the robot config names it;
+                             # "": the mode's default (RKorr, or AK as ROS-style configs use)
   send_stop: true            # the robot config declares <Stop>
   stop_tag: Stop
   digout_tag: DiO            # vacuum valve output
@@ -191,8 +193,9 @@ rsi:                         # the robot link (see config/rsi/ for the robot sid
   cover_after_us: 0          # with a standby: a cycle its thread has not answered this long after taking the packet
                              # is answered by the other thread with the last answer again (the robot holds);
                              # 0: cycle_ms / 4; -1: never
-  busy_poll_us: 200          # poll without sleeping from this long before each packet is due (last + cycle_ms)
-                             # until as long after: no wake-up latency, 2 x 200 us of CPU per cycle; 0: sleep
+  busy_poll_us: 0            # poll without sleeping from this long before each packet is due (last + cycle_ms)
+                             # until as long after: no wake-up latency for 2 x that of CPU per cycle; 0: sleep.
+                             # 200 on a cell PC with a CPU to spare (rsi-bench measures the difference)
   lock_memory: true          # mlockall (needs CAP_IPC_LOCK)
   workspace_min_m: [0.2, -0.6, 0.0]   # box the flange can never leave, base frame
   workspace_max_m: [1.2, 0.6, 1.4]
@@ -259,7 +262,7 @@ telemetry:
 sim:                         # used only by the simulated backends
   seed: 1
   objects: 20                # 0 .. 200
-  mix: mixed                 # pellets | general | mixed
+  mix: pellets               # pellets | general | mixed
   lockstep: false            # virtual time: the simulated robot advances the clock per cycle
   realism:                   # what real scans and bins have (all off here; bench-accuracy's
     mixed_pixels: 0.0        # realistic experiment turns them on): points between the surfaces of a

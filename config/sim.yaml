@@ -76,3 +76,7 @@ sim_robot:
 
 controller:
   journal: out/sim/journal.jsonl
+  control_socket: out/sim/control.sock   # cellctl --config config/sim.yaml status|pause|resume|stop
+
+telemetry:
+  lcm_url: "memq://"         # in-process; tools/run-sim.sh --monitor publishes on multicast inside a private network namespace

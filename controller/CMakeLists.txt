@@ -30,6 +30,7 @@ add_dependencies(cell_lcmtypes_headers cell_lcmtypes)
 
 add_library(cell_controller STATIC
   src/config_loader.cpp
+  src/config_checks.cpp
   src/scan_plan.cpp
   src/approachability.cpp
   src/reachability.cpp

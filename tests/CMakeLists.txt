@@ -19,7 +19,7 @@ function(cell_add_test name)
 endfunction()
 
 cell_add_test(test_common SOURCES test_geometry.cpp test_camera_model.cpp LIBS cell_common ${OpenCV_LIBS})
-cell_add_test(test_config SOURCES test_config.cpp LIBS cell_controller)
+cell_add_test(test_config SOURCES test_config.cpp LIBS cell_controller yaml-cpp)
 cell_add_test(test_sim SOURCES test_sim_world.cpp test_sim_sensors.cpp LIBS cell_drivers_mock)
 cell_add_test(test_perception SOURCES test_perception_stages.cpp test_perception_images.cpp test_uncertainty.cpp ${PROJECT_SOURCE_DIR}/tools/io/synthetic_patch.cpp LIBS cell_perception cell_sim)
 # perception/src: the private neighbour lists are checked against a brute-force search.

@@ -329,7 +329,7 @@ TEST_CASE("camera-probe grabs N frames from the camera at --address and reports 
   CHECK(j["mean_grab_ms"].get<double>() > 0);
   // A name that is not a numeric IP is refused before any packet is sent.
   const std::string bad = std::string(BINCELL_BIN_DIR) + "/camera-probe --address cam.local --frames 1 --json " + out + " >/dev/null 2>&1";
-  CHECK(WEXITSTATUS(std::system(bad.c_str())) == 1);
+  CHECK(WEXITSTATUS(std::system(bad.c_str())) == 2);  // a bad input: exit 2, before anything is opened
   std::remove(out.c_str());
 }
 
@@ -338,8 +338,8 @@ TEST_CASE("cell-controller on the real backends: a camera that does not answer i
   // rig starts its RSI endpoint, tries the camera by numeric IP and stops with the reason.
   const std::string summary = "/tmp/bincell_hw_summary_" + std::to_string(::getpid()) + ".json";
   const std::string cmd = std::string(BINCELL_BIN_DIR) +
-                          "/cell-controller --set camera.backend=aravis --set camera.address=127.0.0.1 --set camera.timeout_ms=500"
-                          " --set scanner.backend=scancontrol --set scanner.address=127.0.0.1 --set rsi.listen_port=0"
+                          "/cell-controller --config " BINCELL_SOURCE_DIR "/config/sim.yaml --set camera.backend=aravis --set camera.address=127.0.0.1 --set camera.timeout_ms=500"
+                          " --set scanner.backend=scancontrol --set scanner.address=127.0.0.1 --set rsi.listen_port=0 --set controller.control_socket=\"\""
                           " --set controller.journal=/tmp/bincell_hw_journal.jsonl --summary " + summary + " >/dev/null 2>&1";
   const int rc = std::system(cmd.c_str());
   CHECK(WEXITSTATUS(rc) == 1);

@@ -65,11 +65,15 @@ Result runCell(const CellConfig& cfg, const std::function<void(SimRig&, CellCont
   return r;
 }
 
-std::vector<nlohmann::json> readJournal(const std::string& path) {
+/// The pick records of a journal (bin headers and event lines left out).
+std::vector<nlohmann::json> pickRecords(const std::string& path) {
   std::vector<nlohmann::json> out;
   std::ifstream in(path);
-  for (std::string line; std::getline(in, line);)
-    if (!line.empty()) out.push_back(nlohmann::json::parse(line));
+  for (std::string line; std::getline(in, line);) {
+    if (line.empty()) continue;
+    nlohmann::json j = nlohmann::json::parse(line);
+    if (!j.contains("segment") && !j.contains("event")) out.push_back(std::move(j));
+  }
   return out;
 }
 }  // namespace
@@ -82,7 +86,7 @@ TEST_CASE("A full bin is emptied over the real RSI path - every pick is journale
   CHECK(r.stats.picked == 4);
   CHECK(r.stats.bin_empty_seen);
   CHECK(r.rig.wall_collisions == 0);
-  const auto lines = readJournal(cfg.controller.journal);
+  const auto lines = pickRecords(cfg.controller.journal);
   REQUIRE(lines.size() == r.journal_lines);
   int ok = 0;
   for (const auto& j : lines) ok += j["success"].get<bool>() ? 1 : 0;
@@ -116,7 +120,17 @@ TEST_CASE("A scan with nothing pickable is followed by a sweep from the other si
 
 TEST_CASE("Fixed poses out of the arm's reach fault before any motion - with the reason") {
   // The robot moved 1.4 m back: nothing in the bin can be reached, and neither can the view.
-  const CellConfig far = testConfig({"rsi.kinematics.base_in_root.xyz_m=[1.4, 0, -0.2]"});
+  // The config loader refuses it (--check-config says so before anything runs) ...
+  try {
+    testConfig({"rsi.kinematics.base_in_root.xyz_m=[1.4, 0, -0.2]"});
+    FAIL("the loader accepted fixed poses out of reach");
+  } catch (const ConfigError& e) {
+    CHECK_THAT(e.what(), Catch::Contains("camera.view_pose") && Catch::Contains("cannot be reached"));
+  }
+  // ... and the controller checks again before moving (a config built in code, or a kinematics
+  // that differs from the one the loader saw).
+  CellConfig far = testConfig();
+  far.rsi.kinematics.base_in_root.xyz_m = {1.4, 0, -0.2};
   const Result r = runCell(far);
   CHECK(r.state == State::Fault);
   CHECK(r.stats.fault.find("out of the arm's reach") != std::string::npos);
@@ -191,7 +205,7 @@ TEST_CASE("Failed picks walk the correction grid inside the confidence ellipsoid
   CHECK(r.remaining == 0);
   CHECK(r.stats.picks_with_retry >= 1);
   int with_grid = 0;
-  for (const auto& j : readJournal(cfg.controller.journal)) {
+  for (const auto& j : pickRecords(cfg.controller.journal)) {
     if (!j["success"].get<bool>()) continue;
     REQUIRE(j["uncertainty"].is_object());
     CHECK(j["uncertainty"]["level"] == 0.95);
@@ -218,7 +232,7 @@ TEST_CASE("Robot link lost mid-pick: hold and a clean stop / the journal intact"
   CHECK(r.state == State::Fault);
   CHECK_THAT(r.stats.fault, Catch::Contains("link lost"));
   CHECK_FALSE(r.robot_link_after);
-  for (const auto& j : readJournal(cfg.controller.journal)) CHECK(j.contains("success"));
+  for (const auto& j : pickRecords(cfg.controller.journal)) CHECK(j.contains("success"));
 }
 
 TEST_CASE("A robot silent for longer than the link timeout mid-motion is a lost link even when it comes back") {
@@ -239,7 +253,7 @@ TEST_CASE("A robot silent for longer than the link timeout mid-motion is a lost 
   CHECK_THAT(r.stats.fault, Catch::Contains("link lost"));
   // The link rule ended it, not the motion timeout: on the cell's clock the run is far shorter.
   CHECK(r.cell_s < cfg.controller.motion_timeout_s / 2);
-  for (const auto& j : readJournal(cfg.controller.journal)) CHECK(j.contains("success"));
+  for (const auto& j : pickRecords(cfg.controller.journal)) CHECK(j.contains("success"));
 }
 
 TEST_CASE("Camera timeouts fall back to re-scans - the bin is still emptied") {
@@ -313,10 +327,18 @@ int waitExit(pid_t pid, int timeout_s) {
   waitpid(pid, nullptr, 0);
   return -1;
 }
+/// Complete pick records on disk (a torn last line is not one).
 std::size_t countLines(const std::string& path) {
   std::ifstream in(path);
   std::size_t n = 0;
-  for (std::string l; std::getline(in, l);) n += l.empty() ? 0 : 1;
+  for (std::string l; std::getline(in, l);) {
+    if (l.empty()) continue;
+    try {
+      const auto j = nlohmann::json::parse(l);
+      n += j.contains("segment") || j.contains("event") ? 0 : 1;
+    } catch (const std::exception&) {
+    }
+  }
   return n;
 }
 const std::string kDaemon = std::string(BINCELL_BIN_DIR) + "/cell-controller";
@@ -339,7 +361,9 @@ TEST_CASE("kill -9 mid-run / then a restart resumes from the journal with no com
   }
   for (const auto& l : first)
     if (!l.empty()) CHECK_NOTHROW(nlohmann::json::parse(l));
-  // Restart: the counters resume, the old lines stay as they were.
+  // Restart: the old lines stay as they were. The simulated cell's restart is a full bin
+  // again, so it is a new segment of the journal whose picks are numbered from 1, and the
+  // summary agrees with it.
   const std::string summary = journal + ".summary.json";
   const pid_t again = spawn({kDaemon, "--config", kConfig, "--set", "controller.journal=" + journal, "--set", "sim.objects=3",
                              "--summary", summary});
@@ -350,8 +374,19 @@ TEST_CASE("kill -9 mid-run / then a restart resumes from the journal with no com
   REQUIRE(all.size() >= first.size());
   for (std::size_t i = 0; i < first.size(); ++i) CHECK(all[i] == first[i]);
   CHECK(countLines(journal) > before);
-  const auto last = nlohmann::json::parse(all.back());
-  CHECK(last["pick"].get<int>() > static_cast<int>(before));  // numbering continues after the restart
+  int headers = 0, last_pick = 0;
+  for (std::size_t i = first.size(); i < all.size(); ++i) {
+    if (all[i].empty()) continue;
+    const auto j = nlohmann::json::parse(all[i]);
+    headers += j.contains("segment") ? 1 : 0;
+    if (j.contains("pick") && j.value("success", false)) last_pick = j["pick"].get<int>();
+  }
+  CHECK(headers == 1);
+  std::ifstream sf(summary);
+  const auto sj = nlohmann::json::parse(sf);
+  CHECK(sj["journal"]["segment"] == 2);
+  CHECK(sj["journal"]["picks_in_segment"].get<int>() == last_pick);
+  CHECK(sj["picked"].get<int>() == last_pick);
 }
 
 TEST_CASE("systemd notify: READY=1 / WATCHDOG=1 at the interval / STOPPING=1 on SIGTERM - exit 0") {
@@ -403,9 +438,11 @@ TEST_CASE("systemd notify: READY=1 / WATCHDOG=1 at the interval / STOPPING=1 on 
 
 TEST_CASE("Control socket: status / pause / resume and stop through cellctl") {
   const std::string sock = "/tmp/bincell_ctl_" + std::to_string(::getpid()) + ".sock";
+  const std::string journal = "/tmp/bincell_ctl_journal_" + std::to_string(::getpid()) + ".jsonl";
+  std::remove(journal.c_str());
   const pid_t pid = spawn({kDaemon, "--config", kConfig, "--set", "sim.objects=3", "--set", "controller.control_socket=" + sock,
-                           "--set", "controller.journal=/tmp/bincell_ctl_journal.jsonl"});
-  const std::string ctl = std::string(BINCELL_BIN_DIR) + "/cellctl --socket " + sock + " ";
+                           "--set", "controller.journal=" + journal});
+  const std::string ctl = std::string(BINCELL_BIN_DIR) + "/cellctl --json --socket " + sock + " ";
   auto call = [&](const std::string& c) {
     std::string out;
     FILE* p = popen((ctl + c + " 2>&1").c_str(), "r");
@@ -414,25 +451,58 @@ TEST_CASE("Control socket: status / pause / resume and stop through cellctl") {
     pclose(p);
     return out;
   };
-  std::string st;
-  for (int i = 0; i < 200 && st.find("\"state\"") == std::string::npos; ++i) {
+  auto json = [&](const std::string& c) {
+    const std::string out = call(c);
+    try {
+      return nlohmann::json::parse(out);
+    } catch (const std::exception&) {
+      return nlohmann::json{{"raw", out}};
+    }
+  };
+  nlohmann::json st;
+  for (int i = 0; i < 200 && !st.contains("state"); ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    st = call("status");
+    st = json("status");
   }
-  REQUIRE_THAT(st, Catch::Contains("\"ok\":true"));
-  CHECK_THAT(call("pause"), Catch::Contains("pause"));
-  std::string paused;
-  for (int i = 0; i < 300 && paused.find("Paused") == std::string::npos; ++i) {
+  REQUIRE(st.value("ok", false));
+  CHECK(st["pause"] == "running");
+  CHECK_FALSE(json("ack-gripper").value("ok", true));  // nothing to acknowledge
+  CHECK_FALSE(json("new-bin").value("ok", true));      // only under a paused cell
+  const auto p = json("pause");
+  CHECK(p.value("ok", false));
+  CHECK_THAT(p.value("message", ""), Catch::Contains("next safe point"));
+  // Until the state machine reaches its next step boundary it is "pausing", never "running";
+  // then "paused", in state Paused.
+  nlohmann::json paused;
+  for (int i = 0; i < 300; ++i) {
+    paused = json("status");
+    const std::string ps = paused.value("pause", "");
+    CHECK((ps == "pausing" || ps == "paused"));
+    CHECK(paused.value("paused", false) == (paused.value("state", "") == "Paused"));
+    if (ps == "paused") break;
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    paused = call("status");
   }
-  CHECK_THAT(paused, Catch::Contains("\"state\":\"Paused\""));
-  CHECK_THAT(call("resume"), Catch::Contains("resume"));
-  CHECK_THAT(call("bogus"), Catch::Contains("usage") || Catch::Contains("unknown"));
-  CHECK_THAT(call("stop"), Catch::Contains("stop"));
+  CHECK(paused["state"] == "Paused");
+  CHECK(paused["pause"] == "paused");
+  const auto nb = json("new-bin");
+  CHECK(nb.value("ok", false));
+  CHECK(json("resume").value("ok", false));
+  CHECK_THAT(call("bogus"), Catch::Contains("unknown command"));
+  // The readable status (no --json): one fact per line.
+  std::string human;
+  {
+    FILE* p2 = popen((std::string(BINCELL_BIN_DIR) + "/cellctl --socket " + sock + " status 2>&1").c_str(), "r");
+    char buf[1024];
+    while (std::size_t n = fread(buf, 1, sizeof buf, p2)) human.append(buf, n);
+    pclose(p2);
+  }
+  CHECK_THAT(human, Catch::Contains("state:") && Catch::Contains("picked:") && Catch::Contains("journal:"));
+  CHECK_THAT(human, !Catch::Contains("{"));
+  CHECK(json("stop").value("ok", false));
   CHECK(waitExit(pid, 30) == 0);
   struct stat sb {};
   CHECK(::stat(sock.c_str(), &sb) != 0);  // removed on exit
+  CHECK(readJournal(journal).segments == 2);  // new-bin began a second segment
 }
 
 namespace {

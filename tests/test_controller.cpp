@@ -3,6 +3,8 @@
 // no threads. The decisions (retries, complementary sweeps, stops, sensor and robot faults,
 // journal errors) are checked here; tests/test_cell.cpp runs the same cell over real sockets.
 #include <catch2/catch.hpp>
+#include <sys/wait.h>
+#include <unistd.h>
 #include <sys/socket.h>
 #include <sys/un.h>
 #include <unistd.h>
@@ -222,6 +224,39 @@ TEST_CASE("In-process: a link lost mid-pick faults at once with the reason") {
   CHECK(c.ctl->stats().picked == 0);
 }
 
+TEST_CASE("In-process: a link lost with the vacuum on journals a part on the gripper - the next start waits for the ack") {
+  const CellConfig cfg = testConfig();
+  {
+    Cell c(cfg);
+    c.robot.onCycle([&](FakeRobot& r) {
+      if (r.state().link_up && r.counters().vacuum_on > 0 && r.state().motion == MotionStatus::Moving) r.dropLink();
+    });
+    CHECK(c.run() == State::Fault);
+    CHECK(c.ctl->stats().part_on_gripper);
+    CHECK(c.journal.partOnGripper());
+    CHECK_THAT(faultAdvice(c.ctl->stats().fault, true), Catch::Contains("AUT") && Catch::Contains("ack-gripper"));
+  }
+  Cell again(cfg);  // the same journal: it remembers
+  REQUIRE(again.journal.partOnGripper());
+  std::atomic<bool> ack{false};
+  uint64_t motions_while_waiting = 99;
+  std::thread op([&] {
+    // The operator: sees the cell waiting, clears the gripper, acknowledges.
+    for (int i = 0; i < 2000 && again.ctl->state() != State::Paused; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    motions_while_waiting = again.robot.counters().motions;
+    ack.store(true);
+  });
+  CellController::Controls controls;
+  controls.ack_gripper = &ack;
+  const State end = again.ctl->run(again.stop, controls);
+  op.join();
+  CHECK(motions_while_waiting == 0);
+  CHECK(end == State::Done);
+  CHECK_FALSE(again.journal.partOnGripper());
+  CHECK_FALSE(readJournal(cfg.controller.journal).part_on_gripper);
+}
+
 TEST_CASE("In-process: a motion the robot refuses faults with the robot's reason") {
   Cell c(testConfig());
   c.robot.refuseMotions("target 0 is outside the workspace box");
@@ -240,9 +275,9 @@ TEST_CASE("In-process: a journal write error holds the robot and keeps the recor
   CHECK(c.journal.counters().write_errors == 3);
   // Both records are on disk, numbered in order; the half-written attempt is a torn line that
   // a reader skips.
-  const Journal again(c.cfg.controller.journal);
-  CHECK(again.counters().picks == 2);
-  CHECK(again.counters().torn_lines == 3);  // each failed attempt left half a line
+  const JournalState again = readJournal(c.cfg.controller.journal);
+  CHECK(again.segment.picks == 2);
+  CHECK(again.segment.torn_lines == 3);  // each failed attempt left half a line
   CHECK(c.robot.counters().holds >= 2);  // held while the write failed (and at the end)
 }
 
@@ -279,6 +314,92 @@ TEST_CASE("Journal: a last record without its newline, and torn lines, are not g
 
 TEST_CASE("Journal: a path that is not a regular file is refused with the reason") {
   CHECK_THROWS_WITH(Journal("/tmp"), Catch::Contains("not a regular file"));
+}
+
+TEST_CASE("Journal: one writer at a time - a second one is refused while the first holds it, and may open it after") {
+  const std::string path = tempPath("locked.jsonl");
+  std::filesystem::remove(path);
+  {
+    Journal first(path);
+    CHECK_THROWS_WITH(Journal(path), Catch::Contains("in use by another process"));
+    // A child process (another cell-controller) is refused as well.
+    const pid_t pid = fork();
+    if (pid == 0) {
+      try {
+        Journal second(path);
+        _exit(0);
+      } catch (...) {
+        _exit(3);
+      }
+    }
+    int st = 0;
+    waitpid(pid, &st, 0);
+    CHECK(WEXITSTATUS(st) == 3);
+    REQUIRE(first.append("{\"success\":true,\"pick\":1}", true));
+  }
+  Journal again(path);  // the first one closed: the lock went with it
+  CHECK(again.counters().picks == 1);
+  std::filesystem::remove(path);
+}
+
+TEST_CASE("Journal: one segment per bin - the same unfinished bin resumes, a finished or fresh one starts anew") {
+  const std::string path = tempPath("segments.jsonl");
+  std::filesystem::remove(path);
+  {
+    Journal j(path);
+    CHECK_FALSE(j.openBin("bin A", false));  // nothing to resume
+    REQUIRE(j.append("{\"success\":true,\"pick\":1}", true));
+    REQUIRE(j.append("{\"success\":false,\"pick\":2}", false));
+    CHECK(j.nextPick() == 2);
+  }
+  {
+    Journal j(path);  // a restart on the same bin (a real cell after a crash): resumed
+    CHECK(j.openBin("bin A", false));
+    CHECK(j.counters().picks == 1);
+    CHECK(j.counters().attempts == 2);
+    CHECK(j.nextPick() == 2);
+    REQUIRE(j.append("{\"success\":true,\"pick\":2}", true));
+    REQUIRE(j.finishBin());
+  }
+  {
+    Journal j(path);  // the same id after the bin was emptied: a new segment
+    CHECK_FALSE(j.openBin("bin A", false));
+    CHECK(j.counters().picks == 0);
+    CHECK(j.nextPick() == 1);
+    CHECK(j.state().segments == 2);
+  }
+  {
+    Journal j(path);
+    CHECK_FALSE(j.openBin("bin B", false));  // another bin
+    CHECK(j.state().segments == 3);
+    CHECK_FALSE(j.openBin("bin B", true));  // declared fresh (the simulated cell, cellctl new-bin)
+    CHECK(j.state().segments == 4);
+  }
+  const JournalState st = readJournal(path);
+  CHECK(st.records == 3);  // headers and events are not pick records
+  CHECK(st.segments == 4);
+  CHECK(st.bin == "bin B");
+  std::filesystem::remove(path);
+}
+
+TEST_CASE("Journal: a part on the gripper is remembered across restarts until it is acknowledged") {
+  const std::string path = tempPath("gripper.jsonl");
+  std::filesystem::remove(path);
+  {
+    Journal j(path);
+    j.openBin("bin A", false);
+    REQUIRE(j.markPartOnGripper("robot link lost during motion"));
+    CHECK(j.partOnGripper());
+  }
+  {
+    Journal j(path);
+    CHECK(j.partOnGripper());
+    CHECK(j.gripperReason() == "robot link lost during motion");
+    REQUIRE(j.ackGripper("test"));
+    CHECK_FALSE(j.partOnGripper());
+  }
+  CHECK_FALSE(readJournal(path).part_on_gripper);
+  std::filesystem::remove(path);
 }
 
 TEST_CASE("Watchdog: WATCHDOG=1 while the state machine beats, none once a state hangs - within 3/4 of the interval") {

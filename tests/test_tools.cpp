@@ -52,11 +52,11 @@ std::string slurp(const std::string& path) {
 TEST_CASE("cell-controller --check-config: 0 for a good file / 2 naming the key for a bad one") {
   const Run good = run(kBin + "/cell-controller --config " BINCELL_SOURCE_DIR "/config/sim.yaml --check-config");
   CHECK(good.status == 0);
-  std::ofstream("/tmp/bincell_bad.yaml") << "sim:\n  objects: many\n";
+  std::ofstream("/tmp/bincell_bad.yaml") << "sim:\n  objects: many\ncamera:\n  backend: sim\nscanner:\n  backend: sim\n";
   const Run bad = run(kBin + "/cell-controller --config /tmp/bincell_bad.yaml --check-config");
   CHECK(bad.status == 2);
   CHECK_THAT(bad.out, Catch::Contains("sim.objects") && Catch::Contains("/tmp/bincell_bad.yaml:2"));
-  const Run badset = run(kBin + "/cell-controller --check-config --set scanner.rate_hz=0");
+  const Run badset = run(kBin + "/cell-controller --config " BINCELL_SOURCE_DIR "/config/sim.yaml --check-config --set scanner.rate_hz=0");
   CHECK(badset.status == 2);
   CHECK_THAT(badset.out, Catch::Contains("scanner.rate_hz"));
 }
@@ -400,7 +400,7 @@ TEST_CASE("fit-radius-prior recovers a known linear prior from labelled CSV and 
   CHECK(j["prior_slope"].get<double>() == Approx(0.5).margin(1e-9));
   CHECK(j["prior_intercept"].get<double>() == Approx(0.0005).margin(1e-9));
   // The snippet is a valid config overlay for the loader.
-  const Run check = run(kBin + "/cell-controller --config /tmp/bincell_prior.yaml --check-config");
+  const Run check = run(kBin + "/cell-controller --config " BINCELL_SOURCE_DIR "/config/sim.yaml --overlay /tmp/bincell_prior.yaml --check-config");
   CHECK(check.status == 0);
   std::ofstream("/tmp/bincell_prior_bad.csv") << "patch_size_m,radius_m\n0.02;0.01\n";
   CHECK(run(kBin + "/fit-radius-prior --csv /tmp/bincell_prior_bad.csv --out /tmp/x.yaml").status == 2);
@@ -437,8 +437,8 @@ TEST_CASE("fit-uncertainty learns the radius prior and the noise scale from a jo
   CHECK(j["noise_model"]["picks"] == 400);
   CHECK(j["noise_model"]["sigma_scale"].get<double>() == Approx(2.0).epsilon(0.1));
   // The snippet is a valid config: the strict loader accepts it and reads the new values.
-  CHECK(run(kBin + "/cell-controller --config /tmp/bincell_fit_unc.yaml --check-config").status == 0);
-  const cell::CellConfig c = cell::loadConfig("/tmp/bincell_fit_unc.yaml", {});
+  CHECK(run(kBin + "/cell-controller --config " BINCELL_SOURCE_DIR "/config/sim.yaml --overlay /tmp/bincell_fit_unc.yaml --check-config").status == 0);
+  const cell::CellConfig c = cell::loadConfig(BINCELL_SOURCE_DIR "/config/sim.yaml", {}, {"/tmp/bincell_fit_unc.yaml"});
   CHECK(c.perception.top_face.prior_slope == Approx(0.45).margin(1e-5));
   CHECK(c.perception.uncertainty.scanner_translation_sigma_m == Approx(0.001).epsilon(0.1));
   // A missing journal is a clear error.

@@ -14,7 +14,8 @@
 #include "io/plot.h"
 #include "io/sim_scan.h"
 #include "io/synthetic_patch.h"
-#include "io/tool_args.h"
+#include "common/cli.h"
+#include "io/output_path.h"
 #include "perception/cylinder.h"
 #include "perception/patch.h"
 #include "perception/pipeline.h"
@@ -443,23 +444,22 @@ void realisticBins(const CellConfig& base, uint64_t seed0, int bins, double nois
 
 }  // namespace
 
-int main(int argc, char** argv) {
-  auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("bench-accuracy", common.rest,
-                    "usage: bench-accuracy [--config FILE] [--set k=v]... --seed S [--quick] [--verbose] [--only SECTION] --json OUT [--plots DIR]\n"
-                    "  SECTION: single_pellet | outlier_sweep | standing | depth_sensor | realistic | pick_accuracy");
-  const auto seed = static_cast<uint64_t>(args.integer("--seed", 1));
-  const bool quick = args.flag("--quick");
-  const bool verbose = args.flag("--verbose");
-  const std::string json_out = args.value("--json");
-  const std::string plots = args.value("--plots");
-  const std::string only = args.value("--only");
-  args.finish();
-  const char* kSections[] = {"single_pellet", "outlier_sweep", "standing", "depth_sensor", "realistic", "pick_accuracy"};
-  if (!only.empty() && std::find(std::begin(kSections), std::end(kSections), only) == std::end(kSections))
-    args.die("--only: unknown section '" + only + "'");
+int toolMain(int argc, char** argv) {
+  cell::cli::Command cmd("bench-accuracy", "Pose accuracy of the perception on simulated scans, as JSON (and plots).");
+  cmd.withConfig();
+  std::uint64_t seed = 1;
+  bool quick = false, verbose = false;
+  std::string json_out, plots, only;
+  cmd.option("--seed", seed, "seed of the generated scenes", {0, 9.2e18});
+  cmd.flag("--quick", quick, "fewer repetitions (the smoke test)");
+  cmd.flag("--verbose", verbose, "per-object diagnostics on stderr");
+  cmd.choice("--only", only, "run one section", {"single_pellet", "outlier_sweep", "standing", "depth_sensor", "realistic", "pick_accuracy"});
+  cmd.path("--json", json_out, "write the figures here", cell::cli::PathKind::Output, cell::cli::Need::Required);
+  cmd.path("--plots", plots, "write PNG plots into this folder", cell::cli::PathKind::OutputDir);
+  cmd.parse(argc, argv);
+  auto common = cmd.common();
+
   auto want = [&](const char* section) { return only.empty() || only == section; };
-  if (json_out.empty()) args.die("--json OUT is required");
   const CellConfig cfg = loadConfigOrExit(common, "bench-accuracy");
   const auto t_start = std::chrono::steady_clock::now();
   const int reps = quick ? 2 : 15;
@@ -632,7 +632,11 @@ int main(int argc, char** argv) {
                    "outlier fraction", names[q], ss, true);
     }
   }
-  std::ofstream(json_out) << j.dump(1) << "\n";
+  cell::io::writeText(json_out, j.dump(1) + "\n");
   std::cout << j.dump(1) << std::endl;
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return cell::cli::runMain("bench-accuracy", [&] { return toolMain(argc, argv); });
 }

@@ -14,23 +14,25 @@
 #include "controller/config_loader.h"
 #include "controller/sim_rig.h"
 #include "io/synthetic_patch.h"
-#include "io/tool_args.h"
+#include "common/cli.h"
+#include "io/output_path.h"
 
 using namespace cell;
 
-int main(int argc, char** argv) {
-  auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("bench-cell", common.rest,
-                    "usage: bench-cell [--config FILE] [--set k=v]... --runs N --objects K [--mix pellets|general|mixed] "
-                    "[--seed S] --json OUT");
-  const int runs = static_cast<int>(args.integer("--runs", 10));
-  const int objects = static_cast<int>(args.integer("--objects", 20));
-  const std::string mix = args.value("--mix", "mixed");
-  const auto seed0 = static_cast<uint64_t>(args.integer("--seed", 1));
-  const std::string json_out = args.value("--json");
-  args.finish();
-  if (json_out.empty()) args.die("--json OUT is required");
-  if (mix != "pellets" && mix != "general" && mix != "mixed") args.die("--mix must be pellets, general or mixed");
+int toolMain(int argc, char** argv) {
+  cell::cli::Command cmd("bench-cell", "Runs the simulated cell N times (lockstep) and reports picks per hour and success, as JSON.");
+  cmd.withConfig();
+  int runs = 10, objects = 20;
+  std::string mix = "mixed", json_out;
+  std::uint64_t seed0 = 1;
+  cmd.option("--runs", runs, "number of bins", {1, 100000});
+  cmd.option("--objects", objects, "objects per bin", {1, 200});
+  cmd.choice("--mix", mix, "object mix", {"pellets", "general", "mixed"});
+  cmd.option("--seed", seed0, "seed of the first bin", {0, 9.2e18});
+  cmd.path("--json", json_out, "write the figures here", cell::cli::PathKind::Output, cell::cli::Need::Required);
+  cmd.parse(argc, argv);
+  auto common = cmd.common();
+
   common.overrides.push_back("sim.lockstep=true");
   common.overrides.push_back("sim.objects=" + std::to_string(objects));
   common.overrides.push_back("sim.mix=" + mix);
@@ -101,9 +103,13 @@ int main(int argc, char** argv) {
       {"perception_ms_median_between_picks", io::median(perception_ms)},
       {"wall_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()},
       {"per_run", per_run}};
-  std::ofstream(json_out) << j.dump(1) << "\n";
+  cell::io::writeText(json_out, j.dump(1) + "\n");
   nlohmann::json brief = j;
   brief.erase("per_run");
   std::cout << brief.dump(1) << std::endl;
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return cell::cli::runMain("bench-cell", [&] { return toolMain(argc, argv); });
 }

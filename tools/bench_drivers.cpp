@@ -15,7 +15,9 @@
 #include "drivers/aravis/aravis_camera.h"
 #include "drivers/aravis/scancontrol_profile.h"
 #include "io/cpu_time.h"
-#include "io/tool_args.h"
+#include "common/cli.h"
+#include "controller/config_loader.h"
+#include "io/output_path.h"
 
 using namespace cell;
 
@@ -23,13 +25,16 @@ namespace {
 void noFill(ArvBuffer*, void*, guint32, guint32, ArvPixelFormat) {}  // the frame content is not the point here
 }  // namespace
 
-int main(int argc, char** argv) {
-  io::ToolArgs args("bench-drivers", std::vector<std::string>(argv + 1, argv + argc),
-                    "usage: bench-drivers [--frames N] [--profiles N] [--json OUT]");
-  const int frames = static_cast<int>(args.number("--frames", 300));
-  const int profiles = static_cast<int>(args.number("--profiles", 200000));
-  const std::string json_out = args.value("--json");
-  args.finish();
+int toolMain(int argc, char** argv) {
+  cell::cli::Command cmd("bench-drivers", "Throughput of the Aravis camera and scanCONTROL drivers against in-process fakes, as JSON.");
+  cmd.withConfig();
+  int frames = 300, profiles = 200000;
+  std::string json_out;
+  cmd.option("--frames", frames, "camera frames", {1, 1e7});
+  cmd.option("--profiles", profiles, "scanner profiles", {1, 1e9});
+  cmd.path("--json", json_out, "write the figures here", cell::cli::PathKind::Output);
+  cmd.parse(argc, argv);
+  (void)loadConfigOrExit(cmd.common(), "bench-drivers");  // logging
 
   ArvGvFakeCamera* gv = arv_gv_fake_camera_new("127.0.0.1", "BENCH");
   if (!gv || !arv_gv_fake_camera_is_running(gv)) {
@@ -93,7 +98,11 @@ int main(int argc, char** argv) {
                                         {"mb_per_s", got * 2448.0 * 2048.0 / wall / 1e6},
                                         {"cpu_ms_per_frame_incl_fake", 1e3 * cpu / std::max(1, got)}}},
                             {"profile_decode", decode}};
-  if (!json_out.empty()) std::ofstream(json_out) << j.dump(1) << "\n";
+  if (!json_out.empty()) cell::io::writeText(json_out, j.dump(1) + "\n");
   std::cout << j.dump(1) << std::endl;
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return cell::cli::runMain("bench-drivers", [&] { return toolMain(argc, argv); });
 }

@@ -7,20 +7,26 @@
 
 #include "controller/config_loader.h"
 #include "io/synthetic_patch.h"
-#include "io/tool_args.h"
+#include "common/cli.h"
+#include "io/output_path.h"
 
 using namespace cell;
 
-int main(int argc, char** argv) {
-  auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("bench-fit", common.rest,
-                    "usage: bench-fit [--config FILE] [--set k=v]... [--seed S] [--reps N] [--quick] --json OUT");
-  const auto seed = static_cast<uint64_t>(args.integer("--seed", 1));
-  const bool quick = args.flag("--quick");
-  const int reps = static_cast<int>(args.integer("--reps", quick ? 1 : 5));
-  const std::string json_out = args.value("--json");
-  args.finish();
-  if (json_out.empty()) args.die("--json OUT is required");
+int toolMain(int argc, char** argv) {
+  cell::cli::Command cmd("bench-fit", "Cylinder fit accuracy and speed per estimator on synthetic patches, as JSON.");
+  cmd.withConfig();
+  std::uint64_t seed = 1;
+  bool quick = false;
+  int reps = 0;
+  std::string json_out;
+  cmd.option("--seed", seed, "seed of the patches", {0, 9.2e18});
+  cmd.flag("--quick", quick, "one repetition (the smoke test)");
+  cmd.option("--reps", reps, "repetitions (default 5, 1 with --quick)", {1, 1000});
+  cmd.path("--json", json_out, "write the figures here", cell::cli::PathKind::Output, cell::cli::Need::Required);
+  cmd.parse(argc, argv);
+  if (!cmd.given("--reps")) reps = quick ? 1 : 5;
+  auto common = cmd.common();
+
   const CellConfig cfg = loadConfigOrExit(common, "bench-fit");
   perception::EstimatorConfig ours = cfg.perception.estimator;
   ours.method = "msac";
@@ -67,7 +73,11 @@ int main(int argc, char** argv) {
     }
   }
   const nlohmann::json j = {{"cases", cases}, {"speedup_median", io::median(speedups)}, {"reps", reps}, {"seed", seed}};
-  std::ofstream(json_out) << j.dump(1) << "\n";
+  cell::io::writeText(json_out, j.dump(1) + "\n");
   std::cout << j.dump(1) << std::endl;
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return cell::cli::runMain("bench-fit", [&] { return toolMain(argc, argv); });
 }

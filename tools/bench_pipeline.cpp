@@ -10,21 +10,25 @@
 #include "controller/config_loader.h"
 #include "io/sim_scan.h"
 #include "io/synthetic_patch.h"
-#include "io/tool_args.h"
+#include "common/cli.h"
+#include "io/output_path.h"
 #include "perception/pipeline.h"
 
 using namespace cell;
 
-int main(int argc, char** argv) {
-  auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("bench-pipeline", common.rest,
-                    "usage: bench-pipeline [--config FILE] [--set k=v]... [--seed S] [--runs N] [--reference-runs M] --json OUT");
-  const auto seed = static_cast<uint64_t>(args.integer("--seed", 1));
-  const int runs = static_cast<int>(args.integer("--runs", 9));
-  const int ref_runs = static_cast<int>(args.integer("--reference-runs", 3));
-  const std::string json_out = args.value("--json");
-  args.finish();
-  if (json_out.empty()) args.die("--json OUT is required");
+int toolMain(int argc, char** argv) {
+  cell::cli::Command cmd("bench-pipeline", "Time of the perception pipeline on a simulated scan against a stock PCL pipeline, as JSON.");
+  cmd.withConfig();
+  std::uint64_t seed = 1;
+  int runs = 9, ref_runs = 3;
+  std::string json_out;
+  cmd.option("--seed", seed, "seed of the scene", {0, 9.2e18});
+  cmd.option("--runs", runs, "timed runs of ours", {1, 10000});
+  cmd.option("--reference-runs", ref_runs, "timed runs of the PCL reference (0: none)", {0, 1000});
+  cmd.path("--json", json_out, "write the figures here", cell::cli::PathKind::Output, cell::cli::Need::Required);
+  cmd.parse(argc, argv);
+  auto common = cmd.common();
+
   CellConfig cfg = loadConfigOrExit(common, "bench-pipeline");
   cfg.sim.objects = 20;
   sim::SimCell cell(cfg.bin, cfg.frames, cfg.camera, cfg.scanner, cfg.sim);
@@ -71,7 +75,11 @@ int main(int argc, char** argv) {
                             {"runs", runs},
                             {"reference_runs", ref_runs},
                             {"seed", seed}};
-  std::ofstream(json_out) << j.dump(1) << "\n";
+  cell::io::writeText(json_out, j.dump(1) + "\n");
   std::cout << j.dump(1) << std::endl;
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return cell::cli::runMain("bench-pipeline", [&] { return toolMain(argc, argv); });
 }

@@ -19,7 +19,8 @@
 #include "drivers/sim/grasp.h"
 #include "drivers/sim/sim_sensors.h"
 #include "drivers/sim/world.h"
-#include "io/tool_args.h"
+#include "common/cli.h"
+#include "io/output_path.h"
 #include "perception/patch.h"
 #include "perception/pipeline.h"
 #include "perception/scan_assembler.h"
@@ -48,17 +49,22 @@ Eigen::Vector3d gauss3(std::mt19937_64& g, double s) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
-  auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("bench-uncertainty", common.rest,
-                    "usage: bench-uncertainty [--config FILE] [--set k=v]... --seed S [--objects N] [--scans K] [--tol-mm T] --json OUT");
-  const uint64_t seed = static_cast<uint64_t>(args.integer("--seed", 1));
-  const int objects = static_cast<int>(args.integer("--objects", 8));
-  const int scans = static_cast<int>(args.integer("--scans", 100));
-  const double tol_m = args.number("--tol-mm", 0.5) * 1e-3;
-  const std::string json_out = args.value("--json");
-  args.finish();
-  if (json_out.empty()) args.die("--json OUT is required");
+int toolMain(int argc, char** argv) {
+  cell::cli::Command cmd("bench-uncertainty", "Checks the pose uncertainty model against repeated simulated scans, as JSON.");
+  cmd.withConfig();
+  std::uint64_t seed = 1;
+  int objects = 8, scans = 100;
+  double tol_mm = 0.5;
+  std::string json_out;
+  cmd.option("--seed", seed, "seed", {0, 9.2e18});
+  cmd.option("--objects", objects, "objects per bin", {1, 200});
+  cmd.option("--scans", scans, "repeated scans", {2, 100000});
+  cmd.option("--tol-mm", tol_mm, "tolerance [mm]", {0.001, 100});
+  cmd.path("--json", json_out, "write the figures here", cell::cli::PathKind::Output, cell::cli::Need::Required);
+  cmd.parse(argc, argv);
+  const double tol_m = tol_mm * 1e-3;
+  auto common = cmd.common();
+
   CellConfig cfg = loadConfigOrExit(common, "bench-uncertainty");
   // A narrow fan over the object keeps each scan small: 320 points over ~10 cm.
   ScannerConfig sc = cfg.scanner;
@@ -233,7 +239,11 @@ int main(int argc, char** argv) {
                             {"grasp_tolerance_mm", tol_m * 1e3},
                             {"first_failure_reasons", first_reasons},
                             {"per_object", per_object}};
-  std::ofstream(json_out) << j.dump(1) << "\n";
+  cell::io::writeText(json_out, j.dump(1) + "\n");
   std::cout << j.dump(1) << std::endl;
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return cell::cli::runMain("bench-uncertainty", [&] { return toolMain(argc, argv); });
 }

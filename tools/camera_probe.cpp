@@ -10,21 +10,23 @@
 #include "controller/config_loader.h"
 #include "drivers/aravis/aravis_camera.h"
 #include "io/cpu_time.h"
-#include "io/tool_args.h"
+#include "common/cli.h"
+#include "io/output_path.h"
 
 using namespace cell;
 
 
-int main(int argc, char** argv) {
-  auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("camera-probe", common.rest,
-                    "usage: camera-probe [--config FILE] [--set k=v]... [--address IP] --frames N --json OUT");
-  const std::string address = args.value("--address");
-  const int frames = static_cast<int>(args.number("--frames", 10));
-  const std::string json_out = args.value("--json");
-  args.finish();
-  if (json_out.empty()) args.die("--json OUT is required");
-  if (frames < 1) args.die("--frames must be at least 1");
+int toolMain(int argc, char** argv) {
+  cell::cli::Command cmd("camera-probe", "Opens the GigE camera (by numeric IP or the config), grabs N frames and reports, as JSON.");
+  cmd.withConfig();
+  std::string address, json_out;
+  int frames = 10;
+  cmd.option("--address", address, "the camera's IPv4 address (default: camera.address)");
+  cmd.option("--frames", frames, "frames to grab", {1, 1e7});
+  cmd.path("--json", json_out, "write the figures here", cell::cli::PathKind::Output, cell::cli::Need::Required);
+  cmd.parse(argc, argv);
+  auto common = cmd.common();
+
   if (!address.empty()) {
     common.overrides.push_back("camera.backend=aravis");
     common.overrides.push_back("camera.address=" + address);
@@ -69,7 +71,11 @@ int main(int argc, char** argv) {
                             {"mean_grab_ms", got ? grab_ms / got : 0.0},
                             {"cpu_ms_per_frame", got ? 1e3 * cpu / got : 0.0}};
   cam.close();
-  std::ofstream(json_out) << j.dump(1) << "\n";
+  cell::io::writeText(json_out, j.dump(1) + "\n");
   std::cout << j.dump(1) << std::endl;
   return got == frames ? 0 : 1;
+}
+
+int main(int argc, char** argv) {
+  return cell::cli::runMain("camera-probe", [&] { return toolMain(argc, argv); });
 }

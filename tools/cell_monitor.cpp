@@ -10,7 +10,8 @@
 #include <lcm/lcm-cpp.hpp>
 
 #include "controller/config_loader.h"
-#include "io/tool_args.h"
+#include "common/cli.h"
+#include "io/output_path.h"
 #include "monitor/telemetry_model.h"
 
 using namespace cell;
@@ -65,16 +66,20 @@ void draw(const monitor::TelemetryModel& m, const std::string& url) {
 }
 }  // namespace
 
-int main(int argc, char** argv) {
-  auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("cell-monitor", common.rest,
-                    "usage: cell-monitor [--config FILE] [--lcm-url URL] [--once --json OUT] [--timeout S]");
-  std::string url = args.value("--lcm-url");
-  const bool once = args.flag("--once");
-  const std::string json_out = args.value("--json");
-  const double timeout_s = args.number("--timeout", 30);
-  args.finish();
-  if (once && json_out.empty()) args.die("--once needs --json OUT");
+int toolMain(int argc, char** argv) {
+  cell::cli::Command cmd("cell-monitor", "Live dashboard of a running cell from its LCM telemetry (q quits); --once writes one full status as JSON.");
+  cmd.withConfig();
+  std::string url, json_out;
+  bool once = false;
+  double timeout_s = 30;
+  cmd.option("--lcm-url", url, "LCM URL (default: telemetry.lcm_url)");
+  cmd.flag("--once", once, "wait for one full status, write it (--json) and exit");
+  cmd.path("--json", json_out, "with --once: write the status here", cell::cli::PathKind::Output);
+  cmd.option("--timeout", timeout_s, "with --once: give up after S seconds", {0.1, 86400});
+  cmd.parse(argc, argv);
+  auto common = cmd.common();
+
+  if (once && json_out.empty()) cmd.fail("--once needs --json OUT");
   const CellConfig cfg = loadConfigOrExit(common, "cell-monitor");
   if (url.empty()) url = cfg.telemetry.lcm_url;
   if (url == "memq://") {
@@ -102,7 +107,7 @@ int main(int argc, char** argv) {
       return 1;
     }
     const auto j = model.statusJson();
-    std::ofstream(json_out) << j.dump(1) << "\n";
+    cell::io::writeText(json_out, j.dump(1) + "\n");
     std::cout << j.dump(1) << std::endl;
     return 0;
   }
@@ -122,4 +127,8 @@ int main(int argc, char** argv) {
   }
   endwin();
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return cell::cli::runMain("cell-monitor", [&] { return toolMain(argc, argv); });
 }

@@ -10,40 +10,33 @@
 
 #include "controller/config_loader.h"
 #include "io/cloud_io.h"
+#include "common/cli.h"
 #include "io/output_path.h"
-#include "io/tool_args.h"
 #include "perception/pipeline.h"
 
 namespace {
-const char* kUsage =
-    "usage: cell-perceive [--config FILE] [--set k=v]... --cloud FILE.pcd|.ply\n"
-    "                     [--image FILE.png --view-pose \"X Y Z A B C\"] [--method msac|ransac|deterministic|pcl]\n"
-    "                     [--no-crop] [--png OUT.png] [--ply OUT.ply] --json OUT|-\n"
-    "  --view-pose: flange pose T_B_E of the image in KUKA mm/deg (default: camera.view_pose)";
-
 nlohmann::json vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 }  // namespace
 
-int main(int argc, char** argv) {
-  auto common = cell::parseCommonArgs(argc, argv);
-  cell::io::ToolArgs args("cell-perceive", common.rest, kUsage);
-  const std::string cloud_path = args.value("--cloud");
-  const std::string image_path = args.value("--image");
-  const std::string view_pose = args.value("--view-pose");
-  const std::string method = args.value("--method");
-  const bool no_crop = args.flag("--no-crop");
-  const std::string png = args.value("--png");
-  const std::string ply = args.value("--ply");
-  const std::string json_out = args.value("--json");
-  args.finish();
-  if (cloud_path.empty()) args.die("--cloud is required");
-  if (json_out.empty()) args.die("--json OUT (or -) is required");
+int toolMain(int argc, char** argv) {
+  cell::cli::Command cmd("cell-perceive", "Runs the perception on one cloud file (PCD or PLY; optional camera image) and writes the detections as JSON.");
+  cmd.withConfig();
+  std::string cloud_path, image_path, view_pose, method, png, ply, json_out;
+  bool no_crop = false;
+  cmd.path("--cloud", cloud_path, "the cloud, PCD (any encoding) or PLY, in metres", cell::cli::PathKind::Input, cell::cli::Need::Required);
+  cmd.path("--image", image_path, "the camera image at the view pose (PNG)", cell::cli::PathKind::Input);
+  cmd.option("--view-pose", view_pose, "flange pose T_B_E of the image, \"X Y Z A B C\" in KUKA mm/deg (default: camera.view_pose)");
+  cmd.choice("--method", method, "cylinder estimator", {"msac", "ransac", "deterministic", "pcl"});
+  cmd.flag("--no-crop", no_crop, "do not crop to the bin (a cloud from another cell or sensor)");
+  cmd.path("--png", png, "draw the detections on the image (needs --image)", cell::cli::PathKind::Output);
+  cmd.path("--ply", ply, "write the processed cloud coloured by region", cell::cli::PathKind::Output);
+  cmd.path("--json", json_out, "write the detections here (- for stdout)", cell::cli::PathKind::Any, cell::cli::Need::Required);
+  cmd.parse(argc, argv);
+  if (json_out != "-")
+    if (const std::string why = cell::cli::pathProblem(json_out, cell::cli::PathKind::Output); !why.empty()) cmd.fail("--json: " + why);
+  if (!png.empty() && image_path.empty()) cmd.fail("--png draws on the view image: give --image as well");
+  auto common = cmd.common();
   if (!method.empty()) common.overrides.push_back("perception.estimator.method=" + method);
-  for (const std::string& out : {json_out == "-" ? std::string() : json_out, png, ply}) {
-    if (out.empty()) continue;
-    if (const std::string why = cell::io::outputPathProblem(out); !why.empty()) args.die(why);
-  }
-  if (!png.empty() && image_path.empty()) args.die("--png draws on the view image: give --image as well");
   const cell::CellConfig cfg = cell::loadConfigOrExit(common, "cell-perceive");
 
   cell::perception::OrganizedCloud cloud;
@@ -57,7 +50,7 @@ int main(int argc, char** argv) {
   if (!view_pose.empty()) {
     std::istringstream s(view_pose);
     cell::KukaPose k;
-    if (!(s >> k.x_mm >> k.y_mm >> k.z_mm >> k.a_deg >> k.b_deg >> k.c_deg)) args.die("--view-pose needs six numbers");
+    if (!(s >> k.x_mm >> k.y_mm >> k.z_mm >> k.a_deg >> k.b_deg >> k.c_deg)) cmd.fail("--view-pose needs six numbers");
     T_B_E = cell::poseFromKuka(k);
   }
   cv::Mat image;
@@ -160,4 +153,8 @@ int main(int argc, char** argv) {
     }
   }
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return cell::cli::runMain("cell-perceive", [&] { return toolMain(argc, argv); });
 }

@@ -1,36 +1,49 @@
 // cell-replay: reads an LCM log of the cell's telemetry (recorded with lcm-logger), prints a
 // per-pick table and summary statistics, and with --plots writes PNG figures.
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <lcm/lcm-cpp.hpp>
 
+#include "common/cli.h"
+#include "controller/config_loader.h"
+#include "io/output_path.h"
 #include "io/plot.h"
-#include "io/tool_args.h"
 #include "monitor/telemetry_model.h"
 
 using namespace cell;
 
-int main(int argc, char** argv) {
-  io::ToolArgs args("cell-replay", std::vector<std::string>(argv + 1, argv + argc),
-                    "usage: cell-replay LOG [--json OUT] [--plots DIR] [--prefix BINCELL_]");
-  const std::string json_out = args.value("--json");
-  const std::string plots = args.value("--plots");
-  const std::string prefix = args.value("--prefix", "BINCELL_");
-  const auto pos = args.positional();
-  args.finish();
-  if (pos.size() != 1) args.die("exactly one LOG file is expected");
-  lcm::LogFile log(pos[0], "r");
-  if (!log.good()) {
-    std::fprintf(stderr, "cell-replay: cannot read %s\n", pos[0].c_str());
-    return 2;
-  }
+int toolMain(int argc, char** argv) {
+  cell::cli::Command cmd("cell-replay", "Reads an LCM log of the cell's telemetry (lcm-logger), prints a per-pick table and summary, and writes JSON and plots.");
+  cmd.withConfig();
+  std::string log_path, json_out, plots, prefix;
+  cmd.positional("LOG", log_path, "the LCM log file", cell::cli::PathKind::Input);
+  cmd.path("--json", json_out, "write the per-pick table and summary here", cell::cli::PathKind::Output);
+  cmd.path("--plots", plots, "write PNG plots into this folder", cell::cli::PathKind::OutputDir);
+  cmd.option("--prefix", prefix, "channel prefix (default: telemetry.channel_prefix)");
+  cmd.parse(argc, argv);
+  const CellConfig cfg = loadConfigOrExit(cmd.common(), "cell-replay");
+  if (!cmd.given("--prefix")) prefix = cfg.telemetry.channel_prefix;
+  const std::vector<std::string> pos{log_path};
+  lcm::LogFile log(log_path, "r");
+  if (!log.good()) throw cli::UsageError(log_path + ": cannot open the log");
   monitor::TelemetryModel model(prefix);
   uint64_t events = 0, foreign = 0;
   for (const lcm::LogEvent* e = log.readNextEvent(); e; e = log.readNextEvent()) {
     ++events;
     if (!model.feed(e->channel, e->data, e->datalen)) ++foreign;  // LCM_SELF_TEST and other channels
   }
+  // A log that ends inside an event (the logger killed mid-write) is read up to its last whole one.
+  const long read_to = std::ftell(log.getFilePtr());
+  std::fseek(log.getFilePtr(), 0, SEEK_END);
+  const long size = std::ftell(log.getFilePtr());
+  if (events == 0) throw cli::UsageError(log_path + ": no LCM events in it (is it an lcm-logger file?)");
+  if (events == foreign)
+    throw cli::UsageError(log_path + ": " + std::to_string(events) + " LCM events, none on " + prefix + "* channels");
+  if (read_to < size)
+    std::fprintf(stderr, "cell-replay: %s: the log is cut after %llu events (%ld bytes not read)\n", log_path.c_str(),
+                 static_cast<unsigned long long>(events), size - read_to);
   nlohmann::json j = model.summaryJson();
   j["log"] = {{"path", pos[0]}, {"events", events}, {"other_channels", foreign}};
   std::printf("%4s %9s %-9s %-7s %8s %8s %7s\n", "pick", "t [s]", "kind", "result", "r [mm]", "attempts", "pick s");
@@ -67,7 +80,7 @@ int main(int argc, char** argv) {
       p99.y.push_back(r.p99_reply_us);
     }
     try {
-      std::system(("mkdir -p '" + plots + "'").c_str());
+      std::filesystem::create_directories(plots);
       io::histogram(plots + "/cycle_time_hist.png", "time between successful picks", "s", cycle, 20);
       io::linePlot(plots + "/pick_success.png", "pick success over time", "t [s]", "success rate", {{"cumulative", t_ok, rate}});
       io::linePlot(plots + "/rsi_latency.png", "RSI reply latency", "t [s]", "us", {lat, p99});
@@ -77,6 +90,10 @@ int main(int argc, char** argv) {
     }
     j["plots"] = {plots + "/cycle_time_hist.png", plots + "/pick_success.png", plots + "/rsi_latency.png"};
   }
-  if (!json_out.empty()) std::ofstream(json_out) << j.dump(1) << "\n";
+  if (!json_out.empty()) io::writeText(json_out, j.dump(1) + "\n");
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return cell::cli::runMain("cell-replay", [&] { return toolMain(argc, argv); });
 }

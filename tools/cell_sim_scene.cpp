@@ -11,7 +11,8 @@
 #include "controller/config_loader.h"
 #include "drivers/sim/sim_cell.h"
 #include "io/cloud_io.h"
-#include "io/tool_args.h"
+#include "common/cli.h"
+#include "io/output_path.h"
 #include "io/sim_scan.h"
 
 namespace {
@@ -20,26 +21,23 @@ double msSince(std::chrono::steady_clock::time_point t0) {
 }
 }  // namespace
 
-int main(int argc, char** argv) {
-  const auto common = cell::parseCommonArgs(argc, argv);
-  cell::io::ToolArgs args("cell-sim-scene", common.rest,
-                          "usage: cell-sim-scene [--config FILE] [--set k=v]... [--seed N] "
-                          "[--objects K] --out DIR [--no-image]\n"
-                          "                      [--pcd-encoding ascii|binary|binary_compressed]");
-  const cell::CellConfig cfg = cell::loadConfigOrExit(common, "cell-sim-scene");
-  const auto seed = static_cast<uint64_t>(args.integer("--seed", static_cast<long long>(cfg.sim.seed)));
-  const int objects = static_cast<int>(args.integer("--objects", cfg.sim.objects));
-  const std::string out_dir = args.value("--out");
-  const bool no_image = args.flag("--no-image");
-  const std::string encoding_name = args.value("--pcd-encoding", "binary");
-  args.finish();
-  cell::io::PcdEncoding encoding{};
-  try {
-    encoding = cell::io::pcdEncodingFromString(encoding_name);
-  } catch (const std::exception& e) {
-    args.die(std::string("--pcd-encoding: ") + e.what());
-  }
-  if (out_dir.empty()) args.die("--out DIR is required");
+int toolMain(int argc, char** argv) {
+  cell::cli::Command cmd("cell-sim-scene", "Generates one simulated bin and writes its scan (PCD), camera image (PNG) and truth (JSON).");
+  cmd.withConfig();
+  std::uint64_t seed_arg = 0;
+  int objects_arg = 0;
+  std::string out_dir, encoding_name = "binary";
+  bool no_image = false;
+  cmd.option("--seed", seed_arg, "the bin's seed (default: sim.seed)", {0, 9.2e18});
+  cmd.option("--objects", objects_arg, "objects in the bin (default: sim.objects)", {1, 200});
+  cmd.path("--out", out_dir, "folder for scan.pcd, image.png and truth.json", cell::cli::PathKind::OutputDir, cell::cli::Need::Required);
+  cmd.flag("--no-image", no_image, "no camera image");
+  cmd.choice("--pcd-encoding", encoding_name, "PCD encoding", {"ascii", "binary", "binary_compressed"});
+  cmd.parse(argc, argv);
+  const cell::CellConfig cfg = cell::loadConfigOrExit(cmd.common(), "cell-sim-scene");
+  const std::uint64_t seed = cmd.given("--seed") ? seed_arg : cfg.sim.seed;
+  const int objects = cmd.given("--objects") ? objects_arg : cfg.sim.objects;
+  const cell::io::PcdEncoding encoding = cell::io::pcdEncodingFromString(encoding_name);
   std::error_code ec;
   std::filesystem::create_directories(out_dir, ec);
   if (ec || !std::filesystem::is_directory(out_dir)) {
@@ -75,9 +73,10 @@ int main(int argc, char** argv) {
     cell::Image img;
     cell::io::simulateImage(simcell, cfg, rng, img);
     image_ms = msSince(t0);
-    cv::imwrite(out_dir + "/image.png", cv::Mat(img.height, img.width, CV_8UC1, img.data.data()));
+    if (!cv::imwrite(out_dir + "/image.png", cv::Mat(img.height, img.width, CV_8UC1, img.data.data())))
+      throw std::runtime_error(out_dir + "/image.png: write failed");
   }
-  std::ofstream(out_dir + "/truth.json") << simcell.world().truthJson() << "\n";
+  cell::io::writeText(out_dir + "/truth.json", simcell.world().truthJson() + "\n");
 
   nlohmann::json summary = {
       {"seed", seed},
@@ -91,4 +90,8 @@ int main(int argc, char** argv) {
       {"out", out_dir}};
   std::cout << summary.dump(1) << std::endl;
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return cell::cli::runMain("cell-sim-scene", [&] { return toolMain(argc, argv); });
 }

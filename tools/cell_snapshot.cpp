@@ -7,22 +7,25 @@
 #include <lcm/lcm-cpp.hpp>
 
 #include "controller/config_loader.h"
-#include "io/tool_args.h"
+#include "common/cli.h"
+#include "io/output_path.h"
 #include "monitor/snapshot.h"
 
 using namespace cell;
 
-int main(int argc, char** argv) {
-  auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("cell-snapshot", common.rest,
-                    "usage: cell-snapshot [--config FILE] [--lcm-url URL | --log LOG] --out DIR [--timeout S]");
-  std::string url = args.value("--lcm-url");
-  const std::string log_path = args.value("--log");
-  const std::string out = args.value("--out");
-  const double timeout_s = args.number("--timeout", 60);
-  args.finish();
-  if (out.empty()) args.die("--out DIR is required");
-  if (!url.empty() && !log_path.empty()) args.die("give --lcm-url or --log, not both");
+int toolMain(int argc, char** argv) {
+  cell::cli::Command cmd("cell-snapshot", "Writes the latest camera view with detections and the top view of the last scan as PNGs.");
+  cmd.withConfig();
+  std::string url, log_path, out;
+  double timeout_s = 60;
+  cmd.option("--lcm-url", url, "read the live bus at this LCM URL");
+  cmd.path("--log", log_path, "read an LCM log file instead", cell::cli::PathKind::Input);
+  cmd.path("--out", out, "folder for camera.png and top.png", cell::cli::PathKind::OutputDir, cell::cli::Need::Required);
+  cmd.option("--timeout", timeout_s, "give up after S seconds", {0.1, 86400});
+  cmd.excludes("--lcm-url", "--log");
+  cmd.parse(argc, argv);
+  auto common = cmd.common();
+
   const CellConfig cfg = loadConfigOrExit(common, "cell-snapshot");
   monitor::TelemetryModel model(cfg.telemetry.channel_prefix);
   if (!log_path.empty()) {
@@ -54,4 +57,8 @@ int main(int argc, char** argv) {
     return 1;
   }
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return cell::cli::runMain("cell-snapshot", [&] { return toolMain(argc, argv); });
 }

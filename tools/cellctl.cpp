@@ -4,44 +4,105 @@
 #include <sys/un.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <nlohmann/json.hpp>
 #include <string>
 
-int main(int argc, char** argv) {
-  std::string path = "/run/bincell/control.sock";
-  std::string cmd;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--socket" && i + 1 < argc) path = argv[++i];
-    else if (a == "-h" || a == "--help") {
-      std::puts("usage: cellctl [--socket PATH] status|pause|resume|stop");
-      return 0;
-    } else cmd = a;
-  }
-  if (cmd != "status" && cmd != "pause" && cmd != "resume" && cmd != "stop") {
-    std::fprintf(stderr, "usage: cellctl [--socket PATH] status|pause|resume|stop\n");
-    return 2;
-  }
-  const int fd = ::socket(AF_UNIX, SOCK_STREAM, 0);
+#include "common/cli.h"
+#include "controller/config_loader.h"
+
+namespace {
+
+const char* kCommands[] = {"status", "pause", "resume", "stop", "new-bin", "ack-gripper"};
+
+/// One request, one JSON line back (or an error naming the socket).
+std::string request(const std::string& path, const std::string& cmd) {
   sockaddr_un addr{};
+  if (path.size() >= sizeof addr.sun_path) throw cell::cli::UsageError(path + ": socket path too long");
+  const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  if (fd < 0) throw std::runtime_error(std::string("socket: ") + std::strerror(errno));
   addr.sun_family = AF_UNIX;
-  std::snprintf(addr.sun_path, sizeof addr.sun_path, "%s", path.c_str());
+  std::memcpy(addr.sun_path, path.c_str(), path.size() + 1);
   if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
-    std::fprintf(stderr, "cellctl: cannot connect to %s: %s\n", path.c_str(), std::strerror(errno));
-    return 1;
+    const int e = errno;
+    ::close(fd);
+    throw std::runtime_error("cannot connect to " + path + ": " + std::strerror(e) +
+                             (e == ENOENT || e == ECONNREFUSED ? " (is cell-controller running with this controller.control_socket?)" : ""));
   }
   const std::string line = cmd + "\n";
-  (void)!::write(fd, line.data(), line.size());
+  (void)!::send(fd, line.data(), line.size(), MSG_NOSIGNAL);
   std::string resp;
   char buf[4096];
   pollfd p{fd, POLLIN, 0};
-  while (::poll(&p, 1, 2000) > 0) {
+  while (resp.find('\n') == std::string::npos && ::poll(&p, 1, 2000) > 0) {
     const ssize_t n = ::read(fd, buf, sizeof buf);
     if (n <= 0) break;
     resp.append(buf, static_cast<std::size_t>(n));
   }
   ::close(fd);
-  std::fputs(resp.c_str(), stdout);
-  return resp.find("\"ok\":false") != std::string::npos ? 1 : 0;
+  if (resp.empty()) throw std::runtime_error(path + ": no answer within 2 s");
+  return resp;
+}
+
+std::string str(const nlohmann::json& j, const char* key, const char* def = "?") {
+  if (!j.contains(key)) return def;
+  return j[key].is_string() ? j[key].get<std::string>() : j[key].dump();
+}
+
+/// The status for a person: one fact per line.
+void printStatus(const nlohmann::json& s) {
+  std::printf("state:     %s%s\n", str(s, "state").c_str(), s.contains("pause") ? (" (" + str(s, "pause") + ")").c_str() : "");
+  std::printf("why:       %s\n", str(s, "why", "").c_str());
+  std::printf("picked:    %s of %s\n", str(s, "picked", "0").c_str(), str(s, "objects").c_str());
+  if (s.contains("rsi"))
+    std::printf("robot:     link %s, %s packets answered\n", s["rsi"].value("link_up", false) ? "up" : "DOWN",
+                str(s["rsi"], "packets", "0").c_str());
+  if (s.contains("journal")) std::printf("journal:   %s\n", str(s, "journal").c_str());
+  if (s.value("part_on_gripper", false))
+    std::printf("ATTENTION: a part may be on the gripper: clear it, then run 'cellctl ack-gripper'\n");
+}
+
+int ctlMain(int argc, char** argv) {
+  cell::cli::Command cmd("cellctl", "Talk to a running cell-controller over its control socket.");
+  cmd.withConfig();
+  std::string socket_path, command;
+  bool json = false;
+  cmd.path("--socket", socket_path, "the control socket (default: the config's controller.control_socket)",
+           cell::cli::PathKind::Any);
+  cmd.flag("--json", json, "print the daemon's answer as JSON");
+  cmd.positional("COMMAND", command,
+                 "status | pause | resume | stop | new-bin (the next start begins a fresh journal) | "
+                 "ack-gripper (the part left on the gripper was cleared)",
+                 cell::cli::PathKind::Any);
+  cmd.parse(argc, argv);
+  bool known = false;
+  for (const char* c : kCommands) known = known || command == c;
+  if (!known) cmd.fail("unknown command '" + command + "' (status, pause, resume, stop, new-bin, ack-gripper)");
+  if (!cmd.given("--socket")) {
+    const cell::CommonArgs common = cmd.common();
+    if (common.config_file.empty()) cmd.fail("give --socket PATH or --config FILE (its controller.control_socket)");
+    socket_path = cell::loadConfigOrExit(common, "cellctl").controller.control_socket;
+    if (socket_path.empty()) cmd.fail(common.config_file + ": controller.control_socket is empty (no control socket)");
+  }
+  const std::string resp = request(socket_path, command);
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(resp);
+  } catch (const std::exception&) {
+    throw std::runtime_error(socket_path + ": not a JSON answer: " + resp.substr(0, 200));
+  }
+  const bool ok = j.value("ok", false);
+  if (json) std::printf("%s\n", j.dump().c_str());
+  else if (!ok) std::fprintf(stderr, "cellctl: %s: %s\n", command.c_str(), str(j, "error", "refused").c_str());
+  else if (command == "status") printStatus(j);
+  else std::printf("%s: %s\n", command.c_str(), str(j, "message", "ok").c_str());
+  return ok ? 0 : 1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return cell::cli::runMain("cellctl", [&] { return ctlMain(argc, argv); });
 }

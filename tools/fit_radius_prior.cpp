@@ -12,23 +12,29 @@
 
 #include "controller/config_loader.h"
 #include "io/sim_scan.h"
-#include "io/tool_args.h"
+#include "common/cli.h"
+#include "io/output_path.h"
 #include "perception/patch.h"
 #include "perception/pipeline.h"
 
 using namespace cell;
 
-int main(int argc, char** argv) {
-  auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("fit-radius-prior", common.rest,
-                    "usage: fit-radius-prior [--config FILE] [--set k=v]... (--csv FILE | --sim N [--seed S]) --out FILE.yaml [--json OUT]");
-  const std::string csv = args.value("--csv");
-  const int sims = static_cast<int>(args.integer("--sim", 0));
-  const auto seed = static_cast<uint64_t>(args.integer("--seed", 1));
-  const std::string out = args.value("--out");
-  const std::string json_out = args.value("--json");
-  args.finish();
-  if (out.empty() || (csv.empty() == (sims == 0))) args.die("give --out and one of --csv or --sim");
+int toolMain(int argc, char** argv) {
+  cell::cli::Command cmd("fit-radius-prior", "Fits the radius prior from measured radii (--csv) or simulated bins (--sim N) into a config fragment.");
+  cmd.withConfig();
+  std::string csv, out, json_out;
+  int sims = 0;
+  std::uint64_t seed = 1;
+  cmd.path("--csv", csv, "radii in metres, one per line", cell::cli::PathKind::Input);
+  cmd.option("--sim", sims, "simulated bins to measure", {1, 100000});
+  cmd.option("--seed", seed, "seed of the simulated bins", {0, 9.2e18});
+  cmd.path("--out", out, "the YAML fragment to write", cell::cli::PathKind::Output, cell::cli::Need::Required);
+  cmd.path("--json", json_out, "write the fit here", cell::cli::PathKind::Output);
+  cmd.excludes("--csv", "--sim");
+  cmd.parse(argc, argv);
+  auto common = cmd.common();
+
+  if (csv.empty() && sims == 0) cmd.fail("give one of --csv FILE or --sim N");
   if (common.log_level.empty()) common.overrides.push_back("logging.level=warn");
   const CellConfig cfg = loadConfigOrExit(common, "fit-radius-prior");
   std::vector<std::pair<double, double>> data;  // (patch size, radius)
@@ -100,9 +106,15 @@ int main(int argc, char** argv) {
   const double rms = std::sqrt(sse / n);
   std::ofstream o(out);
   o << "# Fitted by fit-radius-prior from " << data.size() << " labelled top faces (rms " << rms * 1e3 << " mm)\n"
+    << "# use: cell-controller --config CELL.yaml --overlay " << out << " (or paste into the config)\n"
     << "perception:\n  top_face:\n    prior_slope: " << slope << "\n    prior_intercept: " << intercept << "\n";
+  if (!o.flush()) throw std::runtime_error(out + ": write failed");
   const nlohmann::json j = {{"samples", data.size()}, {"prior_slope", slope}, {"prior_intercept", intercept}, {"rms_mm", rms * 1e3}};
-  if (!json_out.empty()) std::ofstream(json_out) << j.dump(1) << "\n";
+  if (!json_out.empty()) cell::io::writeText(json_out, j.dump(1) + "\n");
   std::cout << j.dump(1) << std::endl;
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return cell::cli::runMain("fit-radius-prior", [&] { return toolMain(argc, argv); });
 }

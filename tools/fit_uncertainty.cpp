@@ -16,19 +16,21 @@
 #include <nlohmann/json.hpp>
 
 #include "controller/config_loader.h"
-#include "io/tool_args.h"
+#include "common/cli.h"
+#include "io/output_path.h"
 
 using namespace cell;
 
-int main(int argc, char** argv) {
-  auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("fit-uncertainty", common.rest,
-                    "usage: fit-uncertainty [--config FILE] [--set k=v]... --journal FILE.jsonl --out FILE.yaml [--json OUT]");
-  const std::string journal = args.value("--journal");
-  const std::string out = args.value("--out");
-  const std::string json_out = args.value("--json");
-  args.finish();
-  if (journal.empty() || out.empty()) args.die("--journal and --out are required");
+int toolMain(int argc, char** argv) {
+  cell::cli::Command cmd("fit-uncertainty", "Fits the pose uncertainty model from a pick journal into a config fragment.");
+  cmd.withConfig();
+  std::string journal, out, json_out;
+  cmd.path("--journal", journal, "the pick journal (JSON lines)", cell::cli::PathKind::Input, cell::cli::Need::Required);
+  cmd.path("--out", out, "the YAML fragment to write", cell::cli::PathKind::Output, cell::cli::Need::Required);
+  cmd.path("--json", json_out, "write the fit here", cell::cli::PathKind::Output);
+  cmd.parse(argc, argv);
+  auto common = cmd.common();
+
   const CellConfig cfg = loadConfigOrExit(common, "fit-uncertainty");
   std::ifstream in(journal);
   if (!in) {
@@ -93,7 +95,8 @@ int main(int argc, char** argv) {
   }
   std::ofstream o(out);
   o << "# written by fit-uncertainty from " << journal << " (" << n_picks << " picks, " << n_retry << " with a retry, "
-    << n_radius << " camera-measured top faces); merge into the cell config\n"
+    << n_radius << " camera-measured top faces)\n"
+    << "# use: cell-controller --config CELL.yaml --overlay " << out << " (or paste into the config)\n"
     << "perception:\n"
     << "  top_face:\n"
     << "    prior_slope: " << slope << "\n"
@@ -107,7 +110,11 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "fit-uncertainty: cannot write %s\n", out.c_str());
     return 1;
   }
-  if (!json_out.empty()) std::ofstream(json_out) << result.dump(1) << "\n";
+  if (!json_out.empty()) cell::io::writeText(json_out, result.dump(1) + "\n");
   std::cout << result.dump(1) << std::endl;
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return cell::cli::runMain("fit-uncertainty", [&] { return toolMain(argc, argv); });
 }

@@ -11,7 +11,8 @@
 #include <thread>
 
 #include "controller/config_loader.h"
-#include "io/tool_args.h"
+#include "common/cli.h"
+#include "io/output_path.h"
 #include "kuka_rsi/sim_robot.h"
 
 using namespace cell;
@@ -21,24 +22,26 @@ std::atomic<bool> g_stop{false};
 void onSignal(int) { g_stop.store(true); }
 }  // namespace
 
-int main(int argc, char** argv) {
-  auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("mock-krc", common.rest,
-                    "usage: mock-krc [--config FILE] [--set k=v]... [--target ADDR:PORT] [--cycle-ms 4|12] [--cycles N] "
-                    "[--replay FILE] [--json OUT]\n  --replay: one captured <Rob> packet per line, sent at the cycle rate");
-  const std::string target = args.value("--target");
-  const double cycle_ms = args.number("--cycle-ms", 0);
-  const auto cycles = static_cast<uint64_t>(args.integer("--cycles", 0));
-  const std::string replay = args.value("--replay");
-  const std::string json_out = args.value("--json");
-  args.finish();
+int toolMain(int argc, char** argv) {
+  cell::cli::Command cmd("mock-krc", "A mock KUKA robot controller: sends <Rob> packets to an RSI server and checks every answer.");
+  cmd.withConfig();
+  std::string target, replay, json_out;
+  double cycle_ms = 0;
+  std::uint64_t cycles = 0;
+  cmd.option("--target", target, "the RSI server, IPv4:PORT (default: the config's rsi.listen_address:listen_port)");
+  cmd.option("--cycle-ms", cycle_ms, "the cycle, 4 or 12 ms (default: rsi.cycle_ms)", {4, 12});
+  cmd.option("--cycles", cycles, "packets to send (default: until stopped)", {1, 1e12});
+  cmd.path("--replay", replay, "one captured <Rob> packet per line, sent at the cycle rate", cell::cli::PathKind::Input);
+  cmd.path("--json", json_out, "write the figures here", cell::cli::PathKind::Output);
+  cmd.parse(argc, argv);
+  if (cmd.given("--cycle-ms") && cycle_ms != 4 && cycle_ms != 12) cmd.fail("--cycle-ms: " + std::to_string(cycle_ms) + " is not 4 or 12");
+  auto common = cmd.common();
+
   const CellConfig cfg = loadConfigOrExit(common, "mock-krc");
   SimRobotConfig rc = cfg.sim_robot;
   if (!target.empty()) {
-    const auto colon = target.rfind(':');
-    if (colon == std::string::npos) args.die("--target expects ADDR:PORT");
-    rc.target_address = target.substr(0, colon);
-    rc.target_port = std::atoi(target.c_str() + colon + 1);
+    if (const std::string why = cell::cli::splitAddressPort(target, rc.target_address, rc.target_port); !why.empty())
+      cmd.fail("--target: " + why);
   }
   if (rc.target_address != "127.0.0.1" && rc.target_address.rfind("127.", 0) != 0) {
     std::fprintf(stderr, "mock-krc: the simulated robot talks to loopback addresses only\n");
@@ -69,7 +72,11 @@ int main(int argc, char** argv) {
                             {"max_reply_us", static_cast<double>(st.max_reply_ns) * 1e-3},
                             {"late_sends", st.late_sends}, {"max_send_delay_us", static_cast<double>(st.max_send_delay_ns) * 1e-3},
                             {"stop", rsi::toString(robot.stopReason())}};
-  if (!json_out.empty()) std::ofstream(json_out) << j.dump(1) << "\n";
+  if (!json_out.empty()) cell::io::writeText(json_out, j.dump(1) + "\n");
   std::cout << j.dump(1) << std::endl;
   return robot.stopReason() == rsi::SimRobotStop::RsiTimeout ? 1 : 0;
+}
+
+int main(int argc, char** argv) {
+  return cell::cli::runMain("mock-krc", [&] { return toolMain(argc, argv); });
 }

@@ -29,7 +29,8 @@
 
 #include "bench/alloc_counter.h"
 #include "controller/config_loader.h"
-#include "io/tool_args.h"
+#include "common/cli.h"
+#include "io/output_path.h"
 #include "kuka_rsi/rsi_endpoint.h"
 
 using namespace cell;
@@ -474,34 +475,40 @@ nlohmann::json percentiles(const std::vector<int64_t>& v) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
-  auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("rsi-bench", common.rest, "usage: rsi-bench [--config FILE] [--set k=v]... [--cycles N] [--period-us P] [--stress [--stress-duty PCT]] [--cpu N] [--robot-cpu M] [--robot-prio R] [--standby-cpu K] [--trace CSV] [--stall-every N --stall-us U] [--flood-pps N] --json OUT");
-  const auto cycles = static_cast<uint64_t>(args.integer("--cycles", 100000));
-  const auto period_us = args.integer("--period-us", 4000);
-  const bool stress = args.flag("--stress");
+int toolMain(int argc, char** argv) {
+  cell::cli::Command cmd("rsi-bench", "The RSI endpoint against a simulated robot at the real cycle, idle and under load: reply latency, late and missed cycles, allocations, as JSON.");
+  cmd.withConfig();
+  std::uint64_t cycles = 100000;
+  long long period_us = 4000;
+  bool stress = false;
   // Busy 90 % of the time by default: on a VM, a guest that keeps every vCPU busy all the time runs
   // into the host's CPU quota, which stops a whole vCPU for milliseconds whatever the priority of
   // the thread on it (cpu_stops in the JSON counts them); --stress-duty 100 measures that too.
-  const auto stress_duty = static_cast<int>(args.integer("--stress-duty", 90));
+  int stress_duty = 90;
   // Placement: the harness stands in for the robot, a separate machine whose packets arrive from
   // the network, so by default it gets a CPU of its own and the endpoint (and the floor) another.
   const int ncpu = static_cast<int>(std::thread::hardware_concurrency());
-  const int cpu_arg = static_cast<int>(args.integer("--cpu", -2));
-  const int robot_cpu_arg = static_cast<int>(args.integer("--robot-cpu", -2));
-  const int standby_cpu_arg = static_cast<int>(args.integer("--standby-cpu", -2));
-  const int robot_prio_arg = static_cast<int>(args.integer("--robot-prio", -2));
-  const std::string json_out = args.value("--json");
-  const std::string trace_out = args.value("--trace");
+  int cpu_arg = -2, robot_cpu_arg = -2, standby_cpu_arg = -2, robot_prio_arg = -2;
+  std::string json_out, trace_out;
   // Fault injection: every N cycles the endpoint's thread stops U us in the middle of a cycle
   // (what a core taken away does), to see what the cover (rsi.cover_after_us) makes of it.
-  const auto stall_every = args.integer("--stall-every", 0);
-  const auto stall_us = static_cast<int>(args.integer("--stall-us", 6000));  // per-cycle CSV of both runs, for a look at the tail
-  const auto flood_pps = args.integer("--flood-pps", 0);
-  args.finish();
-  if (flood_pps < 0 || flood_pps > 200000) args.die("--flood-pps must be 0..200000 datagrams per second");
-  if (json_out.empty()) args.die("--json OUT is required");
-  if (stress_duty < 1 || stress_duty > 100) args.die("--stress-duty must be 1..100 (percent of each 10 ms the load is busy)");
+  long long stall_every = 0, flood_pps = 0;
+  int stall_us = 6000;
+  cmd.option("--cycles", cycles, "cycles per run", {1, 1e9});
+  cmd.option("--period-us", period_us, "the robot's cycle [us]", {500, 100000});
+  cmd.flag("--stress", stress, "a second run with every other CPU loaded");
+  cmd.option("--stress-duty", stress_duty, "percent of each 10 ms the load is busy", {1, 100});
+  cmd.option("--cpu", cpu_arg, "CPU of the endpoint (-1: none)", {-1, 1023});
+  cmd.option("--robot-cpu", robot_cpu_arg, "CPU of the simulated robot (-1: none)", {-1, 1023});
+  cmd.option("--standby-cpu", standby_cpu_arg, "CPU of the standby thread (-1: none)", {-1, 1023});
+  cmd.option("--robot-prio", robot_prio_arg, "SCHED_FIFO priority of the simulated robot (-1: none)", {-1, 99});
+  cmd.path("--json", json_out, "write the figures here", cell::cli::PathKind::Output, cell::cli::Need::Required);
+  cmd.path("--trace", trace_out, "per-cycle CSV of both runs", cell::cli::PathKind::Output);
+  cmd.option("--stall-every", stall_every, "stall the endpoint every N cycles (0: never)", {0, 1e9});
+  cmd.option("--stall-us", stall_us, "length of each stall [us]", {1, 1e6});
+  cmd.option("--flood-pps", flood_pps, "foreign datagrams per second at the endpoint", {0, 200000});
+  cmd.parse(argc, argv);
+  auto common = cmd.common();
   if (common.log_level.empty()) common.overrides.push_back("logging.level=warn");
   CellConfig cfg = loadConfigOrExit(common, "rsi-bench");
   cfg.rsi.listen_address = "127.0.0.1";
@@ -518,7 +525,7 @@ int main(int argc, char** argv) {
   try {
     cfg.rsi.validate();  // the config's own checks on the placement chosen here (standby != cpu)
   } catch (const std::exception& e) {
-    args.die(e.what());
+    cmd.fail(e.what());
   }
   cfg.rsi.cycle_ms = static_cast<double>(period_us) / 1000.0;  // when the next packet is due
   const int64_t period_ns = period_us * 1000;
@@ -651,7 +658,7 @@ int main(int argc, char** argv) {
                             {"stress_duty_pct", stress ? nlohmann::json(stress_duty) : nlohmann::json(nullptr)},
                             {"placement", {{"endpoint_cpu", cpu}, {"robot_cpu", robot_cpu}, {"robot_priority", robot_prio}, {"standby_cpu", cfg.rsi.standby_cpu}, {"busy_poll_us", cfg.rsi.busy_poll_us}}},
                             {"scheduling", sched}};
-  std::ofstream(json_out) << j.dump(1) << "\n";
+  cell::io::writeText(json_out, j.dump(1) + "\n");
   if (!trace_out.empty()) {
     // Each endpoint sample belongs to the last packet sent before its reception.
     std::vector<const rsi::CycleSample*> by_cycle(cycles, nullptr);
@@ -675,4 +682,8 @@ int main(int argc, char** argv) {
   }
   std::cout << j.dump(1) << std::endl;
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return cell::cli::runMain("rsi-bench", [&] { return toolMain(argc, argv); });
 }

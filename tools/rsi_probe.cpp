@@ -14,7 +14,8 @@
 #include <thread>
 
 #include "controller/config_loader.h"
-#include "io/tool_args.h"
+#include "common/cli.h"
+#include "io/output_path.h"
 #include "kuka_rsi/rsi_endpoint.h"
 
 using namespace cell;
@@ -24,24 +25,27 @@ std::atomic<bool> g_stop{false};
 void onSignal(int) { g_stop.store(true); }
 }  // namespace
 
-int main(int argc, char** argv) {
-  auto common = parseCommonArgs(argc, argv);
-  io::ToolArgs args("rsi-probe", common.rest,
-                    "usage: rsi-probe [--config FILE] [--set k=v]... [--listen ADDR:PORT] [--robot ADDR] [--mode axis|cartesian] "
-                    "--duration S --json OUT");
-  const std::string listen = args.value("--listen");
-  const std::string robot = args.value("--robot");
-  const std::string mode = args.value("--mode");
-  const double duration = args.number("--duration", 10);
-  const std::string json_out = args.value("--json");
-  args.finish();
-  if (json_out.empty()) args.die("--json OUT is required");
+int toolMain(int argc, char** argv) {
+  cell::cli::Command cmd("rsi-probe", "Commissioning check of the robot link: answers the robot controller for S seconds and reports, as JSON.");
+  cmd.withConfig();
+  std::string listen, robot, mode, json_out;
+  double duration = 10;
+  cmd.option("--listen", listen, "listen on IPv4:PORT (default: rsi.listen_address:listen_port)");
+  cmd.option("--robot", robot, "the robot controller's IPv4 address (default: rsi.robot_address)");
+  cmd.choice("--mode", mode, "correction mode", {"cartesian", "axis"});
+  cmd.option("--duration", duration, "seconds to run", {0.01, 86400});
+  cmd.path("--json", json_out, "write the figures here", cell::cli::PathKind::Output, cell::cli::Need::Required);
+  cmd.parse(argc, argv);
+  auto common = cmd.common();
+
   if (!listen.empty()) {
-    const auto colon = listen.rfind(':');
-    if (colon == std::string::npos) args.die("--listen expects ADDR:PORT");
-    common.overrides.push_back("rsi.listen_address=" + listen.substr(0, colon));
-    common.overrides.push_back("rsi.listen_port=" + listen.substr(colon + 1));
+    std::string address;
+    int port = 0;
+    if (const std::string why = cell::cli::splitAddressPort(listen, address, port); !why.empty()) cmd.fail("--listen: " + why);
+    common.overrides.push_back("rsi.listen_address=" + address);
+    common.overrides.push_back("rsi.listen_port=" + std::to_string(port));
   }
+  if (!robot.empty() && !cell::cli::isIpv4(robot)) cmd.fail("--robot: '" + robot + "' is not a numeric IPv4 address");
   if (!robot.empty()) common.overrides.push_back("rsi.robot_address=" + robot);
   if (!mode.empty()) common.overrides.push_back("rsi.mode=" + mode);  // the tag follows the mode unless set
   const CellConfig cfg = loadConfigOrExit(common, "rsi-probe");
@@ -104,7 +108,11 @@ int main(int argc, char** argv) {
                             {"standby_answered", h.standby_answered},
                             {"covered", h.covered},
                             {"scheduling", ep.schedulingReport()}};
-  std::ofstream(json_out) << j.dump(1) << "\n";
+  cell::io::writeText(json_out, j.dump(1) + "\n");
   std::cout << j.dump(1) << std::endl;
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return cell::cli::runMain("rsi-probe", [&] { return toolMain(argc, argv); });
 }

@@ -116,7 +116,30 @@ State CellController::step() {
 }
 
 State CellController::run(const std::atomic<bool>& stop, const std::atomic<bool>* pause) {
+  Controls c;
+  c.pause = pause;
+  return run(stop, c);
+}
+
+State CellController::run(const std::atomic<bool>& stop, const Controls& controls) {
   stop_ = &stop;
+  const std::atomic<bool>* pause = controls.pause;
+  if (journal_.partOnGripper()) {
+    // A run ended with the cup sucking: nothing moves until someone has looked.
+    paused_from_ = state();
+    transition(State::Paused, "a part may be on the gripper (" + journal_.gripperReason() +
+                                  "): clear the gripper, then run 'cellctl ack-gripper'");
+    while (journal_.partOnGripper() && !stop.load()) {
+      if (controls.ack_gripper && controls.ack_gripper->exchange(false)) {
+        if (!journal_.ackGripper("cellctl ack-gripper"))
+          spdlog::error("cell: cannot journal the gripper's acknowledge: {}", journal_.lastError());
+        break;
+      }
+      wait_.beat();
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    if (!stop.load()) transition(paused_from_, "the gripper was cleared by the operator");
+  }
   while (state() != State::Done && state() != State::Fault) {
     if (stop.load()) {
       spdlog::info("cell: stop requested in {}", toString(state()));
@@ -130,15 +153,42 @@ State CellController::run(const std::atomic<bool>& stop, const std::atomic<bool>
         paused_from_ = state();
         transition(State::Paused, "pause requested");
       }
+      if (controls.new_bin && controls.new_bin->load()) {
+        const std::string id = controls.new_bin_id ? controls.new_bin_id() : std::string("new bin");
+        journal_.openBin(id, true);
+        spdlog::info("cell: new bin '{}' (journal segment {}); it is scanned afresh on resume", id, journal_.state().segments);
+        candidates_.clear();
+        new_bin_pending_ = true;
+        controls.new_bin->store(false);
+      }
       wait_.beat();
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
       continue;
     }
-    if (state() == State::Paused) transition(paused_from_, "resumed");
+    if (state() == State::Paused) {
+      // A new bin is scanned afresh, unless the link was not up yet (the scan follows anyway).
+      const bool rescan = new_bin_pending_ && paused_from_ != State::Init && paused_from_ != State::WaitRobot;
+      new_bin_pending_ = false;
+      transition(rescan ? State::Scan : paused_from_, rescan ? "resumed with a new bin" : "resumed");
+    }
     step();
   }
   holdAndStop(2000);
+  if (vacuum_on_) {
+    // The run ended with the cup sucking: the part may hang on it (or have fallen anywhere
+    // when the air went). Written at once; the next start waits for the operator.
+    stats_.part_on_gripper = true;
+    const std::string reason = stats_.fault.empty() ? std::string("the run ended during a pick") : stats_.fault;
+    if (!journal_.markPartOnGripper(reason))
+      spdlog::error("cell: the part may be on the gripper, and the journal cannot say so: {}", journal_.lastError());
+    spdlog::warn("cell: the vacuum was on when the run ended ({}): a part may be on the gripper", reason);
+  }
   return state();
+}
+
+void CellController::setVacuum(bool on) {
+  dev_.robot->setVacuum(on);
+  vacuum_on_ = on;
 }
 
 void CellController::holdAndStop(int timeout_ms) {
@@ -549,9 +599,9 @@ bool CellController::pickAttempt(const Pose& contact, int attempt, bool& ok) {
   ++stats_.pick_attempts;
   ok = moveTool({safe, above, press});
   if (!ok) return false;
-  dev_.robot->setVacuum(true);
+  setVacuum(true);
   const bool held = waitVacuum(true, cfg_.gripper.vacuum_confirm_ms);
-  if (!held) dev_.robot->setVacuum(false);
+  if (!held) setVacuum(false);
   ok = moveTool({above, safe});
   return held && ok;
 }
@@ -609,7 +659,7 @@ State CellController::doPick() {
 State CellController::doPlace() {
   const Candidate& c = candidates_[static_cast<std::size_t>(current_)];
   if (!move({cfg_.controller.place_pose.pose()})) return State::Fault;
-  dev_.robot->setVacuum(false);
+  setVacuum(false);
   waitVacuum(false, cfg_.gripper.vacuum_confirm_ms);
   ++stats_.picked;
   picked_since_scan_ = true;

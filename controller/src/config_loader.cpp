@@ -3,6 +3,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <cstdio>
+#include <algorithm>
 #include <cstdlib>
 #include <fstream>
 #include <initializer_list>
@@ -12,12 +13,15 @@
 #include <sstream>
 #include <type_traits>
 
+#include "common/cli.h"
 #include "common/logging.h"
+#include "controller/config_checks.h"
 
 namespace cell {
 namespace {
 
-// Where each --set override came from, by key path, so errors can name the argument.
+// Where each --set override or overlay key came from, by key path ("--set k=v" or
+// "file:line:column"), so errors name the argument or the overlay's line.
 using SetOrigins = std::map<std::string, std::string>;
 
 template <class T>
@@ -88,9 +92,13 @@ class YamlReader {
 
   /// After visiting: every key the schema did not name is an error.
   void finish() const {
+    std::set<std::string> keys;
     for (const auto& kv : node_) {
       const std::string k = kv.first.as<std::string>();
-      if (!seen_.count(k)) fail(kv.first, k, "unknown key" + knownKeys());
+      // yaml-cpp keeps both entries of a repeated key; which one a lookup sees is not the
+      // integrator's choice, so it is an error.
+      if (!keys.insert(k).second) fail(kv.first, k, "duplicate key (it is given twice in this map)");
+      if (!seen_.count(k)) fail(kv.first, k, "unknown key" + suggestion(k) + knownKeys());
     }
   }
 
@@ -108,7 +116,7 @@ class YamlReader {
   std::string origin(const YAML::Node& n, const std::string& key) const {
     const std::string kp = keyPath(key);
     for (const auto& [p, arg] : sets_) {
-      if (kp == p || kp.rfind(p + ".", 0) == 0 || p.rfind(kp + ".", 0) == 0) return "--set " + arg;
+      if (kp == p || kp.rfind(p + ".", 0) == 0 || p.rfind(kp + ".", 0) == 0) return arg;
     }
     const YAML::Mark m = n.Mark();
     if (m.line < 0) return file_;
@@ -117,6 +125,19 @@ class YamlReader {
 
   [[noreturn]] void fail(const YAML::Node& n, const std::string& key, const std::string& what) const {
     throw ConfigError(origin(n, key) + ": " + keyPath(key) + ": " + what);
+  }
+
+  std::string suggestion(const std::string& k) const {
+    std::string best;
+    std::size_t best_d = std::max<std::size_t>(2, k.size() / 4) + 1;
+    for (const auto& d : declared_) {
+      const std::size_t e = cli::editDistance(k, d);
+      if (e < best_d) {
+        best_d = e;
+        best = d;
+      }
+    }
+    return best.empty() ? "" : "; did you mean '" + best + "'?";
   }
 
   std::string knownKeys() const {
@@ -141,6 +162,11 @@ class YamlReader {
       if (required) {
         throw ConfigError(origin(node_, key) + ": " + keyPath(key) + ": missing required key");
       }
+      // An absent section still has its required keys: decoded as an empty map, so that a
+      // missing camera: section with a real camera says camera.address is missing.
+      if constexpr (!std::is_arithmetic_v<T> && !std::is_same_v<T, std::string> && !IsStdArray<T>::value &&
+                    !IsStdVector<T>::value)
+        decodeStruct(YAML::Node(YAML::NodeType::Map), keyPath(key), file_, sets_, value);
       return;
     }
     decode(n, key, value);
@@ -235,6 +261,54 @@ class YamlReader {
   std::vector<std::string> declared_;
 };
 
+/// The schema's other direction: a config struct as a YAML node (every key, enums by name).
+class YamlWriter {
+ public:
+  explicit YamlWriter(YAML::Node& node) : node_(node) {}
+  template <class T>
+  void operator()(const char* key, T& value) {
+    node_[key] = encode(value);
+  }
+  template <class T>
+  void operator()(const char* key, T& value, double, double) {
+    node_[key] = encode(value);
+  }
+  template <class T>
+  void required(const char* key, T& value) {
+    node_[key] = encode(value);
+  }
+  template <class T>
+  void required(const char* key, T& value, double, double) {
+    node_[key] = encode(value);
+  }
+  void choice(const char* key, std::string& value, std::initializer_list<const char*>) { node_[key] = value; }
+  template <class E>
+  void choice(const char* key, E& value, std::initializer_list<std::pair<const char*, E>> options) {
+    for (const auto& [name, e] : options)
+      if (e == value) node_[key] = std::string(name);
+  }
+
+  template <class T>
+  static YAML::Node encode(T& value) {
+    if constexpr (std::is_arithmetic_v<T> || std::is_same_v<T, std::string>) {
+      return YAML::Node(value);
+    } else if constexpr (IsStdArray<T>::value || IsStdVector<T>::value) {
+      YAML::Node seq(YAML::NodeType::Sequence);
+      for (auto& e : value) seq.push_back(encode(e));
+      if constexpr (std::is_arithmetic_v<typename T::value_type>) seq.SetStyle(YAML::EmitterStyle::Flow);
+      return seq;
+    } else {
+      YAML::Node map(YAML::NodeType::Map);
+      YamlWriter w(map);
+      value.visit(w);
+      return map;
+    }
+  }
+
+ private:
+  YAML::Node& node_;
+};
+
 void applyOverride(YAML::Node& root, const std::string& arg, SetOrigins& origins) {
   const auto eq = arg.find('=');
   if (eq == std::string::npos || eq == 0) {
@@ -264,65 +338,93 @@ void applyOverride(YAML::Node& root, const std::string& arg, SetOrigins& origins
     chain.push_back(next);
   }
   chain.back()[parts.back()] = value;
-  origins[path] = arg;
+  origins[path] = "--set " + arg;
+}
+
+/// Merge `overlay`'s leaves over `root` (maps merged key by key; a scalar or a sequence
+/// replaces), remembering where each came from.
+void mergeOverlay(YAML::Node root, const YAML::Node& overlay, const std::string& path, const std::string& file,
+                  SetOrigins& origins) {
+  std::set<std::string> keys;
+  for (const auto& kv : overlay) {
+    const std::string k = kv.first.as<std::string>();
+    const std::string kp = path.empty() ? k : path + "." + k;
+    const YAML::Mark m = kv.first.Mark();
+    const std::string where = file + ":" + std::to_string(m.line + 1) + ":" + std::to_string(m.column + 1);
+    if (!keys.insert(k).second) throw ConfigError(where + ": " + kp + ": duplicate key (it is given twice in this map)");
+    YAML::Node target = root[k];
+    if (kv.second.IsMap() && (target.IsMap() || !target)) {
+      if (!target) root[k] = YAML::Node(YAML::NodeType::Map);
+      mergeOverlay(root[k], kv.second, kp, file, origins);
+    } else {
+      root[k] = kv.second;
+      origins[kp] = where;
+    }
+  }
+}
+
+YAML::Node parseYaml(const std::string& name, const std::string& text) {
+  try {
+    return YAML::Load(text);
+  } catch (const YAML::ParserException& e) {
+    throw ConfigError(name + ":" + std::to_string(e.mark.line + 1) + ":" + std::to_string(e.mark.column + 1) +
+                      ": YAML syntax error: " + e.msg);
+  }
 }
 
 std::string readFile(const std::string& file) {
+  if (const std::string why = cli::pathProblem(file, cli::PathKind::Input); !why.empty())
+    throw ConfigError(why + " (the config must be a YAML file)");
   std::ifstream in(file);
   if (!in) throw ConfigError(file + ": cannot open the config file");
   std::stringstream s;
   s << in.rdbuf();
+  if (!in.good() && !in.eof()) throw ConfigError(file + ": read error");
   return s.str();
 }
 
 }  // namespace
 
-CellConfig loadConfig(const std::string& file, const std::vector<std::string>& overrides) {
+CellConfig loadConfig(const std::string& file, const std::vector<std::string>& overrides,
+                      const std::vector<std::string>& overlays) {
   const std::string name = file.empty() ? std::string("<embedded config/sim.yaml>") : file;
   const std::string text = file.empty() ? std::string(embeddedSimYaml()) : readFile(file);
-  YAML::Node root;
-  try {
-    root = YAML::Load(text);
-  } catch (const YAML::ParserException& e) {
-    throw ConfigError(name + ":" + std::to_string(e.mark.line + 1) + ":" +
-                      std::to_string(e.mark.column + 1) + ": YAML syntax error: " + e.msg);
-  }
+  YAML::Node root = parseYaml(name, text);
+  if (root.IsNull() && !file.empty())
+    throw ConfigError(name + ": no configuration in it (empty, or only comments); start from config/cell.yaml or config/sim.yaml");
   if (root.IsNull()) root = YAML::Node(YAML::NodeType::Map);
-  if (!root.IsMap()) throw ConfigError(name + ": the top level must be a map");
+  if (!root.IsMap()) throw ConfigError(name + ": the top level must be a map of sections (logging, camera, rsi, ...)");
   SetOrigins origins;
+  for (const auto& f : overlays) {
+    const YAML::Node o = parseYaml(f, readFile(f));
+    if (!o.IsMap()) throw ConfigError(f + ": an overlay is a map of sections, like the config it is merged into");
+    mergeOverlay(root, o, "", f, origins);
+  }
   for (const auto& o : overrides) applyOverride(root, o, origins);
   CellConfig cfg;
   YamlReader::decodeStruct(root, "", name, origins, cfg);
   try {
     cfg.validate();
+    checkPlausible(cfg);
   } catch (const ConfigError& e) {
     throw ConfigError(name + ": " + e.what());
   }
   return cfg;
 }
 
-CommonArgs parseCommonArgs(int argc, char** argv) {
-  CommonArgs a;
-  for (int i = 1; i < argc; ++i) {
-    const std::string s = argv[i];
-    auto next = [&](const char* opt) -> std::string {
-      if (i + 1 >= argc) throw ConfigError(std::string(opt) + ": missing value");
-      return argv[++i];
-    };
-    if (s == "--config") a.config_file = next("--config");
-    else if (s == "--set") a.overrides.push_back(next("--set"));
-    else if (s.rfind("--set=", 0) == 0) a.overrides.push_back(s.substr(6));
-    else if (s == "--log-level") a.log_level = next("--log-level");
-    else a.rest.push_back(s);
-  }
-  return a;
+std::string dumpConfig(const CellConfig& cfg) {
+  CellConfig copy = cfg;  // visit() takes its fields by reference
+  YAML::Emitter out;
+  out.SetDoublePrecision(12);
+  out << YamlWriter::encode(copy);
+  return std::string(out.c_str()) + "\n";
 }
 
 CellConfig loadConfigOrExit(const CommonArgs& args, const std::string& program) {
   try {
     std::vector<std::string> ov = args.overrides;
     if (!args.log_level.empty()) ov.push_back("logging.level=" + args.log_level);
-    CellConfig cfg = loadConfig(args.config_file, ov);
+    CellConfig cfg = loadConfig(args.config_file, ov, args.overlays);
     setupLogging(cfg.logging, program);
     return cfg;
   } catch (const ConfigError& e) {

@@ -8,6 +8,7 @@
 
 #include <cerrno>
 #include <cstring>
+#include <filesystem>
 #include <stdexcept>
 
 namespace cell {
@@ -30,6 +31,10 @@ void ControlServer::start() {
     fd_ = -1;
     throw std::runtime_error("controller.control_socket: " + path_ + ": " + why);
   };
+  // Its folder is made like the journal's (systemd's RuntimeDirectory makes /run/bincell).
+  std::error_code ec;
+  const auto parent = std::filesystem::path(path_).parent_path();
+  if (!parent.empty()) std::filesystem::create_directories(parent, ec);
   // Only a stale socket of ours is replaced: never a file (a path set to the journal by mistake
   // must not delete it), and never the socket of a daemon that is still running.
   struct stat st {};
@@ -64,17 +69,22 @@ std::string ControlServer::handle(const std::string& cmd) {
   if (cmd == "status") return status_();
   if (cmd == "pause") {
     pause_.store(true);
-    return R"({"ok":true,"command":"pause"})";
+    return R"({"ok":true,"command":"pause","message":"pausing: the cell stops at the next safe point (the motion in progress ends first); status says paused then"})";
   }
   if (cmd == "resume") {
     pause_.store(false);
-    return R"({"ok":true,"command":"resume"})";
+    return R"({"ok":true,"command":"resume","message":"resuming"})";
   }
   if (cmd == "stop") {
     stop_.store(true);
-    return R"({"ok":true,"command":"stop"})";
+    return R"({"ok":true,"command":"stop","message":"stopping: the robot holds, then the run ends"})";
   }
-  return R"j({"ok":false,"error":"unknown command (status, pause, resume, stop)"})j";
+  std::string names = "status, pause, resume, stop";
+  for (const auto& [name, answer] : extra_) {
+    if (cmd == name) return answer();
+    names += ", " + name;
+  }
+  return std::string(R"j({"ok":false,"error":"unknown command (one of: )j") + names + ")\"}";
 }
 
 bool ControlServer::peerAllowed(int fd) const {

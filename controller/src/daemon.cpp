@@ -120,4 +120,30 @@ nlohmann::json runSummary(const CellStats& st, const std::string& final_state, C
   return summary;
 }
 
+std::string faultAdvice(const std::string& fault, bool part_on_gripper) {
+  struct Hint {
+    const char* cause;
+    const char* next;
+  };
+  static const Hint hints[] = {
+      {"robot link lost", "check that the robot is in AUT or EXT, its RSI program is running and the cable is in (rsi-probe tests the link)"},
+      {"no robot", "start the robot's RSI program; check rsi.listen_address, rsi.robot_address and the robot's config (rsi-probe)"},
+      {"refused", "read the robot's message on the teach pendant; jog the arm clear if it is at a limit"},
+      {"stalled", "the arm did not follow: check the robot's override, drives and that nothing holds it"},
+      {"timed out", "the arm did not arrive in time: check the robot's override and rsi.limits"},
+      {"camera", "check the camera's power and cable (camera-probe --address IP)"},
+      {"scanner", "check the scanner's power and cable and its profile rate"},
+      {"reach", "check bin.T_B_bin, camera.view_pose, controller.place_pose and rsi.kinematics (cell-controller --check-config)"},
+      {"journal", "check the disk and controller.journal's folder"},
+  };
+  std::string out = fault;
+  for (const Hint& h : hints)
+    if (fault.find(h.cause) != std::string::npos) {
+      out += ": " + std::string(h.next);
+      break;
+    }
+  if (part_on_gripper) out += "; the part may be on the gripper: clear it, then cellctl ack-gripper (or start with --ack-gripper)";
+  return out;
+}
+
 }  // namespace cell

@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <spdlog/spdlog.h>
+#include <sys/file.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -11,8 +12,66 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
+#include <ctime>
 
 namespace cell {
+namespace {
+std::string utcNow() {
+  const std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char b[32];
+  std::strftime(b, sizeof b, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return b;
+}
+}  // namespace
+
+
+JournalState readJournal(const std::string& path) {
+  JournalState st;
+  std::ifstream in(path, std::ios::binary);
+  std::string line;
+  uint64_t line_no = 0;
+  while (std::getline(in, line)) {
+    ++line_no;
+    st.ends_with_newline = !in.eof();
+    if (line.empty()) continue;
+    nlohmann::json j;
+    try {
+      j = nlohmann::json::parse(line);
+      if (!j.is_object()) throw std::invalid_argument("not an object");
+    } catch (const std::exception&) {
+      // A line cut by a crash mid-write (or one that a cut line was glued to): not a
+      // completed pick.
+      ++st.segment.torn_lines;
+      spdlog::warn("journal {}: line {} is not a complete record ({} bytes); skipped", path, line_no, line.size());
+      continue;
+    }
+    ++st.segment.lines;
+    if (j.contains("segment")) {
+      ++st.segments;
+      st.segment = JournalCounters{};
+      st.bin = j.value("bin", "");
+      st.bin_finished = false;
+      continue;
+    }
+    if (j.contains("event")) {
+      const std::string e = j.value("event", "");
+      if (e == "bin_empty") st.bin_finished = true;
+      if (e == "part_on_gripper") {
+        st.part_on_gripper = true;
+        st.gripper_reason = j.value("reason", "");
+      }
+      if (e == "gripper_cleared") st.part_on_gripper = false;
+      continue;
+    }
+    ++st.records;
+    ++st.segment.attempts;
+    if (j.value("success", false)) ++st.segment.picks;
+    else ++st.segment.failures;
+  }
+  return st;
+}
 
 Journal::Journal(const std::string& path) : path_(path) {
   const auto parent = std::filesystem::path(path).parent_path();
@@ -20,34 +79,69 @@ Journal::Journal(const std::string& path) : path_(path) {
   struct stat st {};
   if (::stat(path.c_str(), &st) == 0 && !S_ISREG(st.st_mode))
     throw std::runtime_error(path + ": the journal is not a regular file");
-  bool ends_with_newline = true;
-  {
-    std::ifstream in(path, std::ios::binary);
-    std::string line;
-    uint64_t line_no = 0;
-    while (std::getline(in, line)) {
-      ++line_no;
-      ends_with_newline = !in.eof();
-      if (line.empty()) continue;
-      try {
-        const auto j = nlohmann::json::parse(line);
-        if (!j.is_object()) throw std::invalid_argument("not an object");
-        ++c_.lines;
-        ++c_.attempts;
-        if (j.value("success", false)) ++c_.picks;
-        else ++c_.failures;
-      } catch (const std::exception&) {
-        // A line cut by a crash mid-write (or one that a cut line was glued to): not a
-        // completed pick.
-        ++c_.torn_lines;
-        spdlog::warn("journal {}: line {} is not a complete record ({} bytes); skipped", path, line_no, line.size());
-      }
-    }
-  }
   fd_ = ::open(path.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
   if (fd_ < 0) throw std::runtime_error(path + ": cannot open the journal: " + std::strerror(errno));
+  // One writer: a second controller on the same journal would interleave its picks.
+  if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+    const int e = errno;
+    ::close(fd_);
+    fd_ = -1;
+    throw std::runtime_error(path + ": the journal is in use by another process" +
+                             (e == EWOULDBLOCK ? std::string(" (another cell-controller on this cell? stop it first)")
+                                               : ": " + std::string(std::strerror(e))));
+  }
+  state_ = readJournal(path);
+  c_ = state_.segment;
   // The last line, complete or torn, must not glue onto the next record.
-  if (!ends_with_newline) torn_tail_ = true;
+  if (!state_.ends_with_newline) torn_tail_ = true;
+}
+
+bool Journal::event(const std::string& name, const std::string& extra) {
+  if (!flushPending()) return false;  // records first, in order
+  nlohmann::json j = {{"event", name}, {"utc", utcNow()}};
+  std::string line = j.dump();
+  if (!extra.empty()) line = line.substr(0, line.size() - 1) + "," + extra + "}";
+  if (!writeLine(line + "\n")) {
+    ++c_.write_errors;
+    return false;
+  }
+  ++c_.lines;
+  return true;
+}
+
+bool Journal::openBin(const std::string& bin_id, bool fresh) {
+  if (!flushPending()) throw std::runtime_error(path_ + ": cannot write the journal: " + error_);
+  if (!fresh && state_.segments > 0 && !state_.bin_finished && state_.bin == bin_id) return true;
+  nlohmann::json h = {{"segment", state_.segments + 1}, {"bin", bin_id}, {"utc", utcNow()}};
+  if (!writeLine(h.dump() + "\n")) throw std::runtime_error(path_ + ": cannot write the bin's header: " + error_);
+  ++state_.segments;
+  state_.bin = bin_id;
+  state_.bin_finished = false;
+  const uint64_t torn = c_.torn_lines;
+  c_ = JournalCounters{};
+  c_.torn_lines = torn;
+  c_.lines = 1;
+  return false;
+}
+
+bool Journal::finishBin() {
+  if (!event("bin_empty")) return false;
+  state_.bin_finished = true;
+  return true;
+}
+
+bool Journal::markPartOnGripper(const std::string& reason) {
+  if (!event("part_on_gripper", "\"reason\":" + nlohmann::json(reason).dump())) return false;
+  state_.part_on_gripper = true;
+  state_.gripper_reason = reason;
+  return true;
+}
+
+bool Journal::ackGripper(const std::string& who) {
+  if (!event("gripper_cleared", "\"by\":" + nlohmann::json(who).dump())) return false;
+  state_.part_on_gripper = false;
+  state_.gripper_reason.clear();
+  return true;
 }
 
 Journal::~Journal() {

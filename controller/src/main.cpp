@@ -10,11 +10,13 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <ctime>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <thread>
 
+#include "common/cli.h"
 #include "controller/cell_controller.h"
 #include "controller/config_loader.h"
 #include "controller/control_socket.h"
@@ -25,65 +27,63 @@
 namespace {
 std::atomic<bool> g_stop{false};
 std::atomic<bool> g_pause{false};
+std::atomic<bool> g_ack_gripper{false};
+std::atomic<bool> g_new_bin{false};
+
+std::string utcStamp() {
+  const std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char b[32];
+  std::strftime(b, sizeof b, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return b;
+}
 std::atomic<int> g_signal{0};
 
-void usage() {
-  std::puts(
-      "usage: cell-controller [--config FILE] [--set key.path=value]... [--log-level L]\n"
-      "                       [--check-config] [--print-unit-dropin] [--summary OUT.json] [--seed N]\n"
-      "                       [--lcm-url URL]\n"
-      "  --check-config   validate the configuration and exit (0 valid, 2 invalid)\n"
-      "  --print-unit-dropin  print the systemd drop-in that allows the config's robot, camera\n"
-      "                   and scanner addresses (the unit itself allows loopback and multicast)\n"
-      "  --summary FILE   write the run summary as JSON");
-}
+int controllerMain(int argc, char** argv);
 }  // namespace
 
 int main(int argc, char** argv) {
-  cell::CommonArgs args;
-  try {
-    args = cell::parseCommonArgs(argc, argv);
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "cell-controller: %s\n", e.what());
-    return 2;
-  }
+  return cell::cli::runMain("cell-controller", [&] { return controllerMain(argc, argv); });
+}
+
+namespace {
+int controllerMain(int argc, char** argv) {
+  cell::cli::Command cmd("cell-controller",
+                         "The bincell daemon: runs the cell its configuration describes (config/sim.yaml: the "
+                         "simulated cell, which empties a seeded bin and exits).");
+  cmd.withConfig(cell::cli::Need::Required);
   bool check_only = false;
   bool print_dropin = false;
+  bool print_config = false;
+  bool ack_gripper = false;
   std::string summary_path;
-  long long seed_override = -1;
-  for (std::size_t i = 0; i < args.rest.size(); ++i) {
-    const std::string& a = args.rest[i];
-    if (a == "--check-config") check_only = true;
-    else if (a == "--print-unit-dropin") print_dropin = true;
-    else if (a == "--summary" && i + 1 < args.rest.size()) summary_path = args.rest[++i];
-    else if (a == "--seed" && i + 1 < args.rest.size()) {
-      const std::string v = args.rest[++i];
-      char* end = nullptr;
-      errno = 0;
-      seed_override = std::strtoll(v.c_str(), &end, 10);
-      if (v.empty() || *end != 0 || errno != 0 || seed_override < 0) {
-        std::fprintf(stderr, "cell-controller: --seed: '%s' is not a non-negative integer\n", v.c_str());
-        return 2;
-      }
-    }
-    else if (a == "--lcm-url" && i + 1 < args.rest.size()) args.overrides.push_back("telemetry.lcm_url=\"" + args.rest[++i] + "\"");
-    else if (a == "--help" || a == "-h") {
-      usage();
-      return 0;
-    } else {
-      std::fprintf(stderr, "cell-controller: unknown argument '%s'\n", a.c_str());
-      usage();
-      return 2;
-    }
-  }
+  std::uint64_t seed_override = 0;
+  std::string lcm_url;
+  cmd.flag("--check-config", check_only, "validate the configuration and exit (0 valid, 2 invalid)");
+  cmd.flag("--print-config", print_config, "print the effective configuration (every key, defaults filled in) and exit");
+  cmd.flag("--print-unit-dropin", print_dropin,
+           "print the systemd drop-in that allows the config's robot, camera and scanner addresses");
+  cmd.path("--summary", summary_path, "write the run summary as JSON", cell::cli::PathKind::Output);
+  cmd.option("--seed", seed_override, "the simulated bin's seed (default: sim.seed)", {0, 9.2e18});
+  cmd.flag("--ack-gripper", ack_gripper,
+           "the part the journal says may be on the gripper has been cleared (as 'cellctl ack-gripper' once started)");
+  cmd.option("--lcm-url", lcm_url, "telemetry LCM URL (default: telemetry.lcm_url)");
+  cmd.parse(argc, argv);
+  cell::CommonArgs args = cmd.common();
+  if (!lcm_url.empty()) args.overrides.push_back("telemetry.lcm_url=\"" + lcm_url + "\"");
   const cell::CellConfig cfg = cell::loadConfigOrExit(args, "cell-controller");
+  if (print_config) {
+    std::fputs(cell::dumpConfig(cfg).c_str(), stdout);
+    return 0;
+  }
   if (print_dropin) {
     // The unit allows loopback and multicast only; the cell network's peers come from here.
     std::string allow = cfg.rsi.robot_address;
     if (cfg.camera.backend != cell::CameraBackend::Sim && !cfg.camera.address.empty()) allow += " " + cfg.camera.address;
     if (cfg.scanner.backend != cell::ScannerBackend::Sim && !cfg.scanner.address.empty()) allow += " " + cfg.scanner.address;
     std::printf("# Generated by cell-controller --print-unit-dropin from %s\n[Service]\nIPAddressAllow=%s\n",
-                args.config_file.empty() ? "<embedded config/sim.yaml>" : args.config_file.c_str(), allow.c_str());
+                args.config_file.c_str(), allow.c_str());
     return 0;
   }
   if (check_only) {
@@ -93,20 +93,42 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "cell-controller: configuration error: %s\n", e.what());
       return 2;
     }
-    std::printf("%s: configuration is valid\n", args.config_file.empty() ? "<embedded config/sim.yaml>" : args.config_file.c_str());
+    std::printf("%s: configuration is valid\n", args.config_file.c_str());
     return 0;
   }
   cell::installStopSignals(g_stop, g_signal);
 
   const auto wall0 = std::chrono::steady_clock::now();
-  const uint64_t seed = seed_override >= 0 ? static_cast<uint64_t>(seed_override) : cfg.sim.seed;
+  const uint64_t seed = cmd.given("--seed") ? seed_override : cfg.sim.seed;
   int exit_code = 0;
   nlohmann::json summary;
   try {
     cell::Journal journal(cfg.controller.journal);
-    if (journal.counters().lines > 0)
-      spdlog::info("journal {}: resuming after {} picks ({} attempts)", journal.path(), journal.counters().picks,
+    // The simulated cell starts every run with a full bin: always a new segment. A real cell
+    // resumes its bin after a restart, unless that bin was finished (or cellctl new-bin).
+    const bool simulated = cfg.camera.backend == cell::CameraBackend::Sim;
+    const cell::JournalState& js = journal.state();
+    const std::string bin_id = simulated ? "sim seed " + std::to_string(seed) + ", " + std::to_string(cfg.sim.objects) + " " +
+                                               cfg.sim.mix + " objects, " + utcStamp()
+                               : js.bin.empty() || js.bin_finished ? "bin " + utcStamp()
+                                                                   : js.bin;
+    if (journal.openBin(bin_id, simulated))
+      spdlog::info("journal {}: resuming bin '{}' after {} picks ({} attempts)", journal.path(), bin_id, journal.counters().picks,
                    journal.counters().attempts);
+    else
+      spdlog::info("journal {}: bin '{}' starts segment {}", journal.path(), bin_id, journal.state().segments);
+    if (journal.partOnGripper()) {
+      if (ack_gripper) {
+        journal.ackGripper("cell-controller --ack-gripper");
+        spdlog::info("journal: the gripper was cleared (--ack-gripper)");
+      } else if (cfg.controller.control_socket.empty()) {
+        throw cell::cli::UsageError("a part may be on the gripper (" + journal.gripperReason() +
+                                    "): clear it, then start with --ack-gripper (there is no control socket for cellctl ack-gripper)");
+      } else {
+        spdlog::warn("a part may be on the gripper ({}): clear it, then run 'cellctl --config {} ack-gripper'", journal.gripperReason(),
+                     args.config_file);
+      }
+    }
     std::unique_ptr<cell::CellRig> rig_ptr;
     try {
       rig_ptr = cell::makeRig(cfg);
@@ -123,10 +145,13 @@ int main(int argc, char** argv) {
     cell::CellObserver obs;
     uint64_t picks_done = 0;
     cell::StatusBoard status(total);
+    status.set("journal", journal.path());
+    status.set("bin", bin_id);
+    status.set("part_on_gripper", journal.partOnGripper());
     obs.on_transition = [&](cell::State from, cell::State to, const std::string& why) {
       status.set("state", cell::toString(to));
       status.set("why", why);
-      status.set("paused", g_pause.load());
+      status.set("part_on_gripper", to == cell::State::Paused && journal.partOnGripper());
       if (!ready_sent && from == cell::State::WaitRobot && to == cell::State::Scan) {
         sd_notify(0, "READY=1\nSTATUS=robot link up, scanning");
         ready_sent = true;
@@ -147,10 +172,28 @@ int main(int argc, char** argv) {
       control = std::make_unique<cell::ControlServer>(cfg.controller.control_socket, g_pause, g_stop, [&] {
         nlohmann::json s = status.snapshot();
         s["ok"] = true;
+        // A pause takes effect between steps: until the state machine is there, it is pausing.
+        const bool in_pause = s.value("state", "") == "Paused";
+        s["pause"] = g_pause.load() ? (in_pause ? "paused" : "pausing") : (in_pause ? "resuming" : "running");
+        s["paused"] = in_pause;
         s["rsi"] = {{"packets", rig.endpoint().health().packets}, {"link_up", rig.endpoint().state().link_up}};
         return s.dump();
       });
+      control->addCommand("ack-gripper", [&] {
+        if (!status.snapshot().value("part_on_gripper", false))
+          return std::string(R"({"ok":false,"error":"nothing to acknowledge: no part is thought to be on the gripper"})");
+        g_ack_gripper.store(true);
+        return std::string(R"({"ok":true,"command":"ack-gripper","message":"gripper cleared; the cell starts"})");
+      });
+      control->addCommand("new-bin", [&] {
+        if (status.snapshot().value("state", "") != "Paused" || !g_pause.load())
+          return std::string(R"({"ok":false,"error":"pause first (cellctl pause, wait for 'paused'): the bin is swapped under a paused cell"})");
+        g_new_bin.store(true);
+        return std::string(R"({"ok":true,"command":"new-bin","message":"new bin: a new journal segment; it is scanned afresh on resume"})");
+      });
       control->start();
+      spdlog::info("control socket {} (cellctl --config {} status|pause|resume|stop|new-bin|ack-gripper)",
+                   cfg.controller.control_socket, args.config_file);
     }
     int ticks = 0;
     cell::WatchdogFeeder feeder(cell::WatchdogFeeder::intervalFromEnvironment(),
@@ -160,7 +203,13 @@ int main(int argc, char** argv) {
                                    if (++ticks % 20 == 0) cell::publishRsiHealth(telemetry, rig.endpoint());
                                  }});
     feeder.start();
-    const cell::State final_state = ctl.run(g_stop, &g_pause);
+    cell::CellController::Controls controls;
+    controls.pause = &g_pause;
+    controls.ack_gripper = &g_ack_gripper;
+    controls.new_bin = &g_new_bin;
+    controls.new_bin_id = [] { return "bin " + utcStamp(); };
+    const cell::State final_state = ctl.run(g_stop, controls);
+    if (final_state == cell::State::Done && ctl.stats().bin_empty_seen) journal.finishBin();
     if (control) control->stop();
     feeder.stop();
     if (g_signal.load() != 0) sd_notify(0, "STOPPING=1");
@@ -168,27 +217,40 @@ int main(int argc, char** argv) {
     const double sim_s = static_cast<double>(rig.clock().nowNs() - sim0) * 1e-9;
     const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
     summary = cell::runSummary(st, cell::toString(final_state), rig, sim_s, wall_s, telemetry.sent(), telemetry.dropped());
+    summary["journal"] = {{"path", journal.path()},
+                          {"bin", bin_id},
+                          {"segment", journal.state().segments},
+                          {"picks_in_segment", journal.counters().picks},
+                          {"attempts_in_segment", journal.counters().attempts}};
+    summary["part_on_gripper"] = journal.partOnGripper();
     rig.stop();
     const int remaining = summary.value("remaining_objects", -1);
     if (final_state == cell::State::Fault && !g_stop.load()) {
       exit_code = 1;  // a requested stop is not a failure
-      std::fprintf(stderr, "cell-controller: fault: %s\n", st.fault.c_str());
+      std::fprintf(stderr, "cell-controller: fault: %s\n", cell::faultAdvice(st.fault, journal.partOnGripper()).c_str());
     }
     const std::string bin = remaining < 0    ? std::string("bin state unknown")
                             : remaining == 0 ? std::string("bin empty")
-                                             : "bin NOT empty (" + std::to_string(remaining) + " left)";
+                                             : "bin NOT empty (" + std::to_string(remaining) + " left" +
+                                                   (journal.partOnGripper() ? ", 1 perhaps on the gripper)" : ")");
     const std::string of = total >= 0 ? " of " + std::to_string(total) : std::string();
     std::printf("cell-controller: %s; picked %llu%s objects in %llu attempts, %llu rescans, %s, %.1f s simulated, %.1f s wall\n",
                 final_state == cell::State::Done ? "done" : "stopped", static_cast<unsigned long long>(st.picked), of.c_str(),
                 static_cast<unsigned long long>(st.pick_attempts), static_cast<unsigned long long>(st.rescans), bin.c_str(), sim_s,
                 summary["wall_duration_s"].get<double>());
   } catch (const std::exception& e) {
+    if (dynamic_cast<const cell::cli::UsageError*>(&e)) throw;
     std::fprintf(stderr, "cell-controller: %s\n", e.what());
     return 1;
   }
   if (!summary_path.empty()) {
     std::ofstream out(summary_path);
     out << summary.dump(1) << "\n";
+    if (!out.flush()) {
+      std::fprintf(stderr, "cell-controller: %s: cannot write the summary\n", summary_path.c_str());
+      return 1;
+    }
   }
   return exit_code;
 }
+}  // namespace

@@ -1,9 +1,11 @@
 # The simulated cell for integration tests: a third of the camera resolution (the same field of
 # view), lockstep time, a few objects, journal under /tmp.
 camera:
+  backend: sim
   intrinsics: {width: 816, height: 683, fx: 800, fy: 800, cx: 407.5, cy: 341, k1: 0, k2: 0, p1: 0, p2: 0, k3: 0}
   view_pose: {xyz_m: [0.65, 0.10, 0.95], abc_deg: [0, 0, 180]}
 scanner:
+  backend: sim
   points_per_profile: 640
 sim:
   seed: 3
@@ -25,3 +27,6 @@ sim_robot:
   max_axis_speed_mps: 1.5
 controller:
   journal: /tmp/bincell_test_journal.jsonl
+  control_socket: ""          # tests that need one set their own path
+telemetry:
+  lcm_url: ""                 # tests that watch the telemetry set memq://

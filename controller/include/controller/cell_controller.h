@@ -42,6 +42,7 @@ struct CellStats {
   uint64_t transitions = 0;
   uint64_t journal_write_errors = 0;  ///< journal writes that failed (the robot held until written)
   bool bin_empty_seen = false;     ///< a fresh scan found no region
+  bool part_on_gripper = false;    ///< the run ended with the vacuum on (journaled: the next start waits for an ack)
   std::string fault;               ///< why the cell went to Fault
   std::vector<double> perception_ms_between_picks;
 };
@@ -62,6 +63,18 @@ class CellController {
   State step();
   /// Step until Done or Fault, or until `stop` turns true (then hold and clean stop).
   State run(const std::atomic<bool>& stop, const std::atomic<bool>* pause = nullptr);
+  /// The operator's requests (each may be null), read between steps on the controller thread.
+  struct Controls {
+    const std::atomic<bool>* pause = nullptr;
+    /// Set by `cellctl ack-gripper`: the part the journal says may be on the gripper is gone.
+    /// Until then a start waits (Paused, with the reason) before any motion.
+    std::atomic<bool>* ack_gripper = nullptr;
+    /// Set by `cellctl new-bin` while paused: a new journal segment, `new_bin_id`, and a fresh
+    /// scan on resume. Cleared when done.
+    std::atomic<bool>* new_bin = nullptr;
+    std::function<std::string()> new_bin_id;
+  };
+  State run(const std::atomic<bool>& stop, const Controls& controls);
   /// The current state (any thread).
   State state() const { return state_.load(std::memory_order_acquire); }
   /// Steady-clock time of the last sign of life of the state machine (each step and each
@@ -112,6 +125,7 @@ class CellController {
   rsi::Joints currentJoints(Pose& flange) const;
   bool grabView(Image& out);
   bool waitVacuum(bool expect, int ms);
+  void setVacuum(bool on);
   /// Write a journal line; on a write error hold the robot and retry until it is written or
   /// a stop is requested (the record stays in memory meanwhile).
   void journalPick(const std::string& line, bool success);
@@ -131,6 +145,8 @@ class CellController {
   Pose T_E_T_, T_T_E_;
   std::atomic<State> state_{State::Init};
   State paused_from_ = State::Init;
+  bool vacuum_on_ = false;  ///< the valve as last commanded
+  bool new_bin_pending_ = false;
   CellStats stats_;
   // Scan and perception state.
   std::vector<Profile> profiles_;

@@ -1,6 +1,6 @@
 #pragma once
 // The local control socket (Unix stream socket, mode 0660): one command per line —
-// status, pause, resume, stop — answered with one JSON line. Its own thread; nothing from
+// status, pause, resume, stop and those added with addCommand() — answered with one JSON line. Its own thread; nothing from
 // the network controls the cell. It replaces only a stale socket (never a file, never the socket
 // of a running daemon) and answers only root, the daemon's own user and the socket's group
 // (SO_PEERCRED).
@@ -11,6 +11,8 @@
 #include <mutex>
 #include <string>
 #include <thread>
+#include <utility>
+#include <vector>
 
 namespace cell {
 
@@ -19,6 +21,8 @@ class ControlServer {
   /// `status()` returns the status JSON (called on the control thread).
   ControlServer(std::string path, std::atomic<bool>& pause, std::atomic<bool>& stop, std::function<std::string()> status);
   ~ControlServer();
+  /// One more command (before start()): `answer()` returns its JSON line (control thread).
+  void addCommand(const std::string& name, std::function<std::string()> answer) { extra_.emplace_back(name, std::move(answer)); }
   /// Bind and listen; throws std::runtime_error naming the path and the reason on failure.
   void start();
   void stop();
@@ -31,6 +35,7 @@ class ControlServer {
   std::atomic<bool>& pause_;
   std::atomic<bool>& stop_;
   std::function<std::string()> status_;
+  std::vector<std::pair<std::string, std::function<std::string()>>> extra_;
   int fd_ = -1;
   gid_t socket_gid_ = 0;
   std::atomic<bool> running_{false};

@@ -48,9 +48,9 @@ struct ControllerConfig {
   /// A motion whose command and arm have both stood still this long (cell clock) short of its
   /// end has stalled: it ends as failed, with how far the arm is from the command.
   double stall_timeout_s = 3.0;
-  std::string journal = "out/journal.jsonl";
+  std::string journal = "/var/lib/bincell/journal.jsonl";
   PoseConfig place_pose{{0.65, 0.42, 0.45}, {0, 0, 180}};  ///< flange pose T_B_E where parts are released
-  std::string control_socket = "";     ///< Unix socket path ("" = none)
+  std::string control_socket = "/run/bincell/control.sock";  ///< Unix socket path ("" = none)
   template <class V>
   void visit(V& v) {
     v("approach_distance_m", approach_distance_m, 0.005, 0.5);

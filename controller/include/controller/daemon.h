@@ -55,6 +55,10 @@ class WatchdogFeeder {
 
 /// What `cellctl status` shows: updated by the controller's observer, read by the control
 /// socket's thread.
+/// A fault as the operator needs it: the cause, then what to check next (and the gripper,
+/// when a part may hang on it).
+std::string faultAdvice(const std::string& fault, bool part_on_gripper);
+
 class StatusBoard {
  public:
   explicit StatusBoard(int objects_total);

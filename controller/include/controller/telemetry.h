@@ -19,7 +19,7 @@ class LCM;
 namespace cell {
 
 struct TelemetryConfig {
-  std::string lcm_url = "memq://";   ///< "" disables; udpm://239.255.76.67:7667?ttl=1 on a plant network
+  std::string lcm_url = "udpm://239.255.76.67:7667?ttl=1";  ///< "" disables; memq:// keeps it in the process (tests)
   int queue_capacity = 512;
   std::string channel_prefix = "BINCELL_";
   int view_scale = 4;          ///< camera views are published downscaled by this factor

@@ -32,7 +32,7 @@ inline const char* toString(CameraBackend b) { return b == CameraBackend::Sim ? 
 inline const char* toString(ScannerBackend b) { return b == ScannerBackend::Sim ? "sim" : "scancontrol"; }
 
 struct CameraConfig {
-  CameraBackend backend = CameraBackend::Sim;
+  CameraBackend backend = CameraBackend::Aravis;  // the simulated camera only when the config says sim
   std::string address;          ///< numeric IPv4 of a GigE camera (aravis)
   std::string serial;           ///< or its serial number (aravis, needs discovery)
   bool allow_discovery = false; ///< aravis: permit broadcast discovery to find `serial`
@@ -76,7 +76,7 @@ struct CameraConfig {
 };
 
 struct ScannerConfig {
-  ScannerBackend backend = ScannerBackend::Sim;
+  ScannerBackend backend = ScannerBackend::ScanControl;  // the simulated scanner only when the config says sim
   std::string address;          ///< numeric IPv4 of the scanCONTROL sensor
   int points_per_profile = 1280;
   double rate_hz = 300.0;
