@@ -59,3 +59,10 @@ target_compile_definitions(test_monitor_udpm PRIVATE BINCELL_BIN_DIR="${CMAKE_RU
 cell_set_warnings(test_monitor_udpm)
 add_dependencies(test_monitor_udpm cell-monitor cell-snapshot)
 catch_discover_tests(test_monitor_udpm TEST_PREFIX "test_monitor_udpm: " PROPERTIES LABELS netns)
+# Every program's command line: bad flags, numbers, files and outputs.
+cell_add_test(test_cli_contract SOURCES test_cli_contract.cpp)
+add_dependencies(test_cli_contract cell-controller cellctl cell-sim-scene cell-perceive cell-monitor cell-replay cell-snapshot
+                 bench-accuracy bench-fit bench-pipeline bench-cell bench-uncertainty rsi-bench rsi-probe mock-krc fit-radius-prior fit-uncertainty)
+if(WITH_ARAVIS)
+  add_dependencies(test_cli_contract camera-probe bench-drivers)
+endif()

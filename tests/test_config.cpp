@@ -65,7 +65,7 @@ TEST_CASE("Wrong type names the key and line") {
   const auto g = writeTemp("type2", "bin:\n  inner_size_m: [0.6]\n");
   CHECK_THAT(errorOf(g), Catch::Contains("bin.inner_size_m") && Catch::Contains("sequence of 2"));
   const auto h = writeTemp("type3", "sim:\n  objects: 2.5\n");
-  CHECK_THAT(errorOf(h), Catch::Contains("sim.objects") && Catch::Contains("integer"));
+  CHECK_THAT(errorOf(h), Catch::Contains("sim.objects") && Catch::Contains("expected an integer"));
 }
 
 TEST_CASE("Out of range names the key / line and allowed range") {

@@ -16,6 +16,7 @@
 #include <sstream>
 #include <thread>
 
+#include "monitor/dashboard.h"
 #include "monitor/snapshot.h"
 #include "monitor/telemetry_model.h"
 #include "telemetry_script.h"
@@ -161,4 +162,69 @@ TEST_CASE("Telemetry model over memq: a full status set from a scripted publishe
   const uint8_t junk[5] = {1, 2, 3, 4, 5};
   CHECK_FALSE(m.feed("BINCELL_PICK", junk, 5));
   CHECK(m.undecodable == 1);
+}
+
+TEST_CASE("Monitor over memq: live, then silent - the dashboard says since when, the link is 'last seen', the last pick shown") {
+  lcm::LCM bus("memq://");
+  REQUIRE(bus.good());
+  struct Fed {
+    monitor::TelemetryModel m;
+    int64_t rx_ns = 0;  // the monitor's clock, set by the test
+  } fed;
+  bus.subscribeFunction("BINCELL_.*",
+                        +[](const lcm::ReceiveBuffer* rb, const std::string& ch, Fed* f) {
+                          f->m.feed(ch, rb->data, static_cast<int>(rb->data_size), f->rx_ns);
+                        },
+                        &fed);
+  const int64_t t0 = 1'000'000'000'000;
+  auto text = [](const std::vector<monitor::DashLine>& lines) {
+    std::string s;
+    for (const auto& l : lines) s += l.text + "\n";
+    return s;
+  };
+  // Before any message: waiting, not "up".
+  CHECK_THAT(text(monitor::dashboard(fed.m, "memq://", t0, 0, 3.0, false)), Catch::Contains("waiting for telemetry"));
+  int i = 0;
+  for (const auto& [ch, bytes] : scriptedTelemetry()) {
+    fed.rx_ns = t0 + (++i) * 10'000'000;  // one message every 10 ms
+    bus.publish(ch, bytes.data(), static_cast<unsigned>(bytes.size()));
+    bus.handleTimeout(50);
+  }
+  while (bus.handleTimeout(10) > 0) {
+  }
+  const int64_t last = fed.rx_ns;
+  REQUIRE(fed.m.last_rx_ns == last);
+  // Live: no alarm, the link UP, the last pick and the rates shown.
+  const auto live = monitor::dashboard(fed.m, "memq://", last + 500'000'000, 0, 3.0, false);
+  const std::string l = text(live);
+  CHECK_THAT(l, !Catch::Contains("NO TELEMETRY"));
+  CHECK_THAT(l, Catch::Contains("RSI link UP"));
+  CHECK_THAT(l, Catch::Contains("last pick:"));
+  CHECK_THAT(l, Catch::Contains("picks/h"));
+  CHECK_THAT(l, Catch::Contains("perception:  "));
+  CHECK_THAT(l, !Catch::Contains("ms ms"));
+  CHECK(fed.m.statusJson(last + 500'000'000)["telemetry_silent_s"].get<double>() == Approx(0.5));
+  // Silent for 10 s (the daemon exited): the alarm line first, the link as last seen.
+  const std::time_t wall = 1'700'000'000;
+  const auto silent = monitor::dashboard(fed.m, "memq://", last + 10'000'000'000, wall, 3.0, false);
+  REQUIRE(silent.size() > 2);
+  CHECK(silent[1].style == monitor::DashLine::Alarm);
+  CHECK_THAT(silent[1].text, Catch::Contains("NO TELEMETRY since") && Catch::Contains("(10 s)"));
+  const std::string s = text(silent);
+  CHECK_THAT(s, Catch::Contains("RSI link last seen up"));
+  CHECK_THAT(s, !Catch::Contains("RSI link UP"));
+  // The state repeated by the daemon does not restart its clock nor repeat a fault event.
+  bincell::cell_state_t st{};
+  st.utime = 9'000'000;
+  st.state = fed.m.state;
+  st.why = fed.m.why;
+  const int64_t since = fed.m.state_since_utime;
+  const std::size_t events = fed.m.events.size();
+  const auto b = enc(st);
+  fed.rx_ns = last + 11'000'000'000;
+  bus.publish("BINCELL_STATE", b.data(), static_cast<unsigned>(b.size()));
+  bus.handleTimeout(50);
+  CHECK(fed.m.state_since_utime == since);
+  CHECK(fed.m.events.size() == events);
+  CHECK_THAT(text(monitor::dashboard(fed.m, "memq://", fed.rx_ns + 1'000'000'000, wall, 3.0, false)), !Catch::Contains("NO TELEMETRY"));
 }

@@ -41,7 +41,7 @@ endif()
 
 # Monitoring: the telemetry model shared by cell-monitor, cell-replay and cell-snapshot.
 find_package(Curses REQUIRED)
-add_library(cell_monitor STATIC monitor/telemetry_model.cpp monitor/snapshot.cpp)
+add_library(cell_monitor STATIC monitor/telemetry_model.cpp monitor/snapshot.cpp monitor/dashboard.cpp)
 target_include_directories(cell_monitor PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(cell_monitor PUBLIC cell_lcmtypes_headers nlohmann_json::nlohmann_json Eigen3::Eigen cell_perception
                       PRIVATE opencv_imgproc opencv_imgcodecs opencv_calib3d)

@@ -3,7 +3,15 @@
 #include <curses.h>
 #include <signal.h>
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <chrono>
+#include <cstdarg>
+#include <cstring>
+#include <ctime>
+#include <vector>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -12,6 +20,7 @@
 #include "controller/config_loader.h"
 #include "common/cli.h"
 #include "io/output_path.h"
+#include "monitor/dashboard.h"
 #include "monitor/telemetry_model.h"
 
 using namespace cell;
@@ -20,48 +29,24 @@ namespace {
 std::atomic<bool> g_stop{false};
 void onSignal(int) { g_stop.store(true); }
 
-void draw(const monitor::TelemetryModel& m, const std::string& url) {
-  erase();
-  int row = 0;
-  attron(A_BOLD);
-  mvprintw(row++, 0, "bincell monitor  %s   (q quits)", url.c_str());
-  attroff(A_BOLD);
-  const auto st = m.statusJson();
-  mvprintw(row++, 0, "state %-18s for %7.1f s   picked %d / %d   success %.0f %% of %zu picks", m.state.c_str(),
-           st["time_in_state_s"].get<double>(), m.picked, m.objects, 100.0 * st["success_rate"].get<double>(), m.picks.size());
-  if (!m.why.empty()) mvprintw(row++, 0, "  why: %.100s", m.why.c_str());
-  ++row;
-  if (!m.rsi.empty()) {
-    const auto& r = m.rsi.back();
-    mvprintw(row++, 0, "RSI link %s  packets %lld  answered %lld  late %lld  parse errors %lld  max reply %.0f us  p99 <= %.0f us",
-             r.link_up ? "UP" : "DOWN", static_cast<long long>(r.packets), static_cast<long long>(r.answered),
-             static_cast<long long>(r.late_seen), static_cast<long long>(r.parse_errors), r.max_reply_us, r.p99_reply_us);
-    mvprintw(row++, 0, "         standby answered %lld  covered %lld  duplicates %lld  IPOC gaps %lld  link losses %lld  send errors %lld",
-             static_cast<long long>(r.standby_answered), static_cast<long long>(r.covered), static_cast<long long>(r.duplicates),
-             static_cast<long long>(r.ipoc_gaps), static_cast<long long>(r.link_losses), static_cast<long long>(r.send_errors));
-    int64_t peak = 1;
-    for (auto h : r.hist) peak = std::max(peak, h);
-    for (int i = 0; i < 12; ++i) {
-      const int bar = static_cast<int>(40.0 * static_cast<double>(r.hist[static_cast<std::size_t>(i)]) / static_cast<double>(peak));
-      mvprintw(row++, 2, "%6d us |%-40s| %lld", 1 << (i + 1), std::string(static_cast<std::size_t>(bar), '#').c_str(),
-               static_cast<long long>(r.hist[static_cast<std::size_t>(i)]));
+int64_t nowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+/// Each line drawn whole and cleared to its end, so nothing of an older, longer screen stays.
+void draw(const std::vector<monitor::DashLine>& lines) {
+  const int rows = getmaxy(stdscr);
+  for (int r = 0; r < rows; ++r) {
+    move(r, 0);
+    if (static_cast<std::size_t>(r) < lines.size()) {
+      const auto& l = lines[static_cast<std::size_t>(r)];
+      const int attr = l.style == monitor::DashLine::Alarm ? (A_BOLD | A_REVERSE) : l.style == monitor::DashLine::Bold ? A_BOLD : A_NORMAL;
+      attron(attr);
+      addnstr(l.text.c_str(), getmaxx(stdscr) - 1);
+      attroff(attr);
     }
-  } else {
-    mvprintw(row++, 0, "RSI: no health message yet");
+    clrtoeol();
   }
-  ++row;
-  mvprintw(row++, 0, "perception:");
-  for (const auto& [k, v] : m.stage_ms) mvprintw(row - 1, 13 + 0, "%s", ""), printw(" %s %.1f ms ", k.c_str(), v);
-  mvprintw(row++, 0, "last detections (%zu):", m.detections.size());
-  for (std::size_t i = 0; i < m.detections.size() && i < 8; ++i) {
-    const auto& d = m.detections[i];
-    mvprintw(row++, 2, "%-9s r %5.1f mm  at %6.3f %6.3f %6.3f  approach %5.2f %5.2f %5.2f  %s", d.kind.c_str(), d.radius_m * 1e3,
-             d.centroid[0], d.centroid[1], d.centroid[2], d.normal[0], d.normal[1], d.normal[2], d.graspable ? "" : "not graspable");
-  }
-  ++row;
-  mvprintw(row++, 0, "last events:");
-  for (std::size_t i = m.events.size() > 6 ? m.events.size() - 6 : 0; i < m.events.size(); ++i)
-    mvprintw(row++, 2, "%-7s %.110s", m.events[i].level.c_str(), m.events[i].text.c_str());
   refresh();
 }
 }  // namespace
@@ -71,11 +56,15 @@ int toolMain(int argc, char** argv) {
   cmd.withConfig();
   std::string url, json_out;
   bool once = false;
-  double timeout_s = 30;
+  double timeout_s = 30, stale_after_s = 3;
+  std::string log_path = "/tmp/cell-monitor-" + std::to_string(::getuid()) + ".log";
   cmd.option("--lcm-url", url, "LCM URL (default: telemetry.lcm_url)");
   cmd.flag("--once", once, "wait for one full status, write it (--json) and exit");
   cmd.path("--json", json_out, "with --once: write the status here", cell::cli::PathKind::Output);
   cmd.option("--timeout", timeout_s, "with --once: give up after S seconds", {0.1, 86400});
+  cmd.option("--stale-after", stale_after_s, "no message for S seconds: say the telemetry has stopped", {0.5, 3600});
+  cmd.path("--log", log_path, "the dashboard's own warnings (LCM's among them) go here, not over the screen",
+           cell::cli::PathKind::Output);
   cmd.parse(argc, argv);
   auto common = cmd.common();
 
@@ -86,14 +75,35 @@ int toolMain(int argc, char** argv) {
     std::fprintf(stderr, "cell-monitor: %s is in-process only; give the daemon's --lcm-url (udpm://...)\n", url.c_str());
     return 2;
   }
+  // The dashboard owns the terminal: LCM's own warnings (a small UDP receive buffer, say)
+  // would be printed over it, so stderr goes to the log from here on.
+  int saved_stderr = -1;
+  if (!once) {
+    std::fflush(stderr);
+    saved_stderr = ::dup(2);
+    const int fd = ::open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (fd < 0) throw std::runtime_error(log_path + ": cannot open the log: " + std::strerror(errno));
+    ::dup2(fd, 2);
+    ::close(fd);
+  }
+  auto restoreStderr = [&] {
+    if (saved_stderr < 0) return;
+    std::fflush(stderr);
+    ::dup2(saved_stderr, 2);
+    ::close(saved_stderr);
+    saved_stderr = -1;
+  };
   lcm::LCM bus(url);
   if (!bus.good()) {
-    std::fprintf(stderr, "cell-monitor: cannot open LCM at %s\n", url.c_str());
+    restoreStderr();
+    std::fprintf(stderr, "cell-monitor: cannot open LCM at %s (see %s)\n", url.c_str(), once ? "above" : log_path.c_str());
     return 2;
   }
   monitor::TelemetryModel model(cfg.telemetry.channel_prefix);
   bus.subscribeFunction(cfg.telemetry.channel_prefix + ".*",
-                        +[](const lcm::ReceiveBuffer* rb, const std::string& ch, monitor::TelemetryModel* m) { m->feed(ch, rb->data, static_cast<int>(rb->data_size)); },
+                        +[](const lcm::ReceiveBuffer* rb, const std::string& ch, monitor::TelemetryModel* m) {
+                          m->feed(ch, rb->data, static_cast<int>(rb->data_size), nowNs());
+                        },
                         &model);
   signal(SIGINT, onSignal);
   signal(SIGTERM, onSignal);
@@ -103,10 +113,14 @@ int toolMain(int argc, char** argv) {
            std::chrono::steady_clock::now() - t0 < std::chrono::duration<double>(timeout_s))
       bus.handleTimeout(100);
     if (!model.fullStatus()) {
-      std::fprintf(stderr, "cell-monitor: no full status (state, RSI, detections) within %.0f s on %s\n", timeout_s, url.c_str());
+      std::fprintf(stderr, "cell-monitor: no status (state and RSI health) within %.0f s on %s: is the cell running, publishing there?\n",
+                   timeout_s, url.c_str());
       return 1;
     }
-    const auto j = model.statusJson();
+    // The detections of the last scan are included when one arrives within a second more.
+    const auto t1 = std::chrono::steady_clock::now();
+    while (!g_stop.load() && !model.has("DETECTIONS") && std::chrono::steady_clock::now() - t1 < std::chrono::seconds(1)) bus.handleTimeout(100);
+    const auto j = model.statusJson(nowNs());
     cell::io::writeText(json_out, j.dump(1) + "\n");
     std::cout << j.dump(1) << std::endl;
     return 0;
@@ -117,15 +131,19 @@ int toolMain(int argc, char** argv) {
   nodelay(stdscr, TRUE);
   curs_set(0);
   auto next = std::chrono::steady_clock::now();
+  bool all_events = false;
   while (!g_stop.load()) {
     bus.handleTimeout(50);
-    if (getch() == 'q') break;
+    const int key = getch();
+    if (key == 'q') break;
+    if (key == 'e') all_events = !all_events;
     if (std::chrono::steady_clock::now() >= next) {
-      draw(model, url);
-      next += std::chrono::milliseconds(200);
+      draw(monitor::dashboard(model, url, nowNs(), std::time(nullptr), stale_after_s, all_events));
+      next = std::chrono::steady_clock::now() + std::chrono::milliseconds(200);
     }
   }
   endwin();
+  restoreStderr();
   return 0;
 }
 

@@ -37,7 +37,18 @@ fi
 
 if [ "$build" -eq 1 ]; then
   cd "$root"
-  cmake --preset "$preset" >/dev/null
+  case "$preset" in default) dir=build ;; *) dir=build-$preset ;; esac
+  # Configured once; after that ninja re-runs CMake itself when a CMakeLists.txt changed.
+  [ -f "$dir/build.ninja" ] || cmake --preset "$preset" >/dev/null
   jobs=$(nproc)
-  cmake --build --preset "$preset" -j "$jobs"
+  log=$(mktemp)
+  set +e
+  cmake --build --preset "$preset" -j "$jobs" 2>&1 | tee "$log" | grep -v '^ninja: no work to do'
+  status=${PIPESTATUS[0]}
+  set -e
+  if grep -q '^ninja: no work to do' "$log"; then
+    echo "setup.sh: the build in $dir/ is up to date: nothing rebuilt"
+  fi
+  rm -f "$log"
+  exit "$status"
 fi

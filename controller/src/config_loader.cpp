@@ -195,7 +195,7 @@ class YamlReader {
 
   template <class T>
   void decodeScalar(const YAML::Node& n, const std::string& key, T& value) const {
-    if (!n.IsScalar()) fail(n, key, std::string("expected a ") + typeName<T>() + ", got a " +
+    if (!n.IsScalar()) fail(n, key, std::string("expected ") + typeName<T>() + ", got a " +
                                         (n.IsMap() ? "map" : "sequence"));
     try {
       if constexpr (std::is_unsigned_v<T> && !std::is_same_v<T, bool>) {
@@ -214,16 +214,16 @@ class YamlReader {
         value = n.as<T>();
       }
     } catch (const YAML::BadConversion&) {
-      fail(n, key, std::string("expected a ") + typeName<T>() + ", got '" + n.Scalar() + "'");
+      fail(n, key, std::string("expected ") + typeName<T>() + ", got '" + n.Scalar() + "'");
     }
   }
 
   template <class T>
   static const char* typeName() {
-    if constexpr (std::is_same_v<T, bool>) return "boolean (true/false)";
-    else if constexpr (std::is_integral_v<T>) return "integer";
-    else if constexpr (std::is_floating_point_v<T>) return "number";
-    else return "string";
+    if constexpr (std::is_same_v<T, bool>) return "a boolean (true/false)";
+    else if constexpr (std::is_integral_v<T>) return "an integer";
+    else if constexpr (std::is_floating_point_v<T>) return "a number";
+    else return "a string";
   }
 
   template <class T>

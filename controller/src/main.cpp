@@ -150,6 +150,7 @@ int controllerMain(int argc, char** argv) {
     status.set("part_on_gripper", journal.partOnGripper());
     obs.on_transition = [&](cell::State from, cell::State to, const std::string& why) {
       status.set("state", cell::toString(to));
+      status.set("previous", cell::toString(from));
       status.set("why", why);
       status.set("part_on_gripper", to == cell::State::Paused && journal.partOnGripper());
       if (!ready_sent && from == cell::State::WaitRobot && to == cell::State::Scan) {
@@ -200,7 +201,12 @@ int controllerMain(int argc, char** argv) {
                                 {[&] { return ctl.heartbeatNs(); }, [&] { return ctl.state() != cell::State::Fault; },
                                  [&] { return g_stop.load(); },
                                  [&] {
-                                   if (++ticks % 20 == 0) cell::publishRsiHealth(telemetry, rig.endpoint());
+                                   if (++ticks % 20 == 0) {
+                                     cell::publishRsiHealth(telemetry, rig.endpoint());
+                                     const nlohmann::json s = status.snapshot();
+                                     cell::publishState(telemetry, s.value("state", ""), s.value("previous", ""), s.value("why", ""),
+                                                        s.value("picked", 0), total);
+                                   }
                                  }});
     feeder.start();
     cell::CellController::Controls controls;

@@ -29,18 +29,23 @@ void copy3(double* dst, const Eigen::Vector3d& v) {
 }
 }  // namespace
 
+void publishState(Telemetry& tm, const std::string& state, const std::string& previous, const std::string& why, int picked,
+                  int objects) {
+  bincell::cell_state_t m;
+  m.utime = utime();
+  m.state = state;
+  m.previous = previous;
+  m.why = why;
+  m.picked = picked;
+  m.objects = objects;
+  tm.publishMsg("STATE", m);
+}
+
 CellObserver telemetryObserver(Telemetry& tm, int objects, CellObserver next, const CameraIntrinsics& camera) {
   auto picked = std::make_shared<int>(0);
   CellObserver o;
   o.on_transition = [&tm, objects, picked, next](State from, State to, const std::string& why) {
-    bincell::cell_state_t m;
-    m.utime = utime();
-    m.state = toString(to);
-    m.previous = toString(from);
-    m.why = why;
-    m.picked = *picked;
-    m.objects = objects;
-    tm.publishMsg("STATE", m);
+    publishState(tm, toString(to), toString(from), why, *picked, objects);
     if (next.on_transition) next.on_transition(from, to, why);
   };
   o.on_pick = [&tm, picked, next](const std::string& line, bool ok) {

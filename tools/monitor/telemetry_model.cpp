@@ -49,21 +49,23 @@ double histQuantileUs(const std::array<int64_t, 16>& hist, double p) {
   return std::ldexp(1.0, 16);
 }
 
-bool TelemetryModel::feed(const std::string& channel, const void* data, int size) {
+bool TelemetryModel::feed(const std::string& channel, const void* data, int size, int64_t rx_ns) {
   if (channel.rfind(prefix_, 0) != 0) return false;
+  if (rx_ns > 0) last_rx_ns = rx_ns;
   const std::string type = channel.substr(prefix_.size());
   bool ok = false;
   if (type == "STATE") {
     bincell::cell_state_t m{};
     if ((ok = decode(data, size, m))) {
-      if (m.state != state) state_since_utime = m.utime;
+      const bool changed = m.state != state;  // the daemon repeats the state: only a change starts its clock
+      if (changed) state_since_utime = m.utime;
       state = m.state;
       previous = m.previous;
       why = m.why;
       picked = m.picked;
       objects = m.objects;
       last_utime = m.utime;
-      if (m.state == "Fault") events.push_back({m.utime, "error", "fault: " + m.why});
+      if (changed && m.state == "Fault") events.push_back({m.utime, "error", "fault: " + m.why});
     }
   } else if (type == "PICK") {
     bincell::pick_result_t m{};
@@ -157,7 +159,28 @@ bool TelemetryModel::feed(const std::string& channel, const void* data, int size
   return true;
 }
 
-nlohmann::json TelemetryModel::statusJson() const {
+double TelemetryModel::picksPerHour() const {
+  std::vector<int64_t> t;
+  for (const auto& p : picks)
+    if (p.success) t.push_back(p.utime);
+  if (t.size() < 2) return 0;
+  const std::size_t first = t.size() > 10 ? t.size() - 10 : 0;
+  const double span_s = static_cast<double>(t.back() - t[first]) * 1e-6;
+  return span_s > 0 ? 3600.0 * static_cast<double>(t.size() - 1 - first) / span_s : 0.0;
+}
+
+double TelemetryModel::cycleSMedian() const {
+  std::vector<double> c;
+  int64_t prev = 0;
+  for (const auto& p : picks) {
+    if (!p.success) continue;
+    if (prev) c.push_back(static_cast<double>(p.utime - prev) * 1e-6);
+    prev = p.utime;
+  }
+  return median(c);
+}
+
+nlohmann::json TelemetryModel::statusJson(int64_t now_ns) const {
   nlohmann::json dets = nlohmann::json::array();
   for (const auto& d : detections)
     dets.push_back({{"kind", d.kind}, {"centroid_m", d.centroid}, {"approach_normal", d.normal}, {"radius_m", d.radius_m},
@@ -187,6 +210,14 @@ nlohmann::json TelemetryModel::statusJson() const {
   for (std::size_t i = events.size() > 10 ? events.size() - 10 : 0; i < events.size(); ++i)
     ev.push_back({{"level", events[i].level}, {"text", events[i].text}});
   j["last_events"] = ev;
+  j["picks_per_hour"] = picksPerHour();
+  j["cycle_s_median"] = cycleSMedian();
+  if (!picks.empty()) {
+    const auto& p = picks.back();
+    j["last_pick"] = {{"success", p.success}, {"kind", p.kind}, {"attempts", p.attempts}, {"pick_s", p.pick_s}, {"radius_m", p.radius_m}};
+  }
+  if (state == "Fault") j["fault"] = why;
+  if (now_ns > 0) j["telemetry_silent_s"] = silenceS(now_ns);
   return j;
 }
 

@@ -65,11 +65,20 @@ class TelemetryModel {
  public:
   explicit TelemetryModel(std::string prefix = "BINCELL_") : prefix_(std::move(prefix)) {}
   /// Decode one message; false when the channel is not ours or the bytes do not decode.
-  bool feed(const std::string& channel, const void* data, int size);
+  /// `rx_ns`: when it arrived on the reader's own clock (0: not known, e.g. from a log).
+  bool feed(const std::string& channel, const void* data, int size, int64_t rx_ns = 0);
+  /// Seconds since the last message of ours arrived, by the reader's clock at `now_ns`
+  /// (negative when nothing has arrived yet).
+  double silenceS(int64_t now_ns) const { return last_rx_ns < 0 ? -1.0 : static_cast<double>(now_ns - last_rx_ns) * 1e-9; }
+  /// Picks per hour over the last (up to) 10 successful picks, by their stamps; 0 with fewer than 2.
+  double picksPerHour() const;
+  /// Median time between successful picks [s] (0 with fewer than 2).
+  double cycleSMedian() const;
 
   // Latest status.
   std::string state = "unknown", previous, why;
   int64_t state_since_utime = 0, last_utime = 0;
+  int64_t last_rx_ns = -1;  ///< the reader's clock when the last message arrived
   int picked = 0, objects = 0;
   std::vector<PickRow> picks;
   std::vector<DetectionRow> detections;
@@ -82,9 +91,11 @@ class TelemetryModel {
   uint64_t undecodable = 0;
 
   bool has(const char* type) const { return counts.count(type) > 0; }
-  /// STATE, RSI and DETECTIONS seen: what a status display needs.
-  bool fullStatus() const { return has("STATE") && has("RSI") && has("DETECTIONS"); }
-  nlohmann::json statusJson() const;
+  /// STATE and RSI seen: what a status needs (the daemon repeats both every second or so;
+  /// detections come after a scan and are included when seen).
+  bool fullStatus() const { return has("STATE") && has("RSI"); }
+  /// The status; with `now_ns` (the reader's clock) also how long the telemetry has been silent.
+  nlohmann::json statusJson(int64_t now_ns = 0) const;
   nlohmann::json summaryJson() const;
 
  private:

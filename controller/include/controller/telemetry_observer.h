@@ -18,5 +18,9 @@ CellObserver telemetryObserver(Telemetry& tm, int objects, CellObserver next = {
 std::shared_ptr<void> forwardLogEvents(Telemetry& tm);
 /// Publish one RSI health message.
 void publishRsiHealth(Telemetry& tm, const rsi::RsiEndpoint& ep);
+/// One STATE message (on each transition, and repeated about every second by the daemon so
+/// that a monitor started at any moment sees the state, and one that hears nothing knows).
+void publishState(Telemetry& tm, const std::string& state, const std::string& previous, const std::string& why, int picked,
+                  int objects);
 
 }  // namespace cell
