@@ -131,6 +131,21 @@ TEST_CASE("Snapshot pictures: the marks sit at the pixels the camera model predi
   CHECK(info["top"]["points"] == 400);
   // Region 0 is drawn in the first palette colour somewhere, unlabelled points in grey.
   CHECK(cv::countNonZero(cv::Mat(top == cv::Scalar(230, 120, 40)).reshape(1)) > 0);
+  // Turned as the camera sees it: this camera has B x to the right and B y up in its image.
+  CHECK(info["top"]["image_of_x"][0].get<double>() == Approx(1.0));
+  CHECK(info["top"]["image_of_y"][1].get<double>() == Approx(-1.0));
+  // With the bin: its outline is drawn, inside the picture, and the scale bar is round.
+  BinGeometry bin;
+  bin.T_B_bin.xyz_m = {0.5, 0.0, 0.0};
+  const auto with_bin = monitor::writeSnapshot(m, dir + "_bin", 800, 600, 0.95, 10.0, &bin);
+  CHECK(with_bin["top"]["bin_outline"] == true);
+  const cv::Mat tb = cv::imread(dir + "_bin/top.png");
+  REQUIRE_FALSE(tb.empty());
+  // The outer outline's light grey runs along a whole edge of the bin: many pixels of it.
+  CHECK(cv::countNonZero(cv::Mat(tb == cv::Scalar(200, 200, 200)).reshape(1)) > 3 * 200);
+  const double bar = with_bin["top"]["scale_bar_m"];
+  CHECK((bar == 0.05 || bar == 0.1 || bar == 0.2));
+  CHECK(bar * with_bin["top"]["px_per_m"].get<double>() <= 800 / 5.0);
 }
 
 TEST_CASE("Telemetry model over memq: a full status set from a scripted publisher") {

@@ -21,6 +21,7 @@
 #include "controller/config_loader.h"
 #include "io/cloud_io.h"
 #include "io/depth_scene.h"
+#include "io/plot.h"
 
 namespace {
 const std::string kBin = BINCELL_BIN_DIR;
@@ -443,4 +444,24 @@ TEST_CASE("fit-uncertainty learns the radius prior and the noise scale from a jo
   CHECK(c.perception.uncertainty.scanner_translation_sigma_m == Approx(0.001).epsilon(0.1));
   // A missing journal is a clear error.
   CHECK(run(kBin + "/fit-uncertainty --journal /tmp/bincell_no_journal.jsonl --out /tmp/x.yaml").status == 2);
+}
+
+TEST_CASE("Plot ticks are round and cover the data, over seeded random ranges") {
+  cell::Rng rng(11);
+  for (int trial = 0; trial < 2000; ++trial) {
+    const double mag = std::pow(10.0, rng.uniform(-4, 5));
+    const double lo = rng.uniform(-1, 1) * mag, hi = lo + rng.uniform(1e-3, 10) * mag;
+    const auto t = cell::io::niceTicks(lo, hi, 5);
+    INFO(lo << " .. " << hi);
+    REQUIRE(t.size() >= 3);
+    CHECK(t.size() <= 12);
+    CHECK(t.front() <= lo + 1e-12 * mag);
+    CHECK(t.back() >= hi - 1e-12 * mag);
+    const double step = t[1] - t[0];
+    // 1, 2, 2.5 or 5 times a power of ten, and every tick a whole multiple of it.
+    const double m = step / std::pow(10.0, std::floor(std::log10(step) + 1e-9));
+    CHECK((std::abs(m - 1) < 1e-6 || std::abs(m - 2) < 1e-6 || std::abs(m - 2.5) < 1e-6 || std::abs(m - 5) < 1e-6 || std::abs(m - 10) < 1e-6));
+    for (std::size_t i = 1; i < t.size(); ++i) CHECK(t[i] - t[i - 1] == Approx(step).epsilon(1e-6));
+    CHECK(std::abs(t[0] / step - std::round(t[0] / step)) < 1e-6);
+  }
 }

@@ -3,7 +3,9 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include <cmath>
 #include <fstream>
+#include <optional>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -16,6 +18,90 @@
 
 namespace {
 nlohmann::json vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
+
+/// The detections drawn for a person: the bin's part of the view (cropped, at most 1400 px
+/// wide), the bin's rim, each detection's outline (a cylinder's silhouette, a top face's circle)
+/// and approach normal, numbered as in the JSON's "objects", coloured by kind and graspability,
+/// and a legend.
+cv::Mat picture(const cv::Mat& gray, const cell::CameraModel& camera, const cell::Pose& T_B_C,
+                const std::vector<cell::perception::Detection>& dets, const cell::BinGeometry* bin) {
+  cv::Mat vis;
+  cv::cvtColor(gray, vis, cv::COLOR_GRAY2BGR);
+  const cell::Pose T_C_B = T_B_C.inverse();
+  const Eigen::Vector3d eye = T_B_C.translation();
+  auto proj = [&](const Eigen::Vector3d& p_B) -> std::optional<cv::Point> {
+    const auto uv = camera.project(T_C_B * p_B);
+    if (!uv) return std::nullopt;
+    return cv::Point(static_cast<int>(std::lround(uv->x())), static_cast<int>(std::lround(uv->y())));
+  };
+  cv::Rect crop(0, 0, vis.cols, vis.rows);
+  std::vector<cv::Point> rim;
+  if (bin) {
+    const cell::Pose T = bin->T_B_bin.pose();
+    const double hx = bin->inner_size_m[0] / 2, hy = bin->inner_size_m[1] / 2;
+    std::vector<cv::Point> corners;
+    for (const double z : {0.0, bin->wall_height_m})
+      for (const auto& [sx, sy] : {std::pair{-1, -1}, {1, -1}, {1, 1}, {-1, 1}})
+        if (const auto p = proj(T * Eigen::Vector3d(sx * (hx + bin->wall_thickness_m), sy * (hy + bin->wall_thickness_m), z))) {
+          corners.push_back(*p);
+          if (z > 0) rim.push_back(*p);
+        }
+    if (corners.size() == 8) {
+      cv::Rect r = cv::boundingRect(corners);
+      const int m = std::max(r.width, r.height) / 20;
+      r = cv::Rect(r.x - m, r.y - m, r.width + 2 * m, r.height + 2 * m) & crop;
+      if (r.area() > 0) crop = r;
+    }
+  }
+  const double s = std::max(1.0, crop.width / 700.0);  // line widths and text in proportion to the crop
+  const int thick = static_cast<int>(std::lround(2 * s));
+  if (rim.size() == 4) cv::polylines(vis, rim, true, cv::Scalar(230, 230, 230), thick);
+  const cv::Scalar kCylinder(60, 200, 60), kTop(230, 190, 40), kRefused(60, 60, 230);
+  for (std::size_t i = 0; i < dets.size(); ++i) {
+    const auto& d = dets[i];
+    const bool top = d.kind == cell::perception::DetectionKind::TopFace;
+    const cv::Scalar col = !d.graspable ? kRefused : top ? kTop : kCylinder;
+    std::vector<cv::Point> outline;
+    const Eigen::Vector3d a = d.axis.normalized();
+    if (top) {
+      const Eigen::Vector3d u = a.unitOrthogonal(), v = a.cross(u);
+      for (int k = 0; k < 48; ++k) {
+        const double t = 2 * M_PI * k / 48;
+        if (const auto p = proj(d.centroid + d.radius_m * (std::cos(t) * u + std::sin(t) * v))) outline.push_back(*p);
+      }
+    } else {
+      // The silhouette: the two lines at the radius, across the line of sight.
+      Eigen::Vector3d n = a.cross(d.centroid - eye);
+      n = n.norm() > 1e-9 ? n.normalized() : a.unitOrthogonal();
+      const double half = std::max(d.length_m, 2 * d.radius_m) / 2;
+      for (const Eigen::Vector3d& q : {Eigen::Vector3d(d.centroid - half * a + d.radius_m * n), Eigen::Vector3d(d.centroid + half * a + d.radius_m * n),
+                                       Eigen::Vector3d(d.centroid + half * a - d.radius_m * n), Eigen::Vector3d(d.centroid - half * a - d.radius_m * n)})
+        if (const auto p = proj(q)) outline.push_back(*p);
+    }
+    if (outline.size() >= 3) cv::polylines(vis, outline, true, col, thick, cv::LINE_AA);
+    const auto c = proj(d.centroid);
+    const auto tip = proj(d.centroid + 0.03 * d.approach_normal);
+    if (!c) continue;
+    if (tip) cv::arrowedLine(vis, *c, *tip, col, std::max(1, thick / 2), cv::LINE_AA, 0, 0.3);
+    const std::string label = std::to_string(i);
+    const cv::Point at = *c + cv::Point(static_cast<int>(8 * s), static_cast<int>(-8 * s));
+    cv::putText(vis, label, at, cv::FONT_HERSHEY_SIMPLEX, 0.8 * s, cv::Scalar(0, 0, 0), thick + 3, cv::LINE_AA);
+    cv::putText(vis, label, at, cv::FONT_HERSHEY_SIMPLEX, 0.8 * s, col, thick, cv::LINE_AA);
+  }
+  cv::Mat out = vis(crop).clone();
+  if (out.cols > 1400) cv::resize(out, out, cv::Size(1400, static_cast<int>(std::lround(out.rows * 1400.0 / out.cols))), 0, 0, cv::INTER_AREA);
+  // The legend, top left.
+  const char* names[] = {"cylinder, graspable", "top face, graspable", "refused (reason in the JSON)"};
+  const cv::Scalar cols[] = {kCylinder, kTop, kRefused};
+  cv::rectangle(out, cv::Rect(4, 4, 300, 104), cv::Scalar(30, 30, 30), cv::FILLED);
+  for (int k = 0; k < 3; ++k) {
+    cv::rectangle(out, cv::Rect(12, 14 + 22 * k, 16, 14), cols[k], cv::FILLED);
+    cv::putText(out, names[k], cv::Point(36, 26 + 22 * k), cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(240, 240, 240), 1, cv::LINE_AA);
+  }
+  cv::putText(out, "N: index in the JSON's objects", cv::Point(12, 96), cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(240, 240, 240), 1,
+              cv::LINE_AA);
+  return out;
+}
 }  // namespace
 
 int toolMain(int argc, char** argv) {
@@ -135,18 +221,7 @@ int toolMain(int argc, char** argv) {
     }
   }
   if (!png.empty() && !image.empty()) {
-    cv::Mat vis;
-    cv::cvtColor(image, vis, cv::COLOR_GRAY2BGR);
-    const cell::Pose T_C_B = in.T_B_C.inverse();
-    for (const auto& d : out.detections) {
-      const auto c = camera.project(T_C_B * d.centroid);
-      const auto tip = camera.project(T_C_B * (d.centroid + 0.03 * d.approach_normal));
-      if (!c || !tip) continue;
-      const cv::Scalar col = d.graspable ? cv::Scalar(0, 200, 0) : cv::Scalar(0, 0, 230);
-      cv::circle(vis, cv::Point(static_cast<int>(c->x()), static_cast<int>(c->y())), 8, col, 2);
-      cv::line(vis, cv::Point(static_cast<int>(c->x()), static_cast<int>(c->y())),
-               cv::Point(static_cast<int>(tip->x()), static_cast<int>(tip->y())), col, 2);
-    }
+    const cv::Mat vis = picture(image, camera, in.T_B_C, out.detections, no_crop ? nullptr : &cfg.bin);
     if (!cv::imwrite(png, vis)) {
       std::cerr << "cell-perceive: " << png << ": write failed\n";
       return 1;

@@ -50,7 +50,7 @@ int toolMain(int argc, char** argv) {
       bus.handleTimeout(100);
   }
   try {
-    const auto j = monitor::writeSnapshot(model, out);
+    const auto j = monitor::writeSnapshot(model, out, 800, 600, 0.95, 10.0, &cfg.bin);
     std::cout << j.dump(1) << std::endl;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "cell-snapshot: %s\n", e.what());

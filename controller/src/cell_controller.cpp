@@ -465,8 +465,12 @@ State CellController::doSegment() {
     if (!complementary_) {
       complementary_ = true;
       ++stats_.rescans;
+      spdlog::info("cell: nothing in this scan: confirming the bin is empty with a sweep from the other side "
+                   "(about {:.0f} s of sweep, plus the way there)",
+                   planSweep(cfg_.bin, cfg_.scan, true).duration_s);
       return State::Scan;
     }
+    spdlog::info("cell: the sweep from the other side found nothing either: the bin is empty");
     complementary_ = false;
     stats_.bin_empty_seen = true;
     return State::Done;

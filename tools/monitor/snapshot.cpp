@@ -1,6 +1,7 @@
 #include "snapshot.h"
 
 #include <Eigen/Geometry>
+#include <Eigen/SVD>
 #include <filesystem>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -66,7 +67,8 @@ std::vector<std::array<double, 2>> ellipsoidOutline(const View& v, const std::ar
   return out;
 }
 
-nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, int top_w, int top_h, double level, double ellipse_scale) {
+nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, int top_w, int top_h, double level, double ellipse_scale,
+                             const BinGeometry* bin) {
   std::filesystem::create_directories(dir);
   nlohmann::json out = nlohmann::json::object();
   const bool have_view = m.view.width > 0 && !m.view.data.empty();
@@ -129,32 +131,89 @@ nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, in
   }
   if (have_cloud) {
     const auto& c = m.cloud;
-    float x0 = c.x[0], x1 = c.x[0], y0 = c.y[0], y1 = c.y[0];
-    for (std::size_t i = 0; i < c.x.size(); ++i) {
-      x0 = std::min(x0, c.x[i]);
-      x1 = std::max(x1, c.x[i]);
-      y0 = std::min(y0, c.y[i]);
-      y1 = std::max(y1, c.y[i]);
+    // Turned like the camera view: image directions of B's x and y (the camera's rotation's
+    // in-plane part, made a rotation or reflection); B y up when there is no view.
+    Eigen::Matrix2d M;
+    M << 1, 0, 0, -1;
+    if (m.view.width > 0) {
+      const Eigen::Matrix3d R_C_B = pose(m.view.T_B_C).inverse().topLeftCorner<3, 3>();
+      const Eigen::JacobiSVD<Eigen::Matrix2d> svd(R_C_B.topLeftCorner<2, 2>(), Eigen::ComputeFullU | Eigen::ComputeFullV);
+      if (svd.singularValues()(1) > 0.2) M = svd.matrixU() * svd.matrixV().transpose();
     }
-    const double margin = 20;
-    const double scale = std::min((top_w - 2 * margin) / std::max(1e-3f, x1 - x0), (top_h - 2 * margin) / std::max(1e-3f, y1 - y0));
-    // Top view: B x to the right, B y up.
-    auto px = [&](double x, double y) {
-      return cv::Point(static_cast<int>(std::lround(margin + (x - x0) * scale)), static_cast<int>(std::lround(top_h - margin - (y - y0) * scale)));
+    auto turn = [&](double x, double y) { return Eigen::Vector2d(M * Eigen::Vector2d(x, y)); };
+    std::vector<Eigen::Vector2d> extent;
+    for (std::size_t i = 0; i < c.x.size(); ++i) extent.push_back(turn(c.x[i], c.y[i]));
+    std::vector<Eigen::Vector2d> inner, outer;
+    if (bin) {
+      const Eigen::Matrix4d T = bin->T_B_bin.pose().matrix();
+      const double hx = bin->inner_size_m[0] / 2, hy = bin->inner_size_m[1] / 2, t = bin->wall_thickness_m;
+      for (const auto& [sx, sy] : {std::pair{-1, -1}, {1, -1}, {1, 1}, {-1, 1}}) {
+        const Eigen::Vector4d a = T * Eigen::Vector4d(sx * hx, sy * hy, 0, 1), b = T * Eigen::Vector4d(sx * (hx + t), sy * (hy + t), 0, 1);
+        inner.push_back(turn(a.x(), a.y()));
+        outer.push_back(turn(b.x(), b.y()));
+        extent.push_back(outer.back());
+      }
+    }
+    Eigen::Vector2d lo = extent.front(), hi = extent.front();
+    for (const auto& e : extent) {
+      lo = lo.cwiseMin(e);
+      hi = hi.cwiseMax(e);
+    }
+    const double margin = 40;
+    const double scale = std::min((top_w - 2 * margin) / std::max(1e-3, hi.x() - lo.x()), (top_h - 2 * margin) / std::max(1e-3, hi.y() - lo.y()));
+    auto at = [&](const Eigen::Vector2d& q) {
+      return cv::Point(static_cast<int>(std::lround(margin + (q.x() - lo.x()) * scale)), static_cast<int>(std::lround(margin + (q.y() - lo.y()) * scale)));
     };
+    auto px = [&](double x, double y) { return at(turn(x, y)); };
     cv::Mat top(top_h, top_w, CV_8UC3, cv::Scalar(30, 30, 30));
+    auto poly = [&](const std::vector<Eigen::Vector2d>& q, const cv::Scalar& col) {
+      std::vector<cv::Point> pts;
+      for (const auto& e : q) pts.push_back(at(e));
+      cv::polylines(top, pts, true, col, 1, cv::LINE_8);
+    };
+    if (bin) {
+      poly(outer, {200, 200, 200});
+      poly(inner, {120, 120, 120});
+    }
     static const cv::Scalar kPalette[] = {{230, 120, 40}, {60, 180, 75}, {75, 25, 230}, {255, 225, 25}, {200, 130, 0},
                                           {180, 30, 145}, {240, 240, 70}, {50, 200, 255}, {190, 190, 250}, {128, 128, 0}};
     for (std::size_t i = 0; i < c.x.size(); ++i) {
       const cv::Scalar col = c.label[i] < 0 ? cv::Scalar(90, 90, 90) : kPalette[static_cast<std::size_t>(c.label[i]) % 10];
       cv::circle(top, px(c.x[i], c.y[i]), 1, col, cv::FILLED);
     }
-    for (const auto& d : m.detections) cv::circle(top, px(d.centroid[0], d.centroid[1]), 6, {255, 255, 255}, 1);
+    for (std::size_t i = 0; i < m.detections.size(); ++i) {
+      const auto& d = m.detections[i];
+      const cv::Point p = px(d.centroid[0], d.centroid[1]);
+      cv::circle(top, p, 6, {255, 255, 255}, 1, cv::LINE_AA);
+      cv::putText(top, std::to_string(i), p + cv::Point(8, -6), cv::FONT_HERSHEY_SIMPLEX, 0.4, {255, 255, 255}, 1, cv::LINE_AA);
+    }
     for (const auto& p : m.picks)
       if (p.success) cv::circle(top, px(p.centroid[0], p.centroid[1]), 4, bgr(MarkColors::kPicked), cv::FILLED);
+    // Axes of B at the lower left, and a scale bar of a round length about a fifth of the width.
+    const cv::Point o(24, top_h - 24);
+    for (int k = 0; k < 2; ++k) {
+      const Eigen::Vector2d dir = M * Eigen::Vector2d(k == 0, k == 1);
+      const cv::Point tip = o + cv::Point(static_cast<int>(std::lround(18 * dir.x())), static_cast<int>(std::lround(18 * dir.y())));
+      const cv::Scalar col = k == 0 ? cv::Scalar(60, 60, 230) : cv::Scalar(60, 200, 60);
+      cv::arrowedLine(top, o, tip, col, 1, cv::LINE_AA, 0, 0.3);
+      cv::putText(top, k == 0 ? "x" : "y", tip + cv::Point(static_cast<int>(6 * dir.x()) - 3, static_cast<int>(6 * dir.y()) + 4),
+                  cv::FONT_HERSHEY_SIMPLEX, 0.4, col, 1, cv::LINE_AA);
+    }
+    double bar_m = 0.01;
+    for (const double b : {0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0})
+      if (b * scale <= top_w / 5.0) bar_m = b;
+    const int bar_px = static_cast<int>(std::lround(bar_m * scale));
+    const cv::Point b0(top_w - 24 - bar_px, top_h - 20);
+    cv::line(top, b0, b0 + cv::Point(bar_px, 0), {230, 230, 230}, 2);
+    char label[32];
+    std::snprintf(label, sizeof label, "%.0f mm", bar_m * 1e3);
+    cv::putText(top, label, b0 + cv::Point(0, -6), cv::FONT_HERSHEY_SIMPLEX, 0.4, {230, 230, 230}, 1, cv::LINE_AA);
+    cv::putText(top, "top view of the last scan (turned as the camera sees it): colour = region, rings = detections, discs = picked",
+                cv::Point(8, 16), cv::FONT_HERSHEY_SIMPLEX, 0.38, {220, 220, 220}, 1, cv::LINE_AA);
     writePng(dir + "/top.png", top);
     out["top"] = {{"path", dir + "/top.png"}, {"width", top_w}, {"height", top_h}, {"points", c.x.size()},
-                  {"x_range_m", {x0, x1}}, {"y_range_m", {y0, y1}}, {"px_per_m", scale}};
+                  {"px_per_m", scale}, {"scale_bar_m", bar_m}, {"bin_outline", bin != nullptr},
+                  {"image_of_x", {M(0, 0), M(1, 0)}}, {"image_of_y", {M(0, 1), M(1, 1)}}};
   }
   return out;
 }

@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "common/config_types.h"
 #include "telemetry_model.h"
 
 namespace cell::monitor {
@@ -26,8 +27,10 @@ bool projectToView(const View& v, const std::array<double, 3>& p_B, double& u, d
 /// written. Throws std::runtime_error when neither can be drawn or a file cannot be written.
 /// The confidence ellipsoids (level `level`) of the detections are drawn magnified
 /// `ellipse_scale` times about their centre, so that millimetres show at camera scale.
+/// The top view is turned as the camera sees the bin, with B's axes, a scale bar and, given
+/// `bin`, the bin's inner and outer outline.
 nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, int top_width = 800, int top_height = 600,
-                             double level = 0.95, double ellipse_scale = 10.0);
+                             double level = 0.95, double ellipse_scale = 10.0, const BinGeometry* bin = nullptr);
 
 /// Outline (image points) of the ellipsoid of `cov` at `centre`, magnified `scale` times,
 /// projected into the view: the convex hull of projected surface points.
