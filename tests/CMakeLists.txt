@@ -55,9 +55,9 @@ add_dependencies(test_monitor cell-replay cell-monitor cell-snapshot)
 # Multicast: only inside the private network namespace tools/test.sh makes (label netns).
 add_executable(test_monitor_udpm test_monitor_udpm.cpp)
 target_link_libraries(test_monitor_udpm PRIVATE cell_catch_main cell_lcmtypes_headers PkgConfig::LCM nlohmann_json::nlohmann_json opencv_imgcodecs opencv_core)
-target_compile_definitions(test_monitor_udpm PRIVATE BINCELL_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+target_compile_definitions(test_monitor_udpm PRIVATE BINCELL_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}" BINCELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 cell_set_warnings(test_monitor_udpm)
-add_dependencies(test_monitor_udpm cell-monitor cell-snapshot)
+add_dependencies(test_monitor_udpm cell-monitor cell-snapshot cell-controller)
 catch_discover_tests(test_monitor_udpm TEST_PREFIX "test_monitor_udpm: " PROPERTIES LABELS netns)
 # Every program's command line: bad flags, numbers, files and outputs.
 cell_add_test(test_cli_contract SOURCES test_cli_contract.cpp)

@@ -83,6 +83,33 @@ TEST_CASE("Every telemetry type round-trips through an LCM log read by cell-repl
   }
   // A missing file is a clear error.
   CHECK(run(kBin + "/cell-replay /tmp/bincell_no_such_log.lcm") == 2);
+  // A log cut mid-event (the logger killed): read up to its last whole event, with a warning.
+  const std::string cut = log + ".cut";
+  {
+    const std::string bytes = slurp(log);
+    std::ofstream(cut, std::ios::binary) << bytes.substr(0, bytes.size() - 2);
+  }
+  const std::string cut_out = cut + ".json";
+  REQUIRE(run(kBin + "/cell-replay " + cut + " --json " + cut_out) == 0);
+  const auto jc = nlohmann::json::parse(slurp(cut_out));
+  CHECK(jc["log"]["events"].get<int>() == j["log"]["events"].get<int>() - 1);
+  const int warned = std::system((kBin + "/cell-replay " + cut + " 2>&1 >/dev/null | grep -q 'the log is cut after'").c_str());
+  CHECK(WEXITSTATUS(warned) == 0);
+  // Not a log at all, or a log with nothing of ours: exit 2, not "0 of 0 picks".
+  std::ofstream(log + ".txt") << "this is not an LCM log\n";
+  CHECK(run(kBin + "/cell-replay " + log + ".txt") == 2);
+  {
+    lcm::LogFile f(log + ".foreign", "w");
+    lcm::LogEvent e;
+    e.eventnum = 0;
+    e.timestamp = 1;
+    e.channel = "OTHER_APP";
+    uint8_t b[3] = {1, 2, 3};
+    e.datalen = 3;
+    e.data = b;
+    f.writeEvent(&e);
+  }
+  CHECK(run(kBin + "/cell-replay " + log + ".foreign") == 2);
 }
 
 TEST_CASE("Snapshot pictures: the marks sit at the pixels the camera model predicts") {

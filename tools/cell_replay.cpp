@@ -30,12 +30,13 @@ int toolMain(int argc, char** argv) {
   if (!log.good()) throw cli::UsageError(log_path + ": cannot open the log");
   monitor::TelemetryModel model(prefix);
   uint64_t events = 0, foreign = 0;
+  long read_to = 0;  // where the last whole event ended
   for (const lcm::LogEvent* e = log.readNextEvent(); e; e = log.readNextEvent()) {
     ++events;
+    read_to = std::ftell(log.getFilePtr());
     if (!model.feed(e->channel, e->data, e->datalen)) ++foreign;  // LCM_SELF_TEST and other channels
   }
   // A log that ends inside an event (the logger killed mid-write) is read up to its last whole one.
-  const long read_to = std::ftell(log.getFilePtr());
   std::fseek(log.getFilePtr(), 0, SEEK_END);
   const long size = std::ftell(log.getFilePtr());
   if (events == 0) throw cli::UsageError(log_path + ": no LCM events in it (is it an lcm-logger file?)");
