@@ -6,6 +6,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
+#include <random>
 #include <cmath>
 
 #include "controller/config_loader.h"
@@ -244,4 +245,56 @@ TEST_CASE("Overlays merge over the config key by key; their errors name the over
   CHECK_THAT(errorOf(sim, {}, {bad}), Catch::Contains(bad + ":2:") && Catch::Contains("sim.objects"));
   const auto dup = writeRaw("overlay_dup", "sim:\n  seed: 1\n  seed: 2\n");
   CHECK_THAT(errorOf(sim, {}, {dup}), Catch::Contains("duplicate key"));
+}
+
+TEST_CASE("Mutated configs, seeded: the loader loads or refuses with a ConfigError naming the file, never anything else") {
+  std::vector<std::string> lines;
+  {
+    std::ifstream in(BINCELL_SOURCE_DIR "/config/sim.yaml");
+    for (std::string l; std::getline(in, l);) lines.push_back(l);
+  }
+  REQUIRE(lines.size() > 50);
+  const char* tokens[] = {"abc", "-1", "1e309", "[]", "{}", "\"\"", "nan", ".inf", "[1, 2", "{a: 1}", "- x", "~", "0x10", "true",
+                          "!!binary aGVsbG8=", "&a 1", "*a", "'", "\t", "100000000000000000000", "[0.1, 0.2, 0.3, 0.4]"};
+  std::mt19937_64 rng(20261220);
+  auto pick = [&](std::size_t n) { return static_cast<std::size_t>(rng() % n); };
+  const std::string path = "/tmp/bincell_test_mutant_" + std::to_string(::getpid()) + ".yaml";
+  int loaded = 0, refused = 0;
+  for (int trial = 0; trial < 600; ++trial) {
+    std::vector<std::string> m = lines;
+    const int edits = 1 + static_cast<int>(pick(3));
+    for (int e = 0; e < edits; ++e) {
+      const std::size_t i = pick(m.size());
+      switch (pick(7)) {
+        case 0: m.erase(m.begin() + static_cast<long>(i)); break;                                     // a line lost
+        case 1: m.insert(m.begin() + static_cast<long>(i), m[i]); break;                              // a line twice
+        case 2: {                                                                                      // a value replaced
+          const auto colon = m[i].find(':');
+          if (colon != std::string::npos) m[i] = m[i].substr(0, colon + 1) + " " + tokens[pick(std::size(tokens))];
+          break;
+        }
+        case 3: m[i] = (pick(2) ? "  " : "") + m[i]; break;                                         // indentation off
+        case 4: m[i] = m[i].substr(0, pick(m[i].size() + 1)); break;                                  // a line cut
+        case 5: m.resize(pick(m.size()) + 1); break;                                                  // the file cut
+        default: m[i] += std::string(1, static_cast<char>(1 + pick(126)));                            // a stray byte
+      }
+      if (m.empty()) m.push_back("");
+    }
+    {
+      std::ofstream out(path, std::ios::trunc);
+      for (const auto& l : m) out << l << "\n";
+    }
+    try {
+      cell::loadConfig(path, {});
+      ++loaded;
+    } catch (const cell::ConfigError& e) {
+      ++refused;
+      INFO(e.what());
+      CHECK_THAT(e.what(), Catch::StartsWith(path));
+    } catch (const std::exception& e) {
+      FAIL("trial " << trial << ": not a ConfigError: " << e.what());
+    }
+  }
+  CHECK(refused > 100);  // the mutations do break things
+  CHECK(loaded > 10);    // and some are harmless (a comment cut, a key given its default)
 }
