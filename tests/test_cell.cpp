@@ -93,6 +93,17 @@ TEST_CASE("A full bin is emptied over the real RSI path - every pick is journale
   CHECK(ok == 4);
 }
 
+TEST_CASE("The motion floor is below every run of the simulated robot, which keeps the limits") {
+  const CellConfig cfg = testConfig();
+  const Result r = runCell(cfg);
+  REQUIRE(r.state == State::Done);
+  const TimeBook& t = r.stats.time;
+  CHECK(t.floor_s > 0);
+  const double run_s = t.scans_s + t.perception_s + t.planning_s + t.camera_s + t.pick_place_s + t.other_s;
+  CHECK(t.floor_s < run_s);
+  CHECK(t.motion_s > 0);
+}
+
 TEST_CASE("Axis-correction mode: the bin is emptied with AK joint corrections") {
   const CellConfig cfg = testConfig({"rsi.mode=axis"});
   REQUIRE(cfg.rsi.correctionTag() == "AK");

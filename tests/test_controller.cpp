@@ -224,6 +224,29 @@ TEST_CASE("In-process: a link lost mid-pick faults at once with the reason") {
   CHECK(c.ctl->stats().picked == 0);
 }
 
+TEST_CASE("In-process: the time book accounts for the whole run") {
+  Cell c(testConfig({"sim.objects=3"}));
+  const int64_t t0 = c.robot.nowNs();
+  REQUIRE(c.run() == State::Done);
+  const double run_s = static_cast<double>(c.robot.nowNs() - t0) * 1e-9;
+  const TimeBook& t = c.ctl->stats().time;
+  const double by_state = t.scans_s + t.perception_s + t.planning_s + t.camera_s + t.pick_place_s + t.other_s;
+  // Every step's time is booked to its state; what is left is the stop at the end (holdAndStop).
+  CHECK(by_state <= run_s + 1e-9);
+  CHECK(by_state >= run_s - 3.0);
+  CHECK(t.scans_s > 0);
+  CHECK(t.pick_place_s > 0);
+  // Within pick and place: the arm's motion, its settling, the vacuum and the retries.
+  CHECK(t.motion_s > 0);
+  CHECK(t.motion_s + t.settle_s + t.vacuum_s + t.retries_s <= t.pick_place_s + 1e-9);
+  // The floor is positive (that no run beats it is checked with the simulated robot, which
+  // keeps the limits: test_cell; this fake robot moves as fast as asked).
+  CHECK(t.floor_s > 0);
+  const auto j = cycleJson(t, run_s, c.ctl->stats().picked);
+  CHECK(j["cycle_efficiency"].get<double>() == Approx(t.floor_s / run_s));
+  CHECK(j["seconds_per_pick"]["motion"].get<double>() == Approx(t.motion_s / 3));
+}
+
 TEST_CASE("In-process: a link lost with the vacuum on journals a part on the gripper - the next start waits for the ack") {
   const CellConfig cfg = testConfig();
   {

@@ -10,6 +10,7 @@
 
 #include "common/rng.h"
 #include "kuka_rsi/rsi_cycle.h"
+#include "kuka_rsi/trajectory.h"
 #include "rsi_cycle_harness.h"
 
 using namespace cell;
@@ -382,4 +383,32 @@ TEST_CASE("A tag that is not an XML name is refused at start - naming its key") 
     if (std::string(key) == "correction_tag") CHECK_THROWS_AS(RsiCycle(c, kin), ConfigError);  // validate() names it
     else CHECK_THROWS_WITH(RsiCycle(c, kin), Catch::Contains(std::string("rsi.") + key + ": '1<bad' is not a valid XML tag name"));
   }
+}
+
+TEST_CASE("The motion floor: the fastest rest-to-rest profile, never slower than the quintic, exact where it has a closed form") {
+  Rng rng(2212);
+  for (int trial = 0; trial < 3000; ++trial) {
+    MotionLimits l;
+    l.max_velocity_mps = rng.uniform(0.05, 2.0);
+    l.max_acceleration_mps2 = rng.uniform(0.1, 20.0);
+    l.max_jerk_mps3 = rng.uniform(1.0, 500.0);
+    const double L = std::pow(10.0, rng.uniform(-4, 0.5));
+    const double T = Trajectory::fastestDuration(L, 0.0, l);
+    INFO(L << " m, v " << l.max_velocity_mps << ", a " << l.max_acceleration_mps2 << ", j " << l.max_jerk_mps3);
+    CHECK(T > 0);
+    CHECK(T <= Trajectory::segmentDuration(L, 0.0, l) + 1e-9);  // the quintic is one profile within the limits
+    // Lower bounds each limit alone sets: cruising at v, the bang-bang profile at a, and at j.
+    CHECK(T >= L / l.max_velocity_mps - 1e-9);
+    CHECK(T >= 2 * std::sqrt(L / l.max_acceleration_mps2) - 1e-9);
+    CHECK(T >= std::cbrt(32 * L / l.max_jerk_mps3) - 1e-9);
+    // Longer never faster; a speed cap never faster.
+    CHECK(Trajectory::fastestDuration(1.5 * L, 0.0, l) >= T);
+    CHECK(Trajectory::fastestDuration(L, 0.0, l, 0.5 * l.max_velocity_mps) >= T - 1e-12);
+    // All three limits reached: T = L/v + v/a + a/j.
+    const double v = l.max_velocity_mps, a = l.max_acceleration_mps2, j = l.max_jerk_mps3;
+    if (v >= a * a / j && L >= v * (v / a + a / j)) CHECK(T == Approx(L / v + v / a + a / j).epsilon(1e-9));
+  }
+  // Rotation counts too: a pure turn takes its angular profile.
+  MotionLimits l;
+  CHECK(Trajectory::fastestDuration(0.0, M_PI / 2, l) > 0);
 }

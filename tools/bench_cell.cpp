@@ -12,6 +12,7 @@
 
 #include "controller/cell_controller.h"
 #include "controller/config_loader.h"
+#include "controller/daemon.h"
 #include "controller/sim_rig.h"
 #include "io/synthetic_patch.h"
 #include "common/cli.h"
@@ -42,6 +43,7 @@ int toolMain(int argc, char** argv) {
   int emptied = 0;
   uint64_t picked = 0, first_ok = 0, attempts = 0, wall = 0, rescans = 0;
   double sim_s = 0;
+  TimeBook book;
   std::vector<double> perception_ms;
   nlohmann::json per_run = nlohmann::json::array();
   const auto t0 = std::chrono::steady_clock::now();
@@ -82,10 +84,18 @@ int toolMain(int argc, char** argv) {
     wall += rc.wall_collisions;
     rescans += st.rescans;
     sim_s += run_s;
+    for (auto [sum, one] : {std::pair{&book.scans_s, st.time.scans_s}, {&book.perception_s, st.time.perception_s},
+                            {&book.planning_s, st.time.planning_s}, {&book.camera_s, st.time.camera_s},
+                            {&book.pick_place_s, st.time.pick_place_s}, {&book.other_s, st.time.other_s},
+                            {&book.motion_s, st.time.motion_s}, {&book.settle_s, st.time.settle_s},
+                            {&book.vacuum_s, st.time.vacuum_s}, {&book.retries_s, st.time.retries_s},
+                            {&book.floor_s, st.time.floor_s}})
+      *sum += one;
     perception_ms.insert(perception_ms.end(), st.perception_ms_between_picks.begin(), st.perception_ms_between_picks.end());
     per_run.push_back({{"seed", seed}, {"objects", rig.objectsTotal()}, {"picked", st.picked}, {"remaining", remaining},
                        {"attempts", st.pick_attempts}, {"rescans", st.rescans}, {"wall_collisions", rc.wall_collisions},
-                       {"final_state", toString(s)}, {"fault", st.fault}, {"sim_s", run_s}, {"left", left}});
+                       {"final_state", toString(s)}, {"fault", st.fault}, {"sim_s", run_s},
+                       {"cycle_efficiency", run_s > 0 ? st.time.floor_s / run_s : 0.0}, {"left", left}});
     std::fprintf(stderr, "bench-cell: run %d/%d seed %llu: picked %llu, %d left, %s\n", r + 1, runs,
                  static_cast<unsigned long long>(seed), static_cast<unsigned long long>(st.picked), remaining, toString(s));
   }
@@ -101,6 +111,9 @@ int toolMain(int argc, char** argv) {
       {"rescans_per_run", runs ? static_cast<double>(rescans) / runs : 0.0},
       {"picks_per_hour_sim", sim_s > 0 ? static_cast<double>(picked) / (sim_s / 3600.0) : 0.0},
       {"perception_ms_median_between_picks", io::median(perception_ms)},
+      {"cycle_efficiency", sim_s > 0 ? book.floor_s / sim_s : 0.0},
+      {"seconds_per_pick", cycleJson(book, sim_s, picked)["seconds_per_pick"]},
+      {"floor_s_per_pick", picked ? book.floor_s / static_cast<double>(picked) : 0.0},
       {"wall_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()},
       {"per_run", per_run}};
   cell::io::writeText(json_out, j.dump(1) + "\n");

@@ -11,6 +11,7 @@
 
 #include "controller/pick_record.h"
 #include "controller/scan_acquisition.h"
+#include "kuka_rsi/trajectory.h"
 #include "controller/scan_plan.h"
 #include "perception/disturbance.h"
 #include "perception/scan_assembler.h"
@@ -83,6 +84,27 @@ void CellController::transition(State to, const std::string& why) {
 }
 
 State CellController::act(State s) {
+  // Where the cell's time goes, on the cell clock (virtual in lockstep), by what each state does.
+  const int64_t t0 = wait_.nowNs();
+  in_pick_place_ = s == State::Pick || s == State::Place;
+  const State next = dispatch(s);
+  const double dt = static_cast<double>(wait_.nowNs() - t0) * 1e-9;
+  in_pick_place_ = false;
+  TimeBook& b = stats_.time;
+  switch (s) {
+    case State::Scan: b.scans_s += dt; break;
+    case State::Segment:
+    case State::Fit: b.perception_s += dt; break;
+    case State::Check: b.planning_s += dt; break;
+    case State::DisturbanceCheck: b.camera_s += dt; break;
+    case State::Pick:
+    case State::Place: b.pick_place_s += dt; break;
+    default: b.other_s += dt;
+  }
+  return next;
+}
+
+State CellController::dispatch(State s) {
   switch (s) {
     case State::Init: return doInit();
     case State::WaitRobot: return doWaitRobot();
@@ -233,6 +255,13 @@ class ProgressWatch {
 }  // namespace
 
 bool CellController::move(const std::vector<Pose>& targets) {
+  // The floor: the same path at the fastest the limits allow, rest to rest at each waypoint.
+  Pose from = dev_.robot->state().commanded;
+  for (const Pose& t : targets) {
+    const double angle = Eigen::AngleAxisd(from.linear().transpose() * t.linear()).angle();
+    stats_.time.floor_s += rsi::Trajectory::fastestDuration((t.translation() - from.translation()).norm(), angle, cfg_.rsi.limits);
+    from = t;
+  }
   const uint64_t id = dev_.robot->sendMotion(targets);
   if (id == 0) {
     stats_.fault = "the robot refused the motion: " + dev_.robot->lastRefusal();
@@ -243,6 +272,18 @@ bool CellController::move(const std::vector<Pose>& targets) {
 
 bool CellController::waitMotion(uint64_t id) {
   const int64_t t0 = wait_.nowNs();
+  int64_t done_at = -1;  // when the command reached its end: the rest is the arm settling
+  struct Book {
+    CellController& c;
+    const int64_t& t0;
+    const int64_t& done_at;
+    ~Book() {
+      if (!c.in_pick_place_ || c.in_retry_) return;
+      const int64_t end = c.wait_.nowNs(), d = done_at < 0 ? end : done_at;
+      c.stats_.time.motion_s += static_cast<double>(d - t0) * 1e-9;
+      c.stats_.time.settle_s += static_cast<double>(end - d) * 1e-9;
+    }
+  } book{*this, t0, done_at};
   const int64_t timeout_ns = static_cast<int64_t>(cfg_.controller.motion_timeout_s) * 1'000'000'000;
   RobotState s = dev_.robot->state();
   const uint64_t session = s.session;
@@ -262,6 +303,7 @@ bool CellController::waitMotion(uint64_t id) {
       stats_.fault = "motion failed: " + s.failure;
       return false;
     }
+    if (s.motion_id == id && s.motion == MotionStatus::Done && done_at < 0) done_at = wait_.nowNs();
     if (s.motion_id == id && s.motion == MotionStatus::Done && s.followed()) return true;
     if (stopRequested()) {
       stats_.fault = "stopped during motion";
@@ -297,7 +339,15 @@ bool CellController::moveTool(const std::vector<Pose>& tool_targets) {
 }
 
 bool CellController::waitVacuum(bool expect, int ms) {
-  const int64_t until = wait_.nowNs() + static_cast<int64_t>(ms) * 1'000'000;
+  const int64_t t0 = wait_.nowNs();
+  const int64_t until = t0 + static_cast<int64_t>(ms) * 1'000'000;
+  struct Book {
+    CellController& c;
+    int64_t t0;
+    ~Book() {
+      if (c.in_pick_place_ && !c.in_retry_) c.stats_.time.vacuum_s += static_cast<double>(c.wait_.nowNs() - t0) * 1e-9;
+    }
+  } book{*this, t0};
   while (wait_.nowNs() < until) {
     if (dev_.robot->state().vacuum_sensor == expect) return true;
     wait_.sleepMs(2);
@@ -402,6 +452,8 @@ State CellController::acquireScan(const ScanSweep& sweep) {
   // The quintic's peak speed is 1.875x its mean: cap it so that the mean is the scan speed.
   const SweepPlanned plan{sweep.end, 1.875 * cfg_.scan.speed_mps, sweep.duration_s};
   const SweepLimits lim{cfg_.scanner.rate_hz, cfg_.scanner.timeout_ms, static_cast<double>(cfg_.controller.motion_timeout_s)};
+  stats_.time.floor_s += rsi::Trajectory::fastestDuration((sweep.end.translation() - sweep.start.translation()).norm(), 0.0,
+                                                          cfg_.rsi.limits, cfg_.scan.speed_mps);
   const SweepRecord rec = recordSweep(*dev_.robot, *dev_.scanner, wait_, plan, lim, stop_, profiles_);
   switch (rec.end) {
     case SweepEnd::Complete:
@@ -601,6 +653,18 @@ bool CellController::pickReachable(const Pose& contact, int attempt, std::string
 bool CellController::pickAttempt(const Pose& contact, int attempt, bool& ok) {
   const auto [safe, above, press] = pickPoses(contact, attempt);
   ++stats_.pick_attempts;
+  // A retry's whole time is the retry's (not motion or vacuum of the pick).
+  struct Retry {
+    CellController& c;
+    bool on;
+    int64_t t0;
+    ~Retry() {
+      if (!on) return;
+      c.stats_.time.retries_s += static_cast<double>(c.wait_.nowNs() - t0) * 1e-9;
+      c.in_retry_ = false;
+    }
+  } retry{*this, attempt > 0, wait_.nowNs()};
+  if (attempt > 0) in_retry_ = true;
   ok = moveTool({safe, above, press});
   if (!ok) return false;
   setVacuum(true);

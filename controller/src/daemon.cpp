@@ -89,6 +89,25 @@ nlohmann::json StatusBoard::snapshot() const {
   return status_;
 }
 
+nlohmann::json cycleJson(const TimeBook& t, double run_s, uint64_t picked) {
+  const double n = picked > 0 ? static_cast<double>(picked) : 1.0;
+  const double pick_other = std::max(0.0, t.pick_place_s - t.motion_s - t.settle_s - t.vacuum_s - t.retries_s);
+  return {{"cycle_efficiency", run_s > 0 ? t.floor_s / run_s : 0.0},
+          {"floor_s", t.floor_s},
+          {"run_s", run_s},
+          {"picks_per_hour", run_s > 0 ? static_cast<double>(picked) * 3600.0 / run_s : 0.0},
+          {"seconds_per_pick",
+           {{"motion", t.motion_s / n},
+            {"settle", t.settle_s / n},
+            {"vacuum", t.vacuum_s / n},
+            {"camera", t.camera_s / n},
+            {"perception", t.perception_s / n},
+            {"planning", t.planning_s / n},
+            {"scans", t.scans_s / n},
+            {"retries", t.retries_s / n},
+            {"other", (pick_other + t.other_s) / n}}}};
+}
+
 nlohmann::json runSummary(const CellStats& st, const std::string& final_state, CellRig& rig, double sim_s, double wall_s,
                           uint64_t telemetry_sent, uint64_t telemetry_dropped) {
   const auto h = rig.endpoint().health();
@@ -115,6 +134,7 @@ nlohmann::json runSummary(const CellStats& st, const std::string& final_state, C
                               {"answered", h.answered},
                               {"max_reply_us", static_cast<double>(h.max_reply_ns) * 1e-3},
                               {"parse_errors", h.parse_errors}}}};
+  summary["cycle"] = cycleJson(st.time, sim_s, st.picked);
   rig.report(summary);
   if (summary.contains("rsi_late_answers")) summary["rsi"]["late_answers"] = summary["rsi_late_answers"];
   return summary;

@@ -240,10 +240,12 @@ int controllerMain(int argc, char** argv) {
                                              : "bin NOT empty (" + std::to_string(remaining) + " left" +
                                                    (journal.partOnGripper() ? ", 1 perhaps on the gripper)" : ")");
     const std::string of = total >= 0 ? " of " + std::to_string(total) : std::string();
-    std::printf("cell-controller: %s; picked %llu%s objects in %llu attempts, %llu rescans, %s, %.1f s simulated, %.1f s wall\n",
+    std::printf("cell-controller: %s; picked %llu%s objects in %llu attempts, %llu rescans, %s, %.1f s simulated, %.1f s wall; "
+                "%.0f picks/h, cycle efficiency %.2f\n",
                 final_state == cell::State::Done ? "done" : "stopped", static_cast<unsigned long long>(st.picked), of.c_str(),
                 static_cast<unsigned long long>(st.pick_attempts), static_cast<unsigned long long>(st.rescans), bin.c_str(), sim_s,
-                summary["wall_duration_s"].get<double>());
+                summary["wall_duration_s"].get<double>(), summary["cycle"]["picks_per_hour"].get<double>(),
+                summary["cycle"]["cycle_efficiency"].get<double>());
   } catch (const std::exception& e) {
     if (dynamic_cast<const cell::cli::UsageError*>(&e)) throw;
     std::fprintf(stderr, "cell-controller: %s\n", e.what());

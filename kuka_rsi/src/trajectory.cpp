@@ -18,6 +18,38 @@ double quintic(double tau) {
 
 }  // namespace
 
+namespace {
+/// Time from rest to speed u under acceleration a and jerk j (symmetric S-curve), and the
+/// distance covered meanwhile.
+void rampTo(double u, double a, double j, double& t, double& d) {
+  t = u >= a * a / j ? u / a + a / j : 2.0 * std::sqrt(u / j);
+  d = 0.5 * u * t;
+}
+
+/// The time-optimal rest-to-rest duration of distance L under v, a and j (7-phase profile).
+double fastest(double L, double v, double a, double j) {
+  if (L <= 0) return 0;
+  double t = 0, d = 0;
+  rampTo(v, a, j, t, d);
+  if (2 * d <= L) return 2 * t + (L - 2 * d) / v;
+  double lo = 0, hi = v;  // the peak speed that ramps up and down in exactly L
+  for (int i = 0; i < 60; ++i) {
+    const double u = 0.5 * (lo + hi);
+    rampTo(u, a, j, t, d);
+    (2 * d > L ? hi : lo) = u;
+  }
+  rampTo(lo, a, j, t, d);
+  return 2 * t;
+}
+}  // namespace
+
+double Trajectory::fastestDuration(double length_m, double angle_rad, const MotionLimits& l, double speed_cap_mps) {
+  const double v = speed_cap_mps > 0 ? std::min(speed_cap_mps, l.max_velocity_mps) : l.max_velocity_mps;
+  const double tt = fastest(length_m, v, l.max_acceleration_mps2, l.max_jerk_mps3);
+  const double tr = fastest(rad2deg(angle_rad), l.max_angular_velocity_dps, l.max_angular_acceleration_dps2, l.max_angular_jerk_dps3);
+  return std::max(tt, tr);
+}
+
 double Trajectory::segmentDuration(double length_m, double angle_rad, const MotionLimits& l) {
   const double tt = quinticDuration(length_m, l.max_velocity_mps, l.max_acceleration_mps2, l.max_jerk_mps3);
   const double tr = quinticDuration(rad2deg(angle_rad), l.max_angular_velocity_dps, l.max_angular_acceleration_dps2,

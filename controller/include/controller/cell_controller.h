@@ -25,6 +25,17 @@ const char* toString(State s);
 /// The transition table: is `from -> to` allowed?
 bool transitionAllowed(State from, State to);
 
+/// Where the cell's time went, on the cell clock [s]: by state (scans, perception, planning,
+/// camera for the disturbance check, pick and place), and within pick and place the arm moving
+/// (its command running), settling (command done, arm not yet there), the vacuum and the retries.
+/// floor_s: every motion of the run at the fastest the limits allow (rest to rest at each
+/// waypoint, the sweeps at scan.speed_mps): cycle efficiency = floor_s / the run's time.
+struct TimeBook {
+  double scans_s = 0, perception_s = 0, planning_s = 0, camera_s = 0, pick_place_s = 0, other_s = 0;
+  double motion_s = 0, settle_s = 0, vacuum_s = 0, retries_s = 0;
+  double floor_s = 0;
+};
+
 struct CellStats {
   uint64_t picked = 0;
   uint64_t pick_attempts = 0;
@@ -45,6 +56,7 @@ struct CellStats {
   bool part_on_gripper = false;    ///< the run ended with the vacuum on (journaled: the next start waits for an ack)
   std::string fault;               ///< why the cell went to Fault
   std::vector<double> perception_ms_between_picks;
+  TimeBook time;
 };
 
 /// Observers of the state machine (telemetry, progress display); called on the controller thread.
@@ -126,6 +138,7 @@ class CellController {
   bool grabView(Image& out);
   bool waitVacuum(bool expect, int ms);
   void setVacuum(bool on);
+  State dispatch(State s);
   /// Write a journal line; on a write error hold the robot and retry until it is written or
   /// a stop is requested (the record stays in memory meanwhile).
   void journalPick(const std::string& line, bool success);
@@ -147,6 +160,8 @@ class CellController {
   State paused_from_ = State::Init;
   bool vacuum_on_ = false;  ///< the valve as last commanded
   bool new_bin_pending_ = false;
+  bool in_pick_place_ = false;  ///< the time book: motion, settle and vacuum are booked in Pick and Place
+  bool in_retry_ = false;       ///< ... and a retry's under retries
   CellStats stats_;
   // Scan and perception state.
   std::vector<Profile> profiles_;

@@ -12,6 +12,7 @@
 namespace cell {
 
 struct CellStats;
+struct TimeBook;
 class CellRig;
 
 /// SIGTERM and SIGINT set `stop` (and remember the signal); SIGPIPE is ignored.
@@ -69,6 +70,11 @@ class StatusBoard {
   mutable std::mutex mutex_;
   nlohmann::json status_;
 };
+
+/// Where the run's time went per pick and how close to the motion floor it ran (bench-cell and
+/// the run summary's "cycle"): cycle_efficiency = floor / run time; seconds_per_pick by
+/// motion, settle, vacuum, camera, perception, planning, scans, retries and other.
+nlohmann::json cycleJson(const TimeBook& t, double run_s, uint64_t picked);
 
 /// The run summary (--summary, the last line printed): the controller's counters, the RSI
 /// link's, the telemetry's and what the rig knows (objects left, collisions).

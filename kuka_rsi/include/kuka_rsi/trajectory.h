@@ -32,6 +32,10 @@ class Trajectory {
 
   /// Duration of one segment of length_m and angle_rad under the limits.
   static double segmentDuration(double length_m, double angle_rad, const MotionLimits& limits);
+  /// The time-optimal rest-to-rest duration of the same segment under the same limits (a
+  /// jerk-limited 7-phase profile, translation and rotation each; the longer counts), the
+  /// speed capped at `speed_cap_mps` when > 0: the motion floor that bench-cell compares with.
+  static double fastestDuration(double length_m, double angle_rad, const MotionLimits& limits, double speed_cap_mps = 0);
 
  private:
   struct Segment {
