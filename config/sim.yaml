@@ -27,7 +27,7 @@ camera:
 scanner:
   backend: sim
   points_per_profile: 1280
-  rate_hz: 300
+  rate_hz: 1000              # a rate a scanCONTROL 29xx delivers over this depth range (the fast models reach ~2000)
   fan_angle_deg: 60          # with scan.flange_height_m 0.85 the fan spans the bin length up to the rim
   z_min_m: 0.20
   z_max_m: 0.90
@@ -46,7 +46,7 @@ sim:
 scan:                        # the laser sweep over the bin
   flange_height_m: 0.85
   margin_m: 0.03
-  speed_mps: 0.09
+  speed_mps: 0.3             # 0.3 mm between profiles at scanner.rate_hz 1000
 
 rsi:                         # the endpoint; the simulated robot talks to it over UDP loopback
   listen_address: 127.0.0.1

@@ -451,8 +451,10 @@ TEST_CASE("Control socket: status / pause / resume and stop through cellctl") {
   const std::string sock = "/tmp/bincell_ctl_" + std::to_string(::getpid()) + ".sock";
   const std::string journal = "/tmp/bincell_ctl_journal_" + std::to_string(::getpid()) + ".jsonl";
   std::remove(journal.c_str());
-  const pid_t pid = spawn({kDaemon, "--config", kConfig, "--set", "sim.objects=3", "--set", "controller.control_socket=" + sock,
-                           "--set", "controller.journal=" + journal});
+  // Real time, so that the run outlasts the commands below however busy the machine is (the
+  // stop ends it).
+  const pid_t pid = spawn({kDaemon, "--config", kConfig, "--set", "sim.objects=3", "--set", "sim.lockstep=false", "--set",
+                           "controller.control_socket=" + sock, "--set", "controller.journal=" + journal});
   const std::string ctl = std::string(BINCELL_BIN_DIR) + "/cellctl --json --socket " + sock + " ";
   auto call = [&](const std::string& c) {
     std::string out;
@@ -471,7 +473,7 @@ TEST_CASE("Control socket: status / pause / resume and stop through cellctl") {
     }
   };
   nlohmann::json st;
-  for (int i = 0; i < 200 && !st.contains("state"); ++i) {
+  for (int i = 0; i < 1500 && !st.contains("state"); ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
     st = json("status");
   }
@@ -485,7 +487,7 @@ TEST_CASE("Control socket: status / pause / resume and stop through cellctl") {
   // Until the state machine reaches its next step boundary it is "pausing", never "running";
   // then "paused", in state Paused.
   nlohmann::json paused;
-  for (int i = 0; i < 300; ++i) {
+  for (int i = 0; i < 1500; ++i) {  // a step ends within a motion's time: 30 s is plenty on a loaded machine
     paused = json("status");
     const std::string ps = paused.value("pause", "");
     CHECK((ps == "pausing" || ps == "paused"));
