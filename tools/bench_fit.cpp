@@ -21,7 +21,7 @@ int toolMain(int argc, char** argv) {
   std::string json_out;
   cmd.option("--seed", seed, "seed of the patches", {0, 9.2e18});
   cmd.flag("--quick", quick, "one repetition (the smoke test)");
-  cmd.option("--reps", reps, "repetitions (default 5, 1 with --quick)", {1, 1000});
+  cmd.option("--reps", reps, "repetitions (default 5, 1 with --quick)", {1, 1000, false});
   cmd.path("--json", json_out, "write the figures here", cell::cli::PathKind::Output, cell::cli::Need::Required);
   cmd.parse(argc, argv);
   if (!cmd.given("--reps")) reps = quick ? 1 : 5;

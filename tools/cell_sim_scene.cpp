@@ -28,8 +28,8 @@ int toolMain(int argc, char** argv) {
   int objects_arg = 0;
   std::string out_dir, encoding_name = "binary";
   bool no_image = false;
-  cmd.option("--seed", seed_arg, "the bin's seed (default: sim.seed)", {0, 9.2e18});
-  cmd.option("--objects", objects_arg, "objects in the bin (default: sim.objects)", {1, 200});
+  cmd.option("--seed", seed_arg, "the bin's seed (default: sim.seed)", {0, 9.2e18, false});
+  cmd.option("--objects", objects_arg, "objects in the bin (default: sim.objects)", {1, 200, false});
   cmd.path("--out", out_dir, "folder for scan.pcd, image.png and truth.json", cell::cli::PathKind::OutputDir, cell::cli::Need::Required);
   cmd.flag("--no-image", no_image, "no camera image");
   cmd.choice("--pcd-encoding", encoding_name, "PCD encoding", {"ascii", "binary", "binary_compressed"});

@@ -26,7 +26,7 @@ int toolMain(int argc, char** argv) {
   int sims = 0;
   std::uint64_t seed = 1;
   cmd.path("--csv", csv, "radii in metres, one per line", cell::cli::PathKind::Input);
-  cmd.option("--sim", sims, "simulated bins to measure", {1, 100000});
+  cmd.option("--sim", sims, "simulated bins to measure", {1, 100000, false});
   cmd.option("--seed", seed, "seed of the simulated bins", {0, 9.2e18});
   cmd.path("--out", out, "the YAML fragment to write", cell::cli::PathKind::Output, cell::cli::Need::Required);
   cmd.path("--json", json_out, "write the fit here", cell::cli::PathKind::Output);

@@ -29,8 +29,8 @@ int toolMain(int argc, char** argv) {
   double cycle_ms = 0;
   std::uint64_t cycles = 0;
   cmd.option("--target", target, "the RSI server, IPv4:PORT (default: the config's rsi.listen_address:listen_port)");
-  cmd.option("--cycle-ms", cycle_ms, "the cycle, 4 or 12 ms (default: rsi.cycle_ms)", {4, 12});
-  cmd.option("--cycles", cycles, "packets to send (default: until stopped)", {1, 1e12});
+  cmd.option("--cycle-ms", cycle_ms, "the cycle, 4 or 12 ms (default: rsi.cycle_ms)", {4, 12, false});
+  cmd.option("--cycles", cycles, "packets to send (default: until stopped)", {1, 1e12, false});
   cmd.path("--replay", replay, "one captured <Rob> packet per line, sent at the cycle rate", cell::cli::PathKind::Input);
   cmd.path("--json", json_out, "write the figures here", cell::cli::PathKind::Output);
   cmd.parse(argc, argv);

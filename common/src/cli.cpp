@@ -56,10 +56,9 @@ void addNumber(CLI::App& app, const std::string& name, T& value, const std::stri
     if (v < b.lo || v > b.hi) return "'" + text + "' is out of range [" + fmt(b.lo) + ", " + fmt(b.hi) + "]";
     return "";
   };
-  app.add_option(name, value, help)
-      ->type_name(std::string(integer ? "INT" : "NUMBER") + " in [" + fmt(b.lo) + ", " + fmt(b.hi) + "]")
-      ->check(CLI::Validator(check, ""))
-      ->capture_default_str();
+  const std::string range = b.hi >= 1e15 ? " >= " + fmt(b.lo) : " in [" + fmt(b.lo) + ", " + fmt(b.hi) + "]";
+  auto* o = app.add_option(name, value, help)->type_name(std::string(integer ? "INT" : "NUMBER") + range)->check(CLI::Validator(check, ""));
+  if (b.show_default) o->capture_default_str();
 }
 
 bool writableDir(const std::string& dir) { return ::access(dir.c_str(), W_OK | X_OK) == 0; }

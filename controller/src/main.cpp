@@ -65,7 +65,7 @@ int controllerMain(int argc, char** argv) {
   cmd.flag("--print-unit-dropin", print_dropin,
            "print the systemd drop-in that allows the config's robot, camera and scanner addresses");
   cmd.path("--summary", summary_path, "write the run summary as JSON", cell::cli::PathKind::Output);
-  cmd.option("--seed", seed_override, "the simulated bin's seed (default: sim.seed)", {0, 9.2e18});
+  cmd.option("--seed", seed_override, "the simulated bin's seed (default: sim.seed)", {0, 9.2e18, false});
   cmd.flag("--ack-gripper", ack_gripper,
            "the part the journal says may be on the gripper has been cleared (as 'cellctl ack-gripper' once started)");
   cmd.option("--lcm-url", lcm_url, "telemetry LCM URL (default: telemetry.lcm_url)");

@@ -36,6 +36,7 @@ struct UsageError : std::runtime_error {
 struct Bounds {
   double lo;
   double hi;
+  bool show_default = true;  ///< false where the default comes from the config (a seed, a count)
 };
 
 enum class Need { Optional, Required };
