@@ -220,6 +220,7 @@ rsi:                         # the robot link (see config/rsi/ for the robot sid
     flange_m: 0.115          # wrist centre to the flange face
     min_deg: [-155, -180, -15, -350, -130, -350]   # software limit switches A1..A6
     max_deg: [155, 65, 158, 350, 130, 350]
+    max_speed_dps: [154, 154, 228, 343, 384, 721]   # axis speeds A1..A6 (data sheet): motions are slowed to keep them
     wrist_singularity_margin_deg: 5   # |A5| below this is refused
     reach_margin_m: 0.005
     reference_deg: [0, -90, 90, 0, 90, 0]   # picks the IK branch (and the turn of A4/A6) when

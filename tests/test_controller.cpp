@@ -20,7 +20,9 @@
 
 #include "controller/cell_controller.h"
 #include "controller/config_loader.h"
+#include "common/rng.h"
 #include "controller/daemon.h"
+#include "controller/reachability.h"
 #include "drivers/mock/mock_sensors.h"
 #include "drivers/sim/sim_cell.h"
 #include "fake_robot.h"
@@ -504,4 +506,46 @@ TEST_CASE("CellWait: every wait beats - a virtual clock that nobody advances is 
     for (int i = 0; i < 100; ++i) m.sleepMs(1);
   }());
   CHECK(crawling.t == 100);
+}
+
+TEST_CASE("Axis speed caps, seeded paths: at the cap no axis exceeds its limit, and a turn near the wrist's singularity is slow") {
+  rsi::KinematicsConfig kc;
+  const rsi::Kinematics k(kc);
+  Rng rng(77);
+  int capped = 0;
+  for (int trial = 0; trial < 200; ++trial) {
+    const Pose a = poseFromXyzAbc({rng.uniform(0.45, 0.85), rng.uniform(-0.3, 0.3), rng.uniform(0.3, 0.9)}, {rng.uniform(-60, 60), 0, 180});
+    const Pose b = poseFromXyzAbc({rng.uniform(0.45, 0.85), rng.uniform(-0.3, 0.3), rng.uniform(0.3, 0.9)}, {rng.uniform(-60, 60), 0, 180});
+    rsi::Joints qa{};
+    if (k.inverse(a, kc.reference_deg, qa) != rsi::IkStatus::Ok) continue;
+    std::vector<double> per;
+    const double cap = axisSpeedCap(k, a, qa, {b}, kc.max_speed_dps, 0.02, &per);
+    REQUIRE(per.size() == 1);
+    CHECK(per[0] == cap);
+    if (!std::isfinite(cap)) continue;
+    ++capped;
+    // Walk the path finer than the cap was computed at: at the cap speed, each axis's speed
+    // stays within its limit (up to the coarser sampling's error).
+    const double len = (b.translation() - a.translation()).norm();
+    const int n = std::max(4, static_cast<int>(len / 0.002));
+    rsi::Joints q = qa;
+    double worst = 0;
+    for (int s = 1; s <= n; ++s) {
+      rsi::Joints next{};
+      if (k.inverse(interpolate(a, b, static_cast<double>(s) / n), q, next) != rsi::IkStatus::Ok) break;
+      const double dt = (len / n) / cap;
+      for (std::size_t i = 0; i < 6; ++i) worst = std::max(worst, std::abs(next[i] - q[i]) / dt / kc.max_speed_dps[i]);
+      q = next;
+    }
+    CHECK(worst <= 1.25);
+  }
+  CHECK(capped > 100);
+  // Flange down, passing over the base axis's neighbourhood makes A1/A4/A6 turn fast: a lower cap
+  // than the same length far out.
+  const Pose far0 = poseFromXyzAbc({0.8, -0.05, 0.5}, {0, 0, 180}), far1 = poseFromXyzAbc({0.8, 0.05, 0.5}, {0, 0, 180});
+  const Pose near0 = poseFromXyzAbc({0.25, -0.05, 0.5}, {0, 0, 180}), near1 = poseFromXyzAbc({0.25, 0.05, 0.5}, {0, 0, 180});
+  rsi::Joints qf{}, qn{};
+  REQUIRE(k.inverse(far0, kc.reference_deg, qf) == rsi::IkStatus::Ok);
+  if (k.inverse(near0, kc.reference_deg, qn) == rsi::IkStatus::Ok)
+    CHECK(axisSpeedCap(k, near0, qn, {near1}, kc.max_speed_dps) < axisSpeedCap(k, far0, qf, {far1}, kc.max_speed_dps));
 }

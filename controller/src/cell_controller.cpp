@@ -255,14 +255,33 @@ class ProgressWatch {
 }  // namespace
 
 bool CellController::move(const std::vector<Pose>& targets) {
+  // No axis faster than its own limit: a segment's speed is capped where its path needs it
+  // (near a singularity a small Cartesian step is a large turn of A4 or A6). The trajectory
+  // stops at every waypoint anyway, so segments with different caps go as motions of their own.
+  Pose start;
+  const rsi::Joints q = currentJoints(start);
+  std::vector<double> caps;
+  axisSpeedCap(dev_.robot->kinematics(), start, q, targets, cfg_.rsi.kinematics.max_speed_dps, 0.02, &caps);
+  const double vmax = cfg_.rsi.limits.max_velocity_mps;
+  auto capOf = [&](std::size_t i) { return caps[i] < vmax ? caps[i] : 0.0; };
+  std::size_t split = 1;
+  while (split < targets.size() && capOf(split) == capOf(0)) ++split;
+  if (split < targets.size()) {
+    return moveCapped({targets.begin(), targets.begin() + static_cast<long>(split)}, capOf(0)) &&
+           move({targets.begin() + static_cast<long>(split), targets.end()});
+  }
+  return moveCapped(targets, capOf(0));
+}
+
+bool CellController::moveCapped(const std::vector<Pose>& targets, double cap) {
   // The floor: the same path at the fastest the limits allow, rest to rest at each waypoint.
   Pose from = dev_.robot->state().commanded;
   for (const Pose& t : targets) {
     const double angle = Eigen::AngleAxisd(from.linear().transpose() * t.linear()).angle();
-    stats_.time.floor_s += rsi::Trajectory::fastestDuration((t.translation() - from.translation()).norm(), angle, cfg_.rsi.limits);
+    stats_.time.floor_s += rsi::Trajectory::fastestDuration((t.translation() - from.translation()).norm(), angle, cfg_.rsi.limits, cap);
     from = t;
   }
-  const uint64_t id = dev_.robot->sendMotion(targets);
+  const uint64_t id = dev_.robot->sendMotion(targets, cap);
   if (id == 0) {
     stats_.fault = "the robot refused the motion: " + dev_.robot->lastRefusal();
     return false;

@@ -274,9 +274,10 @@ void SimRobotController::run(uint64_t max_cycles) {
       }
       if (advancing && axis_) {
         // Each joint follows its command with a speed limit; the flange pose is the FK.
-        const double max_deg = cfg_.max_joint_speed_dps * cfg_.cycle_ms * 1e-3;
-        for (std::size_t i = 0; i < 6; ++i)
+        for (std::size_t i = 0; i < 6; ++i) {
+          const double max_deg = std::min(cfg_.max_joint_speed_dps, kin_.config().max_speed_dps[i]) * cfg_.cycle_ms * 1e-3;
           actual_j_[i] += std::clamp(commanded_j_[i] - actual_j_[i], -max_deg, max_deg);
+        }
         const Pose flange = kin_.forward(actual_j_);
         actual_ = xyzabcNear(flange, actual_);
         const int64_t t = clock_.nowNs() + (vclock_ ? period_ns : 0);

@@ -139,6 +139,8 @@ class CellController {
   bool waitVacuum(bool expect, int ms);
   void setVacuum(bool on);
   State dispatch(State s);
+  /// One motion through `targets`, its peak speed capped at `cap` m/s (0: the limits').
+  bool moveCapped(const std::vector<Pose>& targets, double cap);
   /// Write a journal line; on a write error hold the robot and retry until it is written or
   /// a stop is requested (the record stays in memory meanwhile).
   void journalPick(const std::string& line, bool success);

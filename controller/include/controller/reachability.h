@@ -25,4 +25,13 @@ struct ReachCheck {
 ReachCheck checkReach(const rsi::Kinematics& k, const Pose& from_pose, const rsi::Joints& from,
                       const std::vector<Pose>& flange_targets, double step_m = 0.02);
 
+/// The highest Cartesian speed [m/s] at which the straight path from `from_pose` (joints `from`)
+/// through `flange_targets` keeps every axis within `max_speed_dps`: the smallest, over steps of
+/// `step_m` (and 5 deg), of the step's length over the time its slowest axis needs. Infinity
+/// for a path without translation (its rotation is the angular limits' business) or one that
+/// does not solve (checkReach says why).
+double axisSpeedCap(const rsi::Kinematics& k, const Pose& from_pose, const rsi::Joints& from,
+                    const std::vector<Pose>& flange_targets, const rsi::Joints& max_speed_dps, double step_m = 0.02,
+                    std::vector<double>* per_segment = nullptr);
+
 }  // namespace cell

@@ -33,6 +33,9 @@ struct KinematicsConfig {
   double flange_m = 0.115;            ///< wrist centre to the flange face
   Joints min_deg{-155, -180, -15, -350, -130, -350};
   Joints max_deg{155, 65, 158, 350, 130, 350};
+  /// Axis speed limits A1..A6 [deg/s] (KR 5 arc data sheet): the planner slows a motion so that
+  /// no axis exceeds its own; the simulated robot in axis mode follows at most this fast.
+  Joints max_speed_dps{154, 154, 228, 343, 384, 721};
   double wrist_singularity_margin_deg = 5.0;  ///< |A5| below this counts as singular
   double reach_margin_m = 0.005;      ///< stay this far inside the stretched arm
   /// Joint configuration that selects the IK branch when there is no current one (the
@@ -51,6 +54,7 @@ struct KinematicsConfig {
     v("flange_m", flange_m, 0.0, 1.0);
     v("min_deg", min_deg, -720.0, 720.0);
     v("max_deg", max_deg, -720.0, 720.0);
+    v("max_speed_dps", max_speed_dps, 1.0, 5000.0);
     v("wrist_singularity_margin_deg", wrist_singularity_margin_deg, 0.0, 45.0);
     v("reach_margin_m", reach_margin_m, 0.0, 0.5);
     v("reference_deg", reference_deg, -720.0, 720.0);
