@@ -55,7 +55,9 @@ std::string str(const nlohmann::json& j, const char* key, const char* def = "?")
 void printStatus(const nlohmann::json& s) {
   std::printf("state:     %s%s\n", str(s, "state").c_str(), s.contains("pause") ? (" (" + str(s, "pause") + ")").c_str() : "");
   std::printf("why:       %s\n", str(s, "why", "").c_str());
-  std::printf("picked:    %s of %s\n", str(s, "picked", "0").c_str(), str(s, "objects").c_str());
+  const int total = s.contains("objects") && s["objects"].is_number() ? s["objects"].get<int>() : -1;
+  if (total >= 0) std::printf("picked:    %s of %d\n", str(s, "picked", "0").c_str(), total);
+  else std::printf("picked:    %s\n", str(s, "picked", "0").c_str());  // a real bin: how many it holds is not known
   if (s.contains("rsi"))
     std::printf("robot:     link %s, %s packets answered\n", s["rsi"].value("link_up", false) ? "up" : "DOWN",
                 str(s["rsi"], "packets", "0").c_str());
