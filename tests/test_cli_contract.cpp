@@ -113,7 +113,7 @@ TEST_CASE("Every program in the build is in the contract's table") {
   CHECK(seen >= 17);  // camera-probe and bench-drivers only with Aravis
 }
 
-TEST_CASE("--help and --version: exit 0, the text on stdout") {
+TEST_CASE("Help and version: --help and --version exit 0, the text on stdout") {
   for (const auto& p : kPrograms) {
     if (::access((kBin + "/" + p.name).c_str(), X_OK) != 0) continue;
     const Run h = run(p.name, "--help");
