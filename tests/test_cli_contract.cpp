@@ -26,17 +26,18 @@ struct Program {
   std::string negative;  ///< a count that must not be negative ("" when none)
   std::string output;    ///< an output option ("" when none)
   std::string needs;     ///< what the output case must give besides the output (required options)
+  bool output_is_folder = false;
 };
 
 // Every program the build makes (test_* aside); the test below fails on one that is not here.
 const std::vector<Program> kPrograms = {
     {"cell-controller", "--seed", "--seed", "--summary", "--config " + kSim},
     {"cellctl", "", "", "", ""},
-    {"cell-sim-scene", "--seed", "--objects", "--out", ""},
+    {"cell-sim-scene", "--seed", "--objects", "--out", "", true},
     {"cell-perceive", "", "", "--png", "--cloud /etc/hostname --json -"},
     {"cell-monitor", "--timeout", "--timeout", "--json", "--once"},
     {"cell-replay", "", "", "--json", "/etc/hostname"},
-    {"cell-snapshot", "--timeout", "--timeout", "--out", ""},
+    {"cell-snapshot", "--timeout", "--timeout", "--out", "", true},
     {"bench-accuracy", "--seed", "--seed", "--json", ""},
     {"bench-fit", "--reps", "--reps", "--json", ""},
     {"bench-pipeline", "--runs", "--runs", "--json", ""},
@@ -148,7 +149,7 @@ TEST_CASE("Bad command lines: exit 2, one line naming the problem") {
     if (!p.output.empty()) {
       // An output file in a folder that does not exist (a folder output would be created
       // there), and outputs under a regular file, which nobody can make.
-      const bool folder = p.output == "--out" && (p.name == "cell-sim-scene" || p.name == "cell-snapshot");
+      const bool folder = p.output_is_folder;
       if (!folder) refused(p.name, p.needs + " " + p.output + " /nonexistent/dir/out", {p.output, "/nonexistent/dir/out"});
       refused(p.name, p.needs + " " + p.output + " /etc/hostname/out", {p.output, "/etc/hostname/out"});
       refused(p.name, p.needs + " " + p.output + " /dev/null/sub/out", {p.output, "/dev/null/sub/out"});

@@ -84,13 +84,7 @@ int toolMain(int argc, char** argv) {
     wall += rc.wall_collisions;
     rescans += st.rescans;
     sim_s += run_s;
-    for (auto [sum, one] : {std::pair{&book.scans_s, st.time.scans_s}, {&book.perception_s, st.time.perception_s},
-                            {&book.planning_s, st.time.planning_s}, {&book.camera_s, st.time.camera_s},
-                            {&book.pick_place_s, st.time.pick_place_s}, {&book.other_s, st.time.other_s},
-                            {&book.motion_s, st.time.motion_s}, {&book.settle_s, st.time.settle_s},
-                            {&book.vacuum_s, st.time.vacuum_s}, {&book.retries_s, st.time.retries_s},
-                            {&book.floor_s, st.time.floor_s}})
-      *sum += one;
+    book += st.time;
     perception_ms.insert(perception_ms.end(), st.perception_ms_between_picks.begin(), st.perception_ms_between_picks.end());
     per_run.push_back({{"seed", seed}, {"objects", rig.objectsTotal()}, {"picked", st.picked}, {"remaining", remaining},
                        {"attempts", st.pick_attempts}, {"rescans", st.rescans}, {"wall_collisions", rc.wall_collisions},

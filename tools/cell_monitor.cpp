@@ -8,7 +8,6 @@
 
 #include <cerrno>
 #include <chrono>
-#include <cstdarg>
 #include <cstring>
 #include <ctime>
 #include <vector>

@@ -1,9 +1,19 @@
 #include "common/clock.h"
 
 #include <chrono>
+#include <ctime>
 #include <thread>
 
 namespace cell {
+
+std::string wallTimeText(std::time_t t, bool utc, const char* format) {
+  std::tm tm{};
+  if (utc) gmtime_r(&t, &tm);
+  else localtime_r(&t, &tm);
+  char b[64];
+  const std::size_t n = std::strftime(b, sizeof b, format, &tm);
+  return std::string(b, n);
+}
 
 int64_t SteadyClock::nowNs() const {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(

@@ -274,17 +274,17 @@ bool CellController::move(const std::vector<Pose>& targets) {
 }
 
 bool CellController::moveCapped(const std::vector<Pose>& targets, double cap) {
-  // The floor: the same path at the fastest the limits allow, rest to rest at each waypoint.
   Pose from = dev_.robot->state().commanded;
-  for (const Pose& t : targets) {
-    const double angle = Eigen::AngleAxisd(from.linear().transpose() * t.linear()).angle();
-    stats_.time.floor_s += rsi::Trajectory::fastestDuration((t.translation() - from.translation()).norm(), angle, cfg_.rsi.limits, cap);
-    from = t;
-  }
   const uint64_t id = dev_.robot->sendMotion(targets, cap);
   if (id == 0) {
     stats_.fault = "the robot refused the motion: " + dev_.robot->lastRefusal();
     return false;
+  }
+  // The floor: the same path at the fastest the limits allow, rest to rest at each waypoint.
+  for (const Pose& t : targets) {
+    const double angle = Eigen::AngleAxisd(from.linear().transpose() * t.linear()).angle();
+    stats_.time.floor_s += rsi::Trajectory::fastestDuration((t.translation() - from.translation()).norm(), angle, cfg_.rsi.limits, cap);
+    from = t;
   }
   return waitMotion(id);
 }

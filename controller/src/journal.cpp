@@ -1,5 +1,7 @@
 #include "controller/journal.h"
 
+#include "common/clock.h"
+
 #include <fcntl.h>
 #include <spdlog/spdlog.h>
 #include <sys/file.h>
@@ -12,20 +14,8 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
-#include <ctime>
 
 namespace cell {
-namespace {
-std::string utcNow() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char b[32];
-  std::strftime(b, sizeof b, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return b;
-}
-}  // namespace
-
 
 JournalState readJournal(const std::string& path) {
   JournalState st;
@@ -98,7 +88,7 @@ Journal::Journal(const std::string& path) : path_(path) {
 
 bool Journal::event(const std::string& name, const std::string& extra) {
   if (!flushPending()) return false;  // records first, in order
-  nlohmann::json j = {{"event", name}, {"utc", utcNow()}};
+  nlohmann::json j = {{"event", name}, {"utc", utcNowText()}};
   std::string line = j.dump();
   if (!extra.empty()) line = line.substr(0, line.size() - 1) + "," + extra + "}";
   if (!writeLine(line + "\n")) {
@@ -112,7 +102,7 @@ bool Journal::event(const std::string& name, const std::string& extra) {
 bool Journal::openBin(const std::string& bin_id, bool fresh) {
   if (!flushPending()) throw std::runtime_error(path_ + ": cannot write the journal: " + error_);
   if (!fresh && state_.segments > 0 && !state_.bin_finished && state_.bin == bin_id) return true;
-  nlohmann::json h = {{"segment", state_.segments + 1}, {"bin", bin_id}, {"utc", utcNow()}};
+  nlohmann::json h = {{"segment", state_.segments + 1}, {"bin", bin_id}, {"utc", utcNowText()}};
   if (!writeLine(h.dump() + "\n")) throw std::runtime_error(path_ + ": cannot write the bin's header: " + error_);
   ++state_.segments;
   state_.bin = bin_id;

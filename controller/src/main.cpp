@@ -10,13 +10,13 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
-#include <ctime>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <thread>
 
 #include "common/cli.h"
+#include "common/clock.h"
 #include "controller/cell_controller.h"
 #include "controller/config_loader.h"
 #include "controller/control_socket.h"
@@ -30,14 +30,6 @@ std::atomic<bool> g_pause{false};
 std::atomic<bool> g_ack_gripper{false};
 std::atomic<bool> g_new_bin{false};
 
-std::string utcStamp() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char b[32];
-  std::strftime(b, sizeof b, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return b;
-}
 std::atomic<int> g_signal{0};
 
 int controllerMain(int argc, char** argv);
@@ -109,8 +101,8 @@ int controllerMain(int argc, char** argv) {
     const bool simulated = cfg.camera.backend == cell::CameraBackend::Sim;
     const cell::JournalState& js = journal.state();
     const std::string bin_id = simulated ? "sim seed " + std::to_string(seed) + ", " + std::to_string(cfg.sim.objects) + " " +
-                                               cfg.sim.mix + " objects, " + utcStamp()
-                               : js.bin.empty() || js.bin_finished ? "bin " + utcStamp()
+                                               cfg.sim.mix + " objects, " + cell::utcNowText()
+                               : js.bin.empty() || js.bin_finished ? "bin " + cell::utcNowText()
                                                                    : js.bin;
     if (journal.openBin(bin_id, simulated))
       spdlog::info("journal {}: resuming bin '{}' after {} picks ({} attempts)", journal.path(), bin_id, journal.counters().picks,
@@ -213,7 +205,7 @@ int controllerMain(int argc, char** argv) {
     controls.pause = &g_pause;
     controls.ack_gripper = &g_ack_gripper;
     controls.new_bin = &g_new_bin;
-    controls.new_bin_id = [] { return "bin " + utcStamp(); };
+    controls.new_bin_id = [] { return "bin " + cell::utcNowText(); };
     const cell::State final_state = ctl.run(g_stop, controls);
     if (final_state == cell::State::Done && ctl.stats().bin_empty_seen) journal.finishBin();
     if (control) control->stop();
@@ -246,8 +238,9 @@ int controllerMain(int argc, char** argv) {
                 static_cast<unsigned long long>(st.pick_attempts), static_cast<unsigned long long>(st.rescans), bin.c_str(), sim_s,
                 summary["wall_duration_s"].get<double>(), summary["cycle"]["picks_per_hour"].get<double>(),
                 summary["cycle"]["cycle_efficiency"].get<double>());
+  } catch (const cell::cli::UsageError&) {
+    throw;  // runMain: one line, exit 2
   } catch (const std::exception& e) {
-    if (dynamic_cast<const cell::cli::UsageError*>(&e)) throw;
     std::fprintf(stderr, "cell-controller: %s\n", e.what());
     return 1;
   }

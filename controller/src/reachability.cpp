@@ -5,6 +5,36 @@
 #include <limits>
 
 namespace cell {
+namespace {
+
+/// Walks the straight path from `from_pose` (joints `from`) through `targets` in IK steps of at
+/// most `step_m` and 5 deg, each solved on the branch of the one before. `step(w, q, next, ds)`
+/// sees every step (w the segment, ds its length) and may stop the walk by returning false.
+/// Returns the segment where it stopped, or -1 when it went through; `status` is the IK's.
+template <class Step>
+int walkIk(const rsi::Kinematics& k, const Pose& from_pose, const rsi::Joints& from, const std::vector<Pose>& targets,
+           double step_m, rsi::IkStatus& status, rsi::Joints& last, Step&& step) {
+  rsi::Joints q = from;
+  Pose prev = from_pose;
+  status = rsi::IkStatus::Ok;
+  for (std::size_t w = 0; w < targets.size(); ++w) {
+    const Pose& to = targets[w];
+    const double len = (to.translation() - prev.translation()).norm();
+    const double ang = Eigen::AngleAxisd(prev.linear().transpose() * to.linear()).angle();
+    const int steps = std::max(1, static_cast<int>(std::ceil(std::max(len / step_m, ang / deg2rad(5.0)))));
+    for (int s = 1; s <= steps; ++s) {
+      rsi::Joints next{};
+      status = k.inverse(interpolate(prev, to, static_cast<double>(s) / steps), q, next);
+      if (status != rsi::IkStatus::Ok || !step(w, q, next, len / steps)) return static_cast<int>(w);
+      q = next;
+    }
+    prev = to;
+  }
+  last = q;
+  return -1;
+}
+
+}  // namespace
 
 std::string ReachCheck::reason() const {
   if (ok) return "reachable";
@@ -15,30 +45,17 @@ std::string ReachCheck::reason() const {
 ReachCheck checkReach(const rsi::Kinematics& k, const Pose& from_pose, const rsi::Joints& from,
                       const std::vector<Pose>& flange_targets, double step_m) {
   ReachCheck r;
-  rsi::Joints q = from;
-  Pose prev = from_pose;
-  for (std::size_t w = 0; w < flange_targets.size(); ++w) {
-    const Pose& to = flange_targets[w];
-    const double len = (to.translation() - prev.translation()).norm();
-    const double ang = Eigen::AngleAxisd(prev.linear().transpose() * to.linear()).angle();
-    const int steps = std::max(1, static_cast<int>(std::ceil(std::max(len / step_m, ang / deg2rad(5.0)))));
-    for (int s = 1; s <= steps; ++s) {
-      rsi::Joints next{};
-      const rsi::IkStatus st = k.inverse(interpolate(prev, to, static_cast<double>(s) / steps), q, next);
-      bool jump = false;
-      for (std::size_t i = 0; i < 3 && st == rsi::IkStatus::Ok; ++i) jump = jump || std::abs(next[i] - q[i]) > 45.0;
-      if (st != rsi::IkStatus::Ok || jump) {
-        r.ok = false;
-        r.waypoint = static_cast<int>(w);
-        r.status = st;
-        r.branch_change = jump;
-        return r;
-      }
-      q = next;
-    }
-    prev = to;
-  }
-  r.joints = q;
+  r.waypoint = walkIk(k, from_pose, from, flange_targets, step_m, r.status, r.joints,
+                      [&](std::size_t, const rsi::Joints& q, const rsi::Joints& next, double) {
+                        // A large jump of a main axis on a straight line is a change of branch.
+                        for (std::size_t i = 0; i < 3; ++i)
+                          if (std::abs(next[i] - q[i]) > 45.0) {
+                            r.branch_change = true;
+                            return false;
+                          }
+                        return true;
+                      });
+  r.ok = r.waypoint < 0;
   return r;
 }
 
@@ -48,27 +65,18 @@ double axisSpeedCap(const rsi::Kinematics& k, const Pose& from_pose, const rsi::
   constexpr double kNone = std::numeric_limits<double>::infinity();
   double cap = kNone;
   if (per_segment) per_segment->assign(flange_targets.size(), kNone);
-  rsi::Joints q = from;
-  Pose prev = from_pose;
-  for (std::size_t w = 0; w < flange_targets.size(); ++w) {
-    const Pose& to = flange_targets[w];
-    const double len = (to.translation() - prev.translation()).norm();
-    const double ang = Eigen::AngleAxisd(prev.linear().transpose() * to.linear()).angle();
-    const int steps = std::max(1, static_cast<int>(std::ceil(std::max(len / step_m, ang / deg2rad(5.0)))));
-    for (int s = 1; s <= steps; ++s) {
-      rsi::Joints next{};
-      if (k.inverse(interpolate(prev, to, static_cast<double>(s) / steps), q, next) != rsi::IkStatus::Ok) return cap;
-      double t_need = 0;  // the time the slowest axis needs for this step
-      for (std::size_t i = 0; i < 6; ++i) t_need = std::max(t_need, std::abs(next[i] - q[i]) / max_speed_dps[i]);
-      const double ds = len / steps;
-      if (ds > 1e-6 && t_need > 0) {
-        cap = std::min(cap, ds / t_need);
-        if (per_segment) (*per_segment)[w] = std::min((*per_segment)[w], ds / t_need);
-      }
-      q = next;
-    }
-    prev = to;
-  }
+  rsi::IkStatus status{};
+  rsi::Joints last{};
+  walkIk(k, from_pose, from, flange_targets, step_m, status, last,
+         [&](std::size_t w, const rsi::Joints& q, const rsi::Joints& next, double ds) {
+           double t_need = 0;  // the time the slowest axis needs for this step
+           for (std::size_t i = 0; i < 6; ++i) t_need = std::max(t_need, std::abs(next[i] - q[i]) / max_speed_dps[i]);
+           if (ds > 1e-6 && t_need > 0) {
+             cap = std::min(cap, ds / t_need);
+             if (per_segment) (*per_segment)[w] = std::min((*per_segment)[w], ds / t_need);
+           }
+           return true;
+         });
   return cap;
 }
 

@@ -1,5 +1,7 @@
 #include "monitor/dashboard.h"
 
+#include "common/clock.h"
+
 #include <algorithm>
 #include <cstdarg>
 #include <cstdio>
@@ -14,14 +16,6 @@ std::string fmt(const char* f, ...) {
   va_start(ap, f);
   std::vsnprintf(b, sizeof b, f, ap);
   va_end(ap);
-  return b;
-}
-
-std::string clockTime(std::time_t t) {
-  std::tm tm{};
-  localtime_r(&t, &tm);
-  char b[16];
-  std::strftime(b, sizeof b, "%H:%M:%S", &tm);
   return b;
 }
 
@@ -40,7 +34,7 @@ std::vector<DashLine> dashboard(const TelemetryModel& m, const std::string& url,
   const bool stale = silent > stale_after_s;
   if (stale)
     line(fmt("NO TELEMETRY since %s (%.0f s): the cell has stopped or its telemetry is cut; what follows is its last word",
-             clockTime(wall_now - static_cast<std::time_t>(silent)).c_str(), silent),
+             wallTimeText(wall_now - static_cast<std::time_t>(silent), false, "%H:%M:%S").c_str(), silent),
          DashLine::Alarm);
   const auto st = m.statusJson(now);
   line(fmt("state %-18s for %7.1f s   picked %d / %d   %.0f picks/h   cycle %.1f s   first try ok %.0f %% of %zu", m.state.c_str(),

@@ -5,9 +5,16 @@
 #include <array>
 #include <atomic>
 #include <cstdint>
+#include <ctime>
 #include <mutex>
+#include <string>
 
 namespace cell {
+
+/// Wall-clock time as text (for journals and screens, never for control): strftime `format`
+/// in UTC or local time; the default is ISO 8601 UTC, e.g. 2026-12-20T14:22:12Z.
+std::string wallTimeText(std::time_t t, bool utc = true, const char* format = "%Y-%m-%dT%H:%M:%SZ");
+inline std::string utcNowText() { return wallTimeText(std::time(nullptr)); }
 
 class Clock {
  public:

@@ -6,6 +6,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "common/camera_model.h"
@@ -34,6 +35,14 @@ struct TimeBook {
   double scans_s = 0, perception_s = 0, planning_s = 0, camera_s = 0, pick_place_s = 0, other_s = 0;
   double motion_s = 0, settle_s = 0, vacuum_s = 0, retries_s = 0;
   double floor_s = 0;
+  TimeBook& operator+=(const TimeBook& o) {
+    for (auto [a, b] : {std::pair{&scans_s, o.scans_s}, {&perception_s, o.perception_s}, {&planning_s, o.planning_s},
+                        {&camera_s, o.camera_s}, {&pick_place_s, o.pick_place_s}, {&other_s, o.other_s},
+                        {&motion_s, o.motion_s}, {&settle_s, o.settle_s}, {&vacuum_s, o.vacuum_s},
+                        {&retries_s, o.retries_s}, {&floor_s, o.floor_s}})
+      *a += b;
+    return *this;
+  }
 };
 
 struct CellStats {
