@@ -282,6 +282,39 @@ TEST_CASE("In-process: a link lost with the vacuum on journals a part on the gri
   CHECK_FALSE(readJournal(cfg.controller.journal).part_on_gripper);
 }
 
+TEST_CASE("In-process: a new bin said under a paused cell is taken even when the resume or the stop follows at once") {
+  for (const int mode : {0, 1, 2}) {
+    const bool then_stop = mode == 1;
+    const bool disk_fails = mode == 2;  // the header's first writes fail: still paused until written
+    DYNAMIC_SECTION((mode == 0 ? "new-bin, then resume" : mode == 1 ? "new-bin, then stop" : "new-bin while the disk fails, then resume")) {
+      Cell c(testConfig({"sim.objects=2"}));
+      const uint64_t segments_before = readJournal(c.cfg.controller.journal).segments;
+      std::atomic<bool> pause{false}, new_bin{false};
+      std::thread op([&] {
+        // The operator: pause, wait for Paused, then say new bin and resume (or stop) in one breath.
+        for (int i = 0; i < 2000 && c.robot.counters().motions == 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+        pause.store(true);
+        for (int i = 0; i < 4000 && c.ctl->state() != State::Paused; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+        if (disk_fails) c.journal.injectWriteFailures(3);
+        new_bin.store(true);
+        if (then_stop) c.stop.store(true);
+        pause.store(false);
+      });
+      CellController::Controls controls;
+      controls.pause = &pause;
+      controls.new_bin = &new_bin;
+      controls.new_bin_id = [] { return std::string("bin B"); };
+      const State end = c.ctl->run(c.stop, controls);
+      op.join();
+      CHECK(end == (then_stop ? State::Fault : State::Done));
+      CHECK_FALSE(new_bin.load());  // taken
+      const JournalState j = readJournal(c.cfg.controller.journal);
+      CHECK(j.segments == segments_before + 1);
+      CHECK(j.bin == "bin B");
+    }
+  }
+}
+
 TEST_CASE("In-process: a motion the robot refuses faults with the robot's reason") {
   Cell c(testConfig());
   c.robot.refuseMotions("target 0 is outside the workspace box");

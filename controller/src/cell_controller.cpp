@@ -163,25 +163,38 @@ State CellController::run(const std::atomic<bool>& stop, const Controls& control
     if (!stop.load()) transition(paused_from_, "the gripper was cleared by the operator");
   }
   while (state() != State::Done && state() != State::Fault) {
+    // A new bin said under a paused cell is taken before anything else the loop sees next: a
+    // resume or a stop that follows it at once must not lose it. If its header cannot be
+    // written the cell stays paused (the operator sees why) and tries again.
+    bool new_bin_waits = false;
+    if (state() == State::Paused && controls.new_bin && controls.new_bin->load()) {
+      const std::string id = controls.new_bin_id ? controls.new_bin_id() : std::string("new bin");
+      try {
+        journal_.openBin(id, true);
+        controls.new_bin->store(false);
+        spdlog::info("cell: new bin '{}' (journal segment {}); it is scanned afresh on resume", id, journal_.state().segments);
+        candidates_.clear();
+        new_bin_pending_ = true;
+        new_bin_error_.clear();
+      } catch (const std::exception& e) {
+        new_bin_waits = true;
+        if (new_bin_error_ != e.what()) {
+          new_bin_error_ = e.what();
+          spdlog::error("cell: the new bin cannot be journaled, the cell stays paused: {}", new_bin_error_);
+        }
+      }
+    }
     if (stop.load()) {
       spdlog::info("cell: stop requested in {}", toString(state()));
       stats_.fault = "stopped by request";
       transition(State::Fault, stats_.fault);
       break;
     }
-    if (pause && pause->load()) {
+    if ((pause && pause->load()) || new_bin_waits) {
       // Pause between steps: a motion in progress finishes first, the robot holds.
       if (state() != State::Paused) {
         paused_from_ = state();
         transition(State::Paused, "pause requested");
-      }
-      if (controls.new_bin && controls.new_bin->load()) {
-        const std::string id = controls.new_bin_id ? controls.new_bin_id() : std::string("new bin");
-        journal_.openBin(id, true);
-        spdlog::info("cell: new bin '{}' (journal segment {}); it is scanned afresh on resume", id, journal_.state().segments);
-        candidates_.clear();
-        new_bin_pending_ = true;
-        controls.new_bin->store(false);
       }
       wait_.beat();
       std::this_thread::sleep_for(std::chrono::milliseconds(5));

@@ -171,6 +171,7 @@ class CellController {
   State paused_from_ = State::Init;
   bool vacuum_on_ = false;  ///< the valve as last commanded
   bool new_bin_pending_ = false;
+  std::string new_bin_error_;  ///< the last failure to journal a new bin (logged once)
   bool in_pick_place_ = false;  ///< the time book: motion, settle and vacuum are booked in Pick and Place
   bool in_retry_ = false;       ///< ... and a retry's under retries
   CellStats stats_;
