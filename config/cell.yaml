@@ -253,6 +253,8 @@ controller:
   stall_timeout_s: 3.0       # a motion whose command and arm stand still this long has stalled (fails, with the reason)
   journal: /var/lib/bincell/journal.jsonl   # append-only, fsync per pick; counters resume from it
   place_pose: {xyz_m: [0.65, 0.42, 0.45], abc_deg: [0, 0, 180]}   # flange pose where parts are released
+  transit_clearance_m: 0.02  # to the place, the arm lifts until the held part (a standing one down to
+                             # the floor it stood on) is this far above the rim, then crosses
   control_socket: /run/bincell/control.sock   # cellctl status|pause|resume|stop ("" = none)
 
 telemetry:

@@ -33,6 +33,7 @@ add_library(cell_controller STATIC
   src/config_checks.cpp
   src/scan_plan.cpp
   src/approachability.cpp
+  src/transit.cpp
   src/reachability.cpp
   src/journal.cpp
   src/cell_controller.cpp

@@ -86,11 +86,22 @@ TEST_CASE("A full bin is emptied over the real RSI path - every pick is journale
   CHECK(r.stats.picked == 4);
   CHECK(r.stats.bin_empty_seen);
   CHECK(r.rig.wall_collisions == 0);
+  CHECK(r.rig.transit_collisions == 0);
   const auto lines = pickRecords(cfg.controller.journal);
   REQUIRE(lines.size() == r.journal_lines);
   int ok = 0;
   for (const auto& j : lines) ok += j["success"].get<bool>() ? 1 : 0;
   CHECK(ok == 4);
+}
+
+TEST_CASE("Standing bottles and cans are carried over the rim: no part or rod touches a wall on the way") {
+  // Tall standing objects hang far below the cup: the way to the place lifts until they clear.
+  const CellConfig cfg = testConfig({"sim.mix=general", "sim.objects=5", "sim.standing_fraction=0.6", "sim.seed=3"});
+  const Result r = runCell(cfg);
+  CHECK(r.state == State::Done);
+  CHECK(r.stats.picked >= 4);
+  CHECK(r.rig.transit_collisions == 0);
+  CHECK(r.rig.wall_collisions == 0);
 }
 
 TEST_CASE("The motion floor is below every run of the simulated robot, which keeps the limits") {

@@ -23,6 +23,7 @@
 #include "common/rng.h"
 #include "controller/daemon.h"
 #include "controller/reachability.h"
+#include "controller/transit.h"
 #include "drivers/mock/mock_sensors.h"
 #include "drivers/sim/sim_cell.h"
 #include "fake_robot.h"
@@ -313,6 +314,48 @@ TEST_CASE("In-process: a new bin said under a paused cell is taken even when the
       CHECK(j.bin == "bin B");
     }
   }
+}
+
+TEST_CASE("Transit: a held part's clearance from the walls, over generated parts and ways out of the bin") {
+  const BinGeometry bin;  // inner 0.6 x 0.4, walls 0.25 high, 12 mm thick, centred at x 0.65
+  GripperConfig g;
+  Rng rng(2026);
+  int crossings_found = 0;
+  for (int i = 0; i < 300; ++i) {
+    perception::Detection d;
+    const bool top = rng.uniform(0, 1) < 0.5;
+    d.kind = top ? perception::DetectionKind::TopFace : perception::DetectionKind::Cylinder;
+    d.radius_m = rng.uniform(0.01, 0.05);
+    d.length_m = rng.uniform(0.03, 0.25);
+    const double h = top ? d.length_m : d.radius_m * 2;
+    d.centroid = {0.65 + rng.uniform(-0.2, 0.2), rng.uniform(-0.12, 0.12), h};
+    d.axis = top ? Eigen::Vector3d::UnitZ() : Eigen::Vector3d(std::cos(i), std::sin(i), 0);
+    d.approach_normal = Eigen::Vector3d::UnitZ();
+    const Pose cup = poseFromXyzAbc(d.centroid, {0, 0, 180});
+    const HeldPart held = heldPart(d, cup, bin, 0.003);
+    // The part hangs from the cup: its lowest point is the object's bottom (a standing one
+    // down to the floor), less the margin.
+    CHECK(lowestPoint(cup, held) == Approx(top ? -d.radius_m - 0.003 : h - 2 * d.radius_m - 0.003).margin(1e-9));
+    // Over the part's own spot the clearance is positive once its lowest point is over the rim.
+    Pose up = cup;
+    up.translation().z() += 0.25 + 0.01 - lowestPoint(cup, held);
+    CHECK(wallClearance(up, bin, g, &held) > 0);
+    // Straight across the +y wall at the cup's height: found, the first hit no earlier than
+    // the part's edge reaches the wall's inner face.
+    Pose out = cup;
+    out.translation().y() = 0.45;
+    std::string why;
+    const int k = firstWallHit(cup, {out}, bin, g, &held, 0.005, &why);
+    if (k >= 0) {
+      ++crossings_found;
+      CHECK_THAT(why, Catch::Contains("bin wall"));
+    }
+    // The same way at a height where the part clears the rim: nothing touches.
+    Pose up_out = out;
+    up_out.translation().z() = up.translation().z();
+    CHECK(firstWallHit(up, {up_out}, bin, g, &held, 0.005) < 0);
+  }
+  CHECK(crossings_found == 300);  // every part at its pick height is below the rim
 }
 
 TEST_CASE("In-process: a motion the robot refuses faults with the robot's reason") {

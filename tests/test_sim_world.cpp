@@ -261,6 +261,28 @@ TEST_CASE("Grasp tolerance: position / angle and rod collisions") {
   CHECK(evaluateGrasp(w2, wall_pick, g, cfg).result == GraspResult::RodHitsWall);
 }
 
+TEST_CASE("A held part is watched on the whole way: under the rim it hits the wall, over the rim it is clear") {
+  BinGeometry bin;
+  World w(bin, 0.5, 0.4);
+  SimObject bottle = SimObject::cylinder(0, ObjectKind::Bottle, Material::DarkMatte, 0.03, 0.20);
+  bottle.T_B_O = w.T_B_bin() * poseFromXyzAbc({0, 0, 0.10}, {0, 0, 0});  // standing, top at 0.20
+  w.objects().push_back(bottle);
+  const GripperGeometry g;
+  auto cupAt = [&](double y, double z) { return w.T_B_bin() * poseFromXyzAbc({0, y, z}, {0, 0, 180}); };
+  const HeldPart held = holdPart(w, 0, cupAt(0, 0.20));
+  CHECK(held.radius > 0.1);
+  // Lifted straight up in the middle: clear all the way.
+  for (double z = 0.20; z < 0.60; z += 0.02) CHECK_FALSE(transitHitsWall(w, cupAt(0, z), g, &held));
+  // Carried across the wall (inner face at y 0.2) with the cup 5 cm over the rim: the bottle
+  // hanging 20 cm below it is in the wall; the rod alone is clear.
+  CHECK(transitHitsWall(w, cupAt(0.205, 0.30), g, &held));
+  CHECK_FALSE(transitHitsWall(w, cupAt(0.205, 0.30), g, nullptr));
+  // With the part's lowest point over the rim, clear.
+  CHECK_FALSE(transitHitsWall(w, cupAt(0.205, 0.47), g, &held));
+  // Without a part the rod below the rim is in the wall.
+  CHECK(transitHitsWall(w, cupAt(0.205, 0.20), g, nullptr));
+}
+
 TEST_CASE("Lifting removes the object and settles what rested on it") {
   SimConfig cfg;
   cfg.nudge_probability = 1.0;

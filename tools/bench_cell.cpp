@@ -41,7 +41,7 @@ int toolMain(int argc, char** argv) {
   const CellConfig base = loadConfigOrExit(common, "bench-cell");
 
   int emptied = 0;
-  uint64_t picked = 0, first_ok = 0, attempts = 0, wall = 0, rescans = 0;
+  uint64_t picked = 0, first_ok = 0, attempts = 0, wall = 0, transit = 0, object_hits = 0, rescans = 0;
   double sim_s = 0;
   TimeBook book;
   std::vector<double> perception_ms;
@@ -82,13 +82,15 @@ int toolMain(int argc, char** argv) {
     first_ok += st.first_attempt_success;
     attempts += st.pick_attempts;
     wall += rc.wall_collisions;
+    transit += rc.transit_collisions;
+    object_hits += rc.object_collisions;
     rescans += st.rescans;
     sim_s += run_s;
     book += st.time;
     perception_ms.insert(perception_ms.end(), st.perception_ms_between_picks.begin(), st.perception_ms_between_picks.end());
     per_run.push_back({{"seed", seed}, {"objects", rig.objectsTotal()}, {"picked", st.picked}, {"remaining", remaining},
                        {"attempts", st.pick_attempts}, {"rescans", st.rescans}, {"wall_collisions", rc.wall_collisions},
-                       {"final_state", toString(s)}, {"fault", st.fault}, {"sim_s", run_s},
+                       {"transit_collisions", rc.transit_collisions}, {"final_state", toString(s)}, {"fault", st.fault}, {"sim_s", run_s},
                        {"cycle_efficiency", run_s > 0 ? st.time.floor_s / run_s : 0.0}, {"left", left}});
     std::fprintf(stderr, "bench-cell: run %d/%d seed %llu: picked %llu, %d left, %s\n", r + 1, runs,
                  static_cast<unsigned long long>(seed), static_cast<unsigned long long>(st.picked), remaining, toString(s));
@@ -102,6 +104,8 @@ int toolMain(int argc, char** argv) {
       {"pick_attempts", attempts},
       {"picked", picked},
       {"wall_collisions", wall},
+      {"transit_collisions", transit},
+      {"object_collisions", object_hits},
       {"rescans_per_run", runs ? static_cast<double>(rescans) / runs : 0.0},
       {"picks_per_hour_sim", sim_s > 0 ? static_cast<double>(picked) / (sim_s / 3600.0) : 0.0},
       {"perception_ms_median_between_picks", io::median(perception_ms)},

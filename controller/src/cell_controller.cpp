@@ -1,4 +1,5 @@
 #include "controller/cell_controller.h"
+#include "controller/transit.h"
 
 #include "controller/reachability.h"
 
@@ -597,7 +598,7 @@ State CellController::doCheck() {
     RodHit why = RodHit::None;
     std::string reach_why;
     const auto a = findApproach(c.det, cfg_.bin, cfg_.gripper, cfg_.controller, pts, &why,
-                                [&](const Pose& T) { return pickReachable(T, 0, reach_why); });
+                                [&](const Pose& T) { return pickReachable(c.det, T, 0, reach_why); });
     if (!a) {
       c.status = Candidate::Skipped;
       if (why == RodHit::Unreachable) {
@@ -670,15 +671,57 @@ rsi::Joints CellController::currentJoints(Pose& flange) const {
   return q;
 }
 
-bool CellController::pickReachable(const Pose& contact, int attempt, std::string& why) const {
+std::vector<Pose> CellController::placePath(const perception::Detection& det, const Pose& contact, int attempt,
+                                           std::string& why) const {
   const auto [safe, above, press] = pickPoses(contact, attempt);
-  const std::vector<Pose> path = {safe * T_T_E_, above * T_T_E_, press * T_T_E_, above * T_T_E_, safe * T_T_E_,
-                                  cfg_.controller.place_pose.pose()};
+  const HeldPart held = heldPart(det, press, cfg_.bin, cfg_.gripper.clearance_m);
+  const double rim_z = cfg_.bin.T_B_bin.pose().translation().z() + cfg_.bin.wall_height_m + cfg_.controller.transit_clearance_m;
+  const Pose place = cfg_.controller.place_pose.pose() * T_E_T_;  // the cup at the place
+  Pose lift = safe, over = place;
+  lift.translation().z() += std::max(0.0, rim_z - lowestPoint(safe, held));
+  over.translation().z() += std::max(0.0, rim_z - lowestPoint(place, held));
+  over.translation().z() = std::max(over.translation().z(), lift.translation().z());
+  lift.translation().z() = std::max(lift.translation().z(), over.translation().z());
+  // The part turns on the way across (the cup's orientation goes from the pick's to the
+  // place's): where it would still touch a wall, go higher.
+  const double top = cfg_.rsi.workspace_max_m[2];
+  for (int i = 0; i < 20; ++i) {
+    std::vector<Pose> way = {over};
+    if (over.translation().z() > place.translation().z() + 1e-6) way.push_back(place);
+    std::string hit;
+    if (firstWallHit(lift, way, cfg_.bin, cfg_.gripper, &held, 0.005, &hit) < 0 &&
+        wallClearance(lift, cfg_.bin, cfg_.gripper, &held) >= 0) {
+      std::vector<Pose> flange;
+      if (lift.translation().z() > safe.translation().z() + 1e-6) flange.push_back(lift * T_T_E_);
+      for (const Pose& w : way) flange.push_back(w * T_T_E_);
+      return flange;
+    }
+    why = hit;
+    if ((lift * T_T_E_).translation().z() + 0.03 > top) break;
+    lift.translation().z() += 0.03;
+    over.translation().z() += 0.03;
+  }
+  if (why.empty()) why = "the held part cannot clear the bin's walls below the workspace's top";
+  return {};
+}
+
+bool CellController::pickReachable(const perception::Detection& det, const Pose& contact, int attempt, std::string& why) const {
+  const auto [safe, above, press] = pickPoses(contact, attempt);
+  const std::vector<Pose> place = placePath(det, contact, attempt, why);
+  if (place.empty()) return false;
+  std::vector<Pose> path = {safe * T_T_E_, above * T_T_E_, press * T_T_E_, above * T_T_E_, safe * T_T_E_};
+  std::vector<const char*> names = {"safe", "approach", "press", "lift", "retreat"};
+  for (std::size_t i = 0; i < place.size(); ++i) {
+    path.push_back(place[i]);
+    names.push_back(i + 1 == place.size() ? "place" : "on the way to the place");
+  }
   Pose from;
   const rsi::Joints q = currentJoints(from);
+  // The way down into the bin: the rod clear of the walls (the contact itself was checked
+  // with the approach).
+  if (firstWallHit(from * T_E_T_, {safe, above}, cfg_.bin, cfg_.gripper, nullptr, 0.005, &why) >= 0) return false;
   const ReachCheck r = checkReach(dev_.robot->kinematics(), from, q, path);
-  static const char* kNames[] = {"safe", "approach", "press", "lift", "retreat", "place"};
-  if (!r.ok) why = r.reason() + " (" + kNames[std::clamp(r.waypoint, 0, 5)] + ")";
+  if (!r.ok) why = r.reason() + " (" + names[static_cast<std::size_t>(std::clamp(r.waypoint, 0, static_cast<int>(names.size()) - 1))] + ")";
   return r.ok;
 }
 
@@ -725,7 +768,7 @@ State CellController::doPick() {
   int attempt = 0;
   for (; attempt <= cfg_.controller.max_retries && !held; ++attempt) {
     std::string why_not;
-    if (attempt > 0 && !pickReachable(contact, attempt, why_not)) {
+    if (attempt > 0 && !pickReachable(c.det, contact, attempt, why_not)) {
       spdlog::info("cell: retry {} of candidate {} skipped, out of reach: {}", attempt, current_, why_not);
       continue;
     }
@@ -750,6 +793,7 @@ State CellController::doPick() {
     return State::Check;
   }
   held_offset_ = attempt > 1 ? retryOffset(contact, attempt - 1) : Eigen::Vector3d::Zero();
+  held_attempt_ = attempt - 1;
   if (attempt == 1) ++stats_.first_attempt_success;
   else ++stats_.picks_with_retry;
   c.status = Candidate::Picked;
@@ -758,7 +802,14 @@ State CellController::doPick() {
 
 State CellController::doPlace() {
   const Candidate& c = candidates_[static_cast<std::size_t>(current_)];
-  if (!move({cfg_.controller.place_pose.pose()})) return State::Fault;
+  // Up until the part clears the rim, across, down to the place (checked with the pick).
+  std::string why;
+  const std::vector<Pose> way = placePath(c.det, approach_.T_B_T, held_attempt_, why);
+  if (way.empty()) {
+    stats_.fault = "no way to the place clear of the walls: " + why;
+    return State::Fault;
+  }
+  if (!move(way)) return State::Fault;
   setVacuum(false);
   waitVacuum(false, cfg_.gripper.vacuum_confirm_ms);
   ++stats_.picked;

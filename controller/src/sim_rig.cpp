@@ -37,13 +37,21 @@ void SimRig::start(uint64_t seed) {
   const Pose T_E_T = cfg_.frames.T_E_T.pose() * Eigen::Translation3d(e[0], e[1], e[2]);
   const sim::GripperGeometry g{cfg_.gripper.rod_radius_m, cfg_.gripper.rod_length_m};
   robot_->setVacuumFn([this, T_E_T, g](bool on, const Pose& T_B_E) {
-    if (!on) return false;  // released: the part (if any) is placed
+    if (!on) {  // released: the part (if any) is placed
+      std::lock_guard<std::mutex> lock(mutex_);
+      held_.reset();
+      return false;
+    }
     std::vector<int> nudged;
     const auto out = cell_->grasp(T_B_E * T_E_T, g, grasp_rng_, &nudged);
     std::lock_guard<std::mutex> lock(mutex_);
     if (out.result == sim::GraspResult::Ok) {
       ++counters_.grasps_ok;
       counters_.nudged += nudged.size();
+      {
+        std::lock_guard<std::mutex> world_lock(cell_->mutex());
+        held_ = sim::holdPart(cell_->world(), out.object, T_B_E * T_E_T);
+      }
       return true;
     }
     ++counters_.grasps_failed;
@@ -63,6 +71,19 @@ void SimRig::start(uint64_t seed) {
       spdlog::debug("sim: grasp refused: {} (distance {:.1f} mm)", sim::toString(out.result), out.distance_m * 1e3);
     }
     return false;
+  });
+  // The arm's whole path, each cycle: the rod and a held part against the walls (the walls
+  // never move, so the world is read without its lock).
+  robot_->setMotionFn([this, T_E_T, g](const Pose& T_B_E) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const bool hit = sim::transitHitsWall(cell_->world(), T_B_E * T_E_T, g, held_ ? &*held_ : nullptr);
+    if (hit && !in_wall_) {
+      ++counters_.transit_collisions;
+      const Eigen::Vector3d p = (T_B_E * T_E_T).translation();
+      spdlog::warn("sim: the {} hit a bin wall on the way (cup at {:.3f} {:.3f} {:.3f})", held_ ? "held part or the rod" : "rod",
+                   p.x(), p.y(), p.z());
+    }
+    in_wall_ = hit;
   });
   auto flange = [this](int64_t t) { return robot_->flangeAt(t); };
   scanner_ = std::make_unique<MockScanner>(*cell_, cfg_.scanner, flange, *clock_, seed ^ 0x5CA11ull);
@@ -89,6 +110,7 @@ void SimRig::report(nlohmann::json& j) {
   }
   j["objects_total"] = objects_total_;
   j["wall_collisions"] = rc.wall_collisions;
+  j["transit_collisions"] = rc.transit_collisions;
   j["object_collisions"] = rc.object_collisions;
   j["bin_empty"] = remaining == 0;
   j["remaining_objects"] = remaining;

@@ -48,6 +48,32 @@ bool rodHitsWall(const World& world, const Pose& T_B_T, const GripperGeometry& g
   });
 }
 
+HeldPart holdPart(const World& world, int index, const Pose& T_B_T) {
+  HeldPart h;
+  h.object = index;
+  const SimObject& o = world.objects()[static_cast<std::size_t>(index)];
+  const Pose T_T_O = T_B_T.inverse() * o.T_B_O;
+  for (const Eigen::Vector3d& p : o.surfaceSamples(0.008)) h.samples_T.push_back(T_T_O * p);
+  h.centre_T = T_T_O * Eigen::Vector3d::Zero();
+  for (const Eigen::Vector3d& p : h.samples_T) h.radius = std::max(h.radius, (p - h.centre_T).norm());
+  return h;
+}
+
+bool transitHitsWall(const World& world, const Pose& T_B_T, const GripperGeometry& g, const HeldPart* held) {
+  if (rodHitsWall(world, T_B_T, g)) return true;
+  if (!held) return false;
+  const Eigen::Vector3d c = T_B_T * held->centre_T;
+  bool near = false;
+  for (const Box& w : world.walls()) near = near || boxDistance(w, c) < held->radius;
+  if (!near) return false;
+  for (const Eigen::Vector3d& p : held->samples_T) {
+    const Eigen::Vector3d q = T_B_T * p;
+    for (const Box& w : world.walls())
+      if (boxDistance(w, q) < 0) return true;
+  }
+  return false;
+}
+
 GraspOutcome evaluateGrasp(const World& world, const Pose& T_B_T, const GripperGeometry& g,
                            const SimConfig& cfg) {
   GraspOutcome out;

@@ -283,6 +283,7 @@ void SimRobotController::run(uint64_t max_cycles) {
         const int64_t t = clock_.nowNs() + (vclock_ ? period_ns : 0);
         history_.push_back({t, flange});
         if (history_.size() > 200000) history_.erase(history_.begin(), history_.begin() + 100000);
+        if (motion_fn_) motion_fn_(flange);
       } else if (advancing) {
         // The arm follows the commanded pose with a speed limit per cycle.
         const double max_mm = cfg_.max_axis_speed_mps * 1e3 * cfg_.cycle_ms * 1e-3;
@@ -295,6 +296,7 @@ void SimRobotController::run(uint64_t max_cycles) {
         const int64_t t = clock_.nowNs() + (vclock_ ? period_ns : 0);
         history_.push_back({t, poseFromKuka({actual_[0], actual_[1], actual_[2], actual_[3], actual_[4], actual_[5]})});
         if (history_.size() > 200000) history_.erase(history_.begin(), history_.begin() + 100000);
+        if (motion_fn_) motion_fn_(history_.back().T_B_E);
       }
     }
     if (consecutive_late >= cfg_.timeout_packets) {

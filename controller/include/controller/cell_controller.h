@@ -138,9 +138,13 @@ class CellController {
   std::array<Pose, 3> pickPoses(const Pose& contact, int attempt) const;
   /// Offset of the contact point for retry `attempt` (>= 1) of the current candidate.
   Eigen::Vector3d retryOffset(const Pose& contact, int attempt) const;
-  /// Can the arm go from where it is through a pick at `contact` (attempt `attempt`), lift
-  /// and place? The reason when not.
-  bool pickReachable(const Pose& contact, int attempt, std::string& why) const;
+  /// Can the arm go from where it is through a pick of `det` at `contact` (attempt
+  /// `attempt`), lift and place, the part clear of the walls on the way? The reason when not.
+  bool pickReachable(const perception::Detection& det, const Pose& contact, int attempt, std::string& why) const;
+  /// Flange targets from the retreat above a pick at `contact` to the place: up until the held
+  /// part clears the rim, over the place if the place is lower, the place. Empty (the reason
+  /// in `why`) when no height up to the workspace's top clears the walls.
+  std::vector<Pose> placePath(const perception::Detection& det, const Pose& contact, int attempt, std::string& why) const;
   /// One pick attempt: approach, press, vacuum, lift. Held? False in `ok` on a failed motion.
   bool pickAttempt(const Pose& contact, int attempt, bool& ok);
   rsi::Joints currentJoints(Pose& flange) const;
@@ -186,9 +190,11 @@ class CellController {
   int current_ = -1;
   std::vector<Eigen::Vector3d> retry_grid_;  ///< correction grid of the current candidate
   Eigen::Vector3d held_offset_ = Eigen::Vector3d::Zero();  ///< the correction the pick held with
+  int held_attempt_ = 0;  ///< the attempt (0 first) that held
   perception::ScanGeometry scan_geo_;
   bool have_scan_geo_ = false;
   Approach approach_;
+  std::vector<Pose> place_path_;  ///< the current pick's way to the place (placePath)
   int scans_without_pick_ = 0;
   bool complementary_ = false;  ///< the next sweep is the complementary one
   bool last_sweep_complementary_ = false;

@@ -50,6 +50,9 @@ struct ControllerConfig {
   double stall_timeout_s = 3.0;
   std::string journal = "/var/lib/bincell/journal.jsonl";
   PoseConfig place_pose{{0.65, 0.42, 0.45}, {0, 0, 180}};  ///< flange pose T_B_E where parts are released
+  /// On the way from the bin to the place, the held part and the rod keep this from the walls:
+  /// the arm lifts until the part's lowest point is this far above the rim before it crosses.
+  double transit_clearance_m = 0.02;
   std::string control_socket = "/run/bincell/control.sock";  ///< Unix socket path ("" = none)
   template <class V>
   void visit(V& v) {
@@ -69,6 +72,7 @@ struct ControllerConfig {
     v("stall_timeout_s", stall_timeout_s, 0.1, 600.0);
     v("journal", journal);
     v("place_pose", place_pose);
+    v("transit_clearance_m", transit_clearance_m, 0.0, 0.5);
     v("control_socket", control_socket);
   }
 };

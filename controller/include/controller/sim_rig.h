@@ -3,6 +3,7 @@
 // and camera, the simulated robot controller talking RSI to the real endpoint over UDP
 // loopback, its vacuum output driving the simulated grasp, and the clock (real or lockstep).
 #include <memory>
+#include <optional>
 
 #include "controller/cell_config.h"
 #include "controller/cell_rig.h"
@@ -10,6 +11,7 @@
 #include "controller/devices.h"
 #include "drivers/mock/mock_sensors.h"
 #include "kuka_rsi/sim_robot.h"
+#include "drivers/sim/grasp.h"
 
 namespace cell {
 
@@ -18,6 +20,7 @@ struct SimRigCounters {
   uint64_t grasps_failed = 0;
   uint64_t wall_collisions = 0;   ///< grasps refused because the rod hit a wall
   uint64_t object_collisions = 0;
+  uint64_t transit_collisions = 0;  ///< times the rod or a held part went into a wall on the way
   uint64_t nudged = 0;
 };
 
@@ -52,6 +55,8 @@ class SimRig : public CellRig {
   std::unique_ptr<MockCamera> camera_;
   mutable std::mutex mutex_;
   SimRigCounters counters_;
+  std::optional<sim::HeldPart> held_;  ///< the part on the cup (guarded by mutex_)
+  bool in_wall_ = false;
   Rng grasp_rng_{1};
   int objects_total_ = 0;
 };

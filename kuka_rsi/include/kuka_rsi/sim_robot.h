@@ -47,6 +47,9 @@ class SimRobotController {
   /// vacuum(on, T_B_E) is called when the vacuum output changes; it returns the vacuum
   /// sensor state (a part is held). The cell wires it to the simulated grasp.
   using VacuumFn = std::function<bool(bool on, const Pose& T_B_E)>;
+  /// Called with the arm's actual flange pose (T_B_E) each cycle it moves (simulated cells
+  /// watch the arm's whole path with it: the tool and a held part against the walls).
+  using MotionFn = std::function<void(const Pose& T_B_E)>;
 
   /// `virtual_clock`: non-null for lockstep (advanced one period per cycle). Throws
   /// std::runtime_error when, in axis mode, the home pose has no IK solution.
@@ -54,6 +57,7 @@ class SimRobotController {
   ~SimRobotController();
 
   void setVacuumFn(VacuumFn f) { vacuum_fn_ = std::move(f); }
+  void setMotionFn(MotionFn f) { motion_fn_ = std::move(f); }
   void setRecordLatency(bool on) { record_ = on; }
   /// Start sending; `max_cycles` > 0 ends the run by itself after that many cycles.
   void start(uint64_t max_cycles = 0);
@@ -87,6 +91,7 @@ class SimRobotController {
   ManualClock* vclock_;
   const Clock& clock_;
   VacuumFn vacuum_fn_;
+  MotionFn motion_fn_;
   bool record_ = false;
   std::vector<std::string> replay_;
   std::thread thread_;

@@ -36,6 +36,20 @@ GraspOutcome evaluateGrasp(const World& world, const Pose& T_B_T, const GripperG
 /// collision counters of the simulated cell).
 bool rodHitsWall(const World& world, const Pose& T_B_T, const GripperGeometry& g);
 
+/// A part held by the cup: its surface samples in the tool frame T (taken at the grasp).
+struct HeldPart {
+  int object = -1;
+  std::vector<Eigen::Vector3d> samples_T;
+  Eigen::Vector3d centre_T{0, 0, 0};  ///< the samples' bounding sphere
+  double radius = 0;
+};
+/// The held part of object `index` grasped with the cup at T_B_T (samples about 8 mm apart).
+HeldPart holdPart(const World& world, int index, const Pose& T_B_T);
+
+/// True when, with the cup at T_B_T, the rod or the held part (may be null) is inside a bin
+/// wall: the whole path of the arm is checked with it in the simulated cell.
+bool transitHitsWall(const World& world, const Pose& T_B_T, const GripperGeometry& g, const HeldPart* held);
+
 /// Lift object `index` out of the world. Objects that touched it settle again, and each is
 /// nudged (moved a few millimetres) with cfg.nudge_probability. Returns the indices moved.
 std::vector<int> liftObject(World& world, int index, const SimConfig& cfg, Rng& rng);

@@ -1,0 +1,39 @@
+#pragma once
+// The way between the bin and the place: the rod, and the part the cup holds, against the bin's
+// walls (slabs of their thickness up to the rim, seen from both sides). The held part is a
+// capsule in the tool frame, from the detection that was picked: a lying cylinder along its
+// axis, a standing object's top face down to the bin floor (its length below is not seen).
+#include <string>
+#include <vector>
+
+#include "common/config_types.h"
+#include "common/geometry.h"
+#include "controller/controller_config.h"
+#include "perception/pipeline.h"
+
+namespace cell {
+
+/// A capsule in the tool frame T (cup at the origin, z into the part).
+struct HeldPart {
+  Eigen::Vector3d a_T{0, 0, 0}, b_T{0, 0, 0};
+  double radius = 0;
+};
+
+/// The part `d` picked with the cup at `T_B_T` (frame B), grown by `margin_m`; a cylinder's
+/// length is taken 20 % longer than measured (its ends may be hidden).
+HeldPart heldPart(const perception::Detection& d, const Pose& T_B_T, const BinGeometry& bin, double margin_m);
+
+/// Distance from the rod (and the held part, may be null) to the nearest wall, negative inside
+/// one; the rod's radius and the gripper clearance are taken off.
+double wallClearance(const Pose& T_B_T, const BinGeometry& bin, const GripperConfig& g, const HeldPart* held);
+
+/// The lowest point (B z) of the held part with the cup at T_B_T.
+double lowestPoint(const Pose& T_B_T, const HeldPart& held);
+
+/// The tool path from `from` through `to` (straight lines, orientation slerped), sampled every
+/// `step_m` (and at least every 2 deg of turn): the first sample that comes closer to a wall
+/// than 0, or -1 when all are clear. `why` names where.
+int firstWallHit(const Pose& from, const std::vector<Pose>& to, const BinGeometry& bin, const GripperConfig& g,
+                 const HeldPart* held, double step_m, std::string* why = nullptr);
+
+}  // namespace cell

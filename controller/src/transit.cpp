@@ -1,0 +1,107 @@
+#include "controller/transit.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace cell {
+namespace {
+
+// The four walls as boxes in the bin frame: centre and half sizes.
+struct Slab {
+  Eigen::Vector3d c, half;
+};
+
+std::array<Slab, 4> slabs(const BinGeometry& bin) {
+  const double hx = bin.inner_size_m[0] / 2, hy = bin.inner_size_m[1] / 2, t = bin.wall_thickness_m;
+  const double hz = bin.wall_height_m / 2;
+  return {Slab{{hx + t / 2, 0, hz}, {t / 2, hy + t, hz}}, Slab{{-hx - t / 2, 0, hz}, {t / 2, hy + t, hz}},
+          Slab{{0, hy + t / 2, hz}, {hx + t, t / 2, hz}}, Slab{{0, -hy - t / 2, hz}, {hx + t, t / 2, hz}}};
+}
+
+double slabDistance(const Slab& s, const Eigen::Vector3d& p) {
+  const Eigen::Vector3d q = (p - s.c).cwiseAbs() - s.half;
+  return q.cwiseMax(0.0).norm() + std::min(q.maxCoeff(), 0.0);
+}
+
+// The smallest distance from the segment a..b (bin frame) to the walls, sampled every 4 mm.
+double segmentClearance(const std::array<Slab, 4>& w, const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  const int n = std::max(1, static_cast<int>(std::ceil((b - a).norm() / 0.004)));
+  double best = 1e9;
+  for (int i = 0; i <= n; ++i) {
+    const Eigen::Vector3d p = a + (b - a) * (static_cast<double>(i) / n);
+    for (const Slab& s : w) best = std::min(best, slabDistance(s, p));
+  }
+  return best;
+}
+
+}  // namespace
+
+HeldPart heldPart(const perception::Detection& d, const Pose& T_B_T, const BinGeometry& bin, double margin_m) {
+  HeldPart h;
+  const Pose T_T_B = T_B_T.inverse();
+  Eigen::Vector3d a_B, b_B;
+  if (d.kind == perception::DetectionKind::TopFace) {
+    // The face on top, the object below it down to the floor.
+    const Eigen::Vector3d up = d.axis.z() >= 0 ? d.axis.normalized() : Eigen::Vector3d(-d.axis.normalized());
+    const double floor_z = bin.T_B_bin.pose().translation().z();
+    const double below = std::max(0.0, (d.centroid.z() - floor_z) / std::max(0.2, up.z()));
+    a_B = d.centroid;
+    b_B = d.centroid - below * up;
+  } else {
+    const Eigen::Vector3d centre = d.centroid - d.radius_m * d.approach_normal.normalized();
+    const double half = 0.6 * std::max(d.length_m, 2 * d.radius_m);
+    a_B = centre - half * d.axis.normalized();
+    b_B = centre + half * d.axis.normalized();
+  }
+  h.a_T = T_T_B * a_B;
+  h.b_T = T_T_B * b_B;
+  h.radius = d.radius_m + margin_m;
+  return h;
+}
+
+double wallClearance(const Pose& T_B_T, const BinGeometry& bin, const GripperConfig& g, const HeldPart* held) {
+  const auto w = slabs(bin);
+  const Pose T_bin_T = bin.T_B_bin.pose().inverse() * T_B_T;
+  const Eigen::Vector3d tip = T_bin_T.translation();
+  const Eigen::Vector3d back = -T_bin_T.linear().col(2);
+  double c = segmentClearance(w, tip, tip + g.rod_length_m * back) - g.rod_radius_m - g.clearance_m;
+  if (held) c = std::min(c, segmentClearance(w, T_bin_T * held->a_T, T_bin_T * held->b_T) - held->radius);
+  return c;
+}
+
+double lowestPoint(const Pose& T_B_T, const HeldPart& held) {
+  return std::min((T_B_T * held.a_T).z(), (T_B_T * held.b_T).z()) - held.radius;
+}
+
+int firstWallHit(const Pose& from, const std::vector<Pose>& to, const BinGeometry& bin, const GripperConfig& g,
+                 const HeldPart* held, double step_m, std::string* why) {
+  int k = 0;
+  Pose a = from;
+  for (std::size_t i = 0; i < to.size(); ++i) {
+    const Pose& b = to[i];
+    const Eigen::Quaterniond qa(a.linear()), qb(b.linear());
+    const double turn = qa.angularDistance(qb);
+    const int n = std::max({1, static_cast<int>(std::ceil((b.translation() - a.translation()).norm() / step_m)),
+                            static_cast<int>(std::ceil(rad2deg(turn) / 2.0))});
+    for (int s = i == 0 ? 0 : 1; s <= n; ++s, ++k) {
+      const double u = static_cast<double>(s) / n;
+      Pose p = Pose::Identity();
+      p.translation() = a.translation() + u * (b.translation() - a.translation());
+      p.linear() = qa.slerp(u, qb).toRotationMatrix();
+      if (wallClearance(p, bin, g, held) < 0) {
+        if (why) {
+          const Eigen::Vector3d t = p.translation();
+          char buf[160];
+          std::snprintf(buf, sizeof buf, "the %s would touch a bin wall on the way to waypoint %zu (cup at %.3f %.3f %.3f)",
+                        held ? "held part or the rod" : "rod", i + 1, t.x(), t.y(), t.z());
+          *why = buf;
+        }
+        return k;
+      }
+    }
+    a = b;
+  }
+  return -1;
+}
+
+}  // namespace cell
