@@ -63,7 +63,9 @@ void FakeRobot::cycle() {
   if (queue_.size() > kQueue) queue_.pop_front();
 }
 
-uint64_t FakeRobot::sendMotion(const std::vector<Pose>& targets, double max_speed_mps) {
+uint64_t FakeRobot::sendMotion(const std::vector<Pose>& targets, double max_speed_mps,
+                              const std::vector<rsi::SegmentOptions>& options) {
+  options_log_.push_back(options);
   refusal_.clear();
   if (!state_.link_up || !state_.ready) refusal_ = "no RSI session";
   else if (state_.ramping || stop_cycles_ >= 0) refusal_ = "the arm is still decelerating";

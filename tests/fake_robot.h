@@ -25,7 +25,8 @@ class FakeRobot final : public Robot, public Clock {
 
   // Robot
   RobotState state() const override { return state_; }
-  uint64_t sendMotion(const std::vector<Pose>& targets, double max_speed_mps = 0) override;
+  uint64_t sendMotion(const std::vector<Pose>& targets, double max_speed_mps = 0,
+                      const std::vector<rsi::SegmentOptions>& options = {}) override;
   std::string lastRefusal() const override { return refusal_; }
   void hold() override;
   void requestStop() override;
@@ -54,6 +55,8 @@ class FakeRobot final : public Robot, public Clock {
   const std::vector<std::vector<Pose>>& motions() const { return motions_log_; }
   /// The speed cap each motion was sent with (0: none).
   const std::vector<double>& speedCaps() const { return speed_caps_; }
+  /// The options each motion was sent with (empty: none).
+  const std::vector<std::vector<rsi::SegmentOptions>>& optionsLog() const { return options_log_; }
 
  private:
   void cycle();
@@ -79,6 +82,7 @@ class FakeRobot final : public Robot, public Clock {
   std::vector<StampedPose> history_;
   std::vector<std::vector<Pose>> motions_log_;
   std::vector<double> speed_caps_;
+  std::vector<std::vector<rsi::SegmentOptions>> options_log_;
   Counters n_;
   uint64_t next_id_ = 1;
 };

@@ -102,6 +102,9 @@ TEST_CASE("Standing bottles and cans are carried over the rim: no part or rod to
   CHECK(r.stats.picked >= 4);
   CHECK(r.rig.transit_collisions == 0);
   CHECK(r.rig.wall_collisions == 0);
+  // The ways in and out went through their vias (the simulated arm followed the blended paths
+  // the endpoint built, and the world watched every cycle of them).
+  CHECK(r.stats.blended_motions >= r.stats.picked);
 }
 
 TEST_CASE("The motion floor is below every run of the simulated robot, which keeps the limits") {

@@ -185,7 +185,9 @@ TEST_CASE("In-process: the scanner dropping mid-sweep ends the sweep with its re
   Cell c(testConfig({"sim.scanner_faults.disconnect_after=150", "sim.scanner_faults.reconnect_after_ms=200"}));
   CHECK(c.run() == State::Done);
   CHECK(c.remaining() == 0);
-  CHECK(c.ctl->stats().scan_failures == 1);
+  // The broken sweep, and at most one start while the scanner was still reconnecting.
+  CHECK(c.ctl->stats().scan_failures >= 1);
+  CHECK(c.ctl->stats().scan_failures <= 2);
   CHECK(c.ctl->stats().rescans >= 1);
   CHECK(c.scanner->counters().profiles > 0);
 }

@@ -385,7 +385,7 @@ TEST_CASE("A tag that is not an XML name is refused at start - naming its key") 
   }
 }
 
-TEST_CASE("The motion floor: the fastest rest-to-rest profile, never slower than the quintic, exact where it has a closed form") {
+TEST_CASE("The motion floor: the fastest rest-to-rest profile, faster than the quintic, exact where it has a closed form") {
   Rng rng(2212);
   for (int trial = 0; trial < 3000; ++trial) {
     MotionLimits l;
@@ -396,7 +396,10 @@ TEST_CASE("The motion floor: the fastest rest-to-rest profile, never slower than
     const double T = Trajectory::fastestDuration(L, 0.0, l);
     INFO(L << " m, v " << l.max_velocity_mps << ", a " << l.max_acceleration_mps2 << ", j " << l.max_jerk_mps3);
     CHECK(T > 0);
-    CHECK(T <= Trajectory::segmentDuration(L, 0.0, l) + 1e-9);  // the quintic is one profile within the limits
+    // The quintic 10t^3 - 15t^4 + 6t^5 is one profile within the limits: never faster.
+    const double quintic = std::max({1.875 * L / l.max_velocity_mps, std::sqrt(5.7735026919 * L / l.max_acceleration_mps2),
+                                     std::cbrt(60.0 * L / l.max_jerk_mps3)});
+    CHECK(T <= quintic + 1e-9);
     // Lower bounds each limit alone sets: cruising at v, the bang-bang profile at a, and at j.
     CHECK(T >= L / l.max_velocity_mps - 1e-9);
     CHECK(T >= 2 * std::sqrt(L / l.max_acceleration_mps2) - 1e-9);
@@ -411,4 +414,80 @@ TEST_CASE("The motion floor: the fastest rest-to-rest profile, never slower than
   // Rotation counts too: a pure turn takes its angular profile.
   MotionLimits l;
   CHECK(Trajectory::fastestDuration(0.0, M_PI / 2, l) > 0);
+}
+
+TEST_CASE("Trajectories over generated waypoints: within the limits at every cycle, exact at stops, rounded only at vias") {
+  Rng rng(2027);
+  int blended = 0;
+  for (int trial = 0; trial < 400; ++trial) {
+    MotionLimits l;
+    l.max_velocity_mps = rng.uniform(0.1, 1.0);
+    l.max_acceleration_mps2 = rng.uniform(0.5, 8.0);
+    l.max_jerk_mps3 = rng.uniform(5.0, 80.0);
+    l.max_angular_velocity_dps = rng.uniform(30, 150);
+    l.max_angular_acceleration_dps2 = rng.uniform(100, 800);
+    l.max_angular_jerk_dps3 = rng.uniform(1000, 8000);
+    const int n = 1 + static_cast<int>(rng.uniform(0, 5.99));
+    auto randomPose = [&] {
+      return poseFromXyzAbc({rng.uniform(0.3, 1.0), rng.uniform(-0.4, 0.4), rng.uniform(0.2, 1.0)},
+                            {rng.uniform(-30, 30), rng.uniform(-20, 20), 180 + rng.uniform(-20, 20)});
+    };
+    const Pose start = randomPose();
+    std::vector<Pose> targets;
+    std::vector<SegmentOptions> opts(static_cast<std::size_t>(n));
+    for (int i = 0; i < n; ++i) {
+      targets.push_back(rng.uniform(0, 1) < 0.1 && i > 0 ? targets.back() : randomPose());  // now and then a repeat
+      opts[static_cast<std::size_t>(i)].via = i + 1 < n && rng.uniform(0, 1) < 0.6;
+      if (rng.uniform(0, 1) < 0.3) opts[static_cast<std::size_t>(i)].cap_mps = rng.uniform(0.05, 1.0);
+    }
+    Trajectory t, stops;
+    REQUIRE(t.build(start, targets.data(), n, l, 1, opts.data()));
+    std::vector<SegmentOptions> no_via = opts;
+    for (auto& o : no_via) o.via = false;
+    REQUIRE(stops.build(start, targets.data(), n, l, 2, no_via.data()));
+    INFO("trial " << trial << ", " << n << " targets");
+    // Stopping at each: no faster than the sum of each segment's fastest rest-to-rest duration,
+    // and that sum exactly where the segments only translate (a turn and a translation share
+    // one profile: the tighter of each limit counts).
+    double floor = 0;
+    bool turns = false;
+    Pose prev = start;
+    for (int i = 0; i < n; ++i) {
+      const double ang = Eigen::AngleAxisd(prev.linear().transpose() * targets[static_cast<std::size_t>(i)].linear()).angle();
+      turns = turns || ang > 1e-9;
+      floor += Trajectory::fastestDuration((targets[static_cast<std::size_t>(i)].translation() - prev.translation()).norm(), ang, l,
+                                           opts[static_cast<std::size_t>(i)].cap_mps);
+      prev = targets[static_cast<std::size_t>(i)];
+    }
+    CHECK(stops.duration() >= floor - 1e-9);
+    if (!turns) CHECK(stops.duration() == Approx(floor).margin(1e-3 * n));
+    CHECK(t.duration() <= stops.duration() + 1e-9);
+    CHECK(t.blendedSeconds() >= 0);
+    blended += t.blendedSeconds() > 0 ? 1 : 0;
+    // Sampled at the 4 ms cycle: velocity, acceleration and jerk within the limits (a
+    // difference quotient over a cycle is an average of the continuous value).
+    const double dt = 0.004;
+    Eigen::Vector3d p0 = t.sample(0).translation(), v0(0, 0, 0), a0(0, 0, 0);
+    Eigen::Vector3d lo = start.translation(), hi = start.translation();
+    for (const Pose& p : targets) lo = lo.cwiseMin(p.translation()), hi = hi.cwiseMax(p.translation());
+    double worst_v = 0, worst_a = 0, worst_j = 0;
+    for (int k = 1; k * dt <= t.duration() + 3 * dt; ++k) {
+      const Eigen::Vector3d p = t.sample(k * dt).translation();
+      const Eigen::Vector3d v = (p - p0) / dt, a = (v - v0) / dt, j = (a - a0) / dt;
+      worst_v = std::max(worst_v, v.norm() / l.max_velocity_mps);
+      worst_a = std::max(worst_a, a.norm() / l.max_acceleration_mps2);
+      if (k >= 3) worst_j = std::max(worst_j, j.norm() / l.max_jerk_mps3);
+      // Inside the waypoints' box (each corner stays in its triangle).
+      CHECK(((p - lo).minCoeff() >= -1e-9 && (hi - p).minCoeff() >= -1e-9));
+      p0 = p, v0 = v, a0 = a;
+    }
+    CHECK(worst_v <= 1.03);
+    CHECK(worst_a <= 1.03);
+    CHECK(worst_j <= 1.05);
+    // Ends exactly at the last target; a stop waypoint is reached exactly (at rest).
+    CHECK((t.sample(t.duration()).translation() - targets.back().translation()).norm() < 1e-9);
+    CHECK(Eigen::AngleAxisd(t.sample(t.duration()).linear().transpose() * targets.back().linear()).angle() < 1e-9);
+    CHECK((t.endPose().translation() - targets.back().translation()).norm() < 1e-12);
+  }
+  CHECK(blended > 100);  // the vias did shorten many of them
 }

@@ -90,7 +90,8 @@ int toolMain(int argc, char** argv) {
     perception_ms.insert(perception_ms.end(), st.perception_ms_between_picks.begin(), st.perception_ms_between_picks.end());
     per_run.push_back({{"seed", seed}, {"objects", rig.objectsTotal()}, {"picked", st.picked}, {"remaining", remaining},
                        {"attempts", st.pick_attempts}, {"rescans", st.rescans}, {"wall_collisions", rc.wall_collisions},
-                       {"transit_collisions", rc.transit_collisions}, {"final_state", toString(s)}, {"fault", st.fault}, {"sim_s", run_s},
+                       {"transit_collisions", rc.transit_collisions},
+                       {"blended_motions", st.blended_motions}, {"blends_refused", st.blends_refused}, {"final_state", toString(s)}, {"fault", st.fault}, {"sim_s", run_s},
                        {"cycle_efficiency", run_s > 0 ? st.time.floor_s / run_s : 0.0}, {"left", left}});
     std::fprintf(stderr, "bench-cell: run %d/%d seed %llu: picked %llu, %d left, %s\n", r + 1, runs,
                  static_cast<unsigned long long>(seed), static_cast<unsigned long long>(st.picked), remaining, toString(s));

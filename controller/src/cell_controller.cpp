@@ -2,6 +2,7 @@
 #include "controller/transit.h"
 
 #include "controller/reachability.h"
+#include "kuka_rsi/rsi_cycle.h"
 
 #include <spdlog/spdlog.h>
 
@@ -68,6 +69,7 @@ CellController::CellController(const CellConfig& cfg, CellDevices dev, Journal& 
       camera_model_(cfg.camera.intrinsics.k) {
   T_E_T_ = cfg.frames.T_E_T.pose();
   T_T_E_ = T_E_T_.inverse();
+  traj_limits_ = rsi::trajectoryLimits(cfg.rsi);
 }
 
 void CellController::transition(State to, const std::string& why) {
@@ -268,36 +270,84 @@ class ProgressWatch {
 };
 }  // namespace
 
-bool CellController::move(const std::vector<Pose>& targets) {
+bool CellController::move(const std::vector<Pose>& targets, const std::vector<bool>& via, const HeldPart* held) {
   // No axis faster than its own limit: a segment's speed is capped where its path needs it
-  // (near a singularity a small Cartesian step is a large turn of A4 or A6). The trajectory
-  // stops at every waypoint anyway, so segments with different caps go as motions of their own.
+  // (near a singularity a small Cartesian step is a large turn of A4 or A6).
   Pose start;
   const rsi::Joints q = currentJoints(start);
   std::vector<double> caps;
   axisSpeedCap(dev_.robot->kinematics(), start, q, targets, cfg_.rsi.kinematics.max_speed_dps, 0.02, &caps);
   const double vmax = cfg_.rsi.limits.max_velocity_mps;
-  auto capOf = [&](std::size_t i) { return caps[i] < vmax ? caps[i] : 0.0; };
-  std::size_t split = 1;
-  while (split < targets.size() && capOf(split) == capOf(0)) ++split;
-  if (split < targets.size()) {
-    return moveCapped({targets.begin(), targets.begin() + static_cast<long>(split)}, capOf(0)) &&
-           move({targets.begin() + static_cast<long>(split), targets.end()});
+  std::vector<rsi::SegmentOptions> opts(targets.size());
+  bool any_via = false;
+  for (std::size_t i = 0; i < targets.size(); ++i) {
+    opts[i].cap_mps = caps[i] < vmax ? caps[i] : 0.0;
+    opts[i].via = i + 1 < targets.size() && i < via.size() && via[i];
+    any_via = any_via || opts[i].via;
   }
-  return moveCapped(targets, capOf(0));
+  if (any_via && !blendClear(start, targets, opts, held)) {
+    for (auto& o : opts) o.via = false;
+    ++stats_.blends_refused;
+  } else if (any_via) {
+    ++stats_.blended_motions;
+  }
+  return sendAndWait(start, targets, opts);
 }
 
-bool CellController::moveCapped(const std::vector<Pose>& targets, double cap) {
-  Pose from = dev_.robot->state().commanded;
-  const uint64_t id = dev_.robot->sendMotion(targets, cap);
+bool CellController::blendClear(const Pose& start, const std::vector<Pose>& targets, const std::vector<rsi::SegmentOptions>& opts,
+                                const HeldPart* held) const {
+  // The path the robot will follow, built here as the endpoint builds it: it must keep the
+  // rod and the held part as far from the walls as the straight path does (or clear), and stay
+  // in the arm's reach.
+  rsi::Trajectory blended, straight;
+  std::vector<rsi::SegmentOptions> stops = opts;
+  for (auto& o : stops) o.via = false;
+  const int n = static_cast<int>(targets.size());
+  if (!blended.build(start, targets.data(), n, traj_limits_, 1, opts.data()) ||
+      !straight.build(start, targets.data(), n, traj_limits_, 2, stops.data()))
+    return false;
+  auto minClearance = [&](const rsi::Trajectory& t, std::vector<Pose>* poses) {
+    double c = 1e9;
+    for (double ts = 0;; ts += 0.01) {
+      const Pose P = t.sample(std::min(ts, t.duration()));
+      c = std::min(c, wallClearance(P * T_E_T_, cfg_.bin, cfg_.gripper, held));
+      if (poses) poses->push_back(P);
+      if (ts >= t.duration()) break;
+    }
+    return c;
+  };
+  std::vector<Pose> path;
+  const double cs = minClearance(straight, nullptr), cb = minClearance(blended, &path);
+  if (cb < std::min(0.0, cs) - 1e-4) {
+    spdlog::debug("cell: a blended path would come {:.1f} mm into a wall; stopping at its waypoints", -cb * 1e3);
+    return false;
+  }
+  Pose from;
+  const rsi::Joints q = currentJoints(from);
+  const ReachCheck r = checkReach(dev_.robot->kinematics(), from, q, path);
+  if (!r.ok) spdlog::debug("cell: a blended path leaves the arm's reach ({}); stopping at its waypoints", r.reason());
+  return r.ok;
+}
+
+bool CellController::sendAndWait(const Pose& start, const std::vector<Pose>& targets, const std::vector<rsi::SegmentOptions>& opts) {
+  const uint64_t id = dev_.robot->sendMotion(targets, 0.0, opts);
   if (id == 0) {
     stats_.fault = "the robot refused the motion: " + dev_.robot->lastRefusal();
     return false;
   }
-  // The floor: the same path at the fastest the limits allow, rest to rest at each waypoint.
-  for (const Pose& t : targets) {
-    const double angle = Eigen::AngleAxisd(from.linear().transpose() * t.linear()).angle();
-    stats_.time.floor_s += rsi::Trajectory::fastestDuration((t.translation() - from.translation()).norm(), angle, cfg_.rsi.limits, cap);
+  // The floor: the same path at the fastest the limits allow, rest to rest between the
+  // waypoints it stops at (a run through vias as one straight stretch of the same length).
+  Pose from = start;
+  double length = 0, angle = 0, cap = 0;
+  for (std::size_t i = 0; i < targets.size(); ++i) {
+    const Pose& t = targets[i];
+    length += (t.translation() - from.translation()).norm();
+    angle += Eigen::AngleAxisd(from.linear().transpose() * t.linear()).angle();
+    cap = std::max(cap, opts[i].cap_mps > 0 ? opts[i].cap_mps : cfg_.rsi.limits.max_velocity_mps);  // the run's fastest
+    if (!opts[i].via) {
+      stats_.time.floor_s += rsi::Trajectory::fastestDuration(length, angle, cfg_.rsi.limits, cap);
+      length = angle = cap = 0;
+    }
     from = t;
   }
   return waitMotion(id);
@@ -364,11 +414,11 @@ bool CellController::waitMotion(uint64_t id) {
   }
 }
 
-bool CellController::moveTool(const std::vector<Pose>& tool_targets) {
+bool CellController::moveTool(const std::vector<Pose>& tool_targets, const std::vector<bool>& via) {
   std::vector<Pose> flange;
   flange.reserve(tool_targets.size());
   for (const auto& t : tool_targets) flange.push_back(t * T_T_E_);
-  return move(flange);
+  return move(flange, via);
 }
 
 bool CellController::waitVacuum(bool expect, int ms) {
@@ -482,8 +532,8 @@ State CellController::doScan() {
 }
 
 State CellController::acquireScan(const ScanSweep& sweep) {
-  // The quintic's peak speed is 1.875x its mean: cap it so that the mean is the scan speed.
-  const SweepPlanned plan{sweep.end, 1.875 * cfg_.scan.speed_mps, sweep.duration_s};
+  // The sweep cruises at the scan speed (the profile spacing the perception expects).
+  const SweepPlanned plan{sweep.end, cfg_.scan.speed_mps, sweep.duration_s};
   const SweepLimits lim{cfg_.scanner.rate_hz, cfg_.scanner.timeout_ms, static_cast<double>(cfg_.controller.motion_timeout_s)};
   stats_.time.floor_s += rsi::Trajectory::fastestDuration((sweep.end.translation() - sweep.start.translation()).norm(), 0.0,
                                                           cfg_.rsi.limits, cfg_.scan.speed_mps);
@@ -494,7 +544,11 @@ State CellController::acquireScan(const ScanSweep& sweep) {
     case SweepEnd::NoScanner:
       ++stats_.scan_failures;
       stats_.fault = rec.reason;
-      return stats_.scan_failures > 3 ? State::Fault : State::Scan;
+      if (stats_.scan_failures > 3) return State::Fault;
+      // A scanner that is reconnecting gets a moment (0.5, 1, 2 s) before the next try.
+      spdlog::warn("cell: {}; trying again in {:.1f} s", rec.reason, 0.25 * static_cast<double>(1u << stats_.scan_failures));
+      wait_.sleepMs(250.0 * static_cast<double>(1u << stats_.scan_failures));
+      return State::Scan;
     default: stats_.fault = rec.reason; return State::Fault;
   }
   if (rec.end == SweepEnd::ScannerFailed) spdlog::warn("cell: {}", rec.reason);
@@ -740,13 +794,25 @@ bool CellController::pickAttempt(const Pose& contact, int attempt, bool& ok) {
     }
   } retry{*this, attempt > 0, wait_.nowNs()};
   if (attempt > 0) in_retry_ = true;
-  ok = moveTool({safe, above, press});
+  // Down through the safe pose without stopping; through the approach pose too when the
+  // descent goes on in the same line (the last stretch to the press is straight either way).
+  const bool straight_down = inLine(safe, above, press);
+  ok = moveTool({safe, above, press}, {true, straight_down});
   if (!ok) return false;
   setVacuum(true);
   const bool held = waitVacuum(true, cfg_.gripper.vacuum_confirm_ms);
-  if (!held) setVacuum(false);
-  ok = moveTool({above, safe});
-  return held && ok;
+  if (held) return true;  // the way out to the place is the Place state's, in one motion
+  setVacuum(false);
+  ok = moveTool({above, safe}, {straight_down});
+  return false;
+}
+
+bool CellController::inLine(const Pose& a, const Pose& b, const Pose& c) {
+  const Eigen::Vector3d u = b.translation() - a.translation(), v = c.translation() - b.translation();
+  if (u.norm() < 1e-6 || v.norm() < 1e-6) return true;
+  const bool same_turn = Eigen::AngleAxisd(a.linear().transpose() * b.linear()).angle() < 1e-6 &&
+                         Eigen::AngleAxisd(b.linear().transpose() * c.linear()).angle() < 1e-6;
+  return same_turn && u.normalized().dot(v.normalized()) > std::cos(deg2rad(1.0));
 }
 
 State CellController::doPick() {
@@ -802,14 +868,24 @@ State CellController::doPick() {
 
 State CellController::doPlace() {
   const Candidate& c = candidates_[static_cast<std::size_t>(current_)];
-  // Up until the part clears the rim, across, down to the place (checked with the pick).
+  // From the press: back out along the approach, up until the part clears the rim, across,
+  // down to the place (checked with the pick), in one motion that stops only at the place.
   std::string why;
   const std::vector<Pose> way = placePath(c.det, approach_.T_B_T, held_attempt_, why);
   if (way.empty()) {
     stats_.fault = "no way to the place clear of the walls: " + why;
     return State::Fault;
   }
-  if (!move(way)) return State::Fault;
+  const auto [safe, above, press] = pickPoses(approach_.T_B_T, held_attempt_);
+  std::vector<Pose> out = {above * T_T_E_, safe * T_T_E_};
+  std::vector<bool> via = {inLine(press, above, safe), true};  // the lift from the press stays straight
+  for (const Pose& w : way) {
+    out.push_back(w);
+    via.push_back(true);
+  }
+  via.back() = false;
+  const HeldPart held = heldPart(c.det, press, cfg_.bin, cfg_.gripper.clearance_m);
+  if (!move(out, via, &held)) return State::Fault;
   setVacuum(false);
   waitVacuum(false, cfg_.gripper.vacuum_confirm_ms);
   ++stats_.picked;

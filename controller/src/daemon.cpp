@@ -122,6 +122,8 @@ nlohmann::json runSummary(const CellStats& st, const std::string& final_state, C
                             {"disturbances_detected", st.disturbances_detected},
                             {"skipped_unreachable", st.skipped_unreachable},
                             {"skipped_kinematics", st.skipped_kinematics},
+                            {"blended_motions", st.blended_motions},
+                            {"blends_refused", st.blends_refused},
                             {"journal_write_errors", st.journal_write_errors},
                             {"final_state", final_state},
                             {"telemetry", {{"sent", telemetry_sent}, {"dropped", telemetry_dropped}}},

@@ -40,8 +40,11 @@ RobotState RsiRobot::state() const {
   return s;
 }
 
-uint64_t RsiRobot::sendMotion(const std::vector<Pose>& targets, double max_speed_mps) {
-  return ep_.sendTrajectory(targets.data(), static_cast<int>(targets.size()), max_speed_mps);
+uint64_t RsiRobot::sendMotion(const std::vector<Pose>& targets, double max_speed_mps,
+                              const std::vector<rsi::SegmentOptions>& options) {
+  // Options that do not match the targets one to one are a caller's slip: stop at each.
+  const bool use = options.size() == targets.size();
+  return ep_.sendTrajectory(targets.data(), static_cast<int>(targets.size()), max_speed_mps, use ? options.data() : nullptr);
 }
 
 std::string RsiRobot::lastRefusal() const { return ep_.lastRefusal(); }

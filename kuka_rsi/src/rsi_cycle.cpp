@@ -139,6 +139,11 @@ MotionLimits RsiCycle::trajectoryLimits(double max_velocity_mps) const {
   return l;
 }
 
+MotionLimits trajectoryLimits(const RsiConfig& cfg, double max_velocity_mps) {
+  const Kinematics kin(cfg.kinematics);
+  return RsiCycle(cfg, kin).trajectoryLimits(max_velocity_mps);
+}
+
 void RsiCycle::newSession(CycleState& s) noexcept {
   const CycleCounters n = s.n;
   s = CycleState{};

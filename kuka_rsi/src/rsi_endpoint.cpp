@@ -113,7 +113,7 @@ void RsiEndpoint::stop() {
   fd_ = -1;
 }
 
-uint64_t RsiEndpoint::sendTrajectory(const Pose* targets, int n, double max_velocity_mps) {
+uint64_t RsiEndpoint::sendTrajectory(const Pose* targets, int n, double max_velocity_mps, const SegmentOptions* options) {
   const EndpointState s = state_.load();
   refusal_.clear();
   if (!s.link_up) refusal_ = "link down";
@@ -131,7 +131,7 @@ uint64_t RsiEndpoint::sendTrajectory(const Pose* targets, int n, double max_velo
   }
   const uint64_t id = next_id_.fetch_add(1);
   const MotionLimits limits = rsi_.trajectoryLimits(max_velocity_mps);
-  if (!t->build(from, targets, n, limits, id)) {
+  if (!t->build(from, targets, n, limits, id, options)) {
     refusal_ = "trajectory could not be built";
     return 0;
   }
@@ -144,7 +144,7 @@ uint64_t RsiEndpoint::sendTrajectory(const Pose* targets, int n, double max_velo
     const double f = axisSlowdown(cfg_, rate);
     if (f < 1.0) {
       const MotionLimits slow = slowedBy(limits, f);
-      if (!t->build(from, targets, n, slow, id) || !axisPathReachable(kin_, *t, s.joints_commanded, refusal_)) return 0;
+      if (!t->build(from, targets, n, slow, id, options) || !axisPathReachable(kin_, *t, s.joints_commanded, refusal_)) return 0;
     }
   }
   mailbox_.publish(slot);

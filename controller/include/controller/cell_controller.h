@@ -21,6 +21,8 @@
 
 namespace cell {
 
+struct HeldPart;
+
 enum class State { Init, WaitRobot, Scan, Segment, Fit, Check, Pick, Place, DisturbanceCheck, Done, Paused, Fault };
 const char* toString(State s);
 /// The transition table: is `from -> to` allowed?
@@ -59,6 +61,8 @@ struct CellStats {
   uint64_t disturbances_detected = 0;
   uint64_t skipped_unreachable = 0;  ///< no collision-free approach
   uint64_t skipped_kinematics = 0;   ///< approach, pick, lift or place out of the arm's reach
+  uint64_t blends_refused = 0;       ///< motions sent stopping at each waypoint because a blend would not clear
+  uint64_t blended_motions = 0;      ///< motions sent through via waypoints without stopping
   uint64_t transitions = 0;
   uint64_t journal_write_errors = 0;  ///< journal writes that failed (the robot held until written)
   bool bin_empty_seen = false;     ///< a fresh scan found no region
@@ -131,8 +135,14 @@ class CellController {
   State acquireScan(const ScanSweep& sweep);
   /// Send a motion through flange targets and wait until the arm has followed it. False with
   /// stats_.fault set when refused, failed, stopped, lost, stalled or timed out.
-  bool move(const std::vector<Pose>& flange_targets);
-  bool moveTool(const std::vector<Pose>& tool_targets);
+  /// `via[i]`: pass through target i without stopping, where the blended path keeps the
+  /// rod (and `held`, the part on the cup) as clear of the walls as the straight one and stays
+  /// in reach (else it stops at each).
+  bool move(const std::vector<Pose>& flange_targets, const std::vector<bool>& via = {}, const HeldPart* held = nullptr);
+  bool moveTool(const std::vector<Pose>& tool_targets, const std::vector<bool>& via = {});
+  bool blendClear(const Pose& start, const std::vector<Pose>& targets, const std::vector<rsi::SegmentOptions>& opts,
+                  const HeldPart* held) const;
+  bool sendAndWait(const Pose& start, const std::vector<Pose>& targets, const std::vector<rsi::SegmentOptions>& opts);
   bool waitMotion(uint64_t id);
   /// Tool poses of one pick attempt at `contact`: safe, above, press.
   std::array<Pose, 3> pickPoses(const Pose& contact, int attempt) const;
@@ -148,12 +158,12 @@ class CellController {
   /// One pick attempt: approach, press, vacuum, lift. Held? False in `ok` on a failed motion.
   bool pickAttempt(const Pose& contact, int attempt, bool& ok);
   rsi::Joints currentJoints(Pose& flange) const;
+  /// b lies on the straight line a -> c (within a degree) with no turn: a via there is no corner.
+  static bool inLine(const Pose& a, const Pose& b, const Pose& c);
   bool grabView(Image& out);
   bool waitVacuum(bool expect, int ms);
   void setVacuum(bool on);
   State dispatch(State s);
-  /// One motion through `targets`, its peak speed capped at `cap` m/s (0: the limits').
-  bool moveCapped(const std::vector<Pose>& targets, double cap);
   /// Write a journal line; on a write error hold the robot and retry until it is written or
   /// a stop is requested (the record stays in memory meanwhile).
   void journalPick(const std::string& line, bool success);
@@ -171,6 +181,7 @@ class CellController {
   CellWait wait_;
   CameraModel camera_model_;
   Pose T_E_T_, T_T_E_;
+  MotionLimits traj_limits_;  ///< what the endpoint builds trajectories with
   std::atomic<State> state_{State::Init};
   State paused_from_ = State::Init;
   bool vacuum_on_ = false;  ///< the valve as last commanded

@@ -9,6 +9,7 @@
 
 #include "common/geometry.h"
 #include "kuka_rsi/kinematics.h"
+#include "kuka_rsi/trajectory.h"
 
 namespace cell {
 
@@ -50,8 +51,10 @@ class Robot {
   virtual ~Robot() = default;
   virtual RobotState state() const = 0;
   /// A motion from the commanded pose through the flange targets (T_B_E). Its id, or 0 when
-  /// refused: lastRefusal() says why. `max_speed_mps` > 0 caps the peak speed.
-  virtual uint64_t sendMotion(const std::vector<Pose>& targets, double max_speed_mps = 0) = 0;
+  /// refused: lastRefusal() says why. `max_speed_mps` > 0 caps the peak speed; `options`
+  /// (empty, or one per target) caps single segments and marks targets passed through.
+  virtual uint64_t sendMotion(const std::vector<Pose>& targets, double max_speed_mps = 0,
+                              const std::vector<rsi::SegmentOptions>& options = {}) = 0;
   virtual std::string lastRefusal() const = 0;
   /// Decelerate to rest within the limits; the motion in progress ends as failed.
   virtual void hold() = 0;
@@ -69,7 +72,8 @@ class RsiRobot final : public Robot {
  public:
   explicit RsiRobot(rsi::RsiEndpoint& ep) : ep_(ep) {}
   RobotState state() const override;
-  uint64_t sendMotion(const std::vector<Pose>& targets, double max_speed_mps = 0) override;
+  uint64_t sendMotion(const std::vector<Pose>& targets, double max_speed_mps = 0,
+                      const std::vector<rsi::SegmentOptions>& options = {}) override;
   std::string lastRefusal() const override;
   void hold() override;
   void requestStop() override;

@@ -206,6 +206,10 @@ class RsiCycle {
 bool axisPathReachable(const Kinematics& kin, const Trajectory& t, const Joints& from, std::string& why,
                        double* max_rate_dps = nullptr);
 
+/// The limits an endpoint with `cfg` builds trajectories with (RsiCycle::trajectoryLimits):
+/// the controller plans and checks the same path the robot will follow.
+MotionLimits trajectoryLimits(const RsiConfig& cfg, double max_velocity_mps = 0);
+
 /// The same motion slower by `f` (0 < f <= 1): every velocity times f, acceleration f^2, jerk
 /// f^3, so a trajectory built with them takes exactly 1/f as long along the same path.
 MotionLimits slowedBy(const MotionLimits& l, double f);

@@ -149,7 +149,8 @@ class RsiEndpoint {
   /// pose on the path without a continuous IK solution); lastRefusal() says which. Nothing is
   /// clamped silently. The peak speeds are lowered so that no cycle's step reaches the step
   /// limit; `max_velocity_mps` > 0 lowers the peak speed further for this trajectory.
-  uint64_t sendTrajectory(const Pose* targets, int n, double max_velocity_mps = 0);
+  /// `options` (n of them, may be null): per-segment speed caps and via waypoints.
+  uint64_t sendTrajectory(const Pose* targets, int n, double max_velocity_mps = 0, const SegmentOptions* options = nullptr);
   /// Stop following the trajectory and decelerate to rest within the acceleration and jerk
   /// limits (the trajectory ends as failed, HoldReason::Requested).
   void hold() { hold_request_.store(true, std::memory_order_release); }
