@@ -24,6 +24,7 @@
 #include "controller/daemon.h"
 #include "controller/reachability.h"
 #include "controller/transit.h"
+#include "controller/scan_plan.h"
 #include "drivers/mock/mock_sensors.h"
 #include "drivers/sim/sim_cell.h"
 #include "fake_robot.h"
@@ -358,6 +359,34 @@ TEST_CASE("Transit: a held part's clearance from the walls, over generated parts
     CHECK(firstWallHit(up, {up_out}, bin, g, &held, 0.005) < 0);
   }
   CHECK(crossings_found == 300);  // every part at its pick height is below the rim
+}
+
+TEST_CASE("A partial sweep covers the span it was asked for, on the full sweep's line, and the cell re-scans only what changed") {
+  const CellConfig cfg = testConfig({"sim.objects=20", "sim.mix=mixed"});
+  for (const bool comp : {false, true}) {
+    const ScanSweep full = planSweep(cfg.bin, cfg.scan, comp);
+    Rng rng(comp ? 5 : 6);
+    for (int i = 0; i < 100; ++i) {
+      const double y0 = rng.uniform(-0.3, 0.25), y1 = y0 + rng.uniform(0.0, 0.3);
+      const ScanSweep p = partialSweep(full, cfg.bin, y0, y1);
+      const Pose T_bin_B = cfg.bin.T_B_bin.pose().inverse();
+      const Eigen::Vector3d s = T_bin_B * p.start.translation(), e = T_bin_B * p.end.translation();
+      const double half = cfg.bin.inner_size_m[1] / 2 + cfg.scan.margin_m;
+      CHECK(s.y() == Approx(std::clamp(y0, -half, half)).margin(1e-9));
+      CHECK(e.y() == Approx(std::clamp(y1, -half, half)).margin(1e-9));
+      // The same line (x, height) and orientation as the full sweep.
+      CHECK(s.x() == Approx((T_bin_B * full.start.translation()).x()).margin(1e-9));
+      CHECK(s.z() == Approx((T_bin_B * full.start.translation()).z()).margin(1e-9));
+      CHECK(Eigen::AngleAxisd(p.start.linear().transpose() * full.start.linear()).angle() < 1e-9);
+      CHECK(p.duration_s == Approx(full.duration_s * (e.y() - s.y()) / (2 * half)).margin(1e-9));
+    }
+  }
+  // A whole run: some re-scans are partial, and the bin is still emptied and confirmed empty.
+  Cell c(cfg);
+  CHECK(c.run() == State::Done);
+  CHECK(c.remaining() == 0);
+  CHECK(c.ctl->stats().partial_scans >= 1);
+  CHECK(c.ctl->stats().bin_empty_seen);
 }
 
 TEST_CASE("In-process: a motion the robot refuses faults with the robot's reason") {

@@ -42,6 +42,63 @@ Cloud cylinderPatch(Rng& rng, const Eigen::Vector3d& c, const Eigen::Vector3d& a
 }
 }  // namespace
 
+TEST_CASE("A partial re-scan's rows replace those of its span and nothing else, in order, over generated clouds") {
+  Rng rng(77);
+  const Eigen::Vector3d dir(0, 1, 0);
+  for (int trial = 0; trial < 200; ++trial) {
+    // A base cloud with rows at increasing y (a sweep), some rows empty; a fresh one inside a span.
+    auto cloudAt = [&](const std::vector<double>& ys, int cols, int tag) {
+      OrganizedCloud c;
+      c.resize(static_cast<int>(ys.size()), cols);
+      for (std::size_t r = 0; r < ys.size(); ++r)
+        for (int k = 0; k < cols; ++k) {
+          if (rng.uniform(0, 1) < 0.2) continue;  // dropouts
+          const std::size_t i = r * static_cast<std::size_t>(cols) + static_cast<std::size_t>(k);
+          c.xyz[i] = Eigen::Vector3f(static_cast<float>(0.01 * k), static_cast<float>(ys[r] + rng.uniform(-1e-4, 1e-4)), 0.1f);
+          c.intensity[i] = static_cast<uint16_t>(tag);
+        }
+      return c;
+    };
+    std::vector<double> base_y, fresh_y;
+    for (double y = -0.23; y <= 0.23; y += rng.uniform(0.0005, 0.004)) base_y.push_back(y);
+    const double a = rng.uniform(-0.25, 0.2), b = a + rng.uniform(0.01, 0.3);
+    for (double y = a; y <= b; y += rng.uniform(0.0005, 0.004)) fresh_y.push_back(y);
+    const int cols = 4 + static_cast<int>(rng.uniform(0, 8));
+    OrganizedCloud base = cloudAt(base_y, cols, 1);
+    const OrganizedCloud fresh = cloudAt(fresh_y, cols, 2);
+    int base_outside = 0, base_inside = 0;
+    for (double y : base_y) (y >= a - 2e-4 && y <= b + 2e-4 ? base_inside : base_outside) += 1;
+    const int replaced = replaceRows(base, fresh, dir, a, b);
+    INFO("trial " << trial);
+    // Every fresh row is in; inside the span only fresh rows; outside it the old ones; in order.
+    int fresh_rows = 0, old_inside = 0;
+    double last = -1e9;
+    for (int r = 0; r < base.rows; ++r) {
+      double sum = 0;
+      int n = 0, tag = 0;
+      for (int k = 0; k < base.cols; ++k) {
+        const std::size_t i = static_cast<std::size_t>(r) * static_cast<std::size_t>(base.cols) + static_cast<std::size_t>(k);
+        if (!base.valid(i)) continue;
+        sum += base.xyz[i].y();
+        ++n;
+        tag = base.intensity[i];
+      }
+      REQUIRE(n > 0);  // empty rows are dropped
+      const double y = sum / n;
+      CHECK(y >= last);
+      last = y;
+      if (tag == 2) ++fresh_rows;
+      else if (y >= a && y <= b) ++old_inside;
+    }
+    CHECK(old_inside == 0);
+    CHECK(fresh_rows <= static_cast<int>(fresh_y.size()));
+    CHECK(fresh_rows >= static_cast<int>(fresh_y.size()) - 1);  // a row may be all dropouts
+    CHECK(replaced >= base_inside - 2);
+    CHECK(replaced <= base_inside + 2);
+    CHECK(base.rows - fresh_rows >= base_outside - 2 - static_cast<int>(base_y.size()) / 20);
+  }
+}
+
 TEST_CASE("ScanAssembler maps L points through the interpolated flange pose and T_E_L") {
   const Pose T_E_L = poseFromXyzAbc({0, 0, 0.05}, {0, 0, 0});
   std::vector<StampedPose> poses{{0, poseFromXyzAbc({0.5, 0.0, 0.8}, {0, 0, 180})},

@@ -41,7 +41,7 @@ int toolMain(int argc, char** argv) {
   const CellConfig base = loadConfigOrExit(common, "bench-cell");
 
   int emptied = 0;
-  uint64_t picked = 0, first_ok = 0, attempts = 0, wall = 0, transit = 0, object_hits = 0, rescans = 0;
+  uint64_t picked = 0, first_ok = 0, attempts = 0, wall = 0, transit = 0, object_hits = 0, rescans = 0, partial = 0;
   double sim_s = 0;
   TimeBook book;
   std::vector<double> perception_ms;
@@ -84,12 +84,14 @@ int toolMain(int argc, char** argv) {
     wall += rc.wall_collisions;
     transit += rc.transit_collisions;
     object_hits += rc.object_collisions;
-    rescans += st.rescans;
+    rescans += st.rescans - st.partial_scans;
+    partial += st.partial_scans;
     sim_s += run_s;
     book += st.time;
     perception_ms.insert(perception_ms.end(), st.perception_ms_between_picks.begin(), st.perception_ms_between_picks.end());
     per_run.push_back({{"seed", seed}, {"objects", rig.objectsTotal()}, {"picked", st.picked}, {"remaining", remaining},
-                       {"attempts", st.pick_attempts}, {"rescans", st.rescans}, {"wall_collisions", rc.wall_collisions},
+                       {"attempts", st.pick_attempts}, {"rescans", st.rescans - st.partial_scans},
+                       {"partial_rescans", st.partial_scans}, {"wall_collisions", rc.wall_collisions},
                        {"transit_collisions", rc.transit_collisions},
                        {"blended_motions", st.blended_motions}, {"blends_refused", st.blends_refused}, {"final_state", toString(s)}, {"fault", st.fault}, {"sim_s", run_s},
                        {"cycle_efficiency", run_s > 0 ? st.time.floor_s / run_s : 0.0}, {"left", left}});
@@ -107,7 +109,8 @@ int toolMain(int argc, char** argv) {
       {"wall_collisions", wall},
       {"transit_collisions", transit},
       {"object_collisions", object_hits},
-      {"rescans_per_run", runs ? static_cast<double>(rescans) / runs : 0.0},
+      {"rescans_per_run", runs ? static_cast<double>(rescans) / runs : 0.0},  // whole-bin re-scans
+      {"partial_rescans_per_run", runs ? static_cast<double>(partial) / runs : 0.0},
       {"picks_per_hour_sim", sim_s > 0 ? static_cast<double>(picked) / (sim_s / 3600.0) : 0.0},
       {"perception_ms_median_between_picks", io::median(perception_ms)},
       {"cycle_efficiency", sim_s > 0 ? book.floor_s / sim_s : 0.0},

@@ -520,15 +520,37 @@ bool CellController::goToSweepStart(const ScanSweep& sweep) {
 
 State CellController::doScan() {
   ++stats_.scans;
-  const ScanSweep sweep = planSweep(cfg_.bin, cfg_.scan, complementary_);
+  // Only what changed since the last scan (the picked objects and those the image saw move),
+  // on the same line as the scan it is merged into; the whole bin when that is most of it, when
+  // the side changes, or when there is no scan to merge into.
+  partial_ = {};
+  if (changed_.valid() && !complementary_ && !last_sweep_complementary_ && have_scan_geo_ && cloud_.rows > 0) {
+    const double half = cfg_.bin.inner_size_m[1] / 2 + cfg_.scan.margin_m;
+    const double y0 = std::max(-half, changed_.y0 - kChangeMarginM), y1 = std::min(half, changed_.y1 + kChangeMarginM);
+    if (y1 - y0 < kPartialMaxShare * 2 * half) partial_ = {y0, y1};
+  }
+  changed_ = {};
+  const ScanSweep full = planSweep(cfg_.bin, cfg_.scan, complementary_);
+  const ScanSweep sweep = partial_.valid() ? partialSweep(full, cfg_.bin, partial_.y0, partial_.y1) : full;
+  if (partial_.valid()) {
+    ++stats_.partial_scans;
+    spdlog::info("cell: re-scanning bin y {:.3f} .. {:.3f} m (what changed), the rest is unchanged", partial_.y0, partial_.y1);
+  }
   last_sweep_complementary_ = complementary_;
   if (complementary_) ++stats_.complementary_scans;
   if (!goToSweepStart(sweep)) return State::Fault;
-  scan_geo_.T_B_E_start = sweep.start;
-  scan_geo_.direction = (sweep.end.translation() - sweep.start.translation()).normalized();
+  scan_geo_.T_B_E_start = full.start;
+  scan_geo_.direction = (full.end.translation() - full.start.translation()).normalized();
   scan_geo_.T_E_L = cfg_.frames.T_E_L.pose();
   have_scan_geo_ = true;
   return acquireScan(sweep);
+}
+
+void CellController::markChanged(const perception::Detection& d) {
+  // The object's footprint across the sweep (bin y), with what it may have shadowed.
+  const Eigen::Vector3d c = cfg_.bin.T_B_bin.pose().inverse() * d.centroid;
+  const double reach = std::max(d.radius_m, 0.5 * d.length_m) + d.radius_m;
+  changed_.add(c.y() - reach, c.y() + reach);
 }
 
 State CellController::acquireScan(const ScanSweep& sweep) {
@@ -570,7 +592,16 @@ State CellController::acquireScan(const ScanSweep& sweep) {
     const Profile& p = profiles_[i];
     views.push_back({p.stamp_ns, p.x_m.data(), p.z_m.data(), p.intensity.data(), static_cast<int>(p.size())});
   }
-  perception::ScanAssembler(cfg_.frames.T_E_L.pose()).assemble(views, rec.poses, cloud_);
+  if (partial_.valid()) {
+    perception::OrganizedCloud fresh;
+    perception::ScanAssembler(cfg_.frames.T_E_L.pose()).assemble(views, rec.poses, fresh);
+    const Pose T_B_bin = cfg_.bin.T_B_bin.pose();
+    const Eigen::Vector3d dir = scan_geo_.direction;
+    const double c0 = (T_B_bin * Eigen::Vector3d(0, partial_.y0, 0)).dot(dir), c1 = (T_B_bin * Eigen::Vector3d(0, partial_.y1, 0)).dot(dir);
+    perception::replaceRows(cloud_, fresh, dir, std::min(c0, c1), std::max(c0, c1));
+  } else {
+    perception::ScanAssembler(cfg_.frames.T_E_L.pose()).assemble(views, rec.poses, cloud_);
+  }
   have_view_ = grabView(view_image_);
   if (!have_view_) spdlog::warn("cell: no view image; top faces fall back to the laser patch");
   else if (obs_.on_view) obs_.on_view(view_image_, cameraPose());
@@ -849,6 +880,7 @@ State CellController::doPick() {
   c.attempts = attempt;
   if (!held) {
     c.status = Candidate::Failed;
+    markChanged(c.det);  // pressed on, perhaps moved
     PickRecord rec;
     rec.det = &c.det;
     rec.attempts = attempt;
@@ -890,6 +922,7 @@ State CellController::doPlace() {
   waitVacuum(false, cfg_.gripper.vacuum_confirm_ms);
   ++stats_.picked;
   picked_since_scan_ = true;
+  markChanged(c.det);
   stats_.perception_ms_between_picks.push_back(perception_ms_since_pick_);
   perception_ms_since_pick_ = 0;
   PickRecord rec;
@@ -953,6 +986,7 @@ State CellController::doDisturbance() {
     if (c.status != Candidate::Pending) continue;
     if (std::find(r.touched_patches.begin(), r.touched_patches.end(), c.det.patch) != r.touched_patches.end()) {
       c.status = Candidate::Touched;
+      markChanged(c.det);
       ++touched;
     }
   }

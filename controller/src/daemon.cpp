@@ -116,6 +116,7 @@ nlohmann::json runSummary(const CellStats& st, const std::string& final_state, C
                             {"failed_picks", st.failed_picks},
                             {"first_attempt_success", st.first_attempt_success},
                             {"rescans", st.rescans},
+                            {"partial_rescans", st.partial_scans},
                             {"complementary_scans", st.complementary_scans},
                             {"scans", st.scans},
                             {"scan_failures", st.scan_failures},

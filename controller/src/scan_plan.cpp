@@ -21,4 +21,17 @@ ScanSweep planSweep(const BinGeometry& bin, const ScanConfig& scan, bool complem
   return s;
 }
 
+ScanSweep partialSweep(const ScanSweep& full, const BinGeometry& bin, double y0, double y1) {
+  const Pose T_bin_B = bin.T_B_bin.pose().inverse();
+  const double ys = (T_bin_B * full.start).translation().y(), ye = (T_bin_B * full.end).translation().y();
+  auto fraction = [&](double y) { return std::clamp((y - ys) / (ye - ys), 0.0, 1.0); };
+  double s0 = fraction(y0), s1 = fraction(y1);
+  if (s0 > s1) std::swap(s0, s1);
+  ScanSweep p;
+  p.start = interpolate(full.start, full.end, s0);
+  p.end = interpolate(full.start, full.end, s1);
+  p.duration_s = full.duration_s * (s1 - s0);
+  return p;
+}
+
 }  // namespace cell

@@ -63,6 +63,7 @@ struct CellStats {
   uint64_t skipped_kinematics = 0;   ///< approach, pick, lift or place out of the arm's reach
   uint64_t blends_refused = 0;       ///< motions sent stopping at each waypoint because a blend would not clear
   uint64_t blended_motions = 0;      ///< motions sent through via waypoints without stopping
+  uint64_t partial_scans = 0;        ///< re-scans of only the part of the bin that changed (in scans, not in rescans)
   uint64_t transitions = 0;
   uint64_t journal_write_errors = 0;  ///< journal writes that failed (the robot held until written)
   bool bin_empty_seen = false;     ///< a fresh scan found no region
@@ -205,7 +206,17 @@ class CellController {
   perception::ScanGeometry scan_geo_;
   bool have_scan_geo_ = false;
   Approach approach_;
-  std::vector<Pose> place_path_;  ///< the current pick's way to the place (placePath)
+  /// An interval of bin y (empty when y0 > y1).
+  struct Span {
+    double y0 = 1e9, y1 = -1e9;
+    bool valid() const { return y0 <= y1; }
+    void add(double a, double b) { y0 = std::min(y0, a), y1 = std::max(y1, b); }
+  };
+  Span changed_;  ///< what changed since the last scan (picked, pressed on, seen to move)
+  Span partial_;  ///< the scan in progress covers only this (valid), merged into cloud_
+  static constexpr double kChangeMarginM = 0.05;  ///< beyond a change: shadows, neighbours that settle
+  static constexpr double kPartialMaxShare = 0.7;  ///< a larger change is scanned whole
+  void markChanged(const perception::Detection& d);
   int scans_without_pick_ = 0;
   bool complementary_ = false;  ///< the next sweep is the complementary one
   bool last_sweep_complementary_ = false;

@@ -35,4 +35,8 @@ struct ScanSweep {
 /// The sweep along bin y across the whole inner width (the laser line runs along bin x).
 ScanSweep planSweep(const BinGeometry& bin, const ScanConfig& scan, bool complementary = false);
 
+/// The part of `full` over bin y from `y0` to `y1` (clipped to the full sweep): the same line,
+/// orientation and speed.
+ScanSweep partialSweep(const ScanSweep& full, const BinGeometry& bin, double y0, double y1);
+
 }  // namespace cell

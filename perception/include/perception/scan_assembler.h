@@ -37,4 +37,11 @@ class ScanAssembler {
   int64_t max_extrapolation_ns_;
 };
 
+/// A partial re-scan merged into the last full one: the rows of `base` (one per profile)
+/// whose points lie, along `dir` (the sweep's direction, frame B), between `c0` and `c1` are
+/// replaced by the rows of `fresh`, and every row is kept in order along `dir`. A row's place is
+/// the mean of its valid points; rows without any are dropped. Returns how many rows of `base`
+/// were replaced.
+int replaceRows(OrganizedCloud& base, const OrganizedCloud& fresh, const Eigen::Vector3d& dir, double c0, double c1);
+
 }  // namespace cell::perception
