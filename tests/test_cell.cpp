@@ -287,7 +287,10 @@ TEST_CASE("Camera timeouts fall back to re-scans - the bin is still emptied") {
   CHECK(r.state == State::Done);
   CHECK(r.remaining == 0);
   CHECK(r.stats.camera_failures > 0);
-  CHECK(r.stats.rescans >= r.stats.picked);
+  // Without an image every pick after the first follows a re-scan, unless nothing picked since
+  // the last look was near it.
+  CHECK(r.stats.rescans + r.stats.isolated_picks >= r.stats.picked);
+  CHECK(r.stats.rescans >= 1);
 }
 
 TEST_CASE("Scanner profile loss rejects the scan and re-scans") {

@@ -389,6 +389,35 @@ TEST_CASE("A partial sweep covers the span it was asked for, on the full sweep's
   CHECK(c.ctl->stats().bin_empty_seen);
 }
 
+TEST_CASE("Segment distance agrees with a dense sampling over generated segment pairs") {
+  Rng rng(31);
+  for (int i = 0; i < 2000; ++i) {
+    auto v = [&] { return Eigen::Vector3d(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)); };
+    const Eigen::Vector3d a0 = v(), b0 = v();
+    // Now and then degenerate (a point) or parallel.
+    const Eigen::Vector3d a1 = rng.uniform(0, 1) < 0.1 ? a0 : v();
+    const Eigen::Vector3d b1 = rng.uniform(0, 1) < 0.1 ? Eigen::Vector3d(b0 + (a1 - a0)) : v();
+    double best = 1e9;
+    for (int s = 0; s <= 200; ++s)
+      for (int t = 0; t <= 200; ++t)
+        best = std::min(best, ((a0 + (a1 - a0) * (s / 200.0)) - (b0 + (b1 - b0) * (t / 200.0))).norm());
+    const double d = segmentDistance(a0, a1, b0, b1);
+    CHECK(d <= best + 1e-9);
+    CHECK(d >= best - 0.02);  // the sampling's own step
+  }
+}
+
+TEST_CASE("In-process: the camera looks before a pick only when something picked since was near it") {
+  for (const double gap : {1.0, 0.0}) {
+    CAPTURE(gap);
+    Cell c(testConfig({"sim.objects=12", "sim.mix=mixed", "controller.disturbance_gap_m=" + std::to_string(gap)}));
+    CHECK(c.run() == State::Done);
+    CHECK(c.remaining() == 0);
+    if (gap >= 1.0) CHECK(c.ctl->stats().isolated_picks == 0);  // everything is near: always a look
+    else CHECK(c.ctl->stats().isolated_picks > 0);              // touching only: most picks go on at once
+  }
+}
+
 TEST_CASE("In-process: a motion the robot refuses faults with the robot's reason") {
   Cell c(testConfig());
   c.robot.refuseMotions("target 0 is outside the workspace box");

@@ -47,9 +47,9 @@ bool transitionAllowed(State from, State to) {
     case State::Scan: return to == State::Segment || to == State::Scan;
     case State::Segment: return to == State::Fit || to == State::Done || to == State::Scan;
     case State::Fit: return to == State::Check;
-    case State::Check: return to == State::Pick || to == State::Scan || to == State::Done;
+    case State::Check: return to == State::Pick || to == State::Scan || to == State::Done || to == State::DisturbanceCheck;
     case State::Pick: return to == State::Place || to == State::Check;
-    case State::Place: return to == State::DisturbanceCheck;
+    case State::Place: return to == State::Check;
     case State::DisturbanceCheck: return to == State::Check || to == State::Scan;
     case State::Done:
     case State::Fault:
@@ -546,6 +546,22 @@ State CellController::doScan() {
   return acquireScan(sweep);
 }
 
+bool CellController::nearChange(const perception::Detection& d, const Pose& T_B_T) const {
+  // The objects as capsules (a standing one down to the floor), and the rod on its way to this
+  // one: closer than the gap to one that was picked or pressed on, it, or what touched that
+  // one, may have moved into the way.
+  const HeldPart me = heldPart(d, Pose::Identity(), cfg_.bin, 0.0);
+  const Eigen::Vector3d tip = T_B_T.translation(), back = tip - cfg_.gripper.rod_length_m * T_B_T.linear().col(2);
+  const double rod = cfg_.gripper.rod_radius_m + cfg_.gripper.clearance_m;
+  for (const perception::Detection& o : unimaged_) {
+    const HeldPart other = heldPart(o, Pose::Identity(), cfg_.bin, 0.0);
+    const double gap = cfg_.controller.disturbance_gap_m + other.radius;
+    if (segmentDistance(me.a_T, me.b_T, other.a_T, other.b_T) - me.radius < gap) return true;
+    if (segmentDistance(tip, back, other.a_T, other.b_T) - rod < gap) return true;
+  }
+  return false;
+}
+
 void CellController::markChanged(const perception::Detection& d) {
   // The object's footprint across the sweep (bin y), with what it may have shadowed.
   const Eigen::Vector3d c = cfg_.bin.T_B_bin.pose().inverse() * d.centroid;
@@ -603,6 +619,8 @@ State CellController::acquireScan(const ScanSweep& sweep) {
     perception::ScanAssembler(cfg_.frames.T_E_L.pose()).assemble(views, rec.poses, cloud_);
   }
   have_view_ = grabView(view_image_);
+  unimaged_.clear();  // the new scan and view see every change so far
+  unimaged_picked_.clear();
   if (!have_view_) spdlog::warn("cell: no view image; top faces fall back to the laser patch");
   else if (obs_.on_view) obs_.on_view(view_image_, cameraPose());
   return State::Segment;
@@ -698,6 +716,15 @@ State CellController::doCheck() {
       }
       continue;
     }
+    if (!unimaged_.empty() && nearChange(c.det, a->T_B_T)) {
+      // Something was picked or pressed on beside it since the camera last looked: look
+      // first (it may have moved), then choose again; without a camera, scan again.
+      if (have_view_) return State::DisturbanceCheck;
+      spdlog::info("cell: no view image to check candidate {} beside the last pick; re-scanning", i);
+      ++stats_.rescans;
+      return State::Scan;
+    }
+    if (!unimaged_.empty()) ++stats_.isolated_picks;  // nothing changed near it: no look needed
     current_ = static_cast<int>(i);
     approach_ = *a;
     return State::Pick;
@@ -758,8 +785,22 @@ rsi::Joints CellController::currentJoints(Pose& flange) const {
 
 std::vector<Pose> CellController::placePath(const perception::Detection& det, const Pose& contact, int attempt,
                                            std::string& why) const {
-  const auto [safe, above, press] = pickPoses(contact, attempt);
+  const auto [safe0, above0, press] = pickPoses(contact, attempt);
   const HeldPart held = heldPart(det, press, cfg_.bin, cfg_.gripper.clearance_m);
+  // Out of the pile along the approach; straight up where that would bring the part closer to
+  // a wall than it lay (a tilted cup beside a wall); neither: the pick is not made.
+  Pose above = above0, safe = safe0;
+  const double lay = std::min(0.0, wallClearance(press, cfg_.bin, cfg_.gripper, &held)) - 1e-4;
+  if (minWallClearance(press, {above, safe}, cfg_.bin, cfg_.gripper, &held, 0.003) < lay) {
+    above = press;
+    above.translation().z() += cfg_.controller.approach_distance_m;
+    safe = above;
+    safe.translation().z() = std::max(above.translation().z(), safe0.translation().z());
+    if (minWallClearance(press, {above, safe}, cfg_.bin, cfg_.gripper, &held, 0.003) < lay) {
+      why = "the held part would touch a bin wall on its way out of the pile";
+      return {};
+    }
+  }
   const double rim_z = cfg_.bin.T_B_bin.pose().translation().z() + cfg_.bin.wall_height_m + cfg_.controller.transit_clearance_m;
   const Pose place = cfg_.controller.place_pose.pose() * T_E_T_;  // the cup at the place
   Pose lift = safe, over = place;
@@ -776,7 +817,7 @@ std::vector<Pose> CellController::placePath(const perception::Detection& det, co
     std::string hit;
     if (firstWallHit(lift, way, cfg_.bin, cfg_.gripper, &held, 0.005, &hit) < 0 &&
         wallClearance(lift, cfg_.bin, cfg_.gripper, &held) >= 0) {
-      std::vector<Pose> flange;
+      std::vector<Pose> flange = {above * T_T_E_, safe * T_T_E_};
       if (lift.translation().z() > safe.translation().z() + 1e-6) flange.push_back(lift * T_T_E_);
       for (const Pose& w : way) flange.push_back(w * T_T_E_);
       return flange;
@@ -790,21 +831,60 @@ std::vector<Pose> CellController::placePath(const perception::Detection& det, co
   return {};
 }
 
+bool CellController::overTheWall(const Pose& from, const Pose& to, std::vector<Pose>& way) const {
+  way.clear();
+  if (firstWallHit(from, {to}, cfg_.bin, cfg_.gripper, nullptr, 0.005) < 0) return true;
+  // Up until the cup is over the rim, across, down: the rod rises from the cup, so the cup is
+  // its lowest point.
+  const double rim = cfg_.bin.T_B_bin.pose().translation().z() + cfg_.bin.wall_height_m + cfg_.controller.transit_clearance_m +
+                     cfg_.gripper.rod_radius_m + cfg_.gripper.clearance_m;
+  Pose up = from, over = to;
+  up.translation().z() = std::max(from.translation().z(), rim);
+  over.translation().z() = std::max(to.translation().z(), rim);
+  const double top = cfg_.rsi.workspace_max_m[2];
+  for (int i = 0; i < 20; ++i) {
+    std::vector<Pose> w;
+    if (up.translation().z() > from.translation().z() + 1e-6) w.push_back(up);
+    if (over.translation().z() > to.translation().z() + 1e-6) w.push_back(over);
+    std::vector<Pose> all = w;
+    all.push_back(to);
+    if (firstWallHit(from, all, cfg_.bin, cfg_.gripper, nullptr, 0.005) < 0) {
+      way = w;
+      return true;
+    }
+    if ((up * T_T_E_).translation().z() + 0.03 > top) break;
+    up.translation().z() += 0.03;
+    over.translation().z() += 0.03;
+  }
+  return false;
+}
+
 bool CellController::pickReachable(const perception::Detection& det, const Pose& contact, int attempt, std::string& why) const {
   const auto [safe, above, press] = pickPoses(contact, attempt);
   const std::vector<Pose> place = placePath(det, contact, attempt, why);
   if (place.empty()) return false;
-  std::vector<Pose> path = {safe * T_T_E_, above * T_T_E_, press * T_T_E_, above * T_T_E_, safe * T_T_E_};
-  std::vector<const char*> names = {"safe", "approach", "press", "lift", "retreat"};
-  for (std::size_t i = 0; i < place.size(); ++i) {
-    path.push_back(place[i]);
-    names.push_back(i + 1 == place.size() ? "place" : "on the way to the place");
-  }
   Pose from;
   const rsi::Joints q = currentJoints(from);
+  std::vector<Pose> way;
+  if (!overTheWall(from * T_E_T_, safe, way)) {
+    why = "no way into the bin over its walls below the workspace's top";
+    return false;
+  }
+  std::vector<Pose> path;
+  std::vector<const char*> names;
+  for (const Pose& w : way) {
+    path.push_back(w * T_T_E_);
+    names.push_back("over the wall");
+  }
+  for (const Pose& w : {safe, above, press}) path.push_back(w * T_T_E_);
+  for (const char* n : {"safe", "approach", "press"}) names.push_back(n);
+  for (std::size_t i = 0; i < place.size(); ++i) {
+    path.push_back(place[i]);
+    names.push_back(i == 0 ? "lift" : i == 1 ? "retreat" : i + 1 == place.size() ? "place" : "on the way to the place");
+  }
   // The way down into the bin: the rod clear of the walls (the contact itself was checked
   // with the approach).
-  if (firstWallHit(from * T_E_T_, {safe, above}, cfg_.bin, cfg_.gripper, nullptr, 0.005, &why) >= 0) return false;
+  if (firstWallHit(safe, {above}, cfg_.bin, cfg_.gripper, nullptr, 0.005, &why) >= 0) return false;
   const ReachCheck r = checkReach(dev_.robot->kinematics(), from, q, path);
   if (!r.ok) why = r.reason() + " (" + names[static_cast<std::size_t>(std::clamp(r.waypoint, 0, static_cast<int>(names.size()) - 1))] + ")";
   return r.ok;
@@ -828,7 +908,19 @@ bool CellController::pickAttempt(const Pose& contact, int attempt, bool& ok) {
   // Down through the safe pose without stopping; through the approach pose too when the
   // descent goes on in the same line (the last stretch to the press is straight either way).
   const bool straight_down = inLine(safe, above, press);
-  ok = moveTool({safe, above, press}, {true, straight_down});
+  Pose from;
+  currentJoints(from);
+  std::vector<Pose> in;
+  if (!overTheWall(from * T_E_T_, safe, in)) {
+    stats_.fault = "no way into the bin over its walls";
+    ok = false;
+    return false;
+  }
+  std::vector<bool> via(in.size(), true);
+  for (const Pose& p : {safe, above, press}) in.push_back(p);
+  via.push_back(true);
+  via.push_back(straight_down);
+  ok = moveTool(in, via);
   if (!ok) return false;
   setVacuum(true);
   const bool held = waitVacuum(true, cfg_.gripper.vacuum_confirm_ms);
@@ -881,6 +973,7 @@ State CellController::doPick() {
   if (!held) {
     c.status = Candidate::Failed;
     markChanged(c.det);  // pressed on, perhaps moved
+    unimaged_.push_back(c.det);
     PickRecord rec;
     rec.det = &c.det;
     rec.attempts = attempt;
@@ -908,14 +1001,11 @@ State CellController::doPlace() {
     stats_.fault = "no way to the place clear of the walls: " + why;
     return State::Fault;
   }
-  const auto [safe, above, press] = pickPoses(approach_.T_B_T, held_attempt_);
-  std::vector<Pose> out = {above * T_T_E_, safe * T_T_E_};
-  std::vector<bool> via = {inLine(press, above, safe), true};  // the lift from the press stays straight
-  for (const Pose& w : way) {
-    out.push_back(w);
-    via.push_back(true);
-  }
+  const Pose press = pickPoses(approach_.T_B_T, held_attempt_)[2];
+  std::vector<bool> via(way.size(), true);
+  via[0] = inLine(press * T_T_E_, way[0], way[1]);  // the lift from the press stays straight
   via.back() = false;
+  const std::vector<Pose>& out = way;
   const HeldPart held = heldPart(c.det, press, cfg_.bin, cfg_.gripper.clearance_m);
   if (!move(out, via, &held)) return State::Fault;
   setVacuum(false);
@@ -938,7 +1028,10 @@ State CellController::doPlace() {
   rec.t_ns = wait_.nowNs();
   // The journal line is on disk before the next pick starts.
   journalPick(journalLine(rec), true);
-  return State::DisturbanceCheck;
+  unimaged_.push_back(c.det);
+  unimaged_picked_.push_back(c.det);
+  // The next pick decides whether the camera must look first (Check).
+  return State::Check;
 }
 
 void CellController::journalPick(const std::string& line, bool success) {
@@ -974,10 +1067,11 @@ State CellController::doDisturbance() {
   const perception::ImageView after{now.width, now.height, now.data.data()};
   perception::Mask mask = perception::changedPixels(before, after, cfg_.perception.disturbance);
   const Pose T_B_C = cameraPose();
-  // The picked object's own area is masked too, so occluded remnants below it are skipped.
-  const Candidate& picked = candidates_[static_cast<std::size_t>(current_)];
-  perception::markDisc(mask, camera_model_, T_B_C, picked.det.centroid,
-                       std::max(picked.det.radius_m, 0.5 * picked.det.length_m) + 0.005);
+  // The picked objects' own areas are masked too, so occluded remnants below them are skipped.
+  for (const perception::Detection& d : unimaged_picked_)
+    perception::markDisc(mask, camera_model_, T_B_C, d.centroid, std::max(d.radius_m, 0.5 * d.length_m) + 0.005);
+  unimaged_.clear();
+  unimaged_picked_.clear();
   const auto r = perception::applyDisturbance(perception_.cloud, perception_.patches, mask, camera_model_, T_B_C,
                                               cfg_.perception.disturbance);
   for (int i : r.removed_points) point_alive_[static_cast<std::size_t>(i)] = 0;

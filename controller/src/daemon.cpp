@@ -117,6 +117,7 @@ nlohmann::json runSummary(const CellStats& st, const std::string& final_state, C
                             {"first_attempt_success", st.first_attempt_success},
                             {"rescans", st.rescans},
                             {"partial_rescans", st.partial_scans},
+                            {"isolated_picks", st.isolated_picks},
                             {"complementary_scans", st.complementary_scans},
                             {"scans", st.scans},
                             {"scan_failures", st.scan_failures},

@@ -69,12 +69,38 @@ double wallClearance(const Pose& T_B_T, const BinGeometry& bin, const GripperCon
   return c;
 }
 
+double segmentDistance(const Eigen::Vector3d& a0, const Eigen::Vector3d& a1, const Eigen::Vector3d& b0, const Eigen::Vector3d& b1) {
+  // Closest points: the parameters of the infinite lines, clamped in turn to the segments.
+  const Eigen::Vector3d d1 = a1 - a0, d2 = b1 - b0, r = a0 - b0;
+  const double a = d1.squaredNorm(), e = d2.squaredNorm(), f = d2.dot(r);
+  double s = 0, t = 0;
+  if (a < 1e-18 && e < 1e-18) return r.norm();
+  if (a < 1e-18) {
+    t = std::clamp(f / e, 0.0, 1.0);
+  } else {
+    const double c = d1.dot(r);
+    if (e < 1e-18) {
+      s = std::clamp(-c / a, 0.0, 1.0);
+    } else {
+      const double b = d1.dot(d2), den = a * e - b * b;
+      s = den > 1e-18 ? std::clamp((b * f - c * e) / den, 0.0, 1.0) : 0.0;
+      t = (b * s + f) / e;
+      if (t < 0) t = 0, s = std::clamp(-c / a, 0.0, 1.0);
+      else if (t > 1) t = 1, s = std::clamp((b - c) / a, 0.0, 1.0);
+    }
+  }
+  return (a0 + s * d1 - (b0 + t * d2)).norm();
+}
+
 double lowestPoint(const Pose& T_B_T, const HeldPart& held) {
   return std::min((T_B_T * held.a_T).z(), (T_B_T * held.b_T).z()) - held.radius;
 }
 
-int firstWallHit(const Pose& from, const std::vector<Pose>& to, const BinGeometry& bin, const GripperConfig& g,
-                 const HeldPart* held, double step_m, std::string* why) {
+namespace {
+// Each pose of the tool path from `from` through `to`, sampled every step_m and 2 deg; stops
+// when `f` returns true (then the sample's index), else -1.
+template <class F>
+int walkPath(const Pose& from, const std::vector<Pose>& to, double step_m, F&& f) {
   int k = 0;
   Pose a = from;
   for (std::size_t i = 0; i < to.size(); ++i) {
@@ -88,20 +114,37 @@ int firstWallHit(const Pose& from, const std::vector<Pose>& to, const BinGeometr
       Pose p = Pose::Identity();
       p.translation() = a.translation() + u * (b.translation() - a.translation());
       p.linear() = qa.slerp(u, qb).toRotationMatrix();
-      if (wallClearance(p, bin, g, held) < 0) {
-        if (why) {
-          const Eigen::Vector3d t = p.translation();
-          char buf[160];
-          std::snprintf(buf, sizeof buf, "the %s would touch a bin wall on the way to waypoint %zu (cup at %.3f %.3f %.3f)",
-                        held ? "held part or the rod" : "rod", i + 1, t.x(), t.y(), t.z());
-          *why = buf;
-        }
-        return k;
-      }
+      if (f(p, i)) return k;
     }
     a = b;
   }
   return -1;
+}
+}  // namespace
+
+double minWallClearance(const Pose& from, const std::vector<Pose>& to, const BinGeometry& bin, const GripperConfig& g,
+                        const HeldPart* held, double step_m) {
+  double c = 1e9;
+  walkPath(from, to, step_m, [&](const Pose& p, std::size_t) {
+    c = std::min(c, wallClearance(p, bin, g, held));
+    return false;
+  });
+  return c;
+}
+
+int firstWallHit(const Pose& from, const std::vector<Pose>& to, const BinGeometry& bin, const GripperConfig& g,
+                 const HeldPart* held, double step_m, std::string* why) {
+  return walkPath(from, to, step_m, [&](const Pose& p, std::size_t i) {
+    if (wallClearance(p, bin, g, held) >= 0) return false;
+    if (why) {
+      const Eigen::Vector3d t = p.translation();
+      char buf[160];
+      std::snprintf(buf, sizeof buf, "the %s would touch a bin wall on the way to waypoint %zu (cup at %.3f %.3f %.3f)",
+                    held ? "held part or the rod" : "rod", i + 1, t.x(), t.y(), t.z());
+      *why = buf;
+    }
+    return true;
+  });
 }
 
 }  // namespace cell

@@ -63,6 +63,7 @@ struct CellStats {
   uint64_t skipped_kinematics = 0;   ///< approach, pick, lift or place out of the arm's reach
   uint64_t blends_refused = 0;       ///< motions sent stopping at each waypoint because a blend would not clear
   uint64_t blended_motions = 0;      ///< motions sent through via waypoints without stopping
+  uint64_t isolated_picks = 0;       ///< picks made without a new image: nothing picked since was near them
   uint64_t partial_scans = 0;        ///< re-scans of only the part of the bin that changed (in scans, not in rescans)
   uint64_t transitions = 0;
   uint64_t journal_write_errors = 0;  ///< journal writes that failed (the robot held until written)
@@ -217,6 +218,15 @@ class CellController {
   static constexpr double kChangeMarginM = 0.05;  ///< beyond a change: shadows, neighbours that settle
   static constexpr double kPartialMaxShare = 0.7;  ///< a larger change is scanned whole
   void markChanged(const perception::Detection& d);
+  /// Is `d`, or the rod on its way to `T_B_T`, within controller.disturbance_gap_m of something
+  /// picked or pressed on since the camera last looked?
+  bool nearChange(const perception::Detection& d, const Pose& T_B_T) const;
+  /// Tool waypoints to put between `from` and `to` (tool poses) so that the rod stays clear of
+  /// the walls: none when the straight way is clear, else up over the rim, across and down.
+  /// False when no height below the workspace's top clears.
+  bool overTheWall(const Pose& from, const Pose& to, std::vector<Pose>& way) const;
+  std::vector<perception::Detection> unimaged_;         ///< picked or pressed on since the last image
+  std::vector<perception::Detection> unimaged_picked_;  ///< ... of them, picked (masked in the diff)
   int scans_without_pick_ = 0;
   bool complementary_ = false;  ///< the next sweep is the complementary one
   bool last_sweep_complementary_ = false;

@@ -53,6 +53,9 @@ struct ControllerConfig {
   /// On the way from the bin to the place, the held part and the rod keep this from the walls:
   /// the arm lifts until the part's lowest point is this far above the rim before it crosses.
   double transit_clearance_m = 0.02;
+  /// The camera looks for disturbed objects before a pick only when the next object is closer
+  /// than this to one picked or pressed on since it last looked (their estimated hulls).
+  double disturbance_gap_m = 0.03;
   std::string control_socket = "/run/bincell/control.sock";  ///< Unix socket path ("" = none)
   template <class V>
   void visit(V& v) {
@@ -73,6 +76,7 @@ struct ControllerConfig {
     v("journal", journal);
     v("place_pose", place_pose);
     v("transit_clearance_m", transit_clearance_m, 0.0, 0.5);
+    v("disturbance_gap_m", disturbance_gap_m, 0.0, 1.0);
     v("control_socket", control_socket);
   }
 };

@@ -30,6 +30,14 @@ double wallClearance(const Pose& T_B_T, const BinGeometry& bin, const GripperCon
 /// The lowest point (B z) of the held part with the cup at T_B_T.
 double lowestPoint(const Pose& T_B_T, const HeldPart& held);
 
+/// The smallest wallClearance along the tool path from `from` through `to` (sampled as in
+/// firstWallHit).
+double minWallClearance(const Pose& from, const std::vector<Pose>& to, const BinGeometry& bin, const GripperConfig& g,
+                        const HeldPart* held, double step_m);
+
+/// The shortest distance between the segments a0..a1 and b0..b1.
+double segmentDistance(const Eigen::Vector3d& a0, const Eigen::Vector3d& a1, const Eigen::Vector3d& b0, const Eigen::Vector3d& b1);
+
 /// The tool path from `from` through `to` (straight lines, orientation slerped), sampled every
 /// `step_m` (and at least every 2 deg of turn): the first sample that comes closer to a wall
 /// than 0, or -1 when all are clear. `why` names where.
