@@ -255,6 +255,8 @@ controller:
   place_pose: {xyz_m: [0.65, 0.42, 0.45], abc_deg: [0, 0, 180]}   # flange pose where parts are released
   transit_clearance_m: 0.02  # to the place, the arm lifts until the held part (a standing one down to
                              # the floor it stood on) is this far above the rim, then crosses
+  standing_body_radius_m: 0.05  # ... a standing object taken at least this wide below its top (a
+                             # bottle is wider than its cap)
   disturbance_gap_m: 0.03    # the camera looks for moved objects before a pick only when the next object
                              # is closer than this to one picked or pressed on since it last looked
   control_socket: /run/bincell/control.sock   # cellctl status|pause|resume|stop ("" = none)

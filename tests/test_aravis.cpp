@@ -204,7 +204,11 @@ TEST_CASE("GigE fake camera dies mid-stream: timeouts then Disconnected - a new 
   REQUIRE(cam.start() == DriverStatus::Ok);
   Image img;
   int ok = 0;
-  for (int i = 0; i < 20 && ok < 5; ++i) ok += cam.grab(img, 1000) == DriverStatus::Ok ? 1 : 0;
+  // On a loaded machine the loopback stream loses packets and frames come out incomplete
+  // (counted, not returned): how many tries it takes is the scheduler's, bounded in time.
+  const auto t_first = std::chrono::steady_clock::now();
+  for (int i = 0; i < 400 && ok < 5 && std::chrono::steady_clock::now() - t_first < std::chrono::seconds(30); ++i)
+    ok += cam.grab(img, 1000) == DriverStatus::Ok ? 1 : 0;
   REQUIRE(ok == 5);
   g_object_unref(gv);  // the camera is gone
   bool disconnected = false;

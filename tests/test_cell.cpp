@@ -468,10 +468,11 @@ TEST_CASE("Control socket: status / pause / resume and stop through cellctl") {
   const std::string sock = "/tmp/bincell_ctl_" + std::to_string(::getpid()) + ".sock";
   const std::string journal = "/tmp/bincell_ctl_journal_" + std::to_string(::getpid()) + ".jsonl";
   std::remove(journal.c_str());
-  // Real time, so that the run outlasts the commands below however busy the machine is (the
-  // stop ends it).
-  const pid_t pid = spawn({kDaemon, "--config", kConfig, "--set", "sim.objects=3", "--set", "sim.lockstep=false", "--set",
-                           "controller.control_socket=" + sock, "--set", "controller.journal=" + journal});
+  // Lockstep, and a bin that takes a while: the cell's time moves only while it waits, so the
+  // run outlasts the commands below however busy the machine is (a real-time simulated robot
+  // on a loaded machine can time out the link), and the stop ends it.
+  const pid_t pid = spawn({kDaemon, "--config", kConfig, "--set", "sim.objects=20", "--set", "sim.mix=mixed", "--set",
+                           "sim.lockstep=true", "--set", "controller.control_socket=" + sock, "--set", "controller.journal=" + journal});
   const std::string ctl = std::string(BINCELL_BIN_DIR) + "/cellctl --json --socket " + sock + " ";
   auto call = [&](const std::string& c) {
     std::string out;

@@ -285,46 +285,64 @@ bool CellController::move(const std::vector<Pose>& targets, const std::vector<bo
     opts[i].via = i + 1 < targets.size() && i < via.size() && via[i];
     any_via = any_via || opts[i].via;
   }
-  if (any_via && !blendClear(start, targets, opts, held)) {
-    for (auto& o : opts) o.via = false;
-    ++stats_.blends_refused;
-  } else if (any_via) {
-    ++stats_.blended_motions;
+  if (any_via) {
+    std::vector<rsi::SegmentOptions> blended = opts;
+    if (blendClear(start, targets, blended, held)) {
+      opts = blended;
+      ++stats_.blended_motions;
+    } else {
+      for (auto& o : opts) o.via = false;
+      ++stats_.blends_refused;
+    }
   }
   return sendAndWait(start, targets, opts);
 }
 
-bool CellController::blendClear(const Pose& start, const std::vector<Pose>& targets, const std::vector<rsi::SegmentOptions>& opts,
+bool CellController::blendClear(const Pose& start, const std::vector<Pose>& targets, std::vector<rsi::SegmentOptions>& opts,
                                 const HeldPart* held) const {
-  // The path the robot will follow, built here as the endpoint builds it: it must keep the
-  // rod and the held part as far from the walls as the straight path does (or clear), and stay
-  // in the arm's reach.
-  rsi::Trajectory blended, straight;
-  std::vector<rsi::SegmentOptions> stops = opts;
-  for (auto& o : stops) o.via = false;
+  // The path the robot will follow, built here as the endpoint builds it. A corner is blended
+  // only where both of its straight segments keep the rod and the held part clear of the walls
+  // and the rounded corner does too; the whole path must stay in the arm's reach.
   const int n = static_cast<int>(targets.size());
-  if (!blended.build(start, targets.data(), n, traj_limits_, 1, opts.data()) ||
-      !straight.build(start, targets.data(), n, traj_limits_, 2, stops.data()))
-    return false;
-  auto minClearance = [&](const rsi::Trajectory& t, std::vector<Pose>* poses) {
-    double c = 1e9;
-    for (double ts = 0;; ts += 0.01) {
-      const Pose P = t.sample(std::min(ts, t.duration()));
-      c = std::min(c, wallClearance(P * T_E_T_, cfg_.bin, cfg_.gripper, held));
-      if (poses) poses->push_back(P);
-      if (ts >= t.duration()) break;
+  auto clearance = [&](const Pose& flange) { return wallClearance(flange * T_E_T_, cfg_.bin, cfg_.gripper, held); };
+  Pose from = start;
+  for (int i = 0; i < n; ++i) {
+    const bool clear = minWallClearance(from * T_E_T_, {targets[static_cast<std::size_t>(i)] * T_E_T_}, cfg_.bin, cfg_.gripper, held, 0.005) >= 0;
+    if (!clear) {
+      if (i > 0) opts[static_cast<std::size_t>(i) - 1].via = false;
+      opts[static_cast<std::size_t>(i)].via = false;
     }
-    return c;
-  };
-  std::vector<Pose> path;
-  const double cs = minClearance(straight, nullptr), cb = minClearance(blended, &path);
-  if (cb < std::min(0.0, cs) - 1e-4) {
-    spdlog::debug("cell: a blended path would come {:.1f} mm into a wall; stopping at its waypoints", -cb * 1e3);
-    return false;
+    from = targets[static_cast<std::size_t>(i)];
   }
-  Pose from;
-  const rsi::Joints q = currentJoints(from);
-  const ReachCheck r = checkReach(dev_.robot->kinematics(), from, q, path);
+  rsi::Trajectory t;
+  for (int round = 0; round < n; ++round) {
+    if (!t.build(start, targets.data(), n, traj_limits_, 1, opts.data())) return false;
+    bool changed = false;
+    for (int i = 0; i + 1 < n; ++i) {
+      if (!opts[static_cast<std::size_t>(i)].via) continue;
+      const double t0 = t.segmentStart(i + 1), t1 = t.segmentEnd(i);
+      for (double ts = t0; ts <= t1 + 1e-9; ts += 0.005) {
+        if (clearance(t.sample(ts)) < 0) {
+          spdlog::debug("cell: the blend at waypoint {} would touch a wall; stopping there", i + 1);
+          opts[static_cast<std::size_t>(i)].via = false;
+          changed = true;
+          break;
+        }
+      }
+    }
+    if (!changed) break;
+  }
+  bool any = false;
+  for (const auto& o : opts) any = any || o.via;
+  if (!any) return false;
+  std::vector<Pose> path;
+  for (double ts = 0;; ts += 0.01) {
+    path.push_back(t.sample(std::min(ts, t.duration())));
+    if (ts >= t.duration()) break;
+  }
+  Pose f;
+  const rsi::Joints q = currentJoints(f);
+  const ReachCheck r = checkReach(dev_.robot->kinematics(), f, q, path);
   if (!r.ok) spdlog::debug("cell: a blended path leaves the arm's reach ({}); stopping at its waypoints", r.reason());
   return r.ok;
 }
@@ -335,8 +353,10 @@ bool CellController::sendAndWait(const Pose& start, const std::vector<Pose>& tar
     stats_.fault = "the robot refused the motion: " + dev_.robot->lastRefusal();
     return false;
   }
-  // The floor: the same path at the fastest the limits allow, rest to rest between the
-  // waypoints it stops at (a run through vias as one straight stretch of the same length).
+  if (!waitMotion(id)) return false;
+  // The floor of a motion the arm made: the same path at the fastest the limits allow, rest to
+  // rest between the waypoints it stops at (a run through vias as one straight stretch of the
+  // same length).
   Pose from = start;
   double length = 0, angle = 0, cap = 0;
   for (std::size_t i = 0; i < targets.size(); ++i) {
@@ -350,7 +370,7 @@ bool CellController::sendAndWait(const Pose& start, const std::vector<Pose>& tar
     }
     from = t;
   }
-  return waitMotion(id);
+  return true;
 }
 
 bool CellController::waitMotion(uint64_t id) {
@@ -573,9 +593,10 @@ State CellController::acquireScan(const ScanSweep& sweep) {
   // The sweep cruises at the scan speed (the profile spacing the perception expects).
   const SweepPlanned plan{sweep.end, cfg_.scan.speed_mps, sweep.duration_s};
   const SweepLimits lim{cfg_.scanner.rate_hz, cfg_.scanner.timeout_ms, static_cast<double>(cfg_.controller.motion_timeout_s)};
-  stats_.time.floor_s += rsi::Trajectory::fastestDuration((sweep.end.translation() - sweep.start.translation()).norm(), 0.0,
-                                                          cfg_.rsi.limits, cfg_.scan.speed_mps);
   const SweepRecord rec = recordSweep(*dev_.robot, *dev_.scanner, wait_, plan, lim, stop_, profiles_);
+  if (rec.end == SweepEnd::Complete || rec.end == SweepEnd::ScannerFailed)  // the arm made the whole sweep
+    stats_.time.floor_s += rsi::Trajectory::fastestDuration((sweep.end.translation() - sweep.start.translation()).norm(), 0.0,
+                                                            cfg_.rsi.limits, cfg_.scan.speed_mps);
   switch (rec.end) {
     case SweepEnd::Complete:
     case SweepEnd::ScannerFailed: break;  // judged below: re-scanned
@@ -786,7 +807,7 @@ rsi::Joints CellController::currentJoints(Pose& flange) const {
 std::vector<Pose> CellController::placePath(const perception::Detection& det, const Pose& contact, int attempt,
                                            std::string& why) const {
   const auto [safe0, above0, press] = pickPoses(contact, attempt);
-  const HeldPart held = heldPart(det, press, cfg_.bin, cfg_.gripper.clearance_m);
+  const HeldPart held = heldPart(det, press, cfg_.bin, cfg_.gripper.clearance_m, cfg_.controller.standing_body_radius_m);
   // Out of the pile along the approach; straight up where that would bring the part closer to
   // a wall than it lay (a tilted cup beside a wall); neither: the pick is not made.
   Pose above = above0, safe = safe0;
@@ -1006,7 +1027,7 @@ State CellController::doPlace() {
   via[0] = inLine(press * T_T_E_, way[0], way[1]);  // the lift from the press stays straight
   via.back() = false;
   const std::vector<Pose>& out = way;
-  const HeldPart held = heldPart(c.det, press, cfg_.bin, cfg_.gripper.clearance_m);
+  const HeldPart held = heldPart(c.det, press, cfg_.bin, cfg_.gripper.clearance_m, cfg_.controller.standing_body_radius_m);
   if (!move(out, via, &held)) return State::Fault;
   setVacuum(false);
   waitVacuum(false, cfg_.gripper.vacuum_confirm_ms);

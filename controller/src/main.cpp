@@ -232,10 +232,11 @@ int controllerMain(int argc, char** argv) {
                                              : "bin NOT empty (" + std::to_string(remaining) + " left" +
                                                    (journal.partOnGripper() ? ", 1 perhaps on the gripper)" : ")");
     const std::string of = total >= 0 ? " of " + std::to_string(total) : std::string();
-    std::printf("cell-controller: %s; picked %llu%s objects in %llu attempts, %llu rescans, %s, %.1f s simulated, %.1f s wall; "
-                "%.0f picks/h, cycle efficiency %.2f\n",
+    std::printf("cell-controller: %s; picked %llu%s objects in %llu attempts, %llu rescans (%llu of them partial), %s, %.1f s "
+                "simulated, %.1f s wall; %.0f picks/h, cycle efficiency %.2f\n",
                 final_state == cell::State::Done ? "done" : "stopped", static_cast<unsigned long long>(st.picked), of.c_str(),
-                static_cast<unsigned long long>(st.pick_attempts), static_cast<unsigned long long>(st.rescans), bin.c_str(), sim_s,
+                static_cast<unsigned long long>(st.pick_attempts), static_cast<unsigned long long>(st.rescans),
+                static_cast<unsigned long long>(st.partial_scans), bin.c_str(), sim_s,
                 summary["wall_duration_s"].get<double>(), summary["cycle"]["picks_per_hour"].get<double>(),
                 summary["cycle"]["cycle_efficiency"].get<double>());
   } catch (const cell::cli::UsageError&) {

@@ -36,7 +36,8 @@ double segmentClearance(const std::array<Slab, 4>& w, const Eigen::Vector3d& a, 
 
 }  // namespace
 
-HeldPart heldPart(const perception::Detection& d, const Pose& T_B_T, const BinGeometry& bin, double margin_m) {
+HeldPart heldPart(const perception::Detection& d, const Pose& T_B_T, const BinGeometry& bin, double margin_m,
+                  double standing_radius_m) {
   HeldPart h;
   const Pose T_T_B = T_B_T.inverse();
   Eigen::Vector3d a_B, b_B;
@@ -55,7 +56,7 @@ HeldPart heldPart(const perception::Detection& d, const Pose& T_B_T, const BinGe
   }
   h.a_T = T_T_B * a_B;
   h.b_T = T_T_B * b_B;
-  h.radius = d.radius_m + margin_m;
+  h.radius = (d.kind == perception::DetectionKind::TopFace ? std::max(d.radius_m, standing_radius_m) : d.radius_m) + margin_m;
   return h;
 }
 

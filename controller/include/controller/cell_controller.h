@@ -142,7 +142,9 @@ class CellController {
   /// in reach (else it stops at each).
   bool move(const std::vector<Pose>& flange_targets, const std::vector<bool>& via = {}, const HeldPart* held = nullptr);
   bool moveTool(const std::vector<Pose>& tool_targets, const std::vector<bool>& via = {});
-  bool blendClear(const Pose& start, const std::vector<Pose>& targets, const std::vector<rsi::SegmentOptions>& opts,
+  /// Clears the vias in `opts` whose corner would not keep clear of the walls; false when none
+  /// is left or the blended path leaves the arm's reach.
+  bool blendClear(const Pose& start, const std::vector<Pose>& targets, std::vector<rsi::SegmentOptions>& opts,
                   const HeldPart* held) const;
   bool sendAndWait(const Pose& start, const std::vector<Pose>& targets, const std::vector<rsi::SegmentOptions>& opts);
   bool waitMotion(uint64_t id);

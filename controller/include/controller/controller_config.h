@@ -53,6 +53,9 @@ struct ControllerConfig {
   /// On the way from the bin to the place, the held part and the rod keep this from the walls:
   /// the arm lifts until the part's lowest point is this far above the rim before it crosses.
   double transit_clearance_m = 0.02;
+  /// A standing object picked by its top is taken at least this wide below it on the way out
+  /// (a bottle is wider than its cap; the scan sees only the top).
+  double standing_body_radius_m = 0.05;
   /// The camera looks for disturbed objects before a pick only when the next object is closer
   /// than this to one picked or pressed on since it last looked (their estimated hulls).
   double disturbance_gap_m = 0.03;
@@ -76,6 +79,7 @@ struct ControllerConfig {
     v("journal", journal);
     v("place_pose", place_pose);
     v("transit_clearance_m", transit_clearance_m, 0.0, 0.5);
+    v("standing_body_radius_m", standing_body_radius_m, 0.0, 0.5);
     v("disturbance_gap_m", disturbance_gap_m, 0.0, 1.0);
     v("control_socket", control_socket);
   }

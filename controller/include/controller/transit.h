@@ -20,8 +20,10 @@ struct HeldPart {
 };
 
 /// The part `d` picked with the cup at `T_B_T` (frame B), grown by `margin_m`; a cylinder's
-/// length is taken 20 % longer than measured (its ends may be hidden).
-HeldPart heldPart(const perception::Detection& d, const Pose& T_B_T, const BinGeometry& bin, double margin_m);
+/// length is taken 20 % longer than measured (its ends may be hidden); a standing object is at
+/// least `standing_radius_m` wide below its top (a bottle under its cap).
+HeldPart heldPart(const perception::Detection& d, const Pose& T_B_T, const BinGeometry& bin, double margin_m,
+                  double standing_radius_m = 0);
 
 /// Distance from the rod (and the held part, may be null) to the nearest wall, negative inside
 /// one; the rod's radius and the gripper clearance are taken off.

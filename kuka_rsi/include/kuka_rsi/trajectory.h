@@ -64,6 +64,10 @@ class Trajectory {
   Pose startPose() const;
   uint64_t id() const { return id_; }
   int segments() const { return n_; }
+  /// When segment i (0 <= i < segments()) starts and ends on the trajectory's clock (a
+  /// corner's blend runs from the next segment's start to this one's end).
+  double segmentStart(int i) const { return segs_[static_cast<std::size_t>(i)].t0; }
+  double segmentEnd(int i) const { return segs_[static_cast<std::size_t>(i)].t0 + segs_[static_cast<std::size_t>(i)].prof.duration(); }
   /// Seconds the overlaps at via waypoints take off the segments' own durations (0 when it
   /// stops at each; a trajectory is blended only where that is faster than stopping).
   double blendedSeconds() const { return blended_s_; }
