@@ -294,11 +294,22 @@ TEST_CASE("In-process: a new bin said under a paused cell is taken even when the
       Cell c(testConfig({"sim.objects=2"}));
       const uint64_t segments_before = readJournal(c.cfg.controller.journal).segments;
       std::atomic<bool> pause{false}, new_bin{false};
+      // The pause comes with the first motion (on the controller's own thread: whatever the
+      // scheduler does, the cell is mid-run when it pauses, and then waits paused for as long
+      // as the operator takes).
+      bool fired = false;  // the controller's thread only: the pause is asked for once
+      c.robot.onCycle([&](FakeRobot& r) {
+        if (!fired && r.counters().motions > 0) {
+          fired = true;
+          pause.store(true);
+        }
+      });
       std::thread op([&] {
-        // The operator: pause, wait for Paused, then say new bin and resume (or stop) in one breath.
-        for (int i = 0; i < 2000 && c.robot.counters().motions == 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(2));
-        pause.store(true);
-        for (int i = 0; i < 4000 && c.ctl->state() != State::Paused; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+        // The operator: wait for Paused (bounded only so that a broken cell fails, not hangs),
+        // then say new bin and resume (or stop) in one breath.
+        const auto t0 = std::chrono::steady_clock::now();
+        while (c.ctl->state() != State::Paused && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(120))
+          std::this_thread::sleep_for(std::chrono::milliseconds(2));
         if (disk_fails) c.journal.injectWriteFailures(3);
         new_bin.store(true);
         if (then_stop) c.stop.store(true);
@@ -359,6 +370,15 @@ TEST_CASE("Transit: a held part's clearance from the walls, over generated parts
     CHECK(firstWallHit(up, {up_out}, bin, g, &held, 0.005) < 0);
   }
   CHECK(crossings_found == 300);  // every part at its pick height is below the rim
+  // A part or a pose that is not a number is never "clear".
+  perception::Detection bad;
+  bad.radius_m = std::numeric_limits<double>::quiet_NaN();
+  bad.length_m = 1e300;
+  const HeldPart nan_part = heldPart(bad, Pose::Identity(), bin, 0.003);
+  CHECK(wallClearance(poseFromXyzAbc({0.65, 0, 0.5}, {0, 0, 180}), bin, g, &nan_part) < 0);
+  Pose nan_pose = Pose::Identity();
+  nan_pose.translation().x() = std::numeric_limits<double>::quiet_NaN();
+  CHECK(wallClearance(nan_pose, bin, g, nullptr) < 0);
 }
 
 TEST_CASE("A partial sweep covers the span it was asked for, on the full sweep's line, and the cell re-scans only what changed") {

@@ -490,4 +490,29 @@ TEST_CASE("Trajectories over generated waypoints: within the limits at every cyc
     CHECK((t.endPose().translation() - targets.back().translation()).norm() < 1e-12);
   }
   CHECK(blended > 100);  // the vias did shorten many of them
+  // Extreme but finite: a 1e300 m segment and limits at the bottom of their range build (no
+  // sampling of an endless trajectory), a via there is simply not blended; NaN is refused.
+  MotionLimits l;
+  const Pose a = Pose::Identity();
+  Pose far = a, mid = a;
+  far.translation().x() = 1e300;
+  mid.translation().x() = 1.0;
+  const Pose two[2] = {mid, far};
+  const SegmentOptions via[2] = {{0, true}, {0, false}};
+  Trajectory t;
+  // Either refused, or built with a finite duration and no blend (never a NaN clock).
+  if (t.build(a, two, 2, l, 1, via)) {
+    CHECK(std::isfinite(t.duration()));
+    CHECK(t.blendedSeconds() == 0);
+    CHECK(std::isfinite(t.sample(1.0).translation().x()));
+  } else {
+    CHECK(t.segments() == 0);
+  }
+  far.translation().x() = 1e5;  // 100 km: finite, too long to sample for blends
+  const Pose two_long[2] = {mid, far};
+  REQUIRE(t.build(a, two_long, 2, l, 3, via));
+  CHECK(t.blendedSeconds() == 0);
+  CHECK(std::isfinite(t.duration()));
+  far.translation().x() = std::numeric_limits<double>::quiet_NaN();
+  CHECK_FALSE(t.build(a, &far, 1, l, 2));
 }

@@ -576,8 +576,9 @@ bool CellController::nearChange(const perception::Detection& d, const Pose& T_B_
   for (const perception::Detection& o : unimaged_) {
     const HeldPart other = heldPart(o, Pose::Identity(), cfg_.bin, 0.0);
     const double gap = cfg_.controller.disturbance_gap_m + other.radius;
-    if (segmentDistance(me.a_T, me.b_T, other.a_T, other.b_T) - me.radius < gap) return true;
-    if (segmentDistance(tip, back, other.a_T, other.b_T) - rod < gap) return true;
+    // Written so that a distance that is not a number counts as near (the camera looks).
+    if (!(segmentDistance(me.a_T, me.b_T, other.a_T, other.b_T) - me.radius >= gap)) return true;
+    if (!(segmentDistance(tip, back, other.a_T, other.b_T) - rod >= gap)) return true;
   }
   return false;
 }
@@ -822,54 +823,44 @@ std::vector<Pose> CellController::placePath(const perception::Detection& det, co
       return {};
     }
   }
-  const double rim_z = cfg_.bin.T_B_bin.pose().translation().z() + cfg_.bin.wall_height_m + cfg_.controller.transit_clearance_m;
   const Pose place = cfg_.controller.place_pose.pose() * T_E_T_;  // the cup at the place
-  Pose lift = safe, over = place;
-  lift.translation().z() += std::max(0.0, rim_z - lowestPoint(safe, held));
-  over.translation().z() += std::max(0.0, rim_z - lowestPoint(place, held));
-  over.translation().z() = std::max(over.translation().z(), lift.translation().z());
-  lift.translation().z() = std::max(lift.translation().z(), over.translation().z());
-  // The part turns on the way across (the cup's orientation goes from the pick's to the
-  // place's): where it would still touch a wall, go higher.
-  const double top = cfg_.rsi.workspace_max_m[2];
-  for (int i = 0; i < 20; ++i) {
-    std::vector<Pose> way = {over};
-    if (over.translation().z() > place.translation().z() + 1e-6) way.push_back(place);
-    std::string hit;
-    if (firstWallHit(lift, way, cfg_.bin, cfg_.gripper, &held, 0.005, &hit) < 0 &&
-        wallClearance(lift, cfg_.bin, cfg_.gripper, &held) >= 0) {
-      std::vector<Pose> flange = {above * T_T_E_, safe * T_T_E_};
-      if (lift.translation().z() > safe.translation().z() + 1e-6) flange.push_back(lift * T_T_E_);
-      for (const Pose& w : way) flange.push_back(w * T_T_E_);
-      return flange;
-    }
-    why = hit;
-    if ((lift * T_T_E_).translation().z() + 0.03 > top) break;
-    lift.translation().z() += 0.03;
-    over.translation().z() += 0.03;
+  std::vector<Pose> way;
+  if (!overTheWall(safe, place, &held, way)) {
+    why = "the held part cannot clear the bin's walls below the workspace's top";
+    return {};
   }
-  if (why.empty()) why = "the held part cannot clear the bin's walls below the workspace's top";
-  return {};
+  std::vector<Pose> flange = {above * T_T_E_, safe * T_T_E_};
+  for (const Pose& w : way) flange.push_back(w * T_T_E_);
+  flange.push_back(place * T_T_E_);
+  return flange;
 }
 
-bool CellController::overTheWall(const Pose& from, const Pose& to, std::vector<Pose>& way) const {
+bool CellController::overTheWall(const Pose& from, const Pose& to, const HeldPart* held, std::vector<Pose>& way) const {
   way.clear();
-  if (firstWallHit(from, {to}, cfg_.bin, cfg_.gripper, nullptr, 0.005) < 0) return true;
-  // Up until the cup is over the rim, across, down: the rod rises from the cup, so the cup is
-  // its lowest point.
-  const double rim = cfg_.bin.T_B_bin.pose().translation().z() + cfg_.bin.wall_height_m + cfg_.controller.transit_clearance_m +
-                     cfg_.gripper.rod_radius_m + cfg_.gripper.clearance_m;
+  if (firstWallHit(from, {to}, cfg_.bin, cfg_.gripper, held, 0.005) < 0) return true;
+  // Up until the lowest point (the held part's, else the rod's at the cup) is over the rim,
+  // across at one height, down. The rise is straight up from where the arm is, which cannot
+  // cross a wall; from its top on the way is checked, and where the cup's turn on the way
+  // across still brings something into a wall, it goes higher.
+  const double rim = cfg_.bin.T_B_bin.pose().translation().z() + cfg_.bin.wall_height_m + cfg_.controller.transit_clearance_m;
+  auto lowest = [&](const Pose& P) {
+    return held ? lowestPoint(P, *held) : P.translation().z() - cfg_.gripper.rod_radius_m - cfg_.gripper.clearance_m;
+  };
   Pose up = from, over = to;
-  up.translation().z() = std::max(from.translation().z(), rim);
-  over.translation().z() = std::max(to.translation().z(), rim);
+  up.translation().z() += std::max(0.0, rim - lowest(from));
+  over.translation().z() += std::max(0.0, rim - lowest(to));
+  const double level = std::max(up.translation().z(), over.translation().z());
+  up.translation().z() = over.translation().z() = level;
   const double top = cfg_.rsi.workspace_max_m[2];
   for (int i = 0; i < 20; ++i) {
-    std::vector<Pose> w;
+    std::vector<Pose> w, rest;  // the waypoints; the way on from the rise's top
     if (up.translation().z() > from.translation().z() + 1e-6) w.push_back(up);
-    if (over.translation().z() > to.translation().z() + 1e-6) w.push_back(over);
-    std::vector<Pose> all = w;
-    all.push_back(to);
-    if (firstWallHit(from, all, cfg_.bin, cfg_.gripper, nullptr, 0.005) < 0) {
+    if (over.translation().z() > to.translation().z() + 1e-6) {
+      w.push_back(over);
+      rest.push_back(over);
+    }
+    rest.push_back(to);
+    if (wallClearance(up, cfg_.bin, cfg_.gripper, held) >= 0 && firstWallHit(up, rest, cfg_.bin, cfg_.gripper, held, 0.005) < 0) {
       way = w;
       return true;
     }
@@ -887,7 +878,7 @@ bool CellController::pickReachable(const perception::Detection& det, const Pose&
   Pose from;
   const rsi::Joints q = currentJoints(from);
   std::vector<Pose> way;
-  if (!overTheWall(from * T_E_T_, safe, way)) {
+  if (!overTheWall(from * T_E_T_, safe, nullptr, way)) {
     why = "no way into the bin over its walls below the workspace's top";
     return false;
   }
@@ -932,7 +923,7 @@ bool CellController::pickAttempt(const Pose& contact, int attempt, bool& ok) {
   Pose from;
   currentJoints(from);
   std::vector<Pose> in;
-  if (!overTheWall(from * T_E_T_, safe, in)) {
+  if (!overTheWall(from * T_E_T_, safe, nullptr, in)) {
     stats_.fault = "no way into the bin over its walls";
     ok = false;
     return false;

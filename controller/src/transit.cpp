@@ -25,7 +25,8 @@ double slabDistance(const Slab& s, const Eigen::Vector3d& p) {
 
 // The smallest distance from the segment a..b (bin frame) to the walls, sampled every 4 mm.
 double segmentClearance(const std::array<Slab, 4>& w, const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-  const int n = std::max(1, static_cast<int>(std::ceil((b - a).norm() / 0.004)));
+  if (!a.allFinite() || !b.allFinite()) return -1e9;  // not a number: touches (fails closed)
+  const int n = static_cast<int>(std::clamp(std::ceil((b - a).norm() / 0.004), 1.0, 10000.0));
   double best = 1e9;
   for (int i = 0; i <= n; ++i) {
     const Eigen::Vector3d p = a + (b - a) * (static_cast<double>(i) / n);
@@ -66,8 +67,11 @@ double wallClearance(const Pose& T_B_T, const BinGeometry& bin, const GripperCon
   const Eigen::Vector3d tip = T_bin_T.translation();
   const Eigen::Vector3d back = -T_bin_T.linear().col(2);
   double c = segmentClearance(w, tip, tip + g.rod_length_m * back) - g.rod_radius_m - g.clearance_m;
-  if (held) c = std::min(c, segmentClearance(w, T_bin_T * held->a_T, T_bin_T * held->b_T) - held->radius);
-  return c;
+  if (held) {
+    const double h = segmentClearance(w, T_bin_T * held->a_T, T_bin_T * held->b_T) - held->radius;
+    c = std::isfinite(h) ? std::min(c, h) : -1e9;
+  }
+  return std::isfinite(c) ? c : -1e9;  // a pose or part that is not a number touches (fails closed)
 }
 
 double segmentDistance(const Eigen::Vector3d& a0, const Eigen::Vector3d& a1, const Eigen::Vector3d& b0, const Eigen::Vector3d& b1) {
@@ -108,8 +112,10 @@ int walkPath(const Pose& from, const std::vector<Pose>& to, double step_m, F&& f
     const Pose& b = to[i];
     const Eigen::Quaterniond qa(a.linear()), qb(b.linear());
     const double turn = qa.angularDistance(qb);
-    const int n = std::max({1, static_cast<int>(std::ceil((b.translation() - a.translation()).norm() / step_m)),
-                            static_cast<int>(std::ceil(rad2deg(turn) / 2.0))});
+    // At most 10,000 samples a segment; a segment that is not a number is one sample (which
+    // then touches).
+    const double want = std::max((b.translation() - a.translation()).norm() / step_m, rad2deg(turn) / 2.0);
+    const int n = std::isfinite(want) ? static_cast<int>(std::clamp(std::ceil(want), 1.0, 10000.0)) : 1;
     for (int s = i == 0 ? 0 : 1; s <= n; ++s, ++k) {
       const double u = static_cast<double>(s) / n;
       Pose p = Pose::Identity();

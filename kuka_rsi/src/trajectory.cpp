@@ -113,10 +113,17 @@ bool Trajectory::build(const Pose& start, const Pose* targets, int n, const Moti
   for (int i = 0; i + 1 < n; ++i) any_via = any_via || (options && options[i].via);
   if (!any_via) {
     plan(limits, options, false);
-    return true;
+    if (std::isfinite(duration_)) return true;
+    n_ = 0;
+    return false;
   }
   plan(limits, options, false);
   const double stopping = duration_;
+  if (!std::isfinite(stopping)) {  // limits or lengths beyond what a double can time
+    n_ = 0;
+    return false;
+  }
+  if (!(stopping <= 600.0)) return true;  // blends are checked by sampling: not beyond ten minutes
   plan(limits, options, true);
   if (duration_ >= stopping) plan(limits, options, false);
   return true;

@@ -223,10 +223,10 @@ class CellController {
   /// Is `d`, or the rod on its way to `T_B_T`, within controller.disturbance_gap_m of something
   /// picked or pressed on since the camera last looked?
   bool nearChange(const perception::Detection& d, const Pose& T_B_T) const;
-  /// Tool waypoints to put between `from` and `to` (tool poses) so that the rod stays clear of
-  /// the walls: none when the straight way is clear, else up over the rim, across and down.
-  /// False when no height below the workspace's top clears.
-  bool overTheWall(const Pose& from, const Pose& to, std::vector<Pose>& way) const;
+  /// Tool waypoints to put between `from` and `to` (tool poses) so that the rod and the held
+  /// part (may be null) stay clear of the walls: none when the straight way is clear, else up
+  /// until over the rim, across, down. False when no height below the workspace's top clears.
+  bool overTheWall(const Pose& from, const Pose& to, const HeldPart* held, std::vector<Pose>& way) const;
   std::vector<perception::Detection> unimaged_;         ///< picked or pressed on since the last image
   std::vector<perception::Detection> unimaged_picked_;  ///< ... of them, picked (masked in the diff)
   int scans_without_pick_ = 0;
