@@ -416,9 +416,9 @@ TEST_CASE("The motion floor: the fastest rest-to-rest profile, faster than the q
   CHECK(Trajectory::fastestDuration(0.0, M_PI / 2, l) > 0);
 }
 
-TEST_CASE("Trajectories over generated waypoints: within the limits at every cycle, exact at stops, rounded only at vias") {
+TEST_CASE("Trajectories over generated waypoints: within the limits at every cycle, exact at stops, rounded only at vias, straight where asked") {
   Rng rng(2027);
-  int blended = 0;
+  int blended = 0, cut_by_straight = 0;
   for (int trial = 0; trial < 400; ++trial) {
     MotionLimits l;
     l.max_velocity_mps = rng.uniform(0.1, 1.0);
@@ -440,8 +440,50 @@ TEST_CASE("Trajectories over generated waypoints: within the limits at every cyc
       opts[static_cast<std::size_t>(i)].via = i + 1 < n && rng.uniform(0, 1) < 0.6;
       if (rng.uniform(0, 1) < 0.3) opts[static_cast<std::size_t>(i)].cap_mps = rng.uniform(0.05, 1.0);
     }
-    Trajectory t, stops;
+    // Now and then a segment whose head or tail must stay straight (a press, a lift).
+    for (int i = 0; i < n; ++i) {
+      const double L = (targets[static_cast<std::size_t>(i)].translation() -
+                        (i == 0 ? start : targets[static_cast<std::size_t>(i) - 1]).translation()).norm();
+      if (rng.uniform(0, 1) < 0.25) opts[static_cast<std::size_t>(i)].straight_tail_m = rng.uniform(0.1, 0.9) * L;
+      else if (rng.uniform(0, 1) < 0.25) opts[static_cast<std::size_t>(i)].straight_head_m = rng.uniform(0.1, 0.9) * L;
+    }
+    Trajectory t, stops, free;
     REQUIRE(t.build(start, targets.data(), n, l, 1, opts.data()));
+    // The straight parts are on their lines: the blend before a tail ends (segmentEnd(i - 1))
+    // at least the tail's length before the segment's end, the one after a head starts
+    // (segmentStart(i + 1)) at least the head's length into it, and neither end is rounded
+    // where the straight part runs up to it; every sample between is on the line.
+    {
+      std::vector<SegmentOptions> loose = opts;
+      for (auto& o : loose) o.straight_head_m = o.straight_tail_m = 0;
+      REQUIRE(free.build(start, targets.data(), n, l, 4, loose.data()));
+      for (int i = 0; i < n; ++i) {
+        const SegmentOptions& o = opts[static_cast<std::size_t>(i)];
+        if (!(o.straight_head_m > 0 || o.straight_tail_m > 0)) continue;
+        const Eigen::Vector3d p0 = (i == 0 ? start : targets[static_cast<std::size_t>(i) - 1]).translation();
+        const Eigen::Vector3d p1 = targets[static_cast<std::size_t>(i)].translation();
+        const double L = (p1 - p0).norm();
+        const double in = i > 0 ? t.segmentEnd(i - 1) : 0.0;                  // the blend before ends
+        const double out = i + 1 < n ? t.segmentStart(i + 1) : t.duration();  // the blend after starts
+        auto along = [&](double ts) { return (t.sample(ts).translation() - p0).dot((p1 - p0) / L); };
+        if (o.straight_tail_m > 0) {
+          CHECK(out >= t.segmentEnd(i) - 1e-12);
+          CHECK(L - along(in) >= o.straight_tail_m - 1e-9);
+          const double free_in = i > 0 ? free.segmentEnd(i - 1) : 0.0;
+          if ((free.sample(free_in).translation() - p1).norm() < o.straight_tail_m - 1e-6) ++cut_by_straight;
+        }
+        if (o.straight_head_m > 0) {
+          CHECK(in <= t.segmentStart(i) + 1e-12);
+          CHECK(along(out) >= o.straight_head_m - 1e-9);
+          const double free_out = i + 1 < n ? free.segmentStart(i + 1) : free.duration();
+          if ((free.sample(free_out).translation() - p0).norm() < o.straight_head_m - 1e-6) ++cut_by_straight;
+        }
+        for (double ts = in; ts <= out; ts += 0.002) {
+          const Eigen::Vector3d p = t.sample(ts).translation() - p0;
+          CHECK((p - p.dot((p1 - p0) / L) * (p1 - p0) / L).norm() < 1e-9);
+        }
+      }
+    }
     std::vector<SegmentOptions> no_via = opts;
     for (auto& o : no_via) o.via = false;
     REQUIRE(stops.build(start, targets.data(), n, l, 2, no_via.data()));
@@ -490,6 +532,7 @@ TEST_CASE("Trajectories over generated waypoints: within the limits at every cyc
     CHECK((t.endPose().translation() - targets.back().translation()).norm() < 1e-12);
   }
   CHECK(blended > 100);  // the vias did shorten many of them
+  CHECK(cut_by_straight > 20);  // and many straight parts were kept from a blend that would have rounded them
   // Extreme but finite: a 1e300 m segment and limits at the bottom of their range build (no
   // sampling of an endless trajectory), a via there is simply not blended; NaN is refused.
   MotionLimits l;

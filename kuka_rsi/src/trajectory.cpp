@@ -173,7 +173,7 @@ void Trajectory::plan(const MotionLimits& limits, const SegmentOptions* options,
     if (!via[static_cast<std::size_t>(i)]) continue;
     const Profile& a = segs_[static_cast<std::size_t>(i)].prof;
     const Profile& b = segs_[static_cast<std::size_t>(i) + 1].prof;
-    overlap[static_cast<std::size_t>(i)] = std::min({a.ta, b.ta, 0.5 * a.duration(), 0.5 * b.duration()});
+    overlap[static_cast<std::size_t>(i)] = straightOverlap(i, std::min({a.ta, b.ta, 0.5 * a.duration(), 0.5 * b.duration()}), options);
   }
   place(overlap.data());
   bool blended = false;
@@ -195,6 +195,33 @@ void Trajectory::plan(const MotionLimits& limits, const SegmentOptions* options,
     place(overlap.data());
   }
   }
+
+double Trajectory::straightOverlap(int i, double overlap, const SegmentOptions* options) const {
+  // The overlap at corner i rounds segment i after u_a(T_a - overlap) of it and segment i + 1
+  // before u_b(overlap) of it: the largest overlap (both fractions are monotone in it) that
+  // leaves segment i's head and segment i + 1's tail on their lines.
+  if (!options || overlap <= 0) return overlap;
+  const Segment& a = segs_[static_cast<std::size_t>(i)];
+  const Segment& b = segs_[static_cast<std::size_t>(i) + 1];
+  const SegmentOptions& oa = options[i];
+  const SegmentOptions& ob = options[i + 1];
+  if (oa.straight_tail_m > 0 || ob.straight_head_m > 0) return 0.0;
+  if (!(oa.straight_head_m > 0) && !(ob.straight_tail_m > 0)) return overlap;
+  const double La = (a.p1 - a.p0).norm(), Lb = (b.p1 - b.p0).norm();
+  auto keeps = [&](double ov) {
+    const bool head = !(oa.straight_head_m > 0) || a.prof.pos(a.prof.duration() - ov) * La >= oa.straight_head_m;
+    const bool tail = !(ob.straight_tail_m > 0) || (1.0 - b.prof.pos(ov)) * Lb >= ob.straight_tail_m;
+    return head && tail;
+  };
+  if (keeps(overlap)) return overlap;
+  if (!keeps(0.0)) return 0.0;
+  double lo = 0, hi = overlap;
+  for (int k = 0; k < 40; ++k) {
+    const double mid = 0.5 * (lo + hi);
+    (keeps(mid) ? lo : hi) = mid;
+  }
+  return lo;
+}
 
 void Trajectory::place(const double* overlap) {
   double t = 0, stops = 0;

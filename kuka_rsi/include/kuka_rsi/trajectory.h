@@ -7,7 +7,8 @@
 // s in [0, 1], under the tighter of the translation and the rotation limits (and the segment's
 // speed cap). A waypoint marked `via` is passed through, not stopped at: the next segment
 // starts while this one decelerates (the two displacements add), so the corner is rounded
-// and the arm does not stop. The overlap is at most half of either segment, so the path stays
+// and the arm does not stop. A segment's straight head or tail (SegmentOptions) limits the
+// overlaps at its ends to what keeps that part on its line. The overlap is at most half of either segment, so the path stays
 // in the triangle of the corner's three waypoints (a convex workspace box that holds the
 // waypoints holds the path); the acceleration and jerk of both segments of a corner are
 // lowered by its angle so that their sum stays within the limits, and the built trajectory is
@@ -27,6 +28,11 @@ namespace cell::rsi {
 struct SegmentOptions {
   double cap_mps = 0;  ///< this segment's peak speed at most this (0: the limits')
   bool via = false;    ///< pass through this target without stopping (not for the last)
+  /// This segment's first (head) and last (tail) metres stay on its straight line: a rounded
+  /// corner at either end takes only what lies beyond them (none: the corner is not rounded).
+  /// The press and the lift of a pick are straight; the corners around them may still round.
+  double straight_head_m = 0;
+  double straight_tail_m = 0;
 };
 
 /// The normalised rest-to-rest profile s(t) of one segment, 0 -> 1.
@@ -90,6 +96,8 @@ class Trajectory {
   /// Profiles, overlaps and their check for the segments already set (vias only with use_via).
   void plan(const MotionLimits& limits, const SegmentOptions* options, bool use_via);
   void place(const double* overlap);
+  /// The initial overlap at corner i cut to what keeps the straight heads and tails straight.
+  double straightOverlap(int i, double overlap, const SegmentOptions* options) const;
   /// The largest excess over the limits of the sampled sum (1 = at the limit), and when.
   double worstExcess(const MotionLimits& limits, double& at_s) const;
   std::array<Segment, kMaxSegments> segs_{};
