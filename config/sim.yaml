@@ -46,7 +46,7 @@ sim:
 scan:                        # the laser sweep over the bin
   flange_height_m: 0.85
   margin_m: 0.03
-  speed_mps: 0.3             # 0.3 mm between profiles at scanner.rate_hz 1000
+  speed_mps: 0.6             # 0.6 mm between profiles at scanner.rate_hz 1000, about the spacing along the line (a square grid)
 
 rsi:                         # the endpoint; the simulated robot talks to it over UDP loopback
   listen_address: 127.0.0.1

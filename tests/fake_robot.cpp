@@ -96,6 +96,8 @@ uint64_t FakeRobot::sendMotion(const std::vector<Pose>& targets, double max_spee
   state_.motion = MotionStatus::Moving;
   state_.failure.clear();
   motions_log_.push_back(targets);
+  starts_log_.push_back(state_.commanded);
+  legs_log_.push_back(options);
   speed_caps_.push_back(max_speed_mps);
   ++n_.motions;
   return state_.motion_id;

@@ -57,6 +57,10 @@ class FakeRobot final : public Robot, public Clock {
   const std::vector<double>& speedCaps() const { return speed_caps_; }
   /// The options each motion was sent with (empty: none).
   const std::vector<std::vector<rsi::SegmentOptions>>& optionsLog() const { return options_log_; }
+  /// Each motion of motions() with where it started (the commanded pose when it was sent)
+  /// and its options.
+  const std::vector<Pose>& startsLog() const { return starts_log_; }
+  const std::vector<std::vector<rsi::SegmentOptions>>& legsLog() const { return legs_log_; }
 
  private:
   void cycle();
@@ -83,6 +87,8 @@ class FakeRobot final : public Robot, public Clock {
   std::vector<std::vector<Pose>> motions_log_;
   std::vector<double> speed_caps_;
   std::vector<std::vector<rsi::SegmentOptions>> options_log_;
+  std::vector<Pose> starts_log_;
+  std::vector<std::vector<rsi::SegmentOptions>> legs_log_;
   Counters n_;
   uint64_t next_id_ = 1;
 };

@@ -409,6 +409,38 @@ TEST_CASE("A partial sweep covers the span it was asked for, on the full sweep's
   CHECK(c.ctl->stats().bin_empty_seen);
 }
 
+TEST_CASE("Wall crossing: over generated ways, found exactly where one end is inside the walls and the other outside, on the wall's middle") {
+  BinGeometry bin;
+  bin.T_B_bin = {{0.65, 0.05, 0.1}, {0, 0, 20}};  // turned and raised: the test works in the bin's frame
+  const Pose T = bin.T_B_bin.pose();
+  const double hx = 0.5 * (bin.inner_size_m[0] + bin.wall_thickness_m), hy = 0.5 * (bin.inner_size_m[1] + bin.wall_thickness_m);
+  Rng rng(77);
+  int found = 0;
+  for (int i = 0; i < 3000; ++i) {
+    const Eigen::Vector3d a_bin(rng.uniform(-0.6, 0.6), rng.uniform(-0.45, 0.45), rng.uniform(0, 0.8));
+    const Eigen::Vector3d b_bin(rng.uniform(-0.6, 0.6), rng.uniform(-0.45, 0.45), rng.uniform(0, 0.8));
+    auto inside = [&](const Eigen::Vector3d& p) { return std::abs(p.x()) < hx && std::abs(p.y()) < hy; };
+    Eigen::Vector3d at;
+    const bool crosses = wallCrossing(T * a_bin, T * b_bin, bin, at);
+    CHECK(crosses == (inside(a_bin) != inside(b_bin)));
+    if (!crosses) continue;
+    ++found;
+    const Eigen::Vector3d q = T.inverse() * at;
+    // On the wall's middle line (seen from above), on the way from a to b (its height too).
+    CHECK(std::min(std::abs(std::abs(q.x()) - hx), std::abs(std::abs(q.y()) - hy)) < 1e-9);
+    CHECK(std::abs(q.x()) <= hx + 1e-9);
+    CHECK(std::abs(q.y()) <= hy + 1e-9);
+    const Eigen::Vector3d ab = b_bin - a_bin;
+    const double u = (q - a_bin).dot(ab) / ab.squaredNorm();
+    CHECK(u >= -1e-9);
+    CHECK(u <= 1 + 1e-9);
+    CHECK((a_bin + u * ab - q).norm() < 1e-9);
+  }
+  CHECK(found > 500);
+  Eigen::Vector3d at;
+  CHECK_FALSE(wallCrossing(Eigen::Vector3d(std::nan(""), 0, 0), T.translation(), bin, at));
+}
+
 TEST_CASE("Segment distance agrees with a dense sampling over generated segment pairs") {
   Rng rng(31);
   for (int i = 0; i < 2000; ++i) {
@@ -436,6 +468,72 @@ TEST_CASE("In-process: the camera looks before a pick only when something picked
     if (gap >= 1.0) CHECK(c.ctl->stats().isolated_picks == 0);  // everything is near: always a look
     else CHECK(c.ctl->stats().isolated_picks > 0);              // touching only: most picks go on at once
   }
+}
+
+TEST_CASE("In-process: the cup descends onto each part along its axis and lifts off it in a straight line, turned the least from the place pose") {
+  // Every motion the cell sent, rebuilt as the endpoint builds it: the last
+  // approach_distance + press_depth before a press are on the cup's own axis, the same length
+  // after it on one line (the approach back, or straight up beside a wall); the corners around
+  // them are rounded (the arm does not stop at the approach pose).
+  const CellConfig cfg = testConfig({"sim.objects=12", "sim.mix=mixed", "sim.seed=4"});
+  Cell c(cfg);
+  REQUIRE(c.run() == State::Done);
+  const Pose T_E_T = cfg.frames.T_E_T.pose();
+  const double straight = cfg.controller.approach_distance_m + cfg.controller.press_depth_m;
+  const Eigen::Matrix3d place = (cfg.controller.place_pose.pose() * T_E_T).linear();
+  const auto& motions = c.robot.motions();
+  int presses = 0, lifts = 0, rounded = 0;
+  for (std::size_t m = 0; m < motions.size(); ++m) {
+    const std::vector<Pose>& t = motions[m];
+    std::vector<rsi::SegmentOptions> o = c.robot.legsLog()[m];
+    if (o.empty()) o.resize(t.size());  // a motion sent without options (the sweep): stops at each
+    REQUIRE(o.size() == t.size());
+    rsi::Trajectory tr;
+    REQUIRE(tr.build(c.robot.startsLog()[m], t.data(), static_cast<int>(t.size()), cfg.rsi.limits, 1, o.data()));
+    // The cup's line through `end_flange` towards `other` (the press: its own axis).
+    auto checkLine = [&](const Pose& end_flange, const Pose& other_flange, bool tail) {
+      const Pose end = end_flange * T_E_T;
+      const Eigen::Vector3d axis = (end.translation() - (other_flange * T_E_T).translation()).normalized();
+      double on_line = 0;  // the longest stretch next to the press seen on the line
+      for (double ts = 0; ts <= tr.duration() + 1e-9; ts += 0.001) {
+        const Pose p = tr.sample(tail ? tr.duration() - ts : ts) * T_E_T;
+        const Eigen::Vector3d d = p.translation() - end.translation();
+        const double along = -d.dot(axis);  // back from the press, along the cup's axis
+        if ((d + along * axis).norm() > 1e-5 || Eigen::AngleAxisd(p.linear().transpose() * end.linear()).angle() > 1e-6) {
+          INFO("motion " << m << (tail ? " press" : " lift") << ", " << t.size() << " targets, off the line by " << (d + along * axis).norm()
+                         << " m, turned " << Eigen::AngleAxisd(p.linear().transpose() * end.linear()).angle() << " rad at " << along << " m");
+          CHECK(on_line >= straight - 1e-6);
+          break;
+        }
+        on_line = std::max(on_line, along);
+      }
+      CHECK(on_line >= straight - 1e-6);
+    };
+    // A press: the last leg keeps a straight tail (or the whole descent is one line).
+    const bool press = o.back().straight_tail_m > 0;
+    if (press) {
+      ++presses;
+      CHECK(o.back().straight_tail_m == Approx(straight));
+      checkLine(t.back(), t.size() > 1 ? t[t.size() - 2] : c.robot.startsLog()[m], true);
+      // Along the cup's own axis.
+      const Pose prev = (t.size() > 1 ? t[t.size() - 2] : c.robot.startsLog()[m]) * T_E_T;
+      CHECK((t.back() * T_E_T).linear().col(2).dot((t.back() * T_E_T).translation() - prev.translation()) > 0);
+      const Pose cup = t.back() * T_E_T;
+      // Turned the least: the cup's turn from the place pose is its tilt alone.
+      const double turn = Eigen::AngleAxisd(place.transpose() * cup.linear()).angle();
+      const double tilt = std::acos(std::clamp(place.col(2).dot(cup.linear().col(2)), -1.0, 1.0));
+      CHECK(turn == Approx(tilt).margin(1e-6));
+      rounded += tr.blendedSeconds() > 0 ? 1 : 0;
+    }
+    if (o.front().straight_head_m > 0) {
+      ++lifts;
+      CHECK(o.front().straight_head_m == Approx(straight));
+      checkLine(c.robot.startsLog()[m], t.front(), false);  // backing off along the approach, or straight up
+    }
+  }
+  CHECK(presses >= static_cast<int>(c.ctl->stats().pick_attempts));  // every descent onto a part
+  CHECK(lifts >= 1);
+  CHECK(rounded >= 1);  // and the corners before them were rounded
 }
 
 TEST_CASE("In-process: a motion the robot refuses faults with the robot's reason") {

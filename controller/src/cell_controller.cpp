@@ -270,19 +270,54 @@ class ProgressWatch {
 };
 }  // namespace
 
-bool CellController::move(const std::vector<Pose>& targets, const std::vector<bool>& via, const HeldPart* held) {
-  // No axis faster than its own limit: a segment's speed is capped where its path needs it
-  // (near a singularity a small Cartesian step is a large turn of A4 or A6).
+bool CellController::move(const std::vector<Pose>& all_targets, const std::vector<rsi::SegmentOptions>& all_legs,
+                          const HeldPart* held) {
   Pose start;
   const rsi::Joints q = currentJoints(start);
+  // A waypoint where the arm already is (a safe pose that is the approach pose, a rise of
+  // nothing) is dropped: a segment of no length would hold its corners to a millisecond's
+  // blend. It stops where either of the two stopped.
+  std::vector<Pose> targets;
+  std::vector<rsi::SegmentOptions> legs;
+  for (std::size_t i = 0; i < all_targets.size(); ++i) {
+    rsi::SegmentOptions leg = i < all_legs.size() ? all_legs[i] : rsi::SegmentOptions{};
+    const Pose& prev = targets.empty() ? start : targets.back();
+    const bool same = (all_targets[i].translation() - prev.translation()).norm() < 1e-7 &&
+                      Eigen::AngleAxisd(prev.linear().transpose() * all_targets[i].linear()).angle() < 1e-7;
+    if (same && i + 1 < all_targets.size()) {
+      if (!targets.empty()) legs.back().via = legs.back().via && leg.via;
+      continue;
+    }
+    if (same && !targets.empty()) {
+      legs.back().via = false;  // the last target was where the one before it ended
+      continue;
+    }
+    // A waypoint passed in a straight line (no turn before or after it) is no corner at all:
+    // the two segments are one.
+    if (!targets.empty() && legs.back().via && !(legs.back().straight_tail_m > 0) && !(leg.straight_head_m > 0)) {
+      const Pose& a = targets.size() > 1 ? targets[targets.size() - 2] : start;
+      const Pose& b = targets.back();
+      if (inLine(a, b, all_targets[i])) {
+        leg.straight_head_m = legs.back().straight_head_m;
+        targets.back() = all_targets[i];
+        legs.back() = leg;
+        continue;
+      }
+    }
+    targets.push_back(all_targets[i]);
+    legs.push_back(leg);
+  }
+  // No axis faster than its own limit: a segment's speed is capped where its path needs it
+  // (near a singularity a small Cartesian step is a large turn of A4 or A6).
   std::vector<double> caps;
   axisSpeedCap(dev_.robot->kinematics(), start, q, targets, cfg_.rsi.kinematics.max_speed_dps, 0.02, &caps);
   const double vmax = cfg_.rsi.limits.max_velocity_mps;
   std::vector<rsi::SegmentOptions> opts(targets.size());
   bool any_via = false;
   for (std::size_t i = 0; i < targets.size(); ++i) {
+    if (i < legs.size()) opts[i] = legs[i];
     opts[i].cap_mps = caps[i] < vmax ? caps[i] : 0.0;
-    opts[i].via = i + 1 < targets.size() && i < via.size() && via[i];
+    opts[i].via = i + 1 < targets.size() && opts[i].via;
     any_via = any_via || opts[i].via;
   }
   if (any_via) {
@@ -434,11 +469,11 @@ bool CellController::waitMotion(uint64_t id) {
   }
 }
 
-bool CellController::moveTool(const std::vector<Pose>& tool_targets, const std::vector<bool>& via) {
+bool CellController::moveTool(const std::vector<Pose>& tool_targets, const std::vector<rsi::SegmentOptions>& legs) {
   std::vector<Pose> flange;
   flange.reserve(tool_targets.size());
   for (const auto& t : tool_targets) flange.push_back(t * T_T_E_);
-  return move(flange, via);
+  return move(flange, legs);
 }
 
 bool CellController::waitVacuum(bool expect, int ms) {
@@ -711,6 +746,9 @@ std::vector<Eigen::Vector3f> CellController::livePoints() const {
 
 State CellController::doCheck() {
   const std::vector<Eigen::Vector3f> pts = livePoints();
+  pile_top_z_ = -std::numeric_limits<double>::infinity();
+  for (const Eigen::Vector3f& p : pts) pile_top_z_ = std::max(pile_top_z_, static_cast<double>(p.z()));
+  int near_change = -1;  // the first candidate that waits for a look
   for (std::size_t i = 0; i < candidates_.size(); ++i) {
     Candidate& c = candidates_[i];
     if (c.status != Candidate::Pending) continue;
@@ -739,17 +777,23 @@ State CellController::doCheck() {
       continue;
     }
     if (!unimaged_.empty() && nearChange(c.det, a->T_B_T)) {
-      // Something was picked or pressed on beside it since the camera last looked: look
-      // first (it may have moved), then choose again; without a camera, scan again.
-      if (have_view_) return State::DisturbanceCheck;
-      spdlog::info("cell: no view image to check candidate {} beside the last pick; re-scanning", i);
-      ++stats_.rescans;
-      return State::Scan;
+      // Something was picked or pressed on beside it since the camera last looked: it may
+      // have moved. One that nothing changed near is picked first; the look waits until none
+      // is left, and then serves all the deferred ones at once.
+      if (near_change < 0) near_change = static_cast<int>(i);
+      continue;
     }
     if (!unimaged_.empty()) ++stats_.isolated_picks;  // nothing changed near it: no look needed
     current_ = static_cast<int>(i);
     approach_ = *a;
     return State::Pick;
+  }
+  if (near_change >= 0) {
+    // Look first, then choose again; without a camera, scan again.
+    if (have_view_) return State::DisturbanceCheck;
+    spdlog::info("cell: no view image to check candidate {} beside the last pick; re-scanning", near_change);
+    ++stats_.rescans;
+    return State::Scan;
   }
   // Nothing left from this scan.
   if (!picked_since_scan_) {
@@ -771,13 +815,20 @@ std::array<Pose, 3> CellController::pickPoses(const Pose& contact, int attempt) 
   const Eigen::Vector3d z = contact.linear().col(2);  // into the surface
   Pose target = contact;
   if (attempt > 0) target.translation() += retryOffset(contact, attempt);
+  // The cup is round: of the turns about its axis, the one nearest the place pose's (the
+  // least turn there and back; an axis estimate's sign would otherwise cost up to 180 deg).
+  const Eigen::Matrix3d ref = (cfg_.controller.place_pose.pose() * T_E_T_).linear();
+  target.linear() = Eigen::Quaterniond::FromTwoVectors(ref.col(2), z).toRotationMatrix() * ref;
   Pose press = target;
   press.translation() += cfg_.controller.press_depth_m * z;
   Pose above = target;
-  above.translation() -= cfg_.controller.approach_distance_m * z;
+  above.translation() -= (cfg_.controller.approach_distance_m + kBlendLeadM) * z;
   Pose safe = above;
   safe.translation().z() =
       std::max(above.translation().z(), cfg_.bin.T_B_bin.pose().translation().z() + cfg_.controller.safe_height_m - 0.25);
+  // A safe pose hardly above the approach pose is the approach pose: a segment of a few
+  // millimetres would only hold up the corners beside it.
+  if (safe.translation().z() - above.translation().z() < kBlendLeadM) safe = above;
   return {safe, above, press};
 }
 
@@ -815,7 +866,7 @@ std::vector<Pose> CellController::placePath(const perception::Detection& det, co
   const double lay = std::min(0.0, wallClearance(press, cfg_.bin, cfg_.gripper, &held)) - 1e-4;
   if (minWallClearance(press, {above, safe}, cfg_.bin, cfg_.gripper, &held, 0.003) < lay) {
     above = press;
-    above.translation().z() += cfg_.controller.approach_distance_m;
+    above.translation().z() += cfg_.controller.approach_distance_m + kBlendLeadM;
     safe = above;
     safe.translation().z() = std::max(above.translation().z(), safe0.translation().z());
     if (minWallClearance(press, {above, safe}, cfg_.bin, cfg_.gripper, &held, 0.003) < lay) {
@@ -846,12 +897,14 @@ bool CellController::overTheWall(const Pose& from, const Pose& to, const HeldPar
   auto lowest = [&](const Pose& P) {
     return held ? lowestPoint(P, *held) : P.translation().z() - cfg_.gripper.rod_radius_m - cfg_.gripper.clearance_m;
   };
+  if (tentWay(from, to, held, rim, way)) return true;
   Pose up = from, over = to;
   up.translation().z() += std::max(0.0, rim - lowest(from));
   over.translation().z() += std::max(0.0, rim - lowest(to));
   const double level = std::max(up.translation().z(), over.translation().z());
   up.translation().z() = over.translation().z() = level;
   const double top = cfg_.rsi.workspace_max_m[2];
+  const Eigen::Quaterniond q_from(from.linear()), q_to(to.linear());
   for (int i = 0; i < 20; ++i) {
     std::vector<Pose> w, rest;  // the waypoints; the way on from the rise's top
     if (up.translation().z() > from.translation().z() + 1e-6) w.push_back(up);
@@ -860,6 +913,25 @@ bool CellController::overTheWall(const Pose& from, const Pose& to, const HeldPar
       rest.push_back(over);
     }
     rest.push_back(to);
+    // The cup turns along the whole way, in proportion to the distance (a turn left to the
+    // way across would take longer than the way itself), where that keeps clear of the walls
+    // all along; else it turns on the way across only.
+    std::vector<Pose> turned = w;
+    {
+      std::vector<Pose> pts = {from};
+      pts.insert(pts.end(), w.begin(), w.end());
+      pts.push_back(to);
+      std::vector<double> at(pts.size(), 0.0);
+      for (std::size_t k = 1; k < pts.size(); ++k) at[k] = at[k - 1] + (pts[k].translation() - pts[k - 1].translation()).norm();
+      for (std::size_t k = 0; k < turned.size() && at.back() > 1e-9; ++k)
+        turned[k].linear() = q_from.slerp(at[k + 1] / at.back(), q_to).toRotationMatrix();
+      std::vector<Pose> all = turned;
+      all.push_back(to);
+      if (!turned.empty() && firstWallHit(from, all, cfg_.bin, cfg_.gripper, held, 0.005) < 0) {
+        way = turned;
+        return true;
+      }
+    }
     if (wallClearance(up, cfg_.bin, cfg_.gripper, held) >= 0 && firstWallHit(up, rest, cfg_.bin, cfg_.gripper, held, 0.005) < 0) {
       way = w;
       return true;
@@ -867,6 +939,88 @@ bool CellController::overTheWall(const Pose& from, const Pose& to, const HeldPar
     if ((up * T_T_E_).translation().z() + 0.03 > top) break;
     up.translation().z() += 0.03;
     over.translation().z() += 0.03;
+  }
+  return false;
+}
+
+bool CellController::tentWay(const Pose& from, const Pose& to, const HeldPart* held, double rim, std::vector<Pose>& way) const {
+  // The short way: up only until the part (else the rod) is over the pile's top (where it is
+  // over the bin), then straight up to the wall where the straight line crosses it, level over
+  // it, and straight on to above the target and down. The corners there are rounded by the
+  // blend: the way goes higher until each corner's chord (the lowest the rounded path can
+  // come) is clear too.
+  Eigen::Vector3d cross;
+  if (!wallCrossing(from.translation(), to.translation(), cfg_.bin, cross)) return false;
+  auto lowest = [&](const Pose& P) {
+    return held ? lowestPoint(P, *held) : P.translation().z() - cfg_.gripper.rod_radius_m - cfg_.gripper.clearance_m;
+  };
+  const double pile_top = std::isfinite(pile_top_z_) ? pile_top_z_ : rim;
+  const double pile = pile_top + cfg_.controller.transit_clearance_m;
+  const double level = std::max(rim, pile);
+  // Raised where below the pile's top (then to the transit clearance above it); a part that
+  // is above it already rises on the straight way.
+  const Pose T_bin_B = cfg_.bin.T_B_bin.pose().inverse();
+  auto overBin = [&](const Pose& P) {
+    const Eigen::Vector3d q = T_bin_B * P.translation();
+    return std::abs(q.x()) < 0.5 * cfg_.bin.inner_size_m[0] && std::abs(q.y()) < 0.5 * cfg_.bin.inner_size_m[1];
+  };
+  Pose a = from, b = to;
+  if (overBin(from) && lowest(from) < pile_top) a.translation().z() += pile - lowest(from);
+  if (overBin(to) && lowest(to) < pile_top) b.translation().z() += pile - lowest(to);
+  const Eigen::Quaterniond q_from(from.linear()), q_to(to.linear());
+  const double top = cfg_.rsi.workspace_max_m[2];
+  constexpr double kCornerReachM = 0.15;  // how far a corner's blend reaches into its segments at full speed
+  // The top runs level across the wall, from the part's half length (or the rod's width)
+  // before it to as far beyond: the part starts down only when it is past the wall.
+  const Eigen::Vector3d across(to.translation().x() - from.translation().x(), to.translation().y() - from.translation().y(), 0);
+  if (!(across.norm() > 1e-6)) return false;
+  const Eigen::Vector3d dir = across.normalized();
+  double reach = cfg_.gripper.rod_radius_m + cfg_.gripper.clearance_m + 0.01;
+  if (held) reach = std::max(reach, 0.5 * (held->a_T - held->b_T).norm() + held->radius + cfg_.controller.transit_clearance_m);
+  const Eigen::Vector3d c_xy(cross.x(), cross.y(), 0), f_xy(from.translation().x(), from.translation().y(), 0),
+      t_xy(to.translation().x(), to.translation().y(), 0);
+  const double before = std::min(reach, 0.9 * (c_xy - f_xy).norm()), beyond = std::min(reach, 0.9 * (t_xy - c_xy).norm());
+  for (int k = 0; k < 6; ++k) {
+    Pose s1 = Pose::Identity(), s2 = Pose::Identity();
+    s1.translation() = cross - before * dir;
+    s2.translation() = cross + beyond * dir;
+    // The turn in proportion to the distance; the top's height follows from its turn.
+    for (int pass = 0; pass < 2; ++pass) {
+      const std::array<const Pose*, 6> pts = {&from, &a, &s1, &s2, &b, &to};
+      std::array<double, 6> at{};
+      for (std::size_t n = 1; n < pts.size(); ++n) at[n] = at[n - 1] + (pts[n]->translation() - pts[n - 1]->translation()).norm();
+      if (!(at.back() > 1e-9)) return false;
+      a.linear() = q_from.slerp(at[1] / at.back(), q_to).toRotationMatrix();
+      s1.linear() = q_from.slerp(at[2] / at.back(), q_to).toRotationMatrix();
+      s2.linear() = q_from.slerp(at[3] / at.back(), q_to).toRotationMatrix();
+      b.linear() = q_from.slerp(at[4] / at.back(), q_to).toRotationMatrix();
+      const double z = std::max(s1.translation().z() + level - lowest(s1), s2.translation().z() + level - lowest(s2)) + 0.03 * k;
+      s1.translation().z() = s2.translation().z() = z;
+    }
+    if ((s1 * T_T_E_).translation().z() > top || (s2 * T_T_E_).translation().z() > top) return false;
+    std::vector<Pose> w;
+    if (a.translation().z() > from.translation().z() + 1e-6) w.push_back(a);
+    const Pose& into = w.empty() ? from : w.back();
+    w.push_back(s1);
+    w.push_back(s2);
+    const bool b_up = b.translation().z() > to.translation().z() + 1e-6;
+    if (b_up) w.push_back(b);
+    const Pose& out = b_up ? b : to;
+    auto on = [](const Pose& p, const Pose& q, double dist) {  // dist along p -> q, at most half way
+      const double len = (q.translation() - p.translation()).norm();
+      const double u = len > 1e-9 ? std::min(0.5, dist / len) : 0.0;
+      Pose r = Pose::Identity();
+      r.translation() = p.translation() + u * (q.translation() - p.translation());
+      r.linear() = Eigen::Quaterniond(p.linear()).slerp(u, Eigen::Quaterniond(q.linear())).toRotationMatrix();
+      return r;
+    };
+    std::vector<Pose> all = w;
+    all.push_back(to);
+    if (firstWallHit(from, all, cfg_.bin, cfg_.gripper, held, 0.005) >= 0) continue;
+    if (firstWallHit(on(s1, into, kCornerReachM), {on(s1, s2, kCornerReachM)}, cfg_.bin, cfg_.gripper, held, 0.005) >= 0) continue;
+    if (firstWallHit(on(s2, s1, kCornerReachM), {on(s2, out, kCornerReachM)}, cfg_.bin, cfg_.gripper, held, 0.005) >= 0) continue;
+    way = w;
+    return true;
   }
   return false;
 }
@@ -917,9 +1071,8 @@ bool CellController::pickAttempt(const Pose& contact, int attempt, bool& ok) {
     }
   } retry{*this, attempt > 0, wait_.nowNs()};
   if (attempt > 0) in_retry_ = true;
-  // Down through the safe pose without stopping; through the approach pose too when the
-  // descent goes on in the same line (the last stretch to the press is straight either way).
-  const bool straight_down = inLine(safe, above, press);
+  // Down through the safe pose and the approach pose without stopping; the last stretch to
+  // the press is straight (only the approach pose's lead may be rounded).
   Pose from;
   currentJoints(from);
   std::vector<Pose> in;
@@ -928,17 +1081,25 @@ bool CellController::pickAttempt(const Pose& contact, int attempt, bool& ok) {
     ok = false;
     return false;
   }
-  std::vector<bool> via(in.size(), true);
+  rsi::SegmentOptions pass;
+  pass.via = true;
+  std::vector<rsi::SegmentOptions> legs(in.size(), pass);
   for (const Pose& p : {safe, above, press}) in.push_back(p);
-  via.push_back(true);
-  via.push_back(straight_down);
-  ok = moveTool(in, via);
+  legs.push_back(pass);
+  legs.push_back(pass);  // through the approach pose: only its lead may round, ...
+  rsi::SegmentOptions down;
+  down.straight_tail_m = straightPart();  // ... the descent onto the part is straight
+  legs.push_back(down);
+  ok = moveTool(in, legs);
   if (!ok) return false;
   setVacuum(true);
   const bool held = waitVacuum(true, cfg_.gripper.vacuum_confirm_ms);
   if (held) return true;  // the way out to the place is the Place state's, in one motion
   setVacuum(false);
-  ok = moveTool({above, safe}, {straight_down});
+  std::vector<rsi::SegmentOptions> out(2);
+  out[0].via = true;
+  out[0].straight_head_m = straightPart();
+  ok = moveTool({above, safe}, out);
   return false;
 }
 
@@ -1014,12 +1175,14 @@ State CellController::doPlace() {
     return State::Fault;
   }
   const Pose press = pickPoses(approach_.T_B_T, held_attempt_)[2];
-  std::vector<bool> via(way.size(), true);
-  via[0] = inLine(press * T_T_E_, way[0], way[1]);  // the lift from the press stays straight
-  via.back() = false;
-  const std::vector<Pose>& out = way;
+  rsi::SegmentOptions pass;
+  pass.via = true;
+  std::vector<rsi::SegmentOptions> legs(way.size(), pass);
+  // The lift from the press stays straight for the approach distance; only its lead may round.
+  legs[0].straight_head_m = straightPart();
+  legs.back().via = false;
   const HeldPart held = heldPart(c.det, press, cfg_.bin, cfg_.gripper.clearance_m, cfg_.controller.standing_body_radius_m);
-  if (!move(out, via, &held)) return State::Fault;
+  if (!move(way, legs, &held)) return State::Fault;
   setVacuum(false);
   waitVacuum(false, cfg_.gripper.vacuum_confirm_ms);
   ++stats_.picked;

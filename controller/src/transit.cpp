@@ -74,6 +74,23 @@ double wallClearance(const Pose& T_B_T, const BinGeometry& bin, const GripperCon
   return std::isfinite(c) ? c : -1e9;  // a pose or part that is not a number touches (fails closed)
 }
 
+bool wallCrossing(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const BinGeometry& bin, Eigen::Vector3d& at) {
+  if (!a.allFinite() || !b.allFinite()) return false;
+  const Pose T_bin_B = bin.T_B_bin.pose().inverse();
+  const Eigen::Vector3d pa = T_bin_B * a, pb = T_bin_B * b;
+  const double hx = 0.5 * (bin.inner_size_m[0] + bin.wall_thickness_m), hy = 0.5 * (bin.inner_size_m[1] + bin.wall_thickness_m);
+  auto inside = [&](const Eigen::Vector3d& p) { return std::abs(p.x()) < hx && std::abs(p.y()) < hy; };
+  const bool in_a = inside(pa);
+  if (in_a == inside(pb)) return false;
+  double lo = 0, hi = 1;  // inside(lerp(lo)) == in_a, inside(lerp(hi)) != in_a
+  for (int k = 0; k < 50; ++k) {
+    const double mid = 0.5 * (lo + hi);
+    (inside(pa + mid * (pb - pa)) == in_a ? lo : hi) = mid;
+  }
+  at = a + 0.5 * (lo + hi) * (b - a);
+  return true;
+}
+
 double segmentDistance(const Eigen::Vector3d& a0, const Eigen::Vector3d& a1, const Eigen::Vector3d& b0, const Eigen::Vector3d& b1) {
   // Closest points: the parameters of the infinite lines, clamped in turn to the segments.
   const Eigen::Vector3d d1 = a1 - a0, d2 = b1 - b0, r = a0 - b0;

@@ -7,6 +7,7 @@
 #include <memory>
 #include <string>
 #include <utility>
+#include <limits>
 #include <vector>
 
 #include "common/camera_model.h"
@@ -137,11 +138,13 @@ class CellController {
   State acquireScan(const ScanSweep& sweep);
   /// Send a motion through flange targets and wait until the arm has followed it. False with
   /// stats_.fault set when refused, failed, stopped, lost, stalled or timed out.
-  /// `via[i]`: pass through target i without stopping, where the blended path keeps the
+  /// `legs[i].via`: pass through target i without stopping, where the blended path keeps the
   /// rod (and `held`, the part on the cup) as clear of the walls as the straight one and stays
-  /// in reach (else it stops at each).
-  bool move(const std::vector<Pose>& flange_targets, const std::vector<bool>& via = {}, const HeldPart* held = nullptr);
-  bool moveTool(const std::vector<Pose>& tool_targets, const std::vector<bool>& via = {});
+  /// in reach (else it stops at each); `legs[i].straight_head_m / straight_tail_m`: the parts
+  /// of the way to target i that stay straight (the press, the lift). Speed caps are set here.
+  bool move(const std::vector<Pose>& flange_targets, const std::vector<rsi::SegmentOptions>& legs = {},
+            const HeldPart* held = nullptr);
+  bool moveTool(const std::vector<Pose>& tool_targets, const std::vector<rsi::SegmentOptions>& legs = {});
   /// Clears the vias in `opts` whose corner would not keep clear of the walls; false when none
   /// is left or the blended path leaves the arm's reach.
   bool blendClear(const Pose& start, const std::vector<Pose>& targets, std::vector<rsi::SegmentOptions>& opts,
@@ -217,6 +220,14 @@ class CellController {
   };
   Span changed_;  ///< what changed since the last scan (picked, pressed on, seen to move)
   Span partial_;  ///< the scan in progress covers only this (valid), merged into cloud_
+  /// The approach pose lies this much further out than controller.approach_distance_m: room
+  /// for the corner into the straight descent (and out of the straight lift) to round.
+  static constexpr double kBlendLeadM = 0.04;
+  /// The highest point of what is left in the bin (B z; -inf before a scan): a way over the
+  /// wall goes straight once the part is above it.
+  double pile_top_z_ = -std::numeric_limits<double>::infinity();
+  /// The straight part of the descent onto a part and of the lift off it (the press included).
+  double straightPart() const { return cfg_.controller.approach_distance_m + cfg_.controller.press_depth_m; }
   static constexpr double kChangeMarginM = 0.05;  ///< beyond a change: shadows, neighbours that settle
   static constexpr double kPartialMaxShare = 0.7;  ///< a larger change is scanned whole
   void markChanged(const perception::Detection& d);
@@ -227,6 +238,9 @@ class CellController {
   /// part (may be null) stay clear of the walls: none when the straight way is clear, else up
   /// until over the rim, across, down. False when no height below the workspace's top clears.
   bool overTheWall(const Pose& from, const Pose& to, const HeldPart* held, std::vector<Pose>& way) const;
+  /// overTheWall's short way (up over the pile, straight over the wall where the line
+  /// crosses it, down): false when there is none below the workspace's top.
+  bool tentWay(const Pose& from, const Pose& to, const HeldPart* held, double rim, std::vector<Pose>& way) const;
   std::vector<perception::Detection> unimaged_;         ///< picked or pressed on since the last image
   std::vector<perception::Detection> unimaged_picked_;  ///< ... of them, picked (masked in the diff)
   int scans_without_pick_ = 0;

@@ -37,6 +37,10 @@ double lowestPoint(const Pose& T_B_T, const HeldPart& held);
 double minWallClearance(const Pose& from, const std::vector<Pose>& to, const BinGeometry& bin, const GripperConfig& g,
                         const HeldPart* held, double step_m);
 
+/// Where the straight way from a to b (B) crosses the middle of a bin wall, seen from above
+/// (its height on the way there); false when both ends are on the same side of the walls.
+bool wallCrossing(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const BinGeometry& bin, Eigen::Vector3d& at);
+
 /// The shortest distance between the segments a0..a1 and b0..b1.
 double segmentDistance(const Eigen::Vector3d& a0, const Eigen::Vector3d& a1, const Eigen::Vector3d& b0, const Eigen::Vector3d& b1);
 
