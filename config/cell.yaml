@@ -259,6 +259,7 @@ controller:
                              # bottle is wider than its cap)
   disturbance_gap_m: 0.03    # the camera looks for moved objects before a pick only when the next object
                              # is closer than this to one picked or pressed on since it last looked
+  plan_during_place: true    # the next pick is chosen while the arm carries the last part to the place
   control_socket: /run/bincell/control.sock   # cellctl status|pause|resume|stop ("" = none)
 
 telemetry:

@@ -459,6 +459,37 @@ TEST_CASE("Segment distance agrees with a dense sampling over generated segment 
   }
 }
 
+TEST_CASE("In-process: a pick planned during the place motion is the one a check after the place would choose - never from a stale bin") {
+  // The same seeded bins with the next pick chosen while the arm places and after it: the same
+  // objects picked in the same order at the same contacts (the plan saw the bin after the last
+  // pick: the part just placed gone, what it touched marked as changed), the same looks.
+  for (const uint64_t seed : {2ull, 5ull}) {
+    CAPTURE(seed);
+    auto run = [&](bool ahead) {
+      Cell c(testConfig({"sim.objects=10", "sim.mix=mixed", "sim.seed=" + std::to_string(seed),
+                         std::string("controller.plan_during_place=") + (ahead ? "true" : "false")}));
+      CHECK(c.run() == State::Done);
+      CHECK(c.remaining() == 0);
+      return std::make_pair(c.journalLines(), c.ctl->stats());
+    };
+    const auto [ahead, ahead_stats] = run(true);
+    const auto [after, after_stats] = run(false);
+    CHECK(ahead_stats.planned_during_place == ahead_stats.picked);  // each place chose what came next
+    CHECK(after_stats.planned_during_place == 0);
+    CHECK(ahead_stats.scans == after_stats.scans);
+    CHECK(ahead_stats.disturbances_detected == after_stats.disturbances_detected);
+    CHECK(ahead_stats.isolated_picks == after_stats.isolated_picks);
+    REQUIRE(ahead.size() == after.size());
+    for (std::size_t i = 0; i < ahead.size(); ++i) {
+      CAPTURE(i);
+      CHECK(ahead[i]["success"] == after[i]["success"]);
+      CHECK(ahead[i]["centroid_m"] == after[i]["centroid_m"]);
+      CHECK(ahead[i].value("pick_pose_kuka", nlohmann::json()) == after[i].value("pick_pose_kuka", nlohmann::json()));
+      CHECK(ahead[i]["attempts"] == after[i]["attempts"]);
+    }
+  }
+}
+
 TEST_CASE("In-process: the camera looks before a pick only when something picked since was near it") {
   for (const double gap : {1.0, 0.0}) {
     CAPTURE(gap);

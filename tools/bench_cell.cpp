@@ -93,7 +93,9 @@ int toolMain(int argc, char** argv) {
                        {"attempts", st.pick_attempts}, {"rescans", st.rescans - st.partial_scans},
                        {"partial_rescans", st.partial_scans}, {"wall_collisions", rc.wall_collisions},
                        {"transit_collisions", rc.transit_collisions},
-                       {"blended_motions", st.blended_motions}, {"blends_refused", st.blends_refused}, {"final_state", toString(s)}, {"fault", st.fault}, {"sim_s", run_s},
+                       {"blended_motions", st.blended_motions}, {"blends_refused", st.blends_refused},
+                       {"isolated_picks", st.isolated_picks}, {"planned_during_place", st.planned_during_place},
+                       {"final_state", toString(s)}, {"fault", st.fault}, {"sim_s", run_s},
                        {"cycle_efficiency", run_s > 0 ? st.time.floor_s / run_s : 0.0}, {"left", left}});
     std::fprintf(stderr, "bench-cell: run %d/%d seed %llu: picked %llu, %d left, %s\n", r + 1, runs,
                  static_cast<unsigned long long>(seed), static_cast<unsigned long long>(st.picked), remaining, toString(s));

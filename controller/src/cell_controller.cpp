@@ -90,6 +90,8 @@ State CellController::act(State s) {
   // Where the cell's time goes, on the cell clock (virtual in lockstep), by what each state does.
   const int64_t t0 = wait_.nowNs();
   in_pick_place_ = s == State::Pick || s == State::Place;
+  // A pick planned during the place serves only the Check right after it.
+  if (s != State::Check) planned_.valid = false;
   const State next = dispatch(s);
   const double dt = static_cast<double>(wait_.nowNs() - t0) * 1e-9;
   in_pick_place_ = false;
@@ -388,23 +390,36 @@ bool CellController::sendAndWait(const Pose& start, const std::vector<Pose>& tar
     stats_.fault = "the robot refused the motion: " + dev_.robot->lastRefusal();
     return false;
   }
+  const int64_t t0 = wait_.nowNs();
   if (!waitMotion(id)) return false;
   // The floor of a motion the arm made: the same path at the fastest the limits allow, rest to
   // rest between the waypoints it stops at (a run through vias as one straight stretch of the
   // same length).
   Pose from = start;
-  double length = 0, angle = 0, cap = 0;
+  double length = 0, angle = 0, cap = 0, floor = 0;
+  std::string legs;  // for the debug log: each leg's displacement, turn and via
+  const bool debug = spdlog::should_log(spdlog::level::debug);
   for (std::size_t i = 0; i < targets.size(); ++i) {
     const Pose& t = targets[i];
     length += (t.translation() - from.translation()).norm();
     angle += Eigen::AngleAxisd(from.linear().transpose() * t.linear()).angle();
     cap = std::max(cap, opts[i].cap_mps > 0 ? opts[i].cap_mps : cfg_.rsi.limits.max_velocity_mps);  // the run's fastest
+    if (debug) {
+      const Eigen::Vector3d d = t.translation() - from.translation();
+      legs += fmt::format(" [{:+.3f} {:+.3f} {:+.3f} m, {:.0f} deg{}]", d.x(), d.y(), d.z(),
+                          rad2deg(Eigen::AngleAxisd(from.linear().transpose() * t.linear()).angle()), opts[i].via ? ", via" : "");
+    }
     if (!opts[i].via) {
-      stats_.time.floor_s += rsi::Trajectory::fastestDuration(length, angle, cfg_.rsi.limits, cap);
+      const double f = rsi::Trajectory::fastestDuration(length, angle, cfg_.rsi.limits, cap);
+      stats_.time.floor_s += f;
+      floor += f;
       length = angle = cap = 0;
     }
     from = t;
   }
+  if (debug)
+    spdlog::debug("cell: {} motion of {} legs took {:.3f} s, floor {:.3f} s:{}", toString(state()), targets.size(),
+                  static_cast<double>(wait_.nowNs() - t0) * 1e-9, floor, legs);
   return true;
 }
 
@@ -442,7 +457,17 @@ bool CellController::waitMotion(uint64_t id) {
       return false;
     }
     if (s.motion_id == id && s.motion == MotionStatus::Done && done_at < 0) done_at = wait_.nowNs();
-    if (s.motion_id == id && s.motion == MotionStatus::Done && s.followed()) return true;
+    if (s.motion_id == id && s.motion == MotionStatus::Done && s.followed()) {
+      if (plan_during_motion_) {  // a motion too short to plan in: planned now
+        plan_during_motion_ = false;
+        planAhead(plan_target_);
+      }
+      return true;
+    }
+    if (plan_during_motion_ && s.motion_id == id) {
+      plan_during_motion_ = false;
+      planAhead(plan_target_);
+    }
     if (stopRequested()) {
       stats_.fault = "stopped during motion";
       return false;
@@ -593,7 +618,9 @@ State CellController::doScan() {
   }
   last_sweep_complementary_ = complementary_;
   if (complementary_) ++stats_.complementary_scans;
+  const int64_t t_way = wait_.nowNs();
   if (!goToSweepStart(sweep)) return State::Fault;
+  scan_way_s_ = static_cast<double>(wait_.nowNs() - t_way) * 1e-9;
   scan_geo_.T_B_E_start = full.start;
   scan_geo_.direction = (full.end.translation() - full.start.translation()).normalized();
   scan_geo_.T_E_L = cfg_.frames.T_E_L.pose();
@@ -675,7 +702,11 @@ State CellController::acquireScan(const ScanSweep& sweep) {
   } else {
     perception::ScanAssembler(cfg_.frames.T_E_L.pose()).assemble(views, rec.poses, cloud_);
   }
+  const int64_t t_view = wait_.nowNs();
   have_view_ = grabView(view_image_);
+  spdlog::debug("cell: scan: {:.3f} s to the sweep's start, {:.3f} s of sweep ({} profiles), {:.3f} s to the view and its image",
+                scan_way_s_, static_cast<double>(rec.end_ns - rec.start_ns) * 1e-9, rec.profiles,
+                static_cast<double>(wait_.nowNs() - t_view) * 1e-9);
   unimaged_.clear();  // the new scan and view see every change so far
   unimaged_picked_.clear();
   if (!have_view_) spdlog::warn("cell: no view image; top faces fall back to the laser patch");
@@ -744,11 +775,11 @@ std::vector<Eigen::Vector3f> CellController::livePoints() const {
   return pts;
 }
 
-State CellController::doCheck() {
+CellController::Choice CellController::choose() {
   const std::vector<Eigen::Vector3f> pts = livePoints();
   pile_top_z_ = -std::numeric_limits<double>::infinity();
   for (const Eigen::Vector3f& p : pts) pile_top_z_ = std::max(pile_top_z_, static_cast<double>(p.z()));
-  int near_change = -1;  // the first candidate that waits for a look
+  Choice out;
   for (std::size_t i = 0; i < candidates_.size(); ++i) {
     Candidate& c = candidates_[i];
     if (c.status != Candidate::Pending) continue;
@@ -780,18 +811,56 @@ State CellController::doCheck() {
       // Something was picked or pressed on beside it since the camera last looked: it may
       // have moved. One that nothing changed near is picked first; the look waits until none
       // is left, and then serves all the deferred ones at once.
-      if (near_change < 0) near_change = static_cast<int>(i);
+      if (out.look < 0) out.look = static_cast<int>(i);
       continue;
     }
+    out.pick = static_cast<int>(i);
+    out.approach = *a;
+    return out;
+  }
+  return out;
+}
+
+void CellController::planAhead(const Pose& place_flange) {
+  // The next pick, chosen while the arm carries this one to the place: the bin's state is the
+  // one after this pick (its bookkeeping is done before the motion), the arm as at the place.
+  plan_from_ = place_flange;
+  planned_.choice = choose();
+  planned_.from = place_flange;
+  planned_.valid = true;
+  plan_from_.reset();
+}
+
+State CellController::doCheck() {
+  Choice ch;
+  if (planned_.valid) {
+    ch = planned_.choice;
+    planned_.valid = false;
+    ++stats_.planned_during_place;
+    // Made for the arm at the place: checked again from where it is (it may have been moved
+    // while paused), else chosen afresh.
+    Pose at;
+    currentJoints(at);
+    std::string why;
+    if (ch.pick >= 0 && ((at.translation() - planned_.from.translation()).norm() > 1e-4 ||
+                         !pickReachable(candidates_[static_cast<std::size_t>(ch.pick)].det, ch.approach.T_B_T, 0, why))) {
+      spdlog::info("cell: the pick planned during the place is not reachable from here ({}); choosing again", why);
+      --stats_.planned_during_place;
+      ch = choose();
+    }
+  } else {
+    ch = choose();
+  }
+  if (ch.pick >= 0) {
     if (!unimaged_.empty()) ++stats_.isolated_picks;  // nothing changed near it: no look needed
-    current_ = static_cast<int>(i);
-    approach_ = *a;
+    current_ = ch.pick;
+    approach_ = ch.approach;
     return State::Pick;
   }
-  if (near_change >= 0) {
+  if (ch.look >= 0) {
     // Look first, then choose again; without a camera, scan again.
     if (have_view_) return State::DisturbanceCheck;
-    spdlog::info("cell: no view image to check candidate {} beside the last pick; re-scanning", near_change);
+    spdlog::info("cell: no view image to check candidate {} beside the last pick; re-scanning", ch.look);
     ++stats_.rescans;
     return State::Scan;
   }
@@ -847,8 +916,8 @@ Eigen::Vector3d CellController::retryOffset(const Pose& contact, int attempt) co
 
 rsi::Joints CellController::currentJoints(Pose& flange) const {
   const RobotState s = dev_.robot->state();
-  flange = s.commanded;
-  if (s.axis_mode && s.ready) return s.joints_commanded;
+  flange = plan_from_ ? *plan_from_ : s.commanded;  // planning ahead: as the arm will be
+  if (s.axis_mode && s.ready && !plan_from_) return s.joints_commanded;
   const rsi::Kinematics& k = dev_.robot->kinematics();
   rsi::Joints q = k.config().reference_deg;
   rsi::Joints out{};
@@ -970,13 +1039,13 @@ bool CellController::tentWay(const Pose& from, const Pose& to, const HeldPart* h
   const Eigen::Quaterniond q_from(from.linear()), q_to(to.linear());
   const double top = cfg_.rsi.workspace_max_m[2];
   constexpr double kCornerReachM = 0.15;  // how far a corner's blend reaches into its segments at full speed
-  // The top runs level across the wall, from the part's half length (or the rod's width)
-  // before it to as far beyond: the part starts down only when it is past the wall.
+  // The top runs level across the wall, from the part's half length before it to as far
+  // beyond: the part starts down only when it is past the wall.
   const Eigen::Vector3d across(to.translation().x() - from.translation().x(), to.translation().y() - from.translation().y(), 0);
   if (!(across.norm() > 1e-6)) return false;
   const Eigen::Vector3d dir = across.normalized();
-  double reach = cfg_.gripper.rod_radius_m + cfg_.gripper.clearance_m + 0.01;
-  if (held) reach = std::max(reach, 0.5 * (held->a_T - held->b_T).norm() + held->radius + cfg_.controller.transit_clearance_m);
+  // (The rod alone: one point over the wall, the corner's chord is checked.)
+  const double reach = held ? 0.5 * (held->a_T - held->b_T).norm() + held->radius + cfg_.controller.transit_clearance_m : 0.0;
   const Eigen::Vector3d c_xy(cross.x(), cross.y(), 0), f_xy(from.translation().x(), from.translation().y(), 0),
       t_xy(to.translation().x(), to.translation().y(), 0);
   const double before = std::min(reach, 0.9 * (c_xy - f_xy).norm()), beyond = std::min(reach, 0.9 * (t_xy - c_xy).norm());
@@ -1182,12 +1251,23 @@ State CellController::doPlace() {
   legs[0].straight_head_m = straightPart();
   legs.back().via = false;
   const HeldPart held = heldPart(c.det, press, cfg_.bin, cfg_.gripper.clearance_m, cfg_.controller.standing_body_radius_m);
-  if (!move(way, legs, &held)) return State::Fault;
+  // The part leaves the bin with this motion: the bin's state after it is known now, and the
+  // next pick is chosen on it while the arm moves.
+  picked_since_scan_ = true;
+  markChanged(c.det);
+  unimaged_.push_back(c.det);
+  unimaged_picked_.push_back(c.det);
+  plan_during_motion_ = cfg_.controller.plan_during_place;
+  plan_target_ = way.back();
+  const bool moved = move(way, legs, &held);
+  plan_during_motion_ = false;
+  if (!moved) {
+    planned_.valid = false;
+    return State::Fault;
+  }
   setVacuum(false);
   waitVacuum(false, cfg_.gripper.vacuum_confirm_ms);
   ++stats_.picked;
-  picked_since_scan_ = true;
-  markChanged(c.det);
   stats_.perception_ms_between_picks.push_back(perception_ms_since_pick_);
   perception_ms_since_pick_ = 0;
   PickRecord rec;
@@ -1203,9 +1283,7 @@ State CellController::doPlace() {
   rec.t_ns = wait_.nowNs();
   // The journal line is on disk before the next pick starts.
   journalPick(journalLine(rec), true);
-  unimaged_.push_back(c.det);
-  unimaged_picked_.push_back(c.det);
-  // The next pick decides whether the camera must look first (Check).
+  // The next pick (chosen during the motion) decides whether the camera must look first (Check).
   return State::Check;
 }
 

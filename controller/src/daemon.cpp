@@ -118,6 +118,7 @@ nlohmann::json runSummary(const CellStats& st, const std::string& final_state, C
                             {"rescans", st.rescans},
                             {"partial_rescans", st.partial_scans},
                             {"isolated_picks", st.isolated_picks},
+                            {"planned_during_place", st.planned_during_place},
                             {"complementary_scans", st.complementary_scans},
                             {"scans", st.scans},
                             {"scan_failures", st.scan_failures},

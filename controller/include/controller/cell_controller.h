@@ -8,6 +8,7 @@
 #include <string>
 #include <utility>
 #include <limits>
+#include <optional>
 #include <vector>
 
 #include "common/camera_model.h"
@@ -65,6 +66,7 @@ struct CellStats {
   uint64_t blends_refused = 0;       ///< motions sent stopping at each waypoint because a blend would not clear
   uint64_t blended_motions = 0;      ///< motions sent through via waypoints without stopping
   uint64_t isolated_picks = 0;       ///< picks made without a new image: nothing picked since was near them
+  uint64_t planned_during_place = 0; ///< picks (or looks, scans) chosen while the arm placed the last part
   uint64_t partial_scans = 0;        ///< re-scans of only the part of the bin that changed (in scans, not in rescans)
   uint64_t transitions = 0;
   uint64_t journal_write_errors = 0;  ///< journal writes that failed (the robot held until written)
@@ -212,6 +214,25 @@ class CellController {
   perception::ScanGeometry scan_geo_;
   bool have_scan_geo_ = false;
   Approach approach_;
+  /// What Check decides on: the candidate to pick (with its approach), else the first that
+  /// waits for a look, else neither (-1).
+  struct Choice {
+    int pick = -1;
+    Approach approach;
+    int look = -1;
+  };
+  Choice choose();
+  /// Choose the next pick for the arm at `place_flange`, while it moves there.
+  void planAhead(const Pose& place_flange);
+  struct Planned {
+    bool valid = false;
+    Choice choice;
+    Pose from = Pose::Identity();
+  } planned_;
+  std::optional<Pose> plan_from_;     ///< while planning ahead: the pose the arm will be at
+  bool plan_during_motion_ = false;   ///< waitMotion plans ahead once the motion runs
+  double scan_way_s_ = 0;             ///< the last scan's way to its sweep's start (for the debug log)
+  Pose plan_target_ = Pose::Identity();
   /// An interval of bin y (empty when y0 > y1).
   struct Span {
     double y0 = 1e9, y1 = -1e9;

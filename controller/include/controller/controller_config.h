@@ -59,6 +59,9 @@ struct ControllerConfig {
   /// The camera looks for disturbed objects before a pick only when the next object is closer
   /// than this to one picked or pressed on since it last looked (their estimated hulls).
   double disturbance_gap_m = 0.03;
+  /// The next pick is chosen (perception's candidates, approach search, reach) while the arm
+  /// carries the last part to the place; false: after the place.
+  bool plan_during_place = true;
   std::string control_socket = "/run/bincell/control.sock";  ///< Unix socket path ("" = none)
   template <class V>
   void visit(V& v) {
@@ -81,6 +84,7 @@ struct ControllerConfig {
     v("transit_clearance_m", transit_clearance_m, 0.0, 0.5);
     v("standing_body_radius_m", standing_body_radius_m, 0.0, 0.5);
     v("disturbance_gap_m", disturbance_gap_m, 0.0, 1.0);
+    v("plan_during_place", plan_during_place);
     v("control_socket", control_socket);
   }
 };
