@@ -89,6 +89,7 @@ void CellController::transition(State to, const std::string& why) {
 State CellController::act(State s) {
   // Where the cell's time goes, on the cell clock (virtual in lockstep), by what each state does.
   const int64_t t0 = wait_.nowNs();
+  view_s_ = 0;
   in_pick_place_ = s == State::Pick || s == State::Place;
   // A pick planned during the place serves only the Check right after it.
   if (s != State::Check) planned_.valid = false;
@@ -98,7 +99,10 @@ State CellController::act(State s) {
   TimeBook& b = stats_.time;
   switch (s) {
     case State::Scan: b.scans_s += dt; break;
-    case State::Segment:
+    case State::Segment:  // the scan's view, taken here once the scan holds something, is the scan's
+      b.scans_s += view_s_;
+      b.perception_s += dt - view_s_;
+      break;
     case State::Fit: b.perception_s += dt; break;
     case State::Check: b.planning_s += dt; break;
     case State::DisturbanceCheck: b.camera_s += dt; break;
@@ -702,16 +706,25 @@ State CellController::acquireScan(const ScanSweep& sweep) {
   } else {
     perception::ScanAssembler(cfg_.frames.T_E_L.pose()).assemble(views, rec.poses, cloud_);
   }
-  const int64_t t_view = wait_.nowNs();
-  have_view_ = grabView(view_image_);
-  spdlog::debug("cell: scan: {:.3f} s to the sweep's start, {:.3f} s of sweep ({} profiles), {:.3f} s to the view and its image",
-                scan_way_s_, static_cast<double>(rec.end_ns - rec.start_ns) * 1e-9, rec.profiles,
-                static_cast<double>(wait_.nowNs() - t_view) * 1e-9);
-  unimaged_.clear();  // the new scan and view see every change so far
+  spdlog::debug("cell: scan: {:.3f} s to the sweep's start, {:.3f} s of sweep ({} profiles)", scan_way_s_,
+                static_cast<double>(rec.end_ns - rec.start_ns) * 1e-9, rec.profiles);
+  // The camera's view of this scan is taken once the scan is known to hold something (an empty
+  // scan needs no image: the way to the view pose is saved at the end of every bin).
+  have_view_ = false;
+  view_pending_ = true;
+  unimaged_.clear();  // the new scan (and its view) see every change so far
   unimaged_picked_.clear();
+  return State::Segment;
+}
+
+void CellController::takeScanView() {
+  view_pending_ = false;
+  const int64_t t0 = wait_.nowNs();
+  have_view_ = grabView(view_image_);
+  view_s_ += static_cast<double>(wait_.nowNs() - t0) * 1e-9;
+  spdlog::debug("cell: {:.3f} s to the view and its image", static_cast<double>(wait_.nowNs() - t0) * 1e-9);
   if (!have_view_) spdlog::warn("cell: no view image; top faces fall back to the laser patch");
   else if (obs_.on_view) obs_.on_view(view_image_, cameraPose());
-  return State::Segment;
 }
 
 perception::PerceptionInput CellController::perceptionInput() const {
@@ -752,6 +765,7 @@ State CellController::doSegment() {
     return State::Done;
   }
   complementary_ = false;
+  if (view_pending_) takeScanView();
   return State::Fit;
 }
 

@@ -232,6 +232,10 @@ class CellController {
   std::optional<Pose> plan_from_;     ///< while planning ahead: the pose the arm will be at
   bool plan_during_motion_ = false;   ///< waitMotion plans ahead once the motion runs
   double scan_way_s_ = 0;             ///< the last scan's way to its sweep's start (for the debug log)
+  bool view_pending_ = false;         ///< the last scan's view is still to be taken (when it holds something)
+  double view_s_ = 0;                 ///< the time book: the scan's view taken in this state
+  /// The camera's view of the scan just made (to the view pose, the image).
+  void takeScanView();
   Pose plan_target_ = Pose::Identity();
   /// An interval of bin y (empty when y0 > y1).
   struct Span {
