@@ -1073,10 +1073,14 @@ bool CellController::tentWay(const Pose& from, const Pose& to, const HeldPart* h
       std::array<double, 6> at{};
       for (std::size_t n = 1; n < pts.size(); ++n) at[n] = at[n - 1] + (pts[n]->translation() - pts[n - 1]->translation()).norm();
       if (!(at.back() > 1e-9)) return false;
-      a.linear() = q_from.slerp(at[1] / at.back(), q_to).toRotationMatrix();
-      s1.linear() = q_from.slerp(at[2] / at.back(), q_to).toRotationMatrix();
-      s2.linear() = q_from.slerp(at[3] / at.back(), q_to).toRotationMatrix();
-      b.linear() = q_from.slerp(at[4] / at.back(), q_to).toRotationMatrix();
+      // (The rise and the descent at the ends do not turn: they go on in the lines of the
+      // moves before and after them, and merge with them.)
+      const double turn0 = at[1], turn1 = at[4], span = turn1 - turn0;
+      auto f = [&](double x) { return span > 1e-9 ? std::clamp((x - turn0) / span, 0.0, 1.0) : 0.5; };
+      a.linear() = from.linear();
+      s1.linear() = q_from.slerp(f(at[2]), q_to).toRotationMatrix();
+      s2.linear() = q_from.slerp(f(at[3]), q_to).toRotationMatrix();
+      b.linear() = to.linear();
       const double z = std::max(s1.translation().z() + level - lowest(s1), s2.translation().z() + level - lowest(s2)) + 0.03 * k;
       s1.translation().z() = s2.translation().z() = z;
     }
