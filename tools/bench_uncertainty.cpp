@@ -126,13 +126,13 @@ int toolMain(int argc, char** argv) {
       std::vector<perception::ProfileView> views;
       std::vector<StampedPose> poses;
       for (int i = 0; i < profiles; ++i) {
-        Pose cmd = start;
-        cmd.translation() += dir * (spacing * i);
-        Pose actual = cmd;
+        Pose commanded = start;
+        commanded.translation() += dir * (spacing * i);
+        Pose actual = commanded;
         actual.translation() += rep;
         const int64_t t = static_cast<int64_t>(i) * 1'000'000;
         scanner.render(world, actual * T_E_L_true, render_rng, prof[static_cast<std::size_t>(i)]);
-        poses.push_back({t, cmd});
+        poses.push_back({t, commanded});
         const Profile& p = prof[static_cast<std::size_t>(i)];
         views.push_back({t, p.x_m.data(), p.z_m.data(), p.intensity.data(), static_cast<int>(p.size())});
       }
