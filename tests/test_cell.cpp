@@ -107,6 +107,25 @@ TEST_CASE("Standing bottles and cans are carried over the rim: no part or rod to
   CHECK(r.stats.blended_motions >= r.stats.picked);
 }
 
+TEST_CASE("Objects moved by earlier picks are not run into: seeded mixed bins of 20 without a rod touching an object at a grasp") {
+  // Bins where, with looks put off while far-away picks go on, neighbours pushed by a pick lay
+  // where a later rod went: the shipped simulated cell, lockstep.
+  for (const char* seed : {"21", "32", "36"}) {
+    CAPTURE(seed);
+    const std::string journal = "/tmp/bincell_cell_moved_" + std::to_string(::getpid()) + "_" + seed + ".jsonl";
+    const CellConfig cfg = loadConfig(BINCELL_SOURCE_DIR "/config/sim.yaml",
+                                      {"sim.lockstep=true", "sim.objects=20", "sim.mix=mixed", std::string("sim.seed=") + seed,
+                                       "controller.journal=" + journal, "controller.control_socket=", "logging.level=warn"});
+    const Result r = runCell(cfg);
+    std::remove(journal.c_str());
+    CHECK(r.state == State::Done);
+    CHECK(r.remaining == 0);
+    CHECK(r.rig.object_collisions == 0);
+    CHECK(r.rig.transit_collisions == 0);
+    CHECK(r.rig.wall_collisions == 0);
+  }
+}
+
 TEST_CASE("The motion floor is below every run of the simulated robot, which keeps the limits") {
   const CellConfig cfg = testConfig();
   const Result r = runCell(cfg);

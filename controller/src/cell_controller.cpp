@@ -632,19 +632,49 @@ State CellController::doScan() {
   return acquireScan(sweep);
 }
 
-bool CellController::nearChange(const perception::Detection& d, const Pose& T_B_T) const {
+bool CellController::nearChange(const perception::Detection& d, const Pose* T_B_T,
+                                const std::vector<perception::Detection>& changed) const {
   // The objects as capsules (a standing one down to the floor), and the rod on its way to this
-  // one: closer than the gap to one that was picked or pressed on, it, or what touched that
-  // one, may have moved into the way.
+  // one (when given): closer than the gap to one that was picked or pressed on, it, or what
+  // touched that one, may have moved into the way.
   const HeldPart me = heldPart(d, Pose::Identity(), cfg_.bin, 0.0);
-  const Eigen::Vector3d tip = T_B_T.translation(), back = tip - cfg_.gripper.rod_length_m * T_B_T.linear().col(2);
   const double rod = cfg_.gripper.rod_radius_m + cfg_.gripper.clearance_m;
-  for (const perception::Detection& o : unimaged_) {
+  for (const perception::Detection& o : changed) {
     const HeldPart other = heldPart(o, Pose::Identity(), cfg_.bin, 0.0);
     const double gap = cfg_.controller.disturbance_gap_m + other.radius;
     // Written so that a distance that is not a number counts as near (the camera looks).
     if (!(segmentDistance(me.a_T, me.b_T, other.a_T, other.b_T) - me.radius >= gap)) return true;
+    if (!T_B_T) continue;
+    const Eigen::Vector3d tip = T_B_T->translation(), back = tip - cfg_.gripper.rod_length_m * T_B_T->linear().col(2);
     if (!(segmentDistance(tip, back, other.a_T, other.b_T) - rod >= gap)) return true;
+  }
+  return false;
+}
+
+bool CellController::rodOverMoved(const Pose& T_B_T) const {
+  if (moved_px_.data.empty()) return false;
+  // The rod from the cup back, as high as anything in the bin can be, projected into the last
+  // image: over pixels that changed where nothing was picked (a few, not noise), it may meet
+  // what moved there.
+  const Pose T_C_B = moved_T_B_C_.inverse();
+  const Eigen::Vector3d tip = T_B_T.translation(), back = -T_B_T.linear().col(2);
+  const double top = std::isfinite(pile_top_z_) ? pile_top_z_ : tip.z();
+  const double rod = cfg_.gripper.rod_radius_m + cfg_.gripper.clearance_m;
+  const double fx = camera_model_.intrinsics().fx;
+  constexpr int kMinPixels = 4;
+  for (double s = 0; s <= cfg_.gripper.rod_length_m; s += 0.005) {
+    const Eigen::Vector3d p = tip + s * back;
+    if (s > 0 && p.z() > top + 0.01) break;
+    const Eigen::Vector3d c = T_C_B * p;
+    if (!(c.z() > 0)) continue;
+    const auto uv = camera_model_.project(c);
+    if (!uv) continue;
+    const int r = std::max(1, static_cast<int>(fx * rod / c.z()));
+    const int u0 = static_cast<int>(uv->x()), v0 = static_cast<int>(uv->y());
+    int n = 0;
+    for (int v = v0 - r; v <= v0 + r; ++v)
+      for (int u = u0 - r; u <= u0 + r; ++u)
+        if ((u - u0) * (u - u0) + (v - v0) * (v - v0) <= r * r && moved_px_.at(u, v) && ++n >= kMinPixels) return true;
   }
   return false;
 }
@@ -712,6 +742,7 @@ State CellController::acquireScan(const ScanSweep& sweep) {
   // scan needs no image: the way to the view pose is saved at the end of every bin).
   have_view_ = false;
   view_pending_ = true;
+  moved_px_ = {};  // the new scan knows where everything is
   unimaged_.clear();  // the new scan (and its view) see every change so far
   unimaged_picked_.clear();
   return State::Segment;
@@ -794,6 +825,12 @@ CellController::Choice CellController::choose() {
   pile_top_z_ = -std::numeric_limits<double>::infinity();
   for (const Eigen::Vector3f& p : pts) pile_top_z_ = std::max(pile_top_z_, static_cast<double>(p.z()));
   Choice out;
+  // What may have moved since the camera looked: what was picked or pressed on, and the
+  // candidates beside those (a neighbour pushed or rolled away may now lie by a third object).
+  std::vector<perception::Detection> moved = unimaged_;
+  if (!unimaged_.empty())
+    for (const Candidate& c : candidates_)
+      if (c.status == Candidate::Pending && nearChange(c.det, nullptr, unimaged_)) moved.push_back(c.det);
   for (std::size_t i = 0; i < candidates_.size(); ++i) {
     Candidate& c = candidates_[i];
     if (c.status != Candidate::Pending) continue;
@@ -821,7 +858,14 @@ CellController::Choice CellController::choose() {
       }
       continue;
     }
-    if (!unimaged_.empty() && nearChange(c.det, a->T_B_T)) {
+    if (rodOverMoved(a->T_B_T)) {
+      c.status = Candidate::Touched;
+      markChanged(c.det);
+      ++stats_.disturbances_detected;
+      spdlog::debug("cell: candidate {}: the last image saw something move where its rod would go; waiting for a scan", i);
+      continue;
+    }
+    if (!unimaged_.empty() && nearChange(c.det, &a->T_B_T, moved)) {
       // Something was picked or pressed on beside it since the camera last looked: it may
       // have moved. One that nothing changed near is picked first; the look waits until none
       // is left, and then serves all the deferred ones at once.
@@ -1339,8 +1383,18 @@ State CellController::doDisturbance() {
   perception::Mask mask = perception::changedPixels(before, after, cfg_.perception.disturbance);
   const Pose T_B_C = cameraPose();
   // The picked objects' own areas are masked too, so occluded remnants below them are skipped.
+  perception::Mask picked{mask.width, mask.height, std::vector<uint8_t>(mask.data.size(), 0)};
   for (const perception::Detection& d : unimaged_picked_)
-    perception::markDisc(mask, camera_model_, T_B_C, d.centroid, std::max(d.radius_m, 0.5 * d.length_m) + 0.005);
+    perception::markDisc(picked, camera_model_, T_B_C, d.centroid, std::max(d.radius_m, 0.5 * d.length_m) + 0.005);
+  // What changed where nothing was picked: something moved there or away. A candidate whose rod
+  // would pass over it waits for the next scan (the cloud does not know where it went).
+  moved_px_ = mask;
+  moved_T_B_C_ = T_B_C;
+  for (std::size_t i = 0; i < mask.data.size(); ++i)
+    if (picked.data[i]) {
+      moved_px_.data[i] = 0;
+      mask.data[i] = 255;
+    }
   unimaged_.clear();
   unimaged_picked_.clear();
   const auto r = perception::applyDisturbance(perception_.cloud, perception_.patches, mask, camera_model_, T_B_C,

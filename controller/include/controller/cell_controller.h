@@ -19,6 +19,7 @@
 #include "controller/journal.h"
 #include "controller/scan_plan.h"
 #include "drivers/types.h"
+#include "perception/image.h"
 #include "perception/pipeline.h"
 
 namespace cell {
@@ -231,6 +232,12 @@ class CellController {
   } planned_;
   std::optional<Pose> plan_from_;     ///< while planning ahead: the pose the arm will be at
   bool plan_during_motion_ = false;   ///< waitMotion plans ahead once the motion runs
+  /// Pixels of the last image that changed where nothing was picked (empty after a scan), and
+  /// the camera pose of that image.
+  perception::Mask moved_px_;
+  Pose moved_T_B_C_ = Pose::Identity();
+  /// Would the rod at T_B_T pass over what the last image saw move?
+  bool rodOverMoved(const Pose& T_B_T) const;
   double scan_way_s_ = 0;             ///< the last scan's way to its sweep's start (for the debug log)
   bool view_pending_ = false;         ///< the last scan's view is still to be taken (when it holds something)
   double view_s_ = 0;                 ///< the time book: the scan's view taken in this state
@@ -256,9 +263,10 @@ class CellController {
   static constexpr double kChangeMarginM = 0.05;  ///< beyond a change: shadows, neighbours that settle
   static constexpr double kPartialMaxShare = 0.7;  ///< a larger change is scanned whole
   void markChanged(const perception::Detection& d);
-  /// Is `d`, or the rod on its way to `T_B_T`, within controller.disturbance_gap_m of something
-  /// picked or pressed on since the camera last looked?
-  bool nearChange(const perception::Detection& d, const Pose& T_B_T) const;
+  /// Is `d`, or the rod on its way to `T_B_T` (may be null: the object alone), within
+  /// controller.disturbance_gap_m of one of `changed` (picked or pressed on since the camera
+  /// last looked, or beside such)?
+  bool nearChange(const perception::Detection& d, const Pose* T_B_T, const std::vector<perception::Detection>& changed) const;
   /// Tool waypoints to put between `from` and `to` (tool poses) so that the rod and the held
   /// part (may be null) stay clear of the walls: none when the straight way is clear, else up
   /// until over the rim, across, down. False when no height below the workspace's top clears.
