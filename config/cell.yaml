@@ -239,7 +239,7 @@ controller:
   press_depth_m: 0.002       # past the estimated surface
   safe_height_m: 0.45
   max_tilt_deg: 45           # approachability: largest tilt searched for cylinders
-  max_face_tilt_deg: 8       # ... and for top faces
+  max_face_tilt_deg: 10      # ... and for top faces (up to 10: a face by the robot's own wall is wrist-singular straight down)
   tilt_step_deg: 5
   max_off_normal_deg: 10     # cylinders: lean off the normal along the axis when the walls block
                              # every tilt about it (within what the cup tolerates)

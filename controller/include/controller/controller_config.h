@@ -30,7 +30,7 @@ struct ControllerConfig {
   double press_depth_m = 0.002;        ///< the cup goes this far past the estimated surface
   double safe_height_m = 0.45;         ///< flange height above the bin floor between moves
   double max_tilt_deg = 45;            ///< approachability: largest tilt searched (cylinders)
-  double max_face_tilt_deg = 8;        ///< for top faces (keeps the cup on the face)
+  double max_face_tilt_deg = 10;       ///< for top faces (keeps the cup on the face)
   double tilt_step_deg = 5;
   /// Cylinders: the approach may also lean this far off the surface normal along the axis
   /// (the cup's compliance; keep it below what the cup tolerates), when no tilt about the
