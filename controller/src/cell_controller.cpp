@@ -653,6 +653,7 @@ bool CellController::nearChange(const perception::Detection& d, const Pose* T_B_
 
 bool CellController::rodOverMoved(const Pose& T_B_T) const {
   if (moved_px_.data.empty()) return false;
+  if (!T_B_T.matrix().allFinite()) return true;  // a pose that is not a number may meet anything
   // The rod from the cup back, as high as anything in the bin can be, projected into the last
   // image: over pixels that changed where nothing was picked (a few, not noise), it may meet
   // what moved there.
@@ -1013,6 +1014,10 @@ std::vector<Pose> CellController::placePath(const perception::Detection& det, co
   return flange;
 }
 
+double CellController::lowestOnWay(const Pose& T_B_T, const HeldPart* held) const {
+  return held ? lowestPoint(T_B_T, *held) : T_B_T.translation().z() - cfg_.gripper.rod_radius_m - cfg_.gripper.clearance_m;
+}
+
 bool CellController::overTheWall(const Pose& from, const Pose& to, const HeldPart* held, std::vector<Pose>& way) const {
   way.clear();
   if (firstWallHit(from, {to}, cfg_.bin, cfg_.gripper, held, 0.005) < 0) return true;
@@ -1021,9 +1026,7 @@ bool CellController::overTheWall(const Pose& from, const Pose& to, const HeldPar
   // cross a wall; from its top on the way is checked, and where the cup's turn on the way
   // across still brings something into a wall, it goes higher.
   const double rim = cfg_.bin.T_B_bin.pose().translation().z() + cfg_.bin.wall_height_m + cfg_.controller.transit_clearance_m;
-  auto lowest = [&](const Pose& P) {
-    return held ? lowestPoint(P, *held) : P.translation().z() - cfg_.gripper.rod_radius_m - cfg_.gripper.clearance_m;
-  };
+  auto lowest = [&](const Pose& P) { return lowestOnWay(P, held); };
   if (tentWay(from, to, held, rim, way)) return true;
   Pose up = from, over = to;
   up.translation().z() += std::max(0.0, rim - lowest(from));
@@ -1078,9 +1081,7 @@ bool CellController::tentWay(const Pose& from, const Pose& to, const HeldPart* h
   // come) is clear too.
   Eigen::Vector3d cross;
   if (!wallCrossing(from.translation(), to.translation(), cfg_.bin, cross)) return false;
-  auto lowest = [&](const Pose& P) {
-    return held ? lowestPoint(P, *held) : P.translation().z() - cfg_.gripper.rod_radius_m - cfg_.gripper.clearance_m;
-  };
+  auto lowest = [&](const Pose& P) { return lowestOnWay(P, held); };
   const double pile_top = std::isfinite(pile_top_z_) ? pile_top_z_ : rim;
   const double pile = pile_top + cfg_.controller.transit_clearance_m;
   const double level = std::max(rim, pile);
@@ -1139,11 +1140,7 @@ bool CellController::tentWay(const Pose& from, const Pose& to, const HeldPart* h
     const Pose& out = b_up ? b : to;
     auto on = [](const Pose& p, const Pose& q, double dist) {  // dist along p -> q, at most half way
       const double len = (q.translation() - p.translation()).norm();
-      const double u = len > 1e-9 ? std::min(0.5, dist / len) : 0.0;
-      Pose r = Pose::Identity();
-      r.translation() = p.translation() + u * (q.translation() - p.translation());
-      r.linear() = Eigen::Quaterniond(p.linear()).slerp(u, Eigen::Quaterniond(q.linear())).toRotationMatrix();
-      return r;
+      return interpolate(p, q, len > 1e-9 ? std::min(0.5, dist / len) : 0.0);
     };
     std::vector<Pose> all = w;
     all.push_back(to);

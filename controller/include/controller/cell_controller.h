@@ -271,6 +271,8 @@ class CellController {
   /// part (may be null) stay clear of the walls: none when the straight way is clear, else up
   /// until over the rim, across, down. False when no height below the workspace's top clears.
   bool overTheWall(const Pose& from, const Pose& to, const HeldPart* held, std::vector<Pose>& way) const;
+  /// The lowest point on the way with the cup at T_B_T: the held part's, else the rod's at the cup.
+  double lowestOnWay(const Pose& T_B_T, const HeldPart* held) const;
   /// overTheWall's short way (up over the pile, straight over the wall where the line
   /// crosses it, down): false when there is none below the workspace's top.
   bool tentWay(const Pose& from, const Pose& to, const HeldPart* held, double rim, std::vector<Pose>& way) const;
