@@ -283,3 +283,18 @@ sim:                         # used only by the simulated backends
     fan_edge_deg: 0.0        # bin's share
     shapes: false
     standing_quota: false
+
+calibration:                 # commissioning (cell-calibrate; README "Commissioning the sensors")
+  sphere:                    # a ceramic sphere on a post in the cell, outside the bin
+    radius_m: 0.0125         # its certified radius
+    centre_m: [0.60, -0.36, 0.10]   # where it stands in B, within about 2 cm (cell-calibrate laser writes the measured one)
+  laser:                     # views on rings of tilt around the sphere, each a slow sweep across it
+    standoff_m: 0.35         # laser to sphere centre (varied +-25 % from view to view)
+    max_tilt_deg: 30         # the outer ring's tilt from straight down (the inner ring: half)
+    azimuths: 4              # views per ring (each at two spins), plus three straight down
+    sweep_speed_mps: 0.05
+    sweep_margin_m: 0.025    # the sweep starts and ends this far beyond the sphere
+    move_speed_mps: 0.3      # between sweeps, via the pose home_height_m above the sphere
+    home_height_m: 0.5
+    max_condition: 10000     # a pose set whose normalised problem is worse is refused before moving
+    reject_sigmas: 4         # points farther off the sphere than this many robust sigmas are outliers

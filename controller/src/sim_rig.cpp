@@ -36,7 +36,10 @@ void SimRig::start(uint64_t seed) {
   const auto& e = cfg_.sim.tool_offset_error_m;
   const Pose T_E_T = cfg_.frames.T_E_T.pose() * Eigen::Translation3d(e[0], e[1], e[2]);
   const sim::GripperGeometry g{cfg_.gripper.rod_radius_m, cfg_.gripper.rod_length_m};
-  robot_->setVacuumFn([this, T_E_T, g](bool on, const Pose& T_B_E) {
+  // The sensors, the cup and the rod are where the flange really is (sim.commissioning's
+  // robot_accuracy_m), the controller sees the reported pose.
+  robot_->setVacuumFn([this, T_E_T, g](bool on, const Pose& reported) {
+    const Pose T_B_E = cell_->trueFlange(clock_->nowNs(), reported);
     if (!on) {  // released: the part (if any) is placed
       std::lock_guard<std::mutex> lock(mutex_);
       held_.reset();
@@ -74,7 +77,10 @@ void SimRig::start(uint64_t seed) {
   });
   // The arm's whole path, each cycle: the rod and a held part against the walls (the walls
   // never move, so the world is read without its lock).
-  robot_->setMotionFn([this, T_E_T, g](const Pose& T_B_E) {
+  robot_->setMotionFn([this, T_E_T, g](const Pose& reported) {
+    const int64_t now = clock_->nowNs();
+    cell_->noteFlange(now, reported);
+    const Pose T_B_E = cell_->trueFlange(now, reported);
     std::lock_guard<std::mutex> lock(mutex_);
     const bool hit = sim::transitHitsWall(cell_->world(), T_B_E * T_E_T, g, held_ ? &*held_ : nullptr);
     if (hit && !in_wall_) {
@@ -85,7 +91,7 @@ void SimRig::start(uint64_t seed) {
     }
     in_wall_ = hit;
   });
-  auto flange = [this](int64_t t) { return robot_->flangeAt(t); };
+  auto flange = [this](int64_t t) { return cell_->trueFlange(t, robot_->flangeAt(t)); };
   scanner_ = std::make_unique<MockScanner>(*cell_, cfg_.scanner, flange, *clock_, seed ^ 0x5CA11ull);
   camera_ = std::make_unique<MockCamera>(*cell_, cfg_.camera, flange, *clock_, seed ^ 0xCA3Eull);
   robot_->start();

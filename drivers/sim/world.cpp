@@ -312,6 +312,38 @@ World::World(const BinGeometry& bin, double floor_albedo, double wall_albedo)
   wall(0, -(ly / 2 + th / 2), lx / 2, th / 2);
 }
 
+void World::addSphere(const Eigen::Vector3d& centre_B, double radius, double post_half_m) {
+  SphereFixture f;
+  f.centre = centre_B;
+  f.radius = radius;
+  // The post stands on the table (the plane z_bin = 0) and ends inside the sphere.
+  const Eigen::Vector3d up = T_B_bin_.linear().col(2);
+  const double height = up.dot(centre_B - T_B_bin_.translation());
+  const double top = std::max(0.0, height - 0.5 * radius);
+  f.post.T_B_box = Pose::Identity();
+  f.post.T_B_box.linear() = T_B_bin_.linear();
+  f.post.T_B_box.translation() = centre_B - up * (height - top / 2);
+  f.post.half = {post_half_m, post_half_m, top / 2};
+  spheres_.push_back(f);
+}
+
+bool intersectSphere(const Eigen::Vector3d& centre, double radius, const Eigen::Vector3d& o_B,
+                     const Eigen::Vector3d& d_B, double t_min, double t_max, double& t, Eigen::Vector3d& n_B) {
+  const Eigen::Vector3d oc = o_B - centre;
+  const double b = oc.dot(d_B);
+  const double disc = b * b - (oc.squaredNorm() - radius * radius);
+  if (disc < 0) return false;
+  const double s = std::sqrt(disc);
+  for (double cand : {-b - s, -b + s}) {
+    if (cand > t_min && cand < t_max) {
+      t = cand;
+      n_B = (oc + cand * d_B) / radius;
+      return true;
+    }
+  }
+  return false;
+}
+
 int World::presentCount() const {
   return static_cast<int>(std::count_if(objects_.begin(), objects_.end(),
                                         [](const SimObject& o) { return o.present; }));
@@ -347,6 +379,17 @@ bool World::raycast(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double t
       hit.albedo = wall_albedo_;
       found = true;
     }
+  }
+  auto fixture_hit = [&] {
+    best = t;
+    hit.n = n;
+    hit.object = kFixtureHit;
+    hit.albedo = wall_albedo_;
+    found = true;
+  };
+  for (const SphereFixture& f : spheres_) {
+    if (intersectSphere(f.centre, f.radius, o, d, t_min, best, t, n)) fixture_hit();
+    if (f.post.half.z() > 0 && intersectBox(f.post, o, d, t_min, best, t, n)) fixture_hit();
   }
   // The inner floor and the table around the bin share the plane z_bin = 0.
   const Eigen::Vector3d up = T_B_bin_.linear().col(2);

@@ -25,6 +25,11 @@ struct PoseConfig {
   Pose pose() const {
     return poseFromXyzAbc({xyz_m[0], xyz_m[1], xyz_m[2]}, {abc_deg[0], abc_deg[1], abc_deg[2]});
   }
+  static PoseConfig of(const Pose& p) {
+    const Eigen::Vector3d t = p.translation();
+    const Eigen::Vector3d abc = abcFromRotation(p.linear()) * (180.0 / kPi);
+    return {{t.x(), t.y(), t.z()}, {abc.x(), abc.y(), abc.z()}};
+  }
   template <class V>
   void visit(V& v) {
     v("xyz_m", xyz_m, -10.0, 10.0);

@@ -2,6 +2,7 @@
 // The whole configuration of a cell: one struct per module, assembled here.
 #include "common/config_types.h"
 #include "common/logging.h"
+#include "controller/calibration_config.h"
 #include "controller/controller_config.h"
 #include "controller/scan_plan.h"
 #include "controller/telemetry.h"
@@ -25,6 +26,7 @@ struct CellConfig {
   GripperConfig gripper;
   ControllerConfig controller;
   TelemetryConfig telemetry;
+  CalibrationConfig calibration;
 
   template <class V>
   void visit(V& v) {
@@ -41,6 +43,7 @@ struct CellConfig {
     v("gripper", gripper);
     v("controller", controller);
     v("telemetry", telemetry);
+    v("calibration", calibration);
   }
   /// Cross-key checks that one key's range cannot express. Throws ConfigError.
   void validate() const {

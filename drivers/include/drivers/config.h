@@ -208,6 +208,35 @@ struct SimRealism {
   }
 };
 
+/// What commissioning needs in the simulated cell: true frames that differ from the config's
+/// (so that a calibration has something real to find; the config's frames are what the cell
+/// believes, a calibration's overlay changes them and not the truth), a robot that is not
+/// exactly where it says, and the calibration sphere on its post beside the bin.
+struct SimCommissioning {
+  bool true_frames = false;  ///< the sensors and the bin are at the poses below, not the config's
+  PoseConfig T_E_L{{0.0, 0.0, 0.05}, {0, 0, 0}};
+  PoseConfig T_E_C{{0.0, 0.10, 0.05}, {0, 0, 0}};
+  PoseConfig T_B_bin{{0.65, 0.0, 0.0}, {0, 0, 0}};
+  double robot_accuracy_m = 0.0;  ///< the flange is off its reported pose by a smooth seeded field of this sigma (per axis)
+  bool sphere = false;            ///< the calibration sphere is in the cell
+  std::array<double, 3> sphere_centre_m{0.60, -0.36, 0.10};  ///< its true centre in B
+  double sphere_radius_m = 0.0125;
+  double post_radius_m = 0.004;   ///< half the width of the square post under it, down to the table
+
+  template <class V>
+  void visit(V& v) {
+    v("true_frames", true_frames);
+    v("T_E_L", T_E_L);
+    v("T_E_C", T_E_C);
+    v("T_B_bin", T_B_bin);
+    v("robot_accuracy_m", robot_accuracy_m, 0.0, 0.005);
+    v("sphere", sphere);
+    v("sphere_centre_m", sphere_centre_m, -10.0, 10.0);
+    v("sphere_radius_m", sphere_radius_m, 0.002, 0.2);
+    v("post_radius_m", post_radius_m, 0.0, 0.1);
+  }
+};
+
 struct SimConfig {
   uint64_t seed = 1;
   int objects = 20;
@@ -234,6 +263,7 @@ struct SimConfig {
   SensorFaults scanner_faults;
   SensorFaults camera_faults;
   SimRealism realism;
+  SimCommissioning commissioning;
 
   template <class V>
   void visit(V& v) {
@@ -262,6 +292,7 @@ struct SimConfig {
     v("scanner_faults", scanner_faults);
     v("camera_faults", camera_faults);
     v("realism", realism);
+    v("commissioning", commissioning);
   }
 };
 

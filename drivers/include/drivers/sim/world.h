@@ -64,7 +64,7 @@ struct Hit {
   double t = 0;                ///< ray parameter (distance for a unit direction)
   Eigen::Vector3d p{0, 0, 0};  ///< hit point in B
   Eigen::Vector3d n{0, 0, 1};  ///< outward unit normal in B
-  int object = -1;             ///< index into objects(); -1 floor/table, -2 wall
+  int object = -1;             ///< index into objects(); -1 floor/table, -2 wall, -5 a fixture (the calibration sphere, its post)
   double albedo = 0;
 };
 
@@ -74,6 +74,14 @@ struct Box {
   Eigen::Vector3d half{0, 0, 0};
 };
 
+/// A calibration sphere on a square post that stands on the table.
+struct SphereFixture {
+  Eigen::Vector3d centre{0, 0, 0};
+  double radius = 0.0125;
+  Box post;
+};
+constexpr int kFixtureHit = -5;
+
 class World {
  public:
   World(const BinGeometry& bin, double floor_albedo, double wall_albedo);
@@ -81,6 +89,9 @@ class World {
   const BinGeometry& bin() const { return bin_; }
   const Pose& T_B_bin() const { return T_B_bin_; }
   const std::vector<Box>& walls() const { return walls_; }
+  /// Place a calibration sphere (centre in B) on a post of `post_half_m` down to the table.
+  void addSphere(const Eigen::Vector3d& centre_B, double radius, double post_half_m);
+  const std::vector<SphereFixture>& spheres() const { return spheres_; }
   std::vector<SimObject>& objects() { return objects_; }
   const std::vector<SimObject>& objects() const { return objects_; }
   int presentCount() const;
@@ -103,6 +114,7 @@ class World {
   BinGeometry bin_;
   Pose T_B_bin_;
   std::vector<Box> walls_;
+  std::vector<SphereFixture> spheres_;
   std::vector<SimObject> objects_;
   double floor_albedo_;
   double wall_albedo_;
@@ -112,6 +124,8 @@ class World {
 /// Ray / primitive intersections (exposed for tests). Return the smallest t in (t_min, t_max).
 bool intersectObject(const SimObject& obj, const Eigen::Vector3d& o_B, const Eigen::Vector3d& d_B,
                      double t_min, double t_max, double& t, Eigen::Vector3d& n_B);
+bool intersectSphere(const Eigen::Vector3d& centre, double radius, const Eigen::Vector3d& o_B,
+                     const Eigen::Vector3d& d_B, double t_min, double t_max, double& t, Eigen::Vector3d& n_B);
 bool intersectBox(const Box& box, const Eigen::Vector3d& o_B, const Eigen::Vector3d& d_B,
                   double t_min, double t_max, double& t, Eigen::Vector3d& n_B);
 

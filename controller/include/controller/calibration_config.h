@@ -1,0 +1,57 @@
+#pragma once
+// Config of commissioning (cell-calibrate): the calibration sphere and how the laser's hand-eye
+// calibration is taken with it, and the checks of a verification.
+#include <array>
+
+#include "common/config_types.h"
+
+namespace cell {
+
+/// A ceramic sphere on a post in the cell: its certified radius and where it stands, roughly.
+struct CalibrationSphereConfig {
+  double radius_m = 0.0125;
+  std::array<double, 3> centre_m{0.60, -0.36, 0.10};  ///< rough centre in B (within about 2 cm)
+  template <class V>
+  void visit(V& v) {
+    v("radius_m", radius_m, 0.002, 0.2);
+    v("centre_m", centre_m, -10.0, 10.0);
+  }
+};
+
+/// The laser's sweeps over the sphere: views on rings of tilt around it, each a slow straight
+/// sweep across the sphere, between them the flange above the sphere.
+struct LaserCalibrationConfig {
+  double standoff_m = 0.35;       ///< laser origin to the sphere's centre along the laser's z
+  double max_tilt_deg = 30;       ///< the outer ring's tilt from straight down
+  int azimuths = 4;               ///< views per tilted ring
+  double sweep_speed_mps = 0.05;
+  double sweep_margin_m = 0.025;  ///< beyond the sphere's radius at each end of a sweep
+  double move_speed_mps = 0.3;    ///< between sweeps
+  double home_height_m = 0.50;    ///< flange above the sphere's centre between sweeps
+  double max_condition = 1e4;     ///< a pose set whose normalised problem is worse is refused
+  double reject_sigmas = 4.0;     ///< points farther off the sphere than this many sigma are outliers
+  template <class V>
+  void visit(V& v) {
+    v("standoff_m", standoff_m, 0.05, 2.0);
+    v("max_tilt_deg", max_tilt_deg, 0.0, 60.0);
+    v("azimuths", azimuths, 2, 12);
+    v("sweep_speed_mps", sweep_speed_mps, 0.001, 1.0);
+    v("sweep_margin_m", sweep_margin_m, 0.0, 0.2);
+    v("move_speed_mps", move_speed_mps, 0.01, 2.0);
+    v("home_height_m", home_height_m, 0.05, 2.0);
+    v("max_condition", max_condition, 10.0, 1e12);
+    v("reject_sigmas", reject_sigmas, 2.0, 20.0);
+  }
+};
+
+struct CalibrationConfig {
+  CalibrationSphereConfig sphere;
+  LaserCalibrationConfig laser;
+  template <class V>
+  void visit(V& v) {
+    v("sphere", sphere);
+    v("laser", laser);
+  }
+};
+
+}  // namespace cell

@@ -1,0 +1,309 @@
+// Commissioning: the laser's hand-eye calibration on the sphere (solver on synthetic data with
+// known answers, degenerate pose sets refused, the sphere picked out of a sweep), the simulated
+// cell's true frames and robot error, the config fragment through the strict loader, and
+// cell-calibrate's procedure in the simulated cell.
+#include <unistd.h>
+
+#include <catch2/catch.hpp>
+#include <cstdio>
+#include <fstream>
+
+#include "calibration/laser_run.h"
+#include "controller/config_loader.h"
+#include "controller/sim_rig.h"
+#include "drivers/sim/sim_cell.h"
+
+using namespace cell;
+using namespace cell::calib;
+
+namespace {
+
+Eigen::Vector3d unit(Rng& rng) { return Eigen::Vector3d(rng.normal(0, 1), rng.normal(0, 1), rng.normal(0, 1)).normalized(); }
+
+const Pose kNominal = poseFromXyzAbc({0, 0, 0.05}, {0, 0, 0});
+const Eigen::Vector3d kCentre(0.60, -0.36, 0.10);
+constexpr double kRadius = 0.0125;
+
+/// The truth for one trial: the nominal laser frame moved 5 mm and turned 2 deg at random.
+Pose perturbed(Rng& rng, double mm = 5, double deg = 2) {
+  Pose d = Pose::Identity();
+  d.linear() = Eigen::AngleAxisd(deg2rad(deg), unit(rng)).toRotationMatrix();
+  d.translation() = unit(rng) * mm * 1e-3;
+  return kNominal * d;
+}
+
+std::string tempPath(const char* name) { return "/tmp/bincell_test_calib_" + std::to_string(::getpid()) + "_" + name; }
+
+}  // namespace
+
+TEST_CASE("Laser on the sphere: seeded sweeps with known answers are solved to the noise, from 5 mm and 2 deg off") {
+  const std::vector<SphereView> views = planSphereViews(kCentre, kNominal, {});
+  REQUIRE(views.size() == 19);
+  int trials = 0;
+  for (uint64_t seed = 1; seed <= 12; ++seed) {
+    Rng rng(seed);
+    const Pose truth = perturbed(rng);
+    const Eigen::Vector3d c_true = kCentre + unit(rng) * 0.004;
+    std::vector<SphereObservation> obs =
+        predictSphereObservations(views, truth, c_true, kRadius, LineGeometry{}, 40, 4, 1e-4, &rng);
+    // 1 % gross outliers: points anywhere along their beams.
+    for (auto& o : obs)
+      if (rng.bernoulli(0.01)) o.p_L *= rng.uniform(0.8, 1.2);
+    SolveOptions so;
+    so.radius_m = kRadius;
+    const LaserCalibration c = solveLaserSphere(obs, kNominal, kCentre, so);
+    INFO("seed " << seed << ": " << c.reason);
+    REQUIRE(c.ok);
+    const Eigen::Vector3d dt = c.T_E_L.translation() - truth.translation();
+    const Eigen::Vector3d dr = logRotation(c.T_E_L.linear() * truth.linear().transpose());
+    // Within 5 reported sigmas on every parameter, and the sigmas are those of 0.1 mm noise on
+    // tens of thousands of points (micrometres).
+    for (int i = 0; i < 3; ++i) {
+      CHECK(std::abs(dt[i]) <= 5 * c.sigmaTranslationM()[i]);
+      CHECK(std::abs(dr[i]) <= 5 * c.sigmaRotationRad()[i]);
+    }
+    CHECK(c.sigmaTranslationM().maxCoeff() < 2e-5);
+    CHECK(dt.norm() < 5e-5);
+    CHECK((c.centre_B - c_true).norm() < 5e-5);
+    // The range noise lies along the beam; off the sphere's normal only part of it shows.
+    CHECK(c.rms_m > 0.5e-4);
+    CHECK(c.rms_m < 1.05e-4);
+    CHECK(c.inliers < c.points);  // the outliers were rejected
+    ++trials;
+  }
+  CHECK(trials == 12);
+}
+
+TEST_CASE("Laser on the sphere: pose sets that cannot determine the frame are refused with the reason, not solved badly") {
+  Rng rng(3);
+  const Pose truth = perturbed(rng);
+  SolveOptions so;
+  so.radius_m = kRadius;
+  SECTION("one orientation, the sphere seen from three places: the laser's offset and the sphere's centre trade") {
+    std::vector<SphereView> views;
+    for (double dx : {-0.05, 0.0, 0.05}) {
+      ViewPlanOptions o;
+      o.max_tilt_deg = 0;
+      SphereView v = planSphereViews(kCentre + Eigen::Vector3d(dx, 0, 0), kNominal, o).front();
+      views.push_back(v);
+    }
+    const auto obs = predictSphereObservations(views, truth, kCentre, kRadius, LineGeometry{}, 40, 4, 1e-4, &rng);
+    REQUIRE(obs.size() > 300);
+    const Conditioning pre = sphereConditioning(obs, kNominal, kCentre);
+    CHECK(pre.condition > 1e8);
+    const LaserCalibration c = solveLaserSphere(obs, kNominal, kCentre, so);
+    CHECK_FALSE(c.ok);
+    CHECK(c.reason.find("do not determine the laser's frame") != std::string::npos);
+  }
+  SECTION("every view at one stand-off: a turn about the laser's y looks like a shift along its x") {
+    ViewPlanOptions o;
+    o.standoff_spread = 0;
+    const auto obs = predictSphereObservations(planSphereViews(kCentre, kNominal, o), truth, kCentre, kRadius, LineGeometry{}, 40,
+                                               4, 1e-4, &rng);
+    const LaserCalibration c = solveLaserSphere(obs, kNominal, kCentre, so);
+    INFO(c.reason);
+    CHECK_FALSE(c.ok);
+    CHECK(c.reason.find("do not determine the laser's frame") != std::string::npos);
+  }
+  SECTION("the planned set is well conditioned") {
+    const auto obs = predictSphereObservations(planSphereViews(kCentre, kNominal, {}), truth, kCentre, kRadius, LineGeometry{}, 15, 16);
+    CHECK(sphereConditioning(obs, kNominal, kCentre).condition < LaserCalibrationConfig{}.max_condition / 5);
+  }
+  SECTION("too few points, and points that are not numbers") {
+    auto obs = predictSphereObservations(planSphereViews(kCentre, kNominal, {}), truth, kCentre, kRadius, LineGeometry{}, 2, 200);
+    REQUIRE(obs.size() < 100);
+    const LaserCalibration c = solveLaserSphere(obs, kNominal, kCentre, so);
+    CHECK_FALSE(c.ok);
+    CHECK(c.reason.find("too few") != std::string::npos);
+    std::vector<SphereObservation> nan(500);
+    for (auto& o : nan) o.p_L = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+    CHECK_FALSE(solveLaserSphere(nan, kNominal, kCentre, so).ok);
+    Pose bad = kNominal;
+    bad.translation().x() = std::numeric_limits<double>::infinity();
+    CHECK_FALSE(solveLaserSphere(obs, bad, kCentre, so).ok);
+  }
+}
+
+TEST_CASE("Laser on the sphere: the sphere's points are picked out of a sweep that also holds its post and the table") {
+  for (uint64_t seed = 1; seed <= 5; ++seed) {
+    Rng rng(seed);
+    const Pose truth = perturbed(rng);
+    const std::vector<SphereView> views = {planSphereViews(kCentre, kNominal, {})[static_cast<std::size_t>(seed)]};
+    std::vector<SphereObservation> obs = predictSphereObservations(views, truth, kCentre, kRadius, LineGeometry{}, 150, 2, 1e-4, &rng);
+    const std::size_t on_sphere = obs.size();
+    // A post under the sphere and the table around it, as the points the laser would give.
+    const Pose T_L_E = truth.inverse();
+    for (int i = 0; i < 3000; ++i) {
+      const Eigen::Vector3d p_B = i % 2 ? Eigen::Vector3d(kCentre + Eigen::Vector3d(rng.uniform(-0.004, 0.004), 0.004, -rng.uniform(0.011, 0.09)))
+                                        : Eigen::Vector3d(kCentre + Eigen::Vector3d(rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05), -0.03));
+      obs.push_back({views[0].start, T_L_E * (views[0].start.inverse() * p_B), 0});
+    }
+    Eigen::Vector3d c;
+    const std::vector<std::size_t> in = sphereInliers(obs, kNominal, kCentre, kRadius, kRadius + 0.04, 0.002, &c);
+    INFO("seed " << seed);
+    std::size_t wrong = 0, post = 0;
+    for (std::size_t i : in) {
+      wrong += i >= on_sphere;
+      post += i >= on_sphere && (i - on_sphere) % 2 == 1;
+    }
+    INFO("centre " << c.transpose() << " wrong " << wrong << " of them post " << post);
+    CHECK(in.size() >= on_sphere * 95 / 100);
+    CHECK(wrong < 100);  // only the post's points that touch the sphere
+  }
+}
+
+TEST_CASE("Simulated cell: the sensors see with sim.commissioning's true frames, the robot is off by its repeatability per motion") {
+  BinGeometry bin;
+  FramesConfig frames;
+  CameraConfig camera;
+  camera.intrinsics.k = {64, 48, 60, 60, 31.5, 23.5, 0, 0, 0, 0, 0};
+  ScannerConfig scanner;
+  scanner.points_per_profile = 64;
+  SimConfig sim;
+  sim.range_noise_m = 0;
+  sim.outlier_fraction = 0;
+  sim.dark_matte.dropout = 0;
+  SECTION("the config's frames unless true_frames is set") {
+    sim::SimCell same(bin, frames, camera, scanner, sim);
+    CHECK(same.frames().T_E_L.pose().isApprox(frames.T_E_L.pose()));
+    sim.commissioning.true_frames = true;
+    sim.commissioning.T_E_L = {{0.003, -0.002, 0.056}, {1, -1, 0.5}};
+    sim.commissioning.T_B_bin = {{0.652, 0.001, 0.0}, {0.3, 0, 0}};
+    sim::SimCell moved(bin, frames, camera, scanner, sim);
+    CHECK(moved.frames().T_E_L.pose().isApprox(sim.commissioning.T_E_L.pose()));
+    CHECK(moved.world().T_B_bin().isApprox(sim.commissioning.T_B_bin.pose()));
+    // Straight down over the floor: the true laser sits 6 mm lower than the config says, so its
+    // ranges are 6 mm shorter than the config's frame predicts.
+    const Pose flange = poseFromXyzAbc({0.65, 0.0, 0.6}, {0, 0, 180});
+    Rng rng(1);
+    Profile p;
+    moved.scanner().render(moved.world(), flange * moved.frames().T_E_L.pose(), rng, p);
+    const std::size_t mid = p.size() / 2;
+    REQUIRE(p.valid[mid]);
+    const double nominal_range = 0.6 - frames.T_E_L.xyz_m[2];
+    CHECK(p.z_m[mid] == Approx(nominal_range - 0.006).margin(2e-4));
+  }
+  SECTION("the sphere on its post is in the world") {
+    sim.commissioning.sphere = true;
+    sim::SimCell cell(bin, frames, camera, scanner, sim);
+    REQUIRE(cell.world().spheres().size() == 1);
+    sim::Hit hit;
+    const Eigen::Vector3d c(sim.commissioning.sphere_centre_m[0], sim.commissioning.sphere_centre_m[1], sim.commissioning.sphere_centre_m[2]);
+    REQUIRE(cell.world().raycast(c + Eigen::Vector3d(0, 0, 0.5), {0, 0, -1}, 1e-6, 2.0, hit));
+    CHECK(hit.object == sim::kFixtureHit);
+    CHECK(hit.p.z() == Approx(c.z() + sim.commissioning.sphere_radius_m).margin(1e-9));
+    // Beside the sphere, over the post's foot: the post.
+    REQUIRE(cell.world().raycast(c + Eigen::Vector3d(0.003, 0.003, -0.02) + Eigen::Vector3d(0.3, 0, 0), {-1, 0, 0}, 1e-6, 2.0, hit));
+    CHECK(hit.object == sim::kFixtureHit);
+    CHECK(hit.p.x() == Approx(c.x() + sim.commissioning.post_radius_m).margin(1e-9));
+  }
+  SECTION("repeatability: one offset per motion from rest, seeded, none when 0") {
+    sim.commissioning.robot_accuracy_m = 1e-4;
+    sim::SimCell cell(bin, frames, camera, scanner, sim);
+    cell.generate(7);
+    Pose p = poseFromXyzAbc({0.6, 0, 0.5}, {0, 0, 180});
+    std::vector<Eigen::Vector3d> offsets;
+    int64_t t = 0;
+    for (int motion = 0; motion < 200; ++motion) {
+      for (int i = 0; i < 5; ++i) cell.noteFlange(t += 4'000'000, p);  // at rest
+      Eigen::Vector3d first{0, 0, 0};
+      for (int i = 0; i < 10; ++i) {  // moving 1 mm per cycle
+        p.translation().x() += 1e-3 * (motion % 2 ? 1 : -1);
+        cell.noteFlange(t += 4'000'000, p);
+        const Eigen::Vector3d off = cell.trueFlange(t, p).translation() - p.translation();
+        if (i == 0) first = off;
+        CHECK(off.isApprox(first));  // constant during the motion
+      }
+      offsets.push_back(first);
+    }
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero(), sq = Eigen::Vector3d::Zero();
+    for (const auto& o : offsets) mean += o / 200.0;
+    for (const auto& o : offsets) sq += (o - mean).cwiseAbs2() / 199.0;
+    for (int i = 0; i < 3; ++i) CHECK(std::sqrt(sq[i]) == Approx(1e-4).epsilon(0.2));
+    CHECK((offsets[0] - offsets[1]).norm() > 0);
+    sim.commissioning.robot_accuracy_m = 0;
+    sim::SimCell exact(bin, frames, camera, scanner, sim);
+    exact.noteFlange(0, p);
+    CHECK(exact.trueFlange(1, p).isApprox(p));
+  }
+}
+
+TEST_CASE("Laser calibration fragment: loads through the strict config loader and changes only what it says") {
+  LaserRun run;
+  run.ok = true;
+  run.result.ok = true;
+  run.result.T_E_L = poseFromXyzAbc({0.0012, -0.0034, 0.0517}, {0.7, -1.3, 0.2});
+  run.result.centre_B = {0.6031, -0.3577, 0.1012};
+  run.result.covariance.diagonal() << 1e-8, 2e-8, 3e-8, 4e-10, 9e-10, 1e-10, 1e-10, 1e-10, 1e-10;
+  run.result.rms_m = 1e-4;
+  const CellConfig base = loadConfig("", {});
+  const std::string path = tempPath("laser.yaml");
+  {
+    std::ofstream out(path);
+    out << laserFragment(run, base, "test");
+  }
+  const CellConfig cfg = loadConfig("", {}, {path});
+  std::remove(path.c_str());
+  CHECK(cfg.frames.T_E_L.pose().isApprox(run.result.T_E_L, 1e-7));
+  CHECK(cfg.calibration.sphere.centre_m[0] == Approx(0.6031));
+  CHECK(cfg.perception.uncertainty.scanner_translation_sigma_m == Approx(3e-5));
+  CHECK(cfg.perception.uncertainty.scanner_rotation_sigma_deg == Approx(rad2deg(std::sqrt(3e-8))));
+  CHECK(cfg.frames.T_E_C.pose().isApprox(base.frames.T_E_C.pose()));
+  CHECK(cfg.bin.T_B_bin.pose().isApprox(base.bin.T_B_bin.pose()));
+}
+
+TEST_CASE("cell-calibrate laser in the simulated cell finds the true frame; verify passes with it and not with the old one") {
+  CellConfig cfg = loadConfig("", {"sim.lockstep=true", "sim.objects=0", "logging.level=warn", "calibration.laser.azimuths=2"});
+  const Pose nominal = cfg.frames.T_E_L.pose();
+  const Pose truth = nominal * poseFromXyzAbc({0.004, -0.003, 0.002}, {1.5, -1.0, 0.8});
+  SimCommissioning& sc = cfg.sim.commissioning;
+  sc.true_frames = true;
+  sc.T_E_L = PoseConfig::of(truth);
+  sc.sphere = true;
+  sc.sphere_centre_m = {0.603, -0.357, 0.102};
+  sc.robot_accuracy_m = 1e-5;
+  cfg.perception.uncertainty.repeatability_m = 1e-5;
+  LaserRun run;
+  {
+    SimRig rig(cfg);
+    rig.start(1);
+    CellWait wait(rig.clock());
+    run = calibrateLaser(rig.devices(), cfg, wait);
+    rig.stop();
+  }
+  INFO(run.error);
+  REQUIRE(run.ok);
+  CHECK(run.views.size() >= 9);
+  CHECK((run.result.T_E_L.translation() - truth.translation()).norm() < 1e-4);
+  CHECK(rad2deg(logRotation(run.result.T_E_L.linear() * truth.linear().transpose()).norm()) < 0.02);
+  CHECK((run.result.centre_B - Eigen::Vector3d(0.603, -0.357, 0.102)).norm() < 1e-4);
+  // The fragment, as an overlay: verify with it passes; with the old frame it shows the drift.
+  const std::string path = tempPath("run.yaml");
+  {
+    std::ofstream out(path);
+    out << laserFragment(run, cfg, "test");
+  }
+  CellConfig calibrated = loadConfig("", {}, {path});
+  std::remove(path.c_str());
+  calibrated.sim = cfg.sim;
+  calibrated.controller = cfg.controller;
+  calibrated.logging = cfg.logging;
+  auto verify = [](const CellConfig& c) {
+    SimRig rig(c);
+    rig.start(2);
+    CellWait wait(rig.clock());
+    LaserRun v = verifyLaser(rig.devices(), c, wait);
+    rig.stop();
+    return v;
+  };
+  const LaserRun good = verify(calibrated);
+  INFO(good.error);
+  REQUIRE(good.ok);
+  CHECK(good.views.size() == 3);
+  CHECK(good.drift_m < 1e-4);
+  CellConfig old = calibrated;
+  old.frames = cfg.frames;
+  const LaserRun bad = verify(old);
+  REQUIRE(bad.ok);
+  CHECK(bad.drift_m > 2e-3);
+}

@@ -1,0 +1,176 @@
+// bench-calibration: cell-calibrate laser, repeated in the simulated cell (lockstep) with the
+// laser's true frame off the config's by a seeded error of --offset-mm and --offset-deg, the
+// sphere off its configured place, and the robot off by its repeatability on every motion.
+// Reports how far the solution lies from the truth, and how the reported 1-sigma figures
+// agree with the spread over the repetitions, as JSON.
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "calibration/laser_run.h"
+#include "common/cli.h"
+#include "common/rng.h"
+#include "controller/config_loader.h"
+#include "controller/sim_rig.h"
+#include "io/output_path.h"
+
+using namespace cell;
+
+namespace {
+
+Eigen::Vector3d randomUnit(Rng& rng) {
+  return Eigen::Vector3d(rng.normal(0, 1), rng.normal(0, 1), rng.normal(0, 1)).normalized();
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+int toolMain(int argc, char** argv) {
+  cli::Command cmd("bench-calibration",
+                   "Repeats cell-calibrate laser in the simulated cell from seeded wrong starts; the errors against the truth "
+                   "and the agreement of the reported sigmas with the spread, as JSON.");
+  cmd.withConfig();
+  int reps = 20;
+  double offset_mm = 5, offset_deg = 2, sphere_offset_mm = 5;
+  // The KR 5 arc's pose repeatability is +-0.04 mm (ISO 9283: mean distance + 3 sigma), about
+  // 0.011 mm per axis for a Gaussian error.
+  double repeatability_mm = 0.011;
+  std::uint64_t seed0 = 1;
+  std::string json_out;
+  cmd.option("--reps", reps, "repetitions", {2, 1000});
+  cmd.option("--seed", seed0, "seed of the first repetition", {0, 9.2e18, false});
+  cmd.option("--offset-mm", offset_mm, "the config's T_E_L is this far off the truth", {0, 50});
+  cmd.option("--offset-deg", offset_deg, "... and turned this much", {0, 10});
+  cmd.option("--sphere-offset-mm", sphere_offset_mm, "the sphere stands this far from its configured centre", {0, 30});
+  cmd.option("--repeatability-mm", repeatability_mm,
+             "the simulated robot's error per motion, 1 sigma per axis (the config's perception.uncertainty.repeatability_m "
+             "is set to it: the integrator states the robot's figure)",
+             {0, 1});
+  cmd.path("--json", json_out, "write the figures here", cli::PathKind::Output, cli::Need::Required);
+  cmd.parse(argc, argv);
+  CommonArgs common = cmd.common();
+  common.overrides.push_back("sim.lockstep=true");
+  common.overrides.push_back("sim.objects=0");
+  if (common.log_level.empty()) common.overrides.push_back("logging.level=warn");
+  const CellConfig base = loadConfigOrExit(common, "bench-calibration");
+  const auto wall0 = std::chrono::steady_clock::now();
+
+  std::vector<double> trans_err, rot_err, rms, durations;
+  std::vector<Eigen::Matrix<double, 6, 1>> err;    // rotation (rad) then translation (m), as the solver's parameters
+  std::vector<Eigen::Matrix<double, 6, 1>> sigma;  // reported 1-sigma of the same
+  nlohmann::json per_rep = nlohmann::json::array();
+  int failed = 0;
+  for (int r = 0; r < reps; ++r) {
+    const uint64_t seed = seed0 + static_cast<uint64_t>(r);
+    Rng rng(seed * 7919 + 17);
+    CellConfig cfg = base;
+    // The truth: the configured frame moved and turned by the offsets, in random directions.
+    const Pose nominal = cfg.frames.T_E_L.pose();
+    Pose delta = Pose::Identity();
+    delta.linear() = Eigen::AngleAxisd(deg2rad(offset_deg), randomUnit(rng)).toRotationMatrix();
+    delta.translation() = randomUnit(rng) * offset_mm * 1e-3;
+    const Pose truth = nominal * delta;
+    SimCommissioning& sc = cfg.sim.commissioning;
+    sc.true_frames = true;
+    sc.T_E_L = PoseConfig::of(truth);
+    sc.T_E_C = cfg.frames.T_E_C;
+    sc.T_B_bin = cfg.bin.T_B_bin;
+    sc.sphere = true;
+    sc.sphere_radius_m = cfg.calibration.sphere.radius_m;
+    const Eigen::Vector3d c_true =
+        Eigen::Vector3d(cfg.calibration.sphere.centre_m[0], cfg.calibration.sphere.centre_m[1], cfg.calibration.sphere.centre_m[2]) +
+        randomUnit(rng) * sphere_offset_mm * 1e-3;
+    sc.sphere_centre_m = {c_true.x(), c_true.y(), c_true.z()};
+    sc.robot_accuracy_m = repeatability_mm * 1e-3;
+    cfg.perception.uncertainty.repeatability_m = repeatability_mm * 1e-3;
+
+    SimRig rig(cfg);
+    rig.start(seed);
+    CellWait wait(rig.clock());
+    const calib::LaserRun run = calib::calibrateLaser(rig.devices(), cfg, wait);
+    rig.stop();
+    nlohmann::json jr = {{"seed", seed}, {"ok", run.ok}};
+    if (!run.ok) {
+      ++failed;
+      jr["error"] = run.error;
+      per_rep.push_back(jr);
+      std::fprintf(stderr, "bench-calibration: seed %llu: %s\n", static_cast<unsigned long long>(seed), run.error.c_str());
+      continue;
+    }
+    const calib::LaserCalibration& c = run.result;
+    Eigen::Matrix<double, 6, 1> e, s;
+    e.head<3>() = calib::logRotation(c.T_E_L.linear() * truth.linear().transpose());
+    e.tail<3>() = c.T_E_L.translation() - truth.translation();
+    s.head<3>() = c.sigmaRotationRad();
+    s.tail<3>() = c.sigmaTranslationM();
+    err.push_back(e);
+    sigma.push_back(s);
+    trans_err.push_back(e.tail<3>().norm() * 1e3);
+    rot_err.push_back(rad2deg(e.head<3>().norm()));
+    rms.push_back(c.rms_m * 1e3);
+    durations.push_back(static_cast<double>(run.duration_ns) * 1e-9);
+    jr["trans_err_mm"] = trans_err.back();
+    jr["rot_err_deg"] = rot_err.back();
+    jr["sphere_err_mm"] = (c.centre_B - c_true).norm() * 1e3;
+    jr["residual_rms_mm"] = rms.back();
+    jr["views"] = run.views.size();
+    jr["inliers"] = c.inliers;
+    jr["condition"] = c.condition;
+    jr["duration_s"] = durations.back();
+    per_rep.push_back(jr);
+    std::fprintf(stderr, "bench-calibration: seed %llu: %.4f mm, %.5f deg off the truth (%zu views, %.1f s)\n",
+                 static_cast<unsigned long long>(seed), trans_err.back(), rot_err.back(), run.views.size(), durations.back());
+  }
+  // Agreement: per parameter, the RMS of the errors over the repetitions against the RMS of
+  // the reported sigmas; the worst ratio (either way) over the six.
+  const char* names[6] = {"rot_x", "rot_y", "rot_z", "x", "y", "z"};
+  nlohmann::json agree = nlohmann::json::object();
+  double worst = 0;
+  const double n = static_cast<double>(err.size());
+  for (int i = 0; i < 6 && !err.empty(); ++i) {
+    double se = 0, ss = 0;
+    for (std::size_t k = 0; k < err.size(); ++k) {
+      se += err[k][i] * err[k][i];
+      ss += sigma[k][i] * sigma[k][i];
+    }
+    const double observed = std::sqrt(se / n), reported = std::sqrt(ss / n);
+    const double ratio = std::max(observed / reported, reported / observed);
+    worst = std::max(worst, ratio);
+    const double unit = i < 3 ? rad2deg(1.0) : 1e3;
+    agree[names[i]] = {{"observed", observed * unit}, {"reported", reported * unit}, {"ratio", ratio}, {"unit", i < 3 ? "deg" : "mm"}};
+  }
+  nlohmann::json j = {
+      {"reps", reps},
+      {"failed", failed},
+      {"start_offset", {{"mm", offset_mm}, {"deg", offset_deg}, {"sphere_mm", sphere_offset_mm}}},
+      {"robot_repeatability_mm", repeatability_mm},
+      {"laser",
+       {{"trans_err_mm", trans_err.empty() ? 0.0 : *std::max_element(trans_err.begin(), trans_err.end())},
+        {"rot_err_deg", rot_err.empty() ? 0.0 : *std::max_element(rot_err.begin(), rot_err.end())},
+        {"trans_err_mm_median", median(trans_err)},
+        {"rot_err_deg_median", median(rot_err)},
+        {"residual_rms_mm_median", median(rms)},
+        {"duration_s_median", median(durations)}}},
+      {"sigma_agreement", worst},
+      {"sigma", agree},
+      {"wall_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count()},
+      {"per_rep", per_rep}};
+  io::writeText(json_out, j.dump(1) + "\n");
+  nlohmann::json brief = j;
+  brief.erase("per_rep");
+  std::cout << brief.dump(1) << std::endl;
+  return failed == 0 ? 0 : 1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return cli::runMain("bench-calibration", [&] { return toolMain(argc, argv); });
+}
