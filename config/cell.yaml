@@ -292,6 +292,7 @@ calibration:                 # commissioning (cell-calibrate; README "Commission
     standoff_m: 0.35         # laser to sphere centre (varied +-25 % from view to view)
     max_tilt_deg: 30         # the outer ring's tilt from straight down (the inner ring: half)
     azimuths: 4              # views per ring (each at two spins), plus three straight down
+    line_offset: 0.6         # tilted views see the sphere this fraction of the way to the fan's end
     sweep_speed_mps: 0.05
     sweep_margin_m: 0.025    # the sweep starts and ends this far beyond the sphere
     move_speed_mps: 0.3      # between sweeps, via the pose home_height_m above the sphere

@@ -26,7 +26,7 @@ std::vector<SphereView> planSphereViews(const Eigen::Vector3d& c_B, const Pose& 
   const Eigen::Matrix3d R_B_L0 = rotationFromAbc(0, 0, kPi) * T_E_L.linear();
   const Pose T_L_E = T_E_L.inverse();
   std::vector<SphereView> out;
-  auto add = [&](double tilt_deg, double az_deg, double spin_deg) {
+  auto add = [&](double tilt_deg, double az_deg, double spin_deg, double line_offset) {
     const double th = deg2rad(tilt_deg), ph = deg2rad(az_deg);
     const Eigen::Vector3d v(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph), -std::cos(th));
     const Eigen::Matrix3d turn = Eigen::Quaterniond::FromTwoVectors(R_B_L0.col(2), v).toRotationMatrix();
@@ -35,7 +35,9 @@ std::vector<SphereView> planSphereViews(const Eigen::Vector3d& c_B, const Pose& 
     // The stand-off varies from view to view: at one distance, a turn of the laser about its
     // y (x) axis would move every profile's circle as a shift along its x (y) does.
     const double f[3] = {1.0, 1.0 - o.standoff_spread, 1.0 + o.standoff_spread};
-    const Eigen::Vector3d s = c_B - v * o.standoff_m * f[out.size() % 3];
+    // The sphere off the line's middle: a turn about the laser's own z moves its points along
+    // the sweep by the turn times their distance from the middle.
+    const Eigen::Vector3d s = c_B - v * o.standoff_m * f[out.size() % 3] - T_B_L.linear().col(0) * line_offset;
     const Eigen::Vector3d y = T_B_L.linear().col(1);
     SphereView w;
     T_B_L.translation() = s - y * o.sweep_half_m;
@@ -47,12 +49,13 @@ std::vector<SphereView> planSphereViews(const Eigen::Vector3d& c_B, const Pose& 
     w.spin_deg = spin_deg;
     out.push_back(w);
   };
-  for (double spin : {0.0, 60.0, 120.0}) add(0, 0, spin);
+  for (double spin : {0.0, 60.0, 120.0}) add(0, 0, spin, 0.0);
   if (o.max_tilt_deg > 0) {
     for (double tilt : {o.max_tilt_deg / 2, o.max_tilt_deg}) {
       for (int k = 0; k < o.azimuths; ++k) {
         const double az = 360.0 * k / o.azimuths + (tilt < o.max_tilt_deg ? 180.0 / o.azimuths : 0.0);
-        for (double spin : {0.0, 90.0}) add(tilt, az, spin);
+        add(tilt, az, 0.0, k % 2 ? o.line_offset_m : -o.line_offset_m);
+        add(tilt, az, 90.0, k % 2 ? -o.line_offset_m : o.line_offset_m);
       }
     }
   }

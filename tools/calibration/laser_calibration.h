@@ -34,10 +34,12 @@ struct ViewPlanOptions {
   double max_tilt_deg = 30;
   int azimuths = 4;
   double sweep_half_m = 0.04;  ///< half the sweep's length (sphere radius + margin)
+  double line_offset_m = 0;    ///< tilted views see the sphere this far off the line's middle (alternately each side)
 };
 
 /// Candidate views around the sphere (centre c_B): straight down at three spins, then rings
-/// of tilt (max/2 and max) at `azimuths` directions, each at two spins; the stand-off varies. The flange poses follow
+/// of tilt (max/2 and max) at `azimuths` directions, each at two spins, with the sphere off the
+/// line's middle by line_offset_m to alternate sides; the stand-off varies. The flange poses follow
 /// from `T_E_L` (the nominal calibration). Reach is the caller's business.
 std::vector<SphereView> planSphereViews(const Eigen::Vector3d& c_B, const Pose& T_E_L, const ViewPlanOptions& o);
 

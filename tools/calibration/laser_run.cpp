@@ -176,6 +176,8 @@ ViewPlanOptions planOptions(const CellConfig& cfg) {
   o.max_tilt_deg = lc.max_tilt_deg;
   o.azimuths = lc.azimuths;
   o.sweep_half_m = cfg.calibration.sphere.radius_m + lc.sweep_margin_m;
+  // Well inside the fan at the nearest stand-off.
+  o.line_offset_m = lc.line_offset * (1 - o.standoff_spread) * lc.standoff_m * std::tan(deg2rad(cfg.scanner.fan_angle_deg / 2));
   return o;
 }
 

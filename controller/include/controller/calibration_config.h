@@ -24,6 +24,9 @@ struct LaserCalibrationConfig {
   double standoff_m = 0.35;       ///< laser origin to the sphere's centre along the laser's z
   double max_tilt_deg = 30;       ///< the outer ring's tilt from straight down
   int azimuths = 4;               ///< views per tilted ring
+  /// Tilted views see the sphere off the line's middle, this fraction of the way to the fan's
+  /// end (the turn about the laser's own axis needs the lever).
+  double line_offset = 0.6;
   double sweep_speed_mps = 0.05;
   double sweep_margin_m = 0.025;  ///< beyond the sphere's radius at each end of a sweep
   double move_speed_mps = 0.3;    ///< between sweeps
@@ -35,6 +38,7 @@ struct LaserCalibrationConfig {
     v("standoff_m", standoff_m, 0.05, 2.0);
     v("max_tilt_deg", max_tilt_deg, 0.0, 60.0);
     v("azimuths", azimuths, 2, 12);
+    v("line_offset", line_offset, 0.0, 0.9);
     v("sweep_speed_mps", sweep_speed_mps, 0.001, 1.0);
     v("sweep_margin_m", sweep_margin_m, 0.0, 0.2);
     v("move_speed_mps", move_speed_mps, 0.01, 2.0);
