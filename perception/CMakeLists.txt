@@ -1,6 +1,7 @@
 # Pure perception algorithms. PCL and OpenCV stay private: no public header includes them.
 add_library(cell_perception STATIC
   src/scan_assembler.cpp
+  src/bin_locate.cpp
   src/preprocess.cpp
   src/region_growing.cpp
   src/neighbours.cpp

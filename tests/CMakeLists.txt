@@ -66,4 +66,4 @@ add_dependencies(test_cli_contract cell-controller cellctl cell-sim-scene cell-p
 if(WITH_ARAVIS)
   add_dependencies(test_cli_contract camera-probe bench-drivers)
 endif()
-cell_add_test(test_calibration SOURCES test_calibration.cpp LIBS cell_calibration cell_rigs)
+cell_add_test(test_calibration SOURCES test_calibration.cpp LIBS cell_calibration cell_rigs cell_tools_io)

@@ -2,6 +2,7 @@
 // known answers, degenerate pose sets refused, the sphere picked out of a sweep), the simulated
 // cell's true frames and robot error, the config fragment through the strict loader, and
 // cell-calibrate's procedure in the simulated cell.
+#include <spdlog/spdlog.h>
 #include <unistd.h>
 
 #include <catch2/catch.hpp>
@@ -9,9 +10,13 @@
 #include <fstream>
 
 #include "calibration/laser_run.h"
+#include "controller/cell_controller.h"
 #include "controller/config_loader.h"
+#include "controller/journal.h"
 #include "controller/sim_rig.h"
 #include "drivers/sim/sim_cell.h"
+#include "io/sim_scan.h"
+#include "perception/bin_locate.h"
 
 using namespace cell;
 using namespace cell::calib;
@@ -306,4 +311,86 @@ TEST_CASE("cell-calibrate laser in the simulated cell finds the true frame; veri
   const LaserRun bad = verify(old);
   REQUIRE(bad.ok);
   CHECK(bad.drift_m > 2e-3);
+}
+
+TEST_CASE("Bin located from its own scan: a bin moved by a few millimetres and degrees is found, and a bin in place is not moved") {
+  struct Case {
+    PoseConfig moved;
+    uint64_t seed;
+  };
+  const std::vector<Case> cases = {
+      {{{0.0, 0.0, 0.0}, {0, 0, 0}}, 1},
+      {{{0.004, -0.003, 0.002}, {1.5, 0.4, -0.3}}, 2},
+      {{{-0.005, 0.002, -0.001}, {-2.0, -0.5, 0.5}}, 3},
+      {{{0.002, 0.005, 0.0}, {0.8, 0.0, 0.0}}, 4},
+  };
+  for (const Case& c : cases) {
+    CellConfig cfg = loadConfig("", {"sim.objects=20", "sim.mix=mixed"});
+    SimCommissioning& sc = cfg.sim.commissioning;
+    sc.true_frames = true;
+    sc.T_E_L = cfg.frames.T_E_L;
+    sc.T_E_C = cfg.frames.T_E_C;
+    const Pose truth = cfg.bin.T_B_bin.pose() * c.moved.pose();
+    sc.T_B_bin = PoseConfig::of(truth);
+    sim::SimCell cell(cfg.bin, cfg.frames, cfg.camera, cfg.scanner, cfg.sim);
+    cell.generate(c.seed);
+    Rng rng(c.seed);
+    const io::SimScanResult scan = io::simulateScan(cell, cfg, rng);
+    const perception::BinLocation loc = perception::locateBin(scan.cloud, cfg.bin);
+    INFO("seed " << c.seed << ": " << loc.reason);
+    REQUIRE(loc.ok);
+    const double trans = (loc.T_B_bin.translation() - truth.translation()).norm();
+    const double rot = rad2deg(Eigen::AngleAxisd(loc.T_B_bin.linear().transpose() * truth.linear()).angle());
+    INFO("found " << trans * 1e3 << " mm, " << rot << " deg off; moved " << loc.moved_m * 1e3 << " mm, " << loc.moved_deg << " deg");
+    CHECK(trans < 5e-4);
+    CHECK(rot < 0.1);
+    CHECK(loc.inner_size_m[0] == Approx(cfg.bin.inner_size_m[0]).margin(1e-3));
+    CHECK(loc.inner_size_m[1] == Approx(cfg.bin.inner_size_m[1]).margin(1e-3));
+    const bool moved = c.moved.pose().translation().norm() > 0 || c.moved.abc_deg[0] != 0;
+    if (moved) CHECK(loc.moved_m > 2e-3);
+    else CHECK(loc.moved_m < 1e-3);
+  }
+}
+
+TEST_CASE("The controller locates the bin on each fresh scan: a moved bin stops the cell before a pick, one in place is picked") {
+  spdlog::set_level(spdlog::level::warn);
+  auto run = [](const PoseConfig& moved, int objects, CellStats& st) {
+    CellConfig cfg = loadConfig("", {"sim.lockstep=true", "sim.objects=" + std::to_string(objects), "logging.level=warn"});
+    cfg.controller.journal = tempPath("journal.jsonl");
+    cfg.controller.control_socket = "";
+    std::remove(cfg.controller.journal.c_str());
+    SimCommissioning& sc = cfg.sim.commissioning;
+    sc.true_frames = true;
+    sc.T_E_L = cfg.frames.T_E_L;
+    sc.T_E_C = cfg.frames.T_E_C;
+    sc.T_B_bin = PoseConfig::of(cfg.bin.T_B_bin.pose() * moved.pose());
+    SimRig rig(cfg);
+    rig.start(5);
+    State s;
+    {
+      Journal journal(cfg.controller.journal);
+      CellController ctl(cfg, rig.devices(), journal);
+      std::atomic<bool> stop{false};
+      s = ctl.run(stop);
+      st = ctl.stats();
+    }
+    rig.stop();
+    std::remove(cfg.controller.journal.c_str());
+    return s;
+  };
+  CellStats moved;
+  CHECK(run({{0.006, -0.002, 0.0}, {0.5, 0, 0}}, 5, moved) == State::Fault);
+  INFO(moved.fault);
+  CHECK(moved.fault.find("the bin has moved") != std::string::npos);
+  CHECK(moved.picked == 0);
+  CHECK(moved.pick_attempts == 0);
+  CHECK(moved.bin_moved_m > 0.005);
+  CellStats turned;
+  CHECK(run({{0, 0, 0}, {1.5, 0, 0}}, 5, turned) == State::Fault);
+  CHECK(turned.bin_moved_deg == Approx(1.5).margin(0.05));
+  CellStats in_place;
+  CHECK(run({{0, 0, 0}, {0, 0, 0}}, 3, in_place) == State::Done);
+  CHECK(in_place.picked == 3);
+  CHECK(in_place.bin_moved_m >= 0);
+  CHECK(in_place.bin_moved_m < 1e-3);
 }

@@ -50,6 +50,8 @@ const std::vector<Program> kPrograms = {
     {"camera-probe", "--frames", "--frames", "--json", ""},
     {"fit-radius-prior", "--sim", "--sim", "--out", ""},
     {"fit-uncertainty", "", "", "--out", "--journal /etc/hostname"},
+    {"cell-calibrate", "--tolerance-mm", "--tolerance-mm", "--out", "laser --config " + kSim},
+    {"bench-calibration", "--reps", "--reps", "--json", ""},
 };
 
 struct Run {

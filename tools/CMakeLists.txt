@@ -57,7 +57,8 @@ cell_add_tool(bench-uncertainty bench_uncertainty.cpp)
 cell_add_tool(fit-uncertainty fit_uncertainty.cpp)
 
 # Commissioning: the calibration solvers and procedures (cell-calibrate, bench-calibration).
-add_library(cell_calibration STATIC calibration/laser_calibration.cpp calibration/laser_run.cpp)
+add_library(cell_calibration STATIC calibration/laser_calibration.cpp calibration/laser_run.cpp calibration/cell_motion.cpp
+  calibration/bin_run.cpp)
 target_include_directories(cell_calibration PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(cell_calibration PUBLIC cell_controller nlohmann_json::nlohmann_json PRIVATE spdlog::spdlog)
 cell_set_warnings(cell_calibration)

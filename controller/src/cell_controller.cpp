@@ -1,4 +1,6 @@
 #include "controller/cell_controller.h"
+
+#include "perception/bin_locate.h"
 #include "controller/transit.h"
 
 #include "controller/reachability.h"
@@ -736,6 +738,7 @@ State CellController::acquireScan(const ScanSweep& sweep) {
     perception::replaceRows(cloud_, fresh, dir, std::min(c0, c1), std::max(c0, c1));
   } else {
     perception::ScanAssembler(cfg_.frames.T_E_L.pose()).assemble(views, rec.poses, cloud_);
+    if (!checkBin()) return State::Fault;
   }
   spdlog::debug("cell: scan: {:.3f} s to the sweep's start, {:.3f} s of sweep ({} profiles)", scan_way_s_,
                 static_cast<double>(rec.end_ns - rec.start_ns) * 1e-9, rec.profiles);
@@ -747,6 +750,33 @@ State CellController::acquireScan(const ScanSweep& sweep) {
   unimaged_.clear();  // the new scan (and its view) see every change so far
   unimaged_picked_.clear();
   return State::Segment;
+}
+
+bool CellController::checkBin() {
+  const BinCheckConfig& bc = cfg_.controller.bin_check;
+  if (!bc.enabled) return true;
+  const perception::BinLocation loc = perception::locateBin(cloud_, cfg_.bin);
+  if (!loc.ok) {
+    stats_.bin_moved_m = stats_.bin_moved_deg = -1;
+    spdlog::info("cell: the bin is not located in this scan ({}); taken as configured", loc.reason);
+    return true;
+  }
+  stats_.bin_moved_m = loc.moved_m;
+  stats_.bin_moved_deg = loc.moved_deg;
+  const Eigen::Vector3d t = loc.T_B_bin.translation();
+  const KukaPose k = kukaFromPose(loc.T_B_bin);
+  const std::string found = fmt::format("{:.1f} mm and {:.2f} deg from bin.T_B_bin (found at xyz_m [{:.4f}, {:.4f}, {:.4f}], "
+                                        "abc_deg [{:.2f}, {:.2f}, {:.2f}], inner size [{:.4f}, {:.4f}] m)",
+                                        loc.moved_m * 1e3, loc.moved_deg, t.x(), t.y(), t.z(), k.a_deg, k.b_deg, k.c_deg,
+                                        loc.inner_size_m[0], loc.inner_size_m[1]);
+  if (loc.moved_m > bc.hold_m || loc.moved_deg > bc.hold_deg) {
+    stats_.fault = "the bin has moved: " + found + ", beyond controller.bin_check's hold limits; put it back or run "
+                   "cell-calibrate bin";
+    return false;
+  }
+  if (loc.moved_m > bc.warn_m || loc.moved_deg > bc.warn_deg) spdlog::warn("cell: the bin has moved: {}", found);
+  else spdlog::debug("cell: the bin is in place: {}", found);
+  return true;
 }
 
 void CellController::takeScanView() {

@@ -120,6 +120,8 @@ nlohmann::json runSummary(const CellStats& st, const std::string& final_state, C
                             {"isolated_picks", st.isolated_picks},
                             {"planned_during_place", st.planned_during_place},
                             {"complementary_scans", st.complementary_scans},
+                            {"bin_moved_mm", st.bin_moved_m < 0 ? -1.0 : st.bin_moved_m * 1e3},
+                            {"bin_moved_deg", st.bin_moved_deg},
                             {"scans", st.scans},
                             {"scan_failures", st.scan_failures},
                             {"disturbances_detected", st.disturbances_detected},

@@ -9,66 +9,11 @@
 #include "controller/reachability.h"
 #include "controller/scan_acquisition.h"
 #include "controller/transit.h"
+#include "calibration/cell_motion.h"
 
 namespace cell::calib {
 
 namespace {
-
-/// Where the arm is told to be and its joints there (the IK branch nearest the reference).
-rsi::Joints jointsAt(const Robot& robot, Pose& flange) {
-  const RobotState s = robot.state();
-  flange = s.commanded;
-  const rsi::Kinematics& k = robot.kinematics();
-  rsi::Joints q = k.config().reference_deg, out{};
-  if (k.inverse(flange, q, out) == rsi::IkStatus::Ok) q = out;
-  return q;
-}
-
-bool waitReady(const Robot& robot, CellWait& wait, int timeout_ms, std::string& error) {
-  const int64_t until = wait.nowNs() + static_cast<int64_t>(timeout_ms) * 1'000'000;
-  while (wait.nowNs() < until) {
-    const RobotState s = robot.state();
-    if (s.link_up && s.ready) return true;
-    wait.sleepMs(2);
-  }
-  error = "no robot: no RSI packet within controller.robot_timeout_ms";
-  return false;
-}
-
-/// One motion, waited for until the arm has followed; false with the reason otherwise.
-bool moveTo(Robot& robot, CellWait& wait, const std::vector<Pose>& targets, double speed, int timeout_s,
-            const std::atomic<bool>* stop, std::string& error) {
-  const uint64_t id = robot.sendMotion(targets, speed);
-  if (id == 0) {
-    error = "the robot refused the motion: " + robot.lastRefusal();
-    return false;
-  }
-  const int64_t until = wait.nowNs() + static_cast<int64_t>(timeout_s) * 1'000'000'000;
-  const uint64_t session = robot.state().session;
-  while (true) {
-    const RobotState s = robot.state();
-    if (!s.link_up || s.session != session) {
-      error = "robot link lost during motion";
-      return false;
-    }
-    if (s.motion_id == id && s.motion == MotionStatus::Failed) {
-      error = "motion failed: " + s.failure;
-      return false;
-    }
-    if (s.motion_id == id && s.motion == MotionStatus::Done && s.followed()) return true;
-    if (stop && stop->load()) {
-      bringToRest(robot, wait);
-      error = "stopped";
-      return false;
-    }
-    if (wait.nowNs() > until) {
-      bringToRest(robot, wait);
-      error = "the motion did not end within controller.motion_timeout_s";
-      return false;
-    }
-    wait.sleepMs(4);
-  }
-}
 
 Eigen::Vector3d vec(const std::array<double, 3>& a) { return {a[0], a[1], a[2]}; }
 

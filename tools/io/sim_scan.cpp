@@ -16,13 +16,16 @@ SimScanResult simulateScan(sim::SimCell& cell, const CellConfig& cfg, Rng& rng) 
   }
   r.hits_per_object.assign(cell.world().objects().size(), 0);
   std::vector<int> ids;
+  // The cell renders with its true frame; the cloud is assembled with the config's (what the
+  // cell believes): the same unless sim.commissioning sets true frames.
   const Pose T_E_L = cfg.frames.T_E_L.pose();
+  const Pose T_E_L_true = cell.frames().T_E_L.pose();
   std::vector<perception::ProfileView> views;
   views.reserve(profiles.size());
   for (int k = 0; k < r.profiles; ++k) {
     const int64_t stamp = static_cast<int64_t>(k * 1e9 / cfg.scanner.rate_hz);
     Profile& p = profiles[static_cast<std::size_t>(k)];
-    cell.scanner().render(cell.world(), sweep.at(static_cast<double>(stamp) * 1e-9) * T_E_L, rng, p, &ids);
+    cell.scanner().render(cell.world(), sweep.at(static_cast<double>(stamp) * 1e-9) * T_E_L_true, rng, p, &ids);
     p.stamp_ns = stamp;
     p.counter = static_cast<uint32_t>(k) & kProfileCounterMask;
     for (int id : ids)
@@ -34,7 +37,7 @@ SimScanResult simulateScan(sim::SimCell& cell, const CellConfig& cfg, Rng& rng) 
 }
 
 void simulateImage(sim::SimCell& cell, const CellConfig& cfg, Rng& rng, Image& out) {
-  const Pose T_B_C = cfg.camera.view_pose.pose() * cfg.frames.T_E_C.pose();
+  const Pose T_B_C = cfg.camera.view_pose.pose() * cell.frames().T_E_C.pose();
   cell.camera().render(cell.world(), T_B_C, rng, out);
 }
 

@@ -72,6 +72,8 @@ struct CellStats {
   uint64_t transitions = 0;
   uint64_t journal_write_errors = 0;  ///< journal writes that failed (the robot held until written)
   bool bin_empty_seen = false;     ///< a fresh scan found no region
+  double bin_moved_m = -1;         ///< the last fresh scan's bin check: how far the bin is from bin.T_B_bin (-1: not located)
+  double bin_moved_deg = -1;
   bool part_on_gripper = false;    ///< the run ended with the vacuum on (journaled: the next start waits for an ack)
   std::string fault;               ///< why the cell went to Fault
   std::vector<double> perception_ms_between_picks;
@@ -243,6 +245,9 @@ class CellController {
   double view_s_ = 0;                 ///< the time book: the scan's view taken in this state
   /// The camera's view of the scan just made (to the view pose, the image).
   void takeScanView();
+  /// The bin located in the fresh full scan (controller.bin_check): false (with the fault) when
+  /// it has moved beyond the hold limits.
+  bool checkBin();
   Pose plan_target_ = Pose::Identity();
   /// An interval of bin y (empty when y0 > y1).
   struct Span {

@@ -22,6 +22,24 @@ struct GripperConfig {
   }
 };
 
+/// Each fresh full scan locates the bin from its floor, walls and rims: a bin that has moved
+/// from bin.T_B_bin is reported, and beyond the hold limits nothing is picked from it.
+struct BinCheckConfig {
+  bool enabled = true;
+  double warn_m = 0.002;    ///< a corner of its floor this far from where the config says: a warning
+  double warn_deg = 0.3;
+  double hold_m = 0.005;    ///< ... this far: the cell stops before picking (run cell-calibrate bin)
+  double hold_deg = 1.0;
+  template <class V>
+  void visit(V& v) {
+    v("enabled", enabled);
+    v("warn_m", warn_m, 0.0, 1.0);
+    v("warn_deg", warn_deg, 0.0, 90.0);
+    v("hold_m", hold_m, 0.0, 1.0);
+    v("hold_deg", hold_deg, 0.0, 90.0);
+  }
+};
+
 /// How a failed pick is retried (controller.retry_mode).
 enum class RetryMode { Grid, Fixed };
 
@@ -63,6 +81,7 @@ struct ControllerConfig {
   /// carries the last part to the place; false: after the place.
   bool plan_during_place = true;
   std::string control_socket = "/run/bincell/control.sock";  ///< Unix socket path ("" = none)
+  BinCheckConfig bin_check;
   template <class V>
   void visit(V& v) {
     v("approach_distance_m", approach_distance_m, 0.005, 0.5);
@@ -86,6 +105,7 @@ struct ControllerConfig {
     v("disturbance_gap_m", disturbance_gap_m, 0.0, 1.0);
     v("plan_during_place", plan_during_place);
     v("control_socket", control_socket);
+    v("bin_check", bin_check);
   }
 };
 

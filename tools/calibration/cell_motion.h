@@ -1,0 +1,21 @@
+#pragma once
+// The few motions commissioning makes on a running cell: wait for the robot, move and wait
+// until the arm has followed, the joints where the arm is told to be.
+#include <atomic>
+#include <string>
+#include <vector>
+
+#include "controller/cell_wait.h"
+#include "controller/robot.h"
+
+namespace cell::calib {
+
+/// Where the arm is told to be (`flange`) and its joints there (the IK branch nearest the reference).
+rsi::Joints jointsAt(const Robot& robot, Pose& flange);
+/// Wait for the RSI link and the session's start pose; false with the reason after the timeout.
+bool waitReady(const Robot& robot, CellWait& wait, int timeout_ms, std::string& error);
+/// One motion through `targets`, waited for until the arm has followed; false with the reason.
+bool moveTo(Robot& robot, CellWait& wait, const std::vector<Pose>& targets, double speed, int timeout_s,
+            const std::atomic<bool>* stop, std::string& error);
+
+}  // namespace cell::calib
