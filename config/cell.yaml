@@ -261,6 +261,12 @@ controller:
                              # is closer than this to one picked or pressed on since it last looked
   plan_during_place: true    # the next pick is chosen while the arm carries the last part to the place
   control_socket: /run/bincell/control.sock   # cellctl status|pause|resume|stop ("" = none)
+  bin_check:                 # every fresh full scan locates the bin (floor, walls, rims)
+    enabled: true
+    warn_m: 0.002            # a floor corner this far from bin.T_B_bin: a warning
+    warn_deg: 0.3
+    hold_m: 0.005            # this far: the cell stops before picking (cell-calibrate bin)
+    hold_deg: 1.0
 
 telemetry:
   lcm_url: "udpm://239.255.76.67:7667?ttl=1"   # "" disables; ttl=0 keeps it on this machine

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <fstream>
 
+#include "calibration/camera_run.h"
 #include "calibration/laser_run.h"
 #include "controller/cell_controller.h"
 #include "controller/config_loader.h"
@@ -393,4 +394,109 @@ TEST_CASE("The controller locates the bin on each fresh scan: a moved bin stops 
   CHECK(in_place.picked == 3);
   CHECK(in_place.bin_moved_m >= 0);
   CHECK(in_place.bin_moved_m < 1e-3);
+}
+
+namespace {
+
+/// Board corners as a camera with `k` at T_B_E * T_E_C sees a board at T_B_board, with noise.
+BoardImage boardImage(const Pose& T_B_E, const Pose& T_E_C, const Pose& T_B_board, const CameraIntrinsics& k, int cx, int cy,
+                      double sq, double noise_px, Rng& rng) {
+  const CameraModel m(k);
+  BoardImage im;
+  im.T_B_E = T_B_E;
+  const Pose T_C_board = (T_B_E * T_E_C).inverse() * T_B_board;
+  for (int j = 0; j < cy; ++j)
+    for (int i = 0; i < cx; ++i) {
+      const auto uv = m.project(T_C_board * Eigen::Vector3d(i * sq, j * sq, 0));
+      REQUIRE(uv);
+      im.corners.push_back(*uv + Eigen::Vector2d(rng.normal(0, noise_px), rng.normal(0, noise_px)));
+    }
+  return im;
+}
+
+}  // namespace
+
+TEST_CASE("Camera on the board: seeded images with known answers give the intrinsics and T_E_C; one orientation is refused") {
+  CameraIntrinsics k;
+  k.k1 = -0.05;
+  k.k2 = 0.01;
+  const Pose T_B_board = poseFromXyzAbc({0.57, -0.05, 0.002}, {0, 0, 0});
+  const Eigen::Vector3d middle = T_B_board * Eigen::Vector3d(0.08, 0.05, 0);
+  for (uint64_t seed = 1; seed <= 4; ++seed) {
+    Rng rng(seed);
+    const Pose T_E_C = poseFromXyzAbc({0, 0.10, 0.05}, {0, 0, 0}) * Pose(Eigen::AngleAxisd(deg2rad(2), unit(rng)) * Eigen::Translation3d(unit(rng) * 0.005));
+    std::vector<BoardImage> images;
+    for (int v = 0; v < 14; ++v) {
+      const double tilt = v < 2 ? 0.0 : (v < 8 ? 15.0 : 30.0), az = 60.0 * v;
+      const Eigen::Vector3d dir(std::sin(deg2rad(tilt)) * std::cos(deg2rad(az)), std::sin(deg2rad(tilt)) * std::sin(deg2rad(az)),
+                                -std::cos(deg2rad(tilt)));
+      Pose T_B_C = Pose::Identity();
+      T_B_C.linear() = Eigen::AngleAxisd(deg2rad(20.0 * (v % 3) - 20 + (v == 1 ? 90 : 0)), dir).toRotationMatrix() *
+                       Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d(0, 0, -1), dir).toRotationMatrix() * rotationFromAbc(0, 0, kPi);
+      T_B_C.translation() = middle - dir * rng.uniform(0.47, 0.63);
+      images.push_back(boardImage(T_B_C * T_E_C.inverse(), T_E_C, T_B_board, k, 9, 6, 0.02, 0.05, rng));
+    }
+    CameraIntrinsics start = k;
+    start.fx *= 1.01;
+    start.fy *= 1.01;
+    const CameraCalibration c = solveCamera(images, 9, 6, 0.02, start);
+    INFO("seed " << seed << ": " << c.reason);
+    REQUIRE(c.ok);
+    CHECK(std::abs(c.intrinsics.fx - k.fx) / k.fx < 1e-3);
+    CHECK(std::abs(c.intrinsics.fy - k.fy) / k.fy < 1e-3);
+    CHECK((c.T_E_C.translation() - T_E_C.translation()).norm() < 3e-4);
+    CHECK(rad2deg(Eigen::AngleAxisd(c.T_E_C.linear().transpose() * T_E_C.linear()).angle()) < 0.05);
+    CHECK(c.rms_px < 0.1);
+    CHECK(c.per_image_rms_px.size() == images.size());
+    // One orientation seen from several places: refused.
+    std::vector<BoardImage> shifted;
+    for (int v = 0; v < 8; ++v) {
+      Pose T_B_C = poseFromXyzAbc(middle + Eigen::Vector3d(0.02 * (v % 3), 0.02 * (v / 3), 0.5), {0, 0, 180});
+      shifted.push_back(boardImage(T_B_C * T_E_C.inverse(), T_E_C, T_B_board, k, 9, 6, 0.02, 0.05, rng));
+    }
+    const CameraCalibration bad = solveCamera(shifted, 9, 6, 0.02, start);
+    CHECK_FALSE(bad.ok);
+    CHECK(bad.reason.find("do not determine T_E_C") != std::string::npos);
+  }
+  CHECK_FALSE(solveCamera({}, 9, 6, 0.02, k).ok);
+}
+
+TEST_CASE("cell-calibrate camera in the simulated cell: the chessboard on the bin's floor gives T_E_C and the focal length") {
+  spdlog::set_level(spdlog::level::warn);
+  CellConfig cfg = loadConfig("", {"sim.lockstep=true", "sim.objects=0", "logging.level=warn", "calibration.camera.azimuths=4"});
+  const Pose truth = cfg.frames.T_E_C.pose() * poseFromXyzAbc({0.003, -0.003, 0.002}, {1.2, -0.8, 0.9});
+  SimCommissioning& sc = cfg.sim.commissioning;
+  sc.true_frames = true;
+  sc.T_E_C = PoseConfig::of(truth);
+  sc.true_intrinsics = true;
+  sc.intrinsics = cfg.camera.intrinsics;
+  sc.board = true;
+  const CameraIntrinsics k_true = cfg.camera.intrinsics.k;
+  cfg.camera.intrinsics.k.fx *= 1.01;
+  cfg.camera.intrinsics.k.fy *= 1.01;
+  CameraRun run;
+  {
+    SimRig rig(cfg);
+    rig.start(1);
+    CellWait wait(rig.clock());
+    run = calibrateCamera(rig.devices(), cfg, wait);
+    rig.stop();
+  }
+  INFO(run.error);
+  REQUIRE(run.ok);
+  CHECK(run.views >= 8);
+  CHECK(std::abs(run.result.intrinsics.fx - k_true.fx) / k_true.fx < 1e-3);
+  CHECK((run.result.T_E_C.translation() - truth.translation()).norm() < 5e-4);
+  CHECK(rad2deg(Eigen::AngleAxisd(run.result.T_E_C.linear().transpose() * truth.linear()).angle()) < 0.1);
+  // The fragment through the strict loader.
+  const std::string path = tempPath("camera.yaml");
+  {
+    std::ofstream out(path);
+    out << cameraFragment(run, "test");
+  }
+  const CellConfig loaded = loadConfig("", {}, {path});
+  std::remove(path.c_str());
+  CHECK(loaded.frames.T_E_C.pose().isApprox(run.result.T_E_C, 1e-7));
+  CHECK(loaded.camera.intrinsics.k.fx == Approx(run.result.intrinsics.fx));
+  CHECK(loaded.frames.T_E_L.pose().isApprox(cfg.frames.T_E_L.pose()));
 }

@@ -58,9 +58,10 @@ cell_add_tool(fit-uncertainty fit_uncertainty.cpp)
 
 # Commissioning: the calibration solvers and procedures (cell-calibrate, bench-calibration).
 add_library(cell_calibration STATIC calibration/laser_calibration.cpp calibration/laser_run.cpp calibration/cell_motion.cpp
-  calibration/bin_run.cpp)
+  calibration/bin_run.cpp calibration/camera_run.cpp)
 target_include_directories(cell_calibration PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(cell_calibration PUBLIC cell_controller nlohmann_json::nlohmann_json PRIVATE spdlog::spdlog)
+target_link_libraries(cell_calibration PUBLIC cell_controller nlohmann_json::nlohmann_json
+  PRIVATE spdlog::spdlog opencv_core opencv_imgproc opencv_calib3d)
 cell_set_warnings(cell_calibration)
 cell_add_tool(cell-calibrate cell_calibrate.cpp)
 target_link_libraries(cell-calibrate PRIVATE cell_calibration cell_rigs)

@@ -1,6 +1,8 @@
 // cell-calibrate: commissioning on the cell (simulated or real, as the config's backends say).
 //   laser   the laser scanner's hand-eye calibration T_E_L from sweeps over the calibration
 //           sphere; writes a config fragment (--out) to pass as --overlay or to paste.
+//   camera  the camera's intrinsics and T_E_C from images of a chessboard (calibration.camera);
+//           writes a config fragment (--out).
 //   bin     the bin's pose and inner size from one scan of it (floor, walls, rims); writes a
 //           config fragment (--out).
 //   verify  one short sphere scan with the config's T_E_L: how far the sphere's centre seen
@@ -15,6 +17,7 @@
 #include <nlohmann/json.hpp>
 
 #include "calibration/bin_run.h"
+#include "calibration/camera_run.h"
 #include "calibration/laser_run.h"
 #include "common/cli.h"
 #include "controller/cell_rig.h"
@@ -33,17 +36,22 @@ int toolMain(int argc, char** argv) {
   std::string what, out, json_out;
   double tolerance_mm = 0.3;
   std::uint64_t seed = 1;
-  cmd.positional("WHAT", what, "laser | bin | verify", cli::PathKind::Any);
-  cmd.path("--out", out, "laser, bin: write the config fragment (YAML) here", cli::PathKind::Output);
+  cmd.positional("WHAT", what, "laser | camera | bin | verify", cli::PathKind::Any);
+  cmd.path("--out", out, "laser, camera, bin: write the config fragment (YAML) here", cli::PathKind::Output);
   cmd.path("--json", json_out, "write the report (JSON) here", cli::PathKind::Output);
   cmd.option("--tolerance-mm", tolerance_mm, "verify: the largest drift that passes", {0.01, 100});
   cmd.option("--seed", seed, "the simulated cell's seed", {0, 9.2e18, false});
   cmd.parse(argc, argv);
-  if (what != "laser" && what != "bin" && what != "verify") cmd.fail("unknown WHAT '" + what + "' (laser, bin, verify)");
+  if (what != "laser" && what != "camera" && what != "bin" && what != "verify")
+    cmd.fail("unknown WHAT '" + what + "' (laser, camera, bin, verify)");
   if (what != "verify" && out.empty()) cmd.fail(what + " needs --out FRAGMENT.yaml");
   CommonArgs common = cmd.common();
   CellConfig cfg = loadConfigOrExit(common, "cell-calibrate");
-  if (cfg.camera.backend == CameraBackend::Sim && what != "bin" && !cfg.sim.commissioning.sphere) {
+  if (cfg.camera.backend == CameraBackend::Sim && what == "camera" && !cfg.sim.commissioning.board) {
+    cfg.sim.commissioning.board = true;
+    spdlog::info("cell-calibrate: the simulated cell gets its chessboard (sim.commissioning)");
+  }
+  if (cfg.camera.backend == CameraBackend::Sim && (what == "laser" || what == "verify") && !cfg.sim.commissioning.sphere) {
     cfg.sim.commissioning.sphere = true;
     spdlog::info("cell-calibrate: the simulated cell gets its calibration sphere (sim.commissioning)");
   }
@@ -62,6 +70,21 @@ int toolMain(int argc, char** argv) {
     }
     rig->stop();
   };
+  if (what == "camera") {
+    const calib::CameraRun c = calib::calibrateCamera(dev, cfg, wait, &stop);
+    finish();
+    nlohmann::json report = c.report();
+    report["what"] = what;
+    if (!json_out.empty()) io::writeText(json_out, report.dump(1) + "\n");
+    std::cout << report.dump(1) << std::endl;
+    if (!c.ok) {
+      std::fprintf(stderr, "cell-calibrate: %s\n", c.error.c_str());
+      return 1;
+    }
+    io::writeText(out, calib::cameraFragment(c, "cell-calibrate camera: intrinsics (calibrateCamera) and T_E_C (hand-eye, refined on the reprojection)"));
+    std::fprintf(stderr, "cell-calibrate: wrote %s (use it with --overlay %s, or paste it into the config)\n", out.c_str(), out.c_str());
+    return 0;
+  }
   if (what == "bin") {
     const calib::BinRun b = calib::locateBinOnCell(dev, cfg, wait, &stop);
     finish();

@@ -30,6 +30,14 @@ SimCell::SimCell(const BinGeometry& bin, const FramesConfig& frames, const Camer
   if (c.sphere) {
     world_.addSphere({c.sphere_centre_m[0], c.sphere_centre_m[1], c.sphere_centre_m[2]}, c.sphere_radius_m, c.post_radius_m);
   }
+  if (c.board) {
+    BoardFixture b;
+    b.T_B_board = c.board_pose.pose();
+    b.corners_x = c.board_corners[0];
+    b.corners_y = c.board_corners[1];
+    b.square = c.board_square_m;
+    world_.addBoard(b);
+  }
   seedField(sim.seed);
 }
 
@@ -86,7 +94,8 @@ int SimCell::generate(uint64_t seed) {
 
 const SimCameraModel& SimCell::camera() const {
   std::call_once(camera_once_, [this] {
-    camera_ = std::make_unique<SimCameraModel>(camera_cfg_.intrinsics.k, sim_);
+    const CameraIntrinsics& k = sim_.commissioning.true_intrinsics ? sim_.commissioning.intrinsics.k : camera_cfg_.intrinsics.k;
+    camera_ = std::make_unique<SimCameraModel>(k, sim_);
   });
   return *camera_;
 }

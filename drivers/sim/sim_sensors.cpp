@@ -240,7 +240,7 @@ void SimCameraModel::render(const World& world, const Pose& T_B_C, Rng& rng, Ima
         const Eigen::Vector3d d = R * rays_C_[idx].cast<double>();
         Hit hit;
         double level = 0.0;
-        if (world.raycast(o, d, 1e-6, 20.0, hit, -1, &tiles[(v / kTile) * tiles_x + u / kTile])) {
+        if (world.raycast(o, d, 1e-6, 20.0, hit, -1, &tiles[(v / kTile) * tiles_x + u / kTile], 1.0 / k.fx)) {
           const double cos_i = std::max(0.0, -hit.n.dot(d));
           level = 255.0 * brightness * hit.albedo * (0.25 + 0.75 * cos_i);
         }

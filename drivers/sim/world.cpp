@@ -349,8 +349,21 @@ int World::presentCount() const {
                                         [](const SimObject& o) { return o.present; }));
 }
 
+namespace {
+
+/// The mean of the square wave s(x) = +1 on [2k, 2k+1), -1 on [2k+1, 2k+2) over [a, b].
+double squareWaveMean(double a, double b) {
+  auto integral = [](double x) {  // a triangle wave: the integral of s from 0
+    const double m = x - 2 * std::floor(x / 2);
+    return m < 1 ? m : 2 - m;
+  };
+  return b - a > 1e-12 ? (integral(b) - integral(a)) / (b - a) : (std::fmod(std::floor(a), 2.0) == 0 ? 1.0 : -1.0);
+}
+
+}  // namespace
+
 bool World::raycast(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double t_min, double t_max,
-                    Hit& hit, int skip, const std::vector<int>* candidates) const {
+                    Hit& hit, int skip, const std::vector<int>* candidates, double pixel_rad) const {
   double best = t_max;
   bool found = false;
   double t;
@@ -390,6 +403,33 @@ bool World::raycast(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double t
   for (const SphereFixture& f : spheres_) {
     if (intersectSphere(f.centre, f.radius, o, d, t_min, best, t, n)) fixture_hit();
     if (f.post.half.z() > 0 && intersectBox(f.post, o, d, t_min, best, t, n)) fixture_hit();
+  }
+  for (const BoardFixture& b : boards_) {
+    // The board's face: the plane z = 0 of its frame, seen from its front.
+    const Eigen::Vector3d nz = b.T_B_board.linear().col(2);
+    const double den = nz.dot(d);
+    if (den >= -1e-12) continue;
+    const double tb = nz.dot(b.T_B_board.translation() - o) / den;
+    if (!(tb > t_min && tb < best)) continue;
+    const Eigen::Vector3d q = b.T_B_board.inverse() * (o + tb * d);
+    // Squares from -1 to corners (one row and column of squares beyond the outer corners), a
+    // white margin of one square around them.
+    const double u = q.x() / b.square, v = q.y() / b.square;
+    if (u < -2 || v < -2 || u > b.corners_x + 1 || v > b.corners_y + 1) continue;
+    const bool inner = u >= -1 && v >= -1 && u < b.corners_x && v < b.corners_y;
+    // Dark where floor(u) + floor(v) is even: (1 + s(u) s(v)) / 2 with the square wave s, whose
+    // mean over the pixel's footprint (a square of the pixel's size on the board, slanted views
+    // aside) is separable.
+    double dark = 0;
+    if (inner) {
+      const double h = 0.5 * pixel_rad * tb / b.square / std::max(0.2, -den);
+      dark = 0.5 * (1 + squareWaveMean(u - h, u + h) * squareWaveMean(v - h, v + h));
+    }
+    best = tb;
+    hit.n = nz;
+    hit.object = kFixtureHit;
+    hit.albedo = 0.85 + (0.04 - 0.85) * dark;
+    found = true;
   }
   // The inner floor and the table around the bin share the plane z_bin = 0.
   const Eigen::Vector3d up = T_B_bin_.linear().col(2);

@@ -48,13 +48,38 @@ struct LaserCalibrationConfig {
   }
 };
 
+/// The camera's chessboard, lying still in the cell, and the views of it.
+struct CameraCalibrationConfig {
+  std::array<int, 2> corners{9, 6};   ///< inner corners along the board's x and y
+  double square_m = 0.02;
+  PoseConfig board_pose{{0.57, -0.05, 0.002}, {0, 0, 0}};  ///< roughly: the first inner corner in B, z out of the board (on the empty bin's floor)
+  double distance_m = 0.55;           ///< camera to the board's middle (varied +-15 %)
+  double max_tilt_deg = 30;
+  int azimuths = 6;                   ///< views on each tilted ring
+  double move_speed_mps = 0.3;
+  double max_rms_px = 1.0;            ///< an image whose corners reproject worse than this (and 3x the median) is left out
+  template <class V>
+  void visit(V& v) {
+    v("corners", corners, 2, 64);
+    v("square_m", square_m, 0.001, 0.5);
+    v("board_pose", board_pose);
+    v("distance_m", distance_m, 0.05, 3.0);
+    v("max_tilt_deg", max_tilt_deg, 0.0, 60.0);
+    v("azimuths", azimuths, 3, 24);
+    v("move_speed_mps", move_speed_mps, 0.01, 2.0);
+    v("max_rms_px", max_rms_px, 0.05, 20.0);
+  }
+};
+
 struct CalibrationConfig {
   CalibrationSphereConfig sphere;
   LaserCalibrationConfig laser;
+  CameraCalibrationConfig camera;
   template <class V>
   void visit(V& v) {
     v("sphere", sphere);
     v("laser", laser);
+    v("camera", camera);
   }
 };
 

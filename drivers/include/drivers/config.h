@@ -222,6 +222,12 @@ struct SimCommissioning {
   std::array<double, 3> sphere_centre_m{0.60, -0.36, 0.10};  ///< its true centre in B
   double sphere_radius_m = 0.0125;
   double post_radius_m = 0.004;   ///< half the width of the square post under it, down to the table
+  bool true_intrinsics = false;   ///< the camera renders with `intrinsics`, not camera.intrinsics
+  IntrinsicsConfig intrinsics;
+  bool board = false;             ///< the camera's chessboard lies on the table
+  PoseConfig board_pose{{0.57, -0.05, 0.002}, {0, 0, 0}};  ///< its first inner corner in B (z up out of the board): on the bin's floor
+  std::array<int, 2> board_corners{9, 6};  ///< inner corners along its x and y
+  double board_square_m = 0.02;
 
   template <class V>
   void visit(V& v) {
@@ -234,6 +240,12 @@ struct SimCommissioning {
     v("sphere_centre_m", sphere_centre_m, -10.0, 10.0);
     v("sphere_radius_m", sphere_radius_m, 0.002, 0.2);
     v("post_radius_m", post_radius_m, 0.0, 0.1);
+    v("true_intrinsics", true_intrinsics);
+    v("intrinsics", intrinsics);
+    v("board", board);
+    v("board_pose", board_pose);
+    v("board_corners", board_corners, 2, 64);
+    v("board_square_m", board_square_m, 0.001, 0.5);
   }
 };
 

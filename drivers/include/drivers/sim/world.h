@@ -82,6 +82,14 @@ struct SphereFixture {
 };
 constexpr int kFixtureHit = -5;
 
+/// A chessboard: squares of `square` in its x-y plane, `corners` inner corners, the first at
+/// the frame's origin, one white square's margin around; its z is the face's normal.
+struct BoardFixture {
+  Pose T_B_board = Pose::Identity();
+  int corners_x = 9, corners_y = 6;
+  double square = 0.02;
+};
+
 class World {
  public:
   World(const BinGeometry& bin, double floor_albedo, double wall_albedo);
@@ -92,6 +100,7 @@ class World {
   /// Place a calibration sphere (centre in B) on a post of `post_half_m` down to the table.
   void addSphere(const Eigen::Vector3d& centre_B, double radius, double post_half_m);
   const std::vector<SphereFixture>& spheres() const { return spheres_; }
+  void addBoard(const BoardFixture& b) { boards_.push_back(b); }
   std::vector<SimObject>& objects() { return objects_; }
   const std::vector<SimObject>& objects() const { return objects_; }
   int presentCount() const;
@@ -101,8 +110,10 @@ class World {
 
   /// First intersection of the ray o + t d (d unit) with t in (t_min, t_max). `skip` is an
   /// object index to ignore (-1 none). `candidates` restricts the objects tested (null: all).
+  /// `pixel_rad`: the angle a camera pixel subtends (0 for the laser's beams): a board's
+  /// squares are then averaged over the pixel's footprint, as a real sensor integrates them.
   bool raycast(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double t_min, double t_max,
-               Hit& hit, int skip = -1, const std::vector<int>* candidates = nullptr) const;
+               Hit& hit, int skip = -1, const std::vector<int>* candidates = nullptr, double pixel_rad = 0) const;
 
   /// True when object `i` interpenetrates another present object, a wall or the floor.
   bool collides(const SimObject& obj, int self_index, double margin) const;
@@ -115,6 +126,7 @@ class World {
   Pose T_B_bin_;
   std::vector<Box> walls_;
   std::vector<SphereFixture> spheres_;
+  std::vector<BoardFixture> boards_;
   std::vector<SimObject> objects_;
   double floor_albedo_;
   double wall_albedo_;

@@ -1,0 +1,358 @@
+#include "calibration/camera_run.h"
+
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core/eigen.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+#include <spdlog/spdlog.h>
+
+#include "calibration/cell_motion.h"
+#include "calibration/laser_calibration.h"
+#include "controller/reachability.h"
+#include "controller/transit.h"
+
+namespace cell::calib {
+
+namespace {
+
+cv::Mat cameraMatrix(const CameraIntrinsics& k) {
+  return (cv::Mat_<double>(3, 3) << k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1);
+}
+
+cv::Mat distCoeffs(const CameraIntrinsics& k) { return (cv::Mat_<double>(1, 5) << k.k1, k.k2, k.p1, k.p2, k.k3); }
+
+/// A pose from a rotation (3x3 matrix or rotation vector) and a translation.
+Pose poseOf(const cv::Mat& rot, const cv::Mat& tvec) {
+  cv::Mat R = rot;
+  if (rot.total() == 3) cv::Rodrigues(rot, R);
+  Eigen::Matrix3d r;
+  Eigen::Vector3d t;
+  cv::cv2eigen(R, r);
+  cv::cv2eigen(tvec.reshape(1, 3), t);
+  Pose p = Pose::Identity();
+  p.linear() = r;
+  p.translation() = t;
+  return p;
+}
+
+/// Reprojection residuals of every corner of every image for T_E_C and T_B_board.
+void reprojection(const std::vector<BoardImage>& images, const std::vector<cv::Point3f>& obj, const cv::Mat& K, const cv::Mat& D,
+                  const Pose& T_E_C, const Pose& T_B_board, std::vector<double>& r) {
+  r.clear();
+  std::vector<cv::Point2f> proj;
+  for (const BoardImage& im : images) {
+    const Pose T_C_board = (im.T_B_E * T_E_C).inverse() * T_B_board;
+    cv::Mat R, rvec, tvec;
+    cv::eigen2cv(Eigen::Matrix3d(T_C_board.linear()), R);
+    cv::Rodrigues(R, rvec);
+    cv::eigen2cv(Eigen::Vector3d(T_C_board.translation()), tvec);
+    cv::projectPoints(obj, rvec, tvec, K, D, proj);
+    for (std::size_t i = 0; i < proj.size(); ++i) {
+      r.push_back(proj[i].x - im.corners[i].x());
+      r.push_back(proj[i].y - im.corners[i].y());
+    }
+  }
+}
+
+Pose stepPose(const Pose& p, const Eigen::Matrix<double, 6, 1>& d) {
+  Pose q = p;
+  q.linear() = expRotation(d.head<3>()) * p.linear();
+  q.translation() += d.tail<3>();
+  return q;
+}
+
+}  // namespace
+
+std::vector<Eigen::Vector2d> findBoard(const uint8_t* grey, int width, int height, int cx, int cy) {
+  const cv::Mat full(height, width, CV_8UC1, const_cast<uint8_t*>(grey));
+  // Found on a quarter-size image (fast), refined on the full one.
+  const int f = width > 1600 ? 4 : 1;
+  cv::Mat small;
+  if (f > 1) cv::resize(full, small, cv::Size(width / f, height / f), 0, 0, cv::INTER_AREA);
+  else small = full;
+  std::vector<cv::Point2f> c;
+  if (!cv::findChessboardCorners(small, cv::Size(cx, cy), c, cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE))
+    return {};
+  for (auto& p : c) p = (p + cv::Point2f(0.5f, 0.5f)) * static_cast<float>(f) - cv::Point2f(0.5f, 0.5f);
+  cv::cornerSubPix(full, c, cv::Size(4 * f, 4 * f), cv::Size(-1, -1),
+                   cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 100, 1e-4));
+  std::vector<Eigen::Vector2d> out;
+  for (const auto& p : c) out.emplace_back(p.x, p.y);
+  return out;
+}
+
+CameraCalibration solveCamera(const std::vector<BoardImage>& in, int cx, int cy, double square, const CameraIntrinsics& start) {
+  CameraCalibration out;
+  std::vector<BoardImage> images;
+  for (const auto& im : in)
+    if (static_cast<int>(im.corners.size()) == cx * cy) images.push_back(im);
+  if (images.size() < 5) {
+    out.reason = "the board was found in " + std::to_string(images.size()) + " images (need 5)";
+    return out;
+  }
+  // The hand-eye problem needs the flange turned about at least two different axes between
+  // images: a set of pure translations (or turns about one axis) leaves T_E_C undetermined.
+  {
+    std::vector<Eigen::Vector3d> axes;
+    for (std::size_t i = 1; i < images.size(); ++i) {
+      const Eigen::AngleAxisd d(images[0].T_B_E.linear().transpose() * images[i].T_B_E.linear());
+      if (d.angle() > deg2rad(5)) axes.push_back(d.axis());
+    }
+    bool two = false;
+    for (std::size_t i = 0; i < axes.size() && !two; ++i)
+      for (std::size_t j = i + 1; j < axes.size() && !two; ++j) two = std::abs(axes[i].dot(axes[j])) < std::cos(deg2rad(15));
+    if (!two) {
+      out.reason = "the images' flange orientations do not determine T_E_C: the flange must turn by more than 5 deg about two "
+                   "axes at least 15 deg apart between the images";
+      return out;
+    }
+  }
+  std::vector<cv::Point3f> obj;
+  for (int j = 0; j < cy; ++j)
+    for (int i = 0; i < cx; ++i) obj.emplace_back(static_cast<float>(i * square), static_cast<float>(j * square), 0.0f);
+  std::vector<std::vector<cv::Point3f>> objs(images.size(), obj);
+  std::vector<std::vector<cv::Point2f>> pts;
+  for (const auto& im : images) {
+    std::vector<cv::Point2f> p;
+    for (const auto& c : im.corners) p.emplace_back(static_cast<float>(c.x()), static_cast<float>(c.y()));
+    pts.push_back(p);
+  }
+  cv::Mat K = cameraMatrix(start), D = distCoeffs(start);
+  std::vector<cv::Mat> rvecs, tvecs;
+  // k3 stays as given when it is 0 (a lens without it: fitting it to a board that does not fill
+  // the corners bends the rest of the model).
+  const int flags = cv::CALIB_USE_INTRINSIC_GUESS | (start.k3 == 0 ? cv::CALIB_FIX_K3 : 0);
+  cv::calibrateCamera(objs, pts, cv::Size(start.width, start.height), K, D, rvecs, tvecs, flags,
+                      cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 200, 1e-12));
+  out.intrinsics = start;
+  out.intrinsics.fx = K.at<double>(0, 0);
+  out.intrinsics.fy = K.at<double>(1, 1);
+  out.intrinsics.cx = K.at<double>(0, 2);
+  out.intrinsics.cy = K.at<double>(1, 2);
+  out.intrinsics.k1 = D.at<double>(0);
+  out.intrinsics.k2 = D.at<double>(1);
+  out.intrinsics.p1 = D.at<double>(2);
+  out.intrinsics.p2 = D.at<double>(3);
+  out.intrinsics.k3 = D.at<double>(4);
+  // The hand-eye start: the board fixed in B, the camera fixed on the flange.
+  std::vector<cv::Mat> R_w2c, t_w2c, R_b2g, t_b2g;
+  for (std::size_t i = 0; i < images.size(); ++i) {
+    cv::Mat R;
+    cv::Rodrigues(rvecs[i], R);
+    R_w2c.push_back(R);
+    t_w2c.push_back(tvecs[i]);
+    const Pose T_E_B = images[i].T_B_E.inverse();
+    cv::Mat Rb, tb;
+    cv::eigen2cv(Eigen::Matrix3d(T_E_B.linear()), Rb);
+    cv::eigen2cv(Eigen::Vector3d(T_E_B.translation()), tb);
+    R_b2g.push_back(Rb);
+    t_b2g.push_back(tb);
+  }
+  cv::Mat R_b2w, t_b2w, R_g2c, t_g2c;
+  cv::calibrateRobotWorldHandEye(R_w2c, t_w2c, R_b2g, t_b2g, R_b2w, t_b2w, R_g2c, t_g2c);
+  const Pose T_C_E = poseOf(R_g2c, t_g2c), T_board_B = poseOf(R_b2w, t_b2w);
+  // Least squares over every corner's reprojection: T_E_C and T_B_board (Levenberg-Marquardt,
+  // numerical Jacobian), the intrinsics as calibrated.
+  Pose T_E_C = T_C_E.inverse(), T_B_board = T_board_B.inverse();
+  std::vector<double> r, rp;
+  reprojection(images, obj, K, D, T_E_C, T_B_board, r);
+  spdlog::debug("calibrate camera: fx {:.2f} fy {:.2f} cx {:.2f} cy {:.2f}; hand-eye start T_E_C {} {} {}, board {} {} {}, {:.3f} px RMS",
+                out.intrinsics.fx, out.intrinsics.fy, out.intrinsics.cx, out.intrinsics.cy, T_E_C.translation().x(),
+                T_E_C.translation().y(), T_E_C.translation().z(), T_B_board.translation().x(), T_B_board.translation().y(),
+                T_B_board.translation().z(), std::sqrt(std::max(0.0, [&] { double s = 0; for (double x : r) s += x * x; return s; }() / (r.size() / 2.0))));
+  auto cost = [](const std::vector<double>& v) {
+    double s = 0;
+    for (double x : v) s += x * x;
+    return s;
+  };
+  double c = cost(r), lambda = 1e-3;
+  using Vec12 = Eigen::Matrix<double, 12, 1>;
+  for (int it = 0; it < 30; ++it) {
+    Eigen::MatrixXd J(static_cast<Eigen::Index>(r.size()), 12);
+    for (int k = 0; k < 12; ++k) {
+      Eigen::Matrix<double, 6, 1> d = Eigen::Matrix<double, 6, 1>::Zero();
+      const double h = k % 6 < 3 ? 1e-7 : 1e-7;
+      d[k % 6] = h;
+      reprojection(images, obj, K, D, k < 6 ? stepPose(T_E_C, d) : T_E_C, k < 6 ? T_B_board : stepPose(T_B_board, d), rp);
+      for (std::size_t i = 0; i < r.size(); ++i) J(static_cast<Eigen::Index>(i), k) = (rp[i] - r[i]) / h;
+    }
+    const Eigen::Map<const Eigen::VectorXd> rv(r.data(), static_cast<Eigen::Index>(r.size()));
+    const Eigen::Matrix<double, 12, 12> H = J.transpose() * J;
+    const Vec12 g = J.transpose() * rv;
+    bool accepted = false;
+    for (int tries = 0; tries < 10 && !accepted; ++tries) {
+      Eigen::Matrix<double, 12, 12> A = H;
+      A.diagonal() += lambda * H.diagonal();
+      const Vec12 d = A.ldlt().solve(-g);
+      const Pose a = stepPose(T_E_C, d.head<6>()), b = stepPose(T_B_board, d.tail<6>());
+      reprojection(images, obj, K, D, a, b, rp);
+      const double cn = cost(rp);
+      if (cn <= c) {
+        T_E_C = a;
+        T_B_board = b;
+        r.swap(rp);
+        accepted = c - cn > 1e-12 * c;
+        c = cn;
+        lambda = std::max(1e-9, lambda / 3);
+        if (!accepted) break;
+      } else {
+        lambda *= 4;
+      }
+    }
+    if (!accepted) break;
+  }
+  out.T_E_C = T_E_C;
+  out.T_B_board = T_B_board;
+  out.rms_px = std::sqrt(c / static_cast<double>(r.size() / 2));
+  const std::size_t n = obj.size();
+  for (std::size_t i = 0; i < images.size(); ++i) {
+    double s = 0;
+    for (std::size_t k = 0; k < 2 * n; ++k) s += r[2 * n * i + k] * r[2 * n * i + k];
+    out.per_image_rms_px.push_back(std::sqrt(s / static_cast<double>(n)));
+  }
+  out.ok = T_E_C.matrix().allFinite() && out.rms_px < 5.0;
+  if (!out.ok) out.reason = "the hand-eye solution does not fit the images (" + std::to_string(out.rms_px) + " px RMS)";
+  return out;
+}
+
+CameraRun calibrateCamera(const CellDevices& dev, const CellConfig& cfg, CellWait& wait, const std::atomic<bool>* stop) {
+  CameraRun run;
+  const CameraCalibrationConfig& cc = cfg.calibration.camera;
+  if (!waitReady(*dev.robot, wait, cfg.controller.robot_timeout_ms, run.error)) return run;
+  const Pose T_B_board0 = cc.board_pose.pose();
+  const int nx = cc.corners[0], ny = cc.corners[1];
+  const Eigen::Vector3d target = T_B_board0 * Eigen::Vector3d((nx - 1) * cc.square_m / 2, (ny - 1) * cc.square_m / 2, 0);
+  const Pose T_E_C0 = cfg.frames.T_E_C.pose(), T_C_E0 = T_E_C0.inverse();
+  const Eigen::Matrix3d R0 = rotationFromAbc(0, 0, kPi) * T_E_C0.linear();
+  // Views: straight down at two spins, then rings of tilt with the spin turning from view to view.
+  std::vector<Pose> views;
+  int k = 0;
+  auto add = [&](double tilt, double az, double spin) {
+    const double th = deg2rad(tilt), ph = deg2rad(az);
+    const Eigen::Vector3d v(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph), -std::cos(th));
+    Pose T_B_C = Pose::Identity();
+    T_B_C.linear() = Eigen::AngleAxisd(deg2rad(spin), v).toRotationMatrix() *
+                     Eigen::Quaterniond::FromTwoVectors(R0.col(2), v).toRotationMatrix() * R0;
+    const double f[3] = {1.0, 0.85, 1.15};
+    T_B_C.translation() = target - v * cc.distance_m * f[k++ % 3];
+    views.push_back(T_B_C * T_C_E0);
+  };
+  add(0, 0, 0);
+  add(0, 0, 90);
+  for (double tilt : {cc.max_tilt_deg / 2, cc.max_tilt_deg})
+    for (int a = 0; a < cc.azimuths; ++a) add(tilt, 360.0 * a / cc.azimuths + (tilt < cc.max_tilt_deg ? 180.0 / cc.azimuths : 0), 20.0 * (a % 3) - 20.0);
+  const Pose home = views.front();
+  Pose from;
+  const rsi::Joints q = jointsAt(*dev.robot, from);
+  const ReachCheck to_home = checkReach(dev.robot->kinematics(), from, q, {home});
+  if (!to_home.ok) {
+    run.error = "the pose above the board (calibration.camera.board_pose) is out of reach: " + to_home.reason();
+    return run;
+  }
+  if (!dev.camera || dev.camera->open() != DriverStatus::Ok || dev.camera->start() != DriverStatus::Ok) {
+    run.error = "cannot start the camera" + (dev.camera ? ": " + dev.camera->lastError() : std::string());
+    return run;
+  }
+  const int64_t t0 = wait.nowNs();
+  const Pose T_E_T = cfg.frames.T_E_T.pose();
+  std::vector<BoardImage> images;
+  Image img;
+  for (std::size_t i = 0; i < views.size(); ++i) {
+    const Pose& v = views[i];
+    const ReachCheck r = checkReach(dev.robot->kinematics(), home, to_home.joints, {v, home}, 0.01);
+    std::string why;
+    if (!r.ok) why = r.reason();
+    for (int a = 0; a < 3 && why.empty(); ++a)
+      if (v.translation()[a] < cfg.rsi.workspace_min_m[a] || v.translation()[a] > cfg.rsi.workspace_max_m[a])
+        why = "the flange would leave the workspace box";
+    if (why.empty() && firstWallHit(home * T_E_T, {v * T_E_T, home * T_E_T}, cfg.bin, cfg.gripper, nullptr, 0.005) >= 0)
+      why = "the rod would touch a wall";
+    if (!why.empty()) {
+      run.rejected.push_back("view " + std::to_string(i + 1) + ": " + why);
+      continue;
+    }
+    if (!moveTo(*dev.robot, wait, {v}, cc.move_speed_mps, cfg.controller.motion_timeout_s, stop, run.error)) return run;
+    wait.sleepMs(100);  // the arm settles
+    if (dev.camera->grab(img, cfg.camera.timeout_ms) != DriverStatus::Ok) {
+      run.rejected.push_back("view " + std::to_string(i + 1) + ": no image (" + dev.camera->lastError() + ")");
+      continue;
+    }
+    BoardImage b;
+    b.T_B_E = dev.robot->state().actual;
+    b.corners = findBoard(img.data.data(), img.width, img.height, nx, ny);
+    if (b.corners.empty()) {
+      run.rejected.push_back("view " + std::to_string(i + 1) + ": the board was not found in the image");
+      continue;
+    }
+    // The board's first corner is the one the config's frames put nearest: a 180-degree turn of
+    // the pattern is undone.
+    CameraModel m(cfg.camera.intrinsics.k);
+    const auto first = m.project((b.T_B_E * T_E_C0).inverse() * T_B_board0.translation());
+    if (first && (b.corners.back() - *first).norm() < (b.corners.front() - *first).norm())
+      std::reverse(b.corners.begin(), b.corners.end());
+    images.push_back(std::move(b));
+    ++run.views;
+  }
+  if (!moveTo(*dev.robot, wait, {home}, cc.move_speed_mps, cfg.controller.motion_timeout_s, stop, run.error)) return run;
+  run.result = solveCamera(images, nx, ny, cc.square_m, cfg.camera.intrinsics.k);
+  // Images that do not fit: left out, and the rest solved again.
+  if (run.result.ok) {
+    std::vector<double> e = run.result.per_image_rms_px;
+    std::nth_element(e.begin(), e.begin() + static_cast<std::ptrdiff_t>(e.size() / 2), e.end());
+    const double limit = std::max(cc.max_rms_px, 3 * e[e.size() / 2]);
+    std::vector<BoardImage> kept;
+    for (std::size_t i = 0; i < images.size(); ++i) {
+      if (run.result.per_image_rms_px[i] <= limit) kept.push_back(images[i]);
+      else run.rejected.push_back("image " + std::to_string(i + 1) + ": " + std::to_string(run.result.per_image_rms_px[i]) + " px RMS");
+    }
+    if (kept.size() < images.size()) run.result = solveCamera(kept, nx, ny, cc.square_m, cfg.camera.intrinsics.k);
+  }
+  run.duration_ns = wait.nowNs() - t0;
+  if (!run.result.ok) {
+    run.error = run.result.reason;
+    return run;
+  }
+  run.ok = true;
+  return run;
+}
+
+nlohmann::json CameraRun::report() const {
+  nlohmann::json j;
+  j["ok"] = ok;
+  if (!ok) j["error"] = error;
+  j["images"] = views;
+  j["rejected"] = rejected;
+  j["duration_s"] = static_cast<double>(duration_ns) * 1e-9;
+  if (result.ok) {
+    const CameraIntrinsics& k = result.intrinsics;
+    j["intrinsics"] = {{"fx", k.fx}, {"fy", k.fy}, {"cx", k.cx}, {"cy", k.cy}, {"k1", k.k1}, {"k2", k.k2}, {"p1", k.p1}, {"p2", k.p2}, {"k3", k.k3}};
+    const KukaPose p = kukaFromPose(result.T_E_C);
+    j["T_E_C"] = {{"xyz_m", {p.x_mm * 1e-3, p.y_mm * 1e-3, p.z_mm * 1e-3}}, {"abc_deg", {p.a_deg, p.b_deg, p.c_deg}}};
+    j["reprojection_rms_px"] = result.rms_px;
+    j["per_image_rms_px"] = result.per_image_rms_px;
+  }
+  return j;
+}
+
+std::string cameraFragment(const CameraRun& run, const std::string& provenance) {
+  const CameraCalibration& r = run.result;
+  const KukaPose p = kukaFromPose(r.T_E_C);
+  const CameraIntrinsics& k = r.intrinsics;
+  std::ostringstream y;
+  y.precision(10);
+  y << "# " << provenance << "\n"
+    << "# " << run.views << " images, reprojection " << r.rms_px << " px RMS\n"
+    << "frames:\n"
+    << "  T_E_C: {xyz_m: [" << p.x_mm * 1e-3 << ", " << p.y_mm * 1e-3 << ", " << p.z_mm * 1e-3 << "], abc_deg: [" << p.a_deg << ", "
+    << p.b_deg << ", " << p.c_deg << "]}\n"
+    << "camera:\n"
+    << "  intrinsics: {width: " << k.width << ", height: " << k.height << ", fx: " << k.fx << ", fy: " << k.fy << ", cx: " << k.cx
+    << ", cy: " << k.cy << ", k1: " << k.k1 << ", k2: " << k.k2 << ", p1: " << k.p1 << ", p2: " << k.p2 << ", k3: " << k.k3 << "}\n";
+  return y.str();
+}
+
+}  // namespace cell::calib

@@ -1,0 +1,55 @@
+#pragma once
+// cell-calibrate's camera procedure: images of a chessboard from planned flange poses, the
+// intrinsics (OpenCV calibrateCamera), then T_E_C and the board's pose in B together
+// (OpenCV calibrateRobotWorldHandEye as the start, refined by least squares over every
+// corner's reprojection), with the reprojection error per image and the rejected images.
+#include <atomic>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "common/camera_model.h"
+#include "controller/cell_config.h"
+#include "controller/cell_wait.h"
+#include "controller/devices.h"
+
+namespace cell::calib {
+
+/// One image's corners (pixels, in the board's row-major order) with the flange pose.
+struct BoardImage {
+  Pose T_B_E = Pose::Identity();
+  std::vector<Eigen::Vector2d> corners;
+};
+
+struct CameraCalibration {
+  bool ok = false;
+  std::string reason;
+  CameraIntrinsics intrinsics;
+  Pose T_E_C = Pose::Identity();
+  Pose T_B_board = Pose::Identity();
+  double rms_px = 0;                    ///< reprojection over all corners after the refinement
+  std::vector<double> per_image_rms_px;
+};
+
+/// Solve from images of a board of `cx` x `cy` inner corners `square` apart. `start` is the
+/// config's intrinsics (its size and a guess).
+CameraCalibration solveCamera(const std::vector<BoardImage>& images, int cx, int cy, double square, const CameraIntrinsics& start);
+
+struct CameraRun {
+  bool ok = false;
+  std::string error;
+  CameraCalibration result;
+  int views = 0;
+  std::vector<std::string> rejected;   ///< images left out, each with its reason
+  int64_t duration_ns = 0;
+  nlohmann::json report() const;
+};
+
+/// The board's corners in an 8-bit grey image, refined to subpixel; empty when not found.
+std::vector<Eigen::Vector2d> findBoard(const uint8_t* grey, int width, int height, int cx, int cy);
+
+CameraRun calibrateCamera(const CellDevices& dev, const CellConfig& cfg, CellWait& wait, const std::atomic<bool>* stop = nullptr);
+
+std::string cameraFragment(const CameraRun& run, const std::string& provenance);
+
+}  // namespace cell::calib
