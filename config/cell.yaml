@@ -305,3 +305,12 @@ calibration:                 # commissioning (cell-calibrate; README "Commission
     home_height_m: 0.5
     max_condition: 10000     # a pose set whose normalised problem is worse is refused before moving
     reject_sigmas: 4         # points farther off the sphere than this many robust sigmas are outliers
+  camera:                    # a chessboard lying still in the cell (on the empty bin's floor)
+    corners: [9, 6]          # inner corners along the board's x and y
+    square_m: 0.02
+    board_pose: {xyz_m: [0.57, -0.05, 0.002], abc_deg: [0, 0, 0]}   # roughly: its first inner corner, z out of the board
+    distance_m: 0.55         # camera to the board's middle (varied +-15 %)
+    max_tilt_deg: 40         # the outer ring of views; the inner ring at half
+    azimuths: 8              # views per ring, plus two straight down
+    move_speed_mps: 0.3
+    max_rms_px: 1.0          # an image reprojecting worse than this and 3x the median is left out

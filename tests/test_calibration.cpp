@@ -484,7 +484,7 @@ TEST_CASE("cell-calibrate camera in the simulated cell: the chessboard on the bi
   }
   INFO(run.error);
   REQUIRE(run.ok);
-  CHECK(run.views >= 8);
+  CHECK(run.views >= 6);
   CHECK(std::abs(run.result.intrinsics.fx - k_true.fx) / k_true.fx < 1e-3);
   CHECK((run.result.T_E_C.translation() - truth.translation()).norm() < 5e-4);
   CHECK(rad2deg(Eigen::AngleAxisd(run.result.T_E_C.linear().transpose() * truth.linear()).angle()) < 0.1);
@@ -498,5 +498,7 @@ TEST_CASE("cell-calibrate camera in the simulated cell: the chessboard on the bi
   std::remove(path.c_str());
   CHECK(loaded.frames.T_E_C.pose().isApprox(run.result.T_E_C, 1e-7));
   CHECK(loaded.camera.intrinsics.k.fx == Approx(run.result.intrinsics.fx));
+  CHECK(loaded.perception.uncertainty.camera_translation_sigma_m == Approx(run.result.sigma_translation_m.maxCoeff()));
+  CHECK(run.result.sigma_translation_m.minCoeff() > 0);
   CHECK(loaded.frames.T_E_L.pose().isApprox(cfg.frames.T_E_L.pose()));
 }

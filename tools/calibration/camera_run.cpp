@@ -171,6 +171,7 @@ CameraCalibration solveCamera(const std::vector<BoardImage>& in, int cx, int cy,
   };
   double c = cost(r), lambda = 1e-3;
   using Vec12 = Eigen::Matrix<double, 12, 1>;
+  Eigen::Matrix<double, 12, 12> H_last = Eigen::Matrix<double, 12, 12>::Zero();
   for (int it = 0; it < 30; ++it) {
     Eigen::MatrixXd J(static_cast<Eigen::Index>(r.size()), 12);
     for (int k = 0; k < 12; ++k) {
@@ -182,6 +183,7 @@ CameraCalibration solveCamera(const std::vector<BoardImage>& in, int cx, int cy,
     }
     const Eigen::Map<const Eigen::VectorXd> rv(r.data(), static_cast<Eigen::Index>(r.size()));
     const Eigen::Matrix<double, 12, 12> H = J.transpose() * J;
+    H_last = H;
     const Vec12 g = J.transpose() * rv;
     bool accepted = false;
     for (int tries = 0; tries < 10 && !accepted; ++tries) {
@@ -208,6 +210,12 @@ CameraCalibration solveCamera(const std::vector<BoardImage>& in, int cx, int cy,
   out.T_E_C = T_E_C;
   out.T_B_board = T_B_board;
   out.rms_px = std::sqrt(c / static_cast<double>(r.size() / 2));
+  if (r.size() > 12) {
+    const Eigen::Matrix<double, 12, 12> cov =
+        (c / static_cast<double>(r.size() - 12)) * H_last.ldlt().solve(Eigen::Matrix<double, 12, 12>::Identity());
+    out.sigma_rotation_rad = cov.diagonal().head<3>().cwiseMax(0).cwiseSqrt();
+    out.sigma_translation_m = cov.diagonal().segment<3>(3).cwiseMax(0).cwiseSqrt();
+  }
   const std::size_t n = obj.size();
   for (std::size_t i = 0; i < images.size(); ++i) {
     double s = 0;
@@ -333,6 +341,8 @@ nlohmann::json CameraRun::report() const {
     const KukaPose p = kukaFromPose(result.T_E_C);
     j["T_E_C"] = {{"xyz_m", {p.x_mm * 1e-3, p.y_mm * 1e-3, p.z_mm * 1e-3}}, {"abc_deg", {p.a_deg, p.b_deg, p.c_deg}}};
     j["reprojection_rms_px"] = result.rms_px;
+    j["sigma_translation_mm"] = {result.sigma_translation_m.x() * 1e3, result.sigma_translation_m.y() * 1e3, result.sigma_translation_m.z() * 1e3};
+    j["sigma_rotation_deg"] = {rad2deg(result.sigma_rotation_rad.x()), rad2deg(result.sigma_rotation_rad.y()), rad2deg(result.sigma_rotation_rad.z())};
     j["per_image_rms_px"] = result.per_image_rms_px;
   }
   return j;
@@ -349,6 +359,10 @@ std::string cameraFragment(const CameraRun& run, const std::string& provenance) 
     << "frames:\n"
     << "  T_E_C: {xyz_m: [" << p.x_mm * 1e-3 << ", " << p.y_mm * 1e-3 << ", " << p.z_mm * 1e-3 << "], abc_deg: [" << p.a_deg << ", "
     << p.b_deg << ", " << p.c_deg << "]}\n"
+    << "perception:\n"
+    << "  uncertainty:\n"
+    << "    camera_translation_sigma_m: " << std::max(1e-6, r.sigma_translation_m.maxCoeff()) << "\n"
+    << "    camera_rotation_sigma_deg: " << std::max(1e-5, rad2deg(r.sigma_rotation_rad.maxCoeff())) << "\n"
     << "camera:\n"
     << "  intrinsics: {width: " << k.width << ", height: " << k.height << ", fx: " << k.fx << ", fy: " << k.fy << ", cx: " << k.cx
     << ", cy: " << k.cy << ", k1: " << k.k1 << ", k2: " << k.k2 << ", p1: " << k.p1 << ", p2: " << k.p2 << ", k3: " << k.k3 << "}\n";

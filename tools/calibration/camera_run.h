@@ -28,6 +28,9 @@ struct CameraCalibration {
   Pose T_E_C = Pose::Identity();
   Pose T_B_board = Pose::Identity();
   double rms_px = 0;                    ///< reprojection over all corners after the refinement
+  /// 1-sigma of T_E_C from the refinement's Jacobian (the corners' noise from the residuals;
+  /// the intrinsics taken as exact): translation [m] and rotation [rad], about E's axes.
+  Eigen::Vector3d sigma_translation_m{0, 0, 0}, sigma_rotation_rad{0, 0, 0};
   std::vector<double> per_image_rms_px;
 };
 

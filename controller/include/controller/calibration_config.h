@@ -54,8 +54,8 @@ struct CameraCalibrationConfig {
   double square_m = 0.02;
   PoseConfig board_pose{{0.57, -0.05, 0.002}, {0, 0, 0}};  ///< roughly: the first inner corner in B, z out of the board (on the empty bin's floor)
   double distance_m = 0.55;           ///< camera to the board's middle (varied +-15 %)
-  double max_tilt_deg = 30;
-  int azimuths = 6;                   ///< views on each tilted ring
+  double max_tilt_deg = 40;           ///< the outer ring's tilt (the inner ring: half); steep views fix the focal length
+  int azimuths = 8;                   ///< views on each tilted ring
   double move_speed_mps = 0.3;
   double max_rms_px = 1.0;            ///< an image whose corners reproject worse than this (and 3x the median) is left out
   template <class V>
