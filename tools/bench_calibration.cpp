@@ -72,6 +72,7 @@ int toolMain(int argc, char** argv) {
   std::vector<Eigen::Matrix<double, 6, 1>> sigma;  // reported 1-sigma of the same
   nlohmann::json per_rep = nlohmann::json::array();
   int failed = 0;
+  uint64_t wall_contacts = 0;  // the rod or the cup against a wall anywhere on the arm's way (the simulated cell watches)
   for (int r = 0; r < reps && (what == "all" || what == "laser"); ++r) {
     const uint64_t seed = seed0 + static_cast<uint64_t>(r);
     Rng rng(seed * 7919 + 17);
@@ -101,6 +102,7 @@ int toolMain(int argc, char** argv) {
     CellWait wait(rig.clock());
     const calib::LaserRun run = calib::calibrateLaser(rig.devices(), cfg, wait);
     rig.stop();
+    wall_contacts += rig.counters().transit_collisions;
     nlohmann::json jr = {{"seed", seed}, {"ok", run.ok}};
     if (!run.ok) {
       ++failed;
@@ -224,6 +226,7 @@ int toolMain(int argc, char** argv) {
     CellWait wait(rig.clock());
     const calib::CameraRun run = calib::calibrateCamera(rig.devices(), cfg, wait);
     rig.stop();
+    wall_contacts += rig.counters().transit_collisions;
     nlohmann::json jc = {{"seed", seed}, {"ok", run.ok}};
     if (!run.ok) {
       ++failed;
@@ -251,6 +254,7 @@ int toolMain(int argc, char** argv) {
   nlohmann::json j = {
       {"reps", reps},
       {"failed", failed},
+      {"wall_contacts", wall_contacts},
       {"start_offset", {{"mm", offset_mm}, {"deg", offset_deg}, {"sphere_mm", sphere_offset_mm}}},
       {"robot_repeatability_mm", repeatability_mm},
       {"laser",

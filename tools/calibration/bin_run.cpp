@@ -21,6 +21,10 @@ BinRun locateBinOnCell(const CellDevices& dev, const CellConfig& cfg, CellWait& 
     run.error = "the scan sweep over the bin is out of reach: " + r.reason();
     return run;
   }
+  if (const std::string w = wallProblem(cfg, from, {sweep.start, sweep.end}); !w.empty()) {
+    run.error = "the way to the scan sweep: " + w + " (start the arm above the bin)";
+    return run;
+  }
   if (!dev.scanner || dev.scanner->open() != DriverStatus::Ok) {
     run.error = "cannot open the scanner" + (dev.scanner ? ": " + dev.scanner->lastError() : std::string());
     return run;

@@ -8,7 +8,6 @@
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
-#include <spdlog/spdlog.h>
 
 #include "calibration/cell_motion.h"
 #include "calibration/laser_calibration.h"
@@ -160,10 +159,6 @@ CameraCalibration solveCamera(const std::vector<BoardImage>& in, int cx, int cy,
   Pose T_E_C = T_C_E.inverse(), T_B_board = T_board_B.inverse();
   std::vector<double> r, rp;
   reprojection(images, obj, K, D, T_E_C, T_B_board, r);
-  spdlog::debug("calibrate camera: fx {:.2f} fy {:.2f} cx {:.2f} cy {:.2f}; hand-eye start T_E_C {} {} {}, board {} {} {}, {:.3f} px RMS",
-                out.intrinsics.fx, out.intrinsics.fy, out.intrinsics.cx, out.intrinsics.cy, T_E_C.translation().x(),
-                T_E_C.translation().y(), T_E_C.translation().z(), T_B_board.translation().x(), T_B_board.translation().y(),
-                T_B_board.translation().z(), std::sqrt(std::max(0.0, [&] { double s = 0; for (double x : r) s += x * x; return s; }() / (r.size() / 2.0))));
   auto cost = [](const std::vector<double>& v) {
     double s = 0;
     for (double x : v) s += x * x;
@@ -261,12 +256,15 @@ CameraRun calibrateCamera(const CellDevices& dev, const CellConfig& cfg, CellWai
     run.error = "the pose above the board (calibration.camera.board_pose) is out of reach: " + to_home.reason();
     return run;
   }
+  if (const std::string w = wallProblem(cfg, from, {home}); !w.empty()) {
+    run.error = "the way to the pose above the board: " + w + " (start the arm above it)";
+    return run;
+  }
   if (!dev.camera || dev.camera->open() != DriverStatus::Ok || dev.camera->start() != DriverStatus::Ok) {
     run.error = "cannot start the camera" + (dev.camera ? ": " + dev.camera->lastError() : std::string());
     return run;
   }
   const int64_t t0 = wait.nowNs();
-  const Pose T_E_T = cfg.frames.T_E_T.pose();
   std::vector<BoardImage> images;
   Image img;
   for (std::size_t i = 0; i < views.size(); ++i) {
@@ -277,13 +275,13 @@ CameraRun calibrateCamera(const CellDevices& dev, const CellConfig& cfg, CellWai
     for (int a = 0; a < 3 && why.empty(); ++a)
       if (v.translation()[a] < cfg.rsi.workspace_min_m[a] || v.translation()[a] > cfg.rsi.workspace_max_m[a])
         why = "the flange would leave the workspace box";
-    if (why.empty() && firstWallHit(home * T_E_T, {v * T_E_T, home * T_E_T}, cfg.bin, cfg.gripper, nullptr, 0.005) >= 0)
-      why = "the rod would touch a wall";
+    if (why.empty()) why = wallProblem(cfg, home, {v, home});
     if (!why.empty()) {
       run.rejected.push_back("view " + std::to_string(i + 1) + ": " + why);
       continue;
     }
-    if (!moveTo(*dev.robot, wait, {v}, cc.move_speed_mps, cfg.controller.motion_timeout_s, stop, run.error)) return run;
+    // Through the pose above the board: the way checked (the last view's return, this one's way out).
+    if (!moveTo(*dev.robot, wait, {home, v}, cc.move_speed_mps, cfg.controller.motion_timeout_s, stop, run.error)) return run;
     wait.sleepMs(100);  // the arm settles
     if (dev.camera->grab(img, cfg.camera.timeout_ms) != DriverStatus::Ok) {
       run.rejected.push_back("view " + std::to_string(i + 1) + ": no image (" + dev.camera->lastError() + ")");

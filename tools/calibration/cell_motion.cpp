@@ -1,6 +1,7 @@
 #include "calibration/cell_motion.h"
 
 #include "controller/scan_acquisition.h"
+#include "controller/transit.h"
 
 namespace cell::calib {
 
@@ -12,6 +13,15 @@ rsi::Joints jointsAt(const Robot& robot, Pose& flange) {
   rsi::Joints q = k.config().reference_deg, out{};
   if (k.inverse(flange, q, out) == rsi::IkStatus::Ok) q = out;
   return q;
+}
+
+std::string wallProblem(const CellConfig& cfg, const Pose& from, const std::vector<Pose>& to) {
+  const Pose T_E_T = cfg.frames.T_E_T.pose();
+  std::vector<Pose> tool;
+  for (const Pose& p : to) tool.push_back(p * T_E_T);
+  std::string why;
+  if (firstWallHit(from * T_E_T, tool, cfg.bin, cfg.gripper, nullptr, 0.005, &why) >= 0) return "the rod would touch a wall: " + why;
+  return {};
 }
 
 bool waitReady(const Robot& robot, CellWait& wait, int timeout_ms, std::string& error) {

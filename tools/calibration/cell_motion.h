@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "controller/cell_config.h"
 #include "controller/cell_wait.h"
 #include "controller/robot.h"
 
@@ -14,6 +15,9 @@ namespace cell::calib {
 rsi::Joints jointsAt(const Robot& robot, Pose& flange);
 /// Wait for the RSI link and the session's start pose; false with the reason after the timeout.
 bool waitReady(const Robot& robot, CellWait& wait, int timeout_ms, std::string& error);
+/// Why the straight way of the tool (the flange at `from`, then `to`) would touch a bin wall, or
+/// "" when it keeps clear.
+std::string wallProblem(const CellConfig& cfg, const Pose& from, const std::vector<Pose>& to);
 /// One motion through `targets`, waited for until the arm has followed; false with the reason.
 bool moveTo(Robot& robot, CellWait& wait, const std::vector<Pose>& targets, double speed, int timeout_s,
             const std::atomic<bool>* stop, std::string& error);

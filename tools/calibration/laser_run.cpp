@@ -32,7 +32,6 @@ bool inWorkspace(const Pose& p, const RsiConfig& rsi) {
 std::vector<SphereView> reachableViews(const Robot& robot, const CellConfig& cfg, const Pose& home, const rsi::Joints& q_home,
                                        const std::vector<SphereView>& plan, std::vector<std::string>& skipped) {
   std::vector<SphereView> out;
-  const Pose T_E_T = cfg.frames.T_E_T.pose();
   for (const SphereView& v : plan) {
     std::string why;
     const ReachCheck r = checkReach(robot.kinematics(), home, q_home, {v.start, v.end, home}, 0.01);
@@ -41,9 +40,7 @@ std::vector<SphereView> reachableViews(const Robot& robot, const CellConfig& cfg
     } else if (!inWorkspace(v.start, cfg.rsi) || !inWorkspace(v.end, cfg.rsi)) {
       why = "the flange would leave the workspace box (rsi.workspace_min_m/max_m)";
     } else {
-      std::string wall;
-      const std::vector<Pose> tool = {v.start * T_E_T, v.end * T_E_T, home * T_E_T};
-      if (firstWallHit(home * T_E_T, tool, cfg.bin, cfg.gripper, nullptr, 0.005, &wall) >= 0) why = "the rod would touch a wall: " + wall;
+      why = wallProblem(cfg, home, {v.start, v.end, home});
     }
     if (why.empty()) {
       out.push_back(v);
@@ -151,6 +148,10 @@ LaserRun calibrateLaser(const CellDevices& dev, const CellConfig& cfg, CellWait&
     run.error = "the pose above the sphere (calibration.sphere.centre_m + home_height_m) is out of reach: " + to_home.reason();
     return run;
   }
+  if (const std::string w = wallProblem(cfg, from, {home}); !w.empty()) {
+    run.error = "the way to the pose above the sphere: " + w + " (start the arm above it)";
+    return run;
+  }
   rsi::Joints q_home{};
   dev.robot->kinematics().inverse(home, to_home.joints, q_home);
   run.views = reachableViews(*dev.robot, cfg, home, to_home.joints, planSphereViews(c0, T_E_L0, planOptions(cfg)), run.skipped);
@@ -212,6 +213,10 @@ LaserRun verifyLaser(const CellDevices& dev, const CellConfig& cfg, CellWait& wa
   const ReachCheck to_home = checkReach(dev.robot->kinematics(), from, q, {home});
   if (!to_home.ok) {
     run.error = "the pose above the sphere is out of reach: " + to_home.reason();
+    return run;
+  }
+  if (const std::string w = wallProblem(cfg, from, {home}); !w.empty()) {
+    run.error = "the way to the pose above the sphere: " + w + " (start the arm above it)";
     return run;
   }
   // Straight down, then the outer ring's views on opposite sides: a wrong rotation moves
