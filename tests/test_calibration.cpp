@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <fstream>
 
+#include "calibration/bin_run.h"
 #include "calibration/camera_run.h"
 #include "calibration/laser_run.h"
 #include "controller/cell_controller.h"
@@ -350,6 +351,20 @@ TEST_CASE("Bin located from its own scan: a bin moved by a few millimetres and d
     const bool moved = c.moved.pose().translation().norm() > 0 || c.moved.abc_deg[0] != 0;
     if (moved) CHECK(loc.moved_m > 2e-3);
     else CHECK(loc.moved_m < 1e-3);
+    // The fragment through the strict loader: the bin as found, nothing else changed.
+    calib::BinRun run;
+    run.ok = true;
+    run.location = loc;
+    const std::string path = tempPath("bin.yaml");
+    {
+      std::ofstream out(path);
+      out << calib::binFragment(run, "test");
+    }
+    const CellConfig loaded = loadConfig("", {}, {path});
+    std::remove(path.c_str());
+    CHECK(loaded.bin.T_B_bin.pose().isApprox(loc.T_B_bin, 1e-7));
+    CHECK(loaded.bin.inner_size_m[1] == Approx(loc.inner_size_m[1]));
+    CHECK(loaded.frames.T_E_L.pose().isApprox(cfg.frames.T_E_L.pose()));
   }
 }
 
