@@ -513,7 +513,7 @@ TEST_CASE("cell-calibrate camera in the simulated cell: the chessboard on the bi
   std::remove(path.c_str());
   CHECK(loaded.frames.T_E_C.pose().isApprox(run.result.T_E_C, 1e-7));
   CHECK(loaded.camera.intrinsics.k.fx == Approx(run.result.intrinsics.fx));
-  CHECK(loaded.perception.uncertainty.camera_translation_sigma_m == Approx(run.result.sigma_translation_m.maxCoeff()));
+  CHECK(loaded.perception.uncertainty.camera_translation_sigma_m == Approx(cfg.perception.uncertainty.camera_translation_sigma_m));
   CHECK(run.result.sigma_translation_m.minCoeff() > 0);
   CHECK(loaded.frames.T_E_L.pose().isApprox(cfg.frames.T_E_L.pose()));
 }

@@ -137,22 +137,28 @@ int toolMain(int argc, char** argv) {
   }
   // Agreement: per parameter, the RMS of the errors over the repetitions against the RMS of
   // the reported sigmas; the worst ratio (either way) over the six.
-  const char* names[6] = {"rot_x", "rot_y", "rot_z", "x", "y", "z"};
-  nlohmann::json agree = nlohmann::json::object();
-  double worst_ratio = 0;
-  const double n = static_cast<double>(err.size());
-  for (int i = 0; i < 6 && !err.empty(); ++i) {
-    double se = 0, ss = 0;
-    for (std::size_t k = 0; k < err.size(); ++k) {
-      se += err[k][i] * err[k][i];
-      ss += sigma[k][i] * sigma[k][i];
+  auto agreement = [](const std::vector<Eigen::Matrix<double, 6, 1>>& errs, const std::vector<Eigen::Matrix<double, 6, 1>>& sigmas,
+                      double& worst) {
+    const char* names[6] = {"rot_x", "rot_y", "rot_z", "x", "y", "z"};
+    nlohmann::json out = nlohmann::json::object();
+    worst = 0;
+    const double n = static_cast<double>(errs.size());
+    for (int i = 0; i < 6 && !errs.empty(); ++i) {
+      double se = 0, ss = 0;
+      for (std::size_t k = 0; k < errs.size(); ++k) {
+        se += errs[k][i] * errs[k][i];
+        ss += sigmas[k][i] * sigmas[k][i];
+      }
+      const double observed = std::sqrt(se / n), reported = std::sqrt(ss / n);
+      const double ratio = std::max(observed / reported, reported / observed);
+      worst = std::max(worst, ratio);
+      const double unit = i < 3 ? rad2deg(1.0) : 1e3;
+      out[names[i]] = {{"observed", observed * unit}, {"reported", reported * unit}, {"ratio", ratio}, {"unit", i < 3 ? "deg" : "mm"}};
     }
-    const double observed = std::sqrt(se / n), reported = std::sqrt(ss / n);
-    const double ratio = std::max(observed / reported, reported / observed);
-    worst_ratio = std::max(worst_ratio, ratio);
-    const double unit = i < 3 ? rad2deg(1.0) : 1e3;
-    agree[names[i]] = {{"observed", observed * unit}, {"reported", reported * unit}, {"ratio", ratio}, {"unit", i < 3 ? "deg" : "mm"}};
-  }
+    return out;
+  };
+  double worst_ratio = 0;
+  const nlohmann::json agree = agreement(err, sigma, worst_ratio);
   // The bin: the scan the controller makes of a bin of 20 mixed objects placed off its
   // configured pose by the offsets (rendered offline, the same sweep and sensor), located.
   std::vector<double> bin_trans, bin_rot, bin_size;
@@ -199,6 +205,7 @@ int toolMain(int argc, char** argv) {
   // The camera: its true frame off the config's by the offsets, the config's focal length 1 %
   // off the lens's, a chessboard on the empty bin's floor.
   std::vector<double> cam_trans, cam_rot, cam_focal, cam_rms;
+  std::vector<Eigen::Matrix<double, 6, 1>> cam_err, cam_sigma;  // as the laser's: rotation (rad) then translation (m)
   nlohmann::json per_cam = nlohmann::json::array();
   for (int r = 0; r < reps && (what == "all" || what == "camera"); ++r) {
     const uint64_t seed = seed0 + static_cast<uint64_t>(r);
@@ -240,6 +247,13 @@ int toolMain(int argc, char** argv) {
     cam_rot.push_back(rad2deg(Eigen::AngleAxisd(c.T_E_C.linear().transpose() * truth.linear()).angle()));
     cam_focal.push_back(100 * std::max(std::abs(c.intrinsics.fx - k_true.fx), std::abs(c.intrinsics.fy - k_true.fy)) / k_true.fx);
     cam_rms.push_back(c.rms_px);
+    Eigen::Matrix<double, 6, 1> e, sg;
+    e.head<3>() = calib::logRotation(c.T_E_C.linear() * truth.linear().transpose());
+    e.tail<3>() = c.T_E_C.translation() - truth.translation();
+    sg.head<3>() = c.sigma_rotation_rad;
+    sg.tail<3>() = c.sigma_translation_m;
+    cam_err.push_back(e);
+    cam_sigma.push_back(sg);
     jc["trans_err_mm"] = cam_trans.back();
     jc["rot_err_deg"] = cam_rot.back();
     jc["focal_err_pct"] = cam_focal.back();
@@ -250,6 +264,8 @@ int toolMain(int argc, char** argv) {
     std::fprintf(stderr, "bench-calibration: camera, seed %llu: %.4f mm, %.4f deg, focal %.4f %%\n", static_cast<unsigned long long>(seed),
                  cam_trans.back(), cam_rot.back(), cam_focal.back());
   }
+  double camera_ratio = 0;
+  const nlohmann::json camera_agree = agreement(cam_err, cam_sigma, camera_ratio);
   auto worst = [](const std::vector<double>& v) { return v.empty() ? 0.0 : *std::max_element(v.begin(), v.end()); };
   nlohmann::json j = {
       {"reps", reps},
@@ -273,7 +289,9 @@ int toolMain(int argc, char** argv) {
         {"trans_err_mm_median", median(cam_trans)},
         {"rot_err_deg_median", median(cam_rot)},
         {"focal_err_pct_median", median(cam_focal)},
-        {"reprojection_rms_px_median", median(cam_rms)}}},
+        {"reprojection_rms_px_median", median(cam_rms)},
+        {"sigma_agreement", camera_ratio},
+        {"sigma", camera_agree}}},
       {"per_camera", per_cam},
       {"bin",
        {{"trans_err_mm", worst(bin_trans)},

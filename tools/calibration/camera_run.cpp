@@ -357,10 +357,8 @@ std::string cameraFragment(const CameraRun& run, const std::string& provenance) 
     << "frames:\n"
     << "  T_E_C: {xyz_m: [" << p.x_mm * 1e-3 << ", " << p.y_mm * 1e-3 << ", " << p.z_mm * 1e-3 << "], abc_deg: [" << p.a_deg << ", "
     << p.b_deg << ", " << p.c_deg << "]}\n"
-    << "perception:\n"
-    << "  uncertainty:\n"
-    << "    camera_translation_sigma_m: " << std::max(1e-6, r.sigma_translation_m.maxCoeff()) << "\n"
-    << "    camera_rotation_sigma_deg: " << std::max(1e-5, rad2deg(r.sigma_rotation_rad.maxCoeff())) << "\n"
+    << "# (perception.uncertainty.camera_*_sigma are left as configured: the corners' own 1-sigma\n"
+    << "#  leaves out the intrinsics' error and is many times too small; bench-calibration measures it)\n"
     << "camera:\n"
     << "  intrinsics: {width: " << k.width << ", height: " << k.height << ", fx: " << k.fx << ", fy: " << k.fy << ", cx: " << k.cx
     << ", cy: " << k.cy << ", k1: " << k.k1 << ", k2: " << k.k2 << ", p1: " << k.p1 << ", p2: " << k.p2 << ", k3: " << k.k3 << "}\n";

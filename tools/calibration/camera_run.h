@@ -29,7 +29,8 @@ struct CameraCalibration {
   Pose T_B_board = Pose::Identity();
   double rms_px = 0;                    ///< reprojection over all corners after the refinement
   /// 1-sigma of T_E_C from the refinement's Jacobian (the corners' noise from the residuals;
-  /// the intrinsics taken as exact): translation [m] and rotation [rad], about E's axes.
+  /// the intrinsics taken as exact, so far too small: in the simulated cell the spread over
+  /// repetitions is 10-30 times larger): translation [m] and rotation [rad], about E's axes.
   Eigen::Vector3d sigma_translation_m{0, 0, 0}, sigma_rotation_rad{0, 0, 0};
   std::vector<double> per_image_rms_px;
 };
