@@ -16,13 +16,8 @@ BinRun locateBinOnCell(const CellDevices& dev, const CellConfig& cfg, CellWait& 
   const ScanSweep sweep = planSweep(cfg.bin, cfg.scan);
   Pose from;
   const rsi::Joints q = jointsAt(*dev.robot, from);
-  const ReachCheck r = checkReach(dev.robot->kinematics(), from, q, {sweep.start, sweep.end});
-  if (!r.ok) {
-    run.error = "the scan sweep over the bin is out of reach: " + r.reason();
-    return run;
-  }
-  if (const std::string w = wallProblem(cfg, from, {sweep.start, sweep.end}); !w.empty()) {
-    run.error = "the way to the scan sweep: " + w + " (start the arm above the bin)";
+  if (const std::string why = pathProblem(*dev.robot, cfg, from, q, {sweep.start, sweep.end}); !why.empty()) {
+    run.error = "the way to the scan sweep and the sweep: " + why + " (start the arm above the bin)";
     return run;
   }
   if (!dev.scanner || dev.scanner->open() != DriverStatus::Ok) {

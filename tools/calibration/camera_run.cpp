@@ -249,17 +249,8 @@ CameraRun calibrateCamera(const CellDevices& dev, const CellConfig& cfg, CellWai
   for (double tilt : {cc.max_tilt_deg / 2, cc.max_tilt_deg})
     for (int a = 0; a < cc.azimuths; ++a) add(tilt, 360.0 * a / cc.azimuths + (tilt < cc.max_tilt_deg ? 180.0 / cc.azimuths : 0), 20.0 * (a % 3) - 20.0);
   const Pose home = views.front();
-  Pose from;
-  const rsi::Joints q = jointsAt(*dev.robot, from);
-  const ReachCheck to_home = checkReach(dev.robot->kinematics(), from, q, {home});
-  if (!to_home.ok) {
-    run.error = "the pose above the board (calibration.camera.board_pose) is out of reach: " + to_home.reason();
-    return run;
-  }
-  if (const std::string w = wallProblem(cfg, from, {home}); !w.empty()) {
-    run.error = "the way to the pose above the board: " + w + " (start the arm above it)";
-    return run;
-  }
+  rsi::Joints q_home{};
+  if (!reachHome(*dev.robot, cfg, home, "the pose above the board (calibration.camera.board_pose)", q_home, run.error)) return run;
   if (!dev.camera || dev.camera->open() != DriverStatus::Ok || dev.camera->start() != DriverStatus::Ok) {
     run.error = "cannot start the camera" + (dev.camera ? ": " + dev.camera->lastError() : std::string());
     return run;
@@ -269,13 +260,7 @@ CameraRun calibrateCamera(const CellDevices& dev, const CellConfig& cfg, CellWai
   Image img;
   for (std::size_t i = 0; i < views.size(); ++i) {
     const Pose& v = views[i];
-    const ReachCheck r = checkReach(dev.robot->kinematics(), home, to_home.joints, {v, home}, 0.01);
-    std::string why;
-    if (!r.ok) why = r.reason();
-    for (int a = 0; a < 3 && why.empty(); ++a)
-      if (v.translation()[a] < cfg.rsi.workspace_min_m[a] || v.translation()[a] > cfg.rsi.workspace_max_m[a])
-        why = "the flange would leave the workspace box";
-    if (why.empty()) why = wallProblem(cfg, home, {v, home});
+    const std::string why = pathProblem(*dev.robot, cfg, home, q_home, {v, home});
     if (!why.empty()) {
       run.rejected.push_back("view " + std::to_string(i + 1) + ": " + why);
       continue;

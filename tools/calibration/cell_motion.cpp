@@ -1,5 +1,6 @@
 #include "calibration/cell_motion.h"
 
+#include "controller/reachability.h"
 #include "controller/scan_acquisition.h"
 #include "controller/transit.h"
 
@@ -22,6 +23,29 @@ std::string wallProblem(const CellConfig& cfg, const Pose& from, const std::vect
   std::string why;
   if (firstWallHit(from * T_E_T, tool, cfg.bin, cfg.gripper, nullptr, 0.005, &why) >= 0) return "the rod would touch a wall: " + why;
   return {};
+}
+
+std::string pathProblem(const Robot& robot, const CellConfig& cfg, const Pose& from, const rsi::Joints& q, const std::vector<Pose>& path) {
+  const ReachCheck r = checkReach(robot.kinematics(), from, q, path, 0.01);
+  if (!r.ok) return r.reason();
+  for (const Pose& p : path)
+    for (int a = 0; a < 3; ++a)
+      if (p.translation()[a] < cfg.rsi.workspace_min_m[a] || p.translation()[a] > cfg.rsi.workspace_max_m[a])
+        return "the flange would leave the workspace box (rsi.workspace_min_m/max_m)";
+  return wallProblem(cfg, from, path);
+}
+
+bool reachHome(const Robot& robot, const CellConfig& cfg, const Pose& home, const std::string& what, rsi::Joints& q_home,
+               std::string& error) {
+  Pose from;
+  const rsi::Joints q = jointsAt(robot, from);
+  const ReachCheck r = checkReach(robot.kinematics(), from, q, {home}, 0.01);
+  if (const std::string why = pathProblem(robot, cfg, from, q, {home}); !why.empty()) {
+    error = "the way to " + what + ": " + why + " (start the arm above it)";
+    return false;
+  }
+  q_home = r.joints;
+  return true;
 }
 
 bool waitReady(const Robot& robot, CellWait& wait, int timeout_ms, std::string& error) {

@@ -18,6 +18,14 @@ bool waitReady(const Robot& robot, CellWait& wait, int timeout_ms, std::string& 
 /// Why the straight way of the tool (the flange at `from`, then `to`) would touch a bin wall, or
 /// "" when it keeps clear.
 std::string wallProblem(const CellConfig& cfg, const Pose& from, const std::vector<Pose>& to);
+/// Why the arm cannot go from `from` (joints `q`) through `path` in straight lines: out of reach
+/// or past the wrist singularity, the flange outside the workspace box, the rod against a wall;
+/// "" when it can.
+std::string pathProblem(const Robot& robot, const CellConfig& cfg, const Pose& from, const rsi::Joints& q, const std::vector<Pose>& path);
+/// The way from where the arm is told to be to `home` (`what` names it in the reason): the
+/// joints at home when it can be made, false with the reason otherwise.
+bool reachHome(const Robot& robot, const CellConfig& cfg, const Pose& home, const std::string& what, rsi::Joints& q_home,
+               std::string& error);
 /// One motion through `targets`, waited for until the arm has followed; false with the reason.
 bool moveTo(Robot& robot, CellWait& wait, const std::vector<Pose>& targets, double speed, int timeout_s,
             const std::atomic<bool>* stop, std::string& error);

@@ -21,27 +21,12 @@ Pose homePose(const Eigen::Vector3d& c, double height) {
   return poseFromXyzAbc(c + Eigen::Vector3d(0, 0, height), {0, 0, 180});
 }
 
-bool inWorkspace(const Pose& p, const RsiConfig& rsi) {
-  for (int i = 0; i < 3; ++i)
-    if (p.translation()[i] < rsi.workspace_min_m[i] || p.translation()[i] > rsi.workspace_max_m[i]) return false;
-  return true;
-}
-
-/// The views of `plan` that the arm can make on the way home -> start -> end -> home: in reach
-/// and off singularities, the flange inside the workspace box, the rod clear of the bin's walls.
+/// The views of `plan` that the arm can make on the way home -> start -> end -> home.
 std::vector<SphereView> reachableViews(const Robot& robot, const CellConfig& cfg, const Pose& home, const rsi::Joints& q_home,
                                        const std::vector<SphereView>& plan, std::vector<std::string>& skipped) {
   std::vector<SphereView> out;
   for (const SphereView& v : plan) {
-    std::string why;
-    const ReachCheck r = checkReach(robot.kinematics(), home, q_home, {v.start, v.end, home}, 0.01);
-    if (!r.ok) {
-      why = r.reason();
-    } else if (!inWorkspace(v.start, cfg.rsi) || !inWorkspace(v.end, cfg.rsi)) {
-      why = "the flange would leave the workspace box (rsi.workspace_min_m/max_m)";
-    } else {
-      why = wallProblem(cfg, home, {v.start, v.end, home});
-    }
+    const std::string why = pathProblem(robot, cfg, home, q_home, {v.start, v.end, home});
     if (why.empty()) {
       out.push_back(v);
     } else {
@@ -141,20 +126,10 @@ LaserRun calibrateLaser(const CellDevices& dev, const CellConfig& cfg, CellWait&
   const Pose T_E_L0 = cfg.frames.T_E_L.pose();
   if (!waitReady(*dev.robot, wait, cfg.controller.robot_timeout_ms, run.error)) return run;
   const Pose home = homePose(c0, cfg.calibration.laser.home_height_m);
-  Pose from;
-  const rsi::Joints q = jointsAt(*dev.robot, from);
-  const ReachCheck to_home = checkReach(dev.robot->kinematics(), from, q, {home});
-  if (!to_home.ok) {
-    run.error = "the pose above the sphere (calibration.sphere.centre_m + home_height_m) is out of reach: " + to_home.reason();
-    return run;
-  }
-  if (const std::string w = wallProblem(cfg, from, {home}); !w.empty()) {
-    run.error = "the way to the pose above the sphere: " + w + " (start the arm above it)";
-    return run;
-  }
   rsi::Joints q_home{};
-  dev.robot->kinematics().inverse(home, to_home.joints, q_home);
-  run.views = reachableViews(*dev.robot, cfg, home, to_home.joints, planSphereViews(c0, T_E_L0, planOptions(cfg)), run.skipped);
+  if (!reachHome(*dev.robot, cfg, home, "the pose above the sphere (calibration.sphere.centre_m + home_height_m)", q_home, run.error))
+    return run;
+  run.views = reachableViews(*dev.robot, cfg, home, q_home, planSphereViews(c0, T_E_L0, planOptions(cfg)), run.skipped);
   // Before anything moves: would these views determine the answer?
   const auto predicted = predictSphereObservations(run.views, T_E_L0, c0, radius, lineOf(cfg.scanner), 15, 16);
   const Conditioning cond = sphereConditioning(predicted, T_E_L0, c0);
@@ -208,17 +183,9 @@ LaserRun verifyLaser(const CellDevices& dev, const CellConfig& cfg, CellWait& wa
   const Pose T_E_L = cfg.frames.T_E_L.pose();
   if (!waitReady(*dev.robot, wait, cfg.controller.robot_timeout_ms, run.error)) return run;
   const Pose home = homePose(c0, cfg.calibration.laser.home_height_m);
-  Pose from;
-  const rsi::Joints q = jointsAt(*dev.robot, from);
-  const ReachCheck to_home = checkReach(dev.robot->kinematics(), from, q, {home});
-  if (!to_home.ok) {
-    run.error = "the pose above the sphere is out of reach: " + to_home.reason();
+  rsi::Joints q_home{};
+  if (!reachHome(*dev.robot, cfg, home, "the pose above the sphere (calibration.sphere.centre_m + home_height_m)", q_home, run.error))
     return run;
-  }
-  if (const std::string w = wallProblem(cfg, from, {home}); !w.empty()) {
-    run.error = "the way to the pose above the sphere: " + w + " (start the arm above it)";
-    return run;
-  }
   // Straight down, then the outer ring's views on opposite sides: a wrong rotation moves
   // their centres apart, a wrong translation or a moved sphere moves them together.
   std::vector<SphereView> plan = planSphereViews(c0, T_E_L, planOptions(cfg));
@@ -228,7 +195,7 @@ LaserRun verifyLaser(const CellDevices& dev, const CellConfig& cfg, CellWait& wa
     const bool outer = v.tilt_deg == cfg.calibration.laser.max_tilt_deg && v.spin_deg == 0;
     if (down || outer) pick.push_back(v);
   }
-  run.views = reachableViews(*dev.robot, cfg, home, to_home.joints, pick, run.skipped);
+  run.views = reachableViews(*dev.robot, cfg, home, q_home, pick, run.skipped);
   if (run.views.size() > 3) run.views.resize(3);
   if (run.views.empty()) {
     run.error = "no view of the sphere is in reach";
