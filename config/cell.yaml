@@ -314,3 +314,10 @@ calibration:                 # commissioning (cell-calibrate; README "Commission
     azimuths: 8              # views per ring, plus two straight down
     move_speed_mps: 0.3
     max_rms_px: 1.0          # an image reprojecting worse than this and 3x the median is left out
+
+hmi:                         # cell-hmi, the operator's web page (README "The operator's page")
+  listen: 127.0.0.1:8480     # loopback: the panel PC's own browser; any other address needs token_sha256
+  token_sha256: ""           # SHA-256 of the operator's token (echo TOKEN | cell-hmi --hash-token)
+  update_hz: 20              # the most live updates per second to each page
+  max_clients: 16            # pages streaming at once
+  cells: []                  # empty: this config's cell; or [{name, lcm_url, channel_prefix, control_socket}, ...]

@@ -62,8 +62,16 @@ catch_discover_tests(test_monitor_udpm TEST_PREFIX "test_monitor_udpm: " PROPERT
 # Every program's command line: bad flags, numbers, files and outputs.
 cell_add_test(test_cli_contract SOURCES test_cli_contract.cpp)
 add_dependencies(test_cli_contract cell-controller cellctl cell-sim-scene cell-perceive cell-monitor cell-replay cell-snapshot
-                 bench-accuracy bench-fit bench-pipeline bench-cell bench-uncertainty rsi-bench rsi-probe mock-krc fit-radius-prior fit-uncertainty)
+                 bench-accuracy bench-fit bench-pipeline bench-cell bench-uncertainty rsi-bench rsi-probe mock-krc fit-radius-prior fit-uncertainty cell-hmi)
 if(WITH_ARAVIS)
   add_dependencies(test_cli_contract camera-probe bench-drivers)
 endif()
 cell_add_test(test_calibration SOURCES test_calibration.cpp LIBS cell_calibration cell_rigs cell_tools_io)
+# The operator page: its access rules, its cell model and its HTTP side in process (127.0.0.1).
+cell_add_test(test_hmi SOURCES test_hmi.cpp LIBS cell_hmi cell_lcmtypes_headers)
+# ... and in a real browser against a simulated cell (multicast: label netns). Debian's python,
+# where python3-selenium is installed.
+add_test(NAME "hmi: the page in a browser against a simulated cell"
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/hmi_browser_test.py --bin ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}
+                 --source ${PROJECT_SOURCE_DIR} --out ${CMAKE_BINARY_DIR}/test-output/hmi)
+set_tests_properties("hmi: the page in a browser against a simulated cell" PROPERTIES LABELS netns TIMEOUT 600)

@@ -52,6 +52,8 @@ const std::vector<Program> kPrograms = {
     {"fit-uncertainty", "", "", "--out", "--journal /etc/hostname"},
     {"cell-calibrate", "--tolerance-mm", "--tolerance-mm", "--out", "laser --config " + kSim},
     {"bench-calibration", "--reps", "--reps", "--json", ""},
+    {"cell-hmi", "", "", "--port-file", "--config " + kSim},
+    {"bench-hmi", "--cells", "--cells", "--json", ""},
 };
 
 struct Run {
@@ -196,4 +198,8 @@ TEST_CASE("Values a program checks after parsing: addresses, choices, exclusive 
   refused("cellctl", "status", {"--socket", "--config"});
   refused("cell-controller", "--config " + kSim + " --set rsi.cycle_ms=7 --check-config", {"rsi.cycle_ms"});
   refused("cell-perceive", "--cloud /etc/hostname --json - --png /tmp/bincell_cli.png", {"--image"});
+  refused("cell-hmi", "--config " + kSim + " --listen 0.0.0.0:8480", {"0.0.0.0", "hmi.token_sha256"});
+  refused("cell-hmi", "--config " + kSim + " --listen 127.0.0.1", {"ADDR:PORT"});
+  refused("cell-hmi", "--config " + kSim + " --set hmi.token_sha256=abc --listen 0.0.0.0:8480", {"hmi.token_sha256", "64 hex"});
+  refused("cell-hmi", "--config " + kSim, {"memq://", "in-process"});
 }

@@ -25,4 +25,14 @@ out=$(systemd-analyze verify "$dir/cell-controller.service" 2>&1 || true)
 if [ -n "$out" ]; then echo "verify with the drop-in: $out"; exit 1; fi
 grep -q '^Type=notify' "$src/tools/cell-controller.service"
 grep -q '^CapabilityBoundingSet=CAP_SYS_NICE CAP_IPC_LOCK$' "$src/tools/cell-controller.service"
+# The operator page's unit beside it: as hardened, no capabilities, loopback and multicast only.
+sed "s|/usr/local/bin/cell-hmi|$bin/cell-hmi|g" "$src/tools/cell-hmi.service" > "$dir/cell-hmi.service"
+out=$(systemd-analyze verify "$dir/cell-hmi.service" 2>&1 || true)
+if [ -n "$out" ]; then echo "verify cell-hmi: $out"; exit 1; fi
+sec=$(systemd-analyze security --offline=yes "$dir/cell-hmi.service" 2>&1 | grep 'Overall exposure level')
+echo "$sec"
+score=$(echo "$sec" | sed -E 's/.*: ([0-9.]+).*/\1/')
+awk -v s="$score" 'BEGIN { exit !(s <= 2.0) }' || { echo "cell-hmi exposure $score is above 2.0"; exit 1; }
+grep -q '^CapabilityBoundingSet=$' "$src/tools/cell-hmi.service"
+grep -q '^IPAddressAllow=localhost multicast$' "$src/tools/cell-hmi.service"
 echo "unit ok"

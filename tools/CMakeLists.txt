@@ -67,3 +67,32 @@ cell_add_tool(cell-calibrate cell_calibrate.cpp)
 target_link_libraries(cell-calibrate PRIVATE cell_calibration cell_rigs)
 cell_add_tool(bench-calibration bench_calibration.cpp)
 target_link_libraries(bench-calibration PRIVATE cell_calibration cell_rigs)
+
+# The operator's web page: cell-hmi (civetweb; the page's files built in).
+# (Debian's civetweb CMake package names /usr/bin/civetweb, which libcivetweb-dev does not ship:
+# the library is found by hand.)
+find_path(CIVETWEB_INCLUDE_DIR civetweb.h REQUIRED)
+find_library(CIVETWEB_LIBRARY civetweb REQUIRED)
+find_package(OpenSSL REQUIRED)
+set(HMI_WWW index.html hmi.js hmi.css)
+string(REPLACE ";" "," HMI_WWW_ARG "${HMI_WWW}")
+set(HMI_WWW_DEPS "")
+foreach(f IN LISTS HMI_WWW)
+  list(APPEND HMI_WWW_DEPS ${CMAKE_CURRENT_SOURCE_DIR}/hmi/www/${f})
+endforeach()
+add_custom_command(OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/hmi_assets.cpp
+  COMMAND ${CMAKE_COMMAND} -DOUT=${CMAKE_CURRENT_BINARY_DIR}/hmi_assets.cpp -DDIR=${CMAKE_CURRENT_SOURCE_DIR}/hmi/www
+          -DFILES=${HMI_WWW_ARG} -P ${CMAKE_CURRENT_SOURCE_DIR}/hmi/embed_assets.cmake
+  DEPENDS ${HMI_WWW_DEPS} ${CMAKE_CURRENT_SOURCE_DIR}/hmi/embed_assets.cmake
+  COMMENT "Embedding the HMI page" VERBATIM)
+add_library(cell_hmi STATIC hmi/hmi_access.cpp hmi/hmi_feed.cpp hmi/hmi_server.cpp ${CMAKE_CURRENT_BINARY_DIR}/hmi_assets.cpp)
+target_include_directories(cell_hmi PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(cell_hmi PUBLIC cell_monitor cell_controller PkgConfig::LCM nlohmann_json::nlohmann_json
+  PRIVATE ${CIVETWEB_LIBRARY} OpenSSL::Crypto ${CMAKE_DL_LIBS})
+target_include_directories(cell_hmi SYSTEM PRIVATE ${CIVETWEB_INCLUDE_DIR})
+cell_set_warnings(cell_hmi)
+cell_add_tool(cell-hmi cell_hmi.cpp)
+target_link_libraries(cell-hmi PRIVATE cell_hmi)
+cell_add_tool(bench-hmi bench_hmi.cpp)
+target_compile_definitions(bench-hmi PRIVATE BINCELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(bench-hmi cell-hmi cell-controller)

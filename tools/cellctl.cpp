@@ -12,39 +12,11 @@
 
 #include "common/cli.h"
 #include "controller/config_loader.h"
+#include "controller/control_socket.h"
 
 namespace {
 
 const char* kCommands[] = {"status", "pause", "resume", "stop", "new-bin", "ack-gripper"};
-
-/// One request, one JSON line back (or an error naming the socket).
-std::string request(const std::string& path, const std::string& cmd) {
-  sockaddr_un addr{};
-  if (path.size() >= sizeof addr.sun_path) throw cell::cli::UsageError(path + ": socket path too long");
-  const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
-  if (fd < 0) throw std::runtime_error(std::string("socket: ") + std::strerror(errno));
-  addr.sun_family = AF_UNIX;
-  std::memcpy(addr.sun_path, path.c_str(), path.size() + 1);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
-    const int e = errno;
-    ::close(fd);
-    throw std::runtime_error("cannot connect to " + path + ": " + std::strerror(e) +
-                             (e == ENOENT || e == ECONNREFUSED ? " (is cell-controller running with this controller.control_socket?)" : ""));
-  }
-  const std::string line = cmd + "\n";
-  (void)!::send(fd, line.data(), line.size(), MSG_NOSIGNAL);
-  std::string resp;
-  char buf[4096];
-  pollfd p{fd, POLLIN, 0};
-  while (resp.find('\n') == std::string::npos && ::poll(&p, 1, 2000) > 0) {
-    const ssize_t n = ::read(fd, buf, sizeof buf);
-    if (n <= 0) break;
-    resp.append(buf, static_cast<std::size_t>(n));
-  }
-  ::close(fd);
-  if (resp.empty()) throw std::runtime_error(path + ": no answer within 2 s");
-  return resp;
-}
 
 std::string str(const nlohmann::json& j, const char* key, const char* def = "?") {
   if (!j.contains(key)) return def;
@@ -88,7 +60,8 @@ int ctlMain(int argc, char** argv) {
     socket_path = cell::loadConfigOrExit(common, "cellctl").controller.control_socket;
     if (socket_path.empty()) cmd.fail(common.config_file + ": controller.control_socket is empty (no control socket)");
   }
-  const std::string resp = request(socket_path, command);
+  if (socket_path.size() >= 108) throw cell::cli::UsageError(socket_path + ": socket path too long");
+  const std::string resp = cell::controlRequest(socket_path, command);
   nlohmann::json j;
   try {
     j = nlohmann::json::parse(resp);

@@ -183,11 +183,13 @@ class YamlReader {
                          fmtNumber(hi) + "]");
       }
     } else if constexpr (IsStdArray<T>::value || IsStdVector<T>::value) {
-      for (std::size_t i = 0; i < value.size(); ++i) {
-        const double v = static_cast<double>(value[i]);
-        if (!(v >= lo && v <= hi)) {
-          fail(n, key, "element " + std::to_string(i) + " = " + fmtNumber(v) +
-                           " is out of range [" + fmtNumber(lo) + ", " + fmtNumber(hi) + "]");
+      if constexpr (std::is_arithmetic_v<typename T::value_type>) {
+        for (std::size_t i = 0; i < value.size(); ++i) {
+          const double v = static_cast<double>(value[i]);
+          if (!(v >= lo && v <= hi)) {
+            fail(n, key, "element " + std::to_string(i) + " = " + fmtNumber(v) +
+                             " is out of range [" + fmtNumber(lo) + ", " + fmtNumber(hi) + "]");
+          }
         }
       }
     }

@@ -122,4 +122,32 @@ void ControlServer::run() {
   }
 }
 
+std::string controlRequest(const std::string& path, const std::string& cmd, int timeout_ms) {
+  sockaddr_un addr{};
+  if (path.size() >= sizeof addr.sun_path) throw std::runtime_error(path + ": socket path too long");
+  const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  if (fd < 0) throw std::runtime_error(std::string("socket: ") + std::strerror(errno));
+  addr.sun_family = AF_UNIX;
+  std::memcpy(addr.sun_path, path.c_str(), path.size() + 1);
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
+    const int e = errno;
+    ::close(fd);
+    throw std::runtime_error("cannot connect to " + path + ": " + std::strerror(e) +
+                             (e == ENOENT || e == ECONNREFUSED ? " (is cell-controller running with this controller.control_socket?)" : ""));
+  }
+  const std::string line = cmd + "\n";
+  (void)!::send(fd, line.data(), line.size(), MSG_NOSIGNAL);
+  std::string resp;
+  char buf[4096];
+  pollfd p{fd, POLLIN, 0};
+  while (resp.find('\n') == std::string::npos && ::poll(&p, 1, timeout_ms) > 0) {
+    const ssize_t n = ::read(fd, buf, sizeof buf);
+    if (n <= 0) break;
+    resp.append(buf, static_cast<std::size_t>(n));
+  }
+  ::close(fd);
+  if (resp.empty()) throw std::runtime_error(path + ": no answer within " + std::to_string(timeout_ms) + " ms");
+  return resp;
+}
+
 }  // namespace cell

@@ -3,6 +3,7 @@
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
 #include <filesystem>
+#include <fstream>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -23,8 +24,10 @@ Eigen::Matrix4d pose(const std::array<double, 16>& m) {
   return T;
 }
 
-void writePng(const std::string& path, const cv::Mat& img) {
-  if (!cv::imwrite(path, img)) throw std::runtime_error("cannot write " + path);
+std::vector<uint8_t> encodePng(const cv::Mat& img) {
+  std::vector<uint8_t> png;
+  if (!cv::imencode(".png", img, png)) throw std::runtime_error("cannot encode a PNG");
+  return png;
 }
 
 }  // namespace
@@ -67,12 +70,11 @@ std::vector<std::array<double, 2>> ellipsoidOutline(const View& v, const std::ar
   return out;
 }
 
-nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, int top_w, int top_h, double level, double ellipse_scale,
-                             const BinGeometry* bin) {
-  std::filesystem::create_directories(dir);
+nlohmann::json renderSnapshot(const TelemetryModel& m, std::map<std::string, std::vector<uint8_t>>& png, int top_w, int top_h, double level,
+                              double ellipse_scale, const BinGeometry* bin, const std::string& only) {
   nlohmann::json out = nlohmann::json::object();
-  const bool have_view = m.view.width > 0 && !m.view.data.empty();
-  const bool have_cloud = !m.cloud.x.empty();
+  const bool have_view = m.view.width > 0 && !m.view.data.empty() && (only.empty() || only == "camera");
+  const bool have_cloud = !m.cloud.x.empty() && (only.empty() || only == "top");
   if (!have_view && !have_cloud) throw std::runtime_error("no camera view and no cloud in the telemetry yet");
   if (have_view) {
     const View& v = m.view;
@@ -125,8 +127,8 @@ nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, in
       std::snprintf(legend, sizeof legend, "%.0f %% ellipsoids x%.0f", 100 * level, ellipse_scale);
       cv::putText(img, legend, {8, 40}, cv::FONT_HERSHEY_SIMPLEX, 0.45, bgr(MarkColors::kEllipse), 1, cv::LINE_AA);
     }
-    writePng(dir + "/camera.png", img);
-    out["camera"] = {{"path", dir + "/camera.png"}, {"width", v.width}, {"height", v.height}, {"detections", drawn},
+    png["camera"] = encodePng(img);
+    out["camera"] = {{"width", v.width}, {"height", v.height}, {"detections", drawn},
                      {"picked_marks", picked}, {"failed_marks", failed}, {"ellipses", ellipses}};
   }
   if (have_cloud) {
@@ -210,10 +212,25 @@ nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, in
     cv::putText(top, label, b0 + cv::Point(0, -6), cv::FONT_HERSHEY_SIMPLEX, 0.4, {230, 230, 230}, 1, cv::LINE_AA);
     cv::putText(top, "top view of the last scan (turned as the camera sees it): colour = region, rings = detections, discs = picked",
                 cv::Point(8, 16), cv::FONT_HERSHEY_SIMPLEX, 0.38, {220, 220, 220}, 1, cv::LINE_AA);
-    writePng(dir + "/top.png", top);
-    out["top"] = {{"path", dir + "/top.png"}, {"width", top_w}, {"height", top_h}, {"points", c.x.size()},
+    png["top"] = encodePng(top);
+    out["top"] = {{"width", top_w}, {"height", top_h}, {"points", c.x.size()},
                   {"px_per_m", scale}, {"scale_bar_m", bar_m}, {"bin_outline", bin != nullptr},
                   {"image_of_x", {M(0, 0), M(1, 0)}}, {"image_of_y", {M(0, 1), M(1, 1)}}};
+  }
+  return out;
+}
+
+nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, int top_w, int top_h, double level, double ellipse_scale,
+                             const BinGeometry* bin) {
+  std::map<std::string, std::vector<uint8_t>> png;
+  nlohmann::json out = renderSnapshot(m, png, top_w, top_h, level, ellipse_scale, bin);
+  std::filesystem::create_directories(dir);
+  for (const auto& [name, bytes] : png) {
+    const std::string path = dir + "/" + name + ".png";
+    std::ofstream f(path, std::ios::binary);
+    f.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+    if (!f.flush()) throw std::runtime_error("cannot write " + path);
+    out[name]["path"] = path;
   }
   return out;
 }

@@ -2,6 +2,8 @@
 // Pictures of the cell from its telemetry: the camera view with detections, approach normals
 // and picked / failed / skipped marks, and a top view of the segmented cloud.
 #include <array>
+#include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -31,6 +33,13 @@ bool projectToView(const View& v, const std::array<double, 3>& p_B, double& u, d
 /// `bin`, the bin's inner and outer outline.
 nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, int top_width = 800, int top_height = 600,
                              double level = 0.95, double ellipse_scale = 10.0, const BinGeometry* bin = nullptr);
+
+/// The same pictures as PNG bytes in memory (`png["camera"]`, `png["top"]`, each when it can be
+/// drawn; only the one named by `only` when it is not empty), with what writeSnapshot reports
+/// except the paths. Throws when none can be drawn.
+nlohmann::json renderSnapshot(const TelemetryModel& m, std::map<std::string, std::vector<uint8_t>>& png, int top_width = 800,
+                              int top_height = 600, double level = 0.95, double ellipse_scale = 10.0, const BinGeometry* bin = nullptr,
+                              const std::string& only = "");
 
 /// Outline (image points) of the ellipsoid of `cov` at `centre`, magnified `scale` times,
 /// projected into the view: the convex hull of projected surface points.

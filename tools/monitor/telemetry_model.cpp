@@ -80,7 +80,7 @@ bool TelemetryModel::feed(const std::string& channel, const void* data, int size
     if ((ok = decode(data, size, m))) {
       detections.clear();
       for (const auto& d : m.items) {
-        DetectionRow row{d.kind, arr3(d.centroid_m), arr3(d.axis), arr3(d.normal), d.radius_m, d.length_m, d.graspable != 0, {}};
+        DetectionRow row{d.kind, arr3(d.centroid_m), arr3(d.axis), arr3(d.normal), d.radius_m, d.length_m, d.graspable != 0, {}, d.refusal};
         std::copy(d.centroid_cov, d.centroid_cov + 9, row.centroid_cov.begin());
         detections.push_back(row);
       }
@@ -108,6 +108,7 @@ bool TelemetryModel::feed(const std::string& channel, const void* data, int size
       std::copy(m.reply_hist, m.reply_hist + 16, s.hist.begin());
       s.p99_reply_us = histQuantileUs(s.hist, 0.99);
       rsi.push_back(s);
+      if (max_rsi > 0 && rsi.size() > max_rsi + max_rsi / 4) rsi.erase(rsi.begin(), rsi.begin() + static_cast<std::ptrdiff_t>(rsi.size() - max_rsi));
       last_utime = m.utime;
     }
   } else if (type == "VIEW") {

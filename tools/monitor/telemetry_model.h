@@ -28,6 +28,7 @@ struct DetectionRow {
   double radius_m = 0, length_m = 0;
   bool graspable = false;
   std::array<double, 9> centroid_cov{};  ///< row-major, zeros when the estimate has none
+  std::string refusal;                   ///< why it is not graspable ("" when it is)
 };
 
 struct RsiSample {
@@ -84,6 +85,8 @@ class TelemetryModel {
   std::vector<DetectionRow> detections;
   std::vector<std::pair<std::string, double>> stage_ms;
   std::vector<RsiSample> rsi;
+  /// The most RSI samples kept (the oldest dropped; 0 = all): a long-running reader bounds it.
+  std::size_t max_rsi = 0;
   std::vector<Event> events;   ///< warnings, errors, faults and failed picks, oldest first
   View view;
   CloudPoints cloud;

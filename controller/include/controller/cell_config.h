@@ -4,6 +4,7 @@
 #include "common/logging.h"
 #include "controller/calibration_config.h"
 #include "controller/controller_config.h"
+#include "controller/hmi_config.h"
 #include "controller/scan_plan.h"
 #include "controller/telemetry.h"
 #include "drivers/config.h"
@@ -27,6 +28,7 @@ struct CellConfig {
   ControllerConfig controller;
   TelemetryConfig telemetry;
   CalibrationConfig calibration;
+  HmiConfig hmi;
 
   template <class V>
   void visit(V& v) {
@@ -44,6 +46,7 @@ struct CellConfig {
     v("controller", controller);
     v("telemetry", telemetry);
     v("calibration", calibration);
+    v("hmi", hmi);
   }
   /// Cross-key checks that one key's range cannot express. Throws ConfigError.
   void validate() const {

@@ -16,6 +16,10 @@
 
 namespace cell {
 
+/// The client's side: one command, the daemon's one JSON line back. Throws std::runtime_error
+/// naming the socket (cannot connect, with a hint; no answer within `timeout_ms`).
+std::string controlRequest(const std::string& path, const std::string& cmd, int timeout_ms = 2000);
+
 class ControlServer {
  public:
   /// `status()` returns the status JSON (called on the control thread).
