@@ -463,6 +463,18 @@ TEST_CASE("Camera on the board: seeded images with known answers give the intrin
     CHECK(rad2deg(Eigen::AngleAxisd(c.T_E_C.linear().transpose() * T_E_C.linear()).angle()) < 0.05);
     CHECK(c.rms_px < 0.1);
     CHECK(c.per_image_rms_px.size() == images.size());
+    // The reported 1-sigma (a jackknife over the images) holds the intrinsics' share, which the
+    // corners' own (the Jacobian's, the intrinsics taken as exact) leaves out: never below it,
+    // and the error is within 4 sigma on every axis.
+    const Eigen::Vector3d et = c.T_E_C.translation() - T_E_C.translation();
+    const Eigen::Vector3d er = logRotation(c.T_E_C.linear() * T_E_C.linear().transpose());
+    for (int a = 0; a < 3; ++a) {
+      INFO("axis " << a);
+      CHECK(c.sigma_translation_m[a] >= c.corner_sigma_translation_m[a]);
+      CHECK(c.sigma_rotation_rad[a] >= c.corner_sigma_rotation_rad[a]);
+      CHECK(std::abs(et[a]) < 4 * c.sigma_translation_m[a]);
+      CHECK(std::abs(er[a]) < 4 * c.sigma_rotation_rad[a]);
+    }
     // One orientation seen from several places: refused.
     std::vector<BoardImage> shifted;
     for (int v = 0; v < 8; ++v) {
@@ -513,7 +525,10 @@ TEST_CASE("cell-calibrate camera in the simulated cell: the chessboard on the bi
   std::remove(path.c_str());
   CHECK(loaded.frames.T_E_C.pose().isApprox(run.result.T_E_C, 1e-7));
   CHECK(loaded.camera.intrinsics.k.fx == Approx(run.result.intrinsics.fx));
-  CHECK(loaded.perception.uncertainty.camera_translation_sigma_m == Approx(cfg.perception.uncertainty.camera_translation_sigma_m));
+  // The jackknife's sigma goes into the uncertainty model (RMS over the axes).
   CHECK(run.result.sigma_translation_m.minCoeff() > 0);
+  CHECK(loaded.perception.uncertainty.camera_translation_sigma_m == Approx(std::sqrt(run.result.sigma_translation_m.squaredNorm() / 3)));
+  CHECK(loaded.perception.uncertainty.camera_rotation_sigma_deg == Approx(rad2deg(std::sqrt(run.result.sigma_rotation_rad.squaredNorm() / 3))));
+  CHECK(loaded.perception.uncertainty.scanner_translation_sigma_m == Approx(cfg.perception.uncertainty.scanner_translation_sigma_m));
   CHECK(loaded.frames.T_E_L.pose().isApprox(cfg.frames.T_E_L.pose()));
 }

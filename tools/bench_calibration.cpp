@@ -254,10 +254,15 @@ int toolMain(int argc, char** argv) {
     sg.tail<3>() = c.sigma_translation_m;
     cam_err.push_back(e);
     cam_sigma.push_back(sg);
+
     jc["trans_err_mm"] = cam_trans.back();
     jc["rot_err_deg"] = cam_rot.back();
     jc["focal_err_pct"] = cam_focal.back();
     jc["reprojection_rms_px"] = c.rms_px;
+    jc["sigma_translation_mm"] = {sg[3] * 1e3, sg[4] * 1e3, sg[5] * 1e3};
+    jc["sigma_rotation_deg"] = {rad2deg(sg[0]), rad2deg(sg[1]), rad2deg(sg[2])};
+    jc["err_translation_mm"] = {e[3] * 1e3, e[4] * 1e3, e[5] * 1e3};
+    jc["err_rotation_deg"] = {rad2deg(e[0]), rad2deg(e[1]), rad2deg(e[2])};
     jc["images"] = run.views;
     jc["rejected"] = run.rejected;
     per_cam.push_back(jc);
@@ -266,6 +271,7 @@ int toolMain(int argc, char** argv) {
   }
   double camera_ratio = 0;
   const nlohmann::json camera_agree = agreement(cam_err, cam_sigma, camera_ratio);
+
   auto worst = [](const std::vector<double>& v) { return v.empty() ? 0.0 : *std::max_element(v.begin(), v.end()); };
   nlohmann::json j = {
       {"reps", reps},

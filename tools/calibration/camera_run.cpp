@@ -64,6 +64,7 @@ Pose stepPose(const Pose& p, const Eigen::Matrix<double, 6, 1>& d) {
   return q;
 }
 
+
 }  // namespace
 
 std::vector<Eigen::Vector2d> findBoard(const uint8_t* grey, int width, int height, int cx, int cy) {
@@ -84,35 +85,11 @@ std::vector<Eigen::Vector2d> findBoard(const uint8_t* grey, int width, int heigh
   return out;
 }
 
-CameraCalibration solveCamera(const std::vector<BoardImage>& in, int cx, int cy, double square, const CameraIntrinsics& start) {
+/// One solution from these images: the intrinsics (calibrateCamera), the hand-eye start
+/// (calibrateRobotWorldHandEye) and the least-squares refinement of T_E_C and T_B_board, with
+/// the corners' own 1-sigma from the refinement's Jacobian.
+static CameraCalibration solveOnce(const std::vector<BoardImage>& images, const std::vector<cv::Point3f>& obj, const CameraIntrinsics& start) {
   CameraCalibration out;
-  std::vector<BoardImage> images;
-  for (const auto& im : in)
-    if (static_cast<int>(im.corners.size()) == cx * cy) images.push_back(im);
-  if (images.size() < 5) {
-    out.reason = "the board was found in " + std::to_string(images.size()) + " images (need 5)";
-    return out;
-  }
-  // The hand-eye problem needs the flange turned about at least two different axes between
-  // images: a set of pure translations (or turns about one axis) leaves T_E_C undetermined.
-  {
-    std::vector<Eigen::Vector3d> axes;
-    for (std::size_t i = 1; i < images.size(); ++i) {
-      const Eigen::AngleAxisd d(images[0].T_B_E.linear().transpose() * images[i].T_B_E.linear());
-      if (d.angle() > deg2rad(5)) axes.push_back(d.axis());
-    }
-    bool two = false;
-    for (std::size_t i = 0; i < axes.size() && !two; ++i)
-      for (std::size_t j = i + 1; j < axes.size() && !two; ++j) two = std::abs(axes[i].dot(axes[j])) < std::cos(deg2rad(15));
-    if (!two) {
-      out.reason = "the images' flange orientations do not determine T_E_C: the flange must turn by more than 5 deg about two "
-                   "axes at least 15 deg apart between the images";
-      return out;
-    }
-  }
-  std::vector<cv::Point3f> obj;
-  for (int j = 0; j < cy; ++j)
-    for (int i = 0; i < cx; ++i) obj.emplace_back(static_cast<float>(i * square), static_cast<float>(j * square), 0.0f);
   std::vector<std::vector<cv::Point3f>> objs(images.size(), obj);
   std::vector<std::vector<cv::Point2f>> pts;
   for (const auto& im : images) {
@@ -208,8 +185,8 @@ CameraCalibration solveCamera(const std::vector<BoardImage>& in, int cx, int cy,
   if (r.size() > 12) {
     const Eigen::Matrix<double, 12, 12> cov =
         (c / static_cast<double>(r.size() - 12)) * H_last.ldlt().solve(Eigen::Matrix<double, 12, 12>::Identity());
-    out.sigma_rotation_rad = cov.diagonal().head<3>().cwiseMax(0).cwiseSqrt();
-    out.sigma_translation_m = cov.diagonal().segment<3>(3).cwiseMax(0).cwiseSqrt();
+    out.corner_sigma_rotation_rad = cov.diagonal().head<3>().cwiseMax(0).cwiseSqrt();
+    out.corner_sigma_translation_m = cov.diagonal().segment<3>(3).cwiseMax(0).cwiseSqrt();
   }
   const std::size_t n = obj.size();
   for (std::size_t i = 0; i < images.size(); ++i) {
@@ -219,6 +196,71 @@ CameraCalibration solveCamera(const std::vector<BoardImage>& in, int cx, int cy,
   }
   out.ok = T_E_C.matrix().allFinite() && out.rms_px < 5.0;
   if (!out.ok) out.reason = "the hand-eye solution does not fit the images (" + std::to_string(out.rms_px) + " px RMS)";
+  return out;
+}
+
+CameraCalibration solveCamera(const std::vector<BoardImage>& in, int cx, int cy, double square, const CameraIntrinsics& start) {
+  CameraCalibration out;
+  std::vector<BoardImage> images;
+  for (const auto& im : in)
+    if (static_cast<int>(im.corners.size()) == cx * cy) images.push_back(im);
+  if (images.size() < 5) {
+    out.reason = "the board was found in " + std::to_string(images.size()) + " images (need 5)";
+    return out;
+  }
+  // The hand-eye problem needs the flange turned about at least two different axes between
+  // images: a set of pure translations (or turns about one axis) leaves T_E_C undetermined.
+  {
+    std::vector<Eigen::Vector3d> axes;
+    for (std::size_t i = 1; i < images.size(); ++i) {
+      const Eigen::AngleAxisd d(images[0].T_B_E.linear().transpose() * images[i].T_B_E.linear());
+      if (d.angle() > deg2rad(5)) axes.push_back(d.axis());
+    }
+    bool two = false;
+    for (std::size_t i = 0; i < axes.size() && !two; ++i)
+      for (std::size_t j = i + 1; j < axes.size() && !two; ++j) two = std::abs(axes[i].dot(axes[j])) < std::cos(deg2rad(15));
+    if (!two) {
+      out.reason = "the images' flange orientations do not determine T_E_C: the flange must turn by more than 5 deg about two "
+                   "axes at least 15 deg apart between the images";
+      return out;
+    }
+  }
+  std::vector<cv::Point3f> obj;
+  for (int j = 0; j < cy; ++j)
+    for (int i = 0; i < cx; ++i) obj.emplace_back(static_cast<float>(i * square), static_cast<float>(j * square), 0.0f);
+  out = solveOnce(images, obj, start);
+  if (!out.ok) return out;
+  // The 1-sigma of T_E_C: a jackknife over the images (each left out once). The corners' own
+  // noise is not the error that matters: a board seen from one pose carries its own error
+  // (the rendering or the lens at that pose, the arm's error there) that the refinement cannot
+  // show in its residuals, and the intrinsics' error goes with it. Leaving images out measures
+  // how much the answer depends on which images were taken.
+  const std::size_t n = images.size();
+  std::vector<Eigen::Matrix<double, 6, 1>> d;
+  for (std::size_t i = 0; i < n; ++i) {
+    std::vector<BoardImage> rest;
+    for (std::size_t k = 0; k < n; ++k)
+      if (k != i) rest.push_back(images[k]);
+    const CameraCalibration s = solveOnce(rest, obj, start);
+    if (!s.ok) continue;
+    Eigen::Matrix<double, 6, 1> e;
+    e.head<3>() = logRotation(s.T_E_C.linear() * out.T_E_C.linear().transpose());
+    e.tail<3>() = s.T_E_C.translation() - out.T_E_C.translation();
+    d.push_back(e);
+  }
+  if (d.size() >= 4) {
+    Eigen::Matrix<double, 6, 1> mean = Eigen::Matrix<double, 6, 1>::Zero(), var = Eigen::Matrix<double, 6, 1>::Zero();
+    for (const auto& e : d) mean += e;
+    mean /= static_cast<double>(d.size());
+    for (const auto& e : d) var += (e - mean).cwiseAbs2();
+    const double m = static_cast<double>(d.size());
+    var *= (m - 1) / m;
+    out.sigma_rotation_rad = var.head<3>().cwiseSqrt().cwiseMax(out.corner_sigma_rotation_rad);
+    out.sigma_translation_m = var.tail<3>().cwiseSqrt().cwiseMax(out.corner_sigma_translation_m);
+  } else {
+    out.sigma_rotation_rad = out.corner_sigma_rotation_rad;
+    out.sigma_translation_m = out.corner_sigma_translation_m;
+  }
   return out;
 }
 
@@ -331,6 +373,10 @@ nlohmann::json CameraRun::report() const {
   return j;
 }
 
+namespace {
+double rms3(const Eigen::Vector3d& v) { return std::sqrt(v.squaredNorm() / 3); }
+}  // namespace
+
 std::string cameraFragment(const CameraRun& run, const std::string& provenance) {
   const CameraCalibration& r = run.result;
   const KukaPose p = kukaFromPose(r.T_E_C);
@@ -342,8 +388,10 @@ std::string cameraFragment(const CameraRun& run, const std::string& provenance) 
     << "frames:\n"
     << "  T_E_C: {xyz_m: [" << p.x_mm * 1e-3 << ", " << p.y_mm * 1e-3 << ", " << p.z_mm * 1e-3 << "], abc_deg: [" << p.a_deg << ", "
     << p.b_deg << ", " << p.c_deg << "]}\n"
-    << "# (perception.uncertainty.camera_*_sigma are left as configured: the corners' own 1-sigma\n"
-    << "#  leaves out the intrinsics' error and is many times too small; bench-calibration measures it)\n"
+    << "perception:\n"
+    << "  uncertainty:   # the jackknife's 1-sigma of T_E_C (RMS over the axes); bench-calibration: conservative in rotation\n"
+    << "    camera_translation_sigma_m: " << rms3(r.sigma_translation_m) << "\n"
+    << "    camera_rotation_sigma_deg: " << rad2deg(rms3(r.sigma_rotation_rad)) << "\n"
     << "camera:\n"
     << "  intrinsics: {width: " << k.width << ", height: " << k.height << ", fx: " << k.fx << ", fy: " << k.fy << ", cx: " << k.cx
     << ", cy: " << k.cy << ", k1: " << k.k1 << ", k2: " << k.k2 << ", p1: " << k.p1 << ", p2: " << k.p2 << ", k3: " << k.k3 << "}\n";

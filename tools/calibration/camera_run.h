@@ -28,10 +28,12 @@ struct CameraCalibration {
   Pose T_E_C = Pose::Identity();
   Pose T_B_board = Pose::Identity();
   double rms_px = 0;                    ///< reprojection over all corners after the refinement
-  /// 1-sigma of T_E_C from the refinement's Jacobian (the corners' noise from the residuals;
-  /// the intrinsics taken as exact, so far too small: in the simulated cell the spread over
-  /// repetitions is 10-30 times larger): translation [m] and rotation [rad], about E's axes.
+  /// 1-sigma of T_E_C, translation [m] and rotation [rad] about E's axes: a jackknife over the
+  /// images (each left out once, the whole solution made again), never below the corners' own.
   Eigen::Vector3d sigma_translation_m{0, 0, 0}, sigma_rotation_rad{0, 0, 0};
+  /// The corners' own 1-sigma from the refinement's Jacobian (the noise from the residuals, the
+  /// intrinsics taken as exact): what the image noise alone leaves, far below the real error.
+  Eigen::Vector3d corner_sigma_translation_m{0, 0, 0}, corner_sigma_rotation_rad{0, 0, 0};
   std::vector<double> per_image_rms_px;
 };
 
