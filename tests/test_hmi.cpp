@@ -7,6 +7,7 @@
 #include <bincell/cell_state_t.hpp>
 #include <bincell/pick_result_t.hpp>
 #include <bincell/rsi_health_t.hpp>
+#include <bincell/view_t.hpp>
 #include <netinet/in.h>
 #include <poll.h>
 #include <sys/socket.h>
@@ -228,9 +229,29 @@ TEST_CASE("HMI feed: other channels and bytes that do not decode change nothing"
   }
   CHECK(f.version() == v);
   CHECK(f.payload(5000).dump() == before);
-  std::vector<uint8_t> png;
-  CHECK_FALSE(f.picture("camera", png));
-  CHECK_FALSE(f.picture("nonsense", png));
+  std::vector<uint8_t> img;
+  CHECK_FALSE(f.picture("camera", img));
+  CHECK_FALSE(f.picture("nonsense", img));
+  // A view arrives: the camera picture is drawn (JPEG); the top view has nothing to show yet.
+  bincell::view_t view{};
+  view.width = 64;
+  view.height = 48;
+  view.scale = 4;
+  view.fx = view.fy = 60;
+  view.cx = 32;
+  view.cy = 24;
+  view.T_B_C[0] = view.T_B_C[5] = view.T_B_C[10] = view.T_B_C[15] = 1;
+  view.encoding = "raw";
+  view.n = 64 * 48;
+  view.data.assign(static_cast<std::size_t>(view.n), 128);
+  const auto b = encode(view);
+  f.feed("BINCELL_VIEW", b.data(), static_cast<int>(b.size()), 3000);
+  REQUIRE(f.picture("camera", img));
+  REQUIRE(img.size() > 100);
+  CHECK(img[0] == 0xFF);
+  CHECK(img[1] == 0xD8);
+  CHECK(f.payload(3000)["has_view"] == true);
+  CHECK_FALSE(f.picture("top", img));
 }
 
 TEST_CASE("HMI server on 127.0.0.1: the page, the session, the stream, pictures and controls reaching the socket") {

@@ -153,7 +153,7 @@ nlohmann::json CellFeed::payload(int64_t now_ms, uint64_t since_seq) const {
   return j;
 }
 
-bool CellFeed::picture(const std::string& which, std::vector<uint8_t>& png) const {
+bool CellFeed::picture(const std::string& which, std::vector<uint8_t>& image) const {
   if (which != "camera" && which != "top") return false;
   std::lock_guard<std::mutex> lock(mu_);
   // Each picture is drawn once per change of what it shows, and only when asked for.
@@ -161,17 +161,17 @@ bool CellFeed::picture(const std::string& which, std::vector<uint8_t>& png) cons
   Drawn& d = drawn_[which];
   if (d.version != v) {
     d.version = v;
-    d.png.clear();
+    d.image.clear();
     std::map<std::string, std::vector<uint8_t>> out;
     try {
-      monitor::renderSnapshot(model_, out, 640, 480, 0.95, 10.0, nullptr, which);
+      monitor::renderSnapshot(model_, out, 640, 480, 0.95, 10.0, nullptr, which, true);
     } catch (const std::exception&) {
       // nothing to draw yet
     }
-    if (out.count(which)) d.png = std::move(out[which]);
+    if (out.count(which)) d.image = std::move(out[which]);
   }
-  if (d.png.empty()) return false;
-  png = d.png;
+  if (d.image.empty()) return false;
+  image = d.image;
   return true;
 }
 

@@ -45,9 +45,9 @@ class CellFeed {
   uint64_t version() const { return version_.load(); }
   /// The page's JSON for this cell at `now_wall_ms`. Transitions after `since_seq` only.
   nlohmann::json payload(int64_t now_wall_ms, uint64_t since_seq = 0) const;
-  /// "camera" (the view with the detections drawn) or "top" (the last scan by region) as PNG;
+  /// "camera" (the view with the detections drawn) or "top" (the last scan by region) as JPEG;
   /// false when there is none yet. Drawn once per change of what they show.
-  bool picture(const std::string& which, std::vector<uint8_t>& png) const;
+  bool picture(const std::string& which, std::vector<uint8_t>& image) const;
 
   const std::string& name() const { return name_; }
   const std::string& controlSocket() const { return socket_; }
@@ -66,7 +66,7 @@ class CellFeed {
   std::atomic<uint64_t> version_{0};
   struct Drawn {
     uint64_t version = ~0ull;
-    std::vector<uint8_t> png;
+    std::vector<uint8_t> image;
   };
   mutable std::map<std::string, Drawn> drawn_;
   std::unique_ptr<lcm::LCM> lcm_;

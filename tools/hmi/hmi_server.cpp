@@ -140,16 +140,16 @@ int HmiServer::handleApi(mg_connection* c) {
     } catch (const std::exception&) {
       i = cells_.size();
     }
-    std::vector<uint8_t> png;
+    std::vector<uint8_t> image;
     if (i >= cells_.size() || (which != "camera" && which != "top")) {
       sendBody(c, 400, "text/plain", "expected cell=N and which=camera|top\n");
       return 400;
     }
-    if (!cells_[i]->picture(which, png)) {
+    if (!cells_[i]->picture(which, image)) {
       sendBody(c, 404, "text/plain", "no picture yet\n");
       return 404;
     }
-    sendBody(c, 200, "image/png", std::string(png.begin(), png.end()));
+    sendBody(c, 200, "image/jpeg", std::string(image.begin(), image.end()));
     return 200;
   }
   sendBody(c, 404, "text/plain", "not found\n");

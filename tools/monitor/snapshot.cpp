@@ -24,10 +24,11 @@ Eigen::Matrix4d pose(const std::array<double, 16>& m) {
   return T;
 }
 
-std::vector<uint8_t> encodePng(const cv::Mat& img) {
-  std::vector<uint8_t> png;
-  if (!cv::imencode(".png", img, png)) throw std::runtime_error("cannot encode a PNG");
-  return png;
+std::vector<uint8_t> encode(const cv::Mat& img, bool jpeg) {
+  std::vector<uint8_t> out;
+  if (!cv::imencode(jpeg ? ".jpg" : ".png", img, out, jpeg ? std::vector<int>{cv::IMWRITE_JPEG_QUALITY, 88} : std::vector<int>{}))
+    throw std::runtime_error(jpeg ? "cannot encode a JPEG" : "cannot encode a PNG");
+  return out;
 }
 
 }  // namespace
@@ -71,7 +72,7 @@ std::vector<std::array<double, 2>> ellipsoidOutline(const View& v, const std::ar
 }
 
 nlohmann::json renderSnapshot(const TelemetryModel& m, std::map<std::string, std::vector<uint8_t>>& png, int top_w, int top_h, double level,
-                              double ellipse_scale, const BinGeometry* bin, const std::string& only) {
+                              double ellipse_scale, const BinGeometry* bin, const std::string& only, bool jpeg) {
   nlohmann::json out = nlohmann::json::object();
   const bool have_view = m.view.width > 0 && !m.view.data.empty() && (only.empty() || only == "camera");
   const bool have_cloud = !m.cloud.x.empty() && (only.empty() || only == "top");
@@ -127,7 +128,7 @@ nlohmann::json renderSnapshot(const TelemetryModel& m, std::map<std::string, std
       std::snprintf(legend, sizeof legend, "%.0f %% ellipsoids x%.0f", 100 * level, ellipse_scale);
       cv::putText(img, legend, {8, 40}, cv::FONT_HERSHEY_SIMPLEX, 0.45, bgr(MarkColors::kEllipse), 1, cv::LINE_AA);
     }
-    png["camera"] = encodePng(img);
+    png["camera"] = encode(img, jpeg);
     out["camera"] = {{"width", v.width}, {"height", v.height}, {"detections", drawn},
                      {"picked_marks", picked}, {"failed_marks", failed}, {"ellipses", ellipses}};
   }
@@ -212,7 +213,7 @@ nlohmann::json renderSnapshot(const TelemetryModel& m, std::map<std::string, std
     cv::putText(top, label, b0 + cv::Point(0, -6), cv::FONT_HERSHEY_SIMPLEX, 0.4, {230, 230, 230}, 1, cv::LINE_AA);
     cv::putText(top, "top view of the last scan (turned as the camera sees it): colour = region, rings = detections, discs = picked",
                 cv::Point(8, 16), cv::FONT_HERSHEY_SIMPLEX, 0.38, {220, 220, 220}, 1, cv::LINE_AA);
-    png["top"] = encodePng(top);
+    png["top"] = encode(top, jpeg);
     out["top"] = {{"width", top_w}, {"height", top_h}, {"points", c.x.size()},
                   {"px_per_m", scale}, {"scale_bar_m", bar_m}, {"bin_outline", bin != nullptr},
                   {"image_of_x", {M(0, 0), M(1, 0)}}, {"image_of_y", {M(0, 1), M(1, 1)}}};

@@ -34,12 +34,13 @@ bool projectToView(const View& v, const std::array<double, 3>& p_B, double& u, d
 nlohmann::json writeSnapshot(const TelemetryModel& m, const std::string& dir, int top_width = 800, int top_height = 600,
                              double level = 0.95, double ellipse_scale = 10.0, const BinGeometry* bin = nullptr);
 
-/// The same pictures as PNG bytes in memory (`png["camera"]`, `png["top"]`, each when it can be
-/// drawn; only the one named by `only` when it is not empty), with what writeSnapshot reports
-/// except the paths. Throws when none can be drawn.
+/// The same pictures as PNG (or, with `jpeg`, JPEG: a fifth of the work) bytes in memory
+/// (`png["camera"]`, `png["top"]`, each when it can be drawn; only the one named by `only` when
+/// it is not empty), with what writeSnapshot reports except the paths. Throws when none can be
+/// drawn.
 nlohmann::json renderSnapshot(const TelemetryModel& m, std::map<std::string, std::vector<uint8_t>>& png, int top_width = 800,
                               int top_height = 600, double level = 0.95, double ellipse_scale = 10.0, const BinGeometry* bin = nullptr,
-                              const std::string& only = "");
+                              const std::string& only = "", bool jpeg = false);
 
 /// Outline (image points) of the ellipsoid of `cov` at `centre`, magnified `scale` times,
 /// projected into the view: the convex hull of projected surface points.
