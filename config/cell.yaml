@@ -131,7 +131,7 @@ perception:
     rim_bias_per_voxel: 0.85       # outermost voxel centroids lie inside the rim: added to the radius
     rim_raw: true            # then refitted through the raw scan's outermost in-plane points (sub-voxel)
     rim_raw_tolerance_per_spacing: 1.0   # raw rim points off the circle by more than this x spacing left out
-    rim_raw_bias_per_spacing: 0.0
+    rim_raw_bias_per_spacing: 0.3   # the outermost sample lies this x spacing inside the true edge: added
     rim_raw_over_image: 0.25 # the raw rim replaces the camera's circle where it covers this share of it
     recess_max_m: 0.006      # a face inside a rim at most this much higher all around is a lid: the
                              # top's circle is the rim's

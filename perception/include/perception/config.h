@@ -98,7 +98,10 @@ struct TopFaceConfig {
   /// rim_raw_tolerance_per_spacing x the point spacing, plus rim_raw_bias_per_spacing x spacing.
   bool rim_raw = true;
   double rim_raw_tolerance_per_spacing = 1.0;
-  double rim_raw_bias_per_spacing = 0.0;
+  /// The outermost sample of a sector lies inside the face's true edge (the next sample along
+  /// the scan fell beyond it): about 0.3 spacings on average. In bench-accuracy's realistic
+  /// bins the standing radius bias is -0.35 mm at 0 and +0.005 mm at 0.3.
+  double rim_raw_bias_per_spacing = 0.3;
   double rim_raw_over_image = 0.25;  ///< the raw rim replaces the camera's circle when it covers this much
   /// A face inside a rim at most this much higher all around is a recessed lid: the top's
   /// circle is the rim's.
