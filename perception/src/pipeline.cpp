@@ -268,6 +268,36 @@ std::vector<int> flatCore(const Cloud& cloud, const std::vector<int>& patch_idx,
   return core;
 }
 
+// The most populated layer of a flat core along its normal: a lid merged with the rolled rim
+// around it (a few millimetres higher) is two layers, neither planar together. Points within
+// `layer_m` of the densest height; empty when that layer holds less than a third of the core.
+std::vector<int> dominantLayer(const Cloud& cloud, const std::vector<int>& core, const PatchPca& pca, double layer_m) {
+  std::vector<double> h;
+  h.reserve(core.size());
+  for (int k : core) h.push_back((cloud.xyz[static_cast<std::size_t>(k)].cast<double>() - pca.mean).dot(pca.normal));
+  if (h.size() < 20 || !(layer_m > 0)) return {};
+  const auto [lo_it, hi_it] = std::minmax_element(h.begin(), h.end());
+  const double lo = *lo_it, bin = layer_m / 2;
+  const auto bins = static_cast<std::size_t>(std::min(1000.0, (*hi_it - lo) / bin) + 1);
+  std::vector<int> count(bins + 2, 0);
+  for (double x : h) ++count[static_cast<std::size_t>((x - lo) / bin) + 1];
+  std::size_t best = 1;
+  int best_n = -1;
+  for (std::size_t i = 1; i <= bins; ++i) {
+    const int n = count[i - 1] + count[i] + count[i + 1];
+    if (n > best_n) {
+      best_n = n;
+      best = i;
+    }
+  }
+  const double mode = lo + (static_cast<double>(best) - 0.5) * bin;
+  std::vector<int> layer;
+  for (std::size_t i = 0; i < core.size(); ++i)
+    if (std::abs(h[i] - mode) <= layer_m) layer.push_back(core[i]);
+  if (3 * layer.size() < core.size()) return {};
+  return layer;
+}
+
 // Share of a face's points within 0.35 of its radius from the centre, against that disc's
 // share of the area (0.1225): an open tube's end is a ring with nothing in the middle.
 double centreFill(const Cloud& patch, const Eigen::Vector3d& centre, const Eigen::Vector3d& normal, double radius) {
@@ -297,7 +327,16 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
         patch = std::move(core_patch);
         pca = core_pca;
       } else {
-        core.clear();
+        // Two flat layers (a lid inside its rim): the densest one is the face.
+        core = dominantLayer(cloud, core, core_pca, std::max(3 * scale.noise_m, 0.5 * cfg.voxel_m));
+        Cloud layer_patch = extractPatch(cloud, core);
+        const PatchPca layer_pca = patchPca(layer_patch);
+        if (!core.empty() && isPlanar(layer_pca, cfg.planar_curvature_max)) {
+          patch = std::move(layer_patch);
+          pca = layer_pca;
+        } else {
+          core.clear();
+        }
       }
     }
   }
