@@ -368,6 +368,44 @@ TEST_CASE("Bin located from its own scan: a bin moved by a few millimetres and d
   }
 }
 
+TEST_CASE("cell-calibrate bin through the simulated rig: the arm sweeps the bin, the moved bin is located and its report and fragment say so") {
+  spdlog::set_level(spdlog::level::warn);
+  CellConfig cfg = loadConfig("", {"sim.objects=12", "sim.mix=mixed", "sim.lockstep=true"});
+  SimCommissioning& sc = cfg.sim.commissioning;
+  sc.true_frames = true;
+  sc.T_E_L = cfg.frames.T_E_L;
+  sc.T_E_C = cfg.frames.T_E_C;
+  const PoseConfig moved{{0.003, -0.004, 0.0}, {1.2, 0.0, 0.0}};
+  const Pose truth = cfg.bin.T_B_bin.pose() * moved.pose();
+  sc.T_B_bin = PoseConfig::of(truth);
+  calib::BinRun run;
+  {
+    SimRig rig(cfg);
+    rig.start(5);
+    CellWait wait(rig.clock());
+    run = calib::locateBinOnCell(rig.devices(), cfg, wait);
+    rig.stop();
+    CHECK(rig.counters().transit_collisions == 0);  // the sweep kept the rod off the walls
+  }
+  INFO(run.error << " / " << run.location.reason);
+  REQUIRE(run.ok);
+  const perception::BinLocation& loc = run.location;
+  CHECK((loc.T_B_bin.translation() - truth.translation()).norm() < 5e-4);
+  CHECK(rad2deg(Eigen::AngleAxisd(loc.T_B_bin.linear().transpose() * truth.linear()).angle()) < 0.1);
+  CHECK(loc.moved_m > 3e-3);
+  CHECK(run.duration_ns > 0);
+  const nlohmann::json rep = run.report();
+  CHECK(rep.value("ok", false));
+  const std::string path = tempPath("bin_rig.yaml");
+  {
+    std::ofstream out(path);
+    out << calib::binFragment(run, "test");
+  }
+  const CellConfig loaded = loadConfig("", {}, {path});
+  std::remove(path.c_str());
+  CHECK(loaded.bin.T_B_bin.pose().isApprox(loc.T_B_bin, 1e-7));
+}
+
 TEST_CASE("The controller locates the bin on each fresh scan: a moved bin stops the cell before a pick, one in place is picked") {
   spdlog::set_level(spdlog::level::warn);
   auto run = [](const PoseConfig& moved, int objects, CellStats& st) {
