@@ -3,6 +3,7 @@
 #include <sstream>
 
 #include "calibration/cell_motion.h"
+#include "calibration/pose_text.h"
 #include "controller/reachability.h"
 #include "controller/scan_acquisition.h"
 #include "controller/scan_plan.h"
@@ -63,8 +64,7 @@ nlohmann::json BinRun::report() const {
   if (!ok) j["error"] = error;
   j["duration_s"] = static_cast<double>(duration_ns) * 1e-9;
   if (location.ok) {
-    const KukaPose k = kukaFromPose(location.T_B_bin);
-    j["T_B_bin"] = {{"xyz_m", {k.x_mm * 1e-3, k.y_mm * 1e-3, k.z_mm * 1e-3}}, {"abc_deg", {k.a_deg, k.b_deg, k.c_deg}}};
+    j["T_B_bin"] = poseJson(location.T_B_bin);
     j["inner_size_m"] = location.inner_size_m;
     j["moved_mm"] = location.moved_m * 1e3;
     j["moved_deg"] = location.moved_deg;
@@ -79,15 +79,13 @@ nlohmann::json BinRun::report() const {
 
 std::string binFragment(const BinRun& run, const std::string& provenance) {
   const perception::BinLocation& l = run.location;
-  const KukaPose k = kukaFromPose(l.T_B_bin);
   std::ostringstream y;
   y.precision(9);
   y << "# " << provenance << "\n"
     << "# " << l.moved_m * 1e3 << " mm and " << l.moved_deg << " deg from the config it was run with; " << l.floor_points
     << " floor, " << l.wall_points << " wall and " << l.rim_points << " rim points\n"
     << "bin:\n"
-    << "  T_B_bin: {xyz_m: [" << k.x_mm * 1e-3 << ", " << k.y_mm * 1e-3 << ", " << k.z_mm * 1e-3 << "], abc_deg: [" << k.a_deg << ", "
-    << k.b_deg << ", " << k.c_deg << "]}\n"
+    << "  T_B_bin: " << poseYaml(l.T_B_bin) << "\n"
     << "  inner_size_m: [" << l.inner_size_m[0] << ", " << l.inner_size_m[1] << "]\n";
   return y.str();
 }

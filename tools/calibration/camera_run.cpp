@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "calibration/cell_motion.h"
+#include "calibration/pose_text.h"
 #include "calibration/laser_calibration.h"
 #include "controller/reachability.h"
 #include "controller/transit.h"
@@ -363,8 +364,7 @@ nlohmann::json CameraRun::report() const {
   if (result.ok) {
     const CameraIntrinsics& k = result.intrinsics;
     j["intrinsics"] = {{"fx", k.fx}, {"fy", k.fy}, {"cx", k.cx}, {"cy", k.cy}, {"k1", k.k1}, {"k2", k.k2}, {"p1", k.p1}, {"p2", k.p2}, {"k3", k.k3}};
-    const KukaPose p = kukaFromPose(result.T_E_C);
-    j["T_E_C"] = {{"xyz_m", {p.x_mm * 1e-3, p.y_mm * 1e-3, p.z_mm * 1e-3}}, {"abc_deg", {p.a_deg, p.b_deg, p.c_deg}}};
+    j["T_E_C"] = poseJson(result.T_E_C);
     j["reprojection_rms_px"] = result.rms_px;
     j["sigma_translation_mm"] = {result.sigma_translation_m.x() * 1e3, result.sigma_translation_m.y() * 1e3, result.sigma_translation_m.z() * 1e3};
     j["sigma_rotation_deg"] = {rad2deg(result.sigma_rotation_rad.x()), rad2deg(result.sigma_rotation_rad.y()), rad2deg(result.sigma_rotation_rad.z())};
@@ -379,15 +379,13 @@ double rms3(const Eigen::Vector3d& v) { return std::sqrt(v.squaredNorm() / 3); }
 
 std::string cameraFragment(const CameraRun& run, const std::string& provenance) {
   const CameraCalibration& r = run.result;
-  const KukaPose p = kukaFromPose(r.T_E_C);
   const CameraIntrinsics& k = r.intrinsics;
   std::ostringstream y;
   y.precision(10);
   y << "# " << provenance << "\n"
     << "# " << run.views << " images, reprojection " << r.rms_px << " px RMS\n"
     << "frames:\n"
-    << "  T_E_C: {xyz_m: [" << p.x_mm * 1e-3 << ", " << p.y_mm * 1e-3 << ", " << p.z_mm * 1e-3 << "], abc_deg: [" << p.a_deg << ", "
-    << p.b_deg << ", " << p.c_deg << "]}\n"
+    << "  T_E_C: " << poseYaml(r.T_E_C) << "\n"
     << "perception:\n"
     << "  uncertainty:   # the jackknife's 1-sigma of T_E_C (RMS over the axes); bench-calibration: conservative in rotation\n"
     << "    camera_translation_sigma_m: " << rms3(r.sigma_translation_m) << "\n"

@@ -10,6 +10,7 @@
 #include "controller/scan_acquisition.h"
 #include "controller/transit.h"
 #include "calibration/cell_motion.h"
+#include "calibration/pose_text.h"
 
 namespace cell::calib {
 
@@ -231,9 +232,8 @@ nlohmann::json LaserRun::report() const {
   j["predicted_condition"] = predicted_condition;
   j["duration_s"] = static_cast<double>(duration_ns) * 1e-9;
   if (result.ok) {
-    const KukaPose k = kukaFromPose(result.T_E_L);
     const Eigen::Vector3d st = result.sigmaTranslationM(), sr = result.sigmaRotationRad();
-    j["T_E_L"] = {{"xyz_m", {k.x_mm * 1e-3, k.y_mm * 1e-3, k.z_mm * 1e-3}}, {"abc_deg", {k.a_deg, k.b_deg, k.c_deg}}};
+    j["T_E_L"] = poseJson(result.T_E_L);
     j["sigma_translation_mm"] = {st.x() * 1e3, st.y() * 1e3, st.z() * 1e3};
     j["sigma_rotation_deg"] = {rad2deg(sr.x()), rad2deg(sr.y()), rad2deg(sr.z())};
     j["sphere_centre_m"] = {result.centre_B.x(), result.centre_B.y(), result.centre_B.z()};
@@ -254,7 +254,6 @@ nlohmann::json LaserRun::report() const {
 
 std::string laserFragment(const LaserRun& run, const CellConfig& cfg, const std::string& provenance) {
   const LaserCalibration& r = run.result;
-  const KukaPose k = kukaFromPose(r.T_E_L);
   const Eigen::Vector3d st = r.sigmaTranslationM(), sr = r.sigmaRotationRad();
   // The uncertainty model takes one sigma for the translation and one for the rotation: the
   // largest, with the robot's and the sphere's own share already in it.
@@ -268,8 +267,7 @@ std::string laserFragment(const LaserRun& run, const CellConfig& cfg, const std:
     << "# 1-sigma: translation " << st.x() * 1e3 << " " << st.y() * 1e3 << " " << st.z() * 1e3 << " mm, rotation "
     << rad2deg(sr.x()) << " " << rad2deg(sr.y()) << " " << rad2deg(sr.z()) << " deg (about E x, y, z)\n"
     << "frames:\n"
-    << "  T_E_L: {xyz_m: [" << k.x_mm * 1e-3 << ", " << k.y_mm * 1e-3 << ", " << k.z_mm * 1e-3 << "], abc_deg: [" << k.a_deg
-    << ", " << k.b_deg << ", " << k.c_deg << "]}\n"
+    << "  T_E_L: " << poseYaml(r.T_E_L) << "\n"
     << "perception:\n"
     << "  uncertainty:\n"
     << "    scanner_translation_sigma_m: " << s_t << "\n"
