@@ -73,8 +73,9 @@ void feedRsi(CellFeed& f, int64_t utime, int64_t per_bin) {
   f.feed("BINCELL_RSI", b.data(), static_cast<int>(b.size()), utime / 1000);
 }
 
-/// One HTTP exchange with 127.0.0.1:port; the whole response (the server closes).
-std::string http(int port, const std::string& request, int timeout_ms = 5000) {
+/// One HTTP exchange with 127.0.0.1:port: the response until the server closes, or until it
+/// holds `until` (a stream that stays open), or nothing arrives for `timeout_ms`.
+std::string http(int port, const std::string& request, int timeout_ms = 10000, const std::string& until = "") {
   const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
   sockaddr_in a{};
   a.sin_family = AF_INET;
@@ -89,6 +90,7 @@ std::string http(int port, const std::string& request, int timeout_ms = 5000) {
     const ssize_t n = ::read(fd, buf, sizeof buf);
     if (n <= 0) break;
     out.append(buf, static_cast<std::size_t>(n));
+    if (!until.empty() && out.find(until) != std::string::npos) break;
   }
   ::close(fd);
   return out;
@@ -294,8 +296,9 @@ TEST_CASE("HMI server on 127.0.0.1: the page, the session, the stream, pictures 
   CHECK(st["cells"][0]["state"] == "Scan");
   CHECK(st["cells"][1]["state"] == "unknown");
 
-  // The stream: its first event carries every cell; the connection is cut by the client here.
-  r = http(port, get("/api/stream"), 600);
+  // The stream: its first event carries every cell; the client leaves after it (however long a
+  // busy machine takes to send it).
+  r = http(port, get("/api/stream"), 10000, "\n\n");
   CHECK_THAT(r, Catch::Contains("text/event-stream"));
   const auto d = bodyOf(r).find("data: ");
   REQUIRE(d != std::string::npos);
@@ -331,4 +334,42 @@ TEST_CASE("HMI server on 127.0.0.1: the page, the session, the stream, pictures 
   CHECK(server.controlRequests() == 3);
   ctl.stop();
   std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("HMI server: pages streaming beyond hmi.max_clients are refused, and the others keep streaming") {
+  CellFeed feed("sim", "", "BINCELL_", "");
+  HmiConfig cfg;
+  cfg.listen = "127.0.0.1:0";
+  cfg.max_clients = 2;
+  HmiServer server(cfg, {&feed});
+  std::vector<int> open;
+  for (int i = 0; i < 2; ++i) {
+    const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_port = htons(static_cast<uint16_t>(server.port()));
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    REQUIRE(::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0);
+    const std::string req = get("/api/stream");
+    REQUIRE(::send(fd, req.data(), req.size(), MSG_NOSIGNAL) == static_cast<ssize_t>(req.size()));
+    // Held open: read until its first event has come.
+    std::string got;
+    char buf[4096];
+    pollfd p{fd, POLLIN, 0};
+    auto hasEvent = [&] {
+      const auto d = got.find("data: ");
+      return d != std::string::npos && got.find("\n\n", d) != std::string::npos;
+    };
+    while (!hasEvent() && ::poll(&p, 1, 10000) > 0) {
+      const ssize_t n = ::read(fd, buf, sizeof buf);
+      if (n <= 0) break;
+      got.append(buf, static_cast<std::size_t>(n));
+    }
+    CHECK_THAT(got, Catch::Contains("data: "));
+    open.push_back(fd);
+  }
+  // A third page while both stream: 503, and the page itself is still served.
+  CHECK(statusOf(http(server.port(), get("/api/stream"))) == 503);
+  CHECK(statusOf(http(server.port(), get("/"))) == 200);
+  for (int fd : open) ::close(fd);
 }

@@ -25,7 +25,7 @@ class HmiServer {
   HmiServer(const HmiServer&) = delete;
   HmiServer& operator=(const HmiServer&) = delete;
 
-  /// The port actually bound (useful with port 0 in tests? civetweb needs a number: given one).
+  /// The port actually bound (the one chosen by the kernel when hmi.listen gives port 0).
   int port() const { return port_; }
   uint64_t controlRequests() const { return controls_.load(); }
 
