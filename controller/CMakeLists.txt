@@ -34,6 +34,7 @@ add_library(cell_controller STATIC
   src/scan_plan.cpp
   src/approachability.cpp
   src/transit.cpp
+  src/held_motion.cpp
   src/reachability.cpp
   src/journal.cpp
   src/cell_controller.cpp

@@ -520,7 +520,7 @@ TEST_CASE("Control socket: status / pause / resume and stop through cellctl") {
   CHECK_FALSE(json("new-bin").value("ok", true));      // only under a paused cell
   const auto p = json("pause");
   CHECK(p.value("ok", false));
-  CHECK_THAT(p.value("message", ""), Catch::Contains("next safe point"));
+  CHECK_THAT(p.value("message", ""), Catch::Contains("held where it is"));
   // Until the state machine reaches its next step boundary it is "pausing", never "running";
   // then "paused", in state Paused.
   nlohmann::json paused;

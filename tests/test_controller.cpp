@@ -22,6 +22,7 @@
 #include "controller/config_loader.h"
 #include "common/rng.h"
 #include "controller/daemon.h"
+#include "controller/held_motion.h"
 #include "controller/reachability.h"
 #include "controller/transit.h"
 #include "controller/scan_plan.h"
@@ -67,6 +68,10 @@ struct Cell {
     ctl = std::make_unique<CellController>(cfg, CellDevices{&robot, camera.get(), scanner.get(), &robot}, journal);
   }
   State run() { return ctl->run(stop); }
+  /// The controller again, with observers.
+  void observe(CellObserver obs) {
+    ctl = std::make_unique<CellController>(cfg, CellDevices{&robot, camera.get(), scanner.get(), &robot}, journal, std::move(obs));
+  }
   int remaining() {
     std::lock_guard<std::mutex> lock(sim.mutex());
     return sim.world().presentCount();
@@ -833,4 +838,283 @@ TEST_CASE("Axis speed caps, seeded paths: at the cap no axis exceeds its limit, 
   REQUIRE(k.inverse(far0, kc.reference_deg, qf) == rsi::IkStatus::Ok);
   if (k.inverse(near0, kc.reference_deg, qn) == rsi::IkStatus::Ok)
     CHECK(axisSpeedCap(k, near0, qn, {near1}, kc.max_speed_dps) < axisSpeedCap(k, far0, qf, {far1}, kc.max_speed_dps));
+}
+
+namespace {
+// A pause asked for from the robot's own cycle (on the controller's thread: where it falls is
+// deterministic) when `when` first holds; the operator, on another thread, waits for Paused,
+// says a new bin when asked to, and resumes. What the cell did around it is recorded on the
+// controller's thread.
+struct PauseProbe {
+  std::function<bool(const FakeRobot&, State)> when;
+  bool new_bin = false;
+  // Recorded:
+  bool fired = false;
+  int64_t asked_ns = -1, paused_ns = -1;
+  std::size_t motions_at_ask = 0, motions_at_pause = 0, motions_at_resume = 0;
+  Pose held_at = Pose::Identity();
+  State held_in = State::Init;
+  bool vacuum_when_held = false;
+  std::string resumed_why;
+  std::vector<std::pair<State, std::string>> after_resume;  ///< the transitions after the resume
+  bool resumed = false;
+};
+
+State runPaused(Cell& c, PauseProbe& p) {
+  std::atomic<bool> pause{false}, new_bin{false}, finished{false};
+  CellObserver obs;
+  obs.on_transition = [&](State from, State to, const std::string& why) {
+    if (to == State::Paused && p.paused_ns < 0) {
+      p.paused_ns = c.robot.nowNs();
+      p.held_at = c.robot.state().actual;
+      p.motions_at_pause = c.robot.motions().size();
+      p.held_in = from;
+      p.vacuum_when_held = c.robot.counters().vacuum_on > 0 && c.robot.state().vacuum_sensor;
+    }
+    if (p.resumed) p.after_resume.emplace_back(to, why);
+    if (from == State::Paused && p.paused_ns >= 0 && !p.resumed) {
+      p.resumed = true;
+      p.resumed_why = why;
+      p.motions_at_resume = c.robot.motions().size();
+    }
+  };
+  c.observe(obs);
+  c.robot.onCycle([&](FakeRobot& r) {
+    if (!p.fired && p.when(r, c.ctl->state())) {
+      p.fired = true;
+      p.asked_ns = r.nowNs();
+      p.motions_at_ask = r.motions().size();
+      pause.store(true);
+    }
+  });
+  std::thread op([&] {
+    // Bounded only so that a broken cell fails instead of hanging.
+    const auto t0 = std::chrono::steady_clock::now();
+    while (c.ctl->state() != State::Paused && !finished.load() && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(120))
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    if (finished.load()) return;  // the moment never came
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    if (p.new_bin) new_bin.store(true);
+    pause.store(false);
+  });
+  CellController::Controls controls;
+  controls.pause = &pause;
+  controls.new_bin = &new_bin;
+  controls.new_bin_id = [] { return std::string("bin B"); };
+  const State end = c.ctl->run(c.stop, controls);
+  finished.store(true);
+  op.join();
+  return end;
+}
+
+double poseGap(const Pose& a, const Pose& b) {
+  return (a.translation() - b.translation()).norm() + 0.1 * Eigen::AngleAxisd(a.linear().transpose() * b.linear()).angle();
+}
+
+// A motion (not the sweep) on its way, `cycles` cycles after it began, in state `in`.
+std::function<bool(const FakeRobot&, State)> midMotion(State in, std::size_t nth_motion, int cycles) {
+  auto since = std::make_shared<std::pair<std::size_t, int>>(0, 0);
+  return [=](const FakeRobot& r, State s) {
+    if (r.state().motion != MotionStatus::Moving || r.speedCaps().empty() || r.speedCaps().back() > 0) return false;
+    if (r.motions().size() != since->first) *since = {r.motions().size(), 0};
+    if (s != in || r.motions().size() < nth_motion) return false;
+    return ++since->second >= cycles;
+  };
+}
+}  // namespace
+
+TEST_CASE("Held motion: the segment the arm was held on, and the ways on and back, over generated paths") {
+  Rng rng(424242);
+  int checked = 0;
+  for (int trial = 0; trial < 2000; ++trial) {
+    const int n = 1 + static_cast<int>(rng.uniform(0, 6));
+    auto randomPose = [&] {
+      return poseFromXyzAbc({rng.uniform(0.3, 1.0), rng.uniform(-0.4, 0.4), rng.uniform(0.1, 0.8)},
+                            {rng.uniform(-180, 180), rng.uniform(-30, 30), rng.uniform(150, 210)});
+    };
+    const Pose start = randomPose();
+    std::vector<Pose> targets;
+    std::vector<rsi::SegmentOptions> opts(static_cast<std::size_t>(n));
+    for (int i = 0; i < n; ++i) {
+      targets.push_back(randomPose());
+      opts[static_cast<std::size_t>(i)].via = i + 1 < n && rng.uniform(0, 1) < 0.5;
+      opts[static_cast<std::size_t>(i)].cap_mps = rng.uniform(0, 1) < 0.5 ? rng.uniform(0.05, 0.5) : 0.0;
+    }
+    const int k = static_cast<int>(rng.uniform(0, n - 1e-9));
+    const double f = rng.uniform(0.05, 0.95);
+    const Pose& a = k == 0 ? start : targets[static_cast<std::size_t>(k - 1)];
+    const Pose& b = targets[static_cast<std::size_t>(k)];
+    Pose at = Pose::Identity();
+    at.translation() = a.translation() + f * (b.translation() - a.translation()) + Eigen::Vector3d(rng.normal(0, 1e-5), rng.normal(0, 1e-5), 0);
+    at.linear() = Eigen::Quaterniond(a.linear()).slerp(f, Eigen::Quaterniond(b.linear())).toRotationMatrix();
+    // Another segment passing as close as this one is ambiguous by nature: not counted.
+    bool ambiguous = false;
+    Pose from = start;
+    for (int i = 0; i < n; ++i) {
+      if (i != k && segmentDistance(from.translation(), targets[static_cast<std::size_t>(i)].translation(), at.translation(),
+                                    at.translation()) < 0.005)
+        ambiguous = true;
+      from = targets[static_cast<std::size_t>(i)];
+    }
+    if (ambiguous) continue;
+    ++checked;
+    REQUIRE(heldSegment(start, targets, at) == k);
+    // On: the targets not reached, with their options, stopping at the last.
+    const HeldWay on = wayForward(targets, opts, k);
+    REQUIRE(on.targets.size() == static_cast<std::size_t>(n - k));
+    REQUIRE(on.options.size() == on.targets.size());
+    for (int i = k; i < n; ++i) {
+      CHECK(poseGap(on.targets[static_cast<std::size_t>(i - k)], targets[static_cast<std::size_t>(i)]) < 1e-12);
+      CHECK(on.options[static_cast<std::size_t>(i - k)].cap_mps == opts[static_cast<std::size_t>(i)].cap_mps);
+    }
+    CHECK_FALSE(on.options.back().via);
+    // Back: the waypoints passed in reverse, then the start; no blend; each leg at its
+    // segment's cap.
+    const HeldWay back = wayBack(start, targets, opts, k);
+    REQUIRE(back.targets.size() == static_cast<std::size_t>(k + 1));
+    CHECK(poseGap(back.targets.back(), start) < 1e-12);
+    for (int j = 0; j < k; ++j) CHECK(poseGap(back.targets[static_cast<std::size_t>(j)], targets[static_cast<std::size_t>(k - 1 - j)]) < 1e-12);
+    for (int j = 0; j <= k; ++j) {
+      CHECK_FALSE(back.options[static_cast<std::size_t>(j)].via);
+      CHECK(back.options[static_cast<std::size_t>(j)].cap_mps == opts[static_cast<std::size_t>(k - j)].cap_mps);
+    }
+  }
+  CHECK(checked > 1500);
+  // At a waypoint itself the arm has reached it: the way on starts with the next one.
+  const Pose s0 = poseFromXyzAbc({0.5, 0, 0.5}, {0, 0, 180}), t0 = poseFromXyzAbc({0.6, 0, 0.5}, {0, 0, 180}),
+             t1 = poseFromXyzAbc({0.6, 0.1, 0.5}, {0, 0, 180});
+  CHECK(heldSegment(s0, {t0, t1}, t0) == 1);
+  CHECK(heldSegment(s0, {t0, t1}, s0) == 0);
+  CHECK(heldSegment(s0, {}, s0) == 0);
+}
+
+TEST_CASE("In-process: a pause holds the arm on its way within the ramp, and resume goes on along the same path") {
+  // Paused in the approach to the first pick, 40 cycles (0.16 s) into it.
+  Cell c(testConfig({"sim.objects=3"}));
+  PauseProbe p;
+  p.when = midMotion(State::Pick, 1, 40);
+  REQUIRE(runPaused(c, p) == State::Done);
+  REQUIRE(p.fired);
+  REQUIRE(p.paused_ns >= 0);
+  CHECK(p.held_in == State::Pick);
+  // Paused on the cell's clock within the hold's ramp (0.1 s here), not at the motion's end.
+  CHECK(static_cast<double>(p.paused_ns - p.asked_ns) * 1e-9 < 0.3);
+  const std::size_t m = p.motions_at_ask - 1;  // the motion held
+  const auto& held_targets = c.robot.motions()[m];
+  CHECK(p.motions_at_pause == p.motions_at_ask);   // nothing else was sent before Paused
+  CHECK(p.motions_at_resume == p.motions_at_ask);  // nor while paused
+  CHECK(poseGap(p.held_at, held_targets.back()) > 0.005);
+  CHECK(poseGap(p.held_at, c.robot.startsLog()[m]) > 0.005);
+  CHECK(p.resumed_why == "resumed");
+  // The next motion starts where the arm was held and goes through the rest of the same
+  // waypoints to the same end.
+  REQUIRE(c.robot.motions().size() > m + 1);
+  const auto& on = c.robot.motions()[m + 1];
+  CHECK(poseGap(c.robot.startsLog()[m + 1], p.held_at) < 1e-3);
+  REQUIRE(on.size() <= held_targets.size());
+  for (std::size_t i = 0; i < on.size(); ++i) CHECK(poseGap(on[i], held_targets[held_targets.size() - on.size() + i]) < 1e-12);
+  // And the bin is emptied as without the pause.
+  CHECK(c.remaining() == 0);
+  CHECK(c.ctl->stats().picked == 3);
+  CHECK(c.ctl->stats().fault.empty());
+}
+
+TEST_CASE("In-process: paused at generated moments, the cell always goes on from where it was held and empties the bin") {
+  Rng rng(77);
+  int held = 0;
+  for (int trial = 0; trial < 8; ++trial) {
+    const int cycles = 1 + static_cast<int>(rng.uniform(0, 120));
+    const State in = rng.uniform(0, 1) < 0.5 ? State::Pick : State::Place;
+    const std::size_t nth = 1 + static_cast<std::size_t>(rng.uniform(0, 8));
+    INFO("paused " << cycles << " cycles into a motion in " << toString(in) << " from motion " << nth);
+    {
+      Cell c(testConfig({"sim.objects=2"}));
+      PauseProbe p;
+      p.when = midMotion(in, nth, cycles);
+      REQUIRE(runPaused(c, p) == State::Done);
+      CHECK(c.remaining() == 0);
+      CHECK(c.ctl->stats().picked == 2);
+      if (!p.fired || p.paused_ns < 0) continue;  // the moment never came (the motions were shorter)
+      ++held;
+      CHECK(static_cast<double>(p.paused_ns - p.asked_ns) * 1e-9 < 0.3);
+      CHECK(p.motions_at_resume == p.motions_at_ask);
+      const std::size_t m = p.motions_at_ask - 1;
+      // The motion after the resume ends where the held one was going (unless the arm was held
+      // at its end already).
+      if (c.robot.motions().size() > m + 1 && poseGap(p.held_at, c.robot.motions()[m].back()) > 1e-6)
+        CHECK(poseGap(c.robot.motions()[m + 1].back(), c.robot.motions()[m].back()) < 1e-12);
+    }
+  }
+  CHECK(held >= 4);  // most of the moments came
+}
+
+TEST_CASE("In-process: a new bin said while the arm is held on its way into the bin: back out the way it came, the new bin scanned whole") {
+  Cell c(testConfig({"sim.objects=3"}));
+  const uint64_t segments_before = readJournal(c.cfg.controller.journal).segments;
+  PauseProbe p;
+  p.when = midMotion(State::Pick, 1, 60);
+  p.new_bin = true;
+  REQUIRE(runPaused(c, p) == State::Done);
+  REQUIRE(p.paused_ns >= 0);
+  CHECK_FALSE(p.vacuum_when_held);
+  CHECK(p.resumed_why == "resumed with a new bin");
+  const std::size_t m = p.motions_at_ask - 1;
+  // The motion after the resume goes back through the waypoints passed to where the held one
+  // began, stopping at each.
+  REQUIRE(c.robot.motions().size() > m + 1);
+  const auto& back = c.robot.motions()[m + 1];
+  CHECK(poseGap(back.back(), c.robot.startsLog()[m]) < 1e-12);
+  for (const auto& o : c.robot.legsLog()[m + 1]) CHECK_FALSE(o.via);
+  // Then the step was left and the new bin scanned: a full sweep, from the journal's new segment.
+  REQUIRE_FALSE(p.after_resume.empty());
+  CHECK(p.after_resume.front().first == State::Scan);
+  CHECK_THAT(p.after_resume.front().second, Catch::Contains("new bin"));
+  const ScanSweep full = planSweep(c.cfg.bin, c.cfg.scan, false);
+  bool swept = false;
+  for (std::size_t i = m + 2; i < c.robot.motions().size() && !swept; ++i)
+    if (c.robot.speedCaps()[i] > 0) {
+      swept = true;
+      CHECK(poseGap(c.robot.motions()[i].back(), full.end) < 1e-9);
+      CHECK(poseGap(c.robot.startsLog()[i], full.start) < 1e-6);
+    }
+  CHECK(swept);
+  const JournalState j = readJournal(c.cfg.controller.journal);
+  CHECK(j.segments == segments_before + 1);
+  CHECK(j.bin == "bin B");
+  CHECK(c.remaining() == 0);  // the sim's bin was not really swapped: the fresh scan empties it
+}
+
+TEST_CASE("In-process: a new bin said while the arm is held carrying a part: the part is placed and journaled with its bin, then the new bin") {
+  const CellConfig cfg = testConfig({"sim.objects=3"});
+  std::filesystem::remove(cfg.controller.journal);  // a file left by an earlier process of the same pid
+  Cell c(cfg);
+  const uint64_t segments_before = readJournal(c.cfg.controller.journal).segments;
+  PauseProbe p;
+  p.when = midMotion(State::Place, 1, 60);
+  p.new_bin = true;
+  REQUIRE(runPaused(c, p) == State::Done);
+  REQUIRE(p.paused_ns >= 0);
+  CHECK(p.held_in == State::Place);
+  CHECK(p.vacuum_when_held);
+  const std::size_t m = p.motions_at_ask - 1;
+  // On to the place.
+  REQUIRE(c.robot.motions().size() > m + 1);
+  CHECK(poseGap(c.robot.motions()[m + 1].back(), c.robot.motions()[m].back()) < 1e-12);
+  // Then the new bin: Place -> Check (the pick journaled), then Scan for the new bin.
+  REQUIRE(p.after_resume.size() >= 2);
+  CHECK(p.after_resume[0].first == State::Check);
+  CHECK(p.after_resume[1].first == State::Scan);
+  CHECK_THAT(p.after_resume[1].second, Catch::Contains("new bin"));
+  // The journal: the placed part's line in the first bin's segment, before the new header.
+  std::ifstream in(c.cfg.controller.journal);
+  int picks_before_header = -1, picks = 0;
+  for (std::string line; std::getline(in, line);) {
+    if (line.empty()) continue;
+    const auto j = nlohmann::json::parse(line);
+    if (j.contains("bin") && j["bin"] == "bin B") picks_before_header = picks;
+    if (j.contains("success")) ++picks;
+  }
+  CHECK(picks_before_header == 1);
+  CHECK(readJournal(c.cfg.controller.journal).segments == segments_before + 1);
+  CHECK(c.remaining() == 0);
 }

@@ -3,6 +3,7 @@
 #include "perception/bin_locate.h"
 #include "controller/transit.h"
 
+#include "controller/held_motion.h"
 #include "controller/reachability.h"
 #include "kuka_rsi/rsi_cycle.h"
 
@@ -50,7 +51,7 @@ bool transitionAllowed(State from, State to) {
     case State::Segment: return to == State::Fit || to == State::Done || to == State::Scan;
     case State::Fit: return to == State::Check;
     case State::Check: return to == State::Pick || to == State::Scan || to == State::Done || to == State::DisturbanceCheck;
-    case State::Pick: return to == State::Place || to == State::Check;
+    case State::Pick: return to == State::Place || to == State::Check || to == State::Scan;  // Scan: left for a new bin
     case State::Place: return to == State::Check;
     case State::DisturbanceCheck: return to == State::Check || to == State::Scan;
     case State::Done:
@@ -139,6 +140,15 @@ State CellController::step() {
   if (s == State::Done || s == State::Fault || s == State::Paused) return s;
   try {
     const State next = act(s);
+    if (left_for_new_bin_) {
+      // The motion went back out the way it came: the step is left, the new bin scanned.
+      left_for_new_bin_ = false;
+      stats_.fault.clear();
+      new_bin_pending_ = false;
+      forgetBin();
+      transition(State::Scan, "a new bin was said while the arm was held on its way: it went back out, the new bin is scanned");
+      return state();
+    }
     if (next != s || s == State::Scan) transition(next, next == State::Fault ? stats_.fault : "");
   } catch (const std::exception& e) {
     stats_.fault = std::string("exception: ") + e.what();
@@ -156,6 +166,7 @@ State CellController::run(const std::atomic<bool>& stop, const std::atomic<bool>
 
 State CellController::run(const std::atomic<bool>& stop, const Controls& controls) {
   stop_ = &stop;
+  controls_ = controls;
   const std::atomic<bool>* pause = controls.pause;
   if (journal_.partOnGripper()) {
     // A run ended with the cup sucking: nothing moves until someone has looked.
@@ -175,34 +186,34 @@ State CellController::run(const std::atomic<bool>& stop, const Controls& control
   }
   while (state() != State::Done && state() != State::Fault) {
     // A new bin said under a paused cell is taken before anything else the loop sees next: a
-    // resume or a stop that follows it at once must not lose it. If its header cannot be
+    // resume or a stop that follows it at once must not lose it (the stop and the pause are
+    // read first, so a new bin said before them is seen with them). If its header cannot be
     // written the cell stays paused (the operator sees why) and tries again.
-    bool new_bin_waits = false;
-    if (state() == State::Paused && controls.new_bin && controls.new_bin->load()) {
-      const std::string id = controls.new_bin_id ? controls.new_bin_id() : std::string("new bin");
-      try {
-        journal_.openBin(id, true);
-        controls.new_bin->store(false);
-        spdlog::info("cell: new bin '{}' (journal segment {}); it is scanned afresh on resume", id, journal_.state().segments);
-        candidates_.clear();
-        new_bin_pending_ = true;
-        new_bin_error_.clear();
-      } catch (const std::exception& e) {
-        new_bin_waits = true;
-        if (new_bin_error_ != e.what()) {
-          new_bin_error_ = e.what();
-          spdlog::error("cell: the new bin cannot be journaled, the cell stays paused: {}", new_bin_error_);
-        }
+    const bool stop_now = stop.load();
+    const bool pause_now = pause && pause->load();
+    if (new_bin_deferred_ && state() != State::Paused) {
+      // Said while the arm was held carrying a part: the part has been placed (and journaled
+      // with the bin it came from); now the new bin's segment, and its scan. If the header
+      // cannot be written the cell pauses until it can.
+      if (takeNewBin()) {
+        new_bin_pending_ = false;
+        forgetBin();
+        transition(State::Scan, "a new bin: the part held was placed, the new bin is scanned");
+      } else {
+        paused_from_ = state();
+        transition(State::Paused, "the new bin cannot be journaled: " + new_bin_error_);
       }
+      continue;
     }
-    if (stop.load()) {
+    const bool new_bin_waits = state() == State::Paused && !takeNewBin();
+    if (stop_now) {
       spdlog::info("cell: stop requested in {}", toString(state()));
       stats_.fault = "stopped by request";
       transition(State::Fault, stats_.fault);
       break;
     }
-    if ((pause && pause->load()) || new_bin_waits) {
-      // Pause between steps: a motion in progress finishes first, the robot holds.
+    if (pause_now || new_bin_waits) {
+      // Pause between steps (a motion on its way was held in it: sendAndWait).
       if (state() != State::Paused) {
         paused_from_ = state();
         transition(State::Paused, "pause requested");
@@ -214,6 +225,7 @@ State CellController::run(const std::atomic<bool>& stop, const Controls& control
     if (state() == State::Paused) {
       // A new bin is scanned afresh, unless the link was not up yet (the scan follows anyway).
       const bool rescan = new_bin_pending_ && paused_from_ != State::Init && paused_from_ != State::WaitRobot;
+      if (new_bin_pending_) forgetBin();
       new_bin_pending_ = false;
       transition(rescan ? State::Scan : paused_from_, rescan ? "resumed with a new bin" : "resumed");
     }
@@ -230,6 +242,51 @@ State CellController::run(const std::atomic<bool>& stop, const Controls& control
     spdlog::warn("cell: the vacuum was on when the run ended ({}): a part may be on the gripper", reason);
   }
   return state();
+}
+
+bool CellController::noticeNewBin() {
+  if (new_bin_deferred_) return true;
+  if (!controls_.new_bin || !controls_.new_bin->load()) return false;
+  deferred_bin_id_ = controls_.new_bin_id ? controls_.new_bin_id() : std::string("new bin");
+  new_bin_deferred_ = true;
+  controls_.new_bin->store(false);
+  return true;
+}
+
+bool CellController::takeNewBin() {
+  if (!noticeNewBin()) return true;
+  const std::string id = deferred_bin_id_;
+  try {
+    journal_.openBin(id, true);
+    new_bin_deferred_ = false;
+    spdlog::info("cell: new bin '{}' (journal segment {}); it is scanned afresh on resume", id, journal_.state().segments);
+    new_bin_pending_ = true;
+    new_bin_error_.clear();
+    return true;
+  } catch (const std::exception& e) {
+    if (new_bin_error_ != e.what()) {
+      new_bin_error_ = e.what();
+      spdlog::error("cell: the new bin cannot be journaled, the cell stays paused: {}", new_bin_error_);
+    }
+    return false;
+  }
+}
+
+void CellController::forgetBin() {
+  candidates_.clear();
+  current_ = -1;
+  planned_.valid = false;
+  changed_ = {};
+  partial_ = {};
+  have_scan_geo_ = false;  // no partial scan merged into the old bin's cloud
+  have_view_ = false;
+  view_pending_ = false;
+  moved_px_ = {};
+  unimaged_.clear();
+  unimaged_picked_.clear();
+  complementary_ = false;
+  scans_without_pick_ = 0;
+  pile_top_z_ = -std::numeric_limits<double>::infinity();
 }
 
 void CellController::setVacuum(bool on) {
@@ -338,7 +395,7 @@ bool CellController::move(const std::vector<Pose>& all_targets, const std::vecto
       ++stats_.blends_refused;
     }
   }
-  return sendAndWait(start, targets, opts);
+  return sendAndWait(start, targets, opts, held);
 }
 
 bool CellController::blendClear(const Pose& start, const std::vector<Pose>& targets, std::vector<rsi::SegmentOptions>& opts,
@@ -390,14 +447,60 @@ bool CellController::blendClear(const Pose& start, const std::vector<Pose>& targ
   return r.ok;
 }
 
-bool CellController::sendAndWait(const Pose& start, const std::vector<Pose>& targets, const std::vector<rsi::SegmentOptions>& opts) {
-  const uint64_t id = dev_.robot->sendMotion(targets, 0.0, opts);
+bool CellController::sendAndWait(const Pose& start, const std::vector<Pose>& targets, const std::vector<rsi::SegmentOptions>& opts,
+                                 const HeldPart* held) {
+  uint64_t id = dev_.robot->sendMotion(targets, 0.0, opts);
   if (id == 0) {
     stats_.fault = "the robot refused the motion: " + dev_.robot->lastRefusal();
     return false;
   }
   const int64_t t0 = wait_.nowNs();
-  if (!waitMotion(id)) return false;
+  bool leaving = false;  // going back out for a new bin
+  while (true) {
+    const MotionEnd end = waitMotion(id);
+    if (end == MotionEnd::Failed) return false;
+    if (end == MotionEnd::Reached) {
+      if (!leaving) break;
+      stats_.fault = "left for a new bin";
+      left_for_new_bin_ = true;
+      return false;
+    }
+    const HoldEnd h = holdForPause();
+    if (h == HoldEnd::Stopped) return false;
+    // On from where the arm stands, along the path it was on: the rest of it, or (a new bin,
+    // the cup empty) back through the waypoints it passed. Held again on the way back, it
+    // goes on back.
+    Pose at;
+    currentJoints(at);
+    const int k = heldSegment(start, targets, at);
+    leaving = leaving || (h == HoldEnd::ResumedNewBin && !vacuum_on_);
+    HeldWay way = leaving ? wayBack(start, targets, opts, k) : wayForward(targets, opts, k);
+    while (!way.targets.empty() && (way.targets.front().translation() - at.translation()).norm() < 1e-6 &&
+           Eigen::AngleAxisd(at.linear().transpose() * way.targets.front().linear()).angle() < 1e-6) {
+      way.targets.erase(way.targets.begin());  // held where this waypoint is
+      way.options.erase(way.options.begin());
+    }
+    if (way.targets.empty()) {
+      if (!leaving) break;
+      stats_.fault = "left for a new bin";
+      left_for_new_bin_ = true;
+      return false;
+    }
+    // The first leg is a chord from the held pose (a blend's corner cut a little more):
+    // checked against the walls like every straight leg.
+    std::string why;
+    if (firstWallHit(at * T_E_T_, {way.targets.front() * T_E_T_}, cfg_.bin, cfg_.gripper, held, 0.005, &why) >= 0) {
+      stats_.fault = "cannot go on from where the arm was held: the way to the next waypoint would touch " + why;
+      return false;
+    }
+    spdlog::info("cell: {} from where the arm was held ({} waypoint{})", leaving ? "going back out for the new bin" : "going on",
+                 way.targets.size(), way.targets.size() == 1 ? "" : "s");
+    id = dev_.robot->sendMotion(way.targets, 0.0, way.options);
+    if (id == 0) {
+      stats_.fault = "the robot refused the motion on from where it was held: " + dev_.robot->lastRefusal();
+      return false;
+    }
+  }
   // The floor of a motion the arm made: the same path at the fastest the limits allow, rest to
   // rest between the waypoints it stops at (a run through vias as one straight stretch of the
   // same length).
@@ -429,7 +532,34 @@ bool CellController::sendAndWait(const Pose& start, const std::vector<Pose>& tar
   return true;
 }
 
-bool CellController::waitMotion(uint64_t id) {
+CellController::HoldEnd CellController::holdForPause() {
+  bringToRest(*dev_.robot, wait_);  // decelerates within the limits, on the path's tangent
+  paused_from_ = state();
+  transition(State::Paused, "pause requested: the arm holds where it was on its way; it goes on from there on resume");
+  // A new bin said now is journaled at once, unless the cup holds a part: that part is placed
+  // first and journaled with the bin it came from, then the new bin's segment begins.
+  // The stop and the pause are read before the new bin: one said before a resume is seen.
+  auto newBin = [&] { return vacuum_on_ ? (noticeNewBin(), true) : takeNewBin(); };
+  bool stopped = false;
+  while (true) {
+    stopped = stopRequested();
+    const bool paused = pauseRequested();
+    const bool journaled = newBin();
+    if (stopped || (!paused && journaled)) break;
+    wait_.beat();
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  if (stopped) {
+    if (new_bin_deferred_) takeNewBin();  // the part is not placed now: the new bin is not lost
+    stats_.fault = "stopped by request";
+    return HoldEnd::Stopped;
+  }
+  const bool new_bin = new_bin_pending_ || new_bin_deferred_;
+  transition(paused_from_, new_bin ? "resumed with a new bin" : "resumed");
+  return new_bin ? HoldEnd::ResumedNewBin : HoldEnd::Resumed;
+}
+
+CellController::MotionEnd CellController::waitMotion(uint64_t id) {
   const int64_t t0 = wait_.nowNs();
   int64_t done_at = -1;  // when the command reached its end: the rest is the arm settling
   struct Book {
@@ -454,13 +584,13 @@ bool CellController::waitMotion(uint64_t id) {
     if (!s.link_up || s.session != session) {
       stats_.fault = s.link_up ? "robot link lost during motion (the robot went silent and came back)"
                                : "robot link lost during motion";
-      return false;
+      return MotionEnd::Failed;
     }
     if (s.motion_id == id && s.motion == MotionStatus::Failed) {
       // Refused by the endpoint or ended short of its target (a limit, bad values from the
       // robot, a hold): never reported as reached.
       stats_.fault = "motion failed: " + s.failure;
-      return false;
+      return MotionEnd::Failed;
     }
     if (s.motion_id == id && s.motion == MotionStatus::Done && done_at < 0) done_at = wait_.nowNs();
     if (s.motion_id == id && s.motion == MotionStatus::Done && s.followed()) {
@@ -468,7 +598,7 @@ bool CellController::waitMotion(uint64_t id) {
         plan_during_motion_ = false;
         planAhead(plan_target_);
       }
-      return true;
+      return MotionEnd::Reached;
     }
     if (plan_during_motion_ && s.motion_id == id) {
       plan_during_motion_ = false;
@@ -476,8 +606,10 @@ bool CellController::waitMotion(uint64_t id) {
     }
     if (stopRequested()) {
       stats_.fault = "stopped during motion";
-      return false;
+      return MotionEnd::Failed;
     }
+    // A pause holds a motion still on its way (one whose command has ended only settles).
+    if (pauseRequested() && !(s.motion_id == id && s.motion == MotionStatus::Done)) return MotionEnd::Paused;
     const int64_t now = wait_.nowNs();
     const double still = watch.stillFor(s, now);
     if (still > cfg_.controller.stall_timeout_s) {
@@ -489,12 +621,12 @@ bool CellController::waitMotion(uint64_t id) {
                     (s.actual.translation() - s.commanded.translation()).norm() * 1e3);
       stats_.fault = buf;
       bringToRest(*dev_.robot, wait_);
-      return false;
+      return MotionEnd::Failed;
     }
     if (now - t0 > timeout_ns) {
       stats_.fault = "motion timed out";
       bringToRest(*dev_.robot, wait_);
-      return false;
+      return MotionEnd::Failed;
     }
     wait_.sleepMs(1.0);  // on the cell clock: in lockstep this is what lets time pass
   }
@@ -693,13 +825,18 @@ State CellController::acquireScan(const ScanSweep& sweep) {
   // The sweep cruises at the scan speed (the profile spacing the perception expects).
   const SweepPlanned plan{sweep.end, cfg_.scan.speed_mps, sweep.duration_s};
   const SweepLimits lim{cfg_.scanner.rate_hz, cfg_.scanner.timeout_ms, static_cast<double>(cfg_.controller.motion_timeout_s)};
-  const SweepRecord rec = recordSweep(*dev_.robot, *dev_.scanner, wait_, plan, lim, stop_, profiles_);
+  const SweepRecord rec = recordSweep(*dev_.robot, *dev_.scanner, wait_, plan, lim, stop_, profiles_, controls_.pause);
   if (rec.end == SweepEnd::Complete || rec.end == SweepEnd::ScannerFailed)  // the arm made the whole sweep
     stats_.time.floor_s += rsi::Trajectory::fastestDuration((sweep.end.translation() - sweep.start.translation()).norm(), 0.0,
                                                             cfg_.rsi.limits, cfg_.scan.speed_mps);
   switch (rec.end) {
     case SweepEnd::Complete:
     case SweepEnd::ScannerFailed: break;  // judged below: re-scanned
+    case SweepEnd::Paused:
+      // Held on its way: the cell pauses now (between steps), and the scan is made again
+      // whole on resume (what changed since the last one was given to this sweep).
+      spdlog::info("cell: {}", rec.reason);
+      return State::Scan;
     case SweepEnd::NoScanner:
       ++stats_.scan_failures;
       stats_.fault = rec.reason;

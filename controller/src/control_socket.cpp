@@ -69,7 +69,7 @@ std::string ControlServer::handle(const std::string& cmd) {
   if (cmd == "status") return status_();
   if (cmd == "pause") {
     pause_.store(true);
-    return R"({"ok":true,"command":"pause","message":"pausing: the cell stops at the next safe point (the motion in progress ends first); status says paused then"})";
+    return R"({"ok":true,"command":"pause","message":"pausing: a motion on its way is held where it is (the arm decelerates within its limits), else the cell stops before its next step; status says paused then"})";
   }
   if (cmd == "resume") {
     pause_.store(false);

@@ -16,6 +16,7 @@ const char* toString(SweepEnd e) {
     case SweepEnd::MotionFailed: return "motion_failed";
     case SweepEnd::LinkLost: return "link_lost";
     case SweepEnd::Stopped: return "stopped";
+    case SweepEnd::Paused: return "paused";
     case SweepEnd::TimedOut: return "timed_out";
   }
   return "?";
@@ -46,7 +47,8 @@ SweepRecord ended(SweepRecord r, SweepEnd e, std::string why) {
 }  // namespace
 
 SweepRecord recordSweep(Robot& robot, LineScanner& scanner, CellWait& wait, const SweepPlanned& sweep,
-                        const SweepLimits& lim, const std::atomic<bool>* stop, std::vector<Profile>& profiles) {
+                        const SweepLimits& lim, const std::atomic<bool>* stop, std::vector<Profile>& profiles,
+                        const std::atomic<bool>* pause) {
   SweepRecord r;
   // Stale pose samples from before the sweep are of no use.
   StampedPose stale;
@@ -79,6 +81,11 @@ SweepRecord recordSweep(Robot& robot, LineScanner& scanner, CellWait& wait, cons
     if (stop && stop->load()) {  // SIGTERM or cellctl stop during the sweep: end it now
       end = SweepEnd::Stopped;
       why = "stopped during the scan";
+      break;
+    }
+    if (pause && pause->load() && !(s.motion_id == id && s.motion == MotionStatus::Done)) {
+      end = SweepEnd::Paused;
+      why = "paused during the scan: the arm holds, the sweep is made again on resume";
       break;
     }
     if (s.motion_id == id && s.motion == MotionStatus::Failed) {

@@ -96,8 +96,10 @@ class CellController {
   State step();
   /// Step until Done or Fault, or until `stop` turns true (then hold and clean stop).
   State run(const std::atomic<bool>& stop, const std::atomic<bool>* pause = nullptr);
-  /// The operator's requests (each may be null), read between steps on the controller thread.
+  /// The operator's requests (each may be null), read on the controller thread.
   struct Controls {
+    /// Pause: a motion on its way is held where it is (decelerating within the limits), else
+    /// the cell stops between steps; resume goes on from there.
     const std::atomic<bool>* pause = nullptr;
     /// Set by `cellctl ack-gripper`: the part the journal says may be on the gripper is gone.
     /// Until then a start waits (Paused, with the reason) before any motion.
@@ -154,8 +156,29 @@ class CellController {
   /// is left or the blended path leaves the arm's reach.
   bool blendClear(const Pose& start, const std::vector<Pose>& targets, std::vector<rsi::SegmentOptions>& opts,
                   const HeldPart* held) const;
-  bool sendAndWait(const Pose& start, const std::vector<Pose>& targets, const std::vector<rsi::SegmentOptions>& opts);
-  bool waitMotion(uint64_t id);
+  /// Send and wait. A pause asked for on the way holds the arm where it is (Paused); on resume
+  /// the motion goes on from there along its path, or, when a new bin was said meanwhile and
+  /// the cup holds nothing, goes back the way it came to where it began and the step is left
+  /// (left_for_new_bin_): nothing planned on the old bin is done in the new one.
+  bool sendAndWait(const Pose& start, const std::vector<Pose>& targets, const std::vector<rsi::SegmentOptions>& opts,
+                   const HeldPart* held);
+  enum class MotionEnd { Reached, Failed, Paused };
+  /// Wait for motion `id`: reached (the arm has followed), failed (stats_.fault says why), or
+  /// a pause was asked for (nothing done yet: the caller holds).
+  MotionEnd waitMotion(uint64_t id);
+  /// The arm held for a pause: brought to rest, Paused until resumed (a new bin said meanwhile
+  /// is journaled) or stopped. Resumed: back in the state it was held in.
+  enum class HoldEnd { Resumed, ResumedNewBin, Stopped };
+  HoldEnd holdForPause();
+  /// A new bin said under a paused cell (controls_.new_bin, or one noticed before): journaled,
+  /// new_bin_pending_. False while its header cannot be written (the cell stays paused).
+  bool takeNewBin();
+  /// Take the request from controls_.new_bin without journaling it yet (new_bin_deferred_):
+  /// is there one?
+  bool noticeNewBin();
+  /// Everything known of the bin that was there: the next scan is a full one of the new bin.
+  void forgetBin();
+  bool pauseRequested() const { return controls_.pause && controls_.pause->load(); }
   /// Tool poses of one pick attempt at `contact`: safe, above, press.
   std::array<Pose, 3> pickPoses(const Pose& contact, int attempt) const;
   /// Offset of the contact point for retry `attempt` (>= 1) of the current candidate.
@@ -198,6 +221,8 @@ class CellController {
   State paused_from_ = State::Init;
   bool vacuum_on_ = false;  ///< the valve as last commanded
   bool new_bin_pending_ = false;
+  bool new_bin_deferred_ = false;  ///< a new bin said, its journal segment not yet begun
+  std::string deferred_bin_id_;
   std::string new_bin_error_;  ///< the last failure to journal a new bin (logged once)
   bool in_pick_place_ = false;  ///< the time book: motion, settle and vacuum are booked in Pick and Place
   bool in_retry_ = false;       ///< ... and a retry's under retries
@@ -290,6 +315,8 @@ class CellController {
   double perception_ms_since_pick_ = 0;
   int64_t pick_started_ns_ = 0;
   const std::atomic<bool>* stop_ = nullptr;
+  Controls controls_;
+  bool left_for_new_bin_ = false;  ///< the step's motion went back out for a new bin: Scan next
 };
 
 }  // namespace cell

@@ -25,6 +25,7 @@ enum class SweepEnd {
   MotionFailed,   ///< the motion ended short (a limit, a hold, bad values from the robot)
   LinkLost,       ///< the robot link went down (or a new session began) during the sweep
   Stopped,        ///< a stop was requested: the arm was brought to rest
+  Paused,         ///< a pause was requested: the arm was brought to rest, the sweep is made again
   TimedOut,       ///< the sweep did not end within the motion timeout
 };
 const char* toString(SweepEnd e);
@@ -52,10 +53,11 @@ struct SweepLimits {
 };
 
 /// Record one sweep into `profiles` (grown as needed, reused between sweeps). Stops early on
-/// `stop`, a robot or scanner failure; the arm is at rest when it returns (except on a lost
-/// link, where the robot's own handling applies).
+/// `stop`, `pause` (may be null), a robot or scanner failure; the arm is at rest when it
+/// returns (except on a lost link, where the robot's own handling applies).
 SweepRecord recordSweep(Robot& robot, LineScanner& scanner, CellWait& wait, const SweepPlanned& sweep,
-                        const SweepLimits& lim, const std::atomic<bool>* stop, std::vector<Profile>& profiles);
+                        const SweepLimits& lim, const std::atomic<bool>* stop, std::vector<Profile>& profiles,
+                        const std::atomic<bool>* pause = nullptr);
 
 /// Is the recorded sweep good enough to perceive? A scan with gaps (more than 2 % of the
 /// profiles lost, any scanner fault, fewer than 90 % of the profiles the sweep's time should
