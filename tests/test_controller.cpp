@@ -1118,3 +1118,32 @@ TEST_CASE("In-process: a new bin said while the arm is held carrying a part: the
   CHECK(readJournal(c.cfg.controller.journal).segments == segments_before + 1);
   CHECK(c.remaining() == 0);
 }
+
+TEST_CASE("In-process: a new bin said under a cell paused between steps after a pick is scanned whole, never merged into the old scan") {
+  Cell c(testConfig({"sim.objects=3"}));
+  PauseProbe p;
+  // Asked for in the place motion's last cycle (the fake arm moves 2 mm a cycle): the motion
+  // ends, the step ends, and the cell pauses before the next one, with what the pick changed
+  // still to be re-scanned.
+  p.when = [](const FakeRobot& r, State s) {
+    return s == State::Place && r.state().motion == MotionStatus::Moving &&
+           (r.state().commanded.translation() - r.motions().back().back().translation()).norm() < 0.002 - 1e-9;
+  };
+  p.new_bin = true;
+  REQUIRE(runPaused(c, p) == State::Done);
+  REQUIRE(p.fired);
+  REQUIRE(p.paused_ns >= 0);
+  CHECK(p.held_in == State::Check);
+  CHECK(p.resumed_why == "resumed with a new bin");
+  REQUIRE_FALSE(p.after_resume.empty());
+  const ScanSweep full = planSweep(c.cfg.bin, c.cfg.scan, false);
+  bool swept = false;
+  for (std::size_t i = p.motions_at_resume; i < c.robot.motions().size() && !swept; ++i)
+    if (c.robot.speedCaps()[i] > 0) {
+      swept = true;
+      CHECK(poseGap(c.robot.motions()[i].back(), full.end) < 1e-9);
+      CHECK(poseGap(c.robot.startsLog()[i], full.start) < 1e-6);
+    }
+  CHECK(swept);
+  CHECK(c.remaining() == 0);
+}
