@@ -146,6 +146,7 @@ perception:
     flat_ratio: 4.0          # the patch's plane RMS must exceed this x max(fit RMS, measured noise)
     max_rms_per_noise: 2.0   # the fit's residual RMS at most this x the measured noise
     max_axial_normal: 0.06   # median |inlier normal . axis| at most this (a cone's normals are not)
+    max_taper: 0.07          # the section's radius (each half of the inliers along the axis) changes by at most this per metre of axis (a cone's grows)
   coaxial:                   # one detection per object: pieces coaxial within angle_deg and
     merge: true              # max(min_offset_m, offset_per_radius x radius), at most
     angle_deg: 5             # max_gap_per_radius x radius apart: equal radii (same_radius_ratio)

@@ -266,3 +266,34 @@ TEST_CASE("One detection per object: a tube split in two by another lying across
     }
   }
 }
+
+TEST_CASE("A can's recessed lid with part of its rim hidden by a taller neighbour: the circle is still the rim's") {
+  Scene s;
+  const Pose T_B_bin = s.bin.T_B_bin.pose();
+  PerceptionConfig cfg;
+  const double r = 0.03, bead = 0.0006;
+  int found = 0;
+  for (int side = 0; side < 4; ++side) {
+    CAPTURE(side);
+    sim::SimCell cell(s.bin, s.frames, s.camera, s.scanner, s.sim);
+    auto can = sim::SimObject::cylinder(0, sim::ObjectKind::Can, sim::Material::DarkMatte, r, 0.1,
+                                        {.rim_bead_m = bead, .lid_recess_m = 0.003, .dome_m = 0.006});
+    can.T_B_O = T_B_bin * poseFromXyzAbc({0.0, 0.0, 0.05}, {0, 0, 0});
+    // A bottle-high neighbour beside it: its shadows and its body hide part of the can's rim.
+    const double a = side * kPi / 2 + 0.3, gap = r + 0.025 + 0.002;
+    auto tall = sim::SimObject::cylinder(1, sim::ObjectKind::Tube, sim::Material::DarkMatte, 0.025, 0.22, {});
+    tall.T_B_O = T_B_bin * poseFromXyzAbc({gap * std::cos(a), gap * std::sin(a), 0.11}, {0, 0, 0});
+    cell.world().objects() = {can, tall};
+    Rng rng(40 + side);
+    const OrganizedCloud oc = sweep(cell, s, rng);
+    const auto out = perceive(binInput(s, oc), cfg);
+    const Eigen::Vector3d top = T_B_bin * Eigen::Vector3d(0.0, 0.0, 0.1);
+    const Detection* c = nearestOfKind(out, DetectionKind::TopFace, top, 0.005);
+    REQUIRE(c != nullptr);
+    CHECK(c->radius_from_rim);
+    CHECK(c->radius_m == Approx(r + bead).margin(0.0008));
+    CHECK((c->centroid - top).head<2>().norm() < 0.0012);
+    found += c->radius_from_rim ? 1 : 0;
+  }
+  CHECK(found == 4);
+}

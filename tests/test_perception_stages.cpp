@@ -705,3 +705,69 @@ TEST_CASE("Quality gate: a fit whose normals do not cross its axis is no cylinde
     }
   }
 }
+
+TEST_CASE("Quality gate: a cylinder fitted along a cone's slope (a bottle's shoulder) is refused; cylinders are not, over generated ones") {
+  Rng rng(808);
+  auto fitOne = [&](const Cloud& c, PerceptionOutput& out) {
+    out = {};
+    out.cloud = c;
+    out.cloud.curvature.assign(c.size(), 0.05f);
+    std::vector<int> idx(c.size());
+    for (std::size_t i = 0; i < c.size(); ++i) idx[i] = static_cast<int>(i);
+    out.patches = {idx};
+    PerceptionInput in;
+    in.viewpoint = Eigen::Vector3f(0, 0, 1);
+    fitPatches(out, in, PerceptionConfig{});
+  };
+  const double max_taper = PerceptionConfig{}.quality.max_taper;
+  // Cylinders of generated radius, length and noise: the section's radius is the same along
+  // them, whatever their size.
+  int cylinders = 0;
+  for (int trial = 0; trial < 30; ++trial) {
+    const double r = rng.uniform(0.012, 0.045), len = rng.uniform(0.05, 0.2), noise = rng.uniform(0.00005, 0.0003);
+    const double yaw = rng.uniform(0, kPi);
+    const Eigen::Vector3d a(std::cos(yaw), std::sin(yaw), 0);
+    CAPTURE(trial, r, len, noise);
+    PerceptionOutput out;
+    fitOne(cylinderPatch(rng, {0, 0, r}, a, r, len, 3000, noise, 0), out);
+    REQUIRE(out.detections.size() == 1);
+    const Detection& d = out.detections[0];
+    if (d.kind != DetectionKind::Cylinder) continue;
+    ++cylinders;
+    CHECK(d.quality.taper < max_taper);
+    if (d.refusal) CHECK(std::string(d.refusal).find("radius changes") == std::string::npos);
+  }
+  CHECK(cylinders >= 28);
+  // A bottle's shoulder: a cone from the body (r 25-35 mm) up to the neck, seen from above
+  // and the side. Its normals cross its slope, so the axial-normal gate cannot tell; the
+  // section's radius growing along the fitted axis does.
+  int cones = 0, refused = 0;
+  for (int trial = 0; trial < 12; ++trial) {
+    const double R = rng.uniform(0.025, 0.035), half_angle = deg2rad(rng.uniform(35, 55)), h = rng.uniform(0.02, 0.035);
+    const double rn = std::max(0.009, R - h * std::tan(half_angle));
+    CAPTURE(trial, R, rad2deg(half_angle), h);
+    Cloud c;
+    const Eigen::Vector3d view_dir = Eigen::Vector3d(0.6, 0, 0.8).normalized();  // the side the scanner sees
+    for (int i = 0; i < 3000; ++i) {
+      const double z = rng.uniform(0, h), rad = R + (rn - R) * z / h;
+      const double phi = rng.uniform(-1.3, 1.3);
+      const Eigen::Vector3d radial(std::cos(phi), std::sin(phi), 0);
+      Eigen::Vector3d n = (radial * std::cos(half_angle) + Eigen::Vector3d::UnitZ() * std::sin(half_angle)).normalized();
+      if (n.dot(view_dir) < 0.2) continue;
+      c.xyz.push_back((rad * radial + Eigen::Vector3d(0, 0, 0.2 + z) + n * rng.normal(0, 0.0001)).cast<float>());
+      c.normals.push_back(n.cast<float>());
+    }
+    PerceptionOutput out;
+    fitOne(c, out);
+    for (const Detection& d : out.detections) {
+      if (d.kind != DetectionKind::Cylinder) continue;
+      ++cones;
+      CHECK_FALSE(d.graspable);
+      CHECK(d.quality.taper > max_taper);  // whichever gate refused it first
+      refused += d.refusal && std::string(d.refusal).find("cone") != std::string::npos ? 1 : 0;
+      INFO(d.refusal);
+    }
+  }
+  CHECK(cones >= 6);
+  CHECK(refused >= cones / 2);
+}

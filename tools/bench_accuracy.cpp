@@ -322,7 +322,7 @@ void scoreBin(const sim::World& w, const SimConfig& sim_cfg, const perception::O
     if (verbose && d.kind == perception::DetectionKind::Cylinder)
       std::cerr << "cylq " << (correct ? "ok" : "wrong") << " inl " << d.quality.inlier_ratio << " arc " << d.quality.arc_deg
                 << " rms/noise " << d.quality.rms_m / std::max(1e-9, out.scale.noise_m) << " plane/rms "
-                << d.quality.plane_rms_m / std::max(1e-9, d.quality.rms_m) << " axial " << d.quality.axial_normal << " r " << d.radius_m * 1e3 << " " << sim::toString(o.kind) << "\n";
+                << d.quality.plane_rms_m / std::max(1e-9, d.quality.rms_m) << " axial " << d.quality.axial_normal << " r " << d.radius_m * 1e3 << " " << sim::toString(o.kind) << " axz " << std::abs(d.axis.z()) << " apz " << d.approach_normal.z() << " inl_n " << d.inliers << " len " << d.length_m * 1e3 << " taper " << d.quality.taper << "\n";
     ++cs.graspable;
     if (correct) {
       ++cs.graspable_ok;
@@ -348,7 +348,7 @@ void scoreBin(const sim::World& w, const SimConfig& sim_cfg, const perception::O
     if (verbose && !correct_any[i]) {
       std::cerr << "missed seed " << seed << ": " << sim::toString(objs[i].kind) << "/" << sim::toString(objs[i].material)
                 << " r " << objs[i].radius * 1e3 << " L " << objs[i].length * 1e3 << " axis_z " << objs[i].axis().z() << " hits "
-                << hits[i] << " rim_cov " << (isStanding(objs[i]) ? rimCoverage(objs[i], cloud) : -1.0);
+                << hits[i] << " rim_cov " << (isStanding(objs[i]) ? rimCoverage(objs[i], cloud) : -1.0) << " at " << objs[i].T_B_O.translation().transpose();
       for (const auto& d : out.detections) {
         double dd = 0;
         if (nearestObject(w, d.centroid, &dd) != static_cast<int>(i)) continue;

@@ -32,7 +32,10 @@ class StageTimer {
   std::chrono::steady_clock::time_point t_ = std::chrono::steady_clock::now();
 };
 
-// Inlier ratio, visible arc, residual RMS of a cylinder fit, and the patch's plane RMS.
+bool kasaCircle(const std::vector<Eigen::Vector2d>& pts, const std::vector<char>& use, Eigen::Vector2d& centre, double& radius);
+
+// Inlier ratio, visible arc, residual RMS, normals against the axis and the taper of a
+// cylinder fit, and the patch's plane RMS.
 FitQuality cylinderQuality(const Cloud& patch, const CylinderFit& fit, const PatchPca& pca) {
   FitQuality q;
   q.plane_rms_m = pca.plane_rms;
@@ -43,15 +46,41 @@ FitQuality cylinderQuality(const Cloud& patch, const CylinderFit& fit, const Pat
   const Eigen::Vector3d w = fit.axis.cross(u);
   std::vector<double> ang;
   ang.reserve(fit.inliers.size());
-  double ss = 0;
+  double ss = 0, st = 0;
   for (int k : fit.inliers) {
     const Eigen::Vector3d d = patch.xyz[static_cast<std::size_t>(k)].cast<double>() - fit.axis_point;
-    const Eigen::Vector3d radial = d - d.dot(fit.axis) * fit.axis;
+    const double t = d.dot(fit.axis);
+    const Eigen::Vector3d radial = d - t * fit.axis;
     const double e = radial.norm() - fit.radius;
     ss += e * e;
+    st += t;
     ang.push_back(std::atan2(radial.dot(w), radial.dot(u)));
   }
-  q.rms_m = std::sqrt(ss / static_cast<double>(fit.inliers.size()));
+  const double n = static_cast<double>(fit.inliers.size());
+  q.rms_m = std::sqrt(ss / n);
+  // The section's radius in each half along the axis (a circle fitted to each half's points
+  // across the axis): equal on a cylinder; on a cone (a bottle's shoulder, to which a cylinder
+  // along its slope fits) the radius of curvature grows with the distance from its tip.
+  std::vector<Eigen::Vector2d> halves[2];
+  double t_sum[2] = {0, 0};
+  for (int k : fit.inliers) {
+    const Eigen::Vector3d d = patch.xyz[static_cast<std::size_t>(k)].cast<double>() - fit.axis_point;
+    const double t = d.dot(fit.axis);
+    const int h = t < st / n ? 0 : 1;
+    halves[h].emplace_back(d.dot(u), d.dot(w));
+    t_sum[h] += t;
+  }
+  double r_half[2] = {0, 0};
+  bool halves_ok = true;
+  for (int h = 0; h < 2 && halves_ok; ++h) {
+    const std::vector<char> use(halves[h].size(), 1);
+    Eigen::Vector2d c;
+    halves_ok = halves[h].size() >= 10 && kasaCircle(halves[h], use, c, r_half[h]);
+  }
+  if (halves_ok) {
+    const double apart = t_sum[1] / static_cast<double>(halves[1].size()) - t_sum[0] / static_cast<double>(halves[0].size());
+    if (apart > 1e-6) q.taper = std::abs(r_half[1] - r_half[0]) / apart;
+  }
   if (patch.normals.size() == patch.size()) {
     std::vector<double> dots;
     dots.reserve(fit.inliers.size());
@@ -69,7 +98,8 @@ FitQuality cylinderQuality(const Cloud& patch, const CylinderFit& fit, const Pat
 // What lies around a planar patch (the points within `ring` of it in its plane): the share
 // that continues its plane (within `band`), and per angular sector about the patch's centre the
 // patch's outermost point and whether something higher lies beyond it (an occluder covers the
-// rim there). Lower points and no points beyond are not told apart: the floor is cropped away.
+// rim there) or something lower (the surface drops away: a true edge). Neither is seen beyond
+// a shadow, nor where the floor was cropped away.
 constexpr int kRimSectors = 72;
 struct RimSurvey {
   double coplanar_share = 0;
@@ -82,6 +112,7 @@ struct RimSurvey {
   std::array<Eigen::Vector2d, kRimSectors> step_outer{};
   std::array<double, kRimSectors> step_r{};
   std::array<bool, kRimSectors> occluded{};
+  std::array<bool, kRimSectors> lower{};  ///< the surface drops away beyond the outer point (a true edge)
   double step_h_sum = 0;
   int step_n = 0;
 };
@@ -150,6 +181,7 @@ RimSurvey surveyRim(const Cloud& cloud, const std::vector<int>& patch_idx, const
       ++coplanar;
     } else {
       ++other;
+      if (h < -band / 2 && q.norm() > out.outer_r[k]) out.lower[k] = true;
       if (h > band / 2 && q.norm() > out.outer_r[k]) {
         out.higher[k] = true;
         if (h > step) {
@@ -238,19 +270,25 @@ std::optional<RimCircle> fitRim(const std::vector<Eigen::Vector2d>& pts, double 
 }
 
 // The rim points of a face: per sector its outermost point where nothing higher covers it. A
-// face recessed inside a low rim all around (higher beyond most of its edge, by no more than
-// the step, nothing higher still) is a lid: its circle is the rim's, through the outermost
-// step points.
+// face recessed inside a low rim (higher beyond most of its edge, by no more than the step,
+// nothing higher still) is a lid: its circle is the rim's, through the outermost step points.
+// Where the rim is hidden (a neighbour's shadow) the lid's edge has no data beyond it; only
+// an edge where the surface is seen to drop away speaks against a rim all around.
 std::vector<Eigen::Vector2d> rimPoints(const RimSurvey& r, bool* recessed) {
   std::vector<Eigen::Vector2d> edge, steps;
-  int sectors = 0;
+  int sectors = 0, drops = 0;
   for (std::size_t k = 0; k < static_cast<std::size_t>(kRimSectors); ++k) {
     if (r.outer_r[k] <= 0) continue;
     ++sectors;
-    if (!r.higher[k]) edge.push_back(r.outer[k]);
-    else if (r.step_r[k] > 0 && !r.occluded[k]) steps.push_back(r.step_outer[k]);
+    if (!r.higher[k]) {
+      edge.push_back(r.outer[k]);
+      drops += r.lower[k] ? 1 : 0;
+    } else if (r.step_r[k] > 0 && !r.occluded[k]) {
+      steps.push_back(r.step_outer[k]);
+    }
   }
-  *recessed = sectors > 0 && steps.size() > 2 * edge.size() && static_cast<int>(steps.size()) >= sectors / 2;
+  *recessed = sectors > 0 && static_cast<int>(steps.size()) > 2 * drops && steps.size() > edge.size() &&
+              static_cast<int>(steps.size()) >= sectors / 2;
   return *recessed ? steps : edge;
 }
 
@@ -340,6 +378,25 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
       }
     }
   }
+  // A band of a face's plane: what continues it (half of it), what lies above or below.
+  const double band = std::max(cfg.top_face.rim_drop_per_noise * scale.noise_m, cfg.top_face.rim_drop_per_voxel * cfg.voxel_m);
+  if (!core.empty()) {
+    // The face is every point of the region on the core's plane: near the face's edge the
+    // normals lean towards the rim beside it (the normal radius reaches over it), and those
+    // points, cut from the core, are the face's own, not a plane going on beyond it.
+    std::vector<int> face;
+    for (int k : region_idx)
+      if (std::abs((cloud.xyz[static_cast<std::size_t>(k)].cast<double>() - pca.mean).dot(pca.normal)) < band / 2) face.push_back(k);
+    if (face.size() > core.size()) {
+      Cloud face_patch = extractPatch(cloud, face);
+      const PatchPca face_pca = patchPca(face_patch);
+      if (isPlanar(face_pca, cfg.planar_curvature_max)) {
+        core = std::move(face);
+        patch = std::move(face_patch);
+        pca = face_pca;
+      }
+    }
+  }
   const std::vector<int>& patch_idx = core.empty() ? region_idx : core;
   Detection d;
   d.patch = patch_index;
@@ -349,7 +406,6 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     const Eigen::Vector3d to_view = (in.viewpoint.cast<double>() - pca.mean).normalized();
     if (pca.normal.dot(to_view) < std::cos(deg2rad(cfg.top_face.max_tilt_deg))) return std::nullopt;
     // A piece of a larger plane (a table, a bin floor, a big face split by noise) is no top face.
-    const double band = std::max(cfg.top_face.rim_drop_per_noise * scale.noise_m, cfg.top_face.rim_drop_per_voxel * cfg.voxel_m);
     const RimSurvey rim = surveyRim(cloud, patch_idx, pca, band, cfg.top_face.ring_per_voxel * cfg.voxel_m,
                                     cfg.top_face.recess_max_m);
     if (rim.coplanar_share > cfg.top_face.max_coplanar_ring) return std::nullopt;
@@ -438,6 +494,7 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     else if (d.quality.plane_rms_m < q.flat_ratio * std::max(d.quality.rms_m, scale.noise_m)) why = "flat, not a cylinder";
     else if (scale.noise_m > 0 && d.quality.rms_m > q.max_rms_per_noise * scale.noise_m) why = "residual above the noise";
     else if (d.quality.axial_normal > q.max_axial_normal) why = "normals not across the axis (a cone, not a cylinder)";
+    else if (d.quality.taper > q.max_taper) why = "the radius changes along the axis (a cone, not a cylinder)";
     if (why) {
       d.graspable = false;
       d.refusal = why;

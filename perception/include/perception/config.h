@@ -159,9 +159,14 @@ struct QualityConfig {
   /// The inliers' normals cross the axis: median |normal . axis| at most this (a bottle's
   /// conical shoulder fitted as a cylinder has its normals tilted along the axis).
   double max_axial_normal = 0.06;
+  /// The section's radius (fitted in each half of the inliers along the axis) changes by at
+  /// most this per unit of length along it: a cylinder's does not; a cylinder fitted along a
+  /// cone's slope (a bottle's shoulder) sees the cone's radius of curvature grow along it.
+  double max_taper = 0.07;
   template <class V>
   void visit(V& v) {
     v("min_inlier_ratio", min_inlier_ratio, 0.0, 1.0);
+    v("max_taper", max_taper, 0.0, 10.0);
     v("max_rms_per_noise", max_rms_per_noise, 0.1, 100.0);
     v("max_axial_normal", max_axial_normal, 0.0, 1.0);
     v("min_arc_deg", min_arc_deg, 0.0, 360.0);

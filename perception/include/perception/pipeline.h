@@ -31,6 +31,10 @@ struct FitQuality {
   double rms_m = 0;         ///< RMS residual of the inliers to the model
   double plane_rms_m = 0;   ///< RMS of the patch to its best plane (a cylinder must beat it)
   double axial_normal = 0;  ///< cylinders: median |point normal . axis| of the inliers (0 on a cylinder)
+  /// cylinders: how fast the section's radius changes along the axis (a circle fitted to each
+  /// half of the inliers along it: their radii's difference over the halves' distance): about
+  /// 0 on a cylinder, large on a cone's slope (a bottle's shoulder).
+  double taper = 0;
 };
 
 struct Detection {
