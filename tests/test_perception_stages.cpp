@@ -411,6 +411,26 @@ TEST_CASE("Scale: the rows' noise measure follows the true noise over two decade
   CHECK(organizedNoise(flat, nullptr, crop) == 0.0);  // unorganized: not measured here
 }
 
+TEST_CASE("Scale: a sweep whose profiles are jittered against each other (pose timing) measures that jitter as noise") {
+  CropConfig crop;
+  for (const double jitter : {0.0002, 0.0004}) {  // below the profile spacing (1 mm), as in a real sweep
+    for (uint64_t seed = 1; seed <= 3; ++seed) {
+      CAPTURE(jitter, seed);
+      const double sigma = 0.0001;
+      OrganizedCloud c = noisyPlane(0.001, sigma, seed);
+      // Each row (a profile) placed off along the sweep by its own timing error.
+      Rng rng(seed + 100);
+      for (int r = 0; r < c.rows; ++r) {
+        const float dy = static_cast<float>(rng.normal(0.0, jitter));
+        for (int k = 0; k < c.cols; ++k) c.xyz[static_cast<std::size_t>(r * c.cols + k)].y() += dy;
+      }
+      const double measured = organizedNoise(c, nullptr, crop);
+      CHECK(measured > 0.8 * jitter);
+      CHECK(measured < 1.3 * std::hypot(sigma, jitter));
+    }
+  }
+}
+
 TEST_CASE("Scale: auto keeps the configured scales for the cell's scanner and enlarges them for sparser or noisier clouds") {
   PerceptionConfig cfg;
   Scale laser;

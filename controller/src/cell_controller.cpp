@@ -10,6 +10,7 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <nlohmann/json.hpp>
 #include <thread>
@@ -470,27 +471,49 @@ bool CellController::sendAndWait(const Pose& start, const std::vector<Pose>& tar
     // On from where the arm stands, along the path it was on: the rest of it, or (a new bin,
     // the cup empty) back through the waypoints it passed. Held again on the way back, it
     // goes on back.
+    waitAtRest(*dev_.robot, wait_);  // normally at rest already (holdForPause waited for it)
     Pose at;
     currentJoints(at);
     const int k = heldSegment(start, targets, at);
     leaving = leaving || (h == HoldEnd::ResumedNewBin && !vacuum_on_);
-    HeldWay way = leaving ? wayBack(start, targets, opts, k) : wayForward(targets, opts, k);
-    while (!way.targets.empty() && (way.targets.front().translation() - at.translation()).norm() < 1e-6 &&
-           Eigen::AngleAxisd(at.linear().transpose() * way.targets.front().linear()).angle() < 1e-6) {
-      way.targets.erase(way.targets.begin());  // held where this waypoint is
-      way.options.erase(way.options.begin());
+    // The first leg is a chord from the held pose: where it would cut a corner into a wall
+    // (held in a blend, or where the ramp left the path), the way goes through the corner.
+    HeldWay way;
+    std::string why;
+    bool clear = false;
+    const double held_clearance = wallClearance(at * T_E_T_, cfg_.bin, cfg_.gripper, held);
+    for (const int kk : leaving ? std::array<int, 2>{k, k + 1} : std::array<int, 2>{k, k - 1}) {
+      if (kk < 0 || kk > static_cast<int>(targets.size())) continue;
+      way = leaving ? wayBack(start, targets, opts, kk) : wayForward(targets, opts, kk);
+      while (!way.targets.empty() && (way.targets.front().translation() - at.translation()).norm() < 1e-6 &&
+             Eigen::AngleAxisd(at.linear().transpose() * way.targets.front().linear()).angle() < 1e-6) {
+        way.targets.erase(way.targets.begin());  // held where this waypoint is
+        way.options.erase(way.options.begin());
+      }
+      why.clear();
+      clear = way.targets.empty() ||
+              firstWallHit(at * T_E_T_, {way.targets.front() * T_E_T_}, cfg_.bin, cfg_.gripper, held, 0.005, &why) < 0;
+      if (!clear && held_clearance > -cfg_.gripper.clearance_m) {
+        // The hold's ramp (straight on, off a blend's curve) may have ended inside the walls'
+        // margin, not in a wall: a leg that comes no closer than it already is goes out of it.
+        clear = minWallClearance(at * T_E_T_, {way.targets.front() * T_E_T_}, cfg_.bin, cfg_.gripper, held, 0.005) >=
+                held_clearance - 1e-4;
+      }
+      if (clear) break;
+    }
+    if (!clear) {
+      std::string way_text;
+      for (const Pose& t : targets) way_text += fmt::format(" ({:.3f} {:.3f} {:.3f})", t.translation().x(), t.translation().y(), t.translation().z());
+      spdlog::warn("cell: held at ({:.3f} {:.3f} {:.3f}) on segment {} of the way from ({:.3f} {:.3f} {:.3f}) through{}, clearance {:.4f} m",
+                   at.translation().x(), at.translation().y(), at.translation().z(), k, start.translation().x(),
+                   start.translation().y(), start.translation().z(), way_text, held_clearance);
+      stats_.fault = "cannot go on from where the arm was held: the way to the next waypoint would touch " + why;
+      return false;
     }
     if (way.targets.empty()) {
       if (!leaving) break;
       stats_.fault = "left for a new bin";
       left_for_new_bin_ = true;
-      return false;
-    }
-    // The first leg is a chord from the held pose (a blend's corner cut a little more):
-    // checked against the walls like every straight leg.
-    std::string why;
-    if (firstWallHit(at * T_E_T_, {way.targets.front() * T_E_T_}, cfg_.bin, cfg_.gripper, held, 0.005, &why) >= 0) {
-      stats_.fault = "cannot go on from where the arm was held: the way to the next waypoint would touch " + why;
       return false;
     }
     spdlog::info("cell: {} from where the arm was held ({} waypoint{})", leaving ? "going back out for the new bin" : "going on",
@@ -1004,8 +1027,9 @@ CellController::Choice CellController::choose() {
     if (c.status != Candidate::Pending) continue;
     if (!c.det.graspable) {
       c.status = Candidate::Skipped;
-      spdlog::debug("cell: candidate {} ({}) not graspable: extent {:.1f} x {:.1f} mm", i, toString(c.det.kind),
-                    c.det.extent_along_m * 1e3, c.det.extent_across_m * 1e3);
+      spdlog::debug("cell: candidate {} ({}, r {:.1f} mm) not graspable: {} (extent {:.1f} x {:.1f} mm)", i, toString(c.det.kind),
+                    c.det.radius_m * 1e3, c.det.refusal ? c.det.refusal : "no reason given", c.det.extent_along_m * 1e3,
+                    c.det.extent_across_m * 1e3);
       continue;
     }
     RodHit why = RodHit::None;

@@ -24,11 +24,20 @@ const char* toString(SweepEnd e) {
 
 void bringToRest(Robot& robot, CellWait& wait) {
   robot.hold();
+  waitAtRest(robot, wait);
+}
+
+bool waitAtRest(Robot& robot, CellWait& wait) {
+  // The hold is taken at the robot's next cycle, which may come after the first look: until
+  // then the motion still runs and nothing ramps yet. At rest: no motion running, no ramp, the
+  // arm where it is told to be.
   const int64_t until = wait.nowNs() + 2'000'000'000;
-  wait.sleepMs(2);  // the hold is taken at the next cycle
-  while (wait.nowNs() < until) {
+  wait.sleepMs(2);
+  while (true) {
     const RobotState s = robot.state();
-    if (!s.link_up || !s.ramping) return;
+    if (!s.link_up) return false;
+    if (!s.ramping && s.motion != MotionStatus::Moving && s.followed()) return true;
+    if (wait.nowNs() >= until) return false;
     wait.sleepMs(2);
   }
 }

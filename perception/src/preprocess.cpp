@@ -2,6 +2,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <functional>
 #include <array>
 #include <cmath>
 #include <limits>
@@ -216,23 +217,22 @@ Cloud cropAndVoxelize(const OrganizedCloud& in, const BinGeometry* bin, const Cr
   return voxelize(in.xyz, voxel_m, [&box](const Eigen::Vector3f& p) { return box.inside(p); }, stats);
 }
 
-double organizedNoise(const OrganizedCloud& in, const BinGeometry* bin, const CropConfig& crop) {
-  if (in.rows < 2 || in.cols < 3) return 0.0;
-  std::optional<CropBox> box;
-  if (bin) box.emplace(*bin, crop);
-  const auto ok = [&](const Eigen::Vector3f& p) { return box ? box->inside(p) : valid(p); };
-  // Second differences of neighbours along a row: on a smooth surface, sampled about evenly,
-  // p[i-1] - 2 p[i] + p[i+1] is the noise (times sqrt 6) plus a curvature term far below it.
-  // Triples with very uneven gaps (a depth step) are left out (a tighter test would drop the
-  // noisiest triples too and measure too little); the median ignores the rest.
-  const int kRowsWanted = 64;
-  const int stride = std::max(1, in.rows / kRowsWanted);
+namespace {
+// The median |second difference| of neighbour triples of an organized cloud, taken along its
+// rows (`along_rows`) or down its columns, over about 64 lines; 0 when too few triples.
+double medianSecondDifference(const OrganizedCloud& in, const std::function<bool(const Eigen::Vector3f&)>& ok, bool along_rows) {
+  const int kLinesWanted = 64;
+  const int lines = along_rows ? in.rows : in.cols, len = along_rows ? in.cols : in.rows;
+  const int stride = std::max(1, lines / kLinesWanted);
+  const auto at = [&](int line, int i) -> const Eigen::Vector3f& {
+    const int r = along_rows ? line : i, c = along_rows ? i : line;
+    return in.xyz[static_cast<std::size_t>(r) * static_cast<std::size_t>(in.cols) + static_cast<std::size_t>(c)];
+  };
   std::vector<double> d;
-  d.reserve(static_cast<std::size_t>(kRowsWanted + 1) * static_cast<std::size_t>(in.cols));
-  for (int r = stride / 2; r < in.rows; r += stride) {
-    const Eigen::Vector3f* row = in.xyz.data() + static_cast<std::size_t>(r) * static_cast<std::size_t>(in.cols);
-    for (int c = 1; c + 1 < in.cols; ++c) {
-      const Eigen::Vector3f &a = row[c - 1], &b = row[c], &e = row[c + 1];
+  d.reserve(static_cast<std::size_t>(kLinesWanted + 1) * static_cast<std::size_t>(len));
+  for (int l = stride / 2; l < lines; l += stride) {
+    for (int i = 1; i + 1 < len; ++i) {
+      const Eigen::Vector3f &a = at(l, i - 1), &b = at(l, i), &e = at(l, i + 1);
       if (!ok(a) || !ok(b) || !ok(e)) continue;
       const float g0 = (b - a).norm(), g1 = (e - b).norm();
       if (g0 <= 0 || g1 <= 0 || std::max(g0, g1) > 8.0f * std::min(g0, g1)) continue;
@@ -241,8 +241,25 @@ double organizedNoise(const OrganizedCloud& in, const BinGeometry* bin, const Cr
   }
   if (d.size() < 1000) return 0.0;
   std::nth_element(d.begin(), d.begin() + static_cast<long>(d.size() / 2), d.end());
+  return d[d.size() / 2];
+}
+}  // namespace
+
+double organizedNoise(const OrganizedCloud& in, const BinGeometry* bin, const CropConfig& crop) {
+  if (in.rows < 3 || in.cols < 3) return 0.0;
+  std::optional<CropBox> box;
+  if (bin) box.emplace(*bin, crop);
+  const auto ok = [&](const Eigen::Vector3f& p) { return box ? box->inside(p) : valid(p); };
+  // Second differences of neighbours: on a smooth surface, sampled about evenly,
+  // p[i-1] - 2 p[i] + p[i+1] is the noise (times sqrt 6) plus a curvature term far below it.
+  // Triples with very uneven gaps (a depth step) are left out (a tighter test would drop the
+  // noisiest triples too and measure too little); the median ignores the rest. Along a row
+  // (one profile) that is the sensor's range noise; down a column (one pixel over successive
+  // profiles) it also holds what moves a profile against the next (the pose at its stamp off
+  // by the timing's jitter): the larger of the two is the cloud's noise.
+  const double rows = medianSecondDifference(in, ok, true), cols = medianSecondDifference(in, ok, false);
   // |N(0, 6 sigma^2)| has its median at 0.6745 sqrt(6) sigma.
-  return d[d.size() / 2] / (0.6745 * std::sqrt(6.0));
+  return std::max(rows, cols) / (0.6745 * std::sqrt(6.0));
 }
 
 Scale measureScale(const VoxelStats& st) {

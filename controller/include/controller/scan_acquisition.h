@@ -66,5 +66,8 @@ std::string judgeSweep(const SweepRecord& r, double rate_hz);
 
 /// Hold and wait (bounded, on the cell clock) until the arm is at rest or the link is down.
 void bringToRest(Robot& robot, CellWait& wait);
+/// Wait (at most 2 s on the cell clock) until no motion runs, nothing ramps and the arm has
+/// followed its command: false when the link went down or the time ran out first.
+bool waitAtRest(Robot& robot, CellWait& wait);
 
 }  // namespace cell

@@ -45,9 +45,10 @@ struct Scale {
   double voxel_m = 0, normal_radius_m = 0, region_radius_m = 0, inlier_m = 0;
   int region_min_size = 0;
 };
-/// Range noise of an organized cloud (rows of neighbouring points, e.g. laser profiles or image
-/// rows) from second differences along its rows, inside the crop when `bin` is given; 0 for an
-/// unorganized cloud or too few usable neighbours.
+/// Noise of an organized cloud (rows of neighbouring points, e.g. laser profiles or image rows)
+/// from second differences along its rows and down its columns, the larger of the two (down
+/// the columns a sweep's pose jitter between profiles shows too), inside the crop when `bin`
+/// is given; 0 for an unorganized cloud or too few usable neighbours.
 double organizedNoise(const OrganizedCloud& in, const BinGeometry* bin, const CropConfig& crop);
 /// Spacing and noise from one voxel pass (noise 0 with fewer than 20 voxels of >= 8 points).
 Scale measureScale(const VoxelStats& stats);
