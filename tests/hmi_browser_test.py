@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """The operator page in a real browser: headless Chromium driven through WebDriver against a
-simulated cell (cell-controller, real time) and cell-hmi, both on LCM multicast. Run inside the
+simulated cell (cell-controller in lockstep: the cell's clock moves with its waits, however busy
+the machine) and cell-hmi, both on LCM multicast. Run inside the
 private network namespace that tools/test.sh makes (ctest label netns): nothing leaves loopback.
 
 Checks: the page shows the cell's state changes in the order the daemon made them; pause moves
@@ -81,13 +82,14 @@ def main():
     ap.add_argument("--bin", required=True)
     ap.add_argument("--source", required=True)
     ap.add_argument("--out", required=True)
-    ap.add_argument("--objects", type=int, default=8)
+    ap.add_argument("--objects", type=int, default=12)
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     tmp = tempfile.mkdtemp(prefix="hmi-test-")
     sock = os.path.join(tmp, "control.sock")
     cfg = os.path.join(a.source, "config", "sim.yaml")
-    sets = ["--set", "controller.control_socket=" + sock, "--set", "controller.journal=" + os.path.join(tmp, "journal.jsonl")]
+    sets = ["--set", "controller.control_socket=" + sock, "--set", "controller.journal=" + os.path.join(tmp, "journal.jsonl"),
+            "--set", "sim.lockstep=true"]
     procs = []
     driver = None
     figures = {}
