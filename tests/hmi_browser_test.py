@@ -177,7 +177,9 @@ def main():
         t_run = time.monotonic() - t_run0
         figures["hmi_cpu_percent_of_one_core"] = 100.0 * (cpu_s(hmi.pid) - cpu0) / t_run
         summary = json.load(open(summary_path))
-        check(summary["final_state"] == "Fault" and summary["fault"] == "stopped by request", "the run must end by the stop: %s" % summary.get("fault"))
+        # The stop ends the run between steps ("stopped by request") or in a motion ("stopped during motion").
+        check(summary["final_state"] == "Fault" and summary["fault"] in ("stopped by request", "stopped during motion"),
+              "the run must end by the stop: %s" % summary.get("fault"))
         wait_for(lambda: dom("state") == "Fault", 10, "the page to show the stop")
         time.sleep(1.0)  # the last telemetry (the daemon's final state and picks)
         driver.save_screenshot(os.path.join(a.out, "hmi-stopped.png"))

@@ -36,7 +36,9 @@ using cell::test::FakeRobot;
 namespace {
 std::string tempPath(const char* what) {
   static int n = 0;
-  return "/tmp/bincell_ctl_" + std::to_string(::getpid()) + "_" + std::to_string(++n) + "_" + what;
+  const std::string path = "/tmp/bincell_ctl_" + std::to_string(::getpid()) + "_" + std::to_string(++n) + "_" + what;
+  std::filesystem::remove(path);  // left by an earlier process that had the same pid
+  return path;
 }
 
 CellConfig testConfig(std::vector<std::string> sets = {}) {

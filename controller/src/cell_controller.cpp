@@ -1477,8 +1477,6 @@ State CellController::doPick() {
   }
   held_offset_ = attempt > 1 ? retryOffset(contact, attempt - 1) : Eigen::Vector3d::Zero();
   held_attempt_ = attempt - 1;
-  if (attempt == 1) ++stats_.first_attempt_success;
-  else ++stats_.picks_with_retry;
   c.status = Candidate::Picked;
   return State::Place;
 }
@@ -1518,6 +1516,10 @@ State CellController::doPlace() {
   setVacuum(false);
   waitVacuum(false, cfg_.gripper.vacuum_confirm_ms);
   ++stats_.picked;
+  // Counted with the pick, once the part is placed (a run stopped during the place has not
+  // picked it: the summary agrees with the journal and the telemetry).
+  if (c.attempts == 1) ++stats_.first_attempt_success;
+  else ++stats_.picks_with_retry;
   stats_.perception_ms_between_picks.push_back(perception_ms_since_pick_);
   perception_ms_since_pick_ = 0;
   PickRecord rec;
