@@ -691,6 +691,22 @@ TEST_CASE("Coaxial pieces: equal radii merge into one detection, a thinner one b
   }
 }
 
+namespace {
+// The whole cloud as one patch, fitted (curvature set high: not a planar face).
+PerceptionOutput fitWhole(const Cloud& c, const PerceptionConfig& cfg) {
+  PerceptionOutput out;
+  out.cloud = c;
+  out.cloud.curvature.assign(c.size(), 0.05f);
+  std::vector<int> idx(c.size());
+  for (std::size_t i = 0; i < c.size(); ++i) idx[i] = static_cast<int>(i);
+  out.patches = {idx};
+  PerceptionInput in;
+  in.viewpoint = Eigen::Vector3f(0, 0, 1);
+  fitPatches(out, in, cfg);
+  return out;
+}
+}  // namespace
+
 TEST_CASE("Quality gate: a fit whose normals do not cross its axis is no cylinder") {
   Rng rng(5);
   const Eigen::Vector3d x = Eigen::Vector3d::UnitX();
@@ -700,17 +716,9 @@ TEST_CASE("Quality gate: a fit whose normals do not cross its axis is no cylinde
     // The points stay on the cylinder; their normals lean along the axis, as a cone's do.
     for (auto& n : c.normals)
       n = (n.cast<double>() * std::cos(deg2rad(tilt_deg)) + x * std::sin(deg2rad(tilt_deg))).normalized().cast<float>();
-    PerceptionOutput out;
-    out.cloud = c;
-    out.cloud.curvature.assign(c.size(), 0.05f);
-    std::vector<int> idx(c.size());
-    for (std::size_t i = 0; i < c.size(); ++i) idx[i] = static_cast<int>(i);
-    out.patches = {idx};
-    PerceptionInput in;
-    in.viewpoint = Eigen::Vector3f(0, 0, 1);
     PerceptionConfig cfg;
     cfg.estimator.normal_deg = 30;  // the fit itself still takes the leaning normals
-    fitPatches(out, in, cfg);
+    const PerceptionOutput out = fitWhole(c, cfg);
     REQUIRE(out.detections.size() == 1);
     const Detection& d = out.detections[0];
     CHECK(d.radius_m == Approx(0.03).margin(0.001));
@@ -728,17 +736,6 @@ TEST_CASE("Quality gate: a fit whose normals do not cross its axis is no cylinde
 
 TEST_CASE("Quality gate: a cylinder fitted along a cone's slope (a bottle's shoulder) is refused; cylinders are not, over generated ones") {
   Rng rng(808);
-  auto fitOne = [&](const Cloud& c, PerceptionOutput& out) {
-    out = {};
-    out.cloud = c;
-    out.cloud.curvature.assign(c.size(), 0.05f);
-    std::vector<int> idx(c.size());
-    for (std::size_t i = 0; i < c.size(); ++i) idx[i] = static_cast<int>(i);
-    out.patches = {idx};
-    PerceptionInput in;
-    in.viewpoint = Eigen::Vector3f(0, 0, 1);
-    fitPatches(out, in, PerceptionConfig{});
-  };
   const double max_taper = PerceptionConfig{}.quality.max_taper;
   // Cylinders of generated radius, length and noise: the section's radius is the same along
   // them, whatever their size.
@@ -748,8 +745,7 @@ TEST_CASE("Quality gate: a cylinder fitted along a cone's slope (a bottle's shou
     const double yaw = rng.uniform(0, kPi);
     const Eigen::Vector3d a(std::cos(yaw), std::sin(yaw), 0);
     CAPTURE(trial, r, len, noise);
-    PerceptionOutput out;
-    fitOne(cylinderPatch(rng, {0, 0, r}, a, r, len, 3000, noise, 0), out);
+    const PerceptionOutput out = fitWhole(cylinderPatch(rng, {0, 0, r}, a, r, len, 3000, noise, 0), PerceptionConfig{});
     REQUIRE(out.detections.size() == 1);
     const Detection& d = out.detections[0];
     if (d.kind != DetectionKind::Cylinder) continue;
@@ -777,8 +773,7 @@ TEST_CASE("Quality gate: a cylinder fitted along a cone's slope (a bottle's shou
       c.xyz.push_back((rad * radial + Eigen::Vector3d(0, 0, 0.2 + z) + n * rng.normal(0, 0.0001)).cast<float>());
       c.normals.push_back(n.cast<float>());
     }
-    PerceptionOutput out;
-    fitOne(c, out);
+    const PerceptionOutput out = fitWhole(c, PerceptionConfig{});
     for (const Detection& d : out.detections) {
       if (d.kind != DetectionKind::Cylinder) continue;
       ++cones;

@@ -457,14 +457,18 @@ bool CellController::sendAndWait(const Pose& start, const std::vector<Pose>& tar
   }
   const int64_t t0 = wait_.nowNs();
   bool leaving = false;  // going back out for a new bin
+  // Back out where the motion began: the step is left (step() scans the new bin).
+  const auto leftForNewBin = [&] {
+    stats_.fault = "left for a new bin";
+    left_for_new_bin_ = true;
+    return false;
+  };
   while (true) {
     const MotionEnd end = waitMotion(id);
     if (end == MotionEnd::Failed) return false;
     if (end == MotionEnd::Reached) {
       if (!leaving) break;
-      stats_.fault = "left for a new bin";
-      left_for_new_bin_ = true;
-      return false;
+      return leftForNewBin();
     }
     const HoldEnd h = holdForPause();
     if (h == HoldEnd::Stopped) return false;
@@ -512,9 +516,7 @@ bool CellController::sendAndWait(const Pose& start, const std::vector<Pose>& tar
     }
     if (way.targets.empty()) {
       if (!leaving) break;
-      stats_.fault = "left for a new bin";
-      left_for_new_bin_ = true;
-      return false;
+      return leftForNewBin();
     }
     spdlog::info("cell: {} from where the arm was held ({} waypoint{})", leaving ? "going back out for the new bin" : "going on",
                  way.targets.size(), way.targets.size() == 1 ? "" : "s");
