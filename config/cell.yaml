@@ -97,8 +97,10 @@ perception:
   outliers: {k: 8, std_mul: 2.0}   # statistical outlier removal: k neighbours, mean + std_mul * sigma
   normal_radius_m: 0.005     # PCA normals and curvature from neighbours within this radius
   region_profile: general    # pellets | general: which region-growing thresholds to use
-  pellets: {angle_deg: 15, curvature: 0.04, min_size: 40, max_size: 200000}
-  general: {angle_deg: 20, curvature: 0.05, min_size: 60, max_size: 400000}
+  pellets: {angle_deg: 15, curvature: 0.04, min_size: 40, max_size: 200000, retry_curvature: 0.15}
+  general: {angle_deg: 20, curvature: 0.05, min_size: 60, max_size: 400000, retry_curvature: 0.15}
+                             # retry_curvature: what is left in regions below min_size is grown again
+                             # with this seed threshold (a glossy or metal face too rough to seed)
   planar_curvature_max: 0.004  # patch PCA surface variation below this: a planar (top) face
   estimator:
     method: msac             # msac | ransac | deterministic | pcl (reference, slow)
@@ -140,6 +142,10 @@ perception:
     min_centre_fill: 0.25    # points near the centre vs that disc's area share: below, a ring (an open
                              # tube's end), not graspable
     require_rim: true        # a face whose circle only the patch size gave (no rim, no image) is not graspable
+    ring_detect: true        # open tube ends from the points no region took: linked where they rise
+    ring_min_points: 20      # less than ring_max_slope_deg, 20+ of them in a plane facing the sensor on
+    ring_max_slope_deg: 30   # a circle covering ring_min_coverage, nothing inside at their height: a
+    ring_min_coverage: 0.6   # top face, not graspable ("a ring, no face in the middle")
   quality:                   # every cylinder fit, before it may be picked (else "refusal" says why)
     min_inlier_ratio: 0.5    # inliers / patch points
     min_arc_deg: 40          # visible arc of the section

@@ -273,6 +273,50 @@ TEST_CASE("Region growing: members above the curvature threshold join but do not
   CHECK(growRegions(c, cfg, 0.0025).size() == 1);
 }
 
+TEST_CASE("Region growing: a face too rough to seed is grown again with the retry threshold; the regions found first keep their points (seeded)") {
+  for (uint64_t seed = 1; seed <= 20; ++seed) {
+    CAPTURE(seed);
+    Rng rng(seed);
+    // Two faces 10 mm apart: a smooth one (curvature far below the seed threshold) and a
+    // rough one whose every point is above it and below the retry threshold.
+    Cloud c;
+    const int n_smooth = static_cast<int>(rng.uniform(10, 25)), n_rough = static_cast<int>(rng.uniform(10, 25));
+    addPlane(c, {0, 0, 0}, {1, 0, 0}, {0, 1, 0}, 0.002, n_smooth);
+    const std::size_t first_rough = c.size();
+    addPlane(c, {0.002 * n_smooth + 0.01, 0, 0}, {1, 0, 0}, {0, 1, 0}, 0.002, n_rough);
+    c.normals.assign(c.size(), Eigen::Vector3f::UnitZ());
+    c.curvature.resize(c.size());
+    for (std::size_t i = 0; i < c.size(); ++i) {
+      c.curvature[i] = static_cast<float>(i < first_rough ? rng.uniform(0.0, 0.01) : rng.uniform(0.06, 0.14));
+      // The rough face's normals lean 9-14 deg off its own: two neighbours may
+      // differ by more than the 20 deg threshold, none differs that much from the face's.
+      if (i >= first_rough) {
+        const double az = rng.uniform(0, 2 * kPi);
+        c.normals[i] = (Eigen::AngleAxisd(deg2rad(rng.uniform(9, 14)), Eigen::Vector3d(std::cos(az), std::sin(az), 0)) *
+                        Eigen::Vector3d::UnitZ()).cast<float>();
+      }
+    }
+    RegionConfig cfg;
+    cfg.angle_deg = 20;
+    cfg.curvature = 0.05;
+    cfg.min_size = 50;
+    const auto once = growRegions(c, cfg, 0.0029);
+    REQUIRE(once.size() == 1);  // the rough face falls apart into pieces below min_size
+    CHECK(static_cast<int>(once[0].size()) == n_smooth * n_smooth);
+    cfg.retry_curvature = 0.15;
+    auto twice = growRegions(c, cfg, 0.0029);
+    REQUIRE(twice.size() == 2);
+    for (auto& r : twice) std::sort(r.begin(), r.end());
+    auto smooth = once[0];
+    std::sort(smooth.begin(), smooth.end());
+    const auto& a = twice[0].front() < static_cast<int>(first_rough) ? twice[0] : twice[1];
+    const auto& b = &a == &twice[0] ? twice[1] : twice[0];
+    CHECK(a == smooth);
+    CHECK(static_cast<int>(b.size()) == n_rough * n_rough);
+    CHECK(b.front() == static_cast<int>(first_rough));
+  }
+}
+
 TEST_CASE("Patch PCA: planar versus curved") {
   Cloud plane;
   addPlane(plane, {0, 0, 0.03}, {1, 0, 0}, {0, 1, 0}, 0.002, 12);
@@ -570,6 +614,77 @@ TEST_CASE("Top faces of any size from the laser alone: the raw rim gives the rad
     for (const auto& d : out_c.detections)
       if (d.kind == DetectionKind::TopFace && d.centroid.head<2>().norm() < 0.003) CHECK(d.radius_m == Approx(r).margin(out_c.scale.voxel_m));
   }
+}
+
+namespace {
+// An open tube standing on the floor: outer radius r, wall w, its end at height h, seen from
+// above on a 0.3 mm grid with 0.05 mm noise: the ring, the inner wall below it as far as the
+// sensor's slight slant shows it, the floor around and inside.
+OrganizedCloud openTubeScene(double r, double w, double h, uint64_t seed) {
+  Rng rng(seed);
+  std::vector<Eigen::Vector3f> pts;
+  const double step = 0.0003;
+  for (double x = -r; x <= r; x += step)
+    for (double y = -r; y <= r; y += step)
+      if (const double rho = std::hypot(x, y); rho <= r && rho >= r - w) pts.emplace_back(Eigen::Vector3d(x, y, h + rng.normal(0, 0.00005)).cast<float>());
+  // The floor (wider than any top face), less where the tube's shadow falls.
+  for (double x = -0.12; x <= 0.12; x += 0.001)
+    for (double y = -0.12; y <= 0.12; y += 0.001)
+      if (const double rho = std::hypot(x, y); rho > r + 0.004 || rho < r - w - 0.004) pts.emplace_back(Eigen::Vector3d(x, y, rng.normal(0, 0.00005)).cast<float>());
+  for (double a = 0; a < 2 * kPi; a += step / r) {
+    const Eigen::Vector2d u(std::cos(a), std::sin(a));
+    for (double z = h - 0.0003; z > h - 0.006 * (1 + u.x()); z -= step)  // the inner wall, more of it on one side
+      pts.emplace_back(Eigen::Vector3d((r - w) * u.x(), (r - w) * u.y(), z).cast<float>());
+    for (double z = h - 0.0003; z > h - 0.01; z -= step) pts.emplace_back(Eigen::Vector3d(r * u.x(), r * u.y(), z).cast<float>());
+  }
+  OrganizedCloud c;
+  c.resize(1, static_cast<int>(pts.size()));
+  c.xyz = pts;
+  return c;
+}
+}  // namespace
+
+TEST_CASE("An open tube standing is found by its ring: a top face, not graspable, its outer radius and centre (seeded)") {
+  PerceptionConfig cfg;
+  Rng pick(41);
+  for (int k = 0; k < 6; ++k) {
+    const double r = pick.uniform(0.01, 0.025), w = pick.uniform(0.0015, 0.003), h = pick.uniform(0.06, 0.15);
+    CAPTURE(k, r, w, h);
+    const OrganizedCloud oc = openTubeScene(r, w, h, 300 + static_cast<uint64_t>(k));
+    PerceptionInput in;
+    in.cloud = &oc;
+    in.viewpoint = Eigen::Vector3f(0, 0, 1);
+    const auto out = perceive(in, cfg);
+    int near = 0;
+    const Detection* ring = nullptr;
+    for (const auto& d : out.detections) {
+      if (d.centroid.head<2>().norm() > r + 0.005 || d.centroid.z() < h / 2) continue;
+      ++near;
+      if (d.kind == DetectionKind::TopFace) ring = &d;
+    }
+    REQUIRE(ring != nullptr);
+    CHECK(near == 1);  // one detection for the tube
+    CHECK_FALSE(ring->graspable);
+    CHECK(std::string(ring->refusal ? ring->refusal : "") == "a ring, no face in the middle (an open end)");
+    CHECK(ring->radius_m == Approx(r).margin(0.001));
+    CHECK(ring->centroid.head<2>().norm() < 0.001);
+    CHECK(ring->centroid.z() == Approx(h).margin(0.001));
+    CHECK(ring->axis.z() > 0.99);
+    REQUIRE(ring->patch >= 0);
+    CHECK(static_cast<std::size_t>(ring->patch) < out.patches.size());
+    // Without the ring stage the tube's end is nothing or pieces of it.
+    PerceptionConfig off = cfg;
+    off.top_face.ring_detect = false;
+    for (const auto& d : perceive(in, off).detections)
+      CHECK_FALSE((d.kind == DetectionKind::TopFace && d.centroid.z() > h / 2 && std::abs(d.radius_m - r) < 0.001));
+  }
+  // A closed face (a pellet's top) is no ring.
+  const OrganizedCloud disc = topFaceScene(0.02, 0.05, 0.0, 9);
+  PerceptionInput in;
+  in.cloud = &disc;
+  in.viewpoint = Eigen::Vector3f(0, 0, 1);
+  for (const auto& d : perceive(in, cfg).detections)
+    CHECK(std::string(d.refusal ? d.refusal : "") != "a ring, no face in the middle (an open end)");
 }
 
 TEST_CASE("A piece of a large plane is no top face") {

@@ -296,6 +296,27 @@ bool describes(const perception::Detection& d, const sim::SimObject& o, std::str
   return off < 0.003 && ang < 5.0 && dr < 0.0015;
 }
 
+// The object a detection is scored against: the nearest one it describes among those whose
+// surface is within the centroid tolerance (a lid's centre under a part lying across it is as
+// near the part as the lid), else the nearest.
+int scoredObject(const sim::World& w, const perception::Detection& d, double* dist) {
+  const int nearest = nearestObject(w, d.centroid, dist);
+  int best = -1;
+  double bd = 0.003;
+  for (int i = 0; i < static_cast<int>(w.objects().size()); ++i) {
+    const sim::SimObject& o = w.objects()[static_cast<std::size_t>(i)];
+    if (!o.present) continue;
+    const double di = std::abs(o.surfaceDistance(d.centroid));
+    if (di < bd && describes(d, o, nullptr)) {
+      bd = di;
+      best = i;
+    }
+  }
+  if (best < 0 || best == nearest) return nearest;
+  if (dist) *dist = bd;
+  return best;
+}
+
 void scoreBin(const sim::World& w, const SimConfig& sim_cfg, const perception::OrganizedCloud& cloud, const std::vector<int>& hits,
               const perception::PerceptionOutput& out, RealisticStats& st, bool verbose, uint64_t seed) {
   const auto& objs = w.objects();
@@ -305,7 +326,7 @@ void scoreBin(const sim::World& w, const SimConfig& sim_cfg, const perception::O
   for (const auto& d : out.detections) {
     ++st.detections;
     double dist = 0;
-    const int k = nearestObject(w, d.centroid, &dist);
+    const int k = scoredObject(w, d, &dist);
     if (k < 0) continue;
     const sim::SimObject& o = objs[static_cast<std::size_t>(k)];
     std::string why;
@@ -351,7 +372,7 @@ void scoreBin(const sim::World& w, const SimConfig& sim_cfg, const perception::O
                 << hits[i] << " rim_cov " << (isStanding(objs[i]) ? rimCoverage(objs[i], cloud) : -1.0) << " at " << objs[i].T_B_O.translation().transpose();
       for (const auto& d : out.detections) {
         double dd = 0;
-        if (nearestObject(w, d.centroid, &dd) != static_cast<int>(i)) continue;
+        if (scoredObject(w, d, &dd) != static_cast<int>(i)) continue;
         std::string why;
         describes(d, objs[i], &why);
         std::cerr << " | " << toString(d.kind) << " r " << d.radius_m * 1e3 << " off:" << why << " " << (d.refusal ? d.refusal : "");

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <array>
 #include <chrono>
+#include <limits>
+#include <numeric>
 #include <random>
 #include <unordered_map>
 #include <cmath>
@@ -420,8 +422,38 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     bool recessed = false;
     const auto circle = fitRim(rimPoints(rim, &recessed), cfg.top_face.rim_tolerance_per_voxel * cfg.voxel_m,
                                cfg.top_face.rim_bias_per_voxel * cfg.voxel_m, cfg.top_face.rim_min_points);
+    // A face lies inside its rim: a circle through a few edges of a piece of a larger face
+    // (a rough lid grown in parts) leaves part of the piece outside it.
+    auto outside = [&](const Eigen::Vector3d& centre, double radius) {
+      int out_n = 0;
+      for (const auto& x : patch.xyz) {
+        Eigen::Vector3d q = x.cast<double>() - centre;
+        q -= q.dot(pca.normal) * pca.normal;
+        out_n += q.norm() > radius + cfg.top_face.rim_tolerance_per_voxel * cfg.voxel_m ? 1 : 0;
+      }
+      return static_cast<double>(out_n) / static_cast<double>(std::max<std::size_t>(1, patch.size()));
+    };
+    constexpr double kMaxOutside = 0.05;
+    // A face ends at its rim: a circle with the face's plane going on just beyond it, or a low
+    // step up there (a rolled rim around a recessed lid), for more than max_coplanar_ring of
+    // the points there, is an edge inside the top (a mark, the lid's edge), not its rim.
+    auto continuesBeyond = [&](const Eigen::Vector3d& centre, double radius) {
+      const double lo = radius + cfg.voxel_m, hi = radius + cfg.top_face.ring_per_voxel * cfg.voxel_m;
+      int coplanar = 0, all = 0;
+      for (const auto& x : cloud.xyz) {
+        Eigen::Vector3d q = x.cast<double>() - centre;
+        const double h = q.dot(pca.normal);
+        q -= h * pca.normal;
+        const double rho = q.norm();
+        if (rho < lo || rho > hi || h < -band) continue;  // below the face: the floor, a lower part
+        ++all;
+        coplanar += h >= -band / 2 && h <= cfg.top_face.recess_max_m ? 1 : 0;
+      }
+      return all >= 10 && coplanar > cfg.top_face.max_coplanar_ring * all;
+    };
     if (circle && circle->coverage >= cfg.top_face.rim_min_coverage &&
-        std::abs(circle->radius - d.radius_m) < 0.5 * d.radius_m + 2 * cfg.voxel_m) {
+        std::abs(circle->radius - d.radius_m) < 0.5 * d.radius_m + 2 * cfg.voxel_m &&
+        outside(pca.mean + circle->centre.x() * rim.e1 + circle->centre.y() * rim.e2, circle->radius) <= kMaxOutside) {
       d.centroid = pca.mean + circle->centre.x() * rim.e1 + circle->centre.y() * rim.e2;
       d.radius_m = circle->radius;
       d.quality.arc_deg = 360.0 * circle->coverage;
@@ -432,7 +464,7 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     if (in.camera && !in.image.empty()) {
       const auto tf = detectTopFace(patch, pca, in.image, *in.camera, in.T_B_C, cfg.top_face,
                                     d.radius_from_rim ? d.radius_m : 0.0);
-      if (tf) {
+      if (tf && outside(tf->centroid, tf->radius_m) <= kMaxOutside && !continuesBeyond(tf->centroid, tf->radius_m)) {
         d.centroid = tf->centroid;
         d.radius_m = tf->radius_m;
         d.radius_from_image = true;
@@ -570,7 +602,10 @@ PerceptionOutput segment(const PerceptionInput& in, const PerceptionConfig& base
   auto patches = growRegionsFrom(all, nb, cfg.region(), region_r);
   std::vector<int> renum(all.size(), -1);
   for (std::size_t i = 0; i < all.size(); ++i) {
-    if (!keep[i]) continue;
+    if (!keep[i]) {
+      out.filtered.push_back(all.xyz[i]);
+      continue;
+    }
     renum[i] = static_cast<int>(out.cloud.xyz.size());
     out.cloud.xyz.push_back(all.xyz[i]);
     out.cloud.normals.push_back(all.normals[i]);
@@ -740,6 +775,220 @@ class RawRims {
   std::vector<std::pair<Eigen::Vector3f, Eigen::Vector3f>> boxes_;
 };
 
+namespace {
+
+// Open ends of standing tubes: a ring one or two voxels wide whose point normals lean every
+// way (the neighbourhood reaches over both edges of the wall), so region growing leaves it in
+// pieces too small to keep (or too thin to pick) and the outlier filter thins it where few
+// walls are seen around it. Those points (the ones of no region, of regions that gave nothing
+// to pick, and the filtered ones) are linked where the surface between them is gentle (rising
+// less than ring_max_slope_deg along the link, whatever the normals); a linked set whose
+// densest layer faces the sensor and lies on a circle all round, with nothing at its height
+// inside, is the tube's end: a top face, not graspable, in place of the pieces. Each ring
+// becomes a patch (filtered points it takes are added to the cloud).
+void detectRings(PerceptionOutput& out, const PerceptionInput& in, const PerceptionConfig& cfg, const Scale& scale) {
+  const TopFaceConfig& tf = cfg.top_face;
+  const std::size_t n = out.cloud.size();
+  if (!tf.ring_detect || n == 0) return;
+  std::vector<char> used(n, 0);
+  std::vector<int> det_of(out.patches.size(), -1);
+  for (std::size_t j = 0; j < out.detections.size(); ++j)
+    if (out.detections[j].patch >= 0) det_of[static_cast<std::size_t>(out.detections[j].patch)] = static_cast<int>(j);
+  for (std::size_t p = 0; p < out.patches.size(); ++p)
+    if (det_of[p] >= 0 && out.detections[static_cast<std::size_t>(det_of[p])].graspable)
+      for (int k : out.patches[p]) used[static_cast<std::size_t>(k)] = 1;
+  // The candidates as a cloud of their own; origin[i] is the point's index in out.cloud, or
+  // -1 for a filtered point.
+  Cloud cand;
+  std::vector<int> origin;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (used[i] || !out.cloud.xyz[i].allFinite()) continue;
+    cand.xyz.push_back(out.cloud.xyz[i]);
+    origin.push_back(static_cast<int>(i));
+  }
+  for (const auto& p : out.filtered) {
+    if (!p.allFinite()) continue;
+    cand.xyz.push_back(p);
+    origin.push_back(-1);
+  }
+  cand.normals.assign(cand.size(), Eigen::Vector3f::Constant(std::numeric_limits<float>::quiet_NaN()));
+  const int m = static_cast<int>(cand.size());
+  if (m < tf.ring_min_points) return;
+  // Up: the bin's vertical (a line scanner looks down on every point of the bin), else the
+  // direction to the viewpoint.
+  const Eigen::Vector3d bin_up = in.bin ? Eigen::Vector3d(in.bin->T_B_bin.pose().linear().col(2)) : Eigen::Vector3d::Zero();
+  auto verticalAt = [&](const Eigen::Vector3d& p) -> Eigen::Vector3d {
+    return in.bin ? bin_up : Eigen::Vector3d((in.viewpoint.cast<double>() - p).normalized());
+  };
+  const double v = cfg.voxel_m, link = 2.5 * v, slope = std::tan(deg2rad(tf.ring_max_slope_deg));
+  const double rise = 2 * scale.noise_m;
+  // Cells of the link's size: a point's links are in its cell and the 26 around it.
+  auto cellOf = [&](const Eigen::Vector3d& p) -> Eigen::Array3<int64_t> { return (p / link).array().floor().cast<int64_t>(); };
+  auto key = [](int64_t x, int64_t y, int64_t z) { return (x * 73856093) ^ (y * 19349663) ^ (z * 83492791); };
+  std::unordered_map<int64_t, std::vector<int>> cells;
+  for (int i = 0; i < m; ++i) {
+    const auto c = cellOf(cand.xyz[static_cast<std::size_t>(i)].cast<double>());
+    cells[key(c.x(), c.y(), c.z())].push_back(i);
+  }
+  std::vector<int> parent(static_cast<std::size_t>(m));
+  std::iota(parent.begin(), parent.end(), 0);
+  auto find = [&](int x) {
+    while (parent[static_cast<std::size_t>(x)] != x)
+      x = parent[static_cast<std::size_t>(x)] = parent[static_cast<std::size_t>(parent[static_cast<std::size_t>(x)])];
+    return x;
+  };
+  for (int i = 0; i < m; ++i) {
+    const Eigen::Vector3d p = cand.xyz[static_cast<std::size_t>(i)].cast<double>();
+    const Eigen::Vector3d up = verticalAt(p);
+    const auto c = cellOf(p);
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          const auto it = cells.find(key(c.x() + dx, c.y() + dy, c.z() + dz));
+          if (it == cells.end()) continue;
+          for (int j : it->second) {
+            if (j <= i) continue;
+            const Eigen::Vector3d d = cand.xyz[static_cast<std::size_t>(j)].cast<double>() - p;
+            if (d.squaredNorm() > link * link) continue;
+            if (std::abs(d.dot(up)) > slope * (d - d.dot(up) * up).norm() + rise) continue;
+            parent[static_cast<std::size_t>(find(i))] = find(j);
+          }
+        }
+  }
+  std::unordered_map<int, std::vector<int>> sets;
+  for (int i = 0; i < m; ++i) sets[find(i)].push_back(i);
+  std::vector<std::vector<int>> found;
+  for (auto& [root, idx] : sets)
+    if (static_cast<int>(idx.size()) >= tf.ring_min_points) found.push_back(std::move(idx));
+  std::sort(found.begin(), found.end());  // deterministic whatever the hash order (each set is in index order)
+  const double band = std::max(tf.rim_drop_per_noise * scale.noise_m, tf.rim_drop_per_voxel * v);
+  std::vector<char> gone(out.detections.size(), 0);
+  const std::size_t first_ring = out.detections.size();
+  for (const auto& set : found) {
+    // The set's top layer: the ring itself, without the walls below it that mixed voxels
+    // linked to it (the inner wall's rows of voxels are circles too). Heights along the
+    // vertical, then along the layer's own normal (a tube may lean).
+    const Eigen::Vector3d mean = patchPca(extractPatch(cand, set)).mean;
+    Eigen::Vector3d up = verticalAt(mean);
+    std::vector<int> idx;
+    double top = 0;
+    for (int round = 0; round < 2; ++round) {
+      std::vector<double> hs;
+      for (int k : set) hs.push_back((cand.xyz[static_cast<std::size_t>(k)].cast<double>() - mean).dot(up));
+      std::vector<double> sorted = hs;
+      std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() * 97 / 100), sorted.end());
+      top = sorted[sorted.size() * 97 / 100];
+      idx.clear();
+      for (std::size_t i = 0; i < set.size(); ++i)
+        if (hs[i] >= top - band) idx.push_back(set[i]);
+      if (idx.size() < 3) break;
+      const Eigen::Vector3d nl = patchPca(extractPatch(cand, idx)).normal;
+      up = nl.dot(up) < 0 ? Eigen::Vector3d(-nl) : nl;
+    }
+    if (static_cast<int>(idx.size()) < tf.ring_min_points) continue;
+    const Cloud patch = extractPatch(cand, idx);
+    PatchPca pca = patchPca(patch);
+    const Eigen::Vector3d to_view = (in.viewpoint.cast<double>() - pca.mean).normalized();
+    if (pca.normal.dot(to_view) < 0) pca.normal = -pca.normal;
+    if (pca.normal.dot(to_view) < std::cos(deg2rad(tf.max_tilt_deg))) continue;
+    const Eigen::Vector3d e1 = pca.normal.unitOrthogonal(), e2 = pca.normal.cross(e1);
+    std::vector<Eigen::Vector2d> pts;
+    for (const auto& x : patch.xyz) {
+      const Eigen::Vector3d q = x.cast<double>() - pca.mean;
+      if (std::abs(q.dot(pca.normal)) <= band) pts.push_back({q.dot(e1), q.dot(e2)});
+    }
+    if (static_cast<double>(pts.size()) < 0.8 * static_cast<double>(patch.size())) continue;  // not one flat ring
+    const auto circle = fitRim(pts, tf.rim_tolerance_per_voxel * v, 0.0, tf.ring_min_points);
+    if (!circle || circle->radius < 2 * v) continue;
+    // Coverage in sectors a voxel and a half long: a small ring has fewer voxels than the
+    // face rims' 72 sectors.
+    const int sectors = std::clamp(static_cast<int>(2 * kPi * circle->radius / (1.5 * v)), 8, kRimSectors);
+    std::vector<char> seen(static_cast<std::size_t>(sectors), 0);
+    int on = 0;
+    std::vector<double> rho;
+    for (const auto& q : pts) {
+      const Eigen::Vector2d u = q - circle->centre;
+      if (std::abs(u.norm() - circle->radius) >= tf.rim_tolerance_per_voxel * v) continue;
+      ++on;
+      rho.push_back(u.norm());
+      const double a = std::atan2(u.y(), u.x()) + kPi;
+      seen[static_cast<std::size_t>(std::min(sectors - 1, static_cast<int>(a / (2 * kPi) * sectors)))] = 1;
+    }
+    const double coverage = static_cast<double>(std::count(seen.begin(), seen.end(), 1)) / sectors;
+    if (coverage < tf.ring_min_coverage || on < 0.8 * static_cast<double>(pts.size())) continue;  // not a circle
+    std::sort(rho.begin(), rho.end());
+    // The outer edge: the outermost points of the wall's width, as a face's rim.
+    const double radius = rho[rho.size() * 9 / 10] + tf.rim_bias_per_voxel * v / 2;
+    if (radius < cfg.estimator.min_radius_m || radius > cfg.estimator.max_radius_m || radius < 2 * v) continue;
+    // The ring's height: its upper points (voxels mixed with the walls below lie lower).
+    std::vector<double> ring_h;
+    for (const auto& x : patch.xyz) ring_h.push_back((x.cast<double>() - pca.mean).dot(pca.normal));
+    std::nth_element(ring_h.begin(), ring_h.begin() + static_cast<std::ptrdiff_t>(ring_h.size() * 9 / 10), ring_h.end());
+    const Eigen::Vector3d centre = pca.mean + circle->centre.x() * e1 + circle->centre.y() * e2 + ring_h[ring_h.size() * 9 / 10] * pca.normal;
+    // Open: nothing at the ring's height inside it (a lid's rim left over around its face is
+    // no ring), and no face found there already.
+    int inside = 0;
+    for (const auto& x : out.cloud.xyz) {
+      const Eigen::Vector3d q = x.cast<double>() - centre;
+      if (q.dot(pca.normal) > -tf.recess_max_m && (q - q.dot(pca.normal) * pca.normal).norm() < 0.6 * radius) ++inside;
+    }
+    if (inside > 0.05 * static_cast<double>(idx.size())) continue;
+    bool known = false;
+    for (std::size_t j = 0; j < out.detections.size(); ++j)
+      known = known || (!gone[j] && out.detections[j].kind == DetectionKind::TopFace && (out.detections[j].centroid - centre).norm() < radius);
+    if (known) continue;
+    // The ring's points in the cloud (the filtered ones added to it).
+    std::vector<int> ring;
+    for (int k : idx) {
+      int o = origin[static_cast<std::size_t>(k)];
+      if (o < 0) {
+        o = static_cast<int>(out.cloud.size());
+        out.cloud.xyz.push_back(cand.xyz[static_cast<std::size_t>(k)]);
+        out.cloud.normals.push_back(pca.normal.cast<float>());
+        out.cloud.curvature.push_back(1.0f);
+      }
+      ring.push_back(o);
+    }
+    // The ring is what the regions its points were in had found pieces of, and what was
+    // found on it or inside the tube below it (its inner wall) and is not to be picked.
+    std::vector<char> in_ring(out.cloud.size(), 0);
+    for (int k : ring) in_ring[static_cast<std::size_t>(k)] = 1;
+    for (std::size_t j = 0; j < first_ring; ++j) {
+      const int p = out.detections[j].patch;
+      if (out.detections[j].graspable || p < 0) continue;
+      const auto& pi = out.patches[static_cast<std::size_t>(p)];
+      const auto shared = std::count_if(pi.begin(), pi.end(), [&](int k) { return in_ring[static_cast<std::size_t>(k)] != 0; });
+      const Eigen::Vector3d q = out.detections[j].centroid - centre;
+      const bool inside_tube = q.dot(pca.normal) <= band && (q - q.dot(pca.normal) * pca.normal).norm() <= radius + 2 * v;
+      if (inside_tube || 2 * shared >= static_cast<std::ptrdiff_t>(pi.size())) gone[j] = 1;
+    }
+    Detection d;
+    d.kind = DetectionKind::TopFace;
+    d.patch = static_cast<int>(out.patches.size());
+    d.axis = pca.normal;
+    d.approach_normal = pca.normal;
+    d.centroid = centre;
+    d.radius_m = radius;
+    d.patch_size_m = 2 * radius;
+    d.radius_from_rim = true;
+    d.quality.arc_deg = 360.0 * coverage;
+    d.inliers = static_cast<int>(ring.size());
+    d.extent_along_m = d.extent_across_m = 2 * radius;
+    d.graspable = false;
+    d.refusal = "a ring, no face in the middle (an open end)";
+    d.T_B_T = approachPose(d.centroid, d.approach_normal, pca.major);
+    out.detections.push_back(d);
+    gone.push_back(0);
+    out.patches.push_back(std::move(ring));
+  }
+  std::size_t w = 0;
+  for (std::size_t j = 0; j < out.detections.size(); ++j)
+    if (!gone[j]) out.detections[w++] = std::move(out.detections[j]);
+  out.detections.resize(w);
+}
+
+}  // namespace
+
 void fitPatches(PerceptionOutput& out, const PerceptionInput& in, const PerceptionConfig& base) {
   StageTimer timer(out.timings_ms);
   const PerceptionConfig cfg = scaledConfig(base, out.scale);
@@ -747,6 +996,7 @@ void fitPatches(PerceptionOutput& out, const PerceptionInput& in, const Percepti
   for (std::size_t p = 0; p < out.patches.size(); ++p) {
     if (auto d = detectPatch(out.cloud, out.patches[p], static_cast<int>(p), in, cfg, out.scale)) out.detections.push_back(*d);
   }
+  detectRings(out, in, cfg, out.scale);
   if (in.cloud && cfg.top_face.rim_raw) {
     RawRims raw(*in.cloud);
     // The camera's circle gives way to the laser's where the laser saw enough of the rim.

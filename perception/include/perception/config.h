@@ -33,12 +33,14 @@ struct RegionConfig {
   double curvature = 0.04;     ///< a member becomes a seed when its curvature is below this
   int min_size = 40;
   int max_size = 200000;
+  double retry_curvature = 0;  ///< above `curvature`: what is left in too small regions is grown again with this seed threshold
   template <class V>
   void visit(V& v) {
     v("angle_deg", angle_deg, 0.1, 90.0);
     v("curvature", curvature, 0.0, 1.0);
     v("min_size", min_size, 1, 10000000);
     v("max_size", max_size, 1, 100000000);
+    v("retry_curvature", retry_curvature, 0.0, 1.0);
   }
 };
 
@@ -117,8 +119,19 @@ struct TopFaceConfig {
   /// A face whose circle neither the rim nor the camera gave (only the patch's size) is not
   /// graspable: the next scan, with its neighbours gone, sees more of it.
   bool require_rim = true;
+  /// Open tube ends from the points no region took: linked where they rise less than
+  /// ring_max_slope_deg, at least ring_min_points of them, in a plane facing the sensor, on a
+  /// circle covering ring_min_coverage of it, nothing inside at their height.
+  bool ring_detect = true;
+  int ring_min_points = 20;
+  double ring_max_slope_deg = 30;
+  double ring_min_coverage = 0.6;
   template <class V>
   void visit(V& v) {
+    v("ring_detect", ring_detect);
+    v("ring_min_points", ring_min_points, 3, 100000);
+    v("ring_max_slope_deg", ring_max_slope_deg, 0.0, 89.0);
+    v("ring_min_coverage", ring_min_coverage, 0.0, 1.0);
     v("recess_max_m", recess_max_m, 0.0, 0.1);
     v("step_normal_deg", step_normal_deg, 0.0, 45.0);
     v("min_flat_core", min_flat_core, 0.0, 1.0);
@@ -251,8 +264,8 @@ struct PerceptionConfig {
   OutlierConfig outliers;
   double normal_radius_m = 0.005;
   std::string region_profile = "general";  ///< pellets | general
-  RegionConfig pellets{15.0, 0.04, 40, 200000};
-  RegionConfig general{20.0, 0.05, 60, 400000};
+  RegionConfig pellets{15.0, 0.04, 40, 200000, 0.15};
+  RegionConfig general{20.0, 0.05, 60, 400000, 0.15};
   double planar_curvature_max = 0.004;  ///< patch PCA surface variation below this: planar
   EstimatorConfig estimator;
   TopFaceConfig top_face;

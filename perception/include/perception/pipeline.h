@@ -87,6 +87,8 @@ struct PerceptionOutput {
   Scale scale;
   Cloud cloud;  ///< preprocessed points with normals (indices of patches refer to it)
   std::vector<std::vector<int>> patches;
+  /// Points the outlier filter took out of `cloud` (the ring stage looks at them again).
+  std::vector<Eigen::Vector3f> filtered;
   std::vector<Detection> detections;
   std::vector<std::pair<std::string, double>> timings_ms;
   double totalMs() const {
