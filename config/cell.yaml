@@ -272,7 +272,7 @@ controller:
     enabled: true
     warn_m: 0.002            # a floor corner this far from bin.T_B_bin: a warning
     warn_deg: 0.3
-    hold_m: 0.005            # this far: the cell stops before picking (cell-calibrate bin)
+    hold_m: 0.005            # this far: the cell holds (pauses itself) before picking: put it back and resume
     hold_deg: 1.0
 
 telemetry:

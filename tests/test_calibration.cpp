@@ -8,6 +8,8 @@
 #include <catch2/catch.hpp>
 #include <cstdio>
 #include <fstream>
+#include <mutex>
+#include <thread>
 
 #include "calibration/bin_run.h"
 #include "calibration/camera_run.h"
@@ -406,18 +408,27 @@ TEST_CASE("cell-calibrate bin through the simulated rig: the arm sweeps the bin,
   CHECK(loaded.bin.T_B_bin.pose().isApprox(loc.T_B_bin, 1e-7));
 }
 
-TEST_CASE("The controller locates the bin on each fresh scan: a moved bin stops the cell before a pick, one in place is picked") {
+namespace {
+// A lockstep simulated cell of `objects` whose bin stands `moved` (in the bin's frame) off
+// where the config says, the sensors' frames as configured; an empty journal `journal`.
+CellConfig movedBinCell(const PoseConfig& moved, int objects, const char* journal) {
+  CellConfig cfg = loadConfig("", {"sim.lockstep=true", "sim.objects=" + std::to_string(objects), "logging.level=warn"});
+  cfg.controller.journal = tempPath(journal);
+  cfg.controller.control_socket = "";
+  std::remove(cfg.controller.journal.c_str());
+  SimCommissioning& sc = cfg.sim.commissioning;
+  sc.true_frames = true;
+  sc.T_E_L = cfg.frames.T_E_L;
+  sc.T_E_C = cfg.frames.T_E_C;
+  sc.T_B_bin = PoseConfig::of(cfg.bin.T_B_bin.pose() * moved.pose());
+  return cfg;
+}
+}  // namespace
+
+TEST_CASE("The controller locates the bin on each fresh scan: without an operator to hold for, a moved bin stops the cell before a pick; one in place is picked") {
   spdlog::set_level(spdlog::level::warn);
   auto run = [](const PoseConfig& moved, int objects, CellStats& st) {
-    CellConfig cfg = loadConfig("", {"sim.lockstep=true", "sim.objects=" + std::to_string(objects), "logging.level=warn"});
-    cfg.controller.journal = tempPath("journal.jsonl");
-    cfg.controller.control_socket = "";
-    std::remove(cfg.controller.journal.c_str());
-    SimCommissioning& sc = cfg.sim.commissioning;
-    sc.true_frames = true;
-    sc.T_E_L = cfg.frames.T_E_L;
-    sc.T_E_C = cfg.frames.T_E_C;
-    sc.T_B_bin = PoseConfig::of(cfg.bin.T_B_bin.pose() * moved.pose());
+    const CellConfig cfg = movedBinCell(moved, objects, "journal.jsonl");
     SimRig rig(cfg);
     rig.start(5);
     State s;
@@ -447,6 +458,57 @@ TEST_CASE("The controller locates the bin on each fresh scan: a moved bin stops 
   CHECK(in_place.picked == 3);
   CHECK(in_place.bin_moved_m >= 0);
   CHECK(in_place.bin_moved_m < 1e-3);
+}
+
+TEST_CASE("A moved bin holds the cell (Paused, the pause set, with where it was found); put back and resumed, the cell scans afresh and empties it") {
+  spdlog::set_level(spdlog::level::warn);
+  const CellConfig cfg = movedBinCell({{0.006, -0.002, 0.0}, {0.5, 0, 0}}, 3, "journal_hold.jsonl");
+  const Pose nominal = cfg.bin.T_B_bin.pose();
+  SimRig rig(cfg);
+  rig.start(5);
+  std::mutex m;
+  std::vector<std::pair<State, std::string>> seen;
+  CellObserver obs;
+  obs.on_transition = [&](State, State to, const std::string& why) {
+    std::lock_guard<std::mutex> lock(m);
+    seen.emplace_back(to, why);
+  };
+  State s;
+  CellStats st;
+  bool held = false;
+  {
+    Journal journal(cfg.controller.journal);
+    CellController ctl(cfg, rig.devices(), journal, obs);
+    std::atomic<bool> stop{false}, pause{false};
+    CellController::Controls controls;
+    controls.pause = &pause;
+    std::thread operator_([&] {
+      // Bounded by the run itself: the cell holds (or ends) after its first scan.
+      while (ctl.state() != State::Paused && ctl.state() != State::Fault && ctl.state() != State::Done)
+        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      held = ctl.state() == State::Paused && pause.load();
+      {
+        std::lock_guard<std::mutex> lock(rig.cell().mutex());
+        rig.cell().world().moveBin(nominal);  // the operator pushes it back
+      }
+      pause.store(false);  // cellctl resume
+    });
+    s = ctl.run(stop, controls);
+    operator_.join();
+    st = ctl.stats();
+  }
+  rig.stop();
+  std::remove(cfg.controller.journal.c_str());
+  CHECK(held);
+  bool said = false;
+  for (const auto& [to, why] : seen)
+    if (to == State::Paused) said = said || (why.find("the bin has moved") != std::string::npos && why.find("held") != std::string::npos);
+  CHECK(said);
+  CHECK(s == State::Done);
+  CHECK(st.fault.empty());
+  CHECK(st.picked == 3);
+  CHECK(st.bin_moved_m >= 0);
+  CHECK(st.bin_moved_m < 1e-3);  // located in place on the scan after the resume
 }
 
 namespace {

@@ -150,7 +150,8 @@ State CellController::step() {
       transition(State::Scan, "a new bin was said while the arm was held on its way: it went back out, the new bin is scanned");
       return state();
     }
-    if (next != s || s == State::Scan) transition(next, next == State::Fault ? stats_.fault : "");
+    if (next != s || s == State::Scan)
+      transition(next, next == State::Fault ? stats_.fault : next == State::Paused ? hold_reason_ : std::string());
   } catch (const std::exception& e) {
     stats_.fault = std::string("exception: ") + e.what();
     transition(State::Fault, stats_.fault);
@@ -159,7 +160,7 @@ State CellController::step() {
   return state();
 }
 
-State CellController::run(const std::atomic<bool>& stop, const std::atomic<bool>* pause) {
+State CellController::run(const std::atomic<bool>& stop, std::atomic<bool>* pause) {
   Controls c;
   c.pause = pause;
   return run(stop, c);
@@ -900,7 +901,17 @@ State CellController::acquireScan(const ScanSweep& sweep) {
     perception::replaceRows(cloud_, fresh, dir, std::min(c0, c1), std::max(c0, c1));
   } else {
     perception::ScanAssembler(cfg_.frames.T_E_L.pose()).assemble(views, rec.poses, cloud_);
-    if (!checkBin()) return State::Fault;
+    if (!checkBin()) {
+      if (!controls_.pause) return State::Fault;
+      // Held for the operator (the pause is set, as cellctl pause would): put the bin back
+      // and resume; the resume scans afresh and locates the bin again.
+      controls_.pause->store(true);
+      forgetBin();
+      paused_from_ = State::Scan;
+      hold_reason_ = stats_.fault + " (held: put it back and resume, or stop)";
+      stats_.fault.clear();
+      return State::Paused;
+    }
   }
   spdlog::debug("cell: scan: {:.3f} s to the sweep's start, {:.3f} s of sweep ({} profiles)", scan_way_s_,
                 static_cast<double>(rec.end_ns - rec.start_ns) * 1e-9, rec.profiles);

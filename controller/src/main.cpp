@@ -202,7 +202,9 @@ int controllerMain(int argc, char** argv) {
                                  }});
     feeder.start();
     cell::CellController::Controls controls;
-    controls.pause = &g_pause;
+    // Without a control socket nobody could resume a pause the cell takes itself (a moved
+    // bin): the run stops there instead.
+    controls.pause = control ? &g_pause : nullptr;
     controls.ack_gripper = &g_ack_gripper;
     controls.new_bin = &g_new_bin;
     controls.new_bin_id = [] { return "bin " + cell::utcNowText(); };

@@ -89,7 +89,6 @@ void SimScannerModel::render(const World& world, const Pose& T_B_L, Rng& rng, Pr
   const double z_mid = 0.5 * (sc_.z_min_m + sc_.z_max_m);
   // The receiver's field of view may be narrower than the fan: its ends return nothing.
   const double seen_sin = std::sin(std::max(0.0, deg2rad(sc_.fan_angle_deg / 2 - re.fan_edge_deg)));
-  const Pose T_L_B = T_B_L.inverse();
   auto visible_from_receiver = [&](const Eigen::Vector3d& p, const Eigen::Vector3d& n_p, int skip_obj) {
     const Eigen::Vector3d to_rx = receiver - p;
     const double dist = to_rx.norm();

@@ -312,6 +312,14 @@ World::World(const BinGeometry& bin, double floor_albedo, double wall_albedo)
   wall(0, -(ly / 2 + th / 2), lx / 2, th / 2);
 }
 
+void World::moveBin(const Pose& T_B_bin) {
+  const Pose D = T_B_bin * T_B_bin_.inverse();
+  for (Box& w : walls_) w.T_B_box = D * w.T_B_box;
+  for (SimObject& o : objects_) o.T_B_O = D * o.T_B_O;
+  T_B_bin_ = T_B_bin;
+  bin_.T_B_bin = PoseConfig::of(T_B_bin);
+}
+
 void World::addSphere(const Eigen::Vector3d& centre_B, double radius, double post_half_m) {
   SphereFixture f;
   f.centre = centre_B;

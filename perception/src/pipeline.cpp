@@ -996,7 +996,9 @@ void fitPatches(PerceptionOutput& out, const PerceptionInput& in, const Percepti
   for (std::size_t p = 0; p < out.patches.size(); ++p) {
     if (auto d = detectPatch(out.cloud, out.patches[p], static_cast<int>(p), in, cfg, out.scale)) out.detections.push_back(*d);
   }
+  timer.lap("fit");
   detectRings(out, in, cfg, out.scale);
+  timer.lap("rings");
   if (in.cloud && cfg.top_face.rim_raw) {
     RawRims raw(*in.cloud);
     // The camera's circle gives way to the laser's where the laser saw enough of the rim.
@@ -1005,7 +1007,7 @@ void fitPatches(PerceptionOutput& out, const PerceptionInput& in, const Percepti
         raw.refine(d, cfg, out.scale, d.radius_from_image ? cfg.top_face.rim_raw_over_image : 0.0);
   }
   if (cfg.coaxial.merge) mergeCoaxial(out.detections, cfg.coaxial);
-  timer.lap("fit");
+  timer.lap("rims");
 }
 
 PerceptionOutput perceive(const PerceptionInput& in, const PerceptionConfig& cfg) {

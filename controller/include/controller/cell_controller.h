@@ -95,12 +95,13 @@ class CellController {
   /// Run one state's action; returns the new state.
   State step();
   /// Step until Done or Fault, or until `stop` turns true (then hold and clean stop).
-  State run(const std::atomic<bool>& stop, const std::atomic<bool>* pause = nullptr);
+  State run(const std::atomic<bool>& stop, std::atomic<bool>* pause = nullptr);
   /// The operator's requests (each may be null), read on the controller thread.
   struct Controls {
     /// Pause: a motion on its way is held where it is (decelerating within the limits), else
-    /// the cell stops between steps; resume goes on from there.
-    const std::atomic<bool>* pause = nullptr;
+    /// the cell stops between steps; resume goes on from there. The cell sets it itself to
+    /// hold for the operator (a bin that has moved beyond controller.bin_check's limits).
+    std::atomic<bool>* pause = nullptr;
     /// Set by `cellctl ack-gripper`: the part the journal says may be on the gripper is gone.
     /// Until then a start waits (Paused, with the reason) before any motion.
     std::atomic<bool>* ack_gripper = nullptr;
@@ -219,6 +220,7 @@ class CellController {
   MotionLimits traj_limits_;  ///< what the endpoint builds trajectories with
   std::atomic<State> state_{State::Init};
   State paused_from_ = State::Init;
+  std::string hold_reason_;  ///< why the cell holds itself (Paused), for the transition
   bool vacuum_on_ = false;  ///< the valve as last commanded
   bool new_bin_pending_ = false;
   bool new_bin_deferred_ = false;  ///< a new bin said, its journal segment not yet begun

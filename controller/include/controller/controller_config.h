@@ -28,7 +28,7 @@ struct BinCheckConfig {
   bool enabled = true;
   double warn_m = 0.002;    ///< a corner of its floor this far from where the config says: a warning
   double warn_deg = 0.3;
-  double hold_m = 0.005;    ///< ... this far: the cell stops before picking (run cell-calibrate bin)
+  double hold_m = 0.005;    ///< ... this far: the cell holds (pauses itself) before picking
   double hold_deg = 1.0;
   template <class V>
   void visit(V& v) {

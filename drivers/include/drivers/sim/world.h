@@ -97,6 +97,9 @@ class World {
   const BinGeometry& bin() const { return bin_; }
   const Pose& T_B_bin() const { return T_B_bin_; }
   const std::vector<Box>& walls() const { return walls_; }
+  /// The bin moved (pushed, put back) to T_B_bin with everything in it: walls and objects
+  /// keep their place in the bin's frame. Fixtures outside the bin (sphere, board) stay.
+  void moveBin(const Pose& T_B_bin);
   /// Place a calibration sphere (centre in B) on a post of `post_half_m` down to the table.
   void addSphere(const Eigen::Vector3d& centre_B, double radius, double post_half_m);
   const std::vector<SphereFixture>& spheres() const { return spheres_; }
