@@ -40,6 +40,14 @@ Cloud cylinderPatch(Rng& rng, const Eigen::Vector3d& c, const Eigen::Vector3d& a
     if (std::isnan(nn.x())) nn = Eigen::Vector3f::UnitZ();
   return p;
 }
+
+// The whole pipeline on a cloud seen from 1 m above the origin (no bin: no crop).
+PerceptionOutput perceiveFromAbove(const OrganizedCloud& oc, const PerceptionConfig& cfg) {
+  PerceptionInput in;
+  in.cloud = &oc;
+  in.viewpoint = Eigen::Vector3f(0, 0, 1);
+  return perceive(in, cfg);
+}
 }  // namespace
 
 TEST_CASE("A partial re-scan's rows replace those of its span and nothing else, in order, over generated clouds") {
@@ -317,6 +325,28 @@ TEST_CASE("Region growing: a face too rough to seed is grown again with the retr
   }
 }
 
+TEST_CASE("Region growing: a region above max_size is dropped whole, not grown again in parts by the retry") {
+  // A quarter of a wide cylinder (normals turning 90 deg): one region of 40 x 20 points.
+  Cloud c;
+  for (int i = 0; i < 40; ++i)
+    for (int k = 0; k < 20; ++k) {
+      const double a = 0.5 * kPi * i / 39;
+      c.xyz.emplace_back(static_cast<float>(0.05 * std::cos(a)), static_cast<float>(0.002 * k), static_cast<float>(0.05 * std::sin(a)));
+      c.normals.emplace_back(static_cast<float>(std::cos(a)), 0.0f, static_cast<float>(std::sin(a)));
+    }
+  c.curvature.assign(c.size(), 0.001f);
+  RegionConfig cfg;
+  cfg.angle_deg = 20;
+  cfg.curvature = 0.05;
+  cfg.min_size = 10;
+  cfg.max_size = 2000;
+  REQUIRE(growRegions(c, cfg, 0.0029).size() == 1);
+  cfg.max_size = 500;
+  CHECK(growRegions(c, cfg, 0.0029).empty());
+  cfg.retry_curvature = 0.15;  // its parts within 20 deg of their mean normal would fit under max_size
+  CHECK(growRegions(c, cfg, 0.0029).empty());
+}
+
 TEST_CASE("Patch PCA: planar versus curved") {
   Cloud plane;
   addPlane(plane, {0, 0, 0.03}, {1, 0, 0}, {0, 1, 0}, 0.002, 12);
@@ -568,10 +598,7 @@ TEST_CASE("Top face from the laser alone: centre and radius from the rim, also w
     for (uint64_t seed = 1; seed <= 3; ++seed) {
       CAPTURE(cover, seed);
       const OrganizedCloud oc = topFaceScene(0.02, 0.05, cover, seed);
-      PerceptionInput in;
-      in.cloud = &oc;
-      in.viewpoint = Eigen::Vector3f(0, 0, 1);
-      const auto out = perceive(in, cfg);
+      const auto out = perceiveFromAbove(oc, cfg);
       const Detection* face = nullptr;
       for (const auto& d : out.detections)
         if (d.kind == DetectionKind::TopFace && std::abs(d.centroid.z() - 0.05) < 0.002 && d.centroid.head<2>().norm() < 0.01) face = &d;
@@ -596,10 +623,7 @@ TEST_CASE("Top faces of any size from the laser alone: the raw rim gives the rad
     const double r = pick.uniform(0.01, 0.038);
     CAPTURE(k, r, cfg.scale);
     const OrganizedCloud oc = topFaceScene(r, 0.05, 0.0, 100 + static_cast<uint64_t>(k));
-    PerceptionInput in;
-    in.cloud = &oc;
-    in.viewpoint = Eigen::Vector3f(0, 0, 1);
-    const auto out = perceive(in, cfg);
+    const auto out = perceiveFromAbove(oc, cfg);
     const Detection* face = nullptr;
     for (const auto& d : out.detections)
       if (d.kind == DetectionKind::TopFace && d.centroid.head<2>().norm() < 0.003) face = &d;
@@ -610,7 +634,7 @@ TEST_CASE("Top faces of any size from the laser alone: the raw rim gives the rad
     // Without the raw refit: the voxel centroids' circle, within a voxel.
     PerceptionConfig coarse = cfg;
     coarse.top_face.rim_raw = false;
-    const auto out_c = perceive(in, coarse);
+    const auto out_c = perceiveFromAbove(oc, coarse);
     for (const auto& d : out_c.detections)
       if (d.kind == DetectionKind::TopFace && d.centroid.head<2>().norm() < 0.003) CHECK(d.radius_m == Approx(r).margin(out_c.scale.voxel_m));
   }
@@ -651,10 +675,7 @@ TEST_CASE("An open tube standing is found by its ring: a top face, not graspable
     const double r = pick.uniform(0.01, 0.025), w = pick.uniform(0.0015, 0.003), h = pick.uniform(0.06, 0.15);
     CAPTURE(k, r, w, h);
     const OrganizedCloud oc = openTubeScene(r, w, h, 300 + static_cast<uint64_t>(k));
-    PerceptionInput in;
-    in.cloud = &oc;
-    in.viewpoint = Eigen::Vector3f(0, 0, 1);
-    const auto out = perceive(in, cfg);
+    const auto out = perceiveFromAbove(oc, cfg);
     int near = 0;
     const Detection* ring = nullptr;
     for (const auto& d : out.detections) {
@@ -675,15 +696,12 @@ TEST_CASE("An open tube standing is found by its ring: a top face, not graspable
     // Without the ring stage the tube's end is nothing or pieces of it.
     PerceptionConfig off = cfg;
     off.top_face.ring_detect = false;
-    for (const auto& d : perceive(in, off).detections)
+    for (const auto& d : perceiveFromAbove(oc, off).detections)
       CHECK_FALSE((d.kind == DetectionKind::TopFace && d.centroid.z() > h / 2 && std::abs(d.radius_m - r) < 0.001));
   }
   // A closed face (a pellet's top) is no ring.
   const OrganizedCloud disc = topFaceScene(0.02, 0.05, 0.0, 9);
-  PerceptionInput in;
-  in.cloud = &disc;
-  in.viewpoint = Eigen::Vector3f(0, 0, 1);
-  for (const auto& d : perceive(in, cfg).detections)
+  for (const auto& d : perceiveFromAbove(disc, cfg).detections)
     CHECK(std::string(d.refusal ? d.refusal : "") != "a ring, no face in the middle (an open end)");
 }
 
@@ -696,10 +714,7 @@ TEST_CASE("A piece of a large plane is no top face") {
   OrganizedCloud oc;
   oc.resize(1, static_cast<int>(pts.size()));
   oc.xyz = pts;
-  PerceptionInput in;
-  in.cloud = &oc;
-  in.viewpoint = Eigen::Vector3f(0, 0, 1);
-  const auto out = perceive(in, cfg);
+  const auto out = perceiveFromAbove(oc, cfg);
   int graspable = 0;
   for (const auto& d : out.detections) graspable += d.graspable ? 1 : 0;
   CHECK(graspable == 0);
@@ -741,10 +756,7 @@ TEST_CASE("Perception takes clouds with NaN, infinite and absurd coordinates wit
     OrganizedCloud oc;
     oc.resize(1, static_cast<int>(pts.size()));
     oc.xyz = pts;
-    PerceptionInput in;
-    in.cloud = &oc;
-    in.viewpoint = Eigen::Vector3f(0, 0, 1);
-    const auto out = perceive(in, cfg);
+    const auto out = perceiveFromAbove(oc, cfg);
     CHECK(std::isfinite(out.scale.voxel_m));
     CHECK(out.scale.voxel_m <= std::max(cfg.voxel_m, cfg.scale_rule.max_voxel_m));
     bool found = false;

@@ -119,10 +119,10 @@ struct RimSurvey {
   int step_n = 0;
 };
 
-int sectorOf(const Eigen::Vector2d& q) {
+int sectorOf(const Eigen::Vector2d& q, int sectors = kRimSectors) {
   const double a = std::atan2(q.y(), q.x()) + kPi;
   if (!std::isfinite(a)) return 0;
-  return std::clamp(static_cast<int>(a / (2 * kPi) * kRimSectors), 0, kRimSectors - 1);
+  return std::clamp(static_cast<int>(a / (2 * kPi) * sectors), 0, sectors - 1);
 }
 
 RimSurvey surveyRim(const Cloud& cloud, const std::vector<int>& patch_idx, const PatchPca& pca, double band,
@@ -207,6 +207,7 @@ struct RimCircle {
   Eigen::Vector2d centre{0, 0};
   double radius = 0;
   double coverage = 0;  ///< share of the sectors about the centre that hold a point on the circle
+  int inliers = 0;      ///< points on it
 };
 
 // Least-squares circle x^2 + y^2 + D x + E y + F = 0 through the used points.
@@ -235,7 +236,7 @@ bool kasaCircle(const std::vector<Eigen::Vector2d>& pts, const std::vector<char>
 // (seeded three-point samples, the most points within `tol`; a cut chord or a stray point does
 // not pull it), then by least squares on those points. `bias` is added to the radius: the
 // outermost voxel centroids lie inside the true rim.
-std::optional<RimCircle> fitRim(const std::vector<Eigen::Vector2d>& pts, double tol, double bias, int min_points) {
+std::optional<RimCircle> fitRim(const std::vector<Eigen::Vector2d>& pts, double tol, double bias, int min_points, double sector_m = 0) {
   if (static_cast<int>(pts.size()) < min_points) return std::nullopt;
   std::mt19937_64 rng(pts.size());
   std::uniform_int_distribution<std::size_t> pick(0, pts.size() - 1);
@@ -263,11 +264,14 @@ std::optional<RimCircle> fitRim(const std::vector<Eigen::Vector2d>& pts, double 
   RimCircle c;
   if (!kasaCircle(pts, best, c.centre, c.radius)) return std::nullopt;
   c.radius += bias;
-  // Coverage: the sectors about the fitted centre that hold a point on the circle.
+  c.inliers = best_n;
+  // Coverage: the sectors about the fitted centre that hold a point on the circle; 72 of them,
+  // or with `sector_m` sectors that long (at least 8: a small ring has fewer voxels than 72).
+  const int sectors = sector_m > 0 ? std::clamp(static_cast<int>(2 * kPi * c.radius / sector_m), 8, kRimSectors) : kRimSectors;
   std::array<bool, kRimSectors> seen{};
   for (std::size_t i = 0; i < pts.size(); ++i)
-    if (best[i]) seen[static_cast<std::size_t>(sectorOf(pts[i] - c.centre))] = true;
-  c.coverage = static_cast<double>(std::count(seen.begin(), seen.end(), true)) / kRimSectors;
+    if (best[i]) seen[static_cast<std::size_t>(sectorOf(pts[i] - c.centre, sectors))] = true;
+  c.coverage = static_cast<double>(std::count(seen.begin(), seen.end(), true)) / sectors;
   return c;
 }
 
@@ -783,7 +787,7 @@ namespace {
 // walls are seen around it. Those points (the ones of no region, of regions that gave nothing
 // to pick, and the filtered ones) are linked where the surface between them is gentle (rising
 // less than ring_max_slope_deg along the link, whatever the normals); a linked set whose
-// densest layer faces the sensor and lies on a circle all round, with nothing at its height
+// top layer faces the sensor and lies on a circle all round, with nothing at its height
 // inside, is the tube's end: a top face, not graspable, in place of the pieces. Each ring
 // becomes a patch (filtered points it takes are added to the cloud).
 void detectRings(PerceptionOutput& out, const PerceptionInput& in, const PerceptionConfig& cfg, const Scale& scale) {
@@ -822,14 +826,7 @@ void detectRings(PerceptionOutput& out, const PerceptionInput& in, const Percept
   };
   const double v = cfg.voxel_m, link = 2.5 * v, slope = std::tan(deg2rad(tf.ring_max_slope_deg));
   const double rise = 2 * scale.noise_m;
-  // Cells of the link's size: a point's links are in its cell and the 26 around it.
-  auto cellOf = [&](const Eigen::Vector3d& p) -> Eigen::Array3<int64_t> { return (p / link).array().floor().cast<int64_t>(); };
-  auto key = [](int64_t x, int64_t y, int64_t z) { return (x * 73856093) ^ (y * 19349663) ^ (z * 83492791); };
-  std::unordered_map<int64_t, std::vector<int>> cells;
-  for (int i = 0; i < m; ++i) {
-    const auto c = cellOf(cand.xyz[static_cast<std::size_t>(i)].cast<double>());
-    cells[key(c.x(), c.y(), c.z())].push_back(i);
-  }
+  const NeighbourLists nb = radiusNeighbours(cand.xyz, static_cast<float>(link));
   std::vector<int> parent(static_cast<std::size_t>(m));
   std::iota(parent.begin(), parent.end(), 0);
   auto find = [&](int x) {
@@ -840,20 +837,12 @@ void detectRings(PerceptionOutput& out, const PerceptionInput& in, const Percept
   for (int i = 0; i < m; ++i) {
     const Eigen::Vector3d p = cand.xyz[static_cast<std::size_t>(i)].cast<double>();
     const Eigen::Vector3d up = verticalAt(p);
-    const auto c = cellOf(p);
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          const auto it = cells.find(key(c.x() + dx, c.y() + dy, c.z() + dz));
-          if (it == cells.end()) continue;
-          for (int j : it->second) {
-            if (j <= i) continue;
-            const Eigen::Vector3d d = cand.xyz[static_cast<std::size_t>(j)].cast<double>() - p;
-            if (d.squaredNorm() > link * link) continue;
-            if (std::abs(d.dot(up)) > slope * (d - d.dot(up) * up).norm() + rise) continue;
-            parent[static_cast<std::size_t>(find(i))] = find(j);
-          }
-        }
+    for (const Neighbour& nn : nb[static_cast<std::size_t>(i)]) {
+      if (nn.j <= i) continue;
+      const Eigen::Vector3d d = cand.xyz[static_cast<std::size_t>(nn.j)].cast<double>() - p;
+      if (std::abs(d.dot(up)) > slope * (d - d.dot(up) * up).norm() + rise) continue;
+      parent[static_cast<std::size_t>(find(i))] = find(nn.j);
+    }
   }
   std::unordered_map<int, std::vector<int>> sets;
   for (int i = 0; i < m; ++i) sets[find(i)].push_back(i);
@@ -871,13 +860,12 @@ void detectRings(PerceptionOutput& out, const PerceptionInput& in, const Percept
     const Eigen::Vector3d mean = patchPca(extractPatch(cand, set)).mean;
     Eigen::Vector3d up = verticalAt(mean);
     std::vector<int> idx;
-    double top = 0;
     for (int round = 0; round < 2; ++round) {
       std::vector<double> hs;
       for (int k : set) hs.push_back((cand.xyz[static_cast<std::size_t>(k)].cast<double>() - mean).dot(up));
       std::vector<double> sorted = hs;
       std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() * 97 / 100), sorted.end());
-      top = sorted[sorted.size() * 97 / 100];
+      const double top = sorted[sorted.size() * 97 / 100];
       idx.clear();
       for (std::size_t i = 0; i < set.size(); ++i)
         if (hs[i] >= top - band) idx.push_back(set[i]);
@@ -890,7 +878,7 @@ void detectRings(PerceptionOutput& out, const PerceptionInput& in, const Percept
     PatchPca pca = patchPca(patch);
     const Eigen::Vector3d to_view = (in.viewpoint.cast<double>() - pca.mean).normalized();
     if (pca.normal.dot(to_view) < 0) pca.normal = -pca.normal;
-    if (pca.normal.dot(to_view) < std::cos(deg2rad(tf.max_tilt_deg))) continue;
+    if (!(pca.normal.dot(to_view) >= std::cos(deg2rad(tf.max_tilt_deg)))) continue;  // also a viewpoint on the ring
     const Eigen::Vector3d e1 = pca.normal.unitOrthogonal(), e2 = pca.normal.cross(e1);
     std::vector<Eigen::Vector2d> pts;
     for (const auto& x : patch.xyz) {
@@ -898,24 +886,15 @@ void detectRings(PerceptionOutput& out, const PerceptionInput& in, const Percept
       if (std::abs(q.dot(pca.normal)) <= band) pts.push_back({q.dot(e1), q.dot(e2)});
     }
     if (static_cast<double>(pts.size()) < 0.8 * static_cast<double>(patch.size())) continue;  // not one flat ring
-    const auto circle = fitRim(pts, tf.rim_tolerance_per_voxel * v, 0.0, tf.ring_min_points);
-    if (!circle || circle->radius < 2 * v) continue;
-    // Coverage in sectors a voxel and a half long: a small ring has fewer voxels than the
-    // face rims' 72 sectors.
-    const int sectors = std::clamp(static_cast<int>(2 * kPi * circle->radius / (1.5 * v)), 8, kRimSectors);
-    std::vector<char> seen(static_cast<std::size_t>(sectors), 0);
-    int on = 0;
+    // Coverage in sectors a voxel and a half long.
+    const auto circle = fitRim(pts, tf.rim_tolerance_per_voxel * v, 0.0, tf.ring_min_points, 1.5 * v);
+    if (!circle || circle->radius < 2 * v || circle->coverage < tf.ring_min_coverage ||
+        circle->inliers < 0.8 * static_cast<double>(pts.size()))
+      continue;  // not a circle all round
     std::vector<double> rho;
-    for (const auto& q : pts) {
-      const Eigen::Vector2d u = q - circle->centre;
-      if (std::abs(u.norm() - circle->radius) >= tf.rim_tolerance_per_voxel * v) continue;
-      ++on;
-      rho.push_back(u.norm());
-      const double a = std::atan2(u.y(), u.x()) + kPi;
-      seen[static_cast<std::size_t>(std::min(sectors - 1, static_cast<int>(a / (2 * kPi) * sectors)))] = 1;
-    }
-    const double coverage = static_cast<double>(std::count(seen.begin(), seen.end(), 1)) / sectors;
-    if (coverage < tf.ring_min_coverage || on < 0.8 * static_cast<double>(pts.size())) continue;  // not a circle
+    for (const auto& q : pts)
+      if (const double r = (q - circle->centre).norm(); std::abs(r - circle->radius) < tf.rim_tolerance_per_voxel * v) rho.push_back(r);
+    if (rho.empty()) continue;
     std::sort(rho.begin(), rho.end());
     // The outer edge: the outermost points of the wall's width, as a face's rim.
     const double radius = rho[rho.size() * 9 / 10] + tf.rim_bias_per_voxel * v / 2;
@@ -971,7 +950,7 @@ void detectRings(PerceptionOutput& out, const PerceptionInput& in, const Percept
     d.radius_m = radius;
     d.patch_size_m = 2 * radius;
     d.radius_from_rim = true;
-    d.quality.arc_deg = 360.0 * coverage;
+    d.quality.arc_deg = 360.0 * circle->coverage;
     d.inliers = static_cast<int>(ring.size());
     d.extent_along_m = d.extent_across_m = 2 * radius;
     d.graspable = false;

@@ -31,8 +31,8 @@ std::vector<std::vector<int>> growRegionsFrom(const Cloud& cloud, const Neighbou
   std::vector<int> seeds;
   std::vector<int> region;
   int next_label = 0;
-  // One pass over the unlabelled points with the given seed threshold; a region too small to
-  // keep gives its points back for the next pass.
+  // One pass over the unlabelled points with the given seed threshold; a region below
+  // min_size gives its points back for the next pass.
   // `to_region`: a neighbour's normal is compared with the region's mean normal instead of
   // the seed's (on a rough face the normals of two neighbours differ by more than the face
   // turns).
@@ -60,11 +60,11 @@ std::vector<std::vector<int>> growRegionsFrom(const Cloud& cloud, const Neighbou
         }
       }
       ++next_label;
-      if (static_cast<int>(region.size()) >= cfg.min_size && static_cast<int>(region.size()) <= cfg.max_size) {
-        regions.push_back(region);
-      } else {
+      if (static_cast<int>(region.size()) < cfg.min_size) {
         for (int k : region) label[static_cast<std::size_t>(k)] = kSmall;
-      }
+      } else if (static_cast<int>(region.size()) <= cfg.max_size) {
+        regions.push_back(region);
+      }  // a region too large (a floor) keeps its points: it is no object, nor are its parts
     }
   };
   pass(cfg.curvature, false);

@@ -3,7 +3,9 @@
 // of increasing curvature; a neighbour (within `radius_m`) joins the region when the angle
 // between its normal and the current seed's is below the threshold, and becomes a further
 // seed when its own curvature is below the curvature threshold. Regions outside
-// [min_size, max_size] are discarded.
+// [min_size, max_size] are discarded. With retry_curvature above the curvature threshold, the
+// points of regions below min_size are grown once more with that seed threshold, each joining
+// when its normal is within the angle of the region's mean normal (a rough face).
 #include <vector>
 
 #include "perception/cloud.h"
