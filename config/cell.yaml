@@ -119,6 +119,8 @@ perception:
     prior_tolerance: 0.3     # Hough radius range from the patch size: prior * (1 - tol .. 1 + 2 tol)
     rim_tolerance: 0.08      # ... and around the laser rim's circle, when there is one: rim * (1 +- tol)
     mask_margin_px: 12       # the search mask reaches this far past the largest circle and fades out
+    outer_edge_ratio: 1.15   # the circle widens to the outermost concentric edge all round out to this
+                             # ratio (a can's lid inside its rim, a pellet's face inside its chamfer)
     clahe_clip: 2.0
     canny_high: 60
     accumulator: 12

@@ -5,6 +5,7 @@
 #include "perception/pipeline.h"
 #include "perception/preprocess.h"
 #include "perception/scan_assembler.h"
+#include "perception/top_face.h"
 
 using namespace cell;
 using namespace cell::perception;
@@ -296,4 +297,91 @@ TEST_CASE("A can's recessed lid with part of its rim hidden by a taller neighbou
     found += c->radius_from_rim ? 1 : 0;
   }
   CHECK(found == 4);
+}
+
+namespace {
+// A top seen straight down by a camera 0.6 m above it (0.25 mm a pixel): a lid of radius ri
+// (grey `lid`) inside a ring out to ro (grey `ring`) on a floor (grey `floor`), 4x4
+// supersampled, with pixel noise; optionally a straight edge of another object beside it.
+struct SyntheticTop {
+  double ri = 0.02, ro = 0.022, lid = 30, ring = 110, floor = 170;
+  double neighbour_gap_m = -1;  ///< > 0: a dark object's straight side this far beyond ro
+};
+std::vector<uint8_t> drawTop(const SyntheticTop& t, const CameraIntrinsics& k, Rng& rng) {
+  std::vector<uint8_t> img(static_cast<std::size_t>(k.width * k.height));
+  const double mpp = 0.6 / k.fx;  // metres a pixel at the top's depth
+  for (int y = 0; y < k.height; ++y)
+    for (int x = 0; x < k.width; ++x) {
+      double sum = 0;
+      for (int sy = 0; sy < 4; ++sy)
+        for (int sx = 0; sx < 4; ++sx) {
+          const double u = (x - k.cx + (sx + 0.5) / 4 - 0.5) * mpp, v = (y - k.cy + (sy + 0.5) / 4 - 0.5) * mpp;
+          const double rho = std::hypot(u, v);
+          double g = t.floor;
+          if (t.neighbour_gap_m > 0 && u > t.ro + t.neighbour_gap_m) g = 20;
+          if (rho < t.ro) g = t.ring;
+          if (rho < t.ri) g = t.lid;
+          sum += g;
+        }
+      img[static_cast<std::size_t>(y * k.width + x)] = static_cast<uint8_t>(std::clamp(sum / 16 + rng.normal(0, 2), 0.0, 255.0));
+    }
+  return img;
+}
+}  // namespace
+
+TEST_CASE("The camera's circle of a top inside a ring (a lid in its rim, a face in its chamfer) is the outer edge; an object's side beside it is not (seeded)") {
+  CameraIntrinsics k{1000, 1000, 2400, 2400, 499.5, 499.5, 0, 0, 0, 0, 0};
+  const CameraModel cam(k);
+  Pose T_B_C = Pose::Identity();  // 0.6 m above the top, looking down
+  T_B_C.linear() = Eigen::Vector3d(1, -1, -1).asDiagonal();
+  T_B_C.translation() = Eigen::Vector3d(0, 0, 0.6);
+  Rng rng(2112);
+  int inner_without = 0, cases = 0;
+  for (int trial = 0; trial < 12; ++trial) {
+    SyntheticTop t;
+    t.ri = rng.uniform(0.012, 0.035);
+    t.ro = t.ri + rng.uniform(0.0015, 0.003);  // a can's rolled rim, a pellet's chamfer
+    t.lid = rng.uniform(10, 40);
+    t.ring = t.lid + rng.uniform(70, 100);     // the lid's edge is the stronger one
+    t.floor = t.ring + rng.uniform(40, 70);
+    if (trial % 2 == 1) t.neighbour_gap_m = rng.uniform(0.001, 0.003);
+    const std::vector<uint8_t> img = drawTop(t, k, rng);
+    // The laser patch: the lid, cut on one side (a shadow).
+    Cloud patch;
+    for (double x = -t.ri; x <= t.ri; x += 0.0008)
+      for (double y = -t.ri; y <= t.ri; y += 0.0008)
+        if (std::hypot(x, y) < t.ri - 0.001 && x < 0.6 * t.ri) patch.xyz.emplace_back(static_cast<float>(x), static_cast<float>(y), 0.0f);
+    const PatchPca pca = patchPca(patch);
+    CAPTURE(trial, t.ri, t.ro, t.neighbour_gap_m);
+    TopFaceConfig cfg;
+    const auto tf = detectTopFace(patch, pca, {k.width, k.height, img.data()}, cam, T_B_C, cfg);
+    REQUIRE(tf);
+    CAPTURE(tf->radius_m);
+    // The top's outline is the outer edge, the neighbour's side and the shadow left out.
+    CHECK(tf->radius_m == Approx(t.ro).margin(0.0006));
+    CHECK(tf->centroid.head<2>().norm() < 0.0006);
+    // Without the widening the search takes the stronger, inner edge.
+    cfg.outer_edge_ratio = 1;
+    const auto inner = detectTopFace(patch, pca, {k.width, k.height, img.data()}, cam, T_B_C, cfg);
+    ++cases;
+    inner_without += inner && std::abs(inner->radius_m - t.ri) < 0.0006 ? 1 : 0;
+  }
+  CHECK(inner_without >= cases / 2);
+  // A plain disc keeps its circle with an object's side just beyond it.
+  for (int trial = 0; trial < 6; ++trial) {
+    SyntheticTop t;
+    t.ri = t.ro = rng.uniform(0.012, 0.035);
+    t.lid = t.ring = rng.uniform(10, 40);
+    t.floor = t.lid + rng.uniform(80, 150);
+    t.neighbour_gap_m = rng.uniform(0.0008, 0.003);
+    const std::vector<uint8_t> img = drawTop(t, k, rng);
+    Cloud patch;
+    for (double x = -t.ri; x <= t.ri; x += 0.0008)
+      for (double y = -t.ri; y <= t.ri; y += 0.0008)
+        if (std::hypot(x, y) < t.ri - 0.001) patch.xyz.emplace_back(static_cast<float>(x), static_cast<float>(y), 0.0f);
+    const auto tf = detectTopFace(patch, patchPca(patch), {k.width, k.height, img.data()}, cam, T_B_C, TopFaceConfig{});
+    CAPTURE(trial, t.ri, t.neighbour_gap_m);
+    REQUIRE(tf);
+    CHECK(tf->radius_m == Approx(t.ri).margin(0.0006));
+  }
 }

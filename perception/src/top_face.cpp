@@ -5,6 +5,8 @@
 #include <opencv2/imgproc.hpp>
 #include <vector>
 
+#include "common/geometry.h"
+
 namespace cell::perception {
 
 double topFacePatchSize(const PatchPca& pca) {
@@ -17,6 +19,83 @@ double topFacePatchSize(const PatchPca& pca) {
 double radiusPrior(const PatchPca& pca, const TopFaceConfig& cfg) {
   return cfg.prior_slope * topFacePatchSize(pca) + cfg.prior_intercept;
 }
+
+namespace {
+
+// A top inside a ring (a can's lid inside its rolled rim, a pellet's flat inside its chamfer)
+// shows two concentric edges, and the stronger one may be the inner: the top's outline is the
+// outermost edge beyond the circle found (out to `ratio` times its radius) that is concentric
+// with it. Along each of 120 rays from the centre, the peaks of the radial gradient that are
+// at least a third as strong as the circle's own edge and apart from it (a valley between);
+// the outline is the outermost radius where half of the rays have such a peak (within a
+// pixel). An edge beside the top (a neighbour's side) runs across a few rays only. Sampled on
+// the unmasked image (the search mask's fade is an edge of its own).
+double outerEdge(const cv::Mat& roi, cv::Point2d c, double r, double ratio) {
+  constexpr int kRays = 120;
+  if (!(ratio > 1) || !(r > 2)) return r;
+  const int lo = static_cast<int>(std::ceil(r + 3)), hi = static_cast<int>(std::floor(r * ratio));
+  if (hi < lo) return r;
+  cv::Mat sm, gx, gy;
+  cv::GaussianBlur(roi, sm, cv::Size(5, 5), 1.2);
+  cv::Sobel(sm, gx, CV_32F, 1, 0, 3);
+  cv::Sobel(sm, gy, CV_32F, 0, 1, 3);
+  const int r0 = static_cast<int>(std::floor(r - 2));
+  std::vector<double> prof(static_cast<std::size_t>(hi + 2 - r0));
+  std::vector<double> own;
+  std::vector<std::vector<double>> rays;
+  for (int k = 0; k < kRays; ++k) {
+    const double a = 2 * kPi * k / kRays, ca = std::cos(a), sa = std::sin(a);
+    bool inside = true;
+    for (int rho = r0; rho <= hi + 1; ++rho) {
+      const int x = static_cast<int>(std::lround(c.x + rho * ca)), y = static_cast<int>(std::lround(c.y + rho * sa));
+      if (x < 0 || y < 0 || x >= gx.cols || y >= gx.rows) {
+        inside = false;
+        break;
+      }
+      prof[static_cast<std::size_t>(rho - r0)] = std::abs(gx.at<float>(y, x) * ca + gy.at<float>(y, x) * sa);
+    }
+    if (!inside) continue;
+    double e = 0;
+    for (int rho = r0; rho <= r0 + 4; ++rho) e = std::max(e, prof[static_cast<std::size_t>(rho - r0)]);
+    own.push_back(e);
+    rays.push_back(prof);
+  }
+  if (rays.size() < kRays / 2) return r;
+  std::vector<double> sorted = own;
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
+  const double s0 = sorted[sorted.size() / 2];
+  if (!(s0 > 0)) return r;
+  // Each ray's peaks beyond the circle, apart from its edge.
+  std::vector<std::vector<int>> peaks;
+  for (const auto& p : rays) {
+    auto at = [&](int rho) { return p[static_cast<std::size_t>(rho - r0)]; };
+    std::vector<int> mine;
+    double valley = 1e30;
+    for (int rho = static_cast<int>(std::ceil(r)); rho <= hi; ++rho) {
+      const double g = at(rho);
+      if (rho >= lo && g >= 0.35 * s0 && g >= at(rho - 1) && g >= at(rho + 1) && valley < 0.7 * std::min(g, s0)) mine.push_back(rho);
+      valley = std::min(valley, g);
+    }
+    peaks.push_back(std::move(mine));
+  }
+  // The outermost radius with a peak on half of the rays.
+  for (int rho = hi; rho >= lo; --rho) {
+    int support = 0;
+    double sum = 0;
+    for (const auto& mine : peaks) {
+      for (int q : mine)
+        if (std::abs(q - rho) <= 1) {
+          ++support;
+          sum += q;
+          break;
+        }
+    }
+    if (support >= 0.5 * kRays) return sum / support;
+  }
+  return r;
+}
+
+}  // namespace
 
 std::optional<TopFace> detectTopFace(const Cloud& patch, const PatchPca& pca, const ImageView& image,
                                      const CameraModel& camera, const Pose& T_B_C,
@@ -105,7 +184,7 @@ std::optional<TopFace> detectTopFace(const Cloud& patch, const PatchPca& pca, co
   if (best_d > prior_px * 1.5) return std::nullopt;
   TopFace tf;
   tf.centre_px = Eigen::Vector2d(static_cast<double>((*best)[0]) + box.x, static_cast<double>((*best)[1]) + box.y);
-  tf.radius_px = (*best)[2];
+  tf.radius_px = outerEdge(roi, cv::Point2d((*best)[0], (*best)[1]), (*best)[2], cfg.outer_edge_ratio);
   // Back-project the centre ray onto the patch plane (B frame).
   const Eigen::Vector3d ray_B = T_B_C.linear() * camera.backProject(tf.centre_px);
   const Eigen::Vector3d o_B = T_B_C.translation();

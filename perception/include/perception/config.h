@@ -77,6 +77,9 @@ struct TopFaceConfig {
   double prior_tolerance = 0.3;   ///< Hough radius range from the patch size: prior * (1 - tol .. 1 + 2 tol)
   double rim_tolerance = 0.08;    ///< ... and around the laser rim's circle: rim * (1 +- tol)
   double mask_margin_px = 12;     ///< dilation of the projected patch mask
+  /// The circle found is widened to the outermost edge concentric with it out to this ratio
+  /// (a lid inside its rim, a face inside its chamfer); 1 keeps the circle found.
+  double outer_edge_ratio = 1.15;
   double clahe_clip = 2.0;
   double canny_high = 60;
   double accumulator = 12;
@@ -155,6 +158,7 @@ struct TopFaceConfig {
     v("prior_tolerance", prior_tolerance, 0.01, 1.0);
     v("rim_tolerance", rim_tolerance, 0.01, 1.0);
     v("mask_margin_px", mask_margin_px, 0.0, 500.0);
+    v("outer_edge_ratio", outer_edge_ratio, 1.0, 2.0);
     v("clahe_clip", clahe_clip, 0.1, 40.0);
     v("canny_high", canny_high, 1.0, 500.0);
     v("accumulator", accumulator, 1.0, 500.0);
