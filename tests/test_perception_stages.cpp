@@ -644,19 +644,27 @@ namespace {
 // An open tube standing on the floor: outer radius r, wall w, its end at height h, seen from
 // above on a 0.3 mm grid with 0.05 mm noise: the ring, the inner wall below it as far as the
 // sensor's slight slant shows it, the floor around and inside.
-OrganizedCloud openTubeScene(double r, double w, double h, uint64_t seed) {
+// `hidden`: sectors of the tube (centre angle, half width, rad) that nothing is seen of (a
+// neighbour in front of them).
+OrganizedCloud openTubeScene(double r, double w, double h, uint64_t seed, const std::vector<std::pair<double, double>>& hidden = {}) {
   Rng rng(seed);
+  auto seen = [&](double x, double y) {
+    for (const auto& [c, half] : hidden)
+      if (std::abs(std::remainder(std::atan2(y, x) - c, 2 * kPi)) < half) return false;
+    return true;
+  };
   std::vector<Eigen::Vector3f> pts;
   const double step = 0.0003;
   for (double x = -r; x <= r; x += step)
     for (double y = -r; y <= r; y += step)
-      if (const double rho = std::hypot(x, y); rho <= r && rho >= r - w) pts.emplace_back(Eigen::Vector3d(x, y, h + rng.normal(0, 0.00005)).cast<float>());
+      if (const double rho = std::hypot(x, y); rho <= r && rho >= r - w && seen(x, y)) pts.emplace_back(Eigen::Vector3d(x, y, h + rng.normal(0, 0.00005)).cast<float>());
   // The floor (wider than any top face), less where the tube's shadow falls.
   for (double x = -0.12; x <= 0.12; x += 0.001)
     for (double y = -0.12; y <= 0.12; y += 0.001)
       if (const double rho = std::hypot(x, y); rho > r + 0.004 || rho < r - w - 0.004) pts.emplace_back(Eigen::Vector3d(x, y, rng.normal(0, 0.00005)).cast<float>());
   for (double a = 0; a < 2 * kPi; a += step / r) {
     const Eigen::Vector2d u(std::cos(a), std::sin(a));
+    if (!seen(u.x(), u.y())) continue;
     for (double z = h - 0.0003; z > h - 0.006 * (1 + u.x()); z -= step)  // the inner wall, more of it on one side
       pts.emplace_back(Eigen::Vector3d((r - w) * u.x(), (r - w) * u.y(), z).cast<float>());
     for (double z = h - 0.0003; z > h - 0.01; z -= step) pts.emplace_back(Eigen::Vector3d(r * u.x(), r * u.y(), z).cast<float>());
@@ -703,6 +711,33 @@ TEST_CASE("An open tube standing is found by its ring: a top face, not graspable
   const OrganizedCloud disc = topFaceScene(0.02, 0.05, 0.0, 9);
   for (const auto& d : perceiveFromAbove(disc, cfg).detections)
     CHECK(std::string(d.refusal ? d.refusal : "") != "a ring, no face in the middle (an open end)");
+}
+
+TEST_CASE("An open tube whose ring is seen in pieces (parts of it hidden) is one ring; one piece alone is none (seeded)") {
+  PerceptionConfig cfg;
+  Rng pick(43);
+  for (int k = 0; k < 6; ++k) {
+    const double r = pick.uniform(0.012, 0.025), w = pick.uniform(0.0015, 0.003), h = pick.uniform(0.06, 0.15);
+    // Two hidden sectors: two arcs, each under the ring's coverage on its own.
+    const double a0 = pick.uniform(-kPi, kPi), half = deg2rad(pick.uniform(15, 25));
+    const double gap_at = a0 + kPi + deg2rad(pick.uniform(-30, 30));
+    CAPTURE(k, r, w, h, rad2deg(half));
+    const OrganizedCloud pieces = openTubeScene(r, w, h, 500 + static_cast<uint64_t>(k), {{a0, half}, {gap_at, half}});
+    const Detection* ring = nullptr;
+    for (const auto& d : perceiveFromAbove(pieces, cfg).detections)
+      if (d.kind == DetectionKind::TopFace && d.centroid.head<2>().norm() < 0.002 && d.centroid.z() > h / 2) ring = &d;
+    REQUIRE(ring != nullptr);
+    CHECK_FALSE(ring->graspable);
+    CHECK(std::string(ring->refusal ? ring->refusal : "") == "a ring, no face in the middle (an open end)");
+    CHECK(ring->radius_m == Approx(r).margin(0.001));
+    CHECK(ring->centroid.z() == Approx(h).margin(0.001));
+    // The larger piece alone (the other one hidden as well) covers too little for a ring.
+    const double lo = std::remainder(gap_at - a0, 2 * kPi) > 0 ? a0 : gap_at;
+    const double span = std::abs(std::remainder(gap_at - a0, 2 * kPi));
+    const OrganizedCloud one = openTubeScene(r, w, h, 500 + static_cast<uint64_t>(k), {{a0, half}, {gap_at, half}, {lo + span / 2, span / 2 - half}});
+    for (const auto& d : perceiveFromAbove(one, cfg).detections)
+      CHECK_FALSE((d.kind == DetectionKind::TopFace && d.centroid.z() > h / 2 && std::string(d.refusal ? d.refusal : "") == "a ring, no face in the middle (an open end)"));
+  }
 }
 
 TEST_CASE("A piece of a large plane is no top face") {

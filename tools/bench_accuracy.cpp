@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <nlohmann/json.hpp>
 
@@ -296,13 +297,14 @@ bool describes(const perception::Detection& d, const sim::SimObject& o, std::str
   return off < 0.003 && ang < 5.0 && dr < 0.0015;
 }
 
-// The object a detection is scored against: the nearest one it describes among those whose
-// surface is within the centroid tolerance (a lid's centre under a part lying across it is as
-// near the part as the lid), else the nearest.
+// The object a detection is scored against: the nearest one it describes (a lid's centre
+// under a part lying across it is as near the part as the lid; an open tube's ring has its
+// centre in the air, nearer a part lying across the end than the tube's wall), else the
+// nearest.
 int scoredObject(const sim::World& w, const perception::Detection& d, double* dist) {
   const int nearest = nearestObject(w, d.centroid, dist);
   int best = -1;
-  double bd = 0.003;
+  double bd = std::numeric_limits<double>::infinity();
   for (int i = 0; i < static_cast<int>(w.objects().size()); ++i) {
     const sim::SimObject& o = w.objects()[static_cast<std::size_t>(i)];
     if (!o.present) continue;
@@ -376,6 +378,10 @@ void scoreBin(const sim::World& w, const SimConfig& sim_cfg, const perception::O
         std::string why;
         describes(d, objs[i], &why);
         std::cerr << " | " << toString(d.kind) << " r " << d.radius_m * 1e3 << " off:" << why << " " << (d.refusal ? d.refusal : "");
+        if (d.kind == perception::DetectionKind::TopFace) {
+          const Eigen::Vector3d p = objs[i].T_B_O.inverse() * d.centroid;
+          std::cerr << " (across " << std::hypot(p.x(), p.y()) * 1e3 << " mm, height " << (p.z() - topTruth(objs[i], p).z) * 1e3 << " mm)";
+        }
       }
       std::cerr << "\n";
       if (isStanding(objs[i])) {

@@ -853,69 +853,68 @@ void detectRings(PerceptionOutput& out, const PerceptionInput& in, const Percept
   const double band = std::max(tf.rim_drop_per_noise * scale.noise_m, tf.rim_drop_per_voxel * v);
   std::vector<char> gone(out.detections.size(), 0);
   const std::size_t first_ring = out.detections.size();
-  for (const auto& set : found) {
-    // The set's top layer: the ring itself, without the walls below it that mixed voxels
-    // linked to it (the inner wall's rows of voxels are circles too). Heights along the
-    // vertical, then along the layer's own normal (a tube may lean).
-    const Eigen::Vector3d mean = patchPca(extractPatch(cand, set)).mean;
-    Eigen::Vector3d up = verticalAt(mean);
+  // A ring seen in pieces (a gap where a neighbour or the shadow hides the wall) is several
+  // sets: each piece's circle is kept, and pieces on one circle are tried together.
+  struct Arc {
     std::vector<int> idx;
-    for (int round = 0; round < 2; ++round) {
-      std::vector<double> hs;
-      for (int k : set) hs.push_back((cand.xyz[static_cast<std::size_t>(k)].cast<double>() - mean).dot(up));
-      std::vector<double> sorted = hs;
-      std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() * 97 / 100), sorted.end());
-      const double top = sorted[sorted.size() * 97 / 100];
-      idx.clear();
-      for (std::size_t i = 0; i < set.size(); ++i)
-        if (hs[i] >= top - band) idx.push_back(set[i]);
-      if (idx.size() < 3) break;
-      const Eigen::Vector3d nl = patchPca(extractPatch(cand, idx)).normal;
-      up = nl.dot(up) < 0 ? Eigen::Vector3d(-nl) : nl;
-    }
-    if (static_cast<int>(idx.size()) < tf.ring_min_points) continue;
+    Eigen::Vector3d centre, normal;
+    double radius;
+  };
+  std::vector<Arc> arcs;
+  auto tryRing = [&](const std::vector<int>& idx, std::vector<Arc>* arcs_out) {
+    if (static_cast<int>(idx.size()) < tf.ring_min_points) return;
     const Cloud patch = extractPatch(cand, idx);
     PatchPca pca = patchPca(patch);
     const Eigen::Vector3d to_view = (in.viewpoint.cast<double>() - pca.mean).normalized();
     if (pca.normal.dot(to_view) < 0) pca.normal = -pca.normal;
-    if (!(pca.normal.dot(to_view) >= std::cos(deg2rad(tf.max_tilt_deg)))) continue;  // also a viewpoint on the ring
+    if (!(pca.normal.dot(to_view) >= std::cos(deg2rad(tf.max_tilt_deg)))) return;  // also a viewpoint on the ring
     const Eigen::Vector3d e1 = pca.normal.unitOrthogonal(), e2 = pca.normal.cross(e1);
     std::vector<Eigen::Vector2d> pts;
     for (const auto& x : patch.xyz) {
       const Eigen::Vector3d q = x.cast<double>() - pca.mean;
       if (std::abs(q.dot(pca.normal)) <= band) pts.push_back({q.dot(e1), q.dot(e2)});
     }
-    if (static_cast<double>(pts.size()) < 0.8 * static_cast<double>(patch.size())) continue;  // not one flat ring
+    if (static_cast<double>(pts.size()) < 0.8 * static_cast<double>(patch.size())) return;  // not one flat ring
     // Coverage in sectors a voxel and a half long.
     const auto circle = fitRim(pts, tf.rim_tolerance_per_voxel * v, 0.0, tf.ring_min_points, 1.5 * v);
-    if (!circle || circle->radius < 2 * v || circle->coverage < tf.ring_min_coverage ||
-        circle->inliers < 0.8 * static_cast<double>(pts.size()))
-      continue;  // not a circle all round
+    if (!circle || circle->radius < 2 * v || circle->inliers < 0.8 * static_cast<double>(pts.size())) return;  // no circle
+    if (circle->coverage < tf.ring_min_coverage) {
+      // A piece of a ring: kept to be joined with the other pieces of the same circle.
+      if (arcs_out) arcs_out->push_back({idx, pca.mean + circle->centre.x() * e1 + circle->centre.y() * e2, pca.normal, circle->radius});
+      return;  // not a circle all round
+    }
     std::vector<double> rho;
     for (const auto& q : pts)
       if (const double r = (q - circle->centre).norm(); std::abs(r - circle->radius) < tf.rim_tolerance_per_voxel * v) rho.push_back(r);
-    if (rho.empty()) continue;
+    if (rho.empty()) return;
     std::sort(rho.begin(), rho.end());
     // The outer edge: the outermost points of the wall's width, as a face's rim.
     const double radius = rho[rho.size() * 9 / 10] + tf.rim_bias_per_voxel * v / 2;
-    if (radius < cfg.estimator.min_radius_m || radius > cfg.estimator.max_radius_m || radius < 2 * v) continue;
-    // The ring's height: its upper points (voxels mixed with the walls below lie lower).
-    std::vector<double> ring_h;
-    for (const auto& x : patch.xyz) ring_h.push_back((x.cast<double>() - pca.mean).dot(pca.normal));
+    if (radius < cfg.estimator.min_radius_m || radius > cfg.estimator.max_radius_m || radius < 2 * v) return;
+    // The ring's height: its upper points (voxels mixed with the walls below lie lower), of
+    // the scan's own points when there are enough.
+    std::vector<double> ring_h, all_h;
+    for (std::size_t i = 0; i < idx.size(); ++i) {
+      all_h.push_back((patch.xyz[i].cast<double>() - pca.mean).dot(pca.normal));
+      if (origin[static_cast<std::size_t>(idx[i])] >= 0) ring_h.push_back(all_h.back());
+    }
+    if (static_cast<int>(ring_h.size()) < tf.ring_min_points) ring_h = all_h;
     std::nth_element(ring_h.begin(), ring_h.begin() + static_cast<std::ptrdiff_t>(ring_h.size() * 9 / 10), ring_h.end());
     const Eigen::Vector3d centre = pca.mean + circle->centre.x() * e1 + circle->centre.y() * e2 + ring_h[ring_h.size() * 9 / 10] * pca.normal;
     // Open: nothing at the ring's height inside it (a lid's rim left over around its face is
-    // no ring), and no face found there already.
+    // no ring; a part lying across the end, higher, is no lid), and no face found there
+    // already.
     int inside = 0;
     for (const auto& x : out.cloud.xyz) {
       const Eigen::Vector3d q = x.cast<double>() - centre;
-      if (q.dot(pca.normal) > -tf.recess_max_m && (q - q.dot(pca.normal) * pca.normal).norm() < 0.6 * radius) ++inside;
+      const double h = q.dot(pca.normal);
+      if (h > -tf.recess_max_m && h < band && (q - h * pca.normal).norm() < 0.6 * radius) ++inside;
     }
-    if (inside > 0.05 * static_cast<double>(idx.size())) continue;
+    if (inside > 0.05 * static_cast<double>(idx.size())) return;
     bool known = false;
     for (std::size_t j = 0; j < out.detections.size(); ++j)
       known = known || (!gone[j] && out.detections[j].kind == DetectionKind::TopFace && (out.detections[j].centroid - centre).norm() < radius);
-    if (known) continue;
+    if (known) return;
     // The ring's points in the cloud (the filtered ones added to it).
     std::vector<int> ring;
     for (int k : idx) {
@@ -938,7 +937,8 @@ void detectRings(PerceptionOutput& out, const PerceptionInput& in, const Percept
       const auto& pi = out.patches[static_cast<std::size_t>(p)];
       const auto shared = std::count_if(pi.begin(), pi.end(), [&](int k) { return in_ring[static_cast<std::size_t>(k)] != 0; });
       const Eigen::Vector3d q = out.detections[j].centroid - centre;
-      const bool inside_tube = q.dot(pca.normal) <= band && (q - q.dot(pca.normal) * pca.normal).norm() <= radius + 2 * v;
+      const double depth = -q.dot(pca.normal);  // the scanner sees a tube's inner wall near its end only
+      const bool inside_tube = depth >= -band && depth <= 3 * radius && (q + depth * pca.normal).norm() <= radius + 2 * v;
       if (inside_tube || 2 * shared >= static_cast<std::ptrdiff_t>(pi.size())) gone[j] = 1;
     }
     Detection d;
@@ -959,6 +959,56 @@ void detectRings(PerceptionOutput& out, const PerceptionInput& in, const Percept
     out.detections.push_back(d);
     gone.push_back(0);
     out.patches.push_back(std::move(ring));
+  };
+  for (const auto& set : found) {
+    // The set's top layer: the ring itself, without the walls below it that mixed voxels
+    // linked to it (the inner wall's rows of voxels are circles too). Heights along the
+    // vertical, then along the layer's own normal (a tube may lean).
+    const Eigen::Vector3d mean = patchPca(extractPatch(cand, set)).mean;
+    Eigen::Vector3d up = verticalAt(mean);
+    std::vector<int> idx;
+    for (int round = 0; round < 2; ++round) {
+      // The top from the scan's own points: those the outlier filter dropped (glints, mixed
+      // pixels) may stand above the ring; they join it only within the band.
+      std::vector<double> hs, sorted;
+      for (int k : set) {
+        hs.push_back((cand.xyz[static_cast<std::size_t>(k)].cast<double>() - mean).dot(up));
+        if (origin[static_cast<std::size_t>(k)] >= 0) sorted.push_back(hs.back());
+      }
+      if (static_cast<int>(sorted.size()) < tf.ring_min_points) sorted = hs;
+      std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() * 97 / 100), sorted.end());
+      const double top = sorted[sorted.size() * 97 / 100];
+      idx.clear();
+      for (std::size_t i = 0; i < set.size(); ++i)
+        if (hs[i] >= top - band) idx.push_back(set[i]);
+      if (idx.size() < 3) break;
+      const Eigen::Vector3d nl = patchPca(extractPatch(cand, idx)).normal;
+      up = nl.dot(up) < 0 ? Eigen::Vector3d(-nl) : nl;
+    }
+    tryRing(idx, &arcs);
+  }
+  // Pieces that may lie on one circle (a piece's circle is loose: centres within half the
+  // radius across and a band in height, radii within two voxels, planes within 10 deg) are
+  // joined greedily in order and tried as one ring, which must then pass as any ring does.
+  std::vector<char> joined(arcs.size(), 0);
+  for (std::size_t i = 0; i < arcs.size(); ++i) {
+    if (joined[i]) continue;
+    std::vector<int> idx = arcs[i].idx;
+    int pieces = 1;
+    for (std::size_t j = i + 1; j < arcs.size(); ++j) {
+      const Eigen::Vector3d d = arcs[j].centre - arcs[i].centre;
+      const double along = d.dot(arcs[i].normal), across = (d - along * arcs[i].normal).norm();
+      if (joined[j] || across > std::max(2 * v, 0.5 * arcs[i].radius) || std::abs(along) > band ||
+          std::abs(arcs[j].radius - arcs[i].radius) > 2 * v || arcs[j].normal.dot(arcs[i].normal) < std::cos(deg2rad(10)))
+        continue;
+      joined[j] = 1;
+      ++pieces;
+      idx.insert(idx.end(), arcs[j].idx.begin(), arcs[j].idx.end());
+    }
+    if (pieces < 2) continue;
+    std::sort(idx.begin(), idx.end());
+    idx.erase(std::unique(idx.begin(), idx.end()), idx.end());
+    tryRing(idx, nullptr);
   }
   std::size_t w = 0;
   for (std::size_t j = 0; j < out.detections.size(); ++j)
