@@ -349,7 +349,14 @@ void scoreBin(const sim::World& w, const SimConfig& sim_cfg, const perception::O
     ++cs.graspable;
     if (correct) {
       ++cs.graspable_ok;
-      if (correct_graspable[static_cast<std::size_t>(k)]++ == 0) ++cs.graspable_first;
+      if (correct_graspable[static_cast<std::size_t>(k)]++ == 0) {
+        ++cs.graspable_first;
+      } else if (verbose) {
+        std::cerr << "realistic seed " << seed << ": " << toString(d.kind) << " another graspable detection of "
+                  << sim::toString(o.kind) << "/" << sim::toString(o.material) << " r " << o.radius * 1e3 << " L " << o.length * 1e3
+                  << " axis_z " << o.axis().z() << " (r " << d.radius_m * 1e3 << ", length " << d.length_m * 1e3 << " at "
+                  << d.centroid.transpose() << ")\n";
+      }
     } else {
       ++st.wrong[std::string(toString(d.kind)) + " " + sim::toString(o.kind) + " " + why];
       if (verbose)
