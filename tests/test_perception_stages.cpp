@@ -853,6 +853,53 @@ TEST_CASE("Coaxial pieces: equal radii merge into one detection, a thinner one b
   }
 }
 
+TEST_CASE("A standing bottle's side and its narrower cap above it are one detection, the cap; a narrower face below the side is not merged (seeded)") {
+  for (int trial = 0; trial < 4; ++trial) {
+    Rng rng(70 + static_cast<uint64_t>(trial));
+    const double body_r = rng.uniform(0.022, 0.04), cap_r = rng.uniform(0.011, 0.015), body_top = rng.uniform(0.1, 0.16);
+    const double cap_z = body_top + rng.uniform(0.03, 0.07);
+    CAPTURE(trial, body_r, cap_r, body_top, cap_z);
+    auto scene = [&](double face_z) {
+      PerceptionOutput out;
+      std::vector<int> side, cap;
+      for (int i = 0; i < 3000; ++i) {  // the body's side, seen from +x
+        const double t = rng.uniform(0.005, body_top), phi = rng.uniform(-1.2, 1.2);
+        side.push_back(static_cast<int>(out.cloud.xyz.size()));
+        out.cloud.xyz.emplace_back(Eigen::Vector3d(body_r * std::cos(phi), body_r * std::sin(phi), t).cast<float>());
+        out.cloud.normals.emplace_back(Eigen::Vector3d(std::cos(phi), std::sin(phi), 0).cast<float>());
+        out.cloud.curvature.push_back(0.05f);
+      }
+      for (int i = 0; i < 900; ++i) {  // the cap's top
+        const double rho = cap_r * std::sqrt(rng.uniform()), th = rng.uniform(0, 2 * kPi);
+        cap.push_back(static_cast<int>(out.cloud.xyz.size()));
+        out.cloud.xyz.emplace_back(Eigen::Vector3d(rho * std::cos(th), rho * std::sin(th), face_z + rng.normal(0, 0.00005)).cast<float>());
+        out.cloud.normals.emplace_back(Eigen::Vector3f::UnitZ());
+        out.cloud.curvature.push_back(0.0f);
+      }
+      out.patches = {side, cap};
+      return out;
+    };
+    PerceptionInput in;
+    in.viewpoint = Eigen::Vector3f(0.4f, 0, 1.2f);  // above, to the side the body is seen from
+    PerceptionConfig cfg;
+    cfg.top_face.require_rim = false;  // the cap's circle from its patch: graspable
+    cfg.coaxial.merge = false;
+    PerceptionOutput out = scene(cap_z);
+    fitPatches(out, in, cfg);
+    REQUIRE(out.detections.size() == 2);
+    for (const auto& d : out.detections) CHECK(d.graspable);
+    cfg.coaxial.merge = true;
+    fitPatches(out, in, cfg);
+    REQUIRE(out.detections.size() == 1);
+    CHECK(out.detections[0].kind == DetectionKind::TopFace);
+    CHECK(out.detections[0].centroid.z() == Approx(cap_z).margin(0.001));
+    // The same face below the side's middle is something else on the axis.
+    PerceptionOutput low = scene(-0.05);
+    fitPatches(low, in, cfg);
+    CHECK(low.detections.size() == 2);
+  }
+}
+
 namespace {
 // The whole cloud as one patch, fitted (curvature set high: not a planar face).
 PerceptionOutput fitWhole(const Cloud& c, const PerceptionConfig& cfg) {

@@ -648,9 +648,12 @@ void mergeCoaxial(std::vector<Detection>& dets, const CoaxialConfig& cfg) {
       if (std::abs(a.axis.dot(b.axis)) < cos_max) continue;
       if (a.kind == DetectionKind::TopFace && b.kind == DetectionKind::Cylinder) {
         // A standing object's side and its top: one object. The top is the better grasp; the
-        // side stays only when the top may not be picked.
+        // side stays only when the top may not be picked. The top may be narrower than the
+        // side (a standing bottle's cap above its body), not wider, and lies on the side's
+        // axis beyond the side's middle.
         if (!onAxis(a.centroid, axisPoint(b), b.axis, b.radius_m)) continue;
-        if (std::abs(a.radius_m - b.radius_m) > cfg.same_radius_ratio * std::max(a.radius_m, b.radius_m)) continue;
+        if (a.radius_m > (1 + cfg.same_radius_ratio) * b.radius_m) continue;
+        if (a.radius_m < (1 - cfg.same_radius_ratio) * b.radius_m && !((a.centroid - b.centroid).dot(a.axis) > 0)) continue;
         gone[(a.graspable || !b.graspable) ? j : i] = 1;
         continue;
       }
