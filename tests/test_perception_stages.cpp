@@ -41,6 +41,14 @@ Cloud cylinderPatch(Rng& rng, const Eigen::Vector3d& c, const Eigen::Vector3d& a
   return p;
 }
 
+// Points as an organized cloud of one row (an unorganized scan).
+OrganizedCloud oneRow(std::vector<Eigen::Vector3f> pts) {
+  OrganizedCloud c;
+  c.resize(1, static_cast<int>(pts.size()));
+  c.xyz = std::move(pts);
+  return c;
+}
+
 // The whole pipeline on a cloud seen from 1 m above the origin (no bin: no crop).
 PerceptionOutput perceiveFromAbove(const OrganizedCloud& oc, const PerceptionConfig& cfg) {
   PerceptionInput in;
@@ -584,10 +592,7 @@ OrganizedCloud topFaceScene(double r, double h, double cover, uint64_t seed) {
     for (double z = h - 0.0003; z > h - 0.01; z -= step)
       pts.emplace_back(Eigen::Vector3d(r * u.x(), r * u.y(), z).cast<float>());
   }
-  OrganizedCloud c;
-  c.resize(1, static_cast<int>(pts.size()));
-  c.xyz = pts;
-  return c;
+  return oneRow(std::move(pts));
 }
 }  // namespace
 
@@ -669,10 +674,7 @@ OrganizedCloud openTubeScene(double r, double w, double h, uint64_t seed, const 
       pts.emplace_back(Eigen::Vector3d((r - w) * u.x(), (r - w) * u.y(), z).cast<float>());
     for (double z = h - 0.0003; z > h - 0.01; z -= step) pts.emplace_back(Eigen::Vector3d(r * u.x(), r * u.y(), z).cast<float>());
   }
-  OrganizedCloud c;
-  c.resize(1, static_cast<int>(pts.size()));
-  c.xyz = pts;
-  return c;
+  return oneRow(std::move(pts));
 }
 }  // namespace
 
@@ -740,16 +742,37 @@ TEST_CASE("An open tube whose ring is seen in pieces (parts of it hidden) is one
   }
 }
 
+TEST_CASE("An open tube with a part lying across its end is still a ring: what lies above the ring is no lid (seeded)") {
+  PerceptionConfig cfg;
+  Rng pick(47);
+  for (int k = 0; k < 4; ++k) {
+    const double r = pick.uniform(0.015, 0.025), w = pick.uniform(0.0015, 0.003), h = pick.uniform(0.06, 0.12);
+    const double rb = pick.uniform(0.006, 0.009);  // the part's radius, lying along x on the tube's end
+    CAPTURE(k, r, w, h, rb);
+    const double half = std::asin(rb / r);
+    std::vector<Eigen::Vector3f> pts = openTubeScene(r, w, h, 700 + static_cast<uint64_t>(k), {{0.0, half}, {kPi, half}}).xyz;
+    Rng rng(800 + static_cast<uint64_t>(k));
+    for (double x = -0.07; x <= 0.07; x += 0.0004)
+      for (double a = -1.3; a <= 1.3; a += 0.0004 / rb)  // its upper side, as the sensor above sees it
+        pts.emplace_back(Eigen::Vector3d(x, rb * std::sin(a), h + rb + rb * std::cos(a) + rng.normal(0, 0.00005)).cast<float>());
+    const auto out = perceiveFromAbove(oneRow(std::move(pts)), cfg);
+    const Detection* ring = nullptr;
+    for (const auto& d : out.detections)
+      if (d.kind == DetectionKind::TopFace && std::string(d.refusal ? d.refusal : "") == "a ring, no face in the middle (an open end)") ring = &d;
+    REQUIRE(ring != nullptr);
+    CHECK(ring->radius_m == Approx(r).margin(0.001));
+    CHECK(ring->centroid.head<2>().norm() < 0.002);
+    CHECK(ring->centroid.z() == Approx(h).margin(0.001));
+  }
+}
+
 TEST_CASE("A piece of a large plane is no top face") {
   PerceptionConfig cfg;
   Rng rng(5);
   std::vector<Eigen::Vector3f> pts;
   for (double x = -0.15; x <= 0.15; x += 0.001)
     for (double y = -0.15; y <= 0.15; y += 0.001) pts.emplace_back(Eigen::Vector3d(x, y, 0.01 + rng.normal(0, 0.0015)).cast<float>());
-  OrganizedCloud oc;
-  oc.resize(1, static_cast<int>(pts.size()));
-  oc.xyz = pts;
-  const auto out = perceiveFromAbove(oc, cfg);
+  const auto out = perceiveFromAbove(oneRow(std::move(pts)), cfg);
   int graspable = 0;
   for (const auto& d : out.detections) graspable += d.graspable ? 1 : 0;
   CHECK(graspable == 0);
@@ -788,10 +811,7 @@ TEST_CASE("Perception takes clouds with NaN, infinite and absurd coordinates wit
     const float absurd[] = {inf, -inf, nan, 1e30f, -1e30f, 3.4e38f};
     for (int i = 0; i < 3000; ++i)
       pts.emplace_back(absurd[rng.engine()() % 6], absurd[rng.engine()() % 6], static_cast<float>(rng.uniform(-1e30, 1e30)));
-    OrganizedCloud oc;
-    oc.resize(1, static_cast<int>(pts.size()));
-    oc.xyz = pts;
-    const auto out = perceiveFromAbove(oc, cfg);
+    const auto out = perceiveFromAbove(oneRow(std::move(pts)), cfg);
     CHECK(std::isfinite(out.scale.voxel_m));
     CHECK(out.scale.voxel_m <= std::max(cfg.voxel_m, cfg.scale_rule.max_voxel_m));
     bool found = false;

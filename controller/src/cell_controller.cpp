@@ -152,6 +152,7 @@ State CellController::step() {
     }
     if (next != s || s == State::Scan)
       transition(next, next == State::Fault ? stats_.fault : next == State::Paused ? hold_reason_ : std::string());
+    hold_reason_.clear();  // said once, with the transition it explains
   } catch (const std::exception& e) {
     stats_.fault = std::string("exception: ") + e.what();
     transition(State::Fault, stats_.fault);

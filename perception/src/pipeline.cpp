@@ -1038,8 +1038,9 @@ void fitPatches(PerceptionOutput& out, const PerceptionInput& in, const Percepti
       if (d.kind == DetectionKind::TopFace && (d.radius_from_rim || d.radius_from_image))
         raw.refine(d, cfg, out.scale, d.radius_from_image ? cfg.top_face.rim_raw_over_image : 0.0);
   }
-  if (cfg.coaxial.merge) mergeCoaxial(out.detections, cfg.coaxial);
   timer.lap("rims");
+  if (cfg.coaxial.merge) mergeCoaxial(out.detections, cfg.coaxial);
+  timer.lap("merge");
 }
 
 PerceptionOutput perceive(const PerceptionInput& in, const PerceptionConfig& cfg) {

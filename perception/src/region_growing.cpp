@@ -47,7 +47,8 @@ std::vector<std::vector<int>> growRegionsFrom(const Cloud& cloud, const Neighbou
       Eigen::Vector3f sum = cloud.normals[start];
       for (std::size_t s = 0; s < seeds.size(); ++s) {
         const int cur = seeds[s];
-        const Eigen::Vector3f ref = to_region ? Eigen::Vector3f(sum.normalized()) : cloud.normals[cur];
+        // (a sum that cancels out, normals every way, leaves the seed's own)
+        const Eigen::Vector3f ref = to_region && sum.squaredNorm() > 1e-6f ? Eigen::Vector3f(sum.normalized()) : cloud.normals[cur];
         for (const Neighbour& nn : nb[static_cast<std::size_t>(cur)]) {
           if (nn.d2 > r2) continue;
           const int j = nn.j;
