@@ -160,7 +160,9 @@ perception:
     angle_deg: 5             # max_gap_per_radius x radius apart: equal radii (same_radius_ratio)
     min_offset_m: 0.002      # merged (length over all pieces, length_seen), a piece thinner than
     offset_per_radius: 0.12  # neck_ratio x the other is a neck (not graspable); a standing
-    max_gap_per_radius: 4.0  # object's side goes into its top face
+    max_gap_per_radius: 4.0  # object's side goes into its top face, as do two top faces on one circle
+    max_hidden_gap_per_radius: 12.0  # farther apart, up to this: merged only when nothing was seen
+                             # through the gap where the object would be (an occluder or a shadow)
     same_radius_ratio: 0.1
     neck_ratio: 0.75
   graspability: {cup_diameter_m: 0.016, min_extent_factor: 1.0}

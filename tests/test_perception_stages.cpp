@@ -921,6 +921,117 @@ TEST_CASE("A standing bottle's side and its narrower cap above it are one detect
 }
 
 namespace {
+// Adds points to out's cloud (the normals up unless given), optionally as a new patch.
+void addPoints(PerceptionOutput& out, const Cloud& c, bool as_patch, float curvature) {
+  std::vector<int> idx;
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    idx.push_back(static_cast<int>(out.cloud.xyz.size()));
+    out.cloud.xyz.push_back(c.xyz[i]);
+    out.cloud.normals.push_back(i < c.normals.size() ? c.normals[i] : Eigen::Vector3f::UnitZ());
+    out.cloud.curvature.push_back(curvature);
+  }
+  if (as_patch) out.patches.push_back(idx);
+}
+}  // namespace
+
+TEST_CASE("Coaxial pieces farther apart than max_gap_per_radius: one object when the gap is hidden, two when something lower is seen through it (seeded)") {
+  for (int trial = 0; trial < 6; ++trial) {
+    Rng rng(90 + static_cast<uint64_t>(trial));
+    const double r = rng.uniform(0.012, 0.025), len = rng.uniform(0.04, 0.08), gap = r * rng.uniform(5.0, 10.0);
+    const double phi = rng.uniform(0, kPi);
+    const Eigen::Vector3d a(std::cos(phi), std::sin(phi), 0), across(-a.y(), a.x(), 0), c(0.01, -0.02, r);
+    CAPTURE(trial, r, len, gap / r);
+    // In the gap: nothing (a shadow), a part lying across above the tube, or the floor.
+    for (const char* between : {"nothing", "occluder", "floor"}) {
+      CAPTURE(between);
+      PerceptionOutput out;
+      for (const double sgn : {-1.0, 1.0})
+        addPoints(out, cylinderPatch(rng, c + sgn * (len + gap) / 2 * a, sgn * a, r, len, 2000, 0.0001, 0), true, 0.05f);
+      Cloud fill;
+      const double z = std::string(between) == "floor" ? 0.0 : 2 * r + 0.015;
+      if (std::string(between) != "nothing")
+        for (int i = 0; i < 1500; ++i)
+          fill.xyz.emplace_back((c + rng.uniform(-gap / 2, gap / 2) * a + rng.uniform(-2 * r, 2 * r) * across +
+                                 Eigen::Vector3d(0, 0, z - r + rng.normal(0, 0.0001))).cast<float>());
+      addPoints(out, fill, false, 0.0f);
+      PerceptionInput in;
+      in.viewpoint = Eigen::Vector3f(0, 0, 1);
+      PerceptionConfig cfg;
+      fitPatches(out, in, cfg);
+      std::vector<Detection> tubes;
+      for (const auto& d : out.detections)
+        if (d.kind == DetectionKind::Cylinder && std::abs(d.radius_m - r) < 0.0015) tubes.push_back(d);
+      if (std::string(between) == "floor") {
+        CHECK(tubes.size() == 2);
+      } else {
+        REQUIRE(tubes.size() == 1);
+        CHECK(tubes[0].pieces == 2);
+        CHECK(tubes[0].length_m == Approx(2 * len + gap).margin(0.008));
+        CHECK(tubes[0].length_seen_m == Approx(2 * len).margin(0.008));
+      }
+      // Without the hidden-gap rule the pieces stay two whatever lies between them.
+      cfg.coaxial.max_hidden_gap_per_radius = cfg.coaxial.max_gap_per_radius;
+      fitPatches(out, in, cfg);
+      int n = 0;
+      for (const auto& d : out.detections) n += d.kind == DetectionKind::Cylinder && std::abs(d.radius_m - r) < 0.0015 ? 1 : 0;
+      CHECK(n == 2);
+    }
+  }
+}
+
+TEST_CASE("A standing can's top found twice is one detection, and a short side piece with a loose axis goes into it; tops apart stay apart (seeded)") {
+  for (int trial = 0; trial < 4; ++trial) {
+    Rng rng(110 + static_cast<uint64_t>(trial));
+    const double R = rng.uniform(0.025, 0.04), H = rng.uniform(0.1, 0.16), tilt = deg2rad(rng.uniform(3.5, 4.5));
+    CAPTURE(trial, R, H, rad2deg(tilt));
+    auto disc = [&](const Eigen::Vector3d& centre, double radius) {
+      Cloud c;
+      for (int i = 0; i < 900; ++i) {
+        const double rho = radius * std::sqrt(rng.uniform()), th = rng.uniform(0, 2 * kPi);
+        c.xyz.emplace_back((centre + Eigen::Vector3d(rho * std::cos(th), rho * std::sin(th), rng.normal(0, 0.00005))).cast<float>());
+      }
+      return c;
+    };
+    PerceptionInput in;
+    in.viewpoint = Eigen::Vector3f(0.4f, 0, 1.2f);
+    PerceptionConfig cfg;
+    cfg.top_face.require_rim = false;
+    // The top twice (two patches on one circle, the second 0.5 mm higher) and the body's side
+    // low down, 20 mm of it, fitted along an axis that leans by `tilt` about its middle.
+    PerceptionOutput out;
+    addPoints(out, disc({0, 0, H}, R), true, 0.0f);
+    addPoints(out, disc({0, 0, H + 0.0005}, R), true, 0.0f);
+    const Eigen::Vector3d lean(std::sin(tilt), 0.0, std::cos(tilt));
+    Cloud side;
+    const Eigen::Vector3d e1 = lean.unitOrthogonal(), e2 = lean.cross(e1);
+    for (int i = 0; i < 2500; ++i) {
+      const double t = rng.uniform(-0.01, 0.01), ph = rng.uniform(-1.2, 1.2);
+      const Eigen::Vector3d radial = std::cos(ph) * e1 + std::sin(ph) * e2;
+      side.xyz.emplace_back((Eigen::Vector3d(0, 0, 0.02) + t * lean + (R + rng.normal(0, 0.00005)) * radial).cast<float>());
+      side.normals.emplace_back(radial.cast<float>());
+    }
+    addPoints(out, side, true, 0.05f);
+    cfg.coaxial.merge = false;
+    fitPatches(out, in, cfg);
+    REQUIRE(out.detections.size() == 3);
+    cfg.coaxial.merge = true;
+    fitPatches(out, in, cfg);
+    REQUIRE(out.detections.size() == 1);
+    CHECK(out.detections[0].kind == DetectionKind::TopFace);
+    CHECK(out.detections[0].centroid.z() == Approx(H).margin(0.001));
+    // Two equal tops side by side (2 cm between them), and one 50 mm above the other (a can on a can), are two.
+    for (const bool stacked : {false, true}) {
+      CAPTURE(stacked);
+      PerceptionOutput two;
+      addPoints(two, disc({0, 0, H}, R), true, 0.0f);
+      addPoints(two, stacked ? disc({0, 0, H + 0.05}, R) : disc({2 * R + 0.02, 0, H}, R), true, 0.0f);
+      fitPatches(two, in, cfg);
+      CHECK(two.detections.size() == 2);
+    }
+  }
+}
+
+namespace {
 // The whole cloud as one patch, fitted (curvature set high: not a planar face).
 PerceptionOutput fitWhole(const Cloud& c, const PerceptionConfig& cfg) {
   PerceptionOutput out;

@@ -323,6 +323,7 @@ void scoreBin(const sim::World& w, const SimConfig& sim_cfg, const perception::O
               const perception::PerceptionOutput& out, RealisticStats& st, bool verbose, uint64_t seed) {
   const auto& objs = w.objects();
   std::vector<int> correct_any(objs.size(), 0), correct_graspable(objs.size(), 0);
+  std::vector<const perception::Detection*> first_graspable(objs.size(), nullptr);
   ++st.bins;
   if (verbose) std::cerr << "scale seed " << seed << " voxel " << out.scale.voxel_m * 1e3 << " normal_r " << out.scale.normal_radius_m * 1e3 << " noise " << out.scale.noise_m * 1e3 << " spacing " << out.scale.spacing_m * 1e3 << "\n";
   for (const auto& d : out.detections) {
@@ -351,11 +352,15 @@ void scoreBin(const sim::World& w, const SimConfig& sim_cfg, const perception::O
       ++cs.graspable_ok;
       if (correct_graspable[static_cast<std::size_t>(k)]++ == 0) {
         ++cs.graspable_first;
+        first_graspable[static_cast<std::size_t>(k)] = &d;
       } else if (verbose) {
+        const perception::Detection& f = *first_graspable[static_cast<std::size_t>(k)];
         std::cerr << "realistic seed " << seed << ": " << toString(d.kind) << " another graspable detection of "
                   << sim::toString(o.kind) << "/" << sim::toString(o.material) << " r " << o.radius * 1e3 << " L " << o.length * 1e3
                   << " axis_z " << o.axis().z() << " (r " << d.radius_m * 1e3 << ", length " << d.length_m * 1e3 << " at "
-                  << d.centroid.transpose() << ")\n";
+                  << d.centroid.transpose() << ", " << d.pieces << " pieces; the first: " << toString(f.kind) << " r "
+                  << f.radius_m * 1e3 << ", length " << f.length_m * 1e3 << " at " << f.centroid.transpose() << ", axis "
+                  << f.axis.transpose() << " vs " << d.axis.transpose() << ")\n";
       }
     } else {
       ++st.wrong[std::string(toString(d.kind)) + " " + sim::toString(o.kind) + " " + why];

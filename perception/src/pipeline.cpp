@@ -624,11 +624,21 @@ PerceptionOutput segment(const PerceptionInput& in, const PerceptionConfig& base
 
 namespace {
 
+// Up at p: the bin's vertical (a line scanner looks down on every point of the bin), else the
+// direction to the viewpoint.
+Eigen::Vector3d upAt(const PerceptionInput& in, const Eigen::Vector3d& p) {
+  if (in.bin) return in.bin->T_B_bin.pose().linear().col(2);
+  return (in.viewpoint.cast<double>() - p).normalized();
+}
+
 // One detection per object: coaxial cylinder pieces of equal radius are merged into the piece
 // with the most inliers (its grasp stays; the length spans all pieces); a thinner coaxial
 // piece beside a thicker one is a neck and is not graspable; a standing object's side goes
-// into its top face.
-void mergeCoaxial(std::vector<Detection>& dets, const CoaxialConfig& cfg) {
+// into its top face; two top faces on one circle are one. Pieces farther apart than
+// max_gap_per_radius are one object only when nothing was seen through the gap where the
+// object would be (in `cloud`, seen from above): an occluder or a shadow hides it.
+void mergeCoaxial(std::vector<Detection>& dets, const CoaxialConfig& cfg, const Cloud& cloud, const PerceptionInput& in,
+                  double voxel) {
   const double cos_max = std::cos(deg2rad(cfg.angle_deg));
   std::vector<char> gone(dets.size(), 0);
   auto axisPoint = [](const Detection& d) { return d.centroid - d.radius_m * d.approach_normal; };
@@ -637,7 +647,29 @@ void mergeCoaxial(std::vector<Detection>& dets, const CoaxialConfig& cfg) {
     const Eigen::Vector3d d = p - q;
     return (d - d.dot(axis) * axis).norm() <= std::max(cfg.min_offset_m, cfg.offset_per_radius * radius);
   };
-  // Each cylinder's extent along its axis, from its axis point: grows as pieces join it.
+  // Points seen below where a cylinder (axis point p, axis e, radius r) would be, between t0
+  // and t1 along its axis: the line of sight through the gap met something lower. Only the
+  // middle of its width is judged (near the silhouette the surface is steep); an axis along
+  // the line of sight has no such test.
+  auto seenThrough = [&](const Eigen::Vector3d& p, const Eigen::Vector3d& e, double r, double t0, double t1) {
+    const Eigen::Vector3d up = upAt(in, p + 0.5 * (t0 + t1) * e);
+    Eigen::Vector3d u = up - up.dot(e) * e;
+    if (u.norm() < 0.5) return false;
+    u.normalize();
+    const Eigen::Vector3d side = e.cross(u);
+    const double tol = std::max(2 * voxel, 0.3 * r);
+    int through = 0, looked = 0;
+    for (const auto& x : cloud.xyz) {
+      const Eigen::Vector3d w = x.cast<double>() - p;
+      const double t = w.dot(e);
+      if (t < t0 || t > t1) continue;
+      const double lat = w.dot(side);
+      if (std::abs(lat) > 0.7 * r) continue;
+      ++looked;
+      if (w.dot(u) < std::sqrt(r * r - lat * lat) - tol) ++through;
+    }
+    return through >= std::max(3, looked / 10);
+  };
   std::vector<std::pair<double, double>> extent(dets.size());
   for (std::size_t i = 0; i < dets.size(); ++i) extent[i] = {-dets[i].length_m / 2, dets[i].length_m / 2};
   for (std::size_t i = 0; i < dets.size(); ++i) {
@@ -651,10 +683,23 @@ void mergeCoaxial(std::vector<Detection>& dets, const CoaxialConfig& cfg) {
         // side stays only when the top may not be picked. The top may be narrower than the
         // side (a standing bottle's cap above its body), not wider, and lies on the side's
         // axis beyond the side's middle.
-        if (!onAxis(a.centroid, axisPoint(b), b.axis, b.radius_m)) continue;
+        // A short side's axis is loose; the top's is its plane's normal: either line will do.
+        if (!onAxis(a.centroid, axisPoint(b), b.axis, b.radius_m) && !onAxis(axisPoint(b), a.centroid, a.axis, b.radius_m))
+          continue;
         if (a.radius_m > (1 + cfg.same_radius_ratio) * b.radius_m) continue;
         if (a.radius_m < (1 - cfg.same_radius_ratio) * b.radius_m && !((a.centroid - b.centroid).dot(a.axis) > 0)) continue;
         gone[(a.graspable || !b.graspable) ? j : i] = 1;
+        continue;
+      }
+      if (a.kind == DetectionKind::TopFace && b.kind == DetectionKind::TopFace) {
+        // One circle found twice (a lid and its rim as two faces): the graspable one stays,
+        // else the one that saw more of its rim.
+        if (i > j || std::abs(a.radius_m - b.radius_m) > cfg.same_radius_ratio * std::max(a.radius_m, b.radius_m)) continue;
+        if (!onAxis(b.centroid, a.centroid, a.axis, a.radius_m) ||
+            std::abs((b.centroid - a.centroid).dot(a.axis)) > std::max(cfg.min_offset_m, cfg.offset_per_radius * a.radius_m))
+          continue;
+        const bool keep_a = a.graspable != b.graspable ? a.graspable : a.quality.arc_deg >= b.quality.arc_deg;
+        gone[keep_a ? j : i] = 1;
         continue;
       }
       if (a.kind != DetectionKind::Cylinder || b.kind != DetectionKind::Cylinder) continue;
@@ -668,7 +713,13 @@ void mergeCoaxial(std::vector<Detection>& dets, const CoaxialConfig& cfg) {
       const double blo = std::min(b0, b1), bhi = std::max(b0, b1);
       const double lo = std::min(extent[i].first, blo), hi = std::max(extent[i].second, bhi);
       const double gap = (hi - lo) - (extent[i].second - extent[i].first) - (bhi - blo);
-      if (gap > cfg.max_gap_per_radius * a.radius_m) continue;
+      if (gap > cfg.max_hidden_gap_per_radius * a.radius_m) continue;
+      if (gap > cfg.max_gap_per_radius * a.radius_m) {
+        const bool b_first = bhi < extent[i].first;
+        const double g0 = b_first ? bhi : extent[i].second, g1 = b_first ? extent[i].first : blo;
+        if (b.radius_m < (1 - cfg.same_radius_ratio) * a.radius_m || seenThrough(pa, a.axis, a.radius_m, g0 + voxel, g1 - voxel))
+          continue;
+      }
       if (b.radius_m >= (1 - cfg.same_radius_ratio) * a.radius_m) {
         const bool keep_a = a.inliers >= b.inliers;
         Detection& keep = keep_a ? a : b;
@@ -821,12 +872,7 @@ void detectRings(PerceptionOutput& out, const PerceptionInput& in, const Percept
   cand.normals.assign(cand.size(), Eigen::Vector3f::Constant(std::numeric_limits<float>::quiet_NaN()));
   const int m = static_cast<int>(cand.size());
   if (m < tf.ring_min_points) return;
-  // Up: the bin's vertical (a line scanner looks down on every point of the bin), else the
-  // direction to the viewpoint.
-  const Eigen::Vector3d bin_up = in.bin ? Eigen::Vector3d(in.bin->T_B_bin.pose().linear().col(2)) : Eigen::Vector3d::Zero();
-  auto verticalAt = [&](const Eigen::Vector3d& p) -> Eigen::Vector3d {
-    return in.bin ? bin_up : Eigen::Vector3d((in.viewpoint.cast<double>() - p).normalized());
-  };
+  auto verticalAt = [&](const Eigen::Vector3d& p) { return upAt(in, p); };
   const double v = cfg.voxel_m, link = 2.5 * v, slope = std::tan(deg2rad(tf.ring_max_slope_deg));
   const double rise = 2 * scale.noise_m;
   const NeighbourLists nb = radiusNeighbours(cand.xyz, static_cast<float>(link));
@@ -1039,7 +1085,7 @@ void fitPatches(PerceptionOutput& out, const PerceptionInput& in, const Percepti
         raw.refine(d, cfg, out.scale, d.radius_from_image ? cfg.top_face.rim_raw_over_image : 0.0);
   }
   timer.lap("rims");
-  if (cfg.coaxial.merge) mergeCoaxial(out.detections, cfg.coaxial);
+  if (cfg.coaxial.merge) mergeCoaxial(out.detections, cfg.coaxial, out.cloud, in, cfg.voxel_m);
   timer.lap("merge");
 }
 

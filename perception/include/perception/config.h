@@ -193,8 +193,9 @@ struct QualityConfig {
 
 /// Cylinder pieces of one object: coaxial (axes within angle_deg, axis lines within
 /// max(min_offset_m, offset_per_radius x radius)) and not farther apart along the axis than
-/// max_gap_per_radius x the larger radius. Equal radii (within same_radius_ratio) are one
-/// object split by an occluder: merged. A piece thinner than neck_ratio x the other is a
+/// max_gap_per_radius x the larger radius, or up to max_hidden_gap_per_radius when nothing was
+/// seen through the gap where the object would be. Equal radii (within same_radius_ratio) are
+/// one object split by an occluder: merged. A piece thinner than neck_ratio x the other is a
 /// bottle's neck beside its body: not graspable (the grasp goes on the body).
 struct CoaxialConfig {
   bool merge = true;
@@ -202,6 +203,7 @@ struct CoaxialConfig {
   double min_offset_m = 0.002;
   double offset_per_radius = 0.12;
   double max_gap_per_radius = 4.0;
+  double max_hidden_gap_per_radius = 12.0;
   double same_radius_ratio = 0.1;
   double neck_ratio = 0.75;
   template <class V>
@@ -211,6 +213,7 @@ struct CoaxialConfig {
     v("min_offset_m", min_offset_m, 0.0, 0.1);
     v("offset_per_radius", offset_per_radius, 0.0, 2.0);
     v("max_gap_per_radius", max_gap_per_radius, 0.0, 100.0);
+    v("max_hidden_gap_per_radius", max_hidden_gap_per_radius, 0.0, 100.0);
     v("same_radius_ratio", same_radius_ratio, 0.0, 1.0);
     v("neck_ratio", neck_ratio, 0.0, 1.0);
   }
