@@ -385,3 +385,65 @@ TEST_CASE("The camera's circle of a top inside a ring (a lid in its rim, a face 
     CHECK(tf->radius_m == Approx(t.ri).margin(0.0006));
   }
 }
+
+TEST_CASE("The camera's circle is refused where the laser saw something lower well inside it (a top standing on a wider one) (seeded)") {
+  CameraIntrinsics k{1000, 1000, 2400, 2400, 499.5, 499.5, 0, 0, 0, 0, 0};
+  const CameraModel cam(k);
+  Pose T_B_C = Pose::Identity();  // 0.6 m above the top, looking down
+  T_B_C.linear() = Eigen::Vector3d(1, -1, -1).asDiagonal();
+  T_B_C.translation() = Eigen::Vector3d(0, 0, 0.6);
+  Rng rng(2113);
+  for (int trial = 0; trial < 6; ++trial) {
+    // A dark top (ri) on a bright, wider one (ro) 30 mm lower, on a grey floor; the image's
+    // outer edge is taken up to 1.5 x the circle (the ring is the wider object's face).
+    SyntheticTop t;
+    t.ri = rng.uniform(0.012, 0.02);
+    t.ro = t.ri * rng.uniform(1.35, 1.45);
+    t.lid = 20;
+    t.ring = 150;
+    t.floor = 80;
+    const std::vector<uint8_t> img = drawTop(t, k, rng);
+    for (const double ring_z : {-0.03, 0.0}) {  // lower: another object; level: one face out to ro
+      std::vector<Eigen::Vector3f> pts;
+      for (double x = -2 * t.ro; x <= 2 * t.ro; x += 0.0008)
+        for (double y = -2 * t.ro; y <= 2 * t.ro; y += 0.0008) {
+          const double rho = std::hypot(x, y);
+          const double z = rho < t.ri ? 0.0 : rho < t.ro ? ring_z : -0.08;
+          pts.emplace_back(Eigen::Vector3d(x, y, z + rng.normal(0, 0.0001)).cast<float>());
+        }
+      OrganizedCloud oc;
+      oc.resize(1, static_cast<int>(pts.size()));
+      oc.xyz = std::move(pts);
+      PerceptionConfig cfg;
+      cfg.top_face.outer_edge_ratio = 1.5;
+      cfg.top_face.rim_raw = false;
+      PerceptionInput in;
+      in.cloud = &oc;
+      in.viewpoint = Eigen::Vector3f(0, 0, 0.6f);
+      in.image = {k.width, k.height, img.data()};
+      in.camera = &cam;
+      in.T_B_C = T_B_C;
+      const auto out = perceive(in, cfg);
+      const Detection* d = nullptr;
+      for (const auto& x : out.detections)
+        if (x.kind == DetectionKind::TopFace && std::abs(x.centroid.z()) < 0.002 && x.centroid.head<2>().norm() < 0.003) d = &x;
+      CAPTURE(trial, t.ri, t.ro, ring_z);
+      REQUIRE(d != nullptr);
+      CAPTURE(d->radius_m, d->radius_from_rim, d->radius_from_image);
+      if (ring_z < 0) {
+        // The image alone gives the wider circle; the laser's rim stays.
+        Cloud face;
+        for (const auto& p : oc.xyz)
+          if (std::abs(p.z()) < 0.001 && std::hypot(p.x(), p.y()) < t.ri - 0.001) face.xyz.push_back(p);
+        const auto tf = detectTopFace(face, patchPca(face), {k.width, k.height, img.data()}, cam, T_B_C, cfg.top_face, t.ri);
+        REQUIRE(tf);
+        CHECK(tf->radius_m == Approx(t.ro).margin(0.001));
+        CHECK_FALSE(d->radius_from_image);
+        CHECK(d->radius_m == Approx(t.ri).margin(0.001));
+      } else {
+        CHECK(d->radius_from_image);
+        CHECK(d->radius_m == Approx(t.ro).margin(0.001));
+      }
+    }
+  }
+}

@@ -468,7 +468,23 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     if (in.camera && !in.image.empty()) {
       const auto tf = detectTopFace(patch, pca, in.image, *in.camera, in.T_B_C, cfg.top_face,
                                     d.radius_from_rim ? d.radius_m : 0.0);
-      if (tf && outside(tf->centroid, tf->radius_m) <= kMaxOutside && !continuesBeyond(tf->centroid, tf->radius_m)) {
+      // The laser saw something lower inside the image's circle (well inside it, deeper than a
+      // recessed lid): the circle reaches beyond the face, onto a neighbour or the floor.
+      auto lowerInside = [&](const Eigen::Vector3d& centre, double radius) {
+        const double rho_max = radius - 1.5 * cfg.voxel_m, deep = cfg.top_face.recess_max_m + band;
+        int lower = 0, all = 0;
+        for (const auto& x : cloud.xyz) {
+          Eigen::Vector3d q = x.cast<double>() - centre;
+          const double h = q.dot(pca.normal);
+          q -= h * pca.normal;
+          if (q.norm() >= rho_max || h > band) continue;
+          ++all;
+          lower += h < -deep ? 1 : 0;
+        }
+        return lower >= 5 && lower > kMaxOutside * all;
+      };
+      if (tf && outside(tf->centroid, tf->radius_m) <= kMaxOutside && !continuesBeyond(tf->centroid, tf->radius_m) &&
+          !lowerInside(tf->centroid, tf->radius_m)) {
         d.centroid = tf->centroid;
         d.radius_m = tf->radius_m;
         d.radius_from_image = true;
