@@ -126,7 +126,8 @@ perception:
     accumulator: 12
     max_tilt_deg: 35         # steeper planar patches are end caps, not top faces
     max_coplanar_ring: 0.5   # a face whose surroundings (ring_per_voxel voxels wide) continue its
-    ring_per_voxel: 2.5      # plane for more than this share is a piece of a larger plane (a table)
+    ring_per_voxel: 2.5      # plane (level with it, facing within 30 deg as it does) for more than
+                             # this share is a piece of a larger plane (a table)
     rim_drop_per_noise: 4.0  # "continue": within max(this x noise, rim_drop_per_voxel x voxel)
     rim_drop_per_voxel: 1.5
     rim_min_points: 8        # laser only: the face's circle through its rim points that nothing higher

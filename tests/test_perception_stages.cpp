@@ -778,6 +778,40 @@ TEST_CASE("A piece of a large plane is no top face") {
   CHECK(graspable == 0);
 }
 
+TEST_CASE("A top face with neighbours' steep sides crossing its height just beyond its rim is still a face; a face on a larger plane is not (seeded)") {
+  for (int trial = 0; trial < 8; ++trial) {
+    Rng rng(130 + static_cast<uint64_t>(trial));
+    const double r = rng.uniform(0.011, 0.02), H = rng.uniform(0.04, 0.1), gap = rng.uniform(0.004, 0.0043);
+    const double slope = std::tan(deg2rad(rng.uniform(58, 66)));
+    CAPTURE(trial, r, H, gap, slope);
+    // A standing top, a shadow round it (no data, wide enough that the regions stay apart), and
+    // beyond it, inside the survey's ring, surfaces sloping through the top's height (the sides
+    // of the pile round it): level with the face there, not facing as it does.
+    const double cross = r + gap + 0.0003;
+    std::vector<Eigen::Vector3f> pts, flat;
+    for (double x = -0.035; x <= 0.035; x += 0.0008)
+      for (double y = -0.035; y <= 0.035; y += 0.0008) {
+        const double rho = std::hypot(x, y);
+        flat.emplace_back(Eigen::Vector3d(x, y, H + rng.normal(0, 0.0001)).cast<float>());
+        if (rho >= r && rho < r + gap) continue;
+        const double z = rho < r ? H : H + (rho - cross) * slope;
+        pts.emplace_back(Eigen::Vector3d(x, y, z + rng.normal(0, 0.0001)).cast<float>());
+      }
+    PerceptionConfig cfg;
+    cfg.top_face.rim_raw = false;  // the voxels' circle (the raw refit may take the slope's level points for rim)
+    const auto out = perceiveFromAbove(oneRow(std::move(pts)), cfg);
+    const Detection* top = nullptr;
+    for (const auto& d : out.detections)
+      if (d.kind == DetectionKind::TopFace && std::abs(d.centroid.z() - H) < 0.002 && d.centroid.head<2>().norm() < 0.003) top = &d;
+    REQUIRE(top != nullptr);
+    CAPTURE(top->radius_from_rim, top->graspable, top->quality.arc_deg, top->patch_size_m);
+    CHECK(top->radius_m == Approx(r).margin(0.0015));
+    // The same face as part of a plane that goes on level: no top face there.
+    for (const auto& d : perceiveFromAbove(oneRow(std::move(flat)), cfg).detections)
+      CHECK_FALSE((d.kind == DetectionKind::TopFace && d.graspable));
+  }
+}
+
 TEST_CASE("Scale: an unorganized cloud's noise comes from the voxels' off-plane spread") {
   CropConfig crop;
   for (const double sigma : {0.0001, 0.0003}) {

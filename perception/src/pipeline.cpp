@@ -125,6 +125,10 @@ int sectorOf(const Eigen::Vector2d& q, int sectors = kRimSectors) {
   return std::clamp(static_cast<int>(a / (2 * kPi) * sectors), 0, sectors - 1);
 }
 
+// A point that continues a face's plane faces within 30 deg of the face's normal.
+const double kPlaneGoesOnCos = std::cos(deg2rad(30.0));
+const Eigen::Vector3f kNoNormal = Eigen::Vector3f::Constant(std::numeric_limits<float>::quiet_NaN());
+
 RimSurvey surveyRim(const Cloud& cloud, const std::vector<int>& patch_idx, const PatchPca& pca, double band,
                     double ring, double step) {
   RimSurvey out;
@@ -178,8 +182,12 @@ RimSurvey surveyRim(const Cloud& cloud, const std::vector<int>& patch_idx, const
     if (!near) continue;
     const auto k = static_cast<std::size_t>(sectorOf(q));
     // A plane that goes on is level with the face (half the band: a voxel on an edge sinks
-    // by up to a band); a can's rim a few millimetres above its lid does not go on its plane.
-    if (std::abs(h) < band / 2) {
+    // by up to a band) and faces the same way; a can's rim a few millimetres above its lid
+    // does not go on its plane, nor does a neighbour's curved side that passes the face's
+    // edge at its height.
+    const Eigen::Vector3f& nj = j < cloud.normals.size() ? cloud.normals[j] : kNoNormal;
+    const bool facing = !nj.allFinite() || std::abs(nj.cast<double>().dot(n)) >= kPlaneGoesOnCos;
+    if (std::abs(h) < band / 2 && facing) {
       ++coplanar;
     } else {
       ++other;
