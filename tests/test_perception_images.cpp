@@ -447,3 +447,42 @@ TEST_CASE("The camera's circle is refused where the laser saw something lower we
     }
   }
 }
+
+TEST_CASE("The pipeline's answer does not depend on how its work is shared out: a mixed simulated bin with its image, perceived again and again, gives the same detections") {
+  Scene s;
+  s.sim.objects = 14;
+  s.sim.mix = "mixed";
+  s.sim.standing_fraction = 0.4;
+  sim::SimCell cell(s.bin, s.frames, s.camera, s.scanner, s.sim);
+  cell.generate(17);
+  Rng rng(5);
+  const OrganizedCloud oc = sweep(cell, s, rng);
+  Image img;
+  cell.camera().render(cell.world(), s.T_B_C(), rng, img);
+  const CameraModel cam(s.camera.intrinsics.k);
+  PerceptionInput in = binInput(s, oc);
+  in.image = {img.width, img.height, img.data.data()};
+  in.camera = &cam;
+  in.T_B_C = s.T_B_C();
+  PerceptionConfig cfg;
+  cfg.region_profile = "general";
+  const auto first = perceive(in, cfg);
+  REQUIRE(first.patches.size() >= 8);  // enough to be shared out over the threads
+  REQUIRE(first.detections.size() >= 4);
+  for (int again = 0; again < 6; ++again) {
+    const auto out = perceive(in, cfg);
+    REQUIRE(out.detections.size() == first.detections.size());
+    for (std::size_t i = 0; i < out.detections.size(); ++i) {
+      CAPTURE(again, i);
+      const Detection &a = first.detections[i], &b = out.detections[i];
+      CHECK(a.kind == b.kind);
+      CHECK(a.patch == b.patch);
+      CHECK(a.centroid == b.centroid);
+      CHECK(a.axis == b.axis);
+      CHECK(a.radius_m == b.radius_m);
+      CHECK(a.graspable == b.graspable);
+      CHECK(a.radius_from_rim == b.radius_from_rim);
+      CHECK(a.radius_from_image == b.radius_from_image);
+    }
+  }
+}

@@ -3,6 +3,7 @@
 // budget). Each chunk writes only its own slots, so results do not depend on the split.
 #include <algorithm>
 #include <cstddef>
+#include <exception>
 #include <thread>
 #include <vector>
 
@@ -34,6 +35,24 @@ void parallelChunks(std::size_t n, F&& body) {
 template <class F>
 void parallelFor(std::size_t n, F&& body) {
   parallelChunks(n, [&body](std::size_t, std::size_t b, std::size_t e) { body(b, e); });
+}
+
+/// body(i) for i in [0, n), interleaved over a few threads (for items of uneven cost: patches,
+/// faces); each item must write only its own slots. An exception from any item is raised on
+/// the calling thread once every thread has ended.
+template <class F>
+void parallelEach(std::size_t n, std::size_t min_parallel, F&& body) {
+  const std::size_t tasks = n < min_parallel ? 1 : std::clamp<std::size_t>(std::thread::hardware_concurrency(), 1, 4);
+  std::vector<std::exception_ptr> failed(tasks);
+  runTasks(tasks, [&](std::size_t t) {
+    try {
+      for (std::size_t i = t; i < n; i += tasks) body(i);
+    } catch (...) {
+      failed[t] = std::current_exception();
+    }
+  });
+  for (const auto& e : failed)
+    if (e) std::rethrow_exception(e);
 }
 
 }  // namespace cell::perception

@@ -8,6 +8,7 @@
 #include <random>
 #include <unordered_map>
 #include <cmath>
+#include <optional>
 
 #include "common/geometry.h"
 #include "perception/cylinder.h"
@@ -16,6 +17,7 @@
 #include "perception/region_growing.h"
 #include "perception/top_face.h"
 #include "neighbours.h"
+#include "parallel.h"
 
 namespace cell::perception {
 namespace {
@@ -779,12 +781,13 @@ class RawRims {
  public:
   // Rows as the cloud says when they match its points, else one row (an unorganized cloud).
   explicit RawRims(const OrganizedCloud& c)
-      : c_(c), rows_(rowsMatch(c) ? c.rows : 1), cols_(rowsMatch(c) ? c.cols : static_cast<int>(c.xyz.size())) {}
+      : c_(c), rows_(rowsMatch(c) ? c.rows : 1), cols_(rowsMatch(c) ? c.cols : static_cast<int>(c.xyz.size())) {
+    buildBoxes();
+  }
 
   /// Refits d's circle; with `min_coverage` the refit is taken only when it covers that much.
-  void refine(Detection& d, const PerceptionConfig& cfg, const Scale& scale, double min_coverage) {
+  void refine(Detection& d, const PerceptionConfig& cfg, const Scale& scale, double min_coverage) const {
     if (c_.xyz.empty()) return;
-    if (boxes_.empty()) buildBoxes();
     const double v = cfg.voxel_m;
     const double band = std::max(cfg.top_face.rim_drop_per_noise * scale.noise_m, cfg.top_face.rim_drop_per_voxel * v);
     const Eigen::Vector3d n = d.axis;
@@ -839,15 +842,16 @@ class RawRims {
   void buildBoxes() {
     boxes_.assign(static_cast<std::size_t>(rows_),
                   {Eigen::Vector3f::Constant(1e30f), Eigen::Vector3f::Constant(-1e30f)});
-    for (int row = 0; row < rows_; ++row) {
-      auto& b = boxes_[static_cast<std::size_t>(row)];
+    if (c_.xyz.empty()) return;
+    parallelEach(static_cast<std::size_t>(rows_), 64, [&](std::size_t row) {
+      auto& b = boxes_[row];
       for (int col = 0; col < cols_; ++col) {
-        const Eigen::Vector3f& p = c_.xyz[static_cast<std::size_t>(row) * cols_ + col];
+        const Eigen::Vector3f& p = c_.xyz[row * static_cast<std::size_t>(cols_) + static_cast<std::size_t>(col)];
         if (!p.allFinite()) continue;
         b.first = b.first.cwiseMin(p);
         b.second = b.second.cwiseMax(p);
       }
-    }
+    });
   }
   static bool rowsMatch(const OrganizedCloud& c) {
     return c.rows > 0 && c.cols > 0 && static_cast<std::size_t>(c.rows) * static_cast<std::size_t>(c.cols) == c.xyz.size();
@@ -1095,18 +1099,25 @@ void fitPatches(PerceptionOutput& out, const PerceptionInput& in, const Percepti
   StageTimer timer(out.timings_ms);
   const PerceptionConfig cfg = scaledConfig(base, out.scale);
   out.detections.clear();
-  for (std::size_t p = 0; p < out.patches.size(); ++p) {
-    if (auto d = detectPatch(out.cloud, out.patches[p], static_cast<int>(p), in, cfg, out.scale)) out.detections.push_back(*d);
-  }
+  // The patches over a few threads (their sizes vary); each fit is seeded on its own and
+  // writes its own slot, so the answer does not depend on the split.
+  std::vector<std::optional<Detection>> found(out.patches.size());
+  parallelEach(found.size(), 8, [&](std::size_t p) {
+    found[p] = detectPatch(out.cloud, out.patches[p], static_cast<int>(p), in, cfg, out.scale);
+  });
+  for (auto& d : found)
+    if (d) out.detections.push_back(std::move(*d));
   timer.lap("fit");
   detectRings(out, in, cfg, out.scale);
   timer.lap("rings");
   if (in.cloud && cfg.top_face.rim_raw) {
-    RawRims raw(*in.cloud);
+    const RawRims raw(*in.cloud);
     // The camera's circle gives way to the laser's where the laser saw enough of the rim.
-    for (auto& d : out.detections)
+    parallelEach(out.detections.size(), 4, [&](std::size_t i) {
+      Detection& d = out.detections[i];
       if (d.kind == DetectionKind::TopFace && (d.radius_from_rim || d.radius_from_image))
         raw.refine(d, cfg, out.scale, d.radius_from_image ? cfg.top_face.rim_raw_over_image : 0.0);
+    });
   }
   timer.lap("rims");
   if (cfg.coaxial.merge) mergeCoaxial(out.detections, cfg.coaxial, out.cloud, in, cfg.voxel_m);
