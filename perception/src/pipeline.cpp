@@ -696,6 +696,7 @@ void mergeCoaxial(std::vector<Detection>& dets, const CoaxialConfig& cfg, const 
     }
     return through >= std::max(3, looked / 10);
   };
+  // Each cylinder's extent along its axis, from its axis point: grows as pieces join it.
   std::vector<std::pair<double, double>> extent(dets.size());
   for (std::size_t i = 0; i < dets.size(); ++i) extent[i] = {-dets[i].length_m / 2, dets[i].length_m / 2};
   for (std::size_t i = 0; i < dets.size(); ++i) {
