@@ -1011,6 +1011,27 @@ TEST_CASE("Coaxial pieces farther apart than max_gap_per_radius: one object when
       CHECK(n == 2);
     }
   }
+  // Pieces on an axis along the line of sight (one above the other) cannot be judged through
+  // the gap: beyond max_gap_per_radius they stay two.
+  Rng rng(97);
+  const double r = 0.02, len = 0.04, gap = 6 * r;
+  const Eigen::Vector3d a(std::sin(deg2rad(2.0)), 0, std::cos(deg2rad(2.0)));
+  PerceptionOutput out;
+  for (const double sgn : {-1.0, 1.0})
+    addPoints(out, cylinderPatch(rng, Eigen::Vector3d(0, 0, 0.2) + sgn * (len + gap) / 2 * a, a, r, len, 2000, 0.0001, 0), true, 0.05f);
+  PerceptionInput in;
+  in.viewpoint = Eigen::Vector3f(0, 0, 1);
+  PerceptionConfig cfg;
+  cfg.coaxial.merge = false;
+  fitPatches(out, in, cfg);
+  int before = 0;
+  for (const auto& d : out.detections) before += d.kind == DetectionKind::Cylinder && std::abs(d.radius_m - r) < 0.0015 ? 1 : 0;
+  REQUIRE(before == 2);
+  cfg.coaxial.merge = true;
+  fitPatches(out, in, cfg);
+  int after = 0;
+  for (const auto& d : out.detections) after += d.kind == DetectionKind::Cylinder && std::abs(d.radius_m - r) < 0.0015 ? 1 : 0;
+  CHECK(after == 2);
 }
 
 TEST_CASE("A standing can's top found twice is one detection, and a short side piece with a loose axis goes into it; tops apart stay apart (seeded)") {

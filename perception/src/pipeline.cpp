@@ -676,11 +676,11 @@ void mergeCoaxial(std::vector<Detection>& dets, const CoaxialConfig& cfg, const 
   // Points seen below where a cylinder (axis point p, axis e, radius r) would be, between t0
   // and t1 along its axis: the line of sight through the gap met something lower. Only the
   // middle of its width is judged (near the silhouette the surface is steep); an axis along
-  // the line of sight has no such test.
+  // the line of sight cannot be judged so and counts as seen through.
   auto seenThrough = [&](const Eigen::Vector3d& p, const Eigen::Vector3d& e, double r, double t0, double t1) {
     const Eigen::Vector3d up = upAt(in, p + 0.5 * (t0 + t1) * e);
     Eigen::Vector3d u = up - up.dot(e) * e;
-    if (u.norm() < 0.5) return false;
+    if (!(u.norm() >= 0.5)) return true;  // cannot be judged: kept apart, as beyond max_gap_per_radius
     u.normalize();
     const Eigen::Vector3d side = e.cross(u);
     const double tol = std::max(2 * voxel, 0.3 * r);
