@@ -307,6 +307,14 @@ struct SyntheticTop {
   double ri = 0.02, ro = 0.022, lid = 30, ring = 110, floor = 170;
   double neighbour_gap_m = -1;  ///< > 0: a dark object's straight side this far beyond ro
 };
+// The camera drawTop draws for: 1000 x 1000 pixels, 0.6 m above the top, looking down.
+const CameraIntrinsics kDrawnCamera{1000, 1000, 2400, 2400, 499.5, 499.5, 0, 0, 0, 0, 0};
+Pose drawnCameraPose() {
+  Pose T_B_C = Pose::Identity();
+  T_B_C.linear() = Eigen::Vector3d(1, -1, -1).asDiagonal();
+  T_B_C.translation() = Eigen::Vector3d(0, 0, 0.6);
+  return T_B_C;
+}
 std::vector<uint8_t> drawTop(const SyntheticTop& t, const CameraIntrinsics& k, Rng& rng) {
   std::vector<uint8_t> img(static_cast<std::size_t>(k.width * k.height));
   const double mpp = 0.6 / k.fx;  // metres a pixel at the top's depth
@@ -330,11 +338,9 @@ std::vector<uint8_t> drawTop(const SyntheticTop& t, const CameraIntrinsics& k, R
 }  // namespace
 
 TEST_CASE("The camera's circle of a top inside a ring (a lid in its rim, a face in its chamfer) is the outer edge; an object's side beside it is not (seeded)") {
-  CameraIntrinsics k{1000, 1000, 2400, 2400, 499.5, 499.5, 0, 0, 0, 0, 0};
+  const CameraIntrinsics k = kDrawnCamera;
   const CameraModel cam(k);
-  Pose T_B_C = Pose::Identity();  // 0.6 m above the top, looking down
-  T_B_C.linear() = Eigen::Vector3d(1, -1, -1).asDiagonal();
-  T_B_C.translation() = Eigen::Vector3d(0, 0, 0.6);
+  const Pose T_B_C = drawnCameraPose();
   Rng rng(2112);
   int inner_without = 0, cases = 0;
   for (int trial = 0; trial < 12; ++trial) {
@@ -387,11 +393,9 @@ TEST_CASE("The camera's circle of a top inside a ring (a lid in its rim, a face 
 }
 
 TEST_CASE("The camera's circle is refused where the laser saw something lower well inside it (a top standing on a wider one) (seeded)") {
-  CameraIntrinsics k{1000, 1000, 2400, 2400, 499.5, 499.5, 0, 0, 0, 0, 0};
+  const CameraIntrinsics k = kDrawnCamera;
   const CameraModel cam(k);
-  Pose T_B_C = Pose::Identity();  // 0.6 m above the top, looking down
-  T_B_C.linear() = Eigen::Vector3d(1, -1, -1).asDiagonal();
-  T_B_C.translation() = Eigen::Vector3d(0, 0, 0.6);
+  const Pose T_B_C = drawnCameraPose();
   Rng rng(2113);
   for (int trial = 0; trial < 6; ++trial) {
     // A dark top (ri) on a bright, wider one (ro) 30 mm lower, on a grey floor; the image's

@@ -9,6 +9,7 @@
 #include "perception/region_growing.h"
 #include "perception/scan_assembler.h"
 #include "neighbours.h"  // private to perception
+#include "parallel.h"    // private to perception
 
 using namespace cell;
 using namespace cell::perception;
@@ -855,6 +856,23 @@ TEST_CASE("Perception takes clouds with NaN, infinite and absurd coordinates wit
     }
     CHECK(found);
   }
+}
+
+TEST_CASE("parallelEach: every item once, in its own slot, whatever the count; an item's exception reaches the caller") {
+  for (const std::size_t n : {std::size_t{0}, std::size_t{1}, std::size_t{7}, std::size_t{8}, std::size_t{1001}}) {
+    CAPTURE(n);
+    std::vector<int> hits(n, 0);
+    parallelEach(n, 8, [&](std::size_t i) { ++hits[i]; });
+    CHECK(std::count(hits.begin(), hits.end(), 1) == static_cast<std::ptrdiff_t>(n));
+  }
+  std::vector<int> hits(500, 0);
+  CHECK_THROWS_WITH(parallelEach(hits.size(), 8,
+                                 [&](std::size_t i) {
+                                   if (i == 137) throw std::runtime_error("item 137");
+                                   ++hits[i];
+                                 }),
+                    "item 137");
+  CHECK(hits[137] == 0);
 }
 
 TEST_CASE("Coaxial pieces: equal radii merge into one detection, a thinner one beside a body is a neck") {

@@ -448,22 +448,33 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
       return static_cast<double>(out_n) / static_cast<double>(std::max<std::size_t>(1, patch.size()));
     };
     constexpr double kMaxOutside = 0.05;
-    // A face ends at its rim: a circle with the face's plane going on just beyond it, or a low
-    // step up there (a rolled rim around a recessed lid), for more than max_coplanar_ring of
-    // the points there, is an edge inside the top (a mark, the lid's edge), not its rim.
-    auto continuesBeyond = [&](const Eigen::Vector3d& centre, double radius) {
+    // Whether the camera's circle is not the face's, from the laser's points about it (one
+    // pass over the cloud for both tests):
+    // - a face ends at its rim: a circle with the face's plane going on just beyond it, or a
+    //   low step up there (a rolled rim around a recessed lid), for more than
+    //   max_coplanar_ring of the points there, is an edge inside the top (a mark, the lid's
+    //   edge), not its rim;
+    // - something lower well inside it (a voxel and a half in, deeper than a recessed lid):
+    //   the circle reaches beyond the face, onto a neighbour or the floor.
+    auto notTheFace = [&](const Eigen::Vector3d& centre, double radius) {
       const double lo = radius + cfg.voxel_m, hi = radius + cfg.top_face.ring_per_voxel * cfg.voxel_m;
-      int coplanar = 0, all = 0;
+      const double inner = radius - 1.5 * cfg.voxel_m, deep = cfg.top_face.recess_max_m + band;
+      int beyond = 0, coplanar = 0, inside = 0, lower = 0;
       for (const auto& x : cloud.xyz) {
         Eigen::Vector3d q = x.cast<double>() - centre;
         const double h = q.dot(pca.normal);
         q -= h * pca.normal;
         const double rho = q.norm();
-        if (rho < lo || rho > hi || h < -band) continue;  // below the face: the floor, a lower part
-        ++all;
-        coplanar += h >= -band / 2 && h <= cfg.top_face.recess_max_m ? 1 : 0;
+        if (rho >= lo && rho <= hi && h >= -band) {  // below the face beyond it: the floor, a lower part
+          ++beyond;
+          coplanar += h >= -band / 2 && h <= cfg.top_face.recess_max_m ? 1 : 0;
+        }
+        if (rho < inner && h <= band) {
+          ++inside;
+          lower += h < -deep ? 1 : 0;
+        }
       }
-      return all >= 10 && coplanar > cfg.top_face.max_coplanar_ring * all;
+      return (beyond >= 10 && coplanar > cfg.top_face.max_coplanar_ring * beyond) || (lower >= 5 && lower > kMaxOutside * inside);
     };
     if (circle && circle->coverage >= cfg.top_face.rim_min_coverage &&
         std::abs(circle->radius - d.radius_m) < 0.5 * d.radius_m + 2 * cfg.voxel_m &&
@@ -478,23 +489,7 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
     if (in.camera && !in.image.empty()) {
       const auto tf = detectTopFace(patch, pca, in.image, *in.camera, in.T_B_C, cfg.top_face,
                                     d.radius_from_rim ? d.radius_m : 0.0);
-      // The laser saw something lower inside the image's circle (well inside it, deeper than a
-      // recessed lid): the circle reaches beyond the face, onto a neighbour or the floor.
-      auto lowerInside = [&](const Eigen::Vector3d& centre, double radius) {
-        const double rho_max = radius - 1.5 * cfg.voxel_m, deep = cfg.top_face.recess_max_m + band;
-        int lower = 0, all = 0;
-        for (const auto& x : cloud.xyz) {
-          Eigen::Vector3d q = x.cast<double>() - centre;
-          const double h = q.dot(pca.normal);
-          q -= h * pca.normal;
-          if (q.norm() >= rho_max || h > band) continue;
-          ++all;
-          lower += h < -deep ? 1 : 0;
-        }
-        return lower >= 5 && lower > kMaxOutside * all;
-      };
-      if (tf && outside(tf->centroid, tf->radius_m) <= kMaxOutside && !continuesBeyond(tf->centroid, tf->radius_m) &&
-          !lowerInside(tf->centroid, tf->radius_m)) {
+      if (tf && outside(tf->centroid, tf->radius_m) <= kMaxOutside && !notTheFace(tf->centroid, tf->radius_m)) {
         d.centroid = tf->centroid;
         d.radius_m = tf->radius_m;
         d.radius_from_image = true;
@@ -668,10 +663,12 @@ void mergeCoaxial(std::vector<Detection>& dets, const CoaxialConfig& cfg, const 
   const double cos_max = std::cos(deg2rad(cfg.angle_deg));
   std::vector<char> gone(dets.size(), 0);
   auto axisPoint = [](const Detection& d) { return d.centroid - d.radius_m * d.approach_normal; };
+  // How far off an axis a piece of an object of `radius` may lie.
+  auto offset = [&](double radius) { return std::max(cfg.min_offset_m, cfg.offset_per_radius * radius); };
   // Whether point p lies on the axis through q along `axis` (within the offset for `radius`).
   auto onAxis = [&](const Eigen::Vector3d& p, const Eigen::Vector3d& q, const Eigen::Vector3d& axis, double radius) {
     const Eigen::Vector3d d = p - q;
-    return (d - d.dot(axis) * axis).norm() <= std::max(cfg.min_offset_m, cfg.offset_per_radius * radius);
+    return (d - d.dot(axis) * axis).norm() <= offset(radius);
   };
   // Points seen below where a cylinder (axis point p, axis e, radius r) would be, between t0
   // and t1 along its axis: the line of sight through the gap met something lower. Only the
@@ -722,8 +719,7 @@ void mergeCoaxial(std::vector<Detection>& dets, const CoaxialConfig& cfg, const 
         // One circle found twice (a lid and its rim as two faces): the graspable one stays,
         // else the one that saw more of its rim.
         if (i > j || std::abs(a.radius_m - b.radius_m) > cfg.same_radius_ratio * std::max(a.radius_m, b.radius_m)) continue;
-        if (!onAxis(b.centroid, a.centroid, a.axis, a.radius_m) ||
-            std::abs((b.centroid - a.centroid).dot(a.axis)) > std::max(cfg.min_offset_m, cfg.offset_per_radius * a.radius_m))
+        if (!onAxis(b.centroid, a.centroid, a.axis, a.radius_m) || std::abs((b.centroid - a.centroid).dot(a.axis)) > offset(a.radius_m))
           continue;
         const bool keep_a = a.graspable != b.graspable ? a.graspable : a.quality.arc_deg >= b.quality.arc_deg;
         gone[keep_a ? j : i] = 1;
@@ -901,7 +897,6 @@ void detectRings(PerceptionOutput& out, const PerceptionInput& in, const Percept
   cand.normals.assign(cand.size(), Eigen::Vector3f::Constant(std::numeric_limits<float>::quiet_NaN()));
   const int m = static_cast<int>(cand.size());
   if (m < tf.ring_min_points) return;
-  auto verticalAt = [&](const Eigen::Vector3d& p) { return upAt(in, p); };
   const double v = cfg.voxel_m, link = 2.5 * v, slope = std::tan(deg2rad(tf.ring_max_slope_deg));
   const double rise = 2 * scale.noise_m;
   const NeighbourLists nb = radiusNeighbours(cand.xyz, static_cast<float>(link));
@@ -914,7 +909,7 @@ void detectRings(PerceptionOutput& out, const PerceptionInput& in, const Percept
   };
   for (int i = 0; i < m; ++i) {
     const Eigen::Vector3d p = cand.xyz[static_cast<std::size_t>(i)].cast<double>();
-    const Eigen::Vector3d up = verticalAt(p);
+    const Eigen::Vector3d up = upAt(in, p);
     for (const Neighbour& nn : nb[static_cast<std::size_t>(i)]) {
       if (nn.j <= i) continue;
       const Eigen::Vector3d d = cand.xyz[static_cast<std::size_t>(nn.j)].cast<double>() - p;
@@ -1043,7 +1038,7 @@ void detectRings(PerceptionOutput& out, const PerceptionInput& in, const Percept
     // linked to it (the inner wall's rows of voxels are circles too). Heights along the
     // vertical, then along the layer's own normal (a tube may lean).
     const Eigen::Vector3d mean = patchPca(extractPatch(cand, set)).mean;
-    Eigen::Vector3d up = verticalAt(mean);
+    Eigen::Vector3d up = upAt(in, mean);
     std::vector<int> idx;
     for (int round = 0; round < 2; ++round) {
       // The top from the scan's own points: those the outlier filter dropped (glints, mixed
