@@ -416,6 +416,51 @@ TEST_CASE("The motion floor: the fastest rest-to-rest profile, faster than the q
   CHECK(Trajectory::fastestDuration(0.0, M_PI / 2, l) > 0);
 }
 
+TEST_CASE("A blended corner costs no time where its segments have room for it, and a run through vias is never faster than one straight stretch of its length (seeded)") {
+  Rng rng(2212);
+  int roomy = 0, tight = 0;
+  for (int trial = 0; trial < 300; ++trial) {
+    MotionLimits l;
+    l.max_velocity_mps = rng.uniform(0.1, 1.5);
+    l.max_acceleration_mps2 = rng.uniform(0.5, 10.0);
+    l.max_jerk_mps3 = rng.uniform(5.0, 100.0);
+    const double v = l.max_velocity_mps, a = l.max_acceleration_mps2, j = l.max_jerk_mps3;
+    // The longest ramp a corner needs (a reversal: 2 v) covers v (2 v / a + a / j) / 2 of each side.
+    const double room = v * (2 * v / a + a / j);
+    const bool long_enough = trial % 2 == 0;
+    const int n = 2 + static_cast<int>(rng.uniform(0, 3.99));
+    Pose at = poseFromXyzAbc({0.6, 0.0, 0.5}, {0, 0, 180});
+    const Pose start = at;
+    std::vector<Pose> targets;
+    std::vector<SegmentOptions> opts(static_cast<std::size_t>(n));
+    double length = 0;
+    for (int i = 0; i < n; ++i) {
+      const Eigen::Vector3d dir = Eigen::Vector3d(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)).normalized();
+      const double L = long_enough ? room * rng.uniform(1.05, 3.0) : room * rng.uniform(0.02, 0.6);
+      at.translation() += L * dir;  // the same orientation throughout: translation only
+      targets.push_back(at);
+      opts[static_cast<std::size_t>(i)].via = i + 1 < n;
+      length += L;
+    }
+    Trajectory t;
+    REQUIRE(t.build(start, targets.data(), n, l, 1, opts.data()));
+    INFO("trial " << trial << ", " << n << " segments, " << length << " m, room " << room << " m");
+    const double straight = Trajectory::fastestDuration(length, 0.0, l);
+    // The progress along the waypoints' polyline is itself a motion within the limits.
+    CHECK(t.duration() >= straight - 1e-9);
+    if (long_enough) {
+      // Each corner is one velocity change while both segments cruise: no time of its own.
+      CHECK(t.duration() == Approx(straight).margin(1e-9));
+      CHECK(t.blendedSeconds() > 0);
+      ++roomy;
+    } else {
+      ++tight;
+    }
+  }
+  CHECK(roomy >= 100);
+  CHECK(tight >= 100);
+}
+
 TEST_CASE("Trajectories over generated waypoints: within the limits at every cycle, exact at stops, rounded only at vias, straight where asked") {
   Rng rng(2027);
   int blended = 0, cut_by_straight = 0;

@@ -40,25 +40,23 @@ double perUnit(double lim, double amount) { return amount > 1e-12 ? lim / amount
 
 }  // namespace
 
-Profile Profile::make(double v, double a, double j) {
-  Profile p;
-  p.j = j;
-  p.u = peakSpeed(1.0, v, a, j);
-  double d = 0;
-  rampTo(p.u, a, j, p.ta, d);
-  if (p.u * j >= a * a) {
-    p.ap = a;
-    p.tj = a / j;
-  } else {
-    p.tj = 0.5 * p.ta;
-    p.ap = j * p.tj;
+SpeedRamp SpeedRamp::make(double a, double j) {
+  SpeedRamp r;
+  r.j = j;
+  if (a * a <= j) {  // reaches g' = a: jerk, constant, jerk
+    r.ap = a;
+    r.tj = a / j;
+    r.ta = 1.0 / a + a / j;
+  } else {  // jerk up and down only
+    r.tj = 1.0 / std::sqrt(j);
+    r.ta = 2 * r.tj;
+    r.ap = j * r.tj;
   }
-  p.tc = std::max(0.0, 1.0 - 2 * d) / p.u;
-  return p;
+  return r;
 }
 
-double Profile::rampPos(double t) const {
-  const double tc2 = std::max(0.0, ta - 2 * tj);  // constant acceleration
+double SpeedRamp::pos(double t) const {
+  const double tc2 = std::max(0.0, ta - 2 * tj);  // constant rate of change
   const double v1 = 0.5 * j * tj * tj, p1 = j * tj * tj * tj / 6.0;
   if (t < tj) return j * t * t * t / 6.0;
   if (t < tj + tc2) {
@@ -74,10 +72,10 @@ double Profile::pos(double t) const {
   const double T = duration();
   if (!(t > 0)) return 0.0;
   if (t >= T) return 1.0;
-  if (t <= ta) return rampPos(t);
-  const double d = 0.5 * u * ta;
-  if (t <= ta + tc) return d + u * (t - ta);
-  return 1.0 - rampPos(T - t);
+  if (t <= up.ta) return u * up.pos(t);
+  if (t <= up.ta + tc) return u * (0.5 * up.ta + (t - up.ta));
+  const double r = t - up.ta - tc;
+  return std::min(1.0, u * (0.5 * up.ta + tc + r - down.pos(r)));
 }
 
 double Trajectory::fastestDuration(double length_m, double angle_rad, const MotionLimits& l, double speed_cap_mps) {
@@ -107,8 +105,8 @@ bool Trajectory::build(const Pose& start, const Pose* targets, int n, const Moti
     s.axis = s.angle > 1e-12 ? turn.axis() : Eigen::Vector3d::UnitZ();
     prev = targets[i];
   }
-  // Blended where that is faster than stopping at each (a sharp corner's lowered
-  // acceleration can cost more than the stop saves).
+  // Blended where that is faster than stopping at each (a short segment between two corners
+  // may have to go slower than it would between two stops).
   bool any_via = false;
   for (int i = 0; i + 1 < n; ++i) any_via = any_via || (options && options[i].via);
   if (!any_via) {
@@ -131,109 +129,116 @@ bool Trajectory::build(const Pose& start, const Pose* targets, int n, const Moti
 
 void Trajectory::plan(const MotionLimits& limits, const SegmentOptions* options, bool use_via) {
   const int n = n_;
-  // A corner's two segments add their accelerations: lower both by the corner's angle
-  // (|a1 - a2| <= 2 a sin(phi / 2) for two of size a), translation and rotation alike.
-  std::array<double, kMaxSegments> factor;
-  factor.fill(1.0);
-  std::array<bool, kMaxSegments> via{};
-  for (int i = 0; i + 1 < n; ++i) via[static_cast<std::size_t>(i)] = use_via && options && options[i].via;
-  auto cornerFactor = [&](int i) {
-    const Segment& a = segs_[static_cast<std::size_t>(i)];
-    const Segment& b = segs_[static_cast<std::size_t>(i) + 1];
-    auto one = [](const Eigen::Vector3d& x, const Eigen::Vector3d& y) {
-      if (x.norm() < 1e-9 || y.norm() < 1e-9) return 1.0;
-      const double c = std::clamp(x.normalized().dot(y.normalized()), -1.0, 1.0);
-      const double s = 2.0 * std::sin(0.5 * std::acos(c));
-      return s > 1.0 ? 1.0 / s : 1.0;
-    };
-    const Eigen::Vector3d ra = a.q0 * (a.angle * a.axis), rb = b.q0 * (b.angle * b.axis);  // turns in B
-    return std::min(one(a.p1 - a.p0, b.p1 - b.p0), one(ra, rb));
-  };
+  // A corner is blended at a via whose two sides are not straight up to it.
+  std::array<bool, kMaxSegments> blend{};
   for (int i = 0; i + 1 < n; ++i)
-    if (via[static_cast<std::size_t>(i)]) {
-      const double f = cornerFactor(i);
-      factor[static_cast<std::size_t>(i)] = std::min(factor[static_cast<std::size_t>(i)], f);
-      factor[static_cast<std::size_t>(i) + 1] = std::min(factor[static_cast<std::size_t>(i) + 1], f);
+    blend[static_cast<std::size_t>(i)] = use_via && options && options[i].via && !(options[i].straight_tail_m > 0) &&
+                                         !(options[i + 1].straight_head_m > 0);
+  for (int round = 0; round <= n; ++round) {
+    if (!solve(limits, options, blend)) {
+      blend.fill(false);
+      solve(limits, options, blend);  // stopping at each: every segment on its own, settles at once
     }
-  for (int i = 0; i < n; ++i) {
-    Segment& s = segs_[static_cast<std::size_t>(i)];
-    const double L = (s.p1 - s.p0).norm(), deg = rad2deg(s.angle), f = factor[static_cast<std::size_t>(i)];
-    const double cap = options && options[i].cap_mps > 0 ? std::min(options[i].cap_mps, limits.max_velocity_mps)
-                                                         : limits.max_velocity_mps;
-    double v = std::min(perUnit(cap, L), perUnit(limits.max_angular_velocity_dps, deg));
-    double a = f * std::min(perUnit(limits.max_acceleration_mps2, L), perUnit(limits.max_angular_acceleration_dps2, deg));
-    double j = f * std::min(perUnit(limits.max_jerk_mps3, L), perUnit(limits.max_angular_jerk_dps3, deg));
-    if (L < 1e-9 && deg < 1e-9) v = 1e3, a = 1e7, j = 1e11;  // nothing to do: one millisecond
-    s.prof = Profile::make(v, a, j);
-  }
-  // Overlaps: the next segment starts as this one begins to decelerate, never more than half
-  // of either; shortened where the sampled sum would exceed a limit.
-  std::array<double, kMaxSegments> overlap{};
-  for (int i = 0; i + 1 < n; ++i) {
-    if (!via[static_cast<std::size_t>(i)]) continue;
-    const Profile& a = segs_[static_cast<std::size_t>(i)].prof;
-    const Profile& b = segs_[static_cast<std::size_t>(i) + 1].prof;
-    overlap[static_cast<std::size_t>(i)] = straightOverlap(i, std::min({a.ta, b.ta, 0.5 * a.duration(), 0.5 * b.duration()}), options);
-  }
-  place(overlap.data());
-  bool blended = false;
-  for (int i = 0; i + 1 < n; ++i) blended = blended || overlap[static_cast<std::size_t>(i)] > 0;
-  for (int round = 0; blended && round < 12; ++round) {
+    if (std::none_of(blend.begin(), blend.begin() + std::max(0, n - 1), [](bool b) { return b; })) return;
     double at = 0;
-    if (worstExcess(limits, at) <= 1.0) break;
-    // The corner whose overlap holds the worst moment gives way.
+    if (worstExcess(limits, at) <= 1.0) return;
+    // The corner whose ramp holds the worst moment stops.
     bool found = false;
-    for (int i = 0; i + 1 < n; ++i) {
-      const Segment& a = segs_[static_cast<std::size_t>(i)];
-      const Segment& b = segs_[static_cast<std::size_t>(i) + 1];
-      if (overlap[static_cast<std::size_t>(i)] > 0 && at >= b.t0 - 2e-3 && at <= a.t0 + a.prof.duration() + 2e-3) {
-        overlap[static_cast<std::size_t>(i)] = round >= 10 ? 0.0 : 0.5 * overlap[static_cast<std::size_t>(i)];
+    for (int i = 0; i + 1 < n; ++i)
+      if (blend[static_cast<std::size_t>(i)] && at >= segs_[static_cast<std::size_t>(i) + 1].t0 - 2e-3 &&
+          at <= segmentEnd(i) + 2e-3) {
+        blend[static_cast<std::size_t>(i)] = false;
         found = true;
       }
-    }
-    if (!found) break;  // a single segment's own profile: within the limits by construction
-    place(overlap.data());
+    if (!found) return;  // a segment's own ramps: within the limits by construction
   }
-  }
-
-double Trajectory::straightOverlap(int i, double overlap, const SegmentOptions* options) const {
-  // The overlap at corner i rounds segment i after u_a(T_a - overlap) of it and segment i + 1
-  // before u_b(overlap) of it: the largest overlap (both fractions are monotone in it) that
-  // leaves segment i's head and segment i + 1's tail on their lines.
-  if (!options || overlap <= 0) return overlap;
-  const Segment& a = segs_[static_cast<std::size_t>(i)];
-  const Segment& b = segs_[static_cast<std::size_t>(i) + 1];
-  const SegmentOptions& oa = options[i];
-  const SegmentOptions& ob = options[i + 1];
-  if (oa.straight_tail_m > 0 || ob.straight_head_m > 0) return 0.0;
-  if (!(oa.straight_head_m > 0) && !(ob.straight_tail_m > 0)) return overlap;
-  const double La = (a.p1 - a.p0).norm(), Lb = (b.p1 - b.p0).norm();
-  auto keeps = [&](double ov) {
-    const bool head = !(oa.straight_head_m > 0) || a.prof.pos(a.prof.duration() - ov) * La >= oa.straight_head_m;
-    const bool tail = !(ob.straight_tail_m > 0) || (1.0 - b.prof.pos(ov)) * Lb >= ob.straight_tail_m;
-    return head && tail;
-  };
-  if (keeps(overlap)) return overlap;
-  if (!keeps(0.0)) return 0.0;
-  double lo = 0, hi = overlap;
-  for (int k = 0; k < 40; ++k) {
-    const double mid = 0.5 * (lo + hi);
-    (keeps(mid) ? lo : hi) = mid;
-  }
-  return lo;
 }
 
-void Trajectory::place(const double* overlap) {
-  double t = 0, stops = 0;
-  for (int i = 0; i < n_; ++i) {
-    Segment& s = segs_[static_cast<std::size_t>(i)];
-    if (i > 0) t -= overlap[i - 1];
-    s.t0 = t;
-    t += s.prof.duration();
-    stops += s.prof.duration();
+bool Trajectory::solve(const MotionLimits& l, const SegmentOptions* options, const std::array<bool, kMaxSegments>& blend) {
+  const int n = n_;
+  // Per segment: its displacement and turn (degrees, in B) for the whole parameter, and the
+  // fastest rate its speed cap and the angular speed allow.
+  std::array<Eigen::Vector3d, kMaxSegments> dp, dw;
+  std::array<double, kMaxSegments> rate{}, head{}, tail{};
+  for (int i = 0; i < n; ++i) {
+    const std::size_t k = static_cast<std::size_t>(i);
+    const Segment& s = segs_[k];
+    dp[k] = s.p1 - s.p0;
+    dw[k] = s.q0 * (rad2deg(s.angle) * s.axis);
+    const double L = dp[k].norm(), deg = rad2deg(s.angle);
+    const double cap = options && options[i].cap_mps > 0 ? std::min(options[i].cap_mps, l.max_velocity_mps) : l.max_velocity_mps;
+    rate[k] = std::min(perUnit(cap, L), perUnit(l.max_angular_velocity_dps, deg));
+    if (L < 1e-9 && deg < 1e-9) rate[k] = 1e3;  // nothing to do: about a millisecond
+    // The straight head and tail as fractions of the parameter (a ramp at that end stays off them).
+    head[k] = options && options[i].straight_head_m > 0 && L > 0 ? options[i].straight_head_m / L : 0.0;
+    tail[k] = options && options[i].straight_tail_m > 0 && L > 0 ? options[i].straight_tail_m / L : 0.0;
+  }
+  // A ramp that changes the velocity by dv (m/s) and the angular velocity by dwv (deg/s).
+  auto rampFor = [&](const Eigen::Vector3d& dv, const Eigen::Vector3d& dwv) {
+    const double v = dv.norm(), w = dwv.norm();
+    const double a = std::min({perUnit(l.max_acceleration_mps2, v), perUnit(l.max_angular_acceleration_dps2, w), 1e7});
+    const double j = std::min({perUnit(l.max_jerk_mps3, v), perUnit(l.max_angular_jerk_dps3, w), 1e11});
+    return SpeedRamp::make(a, j);
+  };
+  auto upRamp = [&](int i, double r) {
+    const std::size_t k = static_cast<std::size_t>(i);
+    if (i > 0 && blend[k - 1]) return rampFor(r * dp[k] - rate[k - 1] * dp[k - 1], r * dw[k] - rate[k - 1] * dw[k - 1]);
+    return rampFor(r * dp[k], r * dw[k]);
+  };
+  auto downRamp = [&](int i, double r) {
+    const std::size_t k = static_cast<std::size_t>(i);
+    if (i + 1 < n && blend[k]) return rampFor(rate[k + 1] * dp[k + 1] - r * dp[k], rate[k + 1] * dw[k + 1] - r * dw[k]);
+    return rampFor(r * dp[k], r * dw[k]);
+  };
+  // Segment i at rate r has room for its ramps (each covers r ta / 2 of the parameter), and a
+  // blended ramp stays off a straight head or tail.
+  auto fits = [&](int i, double r) {
+    const std::size_t k = static_cast<std::size_t>(i);
+    const double U = upRamp(i, r).ta, W = downRamp(i, r).ta;
+    if (r * (U + W) > 2.0) return false;
+    if (i > 0 && blend[k - 1] && r * U > 2.0 * (1.0 - tail[k])) return false;
+    if (i + 1 < n && blend[k] && r * W > 2.0 * (1.0 - head[k])) return false;
+    return true;
+  };
+  // Slower only where a segment has no room: a slower segment changes its corners' ramps, so
+  // its neighbours are looked at again, until none needs to give way.
+  bool settled = false;
+  for (int sweep = 0; sweep < 100 && !settled; ++sweep) {
+    settled = true;
+    for (int i = 0; i < n; ++i) {
+      const std::size_t k = static_cast<std::size_t>(i);
+      if (fits(i, rate[k])) continue;
+      double lo = 0, hi = rate[k];
+      for (int it = 0; it < 60; ++it) {
+        const double mid = 0.5 * (lo + hi);
+        (fits(i, mid) ? lo : hi) = mid;
+      }
+      // Between corners, a little inside, so that a neighbour's small change does not undo it.
+      const bool alone = !(i > 0 && blend[k - 1]) && !(i + 1 < n && blend[k]);
+      rate[k] = alone ? lo : 0.999 * lo;
+      settled = false;
+    }
+  }
+  for (int i = 0; i < n; ++i)
+    if (!(rate[static_cast<std::size_t>(i)] > 0) || !fits(i, rate[static_cast<std::size_t>(i)])) return false;
+  double t = 0;
+  blended_s_ = 0;
+  for (int i = 0; i < n; ++i) {
+    const std::size_t k = static_cast<std::size_t>(i);
+    Profile& p = segs_[k].prof;
+    p.u = rate[k];
+    p.up = upRamp(i, rate[k]);
+    p.down = downRamp(i, rate[k]);
+    p.tc = std::max(0.0, 1.0 / p.u - 0.5 * (p.up.ta + p.down.ta));
+    if (i > 0 && blend[k - 1]) {
+      t -= p.up.ta;  // starts as the one before ramps down
+      blended_s_ += p.up.ta;
+    }
+    segs_[k].t0 = t;
+    t += p.duration();
   }
   duration_ = t;
-  blended_s_ = stops - t;
+  return std::isfinite(duration_);
 }
 
 double Trajectory::worstExcess(const MotionLimits& l, double& at_s) const {

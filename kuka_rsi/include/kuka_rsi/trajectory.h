@@ -2,18 +2,21 @@
 // Time-parameterised Cartesian trajectories of the flange (frame B, SI units): straight lines
 // in position with slerp in orientation, through up to kMaxSegments waypoints.
 //
-// Each segment follows the time-optimal jerk-limited rest-to-rest profile (seven phases:
-// jerk, constant acceleration, jerk, cruise, and the mirror image) of its path parameter
-// s in [0, 1], under the tighter of the translation and the rotation limits (and the segment's
-// speed cap). A waypoint marked `via` is passed through, not stopped at: the next segment
-// starts while this one decelerates (the two displacements add), so the corner is rounded
-// and the arm does not stop. A segment's straight head or tail (SegmentOptions) limits the
-// overlaps at its ends to what keeps that part on its line. The overlap is at most half of either segment, so the path stays
-// in the triangle of the corner's three waypoints (a convex workspace box that holds the
-// waypoints holds the path); the acceleration and jerk of both segments of a corner are
-// lowered by its angle so that their sum stays within the limits, and the built trajectory is
-// sampled every millisecond and its overlaps shortened until the velocity, acceleration and
-// jerk of the sum are within the limits everywhere.
+// Each segment's path parameter s in [0, 1] ramps up to a cruise rate, cruises and ramps down,
+// each ramp the time-optimal jerk-limited one (jerk, constant acceleration, jerk) for the
+// change it makes, under the tighter of the translation and the rotation limits (and the
+// segment's speed cap). A waypoint marked `via` is passed through, not stopped at: the next
+// segment ramps up while this one ramps down, over the same time and with the same shape, so
+// the two velocities blend linearly into each other and the corner is one velocity change
+// (from this segment's cruise velocity to the next one's) under the limits: the corner is
+// rounded, and where both segments have room for their ramps it costs no time of its own.
+// The rates are the fastest for which every segment has that room (a short segment between
+// corners goes slower). A segment's
+// straight head or tail (SegmentOptions) keeps the ramp at that end off that part. Each
+// segment's ramps lie within it, so the path stays in the triangle of each corner's three
+// waypoints (a convex workspace box that holds the waypoints holds the path). The built
+// trajectory is sampled every millisecond; a corner where the sum would exceed a limit (the
+// composition of two turns) is made a stop.
 //
 // sample() is real-time safe: no allocation, no locks, no exceptions.
 #include <array>
@@ -35,21 +38,26 @@ struct SegmentOptions {
   double straight_tail_m = 0;
 };
 
-/// The normalised rest-to-rest profile s(t) of one segment, 0 -> 1.
-struct Profile {
-  double u = 0;   ///< peak speed
-  double ap = 0;  ///< peak acceleration
-  double j = 0;   ///< jerk
+/// A jerk-limited ramp of a velocity fraction g from 0 to 1 (or, read backwards, 1 to 0):
+/// |g'| <= ap, |g''| <= j, over ta; its integral over the ramp is ta / 2.
+struct SpeedRamp {
+  double ap = 0;  ///< peak rate of change of g
+  double j = 0;   ///< rate of change of g'
   double tj = 0;  ///< one jerk phase
-  double ta = 0;  ///< the whole ramp up (and down)
-  double tc = 0;  ///< cruise
-  double duration() const { return 2 * ta + tc; }
-  double pos(double t) const;
-  /// The time-optimal profile of distance 1 under speed v, acceleration a and jerk j.
-  static Profile make(double v, double a, double j);
+  double ta = 0;  ///< the whole ramp
+  /// The shortest ramp under g' <= a, g'' <= j.
+  static SpeedRamp make(double a, double j);
+  double pos(double t) const;  ///< integral of g from 0 to t (t in [0, ta])
+};
 
- private:
-  double rampPos(double t) const;
+/// One segment's path parameter s(t), 0 -> 1: up to the rate u over `up`, cruise for tc, and
+/// down over `down`.
+struct Profile {
+  double u = 0;  ///< cruise rate (1/s)
+  SpeedRamp up, down;
+  double tc = 0;  ///< cruise
+  double duration() const { return up.ta + tc + down.ta; }
+  double pos(double t) const;
 };
 
 class Trajectory {
@@ -93,11 +101,10 @@ class Trajectory {
     Profile prof;
     double t0 = 0;
   };
-  /// Profiles, overlaps and their check for the segments already set (vias only with use_via).
+  /// Rates, ramps and their check for the segments already set (vias only with use_via).
   void plan(const MotionLimits& limits, const SegmentOptions* options, bool use_via);
-  void place(const double* overlap);
-  /// The initial overlap at corner i cut to what keeps the straight heads and tails straight.
-  double straightOverlap(int i, double overlap, const SegmentOptions* options) const;
+  /// The rates and ramps for the corners marked in `blend`; false if the rates did not settle.
+  bool solve(const MotionLimits& limits, const SegmentOptions* options, const std::array<bool, kMaxSegments>& blend);
   /// The largest excess over the limits of the sampled sum (1 = at the limit), and when.
   double worstExcess(const MotionLimits& limits, double& at_s) const;
   std::array<Segment, kMaxSegments> segs_{};
