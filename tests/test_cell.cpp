@@ -126,6 +126,20 @@ TEST_CASE("Objects moved by earlier picks are not run into: seeded mixed bins of
   }
 }
 
+TEST_CASE("Points the fits add to the cloud (an open tube's ring) have their flags at the disturbance check: a seeded mixed bin of 20 is emptied") {
+  // Seed 26: open tubes' rings add points to the fitted cloud, and looks follow; the flags
+  // sized before the fits were written past their end (a crash a few picks later).
+  const std::string journal = "/tmp/bincell_cell_ring_" + std::to_string(::getpid()) + ".jsonl";
+  const CellConfig cfg = loadConfig(BINCELL_SOURCE_DIR "/config/sim.yaml",
+                                    {"sim.lockstep=true", "sim.objects=20", "sim.mix=mixed", "sim.seed=26",
+                                     "controller.journal=" + journal, "controller.control_socket=", "logging.level=warn"});
+  const Result r = runCell(cfg);
+  std::remove(journal.c_str());
+  CHECK(r.stats.fault.empty());
+  CHECK(r.state == State::Done);
+  CHECK(r.remaining == 0);
+}
+
 TEST_CASE("The motion floor is below every run of the simulated robot, which keeps the limits") {
   const CellConfig cfg = testConfig();
   const Result r = runCell(cfg);

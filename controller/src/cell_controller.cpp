@@ -981,7 +981,6 @@ State CellController::doSegment() {
   const auto t0 = std::chrono::steady_clock::now();
   perception_ = perception::segment(perceptionInput(), cfg_.perception);
   perception_ms_since_pick_ += msSince(t0);
-  point_alive_.assign(perception_.cloud.size(), 1);
   candidates_.clear();
   picked_since_scan_ = false;
   if (perception_.patches.empty()) {
@@ -1009,6 +1008,9 @@ State CellController::doFit() {
   const auto t0 = std::chrono::steady_clock::now();
   perception::fitPatches(perception_, perceptionInput(), cfg_.perception);
   perception_ms_since_pick_ += msSince(t0);
+  // One flag per point of the cloud as fitted: the fits may add points to it (an open tube's
+  // ring from the filtered points), which the disturbance check can remove too.
+  point_alive_.assign(perception_.cloud.size(), 1);
   if (obs_.on_perception) obs_.on_perception(perception_);
   for (const auto& d : perception_.detections) candidates_.push_back({d, Candidate::Pending});
   // Top first: the highest objects are the least occluded and block the others.
@@ -1331,13 +1333,16 @@ bool CellController::tentWay(const Pose& from, const Pose& to, const HeldPart* h
       s1.linear() = q_from.slerp(f(at[2]), q_to).toRotationMatrix();
       s2.linear() = q_from.slerp(f(at[3]), q_to).toRotationMatrix();
       b.linear() = to.linear();
-      const double z = std::max(s1.translation().z() + level - lowest(s1), s2.translation().z() + level - lowest(s2)) + 0.03 * k;
+      // Never below where the way starts: down to the top and level from there would turn back
+      // on the rise (a corner of nearly 180 deg); level from the start is one corner fewer.
+      const double z = std::max({s1.translation().z() + level - lowest(s1), s2.translation().z() + level - lowest(s2),
+                                 a.translation().z()}) + 0.03 * k;
       s1.translation().z() = s2.translation().z() = z;
     }
     if ((s1 * T_T_E_).translation().z() > top || (s2 * T_T_E_).translation().z() > top) return false;
     std::vector<Pose> w;
     if (a.translation().z() > from.translation().z() + 1e-6) w.push_back(a);
-    const Pose& into = w.empty() ? from : w.back();
+    const Pose into = w.empty() ? from : w.back();  // a copy: w grows below
     w.push_back(s1);
     w.push_back(s2);
     const bool b_up = b.translation().z() > to.translation().z() + 1e-6;
@@ -1603,6 +1608,11 @@ State CellController::doDisturbance() {
   unimaged_picked_.clear();
   const auto r = perception::applyDisturbance(perception_.cloud, perception_.patches, mask, camera_model_, T_B_C,
                                               cfg_.perception.disturbance);
+  if (point_alive_.size() != perception_.cloud.size()) {  // one flag per point, or nothing is removed
+    stats_.fault = fmt::format("internal: {} point flags for a cloud of {} points at the disturbance check",
+                               point_alive_.size(), perception_.cloud.size());
+    return State::Fault;
+  }
   for (int i : r.removed_points) point_alive_[static_cast<std::size_t>(i)] = 0;
   int touched = 0;
   for (auto& c : candidates_) {
