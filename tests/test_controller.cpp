@@ -124,13 +124,56 @@ TEST_CASE("In-process: the state machine empties the bin, one journal line per p
   CHECK_FALSE(c.robot.state().link_up);
 }
 
-TEST_CASE("In-process: an empty bin is confirmed from the other side before Done") {
+TEST_CASE("In-process: an empty bin is confirmed from the other side before Done, over what the first sweep did not see") {
   Cell c(testConfig({"sim.objects=0"}));
   CHECK(c.run() == State::Done);
   CHECK(c.ctl->stats().scans == 2);
   CHECK(c.ctl->stats().complementary_scans == 1);
+  CHECK(c.ctl->stats().partial_scans == 1);  // the wall's blind strip only
   CHECK(c.ctl->stats().bin_empty_seen);
   CHECK(c.journalLines().empty());
+}
+
+TEST_CASE("The rows of the floor a scan did not see: the span of the rows with cells left empty, none when all were seen (seeded)") {
+  BinGeometry bin;
+  bin.T_B_bin.xyz_m = {0.65, 0.02, 0.01};
+  bin.T_B_bin.abc_deg = {3, 0, 0};
+  bin.inner_size_m = {0.6, 0.4};
+  const Pose T_B_bin = bin.T_B_bin.pose();
+  Rng rng(77);
+  for (int trial = 0; trial < 40; ++trial) {
+    // A grid of points on the floor (bin frame, 2 mm apart) with a strip of rows left out, and
+    // now and then a few points missing elsewhere (fewer than a row's 1 %).
+    const bool strip = trial % 4 != 0;
+    const double y0 = rng.uniform(-0.2, 0.1), y1 = y0 + rng.uniform(0.02, 0.1);
+    perception::OrganizedCloud cloud;
+    cloud.resize(200, 300);
+    for (int r = 0; r < 200; ++r)
+      for (int k = 0; k < 300; ++k) {
+        const double x = -0.3 + (k + 0.5) * 0.002, y = -0.2 + (r + 0.5) * 0.002;
+        if (strip && y > y0 && y < y1) continue;
+        if (k == 150 && r % 7 == 0) continue;  // a lone dropout
+        cloud.xyz[static_cast<std::size_t>(r) * 300 + static_cast<std::size_t>(k)] =
+            (T_B_bin * Eigen::Vector3d(x, y, rng.uniform(0.0, 0.1))).cast<float>();
+      }
+    INFO("trial " << trial << ": strip " << strip << " " << y0 << " .. " << y1);
+    const std::array<double, 2> u = unseenRows(cloud, bin);
+    if (!strip) {
+      CHECK_FALSE(u[0] <= u[1]);
+      continue;
+    }
+    REQUIRE(u[0] <= u[1]);
+    CHECK(u[0] <= y0 + 0.005);  // the rows holding the strip, to the row's size
+    CHECK(u[1] >= std::min(0.2, y1) - 0.005);
+    CHECK(u[0] >= y0 - 0.007);
+    CHECK(u[1] <= y1 + 0.007);
+  }
+  // Nothing at all (or only points that are not numbers): every row unseen.
+  perception::OrganizedCloud none;
+  none.resize(10, 10);
+  const std::array<double, 2> all = unseenRows(none, bin);
+  CHECK(all[0] == Approx(-0.2));
+  CHECK(all[1] == Approx(0.2));
 }
 
 TEST_CASE("In-process: a pick that fails is retried on the correction grid and journaled with its attempts") {

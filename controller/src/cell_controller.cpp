@@ -281,6 +281,7 @@ void CellController::forgetBin() {
   planned_.valid = false;
   changed_ = {};
   partial_ = {};
+  unseen_ = {};
   have_scan_geo_ = false;  // no partial scan merged into the old bin's cloud
   have_view_ = false;
   view_pending_ = false;
@@ -768,18 +769,27 @@ State CellController::doScan() {
   // Only what changed since the last scan (the picked objects and those the image saw move),
   // on the same line as the scan it is merged into; the whole bin when that is most of it, when
   // the side changes, or when there is no scan to merge into.
+  // The confirmation of an empty bin from the other side covers only what the last sweep did
+  // not see; that sweep is perceived on its own (a cloud from the other side is not merged).
   partial_ = {};
-  if (changed_.valid() && !complementary_ && !last_sweep_complementary_ && have_scan_geo_ && cloud_.rows > 0) {
-    const double half = cfg_.bin.inner_size_m[1] / 2 + cfg_.scan.margin_m;
-    const double y0 = std::max(-half, changed_.y0 - kChangeMarginM), y1 = std::min(half, changed_.y1 + kChangeMarginM);
+  const double half = cfg_.bin.inner_size_m[1] / 2 + cfg_.scan.margin_m;
+  auto within = [&](const Span& w) {
+    const double y0 = std::max(-half, w.y0), y1 = std::min(half, w.y1);
     if (y1 - y0 < kPartialMaxShare * 2 * half) partial_ = {y0, y1};
-  }
+  };
+  if (complementary_ && unseen_.valid()) within(unseen_);
+  else if (changed_.valid() && !complementary_ && !last_sweep_complementary_ && have_scan_geo_ && cloud_.rows > 0)
+    within({changed_.y0 - kChangeMarginM, changed_.y1 + kChangeMarginM});
   changed_ = {};
+  unseen_ = {};
   const ScanSweep full = planSweep(cfg_.bin, cfg_.scan, complementary_);
   const ScanSweep sweep = partial_.valid() ? partialSweep(full, cfg_.bin, partial_.y0, partial_.y1) : full;
   if (partial_.valid()) {
     ++stats_.partial_scans;
-    spdlog::info("cell: re-scanning bin y {:.3f} .. {:.3f} m (what changed), the rest is unchanged", partial_.y0, partial_.y1);
+    if (complementary_)
+      spdlog::info("cell: sweeping bin y {:.3f} .. {:.3f} m from the other side (what the last sweep did not see)", partial_.y0, partial_.y1);
+    else
+      spdlog::info("cell: re-scanning bin y {:.3f} .. {:.3f} m (what changed), the rest is unchanged", partial_.y0, partial_.y1);
   }
   last_sweep_complementary_ = complementary_;
   if (complementary_) ++stats_.complementary_scans;
@@ -893,7 +903,7 @@ State CellController::acquireScan(const ScanSweep& sweep) {
     const Profile& p = profiles_[i];
     views.push_back({p.stamp_ns, p.x_m.data(), p.z_m.data(), p.intensity.data(), static_cast<int>(p.size())});
   }
-  if (partial_.valid()) {
+  if (partial_.valid() && !complementary_) {
     perception::OrganizedCloud fresh;
     perception::ScanAssembler(cfg_.frames.T_E_L.pose()).assemble(views, rec.poses, fresh);
     const Pose T_B_bin = cfg_.bin.T_B_bin.pose();
@@ -902,7 +912,7 @@ State CellController::acquireScan(const ScanSweep& sweep) {
     perception::replaceRows(cloud_, fresh, dir, std::min(c0, c1), std::max(c0, c1));
   } else {
     perception::ScanAssembler(cfg_.frames.T_E_L.pose()).assemble(views, rec.poses, cloud_);
-    if (!checkBin()) {
+    if (!partial_.valid() && !checkBin()) {  // the bin is located in whole scans only
       if (!controls_.pause) return State::Fault;
       // Held for the operator (the pause is set, as cellctl pause would): put the bin back
       // and resume; the resume scans afresh and locates the bin again.
@@ -985,13 +995,21 @@ State CellController::doSegment() {
   picked_since_scan_ = false;
   if (perception_.patches.empty()) {
     if (obs_.on_perception) obs_.on_perception(perception_);
-    // Empty from this side: confirm from the other side before stopping (wall blind zones).
+    // Empty from this side: confirm from the other side before stopping, over the rows of the
+    // floor this side did not see (the walls' blind zone); none unseen: nothing can hide.
     if (!complementary_) {
+      const std::array<double, 2> unseen = unseenRows(cloud_, cfg_.bin);
+      if (!(unseen[0] <= unseen[1])) {
+        spdlog::info("cell: nothing in this scan, and it saw the whole floor: the bin is empty");
+        stats_.bin_empty_seen = true;
+        return State::Done;
+      }
       complementary_ = true;
+      unseen_ = {unseen[0] - kChangeMarginM, unseen[1] + kChangeMarginM};
       ++stats_.rescans;
-      spdlog::info("cell: nothing in this scan: confirming the bin is empty with a sweep from the other side "
-                   "(about {:.0f} s of sweep, plus the way there)",
-                   planSweep(cfg_.bin, cfg_.scan, true).duration_s);
+      spdlog::info("cell: nothing in this scan: confirming the bin is empty with a sweep from the other side over "
+                   "bin y {:.3f} .. {:.3f} m, which this side did not see",
+                   unseen[0], unseen[1]);
       return State::Scan;
     }
     spdlog::info("cell: the sweep from the other side found nothing either: the bin is empty");

@@ -1,6 +1,7 @@
 #include "controller/scan_plan.h"
 
 #include <algorithm>
+#include <vector>
 
 namespace cell {
 
@@ -32,6 +33,31 @@ ScanSweep partialSweep(const ScanSweep& full, const BinGeometry& bin, double y0,
   p.end = interpolate(full.start, full.end, s1);
   p.duration_s = full.duration_s * (s1 - s0);
   return p;
+}
+
+std::array<double, 2> unseenRows(const perception::OrganizedCloud& cloud, const BinGeometry& bin, double row_m, double min_seen) {
+  // Each row (bin y) and column (bin x, the same width) of the inner footprint is seen where
+  // some point lies in it, at any height; a row is seen where min_seen of its cells are.
+  const double lx = bin.inner_size_m[0], ly = bin.inner_size_m[1];
+  const int nx = std::max(1, static_cast<int>(lx / row_m)), ny = std::max(1, static_cast<int>(ly / row_m));
+  std::vector<uint8_t> seen(static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny), 0);
+  const Pose T_bin_B = bin.T_B_bin.pose().inverse();
+  for (const Eigen::Vector3f& p : cloud.xyz) {
+    if (!p.allFinite()) continue;
+    const Eigen::Vector3d q = T_bin_B * p.cast<double>();
+    const double u = (q.x() + 0.5 * lx) / row_m, v = (q.y() + 0.5 * ly) / row_m;
+    if (!(u >= 0 && u < nx && v >= 0 && v < ny)) continue;
+    seen[static_cast<std::size_t>(v) * static_cast<std::size_t>(nx) + static_cast<std::size_t>(u)] = 1;
+  }
+  std::array<double, 2> span{1e9, -1e9};
+  for (int r = 0; r < ny; ++r) {
+    int n = 0;
+    for (int c = 0; c < nx; ++c) n += seen[static_cast<std::size_t>(r) * static_cast<std::size_t>(nx) + static_cast<std::size_t>(c)];
+    if (n >= min_seen * nx) continue;
+    span[0] = std::min(span[0], -0.5 * ly + r * row_m);
+    span[1] = std::max(span[1], -0.5 * ly + (r + 1) * row_m);
+  }
+  return span;
 }
 
 }  // namespace cell

@@ -283,7 +283,8 @@ class CellController {
     void add(double a, double b) { y0 = std::min(y0, a), y1 = std::max(y1, b); }
   };
   Span changed_;  ///< what changed since the last scan (picked, pressed on, seen to move)
-  Span partial_;  ///< the scan in progress covers only this (valid), merged into cloud_
+  Span partial_;  ///< the scan in progress covers only this (valid), merged into cloud_ (from the same side)
+  Span unseen_;   ///< what the last (empty) sweep did not see: the confirmation from the other side covers it
   /// The approach pose lies this much further out than controller.approach_distance_m: room
   /// for the corner into the straight descent (and out of the straight lift) to round.
   static constexpr double kBlendLeadM = 0.04;

@@ -2,6 +2,7 @@
 // The scan sweep: a straight line of the flange over the bin, perpendicular to the laser line.
 #include "common/config_types.h"
 #include "common/geometry.h"
+#include "perception/cloud.h"
 
 namespace cell {
 
@@ -38,5 +39,11 @@ ScanSweep planSweep(const BinGeometry& bin, const ScanConfig& scan, bool complem
 /// The part of `full` over bin y from `y0` to `y1` (clipped to the full sweep): the same line,
 /// orientation and speed.
 ScanSweep partialSweep(const ScanSweep& full, const BinGeometry& bin, double y0, double y1);
+
+/// The bin y interval [y0, y1] over the rows (of `row_m`) of the inner footprint where less
+/// than `min_seen` of the row's cells hold a point (at any height): where the walls hid the
+/// floor from the sweep's side. y0 > y1 when every row was seen.
+std::array<double, 2> unseenRows(const perception::OrganizedCloud& cloud, const BinGeometry& bin, double row_m = 0.005,
+                                 double min_seen = 0.99);
 
 }  // namespace cell
