@@ -134,6 +134,14 @@ TEST_CASE("In-process: an empty bin is confirmed from the other side before Done
   CHECK(c.journalLines().empty());
 }
 
+TEST_CASE("In-process: an empty bin whose first scan saw the whole floor (walls too low to hide any of it) is Done without a second sweep") {
+  Cell c(testConfig({"sim.objects=0", "bin.wall_height_m=0.01"}));
+  CHECK(c.run() == State::Done);
+  CHECK(c.ctl->stats().scans == 1);
+  CHECK(c.ctl->stats().complementary_scans == 0);
+  CHECK(c.ctl->stats().bin_empty_seen);
+}
+
 TEST_CASE("The rows of the floor a scan did not see: the span of the rows with cells left empty, none when all were seen (seeded)") {
   BinGeometry bin;
   bin.T_B_bin.xyz_m = {0.65, 0.02, 0.01};

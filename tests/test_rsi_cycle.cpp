@@ -3,6 +3,7 @@
 // hold and stop ramps, axis mode inside the box).
 #include <catch2/catch.hpp>
 
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -385,13 +386,21 @@ TEST_CASE("A tag that is not an XML name is refused at start - naming its key") 
   }
 }
 
+namespace {
+// Translation limits drawn uniformly from [lo, hi] each: speed, acceleration, jerk (in that order).
+MotionLimits randomLimits(Rng& rng, const std::array<double, 2>& v, const std::array<double, 2>& a, const std::array<double, 2>& j) {
+  MotionLimits l;
+  l.max_velocity_mps = rng.uniform(v[0], v[1]);
+  l.max_acceleration_mps2 = rng.uniform(a[0], a[1]);
+  l.max_jerk_mps3 = rng.uniform(j[0], j[1]);
+  return l;
+}
+}  // namespace
+
 TEST_CASE("The motion floor: the fastest rest-to-rest profile, faster than the quintic, exact where it has a closed form") {
   Rng rng(2212);
   for (int trial = 0; trial < 3000; ++trial) {
-    MotionLimits l;
-    l.max_velocity_mps = rng.uniform(0.05, 2.0);
-    l.max_acceleration_mps2 = rng.uniform(0.1, 20.0);
-    l.max_jerk_mps3 = rng.uniform(1.0, 500.0);
+    const MotionLimits l = randomLimits(rng, {0.05, 2.0}, {0.1, 20.0}, {1.0, 500.0});
     const double L = std::pow(10.0, rng.uniform(-4, 0.5));
     const double T = Trajectory::fastestDuration(L, 0.0, l);
     INFO(L << " m, v " << l.max_velocity_mps << ", a " << l.max_acceleration_mps2 << ", j " << l.max_jerk_mps3);
@@ -420,10 +429,7 @@ TEST_CASE("A blended corner costs no time where its segments have room for it, a
   Rng rng(2212);
   int roomy = 0, tight = 0;
   for (int trial = 0; trial < 300; ++trial) {
-    MotionLimits l;
-    l.max_velocity_mps = rng.uniform(0.1, 1.5);
-    l.max_acceleration_mps2 = rng.uniform(0.5, 10.0);
-    l.max_jerk_mps3 = rng.uniform(5.0, 100.0);
+    const MotionLimits l = randomLimits(rng, {0.1, 1.5}, {0.5, 10.0}, {5.0, 100.0});
     const double v = l.max_velocity_mps, a = l.max_acceleration_mps2, j = l.max_jerk_mps3;
     // The longest ramp a corner needs (a reversal: 2 v) covers v (2 v / a + a / j) / 2 of each side.
     const double room = v * (2 * v / a + a / j);
@@ -465,10 +471,7 @@ TEST_CASE("Trajectories over generated waypoints: within the limits at every cyc
   Rng rng(2027);
   int blended = 0, cut_by_straight = 0;
   for (int trial = 0; trial < 400; ++trial) {
-    MotionLimits l;
-    l.max_velocity_mps = rng.uniform(0.1, 1.0);
-    l.max_acceleration_mps2 = rng.uniform(0.5, 8.0);
-    l.max_jerk_mps3 = rng.uniform(5.0, 80.0);
+    MotionLimits l = randomLimits(rng, {0.1, 1.0}, {0.5, 8.0}, {5.0, 80.0});
     l.max_angular_velocity_dps = rng.uniform(30, 150);
     l.max_angular_acceleration_dps2 = rng.uniform(100, 800);
     l.max_angular_jerk_dps3 = rng.uniform(1000, 8000);

@@ -1624,13 +1624,13 @@ State CellController::doDisturbance() {
     }
   unimaged_.clear();
   unimaged_picked_.clear();
-  const auto r = perception::applyDisturbance(perception_.cloud, perception_.patches, mask, camera_model_, T_B_C,
-                                              cfg_.perception.disturbance);
   if (point_alive_.size() != perception_.cloud.size()) {  // one flag per point, or nothing is removed
     stats_.fault = fmt::format("internal: {} point flags for a cloud of {} points at the disturbance check",
                                point_alive_.size(), perception_.cloud.size());
     return State::Fault;
   }
+  const auto r = perception::applyDisturbance(perception_.cloud, perception_.patches, mask, camera_model_, T_B_C,
+                                              cfg_.perception.disturbance);
   for (int i : r.removed_points) point_alive_[static_cast<std::size_t>(i)] = 0;
   int touched = 0;
   for (auto& c : candidates_) {
