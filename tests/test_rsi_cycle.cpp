@@ -606,4 +606,21 @@ TEST_CASE("Trajectories over generated waypoints: within the limits at every cyc
   CHECK(std::isfinite(t.duration()));
   far.translation().x() = std::numeric_limits<double>::quiet_NaN();
   CHECK_FALSE(t.build(a, &far, 1, l, 2));
+  // A straight part that is not a number counts as none; an infinite one leaves the corner no
+  // room: it stops there.
+  Pose b = a, c = a;
+  b.translation().x() = 0.3;
+  c.translation() = Eigen::Vector3d(0.3, 0.3, 0);
+  const Pose corner[2] = {b, c};
+  SegmentOptions plain[2] = {{0, true}, {0, false}}, odd[2] = {{0, true}, {0, false}};
+  REQUIRE(t.build(a, corner, 2, l, 5, plain));
+  const double rounded_s = t.duration();
+  CHECK(t.blendedSeconds() > 0);
+  odd[0].straight_head_m = std::numeric_limits<double>::quiet_NaN();
+  REQUIRE(t.build(a, corner, 2, l, 6, odd));
+  CHECK(t.duration() == Approx(rounded_s).margin(1e-12));
+  odd[0].straight_head_m = std::numeric_limits<double>::infinity();
+  REQUIRE(t.build(a, corner, 2, l, 7, odd));
+  CHECK(t.blendedSeconds() == 0);
+  CHECK(std::isfinite(t.duration()));
 }
