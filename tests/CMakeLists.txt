@@ -3,6 +3,9 @@ add_library(cell_catch_main STATIC catch_main.cpp)
 target_link_libraries(cell_catch_main PUBLIC Catch2::Catch2)
 
 # cell_add_test(name SOURCES... LIBS ...): one Catch2 executable, each TEST_CASE a ctest test.
+# A ctest entry that matches no test case fails (--warn NoTests) instead of passing with nothing
+# run: a name the discovery could not pass on whole (a ';' splits it) shows up.
+set(kNoTests --warn NoTests)
 function(cell_add_test name)
   cmake_parse_arguments(T "" "LOCK" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
@@ -12,9 +15,9 @@ function(cell_add_test name)
   cell_set_warnings(${name})
   if(T_LOCK)
     # Tests that share a fixed resource (a port) never run at the same time.
-    catch_discover_tests(${name} TEST_PREFIX "${name}: " WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} PROPERTIES RESOURCE_LOCK ${T_LOCK})
+    catch_discover_tests(${name} TEST_PREFIX "${name}: " WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} EXTRA_ARGS ${kNoTests} PROPERTIES RESOURCE_LOCK ${T_LOCK})
   else()
-    catch_discover_tests(${name} TEST_PREFIX "${name}: " WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+    catch_discover_tests(${name} TEST_PREFIX "${name}: " WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} EXTRA_ARGS ${kNoTests})
   endif()
 endfunction()
 

@@ -261,7 +261,7 @@ TEST_CASE("Laser calibration fragment: loads through the strict config loader an
   CHECK(cfg.bin.T_B_bin.pose().isApprox(base.bin.T_B_bin.pose()));
 }
 
-TEST_CASE("cell-calibrate laser in the simulated cell finds the true frame; verify passes with it and not with the old one") {
+TEST_CASE("cell-calibrate laser in the simulated cell finds the true frame, verify passes with it and not with the old one") {
   CellConfig cfg = loadConfig("", {"sim.lockstep=true", "sim.objects=0", "logging.level=warn", "calibration.laser.azimuths=2"});
   const Pose nominal = cfg.frames.T_E_L.pose();
   const Pose truth = nominal * poseFromXyzAbc({0.004, -0.003, 0.002}, {1.5, -1.0, 0.8});
@@ -425,7 +425,7 @@ CellConfig movedBinCell(const PoseConfig& moved, int objects, const char* journa
 }
 }  // namespace
 
-TEST_CASE("The controller locates the bin on each fresh scan: without an operator to hold for, a moved bin stops the cell before a pick; one in place is picked") {
+TEST_CASE("The controller locates the bin on each fresh scan: without an operator to hold for, a moved bin stops the cell before a pick, one in place is picked") {
   spdlog::set_level(spdlog::level::warn);
   auto run = [](const PoseConfig& moved, int objects, CellStats& st) {
     const CellConfig cfg = movedBinCell(moved, objects, "journal.jsonl");
@@ -460,7 +460,7 @@ TEST_CASE("The controller locates the bin on each fresh scan: without an operato
   CHECK(in_place.bin_moved_m < 1e-3);
 }
 
-TEST_CASE("A moved bin holds the cell (Paused, the pause set, with where it was found); put back and resumed, the cell scans afresh and empties it") {
+TEST_CASE("A moved bin holds the cell (Paused, the pause set, with where it was found), put back and resumed, the cell scans afresh and empties it") {
   spdlog::set_level(spdlog::level::warn);
   const CellConfig cfg = movedBinCell({{0.006, -0.002, 0.0}, {0.5, 0, 0}}, 3, "journal_hold.jsonl");
   const Pose nominal = cfg.bin.T_B_bin.pose();
@@ -531,7 +531,7 @@ BoardImage boardImage(const Pose& T_B_E, const Pose& T_E_C, const Pose& T_B_boar
 
 }  // namespace
 
-TEST_CASE("Camera on the board: seeded images with known answers give the intrinsics and T_E_C; one orientation is refused") {
+TEST_CASE("Camera on the board: seeded images with known answers give the intrinsics and T_E_C, one orientation is refused") {
   CameraIntrinsics k;
   k.k1 = -0.05;
   k.k2 = 0.01;

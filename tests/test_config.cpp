@@ -223,7 +223,7 @@ TEST_CASE("The loader (cell-controller --check-config) refuses what would fail o
   CHECK(errorOf(sim).empty());
 }
 
-TEST_CASE("A key given twice is an error; an unknown key gets a suggestion") {
+TEST_CASE("A key given twice is an error, an unknown key gets a suggestion") {
   const auto dup = writeTemp("dup", "sim:\n  objects: 5\n  objects: 7\n");
   CHECK_THAT(errorOf(dup), Catch::Contains("duplicate key") && Catch::Contains("sim.objects") && Catch::Contains(dup + ":3"));
   const auto typo = writeTemp("typo", "rsi:\n  cylce_ms: 4\n");
@@ -232,7 +232,7 @@ TEST_CASE("A key given twice is an error; an unknown key gets a suggestion") {
   CHECK_THAT(errorOf(far), !Catch::Contains("did you mean"));
 }
 
-TEST_CASE("Overlays merge over the config key by key; their errors name the overlay's line") {
+TEST_CASE("Overlays merge over the config key by key, their errors name the overlay's line") {
   const std::string sim = BINCELL_SOURCE_DIR "/config/sim.yaml";
   const auto ov = writeRaw("overlay", "sim:\n  objects: 7\nperception:\n  top_face:\n    prior_slope: 0.41\n");
   const cell::CellConfig c = cell::loadConfig(sim, {}, {ov});

@@ -337,7 +337,7 @@ std::vector<uint8_t> drawTop(const SyntheticTop& t, const CameraIntrinsics& k, R
 }
 }  // namespace
 
-TEST_CASE("The camera's circle of a top inside a ring (a lid in its rim, a face in its chamfer) is the outer edge; an object's side beside it is not (seeded)") {
+TEST_CASE("The camera's circle of a top inside a ring (a lid in its rim, a face in its chamfer) is the outer edge, an object's side beside it is not (seeded)") {
   const CameraIntrinsics k = kDrawnCamera;
   const CameraModel cam(k);
   const Pose T_B_C = drawnCameraPose();

@@ -290,7 +290,7 @@ TEST_CASE("Region growing: members above the curvature threshold join but do not
   CHECK(growRegions(c, cfg, 0.0025).size() == 1);
 }
 
-TEST_CASE("Region growing: a face too rough to seed is grown again with the retry threshold; the regions found first keep their points (seeded)") {
+TEST_CASE("Region growing: a face too rough to seed is grown again with the retry threshold, the regions found first keep their points (seeded)") {
   for (uint64_t seed = 1; seed <= 20; ++seed) {
     CAPTURE(seed);
     Rng rng(seed);
@@ -716,7 +716,7 @@ TEST_CASE("An open tube standing is found by its ring: a top face, not graspable
     CHECK(std::string(d.refusal ? d.refusal : "") != "a ring, no face in the middle (an open end)");
 }
 
-TEST_CASE("An open tube whose ring is seen in pieces (parts of it hidden) is one ring; one piece alone is none (seeded)") {
+TEST_CASE("An open tube whose ring is seen in pieces (parts of it hidden) is one ring, one piece alone is none (seeded)") {
   PerceptionConfig cfg;
   Rng pick(43);
   for (int k = 0; k < 6; ++k) {
@@ -779,7 +779,7 @@ TEST_CASE("A piece of a large plane is no top face") {
   CHECK(graspable == 0);
 }
 
-TEST_CASE("A top face with neighbours' steep sides crossing its height just beyond its rim is still a face; a face on a larger plane is not (seeded)") {
+TEST_CASE("A top face with neighbours' steep sides crossing its height just beyond its rim is still a face, a face on a larger plane is not (seeded)") {
   for (int trial = 0; trial < 8; ++trial) {
     Rng rng(130 + static_cast<uint64_t>(trial));
     const double r = rng.uniform(0.011, 0.02), H = rng.uniform(0.04, 0.1), gap = rng.uniform(0.004, 0.0043);
@@ -858,7 +858,7 @@ TEST_CASE("Perception takes clouds with NaN, infinite and absurd coordinates wit
   }
 }
 
-TEST_CASE("parallelEach: every item once, in its own slot, whatever the count; an item's exception reaches the caller") {
+TEST_CASE("parallelEach: every item once, in its own slot, whatever the count, an item's exception reaches the caller") {
   for (const std::size_t n : {std::size_t{0}, std::size_t{1}, std::size_t{7}, std::size_t{8}, std::size_t{1001}}) {
     CAPTURE(n);
     std::vector<int> hits(n, 0);
@@ -925,7 +925,7 @@ TEST_CASE("Coaxial pieces: equal radii merge into one detection, a thinner one b
   }
 }
 
-TEST_CASE("A standing bottle's side and its narrower cap above it are one detection, the cap; a narrower face below the side is not merged (seeded)") {
+TEST_CASE("A standing bottle's side and its narrower cap above it are one detection, the cap, a narrower face below the side is not merged (seeded)") {
   for (int trial = 0; trial < 4; ++trial) {
     Rng rng(70 + static_cast<uint64_t>(trial));
     const double body_r = rng.uniform(0.022, 0.04), cap_r = rng.uniform(0.011, 0.015), body_top = rng.uniform(0.1, 0.16);
@@ -1052,7 +1052,7 @@ TEST_CASE("Coaxial pieces farther apart than max_gap_per_radius: one object when
   CHECK(after == 2);
 }
 
-TEST_CASE("A standing can's top found twice is one detection, and a short side piece with a loose axis goes into it; tops apart stay apart (seeded)") {
+TEST_CASE("A standing can's top found twice is one detection, and a short side piece with a loose axis goes into it, tops apart stay apart (seeded)") {
   for (int trial = 0; trial < 4; ++trial) {
     Rng rng(110 + static_cast<uint64_t>(trial));
     const double R = rng.uniform(0.025, 0.04), H = rng.uniform(0.1, 0.16), tilt = deg2rad(rng.uniform(3.5, 4.5));
@@ -1147,7 +1147,7 @@ TEST_CASE("Quality gate: a fit whose normals do not cross its axis is no cylinde
   }
 }
 
-TEST_CASE("Quality gate: a cylinder fitted along a cone's slope (a bottle's shoulder) is refused; cylinders are not, over generated ones") {
+TEST_CASE("Quality gate: a cylinder fitted along a cone's slope (a bottle's shoulder) is refused, cylinders are not, over generated ones") {
   Rng rng(808);
   const double max_taper = PerceptionConfig{}.quality.max_taper;
   // Cylinders of generated radius, length and noise: the section's radius is the same along
