@@ -269,6 +269,8 @@ controller:
                              # the floor it stood on) is this far above the rim, then crosses
   standing_body_radius_m: 0.05  # ... a standing object taken at least this wide below its top (a
                              # bottle is wider than its cap)
+  hidden_end_max_m: 0.15     # ... a lying one up to this much longer at each end the scan did not see end
+                             # (covered by another object, or not seen at all)
   disturbance_gap_m: 0.03    # the camera looks for moved objects before a pick only when the next object
                              # is closer than this to one picked or pressed on since it last looked
   plan_during_place: true    # the next pick is chosen while the arm carries the last part to the place

@@ -18,7 +18,9 @@
 #include <sstream>
 #include <thread>
 
+#include "common/rng.h"
 #include "controller/approachability.h"
+#include "perception/patch.h"
 #include "controller/cell_controller.h"
 #include "controller/reachability.h"
 #include "controller/config_loader.h"
@@ -194,6 +196,123 @@ TEST_CASE("Fixed poses out of the arm's reach fault before any motion - with the
   CHECK(r.stats.fault.find("out of the arm's reach") != std::string::npos);
   CHECK(r.stats.picked == 0);
   CHECK(r.stats.pick_attempts == 0);
+}
+
+namespace {
+
+// A lying cylinder on the floor as a detection (contact on top) and the points a scan from
+// above sees of it: its upper half, with noise.
+struct LyingTarget {
+  perception::Detection det;
+  std::vector<Eigen::Vector3f> points;
+};
+LyingTarget lyingTarget(Rng& rng, const Eigen::Vector2d& at) {
+  LyingTarget t;
+  const double R = rng.uniform(0.010, 0.030), len = rng.uniform(0.04, 0.2), phi = rng.uniform(0, 2 * M_PI);
+  const Eigen::Vector3d axis(std::cos(phi), std::sin(phi), 0), up(0, 0, 1), side = up.cross(axis);
+  const Eigen::Vector3d centre(at.x(), at.y(), R);
+  for (int i = 0; i < 1500; ++i) {
+    const double a = rng.uniform(-1.4, 1.4), u = rng.uniform(-len / 2, len / 2);
+    const Eigen::Vector3d p = centre + u * axis + R * (std::cos(a) * up + std::sin(a) * side);
+    t.points.push_back((p + Eigen::Vector3d(rng.normal(0, 3e-4), rng.normal(0, 3e-4), rng.normal(0, 3e-4))).cast<float>());
+  }
+  // The fit is a little off: half a millimetre and half a degree.
+  t.det.kind = perception::DetectionKind::Cylinder;
+  t.det.radius_m = R + rng.uniform(-5e-4, 5e-4);
+  t.det.axis = Eigen::AngleAxisd(deg2rad(rng.uniform(-0.5, 0.5)), up) * axis;
+  t.det.approach_normal = up;
+  t.det.centroid = centre + Eigen::Vector3d(rng.uniform(-5e-4, 5e-4), rng.uniform(-5e-4, 5e-4), R + rng.uniform(-5e-4, 5e-4));
+  t.det.length_m = len;
+  return t;
+}
+
+// The grasp pose on the target with the approach turned `tilt` about its axis.
+Pose tiltedGrasp(const perception::Detection& d, double tilt_deg) {
+  const Eigen::Vector3d n = Eigen::AngleAxisd(deg2rad(tilt_deg), d.axis.normalized()) * d.approach_normal;
+  const Eigen::Vector3d axis_pt = d.centroid - d.radius_m * d.approach_normal;
+  return perception::approachPose(axis_pt + d.radius_m * n, n, d.axis);
+}
+
+// Distance from a rod (cup at T's origin, back along -z, length L) to a solid standing
+// cylinder of radius R from the floor up to height H at c (xy).
+double rodToStanding(const Pose& T, double L, const Eigen::Vector2d& c, double R, double H) {
+  double best = 1e9;
+  for (double s = 0; s <= L; s += 0.0005) {
+    const Eigen::Vector3d p = T.translation() - s * T.linear().col(2);
+    const double radial = std::max(0.0, (p.head<2>() - c).norm() - R);
+    const double over = std::max(0.0, p.z() - H);
+    best = std::min(best, std::hypot(radial, over));
+  }
+  return best;
+}
+
+}  // namespace
+
+TEST_CASE("The rod check finds a standing neighbour's side beside the cup from its top face alone, and the target's own surface never refuses (seeded)") {
+  // The scan sees a standing object's top, not its side: a rod that goes under the top
+  // within its radius meets the side. The simulated cell refuses a grasp whose rod comes
+  // closer than 0.8 rod radii to another object; every such pose must be refused here.
+  const CellConfig cfg = testConfig();
+  const double L = cfg.gripper.rod_length_m, sim_clear = 0.8 * cfg.gripper.rod_radius_m;
+  Rng rng(4242);
+  int truth_hits = 0, old_misses = 0, free_ok = 0, walls = 0;
+  for (int k = 0; k < 400; ++k) {
+    CAPTURE(k);
+    const Eigen::Vector2d at(0.65 + rng.uniform(-0.1, 0.1), rng.uniform(-0.05, 0.05));
+    LyingTarget t = lyingTarget(rng, at);
+    const Pose T = tiltedGrasp(t.det, rng.uniform(-45, 45));
+    if (rodCollision(T, cfg.bin, cfg.gripper, {}) == RodHit::Wall) {
+      ++walls;
+      continue;  // the walls are checked first, by their own test
+    }
+    // Alone on the floor: its own points never refuse it.
+    std::vector<Eigen::Vector3f> pts = t.points;
+    for (int i = 0; i < 400; ++i)
+      pts.emplace_back(static_cast<float>(at.x() + rng.uniform(-0.15, 0.15)), static_cast<float>(at.y() + rng.uniform(-0.15, 0.15)), 0.f);
+    const RodHit alone = rodCollision(T, cfg.bin, cfg.gripper, pts, 0.012, &t.det);
+    CHECK(alone == RodHit::None);
+    if (alone == RodHit::None) ++free_ok;
+    // A standing neighbour, taller than the target, of which only the top disc is seen.
+    const double Rn = rng.uniform(0.010, 0.040), H = 2 * t.det.radius_m + rng.uniform(0.003, 0.2);
+    const double dir = rng.uniform(0, 2 * M_PI), off = rng.uniform(0.0, 0.07) + Rn;
+    const Eigen::Vector2d c = at + off * Eigen::Vector2d(std::cos(dir), std::sin(dir));
+    std::vector<Eigen::Vector3f> with = pts;
+    for (double x = -Rn; x <= Rn; x += 0.002)
+      for (double y = -Rn; y <= Rn; y += 0.002)
+        if (x * x + y * y <= Rn * Rn) with.emplace_back(static_cast<float>(c.x() + x), static_cast<float>(c.y() + y), static_cast<float>(H));
+    if (rodToStanding(T, L, c, Rn, H) >= sim_clear) continue;
+    ++truth_hits;
+    CHECK(rodCollision(T, cfg.bin, cfg.gripper, with, 0.012, &t.det) == RodHit::Object);
+    if (rodCollision(T, cfg.bin, cfg.gripper, with) == RodHit::None) ++old_misses;  // the cloud alone, no target
+  }
+  CHECK(free_ok + walls == 400);
+  CHECK(walls < 100);
+  CHECK(truth_hits > 50);
+  CHECK(old_misses > 10);  // what the points inside the rod alone did not see
+}
+
+TEST_CASE("Every grasp in three seeded mixed bins holds and every part leaves without touching a wall: unseen sides, parts that fell, hidden ends") {
+  // Seed 10: a rod went down beside a standing pellet whose side the scan did not see (3
+  // refused grasps). Seed 12: a long tube leant on a standing bottle; the bottle was picked
+  // and the tube, whose seen part ended short of the bottle's body, was picked where it had
+  // been (3 grasps at nothing). Seed 31: a part 138 mm long of which 52 mm were seen (the rest
+  // lay under a part picked before) was drawn out of the pile along a tilted approach into a
+  // wall (with the part taken as long as seen).
+  for (const char* seed : {"10", "12", "31"}) {
+    CAPTURE(seed);
+    const std::string journal = "/tmp/bincell_cell_side_" + std::to_string(::getpid()) + "_" + seed + ".jsonl";
+    const CellConfig cfg = loadConfig(BINCELL_SOURCE_DIR "/config/sim.yaml",
+                                      {"sim.lockstep=true", "sim.objects=20", "sim.mix=mixed", std::string("sim.seed=") + seed,
+                                       "controller.journal=" + journal, "controller.control_socket=", "logging.level=warn"});
+    const Result r = runCell(cfg);
+    std::remove(journal.c_str());
+    CHECK(r.state == State::Done);
+    CHECK(r.remaining == 0);
+    CHECK(r.rig.object_collisions == 0);
+    CHECK(r.rig.grasps_failed == 0);
+    CHECK(r.rig.transit_collisions == 0);
+    CHECK(r.rig.wall_collisions == 0);
+  }
 }
 
 TEST_CASE("The approach search accepts only reachable tilts and says when reach alone failed") {

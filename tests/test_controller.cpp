@@ -184,6 +184,125 @@ TEST_CASE("The rows of the floor a scan did not see: the span of the rows with c
   CHECK(all[1] == Approx(0.2));
 }
 
+TEST_CASE("A lying part's hidden ends: as seen where the floor shows its ends, as long as the part was where another lay over it, to the limit (seeded)") {
+  Rng rng(909);
+  const double max_extra = 0.15;
+  BinGeometry bin;  // 1 m square around the parts: its walls are far
+  bin.T_B_bin.xyz_m = {0.65, 0.0, 0.0};
+  bin.inner_size_m = {1.0, 1.0};
+  int covered_cases = 0;
+  for (int trial = 0; trial < 60; ++trial) {
+    CAPTURE(trial);
+    // A cylinder on the floor along a random horizontal direction; the scan sees its upper
+    // half and the floor around it (2 mm grid), with noise.
+    const double R = rng.uniform(0.01, 0.035), len = rng.uniform(0.06, 0.24), phi = rng.uniform(0, 2 * M_PI);
+    const Eigen::Vector3d a(std::cos(phi), std::sin(phi), 0), up(0, 0, 1), side = up.cross(a);
+    const Eigen::Vector3d centre(0.65 + rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05), R);
+    // With trial % 3: 0 all seen, 1 the + end under a box lying over it, 2 the same with the
+    // box's points gone (the box was picked since).
+    const int kind = trial % 3;
+    const double hidden = kind ? rng.uniform(0.02, 0.6 * len) : 0.0;  // of the + end, under the box
+    const double box_top = 2 * R + rng.uniform(0.01, 0.05);
+    auto underBox = [&](const Eigen::Vector3d& p) {
+      const double t = (p - centre).dot(a);
+      return kind && t > 0.5 * len - hidden - 0.01 && std::abs((p - centre).dot(side)) < R + 0.03;
+    };
+    std::vector<Eigen::Vector3f> pts;
+    auto add = [&](const Eigen::Vector3d& p) {
+      pts.push_back((p + Eigen::Vector3d(rng.normal(0, 2e-4), rng.normal(0, 2e-4), rng.normal(0, 2e-4))).cast<float>());
+    };
+    for (double x = -0.2; x <= 0.2; x += 0.002)
+      for (double y = -0.2; y <= 0.2; y += 0.002) {
+        const Eigen::Vector3d p = centre + x * a + y * side;
+        if (std::abs(x) < 0.5 * len && std::abs(y) < R) continue;  // under the part
+        const Eigen::Vector3d f(p.x(), p.y(), 0.0);
+        if (underBox(f)) {
+          if (kind == 1) add(Eigen::Vector3d(p.x(), p.y(), box_top));
+          continue;
+        }
+        add(f);
+      }
+    for (double t = -0.5 * len; t <= 0.5 * len; t += 0.002)
+      for (double ang = -1.3; ang <= 1.3; ang += 0.1) {
+        const Eigen::Vector3d p = centre + t * a + R * (std::cos(ang) * up + std::sin(ang) * side);
+        if (!underBox(p)) add(p);
+      }
+    // The detection: what was seen of it (its + end cut by the box).
+    perception::Detection d;
+    d.kind = perception::DetectionKind::Cylinder;
+    d.radius_m = R;
+    d.axis = a;
+    d.approach_normal = up;
+    const double seen0 = -0.5 * len, seen1 = 0.5 * len - (kind ? hidden + 0.01 : 0.0);
+    d.length_m = seen1 - seen0;
+    d.centroid = centre + 0.5 * (seen0 + seen1) * a + R * up;
+    const perception::Detection h = withHiddenEnds(d, pts, bin, max_extra);
+    const Eigen::Vector3d hc = h.centroid - R * up;
+    const double lo = (hc - centre).dot(a) - 0.5 * h.length_m, hi = (hc - centre).dot(a) + 0.5 * h.length_m;
+    // Never shorter than seen, never longer than the limit allows.
+    CHECK(lo <= seen0 + 1e-9);
+    CHECK(hi >= seen1 - 1e-9);
+    CHECK(h.length_m <= d.length_m + 2 * max_extra + 1e-9);
+    // The end the floor shows stays (to a slab and the tolerance).
+    CHECK(lo >= seen0 - 0.011);
+    if (kind == 0) CHECK(hi <= seen1 + 0.011);
+    // The end under the box: the part is taken as long as it is (to the limit).
+    if (kind) {
+      CHECK(hi >= std::min(0.5 * len, seen1 + max_extra) - 0.005);
+      ++covered_cases;
+    }
+    CHECK(h.radius_m == d.radius_m);
+  }
+  CHECK(covered_cases == 40);
+  // A top face, or a cylinder that is not a number, comes back as it was.
+  perception::Detection top;
+  top.kind = perception::DetectionKind::TopFace;
+  top.radius_m = 0.02;
+  top.centroid = {0.65, 0, 0.1};
+  const perception::Detection t2 = withHiddenEnds(top, {}, bin, max_extra);
+  CHECK(t2.length_m == top.length_m);
+  CHECK(t2.centroid == top.centroid);
+  perception::Detection bad;
+  bad.kind = perception::DetectionKind::Cylinder;
+  bad.radius_m = 0.02;
+  bad.length_m = 0.1;
+  bad.axis = {1, 0, 0};
+  bad.centroid = {std::numeric_limits<double>::quiet_NaN(), 0, 0.04};
+  const perception::Detection b2 = withHiddenEnds(bad, {Eigen::Vector3f(0.65f, 0.f, 0.f)}, bin, max_extra);
+  CHECK(b2.length_m == bad.length_m);
+}
+
+TEST_CASE("A sweep starts from the end that makes the way to it and on to the next pose the shorter, with the line, the orientation and the time kept (seeded)") {
+  BinGeometry bin;
+  bin.T_B_bin.xyz_m = {0.65, 0.0, 0.0};
+  bin.inner_size_m = {0.6, 0.4};
+  const ScanSweep full = planSweep(bin, ScanConfig{});
+  Rng rng(31);
+  auto way = [](const ScanSweep& s, const Eigen::Vector3d& from, const Eigen::Vector3d& next) {
+    return (from - s.start.translation()).norm() + (s.end.translation() - next).norm();
+  };
+  int turned = 0;
+  for (int trial = 0; trial < 200; ++trial) {
+    const Eigen::Vector3d from(rng.uniform(0.2, 1.1), rng.uniform(-0.6, 0.6), rng.uniform(0.2, 1.2));
+    const Eigen::Vector3d next(rng.uniform(0.2, 1.1), rng.uniform(-0.6, 0.6), rng.uniform(0.2, 1.2));
+    const ScanSweep s = trial % 2 ? full : partialSweep(full, bin, rng.uniform(-0.2, 0.0), rng.uniform(0.0, 0.2));
+    const ScanSweep o = nearerWay(s, from, next);
+    ScanSweep back = s;
+    std::swap(back.start, back.end);
+    CHECK(way(o, from, next) <= std::min(way(s, from, next), way(back, from, next)) + 1e-12);
+    const bool same = o.start.isApprox(s.start) && o.end.isApprox(s.end);
+    CHECK((same || (o.start.isApprox(s.end) && o.end.isApprox(s.start))));
+    CHECK(o.duration_s == s.duration_s);
+    if (!same) ++turned;
+  }
+  CHECK(turned > 20);
+  CHECK(turned < 180);
+  // A position that is not a number keeps the sweep as planned.
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const ScanSweep kept = nearerWay(full, Eigen::Vector3d(nan, 0, 0), Eigen::Vector3d(0.65, -0.3, 0.9));
+  CHECK(kept.start.isApprox(full.start));
+}
+
 TEST_CASE("In-process: a pick that fails is retried on the correction grid and journaled with its attempts") {
   Cell c(testConfig({"sim.objects=1"}));
   c.refuse_grasps = 2;  // the first two presses find no vacuum
@@ -1101,6 +1220,14 @@ TEST_CASE("In-process: paused at generated moments, the cell always goes on from
   CHECK(held >= 4);  // most of the moments came
 }
 
+namespace {
+// A sweep from `a` to `b` is the whole line of `full`, from either end (the nearer way).
+bool sweptWhole(const Pose& a, const Pose& b, const ScanSweep& full) {
+  return (poseGap(a, full.start) < 1e-6 && poseGap(b, full.end) < 1e-9) ||
+         (poseGap(a, full.end) < 1e-6 && poseGap(b, full.start) < 1e-9);
+}
+}  // namespace
+
 TEST_CASE("In-process: a new bin said while the arm is held on its way into the bin: back out the way it came, the new bin scanned whole") {
   Cell c(testConfig({"sim.objects=3"}));
   const uint64_t segments_before = readJournal(c.cfg.controller.journal).segments;
@@ -1127,8 +1254,7 @@ TEST_CASE("In-process: a new bin said while the arm is held on its way into the 
   for (std::size_t i = m + 2; i < c.robot.motions().size() && !swept; ++i)
     if (c.robot.speedCaps()[i] > 0) {
       swept = true;
-      CHECK(poseGap(c.robot.motions()[i].back(), full.end) < 1e-9);
-      CHECK(poseGap(c.robot.startsLog()[i], full.start) < 1e-6);
+      CHECK(sweptWhole(c.robot.startsLog()[i], c.robot.motions()[i].back(), full));
     }
   CHECK(swept);
   const JournalState j = readJournal(c.cfg.controller.journal);
@@ -1194,8 +1320,7 @@ TEST_CASE("In-process: a new bin said under a cell paused between steps after a 
   for (std::size_t i = p.motions_at_resume; i < c.robot.motions().size() && !swept; ++i)
     if (c.robot.speedCaps()[i] > 0) {
       swept = true;
-      CHECK(poseGap(c.robot.motions()[i].back(), full.end) < 1e-9);
-      CHECK(poseGap(c.robot.startsLog()[i], full.start) < 1e-6);
+      CHECK(sweptWhole(c.robot.startsLog()[i], c.robot.motions()[i].back(), full));
     }
   CHECK(swept);
   CHECK(c.remaining() == 0);

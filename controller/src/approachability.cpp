@@ -6,8 +6,54 @@
 
 namespace cell {
 
+namespace {
+
+// Is p (frame B) on the detected object's own surface, within tol?
+bool onTarget(const perception::Detection& d, const Eigen::Vector3d& p, double tol) {
+  const Eigen::Vector3d a = d.axis.normalized();
+  if (d.kind == perception::DetectionKind::Cylinder) {
+    const Eigen::Vector3d w = p - (d.centroid - d.radius_m * d.approach_normal);
+    return std::abs((w - w.dot(a) * a).norm() - d.radius_m) < tol;
+  }
+  // A top face: its disc (with a lid's rim), and the side of the body below it.
+  const Eigen::Vector3d w = p - d.centroid;
+  const double h = w.dot(a);
+  const double rho = (w - h * a).norm();
+  const double rim = d.recessed ? std::max(0.0, d.rim_height_m) : 0.0;
+  if (h > -tol && h < rim + tol && rho < d.radius_m + tol) return true;
+  return h < tol && std::abs(rho - d.radius_m) < tol;
+}
+
+// Does the rod (tip + s back, s in [s0, s1], back rising) pass below q within r across? The
+// scanner sees surfaces from above, so what lies under a seen point is taken as solid: a rod
+// that goes under it meets what the scan could not see (the side of a standing object beside
+// the cup, the underside of one that overhangs it).
+bool rodUnder(const Eigen::Vector3d& tip, const Eigen::Vector3d& back, double s0, double s1, double r,
+              const Eigen::Vector3d& q) {
+  const Eigen::Vector2d d = q.head<2>() - tip.head<2>();
+  const Eigen::Vector2d b = back.head<2>();
+  const double bb = b.squaredNorm();
+  double lo = s0, hi = s1;
+  if (bb < 1e-12) {
+    if (d.squaredNorm() >= r * r) return false;
+  } else {
+    const double bd = b.dot(d);
+    const double disc = bd * bd - bb * (d.squaredNorm() - r * r);
+    if (!(disc > 0)) return false;
+    const double root = std::sqrt(disc);
+    lo = std::max(lo, (bd - root) / bb);
+    hi = std::min(hi, (bd + root) / bb);
+    if (!(lo <= hi)) return false;
+  }
+  // The rod rises along s: its lowest point in the window is where the window starts.
+  return q.z() > tip.z() + lo * back.z();
+}
+
+}  // namespace
+
 RodHit rodCollision(const Pose& T_B_T, const BinGeometry& bin, const GripperConfig& g,
-                    const std::vector<Eigen::Vector3f>& points, double ignore_below_m) {
+                    const std::vector<Eigen::Vector3f>& points, double ignore_below_m,
+                    const perception::Detection* target) {
   const Pose T_bin_B = bin.T_B_bin.pose().inverse();
   const Pose T_bin_T = T_bin_B * T_B_T;
   const Eigen::Vector3d tip = T_bin_T.translation();
@@ -20,15 +66,20 @@ RodHit rodCollision(const Pose& T_B_T, const BinGeometry& bin, const GripperConf
     if (p.z() > bin.wall_height_m + r) continue;
     if (std::abs(p.x()) > hx - r || std::abs(p.y()) > hy - r) return RodHit::Wall;
   }
-  // Objects: scanned points inside the rod cylinder, beyond the cup's own neighbourhood.
+  // Objects: scanned points inside the rod cylinder beyond the cup's own neighbourhood, and
+  // (with a target) points of the others that the rod passes under, from the cup up.
   const Eigen::Vector3d tip_B = T_B_T.translation();
   const Eigen::Vector3d back_B = -T_B_T.linear().col(2);
   int inside = 0;
   for (const auto& pf : points) {
-    const Eigen::Vector3d w = pf.cast<double>() - tip_B;
+    const Eigen::Vector3d q = pf.cast<double>();
+    const Eigen::Vector3d w = q - tip_B;
     const double s = w.dot(back_B);
-    if (s < ignore_below_m || s > g.rod_length_m) continue;
-    if ((w - s * back_B).squaredNorm() < r * r && ++inside >= 3) return RodHit::Object;
+    const bool across = s <= g.rod_length_m && (w - s * back_B).squaredNorm() < r * r;
+    bool hit = across && s >= ignore_below_m;
+    if (!hit && target && !onTarget(*target, q, g.clearance_m))
+      hit = (across && s >= 0) || (back_B.z() > 0 && rodUnder(tip_B, back_B, 0.0, g.rod_length_m, r, q));
+    if (hit && ++inside >= 3) return RodHit::Object;
   }
   return RodHit::None;
 }
@@ -39,7 +90,7 @@ std::optional<Approach> findApproach(const perception::Detection& d, const BinGe
   const bool cylinder = d.kind == perception::DetectionKind::Cylinder;
   bool unreachable = false;
   auto free = [&](const Pose& T, RodHit& h) {
-    h = rodCollision(T, bin, g, points);
+    h = rodCollision(T, bin, g, points, 0.012, &d);
     if (h != RodHit::None) return false;
     if (reachable && !reachable(T)) {
       unreachable = true;

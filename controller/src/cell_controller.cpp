@@ -783,7 +783,12 @@ State CellController::doScan() {
   changed_ = {};
   unseen_ = {};
   const ScanSweep full = planSweep(cfg_.bin, cfg_.scan, complementary_);
-  const ScanSweep sweep = partial_.valid() ? partialSweep(full, cfg_.bin, partial_.y0, partial_.y1) : full;
+  ScanSweep sweep = partial_.valid() ? partialSweep(full, cfg_.bin, partial_.y0, partial_.y1) : full;
+  // From the end that makes the way there and on to the view pose (next when the scan holds
+  // something) the shorter.
+  Pose from;
+  currentJoints(from);
+  sweep = nearerWay(sweep, from.translation(), viewPose().translation());
   if (partial_.valid()) {
     ++stats_.partial_scans;
     if (complementary_)
@@ -808,10 +813,12 @@ bool CellController::nearChange(const perception::Detection& d, const Pose* T_B_
   // The objects as capsules (a standing one down to the floor), and the rod on its way to this
   // one (when given): closer than the gap to one that was picked or pressed on, it, or what
   // touched that one, may have moved into the way.
-  const HeldPart me = heldPart(d, Pose::Identity(), cfg_.bin, 0.0);
+  // A standing object is as wide below its top as the transit takes it (a bottle under its cap).
+  const double standing = cfg_.controller.standing_body_radius_m;
+  const HeldPart me = heldPart(d, Pose::Identity(), cfg_.bin, 0.0, standing);
   const double rod = cfg_.gripper.rod_radius_m + cfg_.gripper.clearance_m;
   for (const perception::Detection& o : changed) {
-    const HeldPart other = heldPart(o, Pose::Identity(), cfg_.bin, 0.0);
+    const HeldPart other = heldPart(o, Pose::Identity(), cfg_.bin, 0.0, standing);
     const double gap = cfg_.controller.disturbance_gap_m + other.radius;
     // Written so that a distance that is not a number counts as near (the camera looks).
     if (!(segmentDistance(me.a_T, me.b_T, other.a_T, other.b_T) - me.radius >= gap)) return true;
@@ -1030,7 +1037,8 @@ State CellController::doFit() {
   // ring from the filtered points), which the disturbance check can remove too.
   point_alive_.assign(perception_.cloud.size(), 1);
   if (obs_.on_perception) obs_.on_perception(perception_);
-  for (const auto& d : perception_.detections) candidates_.push_back({d, Candidate::Pending});
+  for (const auto& d : perception_.detections)
+    candidates_.push_back({d, Candidate::Pending, 0, withHiddenEnds(d, cloud_.xyz, cfg_.bin, cfg_.controller.hidden_end_max_m)});
   // Top first: the highest objects are the least occluded and block the others.
   std::stable_sort(candidates_.begin(), candidates_.end(),
                    [](const Candidate& a, const Candidate& b) { return a.det.centroid.z() > b.det.centroid.z(); });
@@ -1069,7 +1077,7 @@ CellController::Choice CellController::choose() {
     RodHit why = RodHit::None;
     std::string reach_why;
     const auto a = findApproach(c.det, cfg_.bin, cfg_.gripper, cfg_.controller, pts, &why,
-                                [&](const Pose& T) { return pickReachable(c.det, T, 0, reach_why); });
+                                [&](const Pose& T) { return pickReachable(c.held, T, 0, reach_why); });
     if (!a) {
       c.status = Candidate::Skipped;
       if (why == RodHit::Unreachable) {
@@ -1127,7 +1135,7 @@ State CellController::doCheck() {
     currentJoints(at);
     std::string why;
     if (ch.pick >= 0 && ((at.translation() - planned_.from.translation()).norm() > 1e-4 ||
-                         !pickReachable(candidates_[static_cast<std::size_t>(ch.pick)].det, ch.approach.T_B_T, 0, why))) {
+                         !pickReachable(candidates_[static_cast<std::size_t>(ch.pick)].held, ch.approach.T_B_T, 0, why))) {
       spdlog::info("cell: the pick planned during the place is not reachable from here ({}); choosing again", why);
       --stats_.planned_during_place;
       ch = choose();
@@ -1486,7 +1494,7 @@ State CellController::doPick() {
   int attempt = 0;
   for (; attempt <= cfg_.controller.max_retries && !held; ++attempt) {
     std::string why_not;
-    if (attempt > 0 && !pickReachable(c.det, contact, attempt, why_not)) {
+    if (attempt > 0 && !pickReachable(c.held, contact, attempt, why_not)) {
       spdlog::info("cell: retry {} of candidate {} skipped, out of reach: {}", attempt, current_, why_not);
       continue;
     }
@@ -1523,7 +1531,7 @@ State CellController::doPlace() {
   // From the press: back out along the approach, up until the part clears the rim, across,
   // down to the place (checked with the pick), in one motion that stops only at the place.
   std::string why;
-  const std::vector<Pose> way = placePath(c.det, approach_.T_B_T, held_attempt_, why);
+  const std::vector<Pose> way = placePath(c.held, approach_.T_B_T, held_attempt_, why);
   if (way.empty()) {
     stats_.fault = "no way to the place clear of the walls: " + why;
     return State::Fault;
@@ -1535,7 +1543,7 @@ State CellController::doPlace() {
   // The lift from the press stays straight for the approach distance; only its lead may round.
   legs[0].straight_head_m = straightPart();
   legs.back().via = false;
-  const HeldPart held = heldPart(c.det, press, cfg_.bin, cfg_.gripper.clearance_m, cfg_.controller.standing_body_radius_m);
+  const HeldPart held = heldPart(c.held, press, cfg_.bin, cfg_.gripper.clearance_m, cfg_.controller.standing_body_radius_m);
   // The part leaves the bin with this motion: the bin's state after it is known now, and the
   // next pick is chosen on it while the arm moves.
   picked_since_scan_ = true;

@@ -35,6 +35,14 @@ ScanSweep partialSweep(const ScanSweep& full, const BinGeometry& bin, double y0,
   return p;
 }
 
+ScanSweep nearerWay(const ScanSweep& sweep, const Eigen::Vector3d& from, const Eigen::Vector3d& next) {
+  const Eigen::Vector3d a = sweep.start.translation(), b = sweep.end.translation();
+  ScanSweep out = sweep;
+  // Written so that a distance that is not a number keeps the sweep as planned.
+  if ((from - b).norm() + (a - next).norm() < (from - a).norm() + (b - next).norm()) std::swap(out.start, out.end);
+  return out;
+}
+
 std::array<double, 2> unseenRows(const perception::OrganizedCloud& cloud, const BinGeometry& bin, double row_m, double min_seen) {
   // Each row (bin y) and column (bin x, the same width) of the inner footprint is seen where
   // some point lies in it, at any height; a row is seen where min_seen of its cells are.

@@ -70,6 +70,13 @@ void SimRig::start(uint64_t seed) {
           sim::toString(out.result), out.distance_m * 1e3, out.angle_deg, out.object, o.radius * 1e3, o.length * 1e3,
           c.x(), c.y(), c.z(), o.axis().x(), o.axis().y(), o.axis().z(), cup_O.z() * 1e3,
           cup_O.head<2>().norm() * 1e3);
+      if (out.hit_object >= 0) {
+        const sim::SimObject& h = cell_->world().objects()[static_cast<std::size_t>(out.hit_object)];
+        const Eigen::Vector3d hc = h.T_B_O.translation();
+        spdlog::debug("sim: the rod touches object {} (r {:.1f} mm, length {:.0f} mm, centre {:.4f} {:.4f} {:.4f}) "
+                      "{:.0f} mm from the cup",
+                      out.hit_object, h.radius * 1e3, h.length * 1e3, hc.x(), hc.y(), hc.z(), out.hit_along_m * 1e3);
+      }
     } else {
       spdlog::debug("sim: grasp refused: {} (distance {:.1f} mm)", sim::toString(out.result), out.distance_m * 1e3);
     }
@@ -86,8 +93,15 @@ void SimRig::start(uint64_t seed) {
     if (hit && !in_wall_) {
       ++counters_.transit_collisions;
       const Eigen::Vector3d p = (T_B_E * T_E_T).translation();
-      spdlog::warn("sim: the {} hit a bin wall on the way (cup at {:.3f} {:.3f} {:.3f})", held_ ? "held part or the rod" : "rod",
-                   p.x(), p.y(), p.z());
+      if (held_) {
+        const sim::SimObject& o = cell_->world().objects()[static_cast<std::size_t>(held_->object)];
+        const Eigen::Vector3d c = T_B_E * T_E_T * held_->centre_T;
+        spdlog::warn("sim: the held part (object {}, r {:.1f} mm, length {:.0f} mm, centre at {:.3f} {:.3f} {:.3f}) or the rod "
+                     "hit a bin wall on the way (cup at {:.3f} {:.3f} {:.3f})",
+                     held_->object, o.radius * 1e3, o.length * 1e3, c.x(), c.y(), c.z(), p.x(), p.y(), p.z());
+      } else {
+        spdlog::warn("sim: the rod hit a bin wall on the way (cup at {:.3f} {:.3f} {:.3f})", p.x(), p.y(), p.z());
+      }
     }
     in_wall_ = hit;
   });

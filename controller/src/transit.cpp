@@ -37,6 +37,57 @@ double segmentClearance(const std::array<Slab, 4>& w, const Eigen::Vector3d& a, 
 
 }  // namespace
 
+perception::Detection withHiddenEnds(const perception::Detection& d, const std::vector<Eigen::Vector3f>& points,
+                                     const BinGeometry& bin, double max_extra_m) {
+  if (d.kind != perception::DetectionKind::Cylinder) return d;
+  const Eigen::Vector3d a = d.axis.normalized(), n = d.approach_normal.normalized();
+  const double r = d.radius_m, half = 0.5 * std::max(d.length_m, 0.0);
+  const Eigen::Vector3d c = d.centroid - r * n;
+  const Eigen::Vector3d z = Eigen::Vector3d::UnitZ();
+  Eigen::Vector3d across = a.cross(z);
+  if (!(across.norm() > 0.2) || !c.allFinite() || !(r > 0) || !(max_extra_m > 0) || !std::isfinite(half)) return d;
+  across.normalize();
+  const double rise = std::sqrt(std::max(0.0, 1.0 - a.z() * a.z()));  // the top's height above the axis, per radius
+  const double tol = std::max(0.003, 0.15 * r);
+  constexpr double kStep = 0.005;
+  const int slabs = static_cast<int>(std::ceil(max_extra_m / kStep));
+  // Per end and slab beyond it: points lower than the top would be, and all points.
+  std::vector<int> lower(2 * static_cast<std::size_t>(slabs), 0), all(2 * static_cast<std::size_t>(slabs), 0);
+  for (const Eigen::Vector3f& pf : points) {
+    const Eigen::Vector3d w = pf.cast<double>() - c;
+    const double t = w.dot(a), u = w.dot(across);
+    if (!(std::abs(u) < 0.5 * r)) continue;
+    const double beyond = std::abs(t) - half;
+    if (!(beyond >= 0) || beyond >= slabs * kStep) continue;
+    const std::size_t k = (t > 0 ? 0 : static_cast<std::size_t>(slabs)) + static_cast<std::size_t>(beyond / kStep);
+    const double top = c.z() + t * a.z() + std::sqrt(r * r - u * u) * rise;
+    ++all[k];
+    if (pf.z() < top - tol) ++lower[k];
+  }
+  // Nor does it go on into a wall: its end stays its radius inside the inner faces.
+  const Pose T_bin_B = bin.T_B_bin.pose().inverse();
+  const double hx = bin.inner_size_m[0] / 2 - r, hy = bin.inner_size_m[1] / 2 - r;
+  auto inside = [&](double t) {
+    const Eigen::Vector3d p = T_bin_B * (c + t * a);
+    return std::abs(p.x()) <= hx && std::abs(p.y()) <= hy;
+  };
+  double extra[2] = {0, 0};
+  for (int e = 0; e < 2; ++e) {
+    const double sign = e == 0 ? 1.0 : -1.0;
+    int k = 0;
+    for (; k < slabs; ++k) {
+      const std::size_t i = static_cast<std::size_t>(e * slabs + k);
+      if (lower[i] >= 3 && 2 * lower[i] >= all[i]) break;  // it ends here
+      if (!inside(sign * (half + (k + 1) * kStep))) break;
+    }
+    extra[e] = std::min(max_extra_m, k * kStep);
+  }
+  perception::Detection out = d;
+  out.length_m = 2 * half + extra[0] + extra[1];
+  out.centroid = d.centroid + 0.5 * (extra[0] - extra[1]) * a;
+  return out;
+}
+
 HeldPart heldPart(const perception::Detection& d, const Pose& T_B_T, const BinGeometry& bin, double margin_m,
                   double standing_radius_m) {
   HeldPart h;

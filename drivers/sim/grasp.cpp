@@ -106,7 +106,11 @@ GraspOutcome evaluateGrasp(const World& world, const Pose& T_B_T, const GripperG
                  // The grasped object only blocks the rod if the rod goes into it.
                  const double clearance = (i == out.object) ? -0.003 : g.rod_radius_m * 0.8;
                  if (i == out.object && (p - cup).norm() < 0.01) continue;
-                 if (objs[i].surfaceDistance(p) < clearance) return true;
+                 if (objs[i].surfaceDistance(p) < clearance) {
+                   out.hit_object = i;
+                   out.hit_along_m = (p - cup).norm();
+                   return true;
+                 }
                }
                return false;
              })) {

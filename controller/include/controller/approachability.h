@@ -18,9 +18,15 @@ namespace cell {
 enum class RodHit { None, Wall, Object, Unreachable };
 
 /// Does the rod of a tool at T_B_T (cup at the origin, rod along -z) hit a wall or one of the
-/// points (frame B)? Points within `ignore_below_m` of the cup along the rod are the target's.
+/// points (frame B)? A point counts when it is inside the rod's cylinder (radius plus
+/// clearance) beyond `ignore_below_m` from the cup (closer ones are the target's). With the
+/// target given, a point that is not on the target's own surface (within the clearance of its
+/// cylinder, or of its top face and its side) also counts when the rod passes under it, within
+/// the radius across: the scan sees from above, and under a seen point may be a body it did not
+/// see (a standing neighbour's side beside the cup, one that overhangs it).
 RodHit rodCollision(const Pose& T_B_T, const BinGeometry& bin, const GripperConfig& g,
-                    const std::vector<Eigen::Vector3f>& points, double ignore_below_m = 0.012);
+                    const std::vector<Eigen::Vector3f>& points, double ignore_below_m = 0.012,
+                    const perception::Detection* target = nullptr);
 
 struct Approach {
   Pose T_B_T;          ///< tool pose at contact

@@ -126,6 +126,9 @@ class CellController {
     perception::Detection det;
     enum Status { Pending, Picked, Skipped, Touched, Failed } status = Pending;
     int attempts = 0;  ///< pick attempts made on it
+    /// The part as the way out of the bin takes it: `det` with the ends the scan did not see
+    /// (withHiddenEnds).
+    perception::Detection held;
   };
 
   void transition(State to, const std::string& why);

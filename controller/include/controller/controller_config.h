@@ -74,6 +74,9 @@ struct ControllerConfig {
   /// A standing object picked by its top is taken at least this wide below it on the way out
   /// (a bottle is wider than its cap; the scan sees only the top).
   double standing_body_radius_m = 0.05;
+  /// A lying cylinder picked is taken up to this much longer at each end where the scan did not
+  /// see it end (something lies over its line there, or nothing was seen), on the way out.
+  double hidden_end_max_m = 0.15;
   /// The camera looks for disturbed objects before a pick only when the next object is closer
   /// than this to one picked or pressed on since it last looked (their estimated hulls).
   double disturbance_gap_m = 0.03;
@@ -102,6 +105,7 @@ struct ControllerConfig {
     v("place_pose", place_pose);
     v("transit_clearance_m", transit_clearance_m, 0.0, 0.5);
     v("standing_body_radius_m", standing_body_radius_m, 0.0, 0.5);
+    v("hidden_end_max_m", hidden_end_max_m, 0.0, 1.0);
     v("disturbance_gap_m", disturbance_gap_m, 0.0, 1.0);
     v("plan_during_place", plan_during_place);
     v("control_socket", control_socket);

@@ -40,6 +40,11 @@ ScanSweep planSweep(const BinGeometry& bin, const ScanConfig& scan, bool complem
 /// orientation and speed.
 ScanSweep partialSweep(const ScanSweep& full, const BinGeometry& bin, double y0, double y1);
 
+/// The same sweep in the direction that makes the way from `from` to its start plus the way from
+/// its end to `next` the shorter (the scanner sees the same either way; the rows of a scan are
+/// placed by where they are, not by when).
+ScanSweep nearerWay(const ScanSweep& sweep, const Eigen::Vector3d& from, const Eigen::Vector3d& next);
+
 /// The bin y interval [y0, y1] over the rows (of `row_m`) of the inner footprint where less
 /// than `min_seen` of the row's cells hold a point (at any height): where the walls hid the
 /// floor from the sweep's side. y0 > y1 when every row was seen.

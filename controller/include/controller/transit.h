@@ -25,6 +25,17 @@ struct HeldPart {
 HeldPart heldPart(const perception::Detection& d, const Pose& T_B_T, const BinGeometry& bin, double margin_m,
                   double standing_radius_m = 0);
 
+/// A lying cylinder `d` as long as the scan allows (points in frame B): its seen length is
+/// d.length_m about the axis point under the centroid. Beyond each end, along the axis, it may
+/// go on wherever the points over its line are higher than its top would be (something lies on
+/// it) or there are none (hidden, or taken away with a part picked since); it ends in the first
+/// 5 mm along which most points are lower than its top (the surface drops away there), or
+/// where its end would come closer than its radius to a wall's inner face. Up to `max_extra_m`
+/// at each end; the centroid moves along the axis with the longer end. A top face, and a
+/// detection that is not a number, come back unchanged.
+perception::Detection withHiddenEnds(const perception::Detection& d, const std::vector<Eigen::Vector3f>& points,
+                                     const BinGeometry& bin, double max_extra_m);
+
 /// Distance from the rod (and the held part, may be null) to the nearest wall, negative inside
 /// one; the rod's radius and the gripper clearance are taken off.
 double wallClearance(const Pose& T_B_T, const BinGeometry& bin, const GripperConfig& g, const HeldPart* held);

@@ -24,6 +24,8 @@ struct GraspOutcome {
   int object = -1;          ///< index of the object under the cup
   double distance_m = 0;    ///< cup centre to the nearest surface
   double angle_deg = 0;     ///< approach vs surface normal
+  int hit_object = -1;      ///< RodHitsObject: the object the rod touches
+  double hit_along_m = 0;   ///< RodHitsObject: where, from the cup back along the rod
 };
 
 /// Would a vacuum grasp with the cup at T_B_T hold an object? The cup centre must be within
