@@ -64,9 +64,11 @@ perception::Detection withHiddenEnds(const perception::Detection& d, const std::
     ++all[k];
     if (pf.z() < top - tol) ++lower[k];
   }
-  // Nor does it go on into a wall: its end stays its radius inside the inner faces.
+  // Nor does it go on into a wall: its end, with the tenth heldPart adds at each end and 5 mm,
+  // stays its radius inside the inner faces (what was seen may lie closer; nothing hidden does).
   const Pose T_bin_B = bin.T_B_bin.pose().inverse();
-  const double hx = bin.inner_size_m[0] / 2 - r, hy = bin.inner_size_m[1] / 2 - r;
+  const double grow = 0.1 * (2 * half + 2 * max_extra_m) + 0.005;
+  const double hx = bin.inner_size_m[0] / 2 - r - grow, hy = bin.inner_size_m[1] / 2 - r - grow;
   auto inside = [&](double t) {
     const Eigen::Vector3d p = T_bin_B * (c + t * a);
     return std::abs(p.x()) <= hx && std::abs(p.y()) <= hy;

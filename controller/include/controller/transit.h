@@ -30,7 +30,8 @@ HeldPart heldPart(const perception::Detection& d, const Pose& T_B_T, const BinGe
 /// go on wherever the points over its line are higher than its top would be (something lies on
 /// it) or there are none (hidden, or taken away with a part picked since); it ends in the first
 /// 5 mm along which most points are lower than its top (the surface drops away there), or
-/// where its end would come closer than its radius to a wall's inner face. Up to `max_extra_m`
+/// where its end, grown as heldPart grows it, would come closer than its radius and 5 mm to a
+/// wall's inner face. Up to `max_extra_m`
 /// at each end; the centroid moves along the axis with the longer end. A top face, and a
 /// detection that is not a number, come back unchanged.
 perception::Detection withHiddenEnds(const perception::Detection& d, const std::vector<Eigen::Vector3f>& points,
