@@ -291,7 +291,7 @@ TEST_CASE("The rod check finds a standing neighbour's side beside the cup from i
   CHECK(old_misses > 10);  // what the points inside the rod alone did not see
 }
 
-TEST_CASE("Every grasp in three seeded mixed bins holds and every part leaves without touching a wall: unseen sides, parts that fell, hidden ends") {
+TEST_CASE("Seeded mixed bins 10, 12 and 31: every grasp holds, and no part touches a wall on its way out") {
   // Seed 10: a rod went down beside a standing pellet whose side the scan did not see (3
   // refused grasps). Seed 12: a long tube leant on a standing bottle; the bottle was picked
   // and the tube, whose seen part ended short of the bottle's body, was picked where it had

@@ -237,21 +237,38 @@ TEST_CASE("A lying part's hidden ends: as seen where the floor shows its ends, a
     d.length_m = seen1 - seen0;
     d.centroid = centre + 0.5 * (seen0 + seen1) * a + R * up;
     const perception::Detection h = withHiddenEnds(d, pts, bin, max_extra);
-    const Eigen::Vector3d hc = h.centroid - R * up;
-    const double lo = (hc - centre).dot(a) - 0.5 * h.length_m, hi = (hc - centre).dot(a) + 0.5 * h.length_m;
-    // Never shorter than seen, never longer than the limit allows.
-    CHECK(lo <= seen0 + 1e-9);
-    CHECK(hi >= seen1 - 1e-9);
-    CHECK(h.length_m <= d.length_m + 2 * max_extra + 1e-9);
+    // The part as the way out takes it: heldPart's capsule, along the axis.
+    const HeldPart cap = heldPart(h, Pose::Identity(), bin, 0.0);
+    const double t_a = (cap.a_T - centre).dot(a), t_b = (cap.b_T - centre).dot(a);
+    const double lo = std::min(t_a, t_b), hi = std::max(t_a, t_b);
+    const double margin = 0.1 * std::max(d.length_m, 2 * R);  // heldPart's own, at each end
+    // Never shorter than seen with heldPart's margin, never longer than the limit allows.
+    CHECK(lo <= seen0 - margin + 1e-9);
+    CHECK(hi >= seen1 + margin - 1e-9);
+    CHECK(hi - lo <= d.length_m + 2 * std::max(max_extra, margin) + 1e-9);
     // The end the floor shows stays (to a slab and the tolerance).
-    CHECK(lo >= seen0 - 0.011);
-    if (kind == 0) CHECK(hi <= seen1 + 0.011);
+    CHECK(lo >= seen0 - std::max(margin, 0.011) - 1e-9);
+    if (kind == 0) CHECK(hi <= seen1 + std::max(margin, 0.011) + 1e-9);
     // The end under the box: the part is taken as long as it is (to the limit).
     if (kind) {
       CHECK(hi >= std::min(0.5 * len, seen1 + max_extra) - 0.005);
       ++covered_cases;
     }
     CHECK(h.radius_m == d.radius_m);
+    // A wall across the hidden end's way: it ends its radius and 5 mm inside the wall's face.
+    if (kind) {
+      BinGeometry tight = bin;
+      const Eigen::Vector3d end = centre + (seen1 + 0.04) * a;  // a wall 4 cm past the seen end
+      tight.T_B_bin.xyz_m = {end.x() - 0.5 * a.x(), end.y() - 0.5 * a.y(), 0.0};
+      tight.T_B_bin.abc_deg = {rad2deg(phi), 0, 0};
+      tight.inner_size_m = {1.0, 1.0};
+      const HeldPart in = heldPart(withHiddenEnds(d, pts, tight, max_extra), Pose::Identity(), tight, 0.0);
+      const double reach = std::max((in.a_T - centre).dot(a), (in.b_T - centre).dot(a));
+      // (heldPart's own capsule, a diameter at least, may reach further: it is taken as seen)
+      const double own = 0.5 * (seen0 + seen1) + 0.6 * std::max(d.length_m, 2 * R);
+      CHECK(reach <= std::max(seen1 + 0.04 - R - 0.005, own) + 1e-6);
+      CHECK(reach >= seen1 + 0.04 - R - 0.005 - 0.0051);
+    }
   }
   CHECK(covered_cases == 40);
   // A top face, or a cylinder that is not a number, comes back as it was.

@@ -64,29 +64,50 @@ perception::Detection withHiddenEnds(const perception::Detection& d, const std::
     ++all[k];
     if (pf.z() < top - tol) ++lower[k];
   }
-  // Nor does it go on into a wall: its end, with the tenth heldPart adds at each end and 5 mm,
-  // stays its radius inside the inner faces (what was seen may lie closer; nothing hidden does).
+  // Nor does it go on into a wall: a hidden end stays its radius and 5 mm inside the inner faces
+  // (what was seen may lie closer).
   const Pose T_bin_B = bin.T_B_bin.pose().inverse();
-  const double grow = 0.1 * (2 * half + 2 * max_extra_m) + 0.005;
-  const double hx = bin.inner_size_m[0] / 2 - r - grow, hy = bin.inner_size_m[1] / 2 - r - grow;
+  const double hx = bin.inner_size_m[0] / 2 - r - 0.005, hy = bin.inner_size_m[1] / 2 - r - 0.005;
   auto inside = [&](double t) {
     const Eigen::Vector3d p = T_bin_B * (c + t * a);
     return std::abs(p.x()) <= hx && std::abs(p.y()) <= hy;
   };
   double extra[2] = {0, 0};
+  bool walled[2] = {false, false};
   for (int e = 0; e < 2; ++e) {
     const double sign = e == 0 ? 1.0 : -1.0;
     int k = 0;
     for (; k < slabs; ++k) {
       const std::size_t i = static_cast<std::size_t>(e * slabs + k);
       if (lower[i] >= 3 && 2 * lower[i] >= all[i]) break;  // it ends here
-      if (!inside(sign * (half + (k + 1) * kStep))) break;
+      if (!inside(sign * (half + (k + 1) * kStep))) {
+        walled[e] = true;
+        break;
+      }
     }
     extra[e] = std::min(max_extra_m, k * kStep);
   }
+  if (extra[0] == 0 && extra[1] == 0) return d;
+  // heldPart takes a length a fifth longer (a tenth at each end): an end seen keeps that margin,
+  // a hidden one ends where it was found to, so the length given is the capsule's over 1.2.
+  const double margin = 0.1 * std::max(2 * half, 2 * r);
+  double hi = half + std::max(extra[0], margin), lo = half + std::max(extra[1], margin);
+  // heldPart takes at least a diameter (times 1.2): what that adds goes to an end that is not at
+  // a wall (the one seen or hidden less), halves when both are.
+  const double least = 2.4 * r - (hi + lo);
+  if (least > 0) {
+    if (walled[0] && walled[1]) {
+      hi += 0.5 * least;
+      lo += 0.5 * least;
+    } else if (walled[0] || (!walled[1] && extra[0] >= extra[1])) {
+      lo += least;
+    } else {
+      hi += least;
+    }
+  }
   perception::Detection out = d;
-  out.length_m = 2 * half + extra[0] + extra[1];
-  out.centroid = d.centroid + 0.5 * (extra[0] - extra[1]) * a;
+  out.length_m = (hi + lo) / 1.2;
+  out.centroid = d.centroid + 0.5 * (hi - lo) * a;
   return out;
 }
 

@@ -25,15 +25,15 @@ struct HeldPart {
 HeldPart heldPart(const perception::Detection& d, const Pose& T_B_T, const BinGeometry& bin, double margin_m,
                   double standing_radius_m = 0);
 
-/// A lying cylinder `d` as long as the scan allows (points in frame B): its seen length is
-/// d.length_m about the axis point under the centroid. Beyond each end, along the axis, it may
-/// go on wherever the points over its line are higher than its top would be (something lies on
-/// it) or there are none (hidden, or taken away with a part picked since); it ends in the first
-/// 5 mm along which most points are lower than its top (the surface drops away there), or
-/// where its end, grown as heldPart grows it, would come closer than its radius and 5 mm to a
-/// wall's inner face. Up to `max_extra_m`
-/// at each end; the centroid moves along the axis with the longer end. A top face, and a
-/// detection that is not a number, come back unchanged.
+/// A lying cylinder `d` as long as the scan allows (points in frame B), as heldPart is to take
+/// it: its seen length is d.length_m about the axis point under the centroid. Beyond each end,
+/// along the axis, it may go on wherever the points over its line are higher than its top would
+/// be (something lies on it) or there are none (hidden, or taken away with a part picked since);
+/// it ends in the first 5 mm along which most points are lower than its top (the surface drops
+/// away there), or where it would come closer than its radius and 5 mm to a wall's inner face;
+/// up to `max_extra_m`. The detection returned gives heldPart's capsule those ends (a seen end
+/// keeps heldPart's margin). A top face, one with nothing hidden, and one that is not a number,
+/// come back unchanged.
 perception::Detection withHiddenEnds(const perception::Detection& d, const std::vector<Eigen::Vector3f>& points,
                                      const BinGeometry& bin, double max_extra_m);
 
