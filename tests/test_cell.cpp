@@ -109,17 +109,26 @@ TEST_CASE("Standing bottles and cans are carried over the rim: no part or rod to
   CHECK(r.stats.blended_motions >= r.stats.picked);
 }
 
+namespace {
+// The shipped simulated cell in lockstep on a mixed bin of 20 (seed as text), with a journal of
+// its own that is removed after.
+Result runShippedBin(const std::string& seed) {
+  const std::string journal = "/tmp/bincell_cell_bin_" + std::to_string(::getpid()) + "_" + seed + ".jsonl";
+  const CellConfig cfg = loadConfig(BINCELL_SOURCE_DIR "/config/sim.yaml",
+                                    {"sim.lockstep=true", "sim.objects=20", "sim.mix=mixed", "sim.seed=" + seed,
+                                     "controller.journal=" + journal, "controller.control_socket=", "logging.level=warn"});
+  Result r = runCell(cfg);
+  std::remove(journal.c_str());
+  return r;
+}
+}  // namespace
+
 TEST_CASE("Objects moved by earlier picks are not run into: seeded mixed bins of 20 without a rod touching an object at a grasp") {
   // Bins where, with looks put off while far-away picks go on, neighbours pushed by a pick lay
   // where a later rod went: the shipped simulated cell, lockstep.
   for (const char* seed : {"21", "32", "36"}) {
     CAPTURE(seed);
-    const std::string journal = "/tmp/bincell_cell_moved_" + std::to_string(::getpid()) + "_" + seed + ".jsonl";
-    const CellConfig cfg = loadConfig(BINCELL_SOURCE_DIR "/config/sim.yaml",
-                                      {"sim.lockstep=true", "sim.objects=20", "sim.mix=mixed", std::string("sim.seed=") + seed,
-                                       "controller.journal=" + journal, "controller.control_socket=", "logging.level=warn"});
-    const Result r = runCell(cfg);
-    std::remove(journal.c_str());
+    const Result r = runShippedBin(seed);
     CHECK(r.state == State::Done);
     CHECK(r.remaining == 0);
     CHECK(r.rig.object_collisions == 0);
@@ -131,12 +140,7 @@ TEST_CASE("Objects moved by earlier picks are not run into: seeded mixed bins of
 TEST_CASE("Points the fits add to the cloud (an open tube's ring) have their flags at the disturbance check: a seeded mixed bin of 20 is emptied") {
   // Seed 26: open tubes' rings add points to the fitted cloud, and looks follow; the flags
   // sized before the fits were written past their end (a crash a few picks later).
-  const std::string journal = "/tmp/bincell_cell_ring_" + std::to_string(::getpid()) + ".jsonl";
-  const CellConfig cfg = loadConfig(BINCELL_SOURCE_DIR "/config/sim.yaml",
-                                    {"sim.lockstep=true", "sim.objects=20", "sim.mix=mixed", "sim.seed=26",
-                                     "controller.journal=" + journal, "controller.control_socket=", "logging.level=warn"});
-  const Result r = runCell(cfg);
-  std::remove(journal.c_str());
+  const Result r = runShippedBin("26");
   CHECK(r.stats.fault.empty());
   CHECK(r.state == State::Done);
   CHECK(r.remaining == 0);
@@ -300,12 +304,7 @@ TEST_CASE("Seeded mixed bins 10, 12 and 31: every grasp holds, and no part touch
   // wall (with the part taken as long as seen).
   for (const char* seed : {"10", "12", "31"}) {
     CAPTURE(seed);
-    const std::string journal = "/tmp/bincell_cell_side_" + std::to_string(::getpid()) + "_" + seed + ".jsonl";
-    const CellConfig cfg = loadConfig(BINCELL_SOURCE_DIR "/config/sim.yaml",
-                                      {"sim.lockstep=true", "sim.objects=20", "sim.mix=mixed", std::string("sim.seed=") + seed,
-                                       "controller.journal=" + journal, "controller.control_socket=", "logging.level=warn"});
-    const Result r = runCell(cfg);
-    std::remove(journal.c_str());
+    const Result r = runShippedBin(seed);
     CHECK(r.state == State::Done);
     CHECK(r.remaining == 0);
     CHECK(r.rig.object_collisions == 0);
