@@ -14,6 +14,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
@@ -47,7 +48,27 @@ struct Result {
   uint64_t journal_lines;
   bool robot_link_after;
   double cell_s = 0;  ///< how long the run took on the cell's clock (virtual in lockstep)
+  /// The largest turn of an axis between two cycles of the arm's path over the run, the joints
+  /// followed cycle by cycle from the reference branch (infinity: a pose with no solution). A
+  /// real arm keeps its configuration in a Cartesian correction: a jump is a move it cannot make.
+  double worst_joint_step_deg = 0;
 };
+
+double worstJointStep(SimRig& rig, const CellConfig& cfg, int64_t t0, int64_t t1) {
+  const rsi::Kinematics kin(cfg.rsi.kinematics);
+  rsi::Joints q{};
+  if (kin.inverse(rig.robot().flangeAt(t0), cfg.rsi.kinematics.reference_deg, q) != rsi::IkStatus::Ok)
+    return std::numeric_limits<double>::infinity();
+  double worst = 0;
+  const int64_t step = static_cast<int64_t>(cfg.rsi.cycle_ms * 1e6);
+  for (int64_t t = t0 + step; t <= t1; t += step) {
+    rsi::Joints next{};
+    if (kin.inverse(rig.robot().flangeAt(t), q, next) != rsi::IkStatus::Ok) return std::numeric_limits<double>::infinity();
+    for (std::size_t i = 0; i < 6; ++i) worst = std::max(worst, std::abs(next[i] - q[i]));
+    q = next;
+  }
+  return worst;
+}
 
 Result runCell(const CellConfig& cfg, const std::function<void(SimRig&, CellController&, std::atomic<bool>&)>& during = {}) {
   SimRig rig(cfg);
@@ -62,6 +83,7 @@ Result runCell(const CellConfig& cfg, const std::function<void(SimRig&, CellCont
   const double cell_s = static_cast<double>(rig.clock().nowNs() - t0) * 1e-9;
   if (side.joinable()) side.join();
   Result r{s, ctl.stats(), 0, rig.counters(), journal.counters().lines, rig.endpoint().state().link_up, cell_s};
+  if (cfg.sim.lockstep) r.worst_joint_step_deg = worstJointStep(rig, cfg, t0, rig.clock().nowNs());
   std::lock_guard<std::mutex> lock(rig.cell().mutex());
   r.remaining = rig.cell().world().presentCount();
   return r;
@@ -144,6 +166,25 @@ TEST_CASE("Points the fits add to the cloud (an open tube's ring) have their fla
   CHECK(r.stats.fault.empty());
   CHECK(r.state == State::Done);
   CHECK(r.remaining == 0);
+}
+
+TEST_CASE("Seeded mixed bins 19 and 47: no motion crawls - each within twice its floor, and the arm's path one a real arm can follow") {
+  // Picks near the robot's base, where the wrist is close to its singularity: the joints of a
+  // motion's start were solved afresh from the reference, and came out on the other wrist
+  // branch than the one the arm had taken on its way there. On that branch the way to the place
+  // ran A6 into its limit and jumped to the other (half a turn of A4 and A6 in one step), and the
+  // motion was capped for that jump: 9.3 s on a floor of 1.5 s. The joints are now followed from
+  // one motion to the next, and a jump of the wrist counts as a change of branch.
+  for (const char* seed : {"19", "47"}) {
+    CAPTURE(seed);
+    const Result r = runShippedBin(seed);
+    CHECK(r.state == State::Done);
+    CHECK(r.remaining == 0);
+    CHECK(r.stats.worst_motion_vs_floor > 1.0);
+    CHECK(r.stats.worst_motion_vs_floor < 2.0);
+    CHECK(r.worst_joint_step_deg < 5.0);  // a cycle at the fastest axis's speed is 2.9 deg
+    CHECK(r.rig.wall_collisions == 0);
+  }
 }
 
 TEST_CASE("The motion floor is below every run of the simulated robot, which keeps the limits") {

@@ -42,7 +42,7 @@ int toolMain(int argc, char** argv) {
 
   int emptied = 0;
   uint64_t picked = 0, first_ok = 0, attempts = 0, wall = 0, transit = 0, object_hits = 0, rescans = 0, partial = 0;
-  double sim_s = 0;
+  double sim_s = 0, worst_motion = 0;
   TimeBook book;
   std::vector<double> perception_ms;
   nlohmann::json per_run = nlohmann::json::array();
@@ -87,6 +87,7 @@ int toolMain(int argc, char** argv) {
     rescans += st.rescans - st.partial_scans;
     partial += st.partial_scans;
     sim_s += run_s;
+    worst_motion = std::max(worst_motion, st.worst_motion_vs_floor);
     book += st.time;
     perception_ms.insert(perception_ms.end(), st.perception_ms_between_picks.begin(), st.perception_ms_between_picks.end());
     per_run.push_back({{"seed", seed}, {"objects", rig.objectsTotal()}, {"picked", st.picked}, {"remaining", remaining},
@@ -96,7 +97,8 @@ int toolMain(int argc, char** argv) {
                        {"blended_motions", st.blended_motions}, {"blends_refused", st.blends_refused},
                        {"isolated_picks", st.isolated_picks}, {"planned_during_place", st.planned_during_place},
                        {"final_state", toString(s)}, {"fault", st.fault}, {"sim_s", run_s},
-                       {"cycle_efficiency", run_s > 0 ? st.time.floor_s / run_s : 0.0}, {"left", left}});
+                       {"cycle_efficiency", run_s > 0 ? st.time.floor_s / run_s : 0.0},
+                       {"worst_motion_vs_floor", st.worst_motion_vs_floor}, {"left", left}});
     std::fprintf(stderr, "bench-cell: run %d/%d seed %llu: picked %llu, %d left, %s\n", r + 1, runs,
                  static_cast<unsigned long long>(seed), static_cast<unsigned long long>(st.picked), remaining, toString(s));
   }
@@ -118,6 +120,7 @@ int toolMain(int argc, char** argv) {
       {"cycle_efficiency", sim_s > 0 ? book.floor_s / sim_s : 0.0},
       {"seconds_per_pick", cycleJson(book, sim_s, picked)["seconds_per_pick"]},
       {"floor_s_per_pick", picked ? book.floor_s / static_cast<double>(picked) : 0.0},
+      {"worst_motion_vs_floor", worst_motion},  // the slowest single motion over its floor, of every run
       {"wall_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()},
       {"per_run", per_run}};
   cell::io::writeText(json_out, j.dump(1) + "\n");

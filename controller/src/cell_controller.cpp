@@ -63,6 +63,10 @@ bool transitionAllowed(State from, State to) {
 }
 
 namespace {
+/// A path cut around its slow stretches is taken when no axis runs faster than this share of
+/// its limit on it (the sampled rate of a path capped by steps of 2 cm reaches about this).
+constexpr double kAxisRateSlack = 1.03;
+
 double msSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
@@ -378,16 +382,37 @@ bool CellController::move(const std::vector<Pose>& all_targets, const std::vecto
   }
   // No axis faster than its own limit: a segment's speed is capped where its path needs it
   // (near a singularity a small Cartesian step is a large turn of A4 or A6).
-  std::vector<double> caps;
-  axisSpeedCap(dev_.robot->kinematics(), start, q, targets, cfg_.rsi.kinematics.max_speed_dps, 0.02, &caps);
+  const rsi::Kinematics& kin = dev_.robot->kinematics();
+  const rsi::Joints& max_dps = cfg_.rsi.kinematics.max_speed_dps;
+  const auto steps = axisSpeedSteps(kin, start, q, targets, max_dps, 0.02);
   const double vmax = cfg_.rsi.limits.max_velocity_mps;
   std::vector<rsi::SegmentOptions> opts(targets.size());
   bool any_via = false;
   for (std::size_t i = 0; i < targets.size(); ++i) {
     if (i < legs.size()) opts[i] = legs[i];
-    opts[i].cap_mps = caps[i] < vmax ? caps[i] : 0.0;
+    double cap = vmax;
+    for (const CapStep& st : steps[i]) cap = std::min(cap, st.cap_mps);
+    opts[i].cap_mps = cap < vmax ? cap : 0.0;
     opts[i].via = i + 1 < targets.size() && opts[i].via;
     any_via = any_via || opts[i].via;
+  }
+  // Slow only where the axes need it: a segment capped near a wrist singularity is cut there,
+  // and the cut path is taken if the robot may blend it and no axis outruns its limit on it.
+  for (const double pad : {1.0, 2.0}) {
+    const SlowSplit cut = splitSlowStretches(start, targets, opts, steps, cfg_.rsi.limits, pad, rsi::Trajectory::kMaxSegments);
+    if (cut.added == 0) break;
+    std::vector<rsi::SegmentOptions> blended = cut.options;
+    if (!blendClear(start, cut.targets, blended, held)) break;
+    rsi::Trajectory t;
+    if (!t.build(start, cut.targets.data(), static_cast<int>(cut.targets.size()), traj_limits_, 1, blended.data())) break;
+    const double rate = worstAxisRate(kin, t, q, max_dps);
+    spdlog::debug("cell: {} slow stretch(es) cut out ({} targets added, pad {:.0f}): {:.2f} s, the fastest axis at {:.2f} of its limit",
+                  cut.added, cut.added, pad, t.duration(), rate);
+    if (rate <= kAxisRateSlack) {
+      ++stats_.blended_motions;
+      expectJoints(start, q, cut.targets);
+      return sendAndWait(start, cut.targets, blended, held);
+    }
   }
   if (any_via) {
     std::vector<rsi::SegmentOptions> blended = opts;
@@ -399,7 +424,16 @@ bool CellController::move(const std::vector<Pose>& all_targets, const std::vecto
       ++stats_.blends_refused;
     }
   }
+  expectJoints(start, q, targets);
   return sendAndWait(start, targets, opts, held);
+}
+
+void CellController::expectJoints(const Pose& start, const rsi::Joints& q, const std::vector<Pose>& targets) {
+  const ReachCheck r = checkReach(dev_.robot->kinematics(), start, q, targets);
+  known_joints_.valid = r.ok && !targets.empty();
+  if (!known_joints_.valid) return;
+  known_joints_.flange = targets.back();
+  known_joints_.q = r.joints;
 }
 
 bool CellController::blendClear(const Pose& start, const std::vector<Pose>& targets, std::vector<rsi::SegmentOptions>& opts,
@@ -460,6 +494,7 @@ bool CellController::sendAndWait(const Pose& start, const std::vector<Pose>& tar
   }
   const int64_t t0 = wait_.nowNs();
   bool leaving = false;  // going back out for a new bin
+  bool paused = false;   // held on its way: its time is not the motion's
   // Back out where the motion began: the step is left (step() scans the new bin).
   const auto leftForNewBin = [&] {
     stats_.fault = "left for a new bin";
@@ -473,6 +508,7 @@ bool CellController::sendAndWait(const Pose& start, const std::vector<Pose>& tar
       if (!leaving) break;
       return leftForNewBin();
     }
+    paused = true;
     const HoldEnd h = holdForPause();
     if (h == HoldEnd::Stopped) return false;
     // On from where the arm stands, along the path it was on: the rest of it, or (a new bin,
@@ -554,9 +590,11 @@ bool CellController::sendAndWait(const Pose& start, const std::vector<Pose>& tar
     }
     from = t;
   }
+  const double took = static_cast<double>(wait_.nowNs() - t0) * 1e-9;
+  if (!paused && floor >= 0.3) stats_.worst_motion_vs_floor = std::max(stats_.worst_motion_vs_floor, took / floor);
   if (debug)
-    spdlog::debug("cell: {} motion of {} legs took {:.3f} s, floor {:.3f} s:{}", toString(state()), targets.size(),
-                  static_cast<double>(wait_.nowNs() - t0) * 1e-9, floor, legs);
+    spdlog::debug("cell: {} motion of {} legs took {:.3f} s, floor {:.3f} s:{}", toString(state()), targets.size(), took, floor,
+                  legs);
   return true;
 }
 
@@ -1210,6 +1248,9 @@ rsi::Joints CellController::currentJoints(Pose& flange) const {
   const RobotState s = dev_.robot->state();
   flange = plan_from_ ? *plan_from_ : s.commanded;  // planning ahead: as the arm will be
   if (s.axis_mode && s.ready && !plan_from_) return s.joints_commanded;
+  if (known_joints_.valid && (flange.translation() - known_joints_.flange.translation()).norm() < 5e-4 &&
+      Eigen::AngleAxisd(flange.linear().transpose() * known_joints_.flange.linear()).angle() < deg2rad(0.05))
+    return known_joints_.q;
   const rsi::Kinematics& k = dev_.robot->kinematics();
   rsi::Joints q = k.config().reference_deg;
   rsi::Joints out{};

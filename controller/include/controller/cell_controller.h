@@ -66,6 +66,9 @@ struct CellStats {
   uint64_t skipped_kinematics = 0;   ///< approach, pick, lift or place out of the arm's reach
   uint64_t blends_refused = 0;       ///< motions sent stopping at each waypoint because a blend would not clear
   uint64_t blended_motions = 0;      ///< motions sent through via waypoints without stopping
+  /// The slowest motion against its floor (its time over the floor's), of those with a floor of
+  /// 0.3 s or more that ran without a pause: 1 is the arm at the limits all along.
+  double worst_motion_vs_floor = 0;
   uint64_t isolated_picks = 0;       ///< picks made without a new image: nothing picked since was near them
   uint64_t planned_during_place = 0; ///< picks (or looks, scans) chosen while the arm placed the last part
   uint64_t partial_scans = 0;        ///< re-scans of only the part of the bin that changed (in scans, not in rescans)
@@ -263,6 +266,15 @@ class CellController {
     Pose from = Pose::Identity();
   } planned_;
   std::optional<Pose> plan_from_;     ///< while planning ahead: the pose the arm will be at
+  /// Cartesian mode reports no joints: those the arm has at the end of the last motion sent,
+  /// followed along its path from the joints it began with (the wrist keeps the turn it took
+  /// on the way; solved afresh from the reference, a pose may come out on the other branch).
+  struct KnownJoints {
+    bool valid = false;
+    Pose flange = Pose::Identity();
+    rsi::Joints q{};
+  } known_joints_;
+  void expectJoints(const Pose& start, const rsi::Joints& q, const std::vector<Pose>& targets);
   bool plan_during_motion_ = false;   ///< waitMotion plans ahead once the motion runs
   /// Pixels of the last image that changed where nothing was picked (empty after a scan), and
   /// the camera pose of that image.
