@@ -27,6 +27,7 @@
 #include "controller/config_loader.h"
 #include "controller/control_socket.h"
 #include "controller/sim_rig.h"
+#include "controller/transit.h"
 
 using namespace cell;
 
@@ -291,7 +292,99 @@ double rodToStanding(const Pose& T, double L, const Eigen::Vector2d& c, double R
   return best;
 }
 
+// Distance from a rod (cup at T's origin, back along -z, length L) to a solid cylinder of
+// radius R and length len about `axis` through `centre`.
+double rodToLying(const Pose& T, double L, const Eigen::Vector3d& centre, const Eigen::Vector3d& axis, double R, double len) {
+  double best = 1e9;
+  for (double s = 0; s <= L; s += 0.0005) {
+    const Eigen::Vector3d w = T.translation() - s * T.linear().col(2) - centre;
+    const double h = w.dot(axis);
+    const double radial = std::max(0.0, (w - h * axis).norm() - R);
+    const double along = std::max(0.0, std::abs(h) - len / 2);
+    best = std::min(best, std::hypot(radial, along));
+  }
+  return best;
+}
+
 }  // namespace
+
+TEST_CASE("The rod keeps clear of a lying neighbour's fitted body once its points are gone (seen to move), and not of the target's own pieces (seeded)") {
+  // Seed 35: the cup went down beside a large can lying higher than the target. The camera had
+  // seen the can move a little (a pick beside it), and its points were taken out of the rod
+  // check; the can itself, a few millimetres from where it was, met the cup 2 mm from its side.
+  // What is left of it is its fit: the whole can, where the scan saw it.
+  const CellConfig cfg = testConfig();
+  const double L = cfg.gripper.rod_length_m, sim_clear = 0.8 * cfg.gripper.rod_radius_m;
+  const double margin = cfg.gripper.rod_radius_m + cfg.gripper.clearance_m;
+  Rng rng(3535);
+  int truth_hits = 0, points_missed = 0, clear_far = 0;
+  for (int k = 0; k < 400; ++k) {
+    CAPTURE(k);
+    const Eigen::Vector2d at(0.65 + rng.uniform(-0.1, 0.1), rng.uniform(-0.05, 0.05));
+    const LyingTarget t = lyingTarget(rng, at);
+    const Pose T = tiltedGrasp(t.det, rng.uniform(-45, 45));
+    if (rodCollision(T, cfg.bin, cfg.gripper, {}) == RodHit::Wall) continue;
+    // A lying neighbour beside it, up to 6 cm higher (on the pile), its top 55 deg each way seen.
+    const double dir = rng.uniform(0, 2 * M_PI), off = rng.uniform(0.0, 0.09);
+    const Eigen::Vector2d c2 = at + off * Eigen::Vector2d(std::cos(dir), std::sin(dir));
+    LyingTarget n = lyingTarget(rng, c2);
+    const double lift = rng.uniform(0.0, 0.06);
+    const Eigen::Vector3d up(0, 0, 1), axis = n.det.axis.normalized();
+    const Eigen::Vector3d centre(c2.x(), c2.y(), n.det.radius_m + lift);
+    n.det.centroid.z() += lift;
+    n.det.graspable = true;
+    n.det.patch = 7;
+    const std::vector<Eigen::Vector3f>& pts = t.points;  // the neighbour's points removed
+    // Solid objects do not overlap.
+    const Eigen::Vector3d t_mid = t.det.centroid - t.det.radius_m * t.det.approach_normal;
+    const Eigen::Vector3d tu = t.det.axis.normalized() * (0.5 * t.det.length_m), nu = axis * (0.5 * n.det.length_m);
+    if (segmentDistance(t_mid - tu, t_mid + tu, centre - nu, centre + nu) < t.det.radius_m + n.det.radius_m + 0.001) continue;
+    perception::Detection target = t.det;
+    target.graspable = true;
+    target.patch = 3;
+    const auto bodies = bodiesBeside(target, {&target, &n.det});
+    REQUIRE(bodies.size() == 1);
+    const double floor_z = cfg.bin.T_B_bin.pose().translation().z();
+    const bool body_hit = rodMeetsBody(T, cfg.gripper, *bodies[0], floor_z);
+    const double truth = rodToLying(T, L, centre, axis, n.det.radius_m, n.det.length_m);
+    if (truth < sim_clear) {
+      ++truth_hits;
+      CHECK(body_hit);  // every grasp the simulated cell would refuse
+      if (rodCollision(T, cfg.bin, cfg.gripper, pts, 0.012, &t.det) == RodHit::None) ++points_missed;
+    } else if (truth > margin + 0.002) {
+      ++clear_far;
+      CHECK_FALSE(body_hit);  // and none the fit's error cannot explain
+    }
+  }
+  CHECK(truth_hits > 40);
+  CHECK(points_missed == truth_hits);  // none of them is in the points left
+  CHECK(clear_far > 60);
+  // The target's own pieces and poor fits are no bodies; a standing object is one down to the floor.
+  perception::Detection t = lyingTarget(rng, {0.6, 0.0}).det;
+  t.graspable = true;
+  t.patch = 1;
+  perception::Detection piece = t, poor = t, standing;
+  piece.patch = 2;
+  piece.centroid += 0.08 * t.axis.normalized();
+  piece.radius_m *= 1.1;
+  poor.patch = 4;
+  poor.centroid += Eigen::Vector3d(0.0, 0.05, 0.0);
+  poor.axis = Eigen::Vector3d(0, 1, 0);
+  poor.graspable = false;
+  standing.kind = perception::DetectionKind::TopFace;
+  standing.graspable = true;
+  standing.patch = 5;
+  standing.radius_m = 0.02;
+  standing.centroid = t.centroid + Eigen::Vector3d(0.0, 0.0, 0.15);
+  standing.centroid.head<2>() += Eigen::Vector2d(0.03, 0.0).eval();  // its side 10 mm from the rod
+  const auto kept = bodiesBeside(t, {&t, &piece, &poor, &standing});
+  REQUIRE(kept.size() == 1);
+  CHECK(kept[0] == &standing);
+  const Pose down = tiltedGrasp(t, 0.0);
+  CHECK(rodMeetsBody(down, cfg.gripper, standing, 0.0));  // its body beside the cup, below its top
+  standing.centroid.head<2>() += Eigen::Vector2d(0.03, 0.0).eval();
+  CHECK_FALSE(rodMeetsBody(down, cfg.gripper, standing, 0.0));
+}
 
 TEST_CASE("The rod check finds a standing neighbour's side beside the cup from its top face alone, and the target's own surface never refuses (seeded)") {
   // The scan sees a standing object's top, not its side: a rod that goes under the top

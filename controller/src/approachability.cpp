@@ -84,13 +84,66 @@ RodHit rodCollision(const Pose& T_B_T, const BinGeometry& bin, const GripperConf
   return RodHit::None;
 }
 
+bool rodMeetsBody(const Pose& T_B_T, const GripperConfig& g, const perception::Detection& o, double floor_z) {
+  // The body as a solid cylinder: its middle, axis, half length.
+  Eigen::Vector3d mid, u;
+  double half = 0;
+  if (o.kind == perception::DetectionKind::Cylinder) {
+    u = o.axis.normalized();
+    mid = o.centroid - o.radius_m * o.approach_normal.normalized();
+    half = 0.5 * o.length_m;
+  } else {
+    const double bottom = std::min(o.centroid.z(), floor_z);
+    u = Eigen::Vector3d::UnitZ();
+    mid = {o.centroid.x(), o.centroid.y(), 0.5 * (o.centroid.z() + bottom)};
+    half = 0.5 * (o.centroid.z() - bottom);
+  }
+  const double reach = g.rod_radius_m + g.clearance_m;
+  const Eigen::Vector3d tip = T_B_T.translation(), back = -T_B_T.linear().col(2);
+  for (double s = 0; s <= g.rod_length_m + 1e-9; s += 0.002) {
+    const Eigen::Vector3d w = tip + s * back - mid;
+    const double h = w.dot(u);
+    const double radial = std::max(0.0, (w - h * u).norm() - o.radius_m);
+    const double along = std::max(0.0, std::abs(h) - half);
+    if (radial * radial + along * along < reach * reach) return true;
+  }
+  return false;
+}
+
+std::vector<const perception::Detection*> bodiesBeside(const perception::Detection& t,
+                                                       const std::vector<const perception::Detection*>& others) {
+  std::vector<const perception::Detection*> out;
+  const bool t_cyl = t.kind == perception::DetectionKind::Cylinder;
+  const Eigen::Vector3d tu = t.axis.normalized();
+  const Eigen::Vector3d t_mid = t_cyl ? Eigen::Vector3d(t.centroid - t.radius_m * t.approach_normal.normalized()) : t.centroid;
+  for (const perception::Detection* o : others) {
+    if (!o || o == &t || !o->graspable || (o->patch >= 0 && o->patch == t.patch)) continue;
+    if (t_cyl && o->kind == perception::DetectionKind::Cylinder) {
+      // A piece of the same object: coaxial, as thick.
+      const Eigen::Vector3d ou = o->axis.normalized();
+      const Eigen::Vector3d o_mid = o->centroid - o->radius_m * o->approach_normal.normalized();
+      const Eigen::Vector3d w = o_mid - t_mid;
+      const double off_axis = (w - w.dot(tu) * tu).norm();
+      const bool same = std::abs(ou.dot(tu)) > std::cos(deg2rad(10.0)) && off_axis < 0.5 * t.radius_m &&
+                        std::abs(o->radius_m - t.radius_m) < 0.25 * t.radius_m;
+      if (same) continue;
+    }
+    out.push_back(o);
+  }
+  return out;
+}
+
 std::optional<Approach> findApproach(const perception::Detection& d, const BinGeometry& bin, const GripperConfig& g,
                                      const ControllerConfig& c, const std::vector<Eigen::Vector3f>& points, RodHit* why,
-                                     const std::function<bool(const Pose&)>& reachable) {
+                                     const std::function<bool(const Pose&)>& reachable,
+                                     const std::vector<const perception::Detection*>& bodies) {
   const bool cylinder = d.kind == perception::DetectionKind::Cylinder;
   bool unreachable = false;
+  const double floor_z = bin.T_B_bin.pose().translation().z();
   auto free = [&](const Pose& T, RodHit& h) {
     h = rodCollision(T, bin, g, points, 0.012, &d);
+    for (std::size_t i = 0; h == RodHit::None && i < bodies.size(); ++i)
+      if (rodMeetsBody(T, g, *bodies[i], floor_z)) h = RodHit::Object;
     if (h != RodHit::None) return false;
     if (reachable && !reachable(T)) {
       unreachable = true;

@@ -1102,6 +1102,11 @@ CellController::Choice CellController::choose() {
   if (!unimaged_.empty())
     for (const Candidate& c : candidates_)
       if (c.status == Candidate::Pending && nearChange(c.det, nullptr, unimaged_)) moved.push_back(c.det);
+  // The other objects as the scan fitted them, with the ends it did not see: every one not
+  // picked (one the camera saw move, or pressed on, is still somewhere near where it was).
+  std::vector<const perception::Detection*> bodies;
+  for (const Candidate& c : candidates_)
+    if (c.status != Candidate::Picked) bodies.push_back(&c.held);
   for (std::size_t i = 0; i < candidates_.size(); ++i) {
     Candidate& c = candidates_[i];
     if (c.status != Candidate::Pending) continue;
@@ -1115,7 +1120,8 @@ CellController::Choice CellController::choose() {
     RodHit why = RodHit::None;
     std::string reach_why;
     const auto a = findApproach(c.det, cfg_.bin, cfg_.gripper, cfg_.controller, pts, &why,
-                                [&](const Pose& T) { return pickReachable(c.held, T, 0, reach_why); });
+                                [&](const Pose& T) { return pickReachable(c.held, T, 0, reach_why); },
+                                bodiesBeside(c.held, bodies));
     if (!a) {
       c.status = Candidate::Skipped;
       if (why == RodHit::Unreachable) {

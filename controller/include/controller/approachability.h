@@ -28,6 +28,18 @@ RodHit rodCollision(const Pose& T_B_T, const BinGeometry& bin, const GripperConf
                     const std::vector<Eigen::Vector3f>& points, double ignore_below_m = 0.012,
                     const perception::Detection* target = nullptr);
 
+/// Does the rod of a tool at T_B_T (from the cup up its length) come within its radius and the
+/// clearance of another detected object's body: a lying cylinder's fitted solid, or a standing
+/// object's top face down to `floor_z` (B)? The scan sees a lying cylinder's upper half, its
+/// fit gives the rest (the side and underside beside a cup that reaches down past it).
+bool rodMeetsBody(const Pose& T_B_T, const GripperConfig& g, const perception::Detection& other, double floor_z);
+
+/// Of `others`, those the rod of a grasp of `target` must keep clear of: fits that passed the
+/// quality gate (a poor fit's solid is no body), other than the target and pieces of it
+/// (coaxial within the radius, the same radius within a quarter).
+std::vector<const perception::Detection*> bodiesBeside(const perception::Detection& target,
+                                                       const std::vector<const perception::Detection*>& others);
+
 struct Approach {
   Pose T_B_T;          ///< tool pose at contact
   double tilt_deg = 0; ///< from the estimated approach normal
@@ -35,9 +47,11 @@ struct Approach {
 
 /// The smallest-tilt free approach of a detection, or empty (the reason in `why`). With
 /// `reachable`, a collision-free approach must also pass it (the arm's reach, limits and
-/// wrist singularity); `why` is Unreachable when only that failed.
+/// wrist singularity); `why` is Unreachable when only that failed. `bodies` (from
+/// bodiesBeside) are other objects' fitted solids the rod must keep clear of as well.
 std::optional<Approach> findApproach(const perception::Detection& d, const BinGeometry& bin, const GripperConfig& g,
                                      const ControllerConfig& c, const std::vector<Eigen::Vector3f>& points, RodHit* why,
-                                     const std::function<bool(const Pose&)>& reachable = {});
+                                     const std::function<bool(const Pose&)>& reachable = {},
+                                     const std::vector<const perception::Detection*>& bodies = {});
 
 }  // namespace cell
