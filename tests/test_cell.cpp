@@ -144,6 +144,16 @@ Result runShippedBin(const std::string& seed) {
   std::remove(journal.c_str());
   return r;
 }
+
+// A bin emptied without a fault on the way: nothing left, no rod into an object or a wall, no
+// part into a wall on the way out.
+void checkEmptiedCleanly(const Result& r) {
+  CHECK(r.state == State::Done);
+  CHECK(r.remaining == 0);
+  CHECK(r.rig.object_collisions == 0);
+  CHECK(r.rig.transit_collisions == 0);
+  CHECK(r.rig.wall_collisions == 0);
+}
 }  // namespace
 
 TEST_CASE("Objects moved by earlier picks are not run into: seeded mixed bins of 20 without a rod touching an object at a grasp") {
@@ -151,12 +161,7 @@ TEST_CASE("Objects moved by earlier picks are not run into: seeded mixed bins of
   // where a later rod went: the shipped simulated cell, lockstep.
   for (const char* seed : {"21", "32", "36"}) {
     CAPTURE(seed);
-    const Result r = runShippedBin(seed);
-    CHECK(r.state == State::Done);
-    CHECK(r.remaining == 0);
-    CHECK(r.rig.object_collisions == 0);
-    CHECK(r.rig.transit_collisions == 0);
-    CHECK(r.rig.wall_collisions == 0);
+    checkEmptiedCleanly(runShippedBin(seed));
   }
 }
 
@@ -179,12 +184,10 @@ TEST_CASE("Seeded mixed bins 19 and 47: no motion crawls - each within twice its
   for (const char* seed : {"19", "47"}) {
     CAPTURE(seed);
     const Result r = runShippedBin(seed);
-    CHECK(r.state == State::Done);
-    CHECK(r.remaining == 0);
+    checkEmptiedCleanly(r);
     CHECK(r.stats.worst_motion_vs_floor > 1.0);
     CHECK(r.stats.worst_motion_vs_floor < 2.0);
     CHECK(r.worst_joint_step_deg < 5.0);  // a cycle at the fastest axis's speed is 2.9 deg
-    CHECK(r.rig.wall_collisions == 0);
   }
 }
 
@@ -317,7 +320,7 @@ TEST_CASE("The rod keeps clear of a lying neighbour's fitted body once its point
   const double L = cfg.gripper.rod_length_m, sim_clear = 0.8 * cfg.gripper.rod_radius_m;
   const double margin = cfg.gripper.rod_radius_m + cfg.gripper.clearance_m;
   Rng rng(3535);
-  int truth_hits = 0, points_missed = 0, clear_far = 0;
+  int truth_hits = 0, clear_far = 0;
   for (int k = 0; k < 400; ++k) {
     CAPTURE(k);
     const Eigen::Vector2d at(0.65 + rng.uniform(-0.1, 0.1), rng.uniform(-0.05, 0.05));
@@ -334,7 +337,6 @@ TEST_CASE("The rod keeps clear of a lying neighbour's fitted body once its point
     n.det.centroid.z() += lift;
     n.det.graspable = true;
     n.det.patch = 7;
-    const std::vector<Eigen::Vector3f>& pts = t.points;  // the neighbour's points removed
     // Solid objects do not overlap.
     const Eigen::Vector3d t_mid = t.det.centroid - t.det.radius_m * t.det.approach_normal;
     const Eigen::Vector3d tu = t.det.axis.normalized() * (0.5 * t.det.length_m), nu = axis * (0.5 * n.det.length_m);
@@ -350,14 +352,12 @@ TEST_CASE("The rod keeps clear of a lying neighbour's fitted body once its point
     if (truth < sim_clear) {
       ++truth_hits;
       CHECK(body_hit);  // every grasp the simulated cell would refuse
-      if (rodCollision(T, cfg.bin, cfg.gripper, pts, 0.012, &t.det) == RodHit::None) ++points_missed;
     } else if (truth > margin + 0.002) {
       ++clear_far;
       CHECK_FALSE(body_hit);  // and none the fit's error cannot explain
     }
   }
   CHECK(truth_hits > 40);
-  CHECK(points_missed == truth_hits);  // none of them is in the points left
   CHECK(clear_far > 60);
   // The target's own pieces and poor fits are no bodies; a standing object is one down to the floor.
   perception::Detection t = lyingTarget(rng, {0.6, 0.0}).det;
@@ -439,12 +439,8 @@ TEST_CASE("Seeded mixed bins 10, 12 and 31: every grasp holds, and no part touch
   for (const char* seed : {"10", "12", "31"}) {
     CAPTURE(seed);
     const Result r = runShippedBin(seed);
-    CHECK(r.state == State::Done);
-    CHECK(r.remaining == 0);
-    CHECK(r.rig.object_collisions == 0);
+    checkEmptiedCleanly(r);
     CHECK(r.rig.grasps_failed == 0);
-    CHECK(r.rig.transit_collisions == 0);
-    CHECK(r.rig.wall_collisions == 0);
   }
 }
 

@@ -14,6 +14,8 @@
 
 #include <chrono>
 #include <filesystem>
+#include <limits>
+#include <optional>
 #include <thread>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -1044,9 +1046,14 @@ TEST_CASE("A wrist that would run into A6's limit on a straight line is a branch
     Pose b = a;
     b.linear() = a.linear() * Eigen::AngleAxisd(deg2rad(turn), Eigen::Vector3d::UnitZ()).toRotationMatrix();
     const ReachCheck r = checkReach(k, a, q0, {b});
+    std::optional<rsi::Joints> end;
+    axisSpeedCap(k, a, q0, {b}, kc.max_speed_dps, 0.02, nullptr, &end);
     if (r.ok) {
       ++passed;
       CHECK(std::abs(r.joints[5] - q0[5]) == Approx(30.0).margin(0.5));  // A6 takes the turn
+      // The joints a motion ends with, as the controller keeps them for the next one.
+      REQUIRE(end.has_value());
+      for (std::size_t i = 0; i < 6; ++i) CHECK((*end)[i] == Approx(r.joints[i]).margin(1e-9));
     } else {
       ++refused;
       CHECK(r.branch_change);
@@ -1056,114 +1063,15 @@ TEST_CASE("A wrist that would run into A6's limit on a straight line is a branch
   }
   CHECK(refused == 1);  // towards the limit
   CHECK(passed == 1);   // away from it
-}
-
-namespace {
-// A straight segment along x of `len` whose axis cap dips to `cmin` around `at` (a fraction)
-// over a width `w`: the steps of 2 cm that axisSpeedSteps would give.
-std::vector<CapStep> dipSteps(double len, double vmax, double cmin, double at, double w) {
-  std::vector<CapStep> steps;
-  const int n = std::max(1, static_cast<int>(std::ceil(len / 0.02)));
-  for (int i = 1; i <= n; ++i) {
-    const double s = static_cast<double>(i) / n, mid = (i - 0.5) / n;
-    const double dip = std::exp(-std::pow((mid - at) / w, 2));
-    steps.push_back({s, 1.5 * vmax - (1.5 * vmax - cmin) * dip});
-  }
-  return steps;
-}
-}  // namespace
-
-TEST_CASE("Slow stretches cut out of their segments, seeded dips: on the same line, no piece faster than a step it covers, and the arm keeps the caps") {
-  MotionLimits lim;
-  lim.max_velocity_mps = 0.8;
-  lim.max_acceleration_mps2 = 3.0;
-  lim.max_jerk_mps3 = 30.0;
-  lim.max_angular_velocity_dps = 120;
-  lim.max_angular_acceleration_dps2 = 600;
-  lim.max_angular_jerk_dps3 = 6000;
-  Rng rng(2607);
-  int cut = 0, kept = 0, samples = 0;
-  double worst = 0;
-  for (int trial = 0; trial < 300; ++trial) {
-    const double len = rng.uniform(0.05, 0.6);
-    const double cmin = rng.uniform(0.02, 0.9);
-    const double at = rng.uniform(0.0, 1.0), w = rng.uniform(0.01, 0.5);
-    const Pose start = poseFromXyzAbc({0.5, 0.0, 0.5}, {0, 0, 180});
-    Pose end = start;
-    end.translation().x() += len;
-    const auto steps = dipSteps(len, lim.max_velocity_mps, cmin, at, w);
-    double smin = 1e9;
-    for (const CapStep& st : steps) smin = std::min(smin, st.cap_mps);
-    rsi::SegmentOptions o;
-    o.cap_mps = smin < lim.max_velocity_mps ? smin : 0.0;
-    o.straight_head_m = rng.bernoulli(0.3) ? 0.02 : 0.0;
-    o.straight_tail_m = rng.bernoulli(0.3) ? 0.03 : 0.0;
-    const SlowSplit sp = splitSlowStretches(start, {end}, {o}, {steps}, lim, 1.0, 16);
-    REQUIRE(sp.targets.size() == sp.options.size());
-    REQUIRE(sp.targets.size() == 1 + static_cast<std::size_t>(sp.added));
-    CHECK(sp.targets.back().isApprox(end));
-    if (sp.added == 0) {
-      ++kept;
-      CHECK(sp.options[0].cap_mps == o.cap_mps);
-      continue;
-    }
-    ++cut;
-    CAPTURE(trial, len, cmin, at, w);
-    // Every cut is on the segment, in order; every piece at most the slowest step it covers.
-    double prev_x = start.translation().x();
-    for (std::size_t i = 0; i < sp.targets.size(); ++i) {
-      const Eigen::Vector3d p = sp.targets[i].translation();
-      CHECK(std::abs(p.y() - start.translation().y()) < 1e-12);
-      CHECK(std::abs(p.z() - start.translation().z()) < 1e-12);
-      CHECK(sp.targets[i].linear().isApprox(start.linear()));
-      CHECK(p.x() > prev_x);
-      const double s0 = (prev_x - start.translation().x()) / len, s1 = (p.x() - start.translation().x()) / len;
-      double slowest = lim.max_velocity_mps, before = 0;
-      for (const CapStep& st : steps) {
-        if (st.s_end > s0 + 1e-12 && before < s1 - 1e-12) slowest = std::min(slowest, st.cap_mps);
-        before = st.s_end;
-      }
-      const double v = sp.options[i].cap_mps > 0 ? sp.options[i].cap_mps : lim.max_velocity_mps;
-      CHECK(v <= slowest + 1e-12);
-      CHECK(sp.options[i].via == (i + 1 < sp.targets.size()));
-      CHECK(sp.options[i].straight_head_m == (i == 0 ? o.straight_head_m : 0.0));
-      CHECK(sp.options[i].straight_tail_m == (i + 1 == sp.targets.size() ? o.straight_tail_m : 0.0));
-      prev_x = p.x();
-    }
-    // The motion the robot makes of it: at every 2 ms, no faster than the step it is in allows
-    // (the pieces' ramps overlap at the cuts; the slow piece is widened for that).
-    rsi::Trajectory t;
-    REQUIRE(t.build(start, sp.targets.data(), static_cast<int>(sp.targets.size()), lim, 1, sp.options.data()));
-    double x_before = start.translation().x();
-    for (double ts = 0.002; ts <= t.duration(); ts += 0.002) {
-      const double x = t.sample(ts).translation().x();
-      const double v = (x - x_before) / 0.002;
-      const double s = (0.5 * (x + x_before) - start.translation().x()) / len;
-      double cap = lim.max_velocity_mps;
-      for (const CapStep& st : steps)
-        if (st.s_end >= s) {
-          cap = std::min(cap, st.cap_mps);
-          break;
-        }
-      worst = std::max(worst, v / cap);
-      ++samples;
-      x_before = x;
-    }
-    // Faster than the segment at its slowest all along.
-    rsi::Trajectory whole;
-    REQUIRE(whole.build(start, &end, 1, lim, 1, &o));
-    CHECK(t.duration() < whole.duration());
-  }
-  CHECK(cut > 40);
-  CHECK(kept > 20);
-  CHECK(samples > 1000);
-  CHECK(worst <= 1.03);
-  // A segment as fast everywhere is never cut.
-  const auto flat = dipSteps(0.4, 0.8, 1.2, 0.5, 0.1);
-  const Pose a = poseFromXyzAbc({0.5, 0.0, 0.5}, {0, 0, 180});
-  Pose b = a;
-  b.translation().x() += 0.4;
-  CHECK(splitSlowStretches(a, {b}, {rsi::SegmentOptions{}}, {flat}, lim, 1.0, 16).added == 0);
+  // A path that does not solve (out of reach, not a number) ends with no joints to keep.
+  std::optional<rsi::Joints> end = q0;
+  axisSpeedCap(k, a, q0, {poseFromXyzAbc({5.0, 0.0, 0.5}, {0, 0, 180})}, kc.max_speed_dps, 0.02, nullptr, &end);
+  CHECK_FALSE(end.has_value());
+  Pose nan_pose = a;
+  nan_pose.translation().x() = std::numeric_limits<double>::quiet_NaN();
+  end = q0;
+  axisSpeedCap(k, a, q0, {nan_pose}, kc.max_speed_dps, 0.02, nullptr, &end);
+  CHECK_FALSE(end.has_value());
 }
 
 namespace {

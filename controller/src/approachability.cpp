@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "controller/transit.h"
 #include "perception/patch.h"
 
 namespace cell {
@@ -100,6 +101,8 @@ bool rodMeetsBody(const Pose& T_B_T, const GripperConfig& g, const perception::D
   }
   const double reach = g.rod_radius_m + g.clearance_m;
   const Eigen::Vector3d tip = T_B_T.translation(), back = -T_B_T.linear().col(2);
+  // The capsule about the axis holds the cylinder: clear of it is clear (most bodies).
+  if (!(segmentDistance(tip, tip + g.rod_length_m * back, mid - half * u, mid + half * u) < o.radius_m + reach)) return false;
   for (double s = 0; s <= g.rod_length_m + 1e-9; s += 0.002) {
     const Eigen::Vector3d w = tip + s * back - mid;
     const double h = w.dot(u);

@@ -63,10 +63,6 @@ bool transitionAllowed(State from, State to) {
 }
 
 namespace {
-/// A path cut around its slow stretches is taken when no axis runs faster than this share of
-/// its limit on it (the sampled rate of a path capped by steps of 2 cm reaches about this).
-constexpr double kAxisRateSlack = 1.03;
-
 double msSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
@@ -381,38 +377,20 @@ bool CellController::move(const std::vector<Pose>& all_targets, const std::vecto
     legs.push_back(leg);
   }
   // No axis faster than its own limit: a segment's speed is capped where its path needs it
-  // (near a singularity a small Cartesian step is a large turn of A4 or A6).
-  const rsi::Kinematics& kin = dev_.robot->kinematics();
-  const rsi::Joints& max_dps = cfg_.rsi.kinematics.max_speed_dps;
-  const auto steps = axisSpeedSteps(kin, start, q, targets, max_dps, 0.02);
+  // (near a singularity a small Cartesian step is a large turn of A4 or A6). The same walk
+  // gives the joints the arm will have at the end (Cartesian mode reports none): the next
+  // motion starts from them.
+  std::vector<double> caps;
+  std::optional<rsi::Joints> end_joints;
+  axisSpeedCap(dev_.robot->kinematics(), start, q, targets, cfg_.rsi.kinematics.max_speed_dps, 0.02, &caps, &end_joints);
   const double vmax = cfg_.rsi.limits.max_velocity_mps;
   std::vector<rsi::SegmentOptions> opts(targets.size());
   bool any_via = false;
   for (std::size_t i = 0; i < targets.size(); ++i) {
     if (i < legs.size()) opts[i] = legs[i];
-    double cap = vmax;
-    for (const CapStep& st : steps[i]) cap = std::min(cap, st.cap_mps);
-    opts[i].cap_mps = cap < vmax ? cap : 0.0;
+    opts[i].cap_mps = caps[i] < vmax ? caps[i] : 0.0;
     opts[i].via = i + 1 < targets.size() && opts[i].via;
     any_via = any_via || opts[i].via;
-  }
-  // Slow only where the axes need it: a segment capped near a wrist singularity is cut there,
-  // and the cut path is taken if the robot may blend it and no axis outruns its limit on it.
-  for (const double pad : {1.0, 2.0}) {
-    const SlowSplit cut = splitSlowStretches(start, targets, opts, steps, cfg_.rsi.limits, pad, rsi::Trajectory::kMaxSegments);
-    if (cut.added == 0) break;
-    std::vector<rsi::SegmentOptions> blended = cut.options;
-    if (!blendClear(start, cut.targets, blended, held)) break;
-    rsi::Trajectory t;
-    if (!t.build(start, cut.targets.data(), static_cast<int>(cut.targets.size()), traj_limits_, 1, blended.data())) break;
-    const double rate = worstAxisRate(kin, t, q, max_dps);
-    spdlog::debug("cell: {} slow stretch(es) cut out ({} targets added, pad {:.0f}): {:.2f} s, the fastest axis at {:.2f} of its limit",
-                  cut.added, cut.added, pad, t.duration(), rate);
-    if (rate <= kAxisRateSlack) {
-      ++stats_.blended_motions;
-      expectJoints(start, q, cut.targets);
-      return sendAndWait(start, cut.targets, blended, held);
-    }
   }
   if (any_via) {
     std::vector<rsi::SegmentOptions> blended = opts;
@@ -424,16 +402,12 @@ bool CellController::move(const std::vector<Pose>& all_targets, const std::vecto
       ++stats_.blends_refused;
     }
   }
-  expectJoints(start, q, targets);
+  known_joints_.valid = end_joints.has_value();
+  if (end_joints) {
+    known_joints_.flange = targets.back();
+    known_joints_.q = *end_joints;
+  }
   return sendAndWait(start, targets, opts, held);
-}
-
-void CellController::expectJoints(const Pose& start, const rsi::Joints& q, const std::vector<Pose>& targets) {
-  const ReachCheck r = checkReach(dev_.robot->kinematics(), start, q, targets);
-  known_joints_.valid = r.ok && !targets.empty();
-  if (!known_joints_.valid) return;
-  known_joints_.flange = targets.back();
-  known_joints_.q = r.joints;
 }
 
 bool CellController::blendClear(const Pose& start, const std::vector<Pose>& targets, std::vector<rsi::SegmentOptions>& opts,

@@ -274,7 +274,6 @@ class CellController {
     Pose flange = Pose::Identity();
     rsi::Joints q{};
   } known_joints_;
-  void expectJoints(const Pose& start, const rsi::Joints& q, const std::vector<Pose>& targets);
   bool plan_during_motion_ = false;   ///< waitMotion plans ahead once the motion runs
   /// Pixels of the last image that changed where nothing was picked (empty after a scan), and
   /// the camera pose of that image.
