@@ -33,6 +33,7 @@ add_library(cell_controller STATIC
   src/config_checks.cpp
   src/scan_plan.cpp
   src/approachability.cpp
+  src/picked_areas.cpp
   src/transit.cpp
   src/held_motion.cpp
   src/reachability.cpp

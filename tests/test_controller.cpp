@@ -25,6 +25,9 @@
 #include "common/rng.h"
 #include "controller/daemon.h"
 #include "controller/held_motion.h"
+#include "controller/picked_areas.h"
+#include "controller/approachability.h"
+#include "perception/disturbance.h"
 #include "controller/reachability.h"
 #include "controller/transit.h"
 #include "controller/scan_plan.h"
@@ -350,12 +353,20 @@ TEST_CASE("In-process: a candidate whose every attempt fails is journaled as fai
 }
 
 TEST_CASE("In-process: neighbours moved by a pick are found in the image difference and skipped without a re-scan") {
-  Cell c(testConfig({"sim.objects=10", "sim.nudge_probability=1.0", "sim.seed=11"}));
-  CHECK(c.run() == State::Done);
-  CHECK(c.remaining() == 0);
-  CHECK(c.ctl->stats().picked == 10);
-  CHECK(c.ctl->stats().disturbances_detected > 0);
-  CHECK(c.ctl->stats().scans < c.ctl->stats().picked);  // several picks per scan
+  // Every pick moves the parts touching it. Over three seeded bins some are seen to move; none
+  // is grasped where it was (every attempt holds).
+  uint64_t detected = 0;
+  for (const char* seed : {"11", "12", "13"}) {
+    CAPTURE(seed);
+    Cell c(testConfig({"sim.objects=10", "sim.nudge_probability=1.0", std::string("sim.seed=") + seed}));
+    CHECK(c.run() == State::Done);
+    CHECK(c.remaining() == 0);
+    CHECK(c.ctl->stats().picked == 10);
+    CHECK(c.ctl->stats().pick_attempts == 10);
+    CHECK(c.ctl->stats().scans < c.ctl->stats().picked);  // several picks per scan
+    detected += c.ctl->stats().disturbances_detected;
+  }
+  CHECK(detected > 0);
 }
 
 TEST_CASE("In-process: a stop during the sweep ends it at once - the arm held, no pick journaled") {
@@ -1386,4 +1397,153 @@ TEST_CASE("In-process: a new bin said under a cell paused between steps after a 
     }
   CHECK(swept);
   CHECK(c.remaining() == 0);
+}
+
+namespace {
+// Points on the upper half of a lying cylinder (axis point `mid`, unit axis `u` level), `step` apart.
+void upperSurface(const Eigen::Vector3d& mid, const Eigen::Vector3d& u, double r, double t0, double t1, double step,
+                  std::vector<Eigen::Vector3f>& xyz, std::vector<int>& patch) {
+  const Eigen::Vector3d side = u.cross(Eigen::Vector3d::UnitZ()).normalized();
+  for (double t = t0; t <= t1; t += step)
+    for (double a = -1.3; a <= 1.3; a += step / r) {
+      patch.push_back(static_cast<int>(xyz.size()));
+      xyz.push_back((mid + t * u + r * (std::sin(a) * side + std::cos(a) * Eigen::Vector3d::UnitZ())).cast<float>());
+    }
+}
+// A lying cylinder's detection: axis point `mid`, level axis `u`, seen from above.
+perception::Detection lying(const Eigen::Vector3d& mid, const Eigen::Vector3d& u, double r, double len) {
+  perception::Detection d;
+  d.kind = perception::DetectionKind::Cylinder;
+  d.axis = u;
+  d.approach_normal = Eigen::Vector3d::UnitZ();
+  d.centroid = mid + r * Eigen::Vector3d::UnitZ();
+  d.radius_m = r;
+  d.length_m = len;
+  return d;
+}
+}  // namespace
+
+TEST_CASE("The disturbance check judges a picked part's area in 3D: its pieces go with it, a neighbour beside it stays, one moved next to it is seen, and its underside stays solid (seeded)") {
+  const CellConfig cfg = testConfig();
+  const CameraModel cam(cfg.camera.intrinsics.k);
+  Pose T_B_C = Pose::Identity();
+  T_B_C.translation() = Eigen::Vector3d(0.65, 0.0, 0.9);
+  T_B_C.linear() = Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix();  // looking down
+  const perception::DisturbanceConfig& dc = cfg.perception.disturbance;
+  constexpr double kMargin = 0.005, kWith = 0.004;
+  Rng rng(4242);
+  int in_old_disc = 0;
+  for (int trial = 0; trial < 40; ++trial) {
+    CAPTURE(trial);
+    // Odd trials: the third object moved right up to the part's area (it may have moved into it).
+    const bool next_to = trial % 2 == 1;
+    const double r = rng.uniform(0.012, 0.04), len = rng.uniform(0.1, 0.2), yaw = rng.uniform(0, M_PI);
+    const Eigen::Vector3d u(std::cos(yaw), std::sin(yaw), 0);
+    const Eigen::Vector3d side = u.cross(Eigen::Vector3d::UnitZ()).normalized();
+    const Eigen::Vector3d mid(0.65 + rng.uniform(-0.1, 0.1), rng.uniform(-0.08, 0.08), r + rng.uniform(0.025, 0.05));
+    perception::Cloud cloud;
+    std::vector<std::vector<int>> patches(5);
+    // 0: the picked part's seen surface; 1: a piece of it beyond a gap (another patch);
+    // 2: a neighbour lying beside it, 12-25 mm from its side; 3: one that moved on its other
+    // side, 3-8 mm from its area or 25-40 mm; 4: what the laser saw under its edge, lower down.
+    upperSurface(mid, u, r, -0.5 * len, 0.2 * len, 0.002, cloud.xyz, patches[0]);
+    upperSurface(mid, u, r, 0.3 * len, 0.5 * len, 0.002, cloud.xyz, patches[1]);
+    const double r2 = rng.uniform(0.012, 0.03), gap = rng.uniform(0.012, 0.025);
+    const Eigen::Vector3d mid2(mid.x(), mid.y(), r2);
+    upperSurface(mid2 + (r + gap + r2) * side, u, r2, -0.3 * len, 0.3 * len, 0.002, cloud.xyz, patches[2]);
+    const double gap3 = next_to ? rng.uniform(0.003, 0.008) : rng.uniform(0.025, 0.04);
+    const Eigen::Vector3d mid3 = mid - (r + kMargin + gap3 + 0.012) * side + rng.uniform(-0.2, 0.2) * len * u;
+    upperSurface(Eigen::Vector3d(mid3.x(), mid3.y(), 0.012), side, 0.012, -0.02, 0.02, 0.002, cloud.xyz, patches[3]);
+    for (double t = -0.1 * len; t <= 0.1 * len; t += 0.002)
+      for (double c = 0.5 * r; c <= 0.9 * r; c += 0.002) {
+        patches[4].push_back(static_cast<int>(cloud.xyz.size()));
+        cloud.xyz.push_back((mid + t * u - c * side - (r + 0.015) * Eigen::Vector3d::UnitZ()).cast<float>());
+      }
+    const perception::Detection picked = lying(mid, u, r, len);
+    // The image: changed where the part was (its outline, a little wider) and where the third moved.
+    perception::Mask changed{cam.intrinsics().width, cam.intrinsics().height,
+                             std::vector<uint8_t>(static_cast<std::size_t>(cam.intrinsics().width) * cam.intrinsics().height, 0)};
+    perception::markCapsule(changed, cam, T_B_C, mid - 0.5 * len * u, mid + 0.5 * len * u, r + 0.002);
+    perception::markCapsule(changed, cam, T_B_C, Eigen::Vector3d(mid3.x(), mid3.y(), 0.024), Eigen::Vector3d(mid3.x(), mid3.y(), 0.024), 0.018);
+    // Both lie where a disc about the part would have taken them (a neighbour touched, a move not seen).
+    for (int p : {2, 3})
+      for (int i : patches[static_cast<std::size_t>(p)])
+        if ((cloud.xyz[static_cast<std::size_t>(i)].cast<double>() - picked.centroid).head<2>().norm() < 0.5 * len + 0.005) {
+          ++in_old_disc;
+          break;
+        }
+    const std::vector<uint8_t> alive(cloud.size(), 1);
+    const PickedAreaJudgement j =
+        judgePickedAreas(changed, cloud, patches, alive, {picked}, cam, T_B_C, 0.0, kMargin, kWith, dc);
+    auto has = [](const std::vector<int>& v, int p) { return std::find(v.begin(), v.end(), p) != v.end(); };
+    auto goneShare = [&](int p) {
+      int n = 0;
+      for (int i : patches[static_cast<std::size_t>(p)]) n += j.gone[static_cast<std::size_t>(i)];
+      return static_cast<double>(n) / static_cast<double>(patches[static_cast<std::size_t>(p)].size());
+    };
+    CHECK(goneShare(0) == 1.0);
+    CHECK(goneShare(1) == 1.0);
+    // With a move beside the area, its changes count as moves (and take the part's points too).
+    CHECK(has(next_to ? j.touched_patches : j.with_part_patches, 0));
+    CHECK(has(next_to ? j.touched_patches : j.with_part_patches, 1));
+    CHECK(goneShare(2) == 0.0);
+    CHECK_FALSE(has(j.touched_patches, 2));
+    CHECK_FALSE(has(j.with_part_patches, 2));
+    CHECK(goneShare(3) > 0.5);
+    CHECK(has(j.touched_patches, 3));
+    // Under the part's edge: left alone, unless something moved up to the area.
+    CHECK(has(j.touched_patches, 4) == next_to);
+    CHECK((goneShare(4) > 0.5) == next_to);
+    CHECK_FALSE(has(j.with_part_patches, 4));
+    // The underside: on the solid's lower half, and over all of its footprint.
+    const Solid body = solidOf(picked, 0.0);
+    REQUIRE_FALSE(j.under_picked.empty());
+    double worst_off = 0, worst_above = -1;
+    for (const Eigen::Vector3f& p : j.under_picked) {
+      const Eigen::Vector3d w = p.cast<double>() - body.mid;
+      const double h = w.dot(body.u);
+      worst_off = std::max(worst_off, std::abs((w - h * body.u).norm() - r));
+      worst_above = std::max(worst_above, w.z());
+      CHECK(std::abs(h) <= 0.5 * len + 1e-6);
+    }
+    CHECK(worst_off < 1e-5);
+    CHECK(worst_above < 1e-5);
+    double worst_gap = 0;
+    for (int k = 0; k < 50; ++k) {
+      const Eigen::Vector3d q = mid + rng.uniform(-0.5, 0.5) * len * u + rng.uniform(-0.95, 0.95) * r * side;
+      double best = 1e9;
+      for (const Eigen::Vector3f& p : j.under_picked) best = std::min(best, (p.cast<double>() - q).head<2>().norm());
+      worst_gap = std::max(worst_gap, best);
+    }
+    CHECK(worst_gap < 0.005);
+  }
+  CHECK(in_old_disc > 60);
+}
+
+TEST_CASE("A part that lay on a picked one or leaned on it is taken as moved - one beside it or under it is not (seeded)") {
+  Rng rng(5151);
+  for (int trial = 0; trial < 200; ++trial) {
+    CAPTURE(trial);
+    const double r = rng.uniform(0.012, 0.04), len = rng.uniform(0.05, 0.2), yaw = rng.uniform(0, M_PI);
+    const Eigen::Vector3d u(std::cos(yaw), std::sin(yaw), 0);
+    const Eigen::Vector3d side = u.cross(Eigen::Vector3d::UnitZ()).normalized();
+    const Eigen::Vector3d mid(0.65, 0.0, r + rng.uniform(0.0, 0.05));
+    const perception::Detection picked = lying(mid, u, r, len);
+    const double r2 = rng.uniform(0.012, 0.03), len2 = rng.uniform(0.04, 0.15);
+    const double yaw2 = rng.uniform(0, M_PI);
+    const Eigen::Vector3d u2(std::cos(yaw2), std::sin(yaw2), 0);
+    // On it, at 30-80 deg round from its top: touching, its middle higher.
+    const double a = deg2rad(rng.uniform(30, 80)) * (rng.uniform() < 0.5 ? -1 : 1);
+    const Eigen::Vector3d dir = std::sin(a) * side + std::cos(a) * Eigen::Vector3d::UnitZ();
+    const Eigen::Vector3d along = rng.uniform(-0.3, 0.3) * len * u;
+    const perception::Detection on = lying(mid + along + (r + r2 + rng.uniform(0, 0.004)) * dir, u, r2, len2);
+    CHECK(restedOnPicked(on, {picked}, 0.0, 0.01));
+    // Beside it on the same floor, along it, 12-30 mm from its side; and under it (it lay on that one).
+    const Eigen::Vector3d beside_mid(mid.x(), mid.y(), r2);
+    const perception::Detection beside = lying(beside_mid + (r + r2 + rng.uniform(0.012, 0.03)) * side + along, u, r2, len2);
+    CHECK_FALSE(restedOnPicked(beside, {picked}, 0.0, 0.01));
+    const perception::Detection under = lying(mid + along - (r + r2) * dir, u2, r2, len2);
+    CHECK_FALSE(restedOnPicked(under, {picked}, 0.0, 0.01));
+    CHECK_FALSE(restedOnPicked(on, {}, 0.0, 0.01));
+  }
 }

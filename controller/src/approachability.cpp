@@ -85,31 +85,64 @@ RodHit rodCollision(const Pose& T_B_T, const BinGeometry& bin, const GripperConf
   return RodHit::None;
 }
 
-bool rodMeetsBody(const Pose& T_B_T, const GripperConfig& g, const perception::Detection& o, double floor_z) {
-  // The body as a solid cylinder: its middle, axis, half length.
-  Eigen::Vector3d mid, u;
-  double half = 0;
+Solid solidOf(const perception::Detection& o, double floor_z) {
+  Solid s;
+  s.radius = o.radius_m;
   if (o.kind == perception::DetectionKind::Cylinder) {
-    u = o.axis.normalized();
-    mid = o.centroid - o.radius_m * o.approach_normal.normalized();
-    half = 0.5 * o.length_m;
+    s.lying = true;
+    s.u = o.axis.normalized();
+    s.mid = o.centroid - o.radius_m * o.approach_normal.normalized();
+    s.half = 0.5 * o.length_m;
   } else {
     const double bottom = std::min(o.centroid.z(), floor_z);
-    u = Eigen::Vector3d::UnitZ();
-    mid = {o.centroid.x(), o.centroid.y(), 0.5 * (o.centroid.z() + bottom)};
-    half = 0.5 * (o.centroid.z() - bottom);
+    s.mid = {o.centroid.x(), o.centroid.y(), 0.5 * (o.centroid.z() + bottom)};
+    s.half = 0.5 * (o.centroid.z() - bottom);
   }
+  return s;
+}
+
+namespace {
+// How far q is outside the solid (0 inside): across its axis and along it.
+double outsideBy(const Solid& s, const Eigen::Vector3d& q) {
+  const Eigen::Vector3d w = q - s.mid;
+  const double h = w.dot(s.u);
+  const double radial = std::max(0.0, (w - h * s.u).norm() - s.radius);
+  const double along = std::max(0.0, std::abs(h) - s.half);
+  return std::hypot(radial, along);
+}
+}  // namespace
+
+bool insideSolid(const Solid& s, const Eigen::Vector3d& q, double tol) { return outsideBy(s, q) <= tol; }
+
+std::vector<Eigen::Vector3f> undersidePoints(const Solid& s, double step) {
+  std::vector<Eigen::Vector3f> out;
+  if (!s.lying || !(step > 0) || !(s.radius > 0)) return out;
+  // Across the axis, level, and down from the axis in the plane of the two.
+  Eigen::Vector3d side = s.u.cross(Eigen::Vector3d::UnitZ());
+  if (side.norm() < 1e-6) return out;  // an axis straight up is no lying solid
+  side.normalize();
+  Eigen::Vector3d down = side.cross(s.u).normalized();
+  if (down.z() > 0) down = -down;
+  const int na = std::max(1, static_cast<int>(std::ceil(2 * s.half / step)));
+  const int nc = std::max(1, static_cast<int>(std::ceil(2 * s.radius / step)));
+  for (int i = 0; i <= na; ++i)
+    for (int k = 0; k <= nc; ++k) {
+      const double t = -s.half + 2 * s.half * i / na, c = -s.radius + 2 * s.radius * k / nc;
+      const Eigen::Vector3d p = s.mid + t * s.u + c * side + std::sqrt(std::max(0.0, s.radius * s.radius - c * c)) * down;
+      out.push_back(p.cast<float>());
+    }
+  return out;
+}
+
+bool rodMeetsBody(const Pose& T_B_T, const GripperConfig& g, const perception::Detection& o, double floor_z) {
+  const Solid b = solidOf(o, floor_z);
   const double reach = g.rod_radius_m + g.clearance_m;
   const Eigen::Vector3d tip = T_B_T.translation(), back = -T_B_T.linear().col(2);
   // The capsule about the axis holds the cylinder: clear of it is clear (most bodies).
-  if (!(segmentDistance(tip, tip + g.rod_length_m * back, mid - half * u, mid + half * u) < o.radius_m + reach)) return false;
-  for (double s = 0; s <= g.rod_length_m + 1e-9; s += 0.002) {
-    const Eigen::Vector3d w = tip + s * back - mid;
-    const double h = w.dot(u);
-    const double radial = std::max(0.0, (w - h * u).norm() - o.radius_m);
-    const double along = std::max(0.0, std::abs(h) - half);
-    if (radial * radial + along * along < reach * reach) return true;
-  }
+  if (!(segmentDistance(tip, tip + g.rod_length_m * back, b.mid - b.half * b.u, b.mid + b.half * b.u) < b.radius + reach))
+    return false;
+  for (double s = 0; s <= g.rod_length_m + 1e-9; s += 0.002)
+    if (outsideBy(b, tip + s * back) < reach) return true;
   return false;
 }
 

@@ -4,6 +4,7 @@
 #include "controller/transit.h"
 
 #include "controller/held_motion.h"
+#include "controller/picked_areas.h"
 #include "controller/reachability.h"
 #include "kuka_rsi/rsi_cycle.h"
 
@@ -1048,6 +1049,7 @@ State CellController::doFit() {
   // One flag per point of the cloud as fitted: the fits may add points to it (an open tube's
   // ring from the filtered points), which the disturbance check can remove too.
   point_alive_.assign(perception_.cloud.size(), 1);
+  under_picked_.clear();
   if (obs_.on_perception) obs_.on_perception(perception_);
   for (const auto& d : perception_.detections)
     candidates_.push_back({d, Candidate::Pending, 0, withHiddenEnds(d, cloud_.xyz, cfg_.bin, cfg_.controller.hidden_end_max_m)});
@@ -1062,6 +1064,7 @@ std::vector<Eigen::Vector3f> CellController::livePoints() const {
   pts.reserve(perception_.cloud.size());
   for (std::size_t i = 0; i < perception_.cloud.size(); ++i)
     if (point_alive_[i]) pts.push_back(perception_.cloud.xyz[i]);
+  pts.insert(pts.end(), under_picked_.begin(), under_picked_.end());
   return pts;
 }
 
@@ -1570,7 +1573,7 @@ State CellController::doPlace() {
   picked_since_scan_ = true;
   markChanged(c.det);
   unimaged_.push_back(c.det);
-  unimaged_picked_.push_back(c.det);
+  unimaged_picked_.push_back(c.held);
   plan_during_motion_ = cfg_.controller.plan_during_place;
   plan_target_ = way.back();
   const bool moved = move(way, legs, &held);
@@ -1638,40 +1641,41 @@ State CellController::doDisturbance() {
   const perception::ImageView after{now.width, now.height, now.data.data()};
   perception::Mask mask = perception::changedPixels(before, after, cfg_.perception.disturbance);
   const Pose T_B_C = cameraPose();
-  // The picked objects' own areas are masked too, so occluded remnants below them are skipped.
-  perception::Mask picked{mask.width, mask.height, std::vector<uint8_t>(mask.data.size(), 0)};
-  for (const perception::Detection& d : unimaged_picked_)
-    perception::markDisc(picked, camera_model_, T_B_C, d.centroid, std::max(d.radius_m, 0.5 * d.length_m) + 0.005);
-  // What changed where nothing was picked: something moved there or away. A candidate whose rod
-  // would pass over it waits for the next scan (the cloud does not know where it went).
-  moved_px_ = mask;
-  moved_T_B_C_ = T_B_C;
-  for (std::size_t i = 0; i < mask.data.size(); ++i)
-    if (picked.data[i]) {
-      moved_px_.data[i] = 0;
-      mask.data[i] = 255;
-    }
-  unimaged_.clear();
-  unimaged_picked_.clear();
   if (point_alive_.size() != perception_.cloud.size()) {  // one flag per point, or nothing is removed
     stats_.fault = fmt::format("internal: {} point flags for a cloud of {} points at the disturbance check",
                                point_alive_.size(), perception_.cloud.size());
     return State::Fault;
   }
-  const auto r = perception::applyDisturbance(perception_.cloud, perception_.patches, mask, camera_model_, T_B_C,
-                                              cfg_.perception.disturbance);
-  for (int i : r.removed_points) point_alive_[static_cast<std::size_t>(i)] = 0;
-  int touched = 0;
+  // A candidate whose rod would pass over what moved waits for the next scan (the cloud does
+  // not know where it went); so do the patches that lost points.
+  PickedAreaJudgement j = judgePickedAreas(mask, perception_.cloud, perception_.patches, point_alive_, unimaged_picked_,
+                                           camera_model_, T_B_C, cfg_.bin.T_B_bin.pose().translation().z(), kPickedMarginM,
+                                           kWithPartM, cfg_.perception.disturbance);
+  moved_px_ = std::move(j.moved);
+  moved_T_B_C_ = T_B_C;
+  for (std::size_t i = 0; i < j.gone.size(); ++i)
+    if (j.gone[i]) point_alive_[i] = 0;
+  under_picked_.insert(under_picked_.end(), j.under_picked.begin(), j.under_picked.end());
+  unimaged_.clear();
+  auto among = [](const std::vector<int>& v, int p) { return std::find(v.begin(), v.end(), p) != v.end(); };
+  const double floor_z = cfg_.bin.T_B_bin.pose().translation().z();
   for (auto& c : candidates_) {
     if (c.status != Candidate::Pending) continue;
-    if (std::find(r.touched_patches.begin(), r.touched_patches.end(), c.det.patch) != r.touched_patches.end()) {
+    const bool piece = among(j.with_part_patches, c.det.patch);
+    const char* why = among(j.touched_patches, c.det.patch)                       ? "seen to move"
+                      : piece                                                     ? "went with a picked part"
+                      : restedOnPicked(c.held, unimaged_picked_, floor_z, kRestGapM) ? "lay on a picked part"
+                                                                                  : nullptr;
+    if (why) {
+      spdlog::debug("cell: candidate {} ({}, r {:.1f} mm, at {:.3f} {:.3f} {:.3f}) {}; waiting for a scan",
+                    static_cast<int>(&c - candidates_.data()), toString(c.det.kind), c.det.radius_m * 1e3, c.det.centroid.x(),
+                    c.det.centroid.y(), c.det.centroid.z(), why);
       c.status = Candidate::Touched;
       markChanged(c.det);
-      ++touched;
+      if (!piece) ++stats_.disturbances_detected;  // moved, or may have: not a piece of what was picked
     }
   }
-  // Touched by something other than the pick itself: a disturbance.
-  if (touched > 0) stats_.disturbances_detected += static_cast<uint64_t>(touched);
+  unimaged_picked_.clear();
   view_image_ = std::move(now);
   perception_ms_since_pick_ += msSince(t0);
   if (obs_.on_view) obs_.on_view(view_image_, T_B_C);

@@ -46,26 +46,46 @@ DisturbanceResult applyDisturbance(const Cloud& cloud, const std::vector<std::ve
       r.removed_points.push_back(static_cast<int>(i));
     }
   }
-  // A patch is touched when enough of its points fall in the changed area: the equivalent
-  // pixel count of the points is compared with min_changed_px.
-  for (std::size_t p = 0; p < patches.size(); ++p) {
-    int n = 0;
-    for (int i : patches[p]) n += hit[i];
-    if (n > 0 && (n >= cfg.min_changed_px / 4 || n * 5 >= static_cast<int>(patches[p].size())))
-      r.touched_patches.push_back(static_cast<int>(p));
-  }
+  r.touched_patches = touchedPatches(patches, hit, cfg);
   return r;
 }
 
-void markDisc(Mask& mask, const CameraModel& camera, const Pose& T_B_C, const Eigen::Vector3d& centre_B,
-              double radius_m) {
+std::vector<int> touchedPatches(const std::vector<std::vector<int>>& patches, const std::vector<uint8_t>& hit,
+                                const DisturbanceConfig& cfg) {
+  // A patch is touched when enough of its points are flagged: the equivalent pixel count of
+  // the points is compared with min_changed_px.
+  std::vector<int> out;
+  for (std::size_t p = 0; p < patches.size(); ++p) {
+    int n = 0;
+    for (int i : patches[p])
+      if (i >= 0 && static_cast<std::size_t>(i) < hit.size()) n += hit[static_cast<std::size_t>(i)];
+    if (n > 0 && (n >= cfg.min_changed_px / 4 || n * 5 >= static_cast<int>(patches[p].size())))
+      out.push_back(static_cast<int>(p));
+  }
+  return out;
+}
+
+void markCapsule(Mask& mask, const CameraModel& camera, const Pose& T_B_C, const Eigen::Vector3d& a_B,
+                 const Eigen::Vector3d& b_B, double radius_m) {
   if (mask.data.empty()) return;
-  const Eigen::Vector3d c = T_B_C.inverse() * centre_B;
-  const auto uv = camera.project(c);
-  if (!uv || c.z() <= 0) return;
-  const int r = std::max(1, static_cast<int>(camera.intrinsics().fx * radius_m / c.z()));
+  const Pose T_C_B = T_B_C.inverse();
   cv::Mat m(mask.height, mask.width, CV_8UC1, mask.data.data());
-  cv::circle(m, cv::Point(static_cast<int>(uv->x()), static_cast<int>(uv->y())), r, 255, cv::FILLED);
+  // Discs along the segment, each at its own depth, a third of the smaller radius apart.
+  const Eigen::Vector3d a = T_C_B * a_B, b = T_C_B * b_B;
+  if (a.z() <= 0 || b.z() <= 0) return;
+  const double f = camera.intrinsics().fx;
+  const double r_px = f * radius_m / std::max(a.z(), b.z());
+  const auto pa = camera.project(a), pb = camera.project(b);
+  if (!pa || !pb) return;
+  const double len_px = (*pb - *pa).norm();
+  const int n = std::max(1, static_cast<int>(std::ceil(len_px / std::max(1.0, r_px / 3))));
+  for (int i = 0; i <= n; ++i) {
+    const Eigen::Vector3d c = a + (b - a) * (static_cast<double>(i) / n);
+    const auto uv = camera.project(c);
+    if (!uv) continue;
+    const int r = std::max(1, static_cast<int>(std::ceil(f * radius_m / c.z())));
+    cv::circle(m, cv::Point(static_cast<int>(std::lround(uv->x())), static_cast<int>(std::lround(uv->y()))), r, 255, cv::FILLED);
+  }
 }
 
 }  // namespace cell::perception

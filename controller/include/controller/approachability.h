@@ -28,6 +28,21 @@ RodHit rodCollision(const Pose& T_B_T, const BinGeometry& bin, const GripperConf
                     const std::vector<Eigen::Vector3f>& points, double ignore_below_m = 0.012,
                     const perception::Detection* target = nullptr);
 
+/// A detected object as a solid cylinder (B): a lying cylinder's fit, a standing object's top
+/// face down to `floor_z`.
+struct Solid {
+  Eigen::Vector3d mid = Eigen::Vector3d::Zero(), u = Eigen::Vector3d::UnitZ();  ///< middle, axis
+  double half = 0;    ///< half its length
+  double radius = 0;
+  bool lying = false;
+};
+Solid solidOf(const perception::Detection& d, double floor_z);
+/// Is q within `tol` of the solid (inside, or on its surface)?
+bool insideSolid(const Solid& s, const Eigen::Vector3d& q, double tol);
+/// Points on a lying solid's underside (the half below its axis), about `step` apart: what lay
+/// under it is unseen, and a rod over them counts it as solid. None for a standing one.
+std::vector<Eigen::Vector3f> undersidePoints(const Solid& s, double step);
+
 /// Does the rod of a tool at T_B_T (from the cup up its length) come within its radius and the
 /// clearance of another detected object's body: a lying cylinder's fitted solid, or a standing
 /// object's top face down to `floor_z` (B)? The scan sees a lying cylinder's upper half, its

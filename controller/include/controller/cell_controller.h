@@ -242,6 +242,12 @@ class CellController {
   bool have_view_ = false;
   perception::PerceptionOutput perception_;
   std::vector<uint8_t> point_alive_;
+  /// The undersides of lying parts picked since the scan, as the disturbance check left them:
+  /// what lay under them is unseen (solid for the rod, with the live points).
+  std::vector<Eigen::Vector3f> under_picked_;
+  static constexpr double kWithPartM = 0.004;  ///< a point this close to a picked part's solid went with it
+  static constexpr double kPickedMarginM = 0.005;  ///< the image changed this far around a picked part's solid
+  static constexpr double kRestGapM = 0.01;  ///< a higher part this close to a picked one may have lain on it
   std::vector<Candidate> candidates_;
   int current_ = -1;
   std::vector<Eigen::Vector3d> retry_grid_;  ///< correction grid of the current candidate

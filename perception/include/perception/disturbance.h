@@ -26,9 +26,15 @@ DisturbanceResult applyDisturbance(const Cloud& cloud, const std::vector<std::ve
                                    const Mask& mask, const CameraModel& camera, const Pose& T_B_C,
                                    const DisturbanceConfig& cfg);
 
-/// Mark a disc around the projection of `centre_B` (radius in metres) in `mask`: used to
-/// mask the area of a picked object so occluded remnants below it are not attempted.
-void markDisc(Mask& mask, const CameraModel& camera, const Pose& T_B_C, const Eigen::Vector3d& centre_B,
-              double radius_m);
+/// Patches with enough of their points flagged in `hit` (one flag per cloud point): the points'
+/// equivalent pixel count reaches min_changed_px, or a fifth of the patch is flagged.
+std::vector<int> touchedPatches(const std::vector<std::vector<int>>& patches, const std::vector<uint8_t>& hit,
+                                const DisturbanceConfig& cfg);
+
+/// Mark the image of a capsule (the segment a_B -> b_B with `radius_m` about it; a ball when the
+/// two are one) in `mask`: the area a picked part covered, seen from the camera (the radius at
+/// each point's depth).
+void markCapsule(Mask& mask, const CameraModel& camera, const Pose& T_B_C, const Eigen::Vector3d& a_B,
+                 const Eigen::Vector3d& b_B, double radius_m);
 
 }  // namespace cell::perception
