@@ -1189,6 +1189,12 @@ State CellController::doCheck() {
   } else {
     scans_without_pick_ = 0;
   }
+  if (spdlog::should_log(spdlog::level::debug)) {
+    int n[5] = {0, 0, 0, 0, 0};
+    for (const Candidate& c : candidates_) ++n[c.status];
+    spdlog::debug("cell: nothing left to pick from this scan ({} picked, {} skipped, {} waiting for a scan, {} failed)",
+                  n[Candidate::Picked], n[Candidate::Skipped], n[Candidate::Touched], n[Candidate::Failed]);
+  }
   ++stats_.rescans;
   return State::Scan;
 }
