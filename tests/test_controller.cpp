@@ -1547,3 +1547,43 @@ TEST_CASE("A part that lay on a picked one or leaned on it is taken as moved - o
     CHECK_FALSE(restedOnPicked(on, {}, 0.0, 0.01));
   }
 }
+
+TEST_CASE("A bottle's neck goes out of the bin with its body: the held part's capsule covers a coaxial neck beyond an end, and nothing else (seeded)") {
+  Rng rng(3535);
+  const BinGeometry bin = testConfig().bin;
+  Pose T_B_T = Pose::Identity();
+  for (int trial = 0; trial < 200; ++trial) {
+    CAPTURE(trial);
+    const double r = rng.uniform(0.02, 0.04), len = rng.uniform(0.08, 0.2), yaw = rng.uniform(0, M_PI);
+    const Eigen::Vector3d u(std::cos(yaw), std::sin(yaw), rng.uniform(-0.1, 0.1));
+    const Eigen::Vector3d e = u.normalized();
+    const Eigen::Vector3d mid(0.65, 0.0, r + 0.02);
+    perception::Detection body = lying(mid, e, r, len);
+    // The neck: thinner, on the axis, past a shoulder of up to a radius beyond one end.
+    const double rn = rng.uniform(0.3, 0.6) * r, ln = rng.uniform(0.02, 0.06), shoulder = rng.uniform(0.0, r);
+    const double sgn = rng.uniform() < 0.5 ? -1.0 : 1.0;
+    const Eigen::Vector3d neck_mid = mid + sgn * (0.5 * len + shoulder + 0.5 * ln) * e;
+    const perception::Detection neck = lying(neck_mid, e, rn, ln);
+    const perception::Detection held = withNeck(body, neck, 0.75);
+    const HeldPart h = heldPart(held, T_B_T, bin, 0.0, 0.05);
+    // The capsule reaches over the neck's far end, keeps the body's near end, and its radius.
+    const Eigen::Vector3d far = neck_mid + sgn * 0.5 * ln * e, near = mid - sgn * 0.5 * len * e;
+    CHECK(segmentDistance(h.a_T, h.b_T, far, far) < 1e-6);
+    CHECK(segmentDistance(h.a_T, h.b_T, near, near) < 1e-6);
+    CHECK(h.radius == Approx(r));
+    // Without the neck the capsule stops short of its far end.
+    const HeldPart h0 = heldPart(body, T_B_T, bin, 0.0, 0.05);
+    CHECK(segmentDistance(h0.a_T, h0.b_T, far, far) > 0.0);
+    // Not a neck: as thick, off the axis, turned away, or far beyond the end.
+    const perception::Detection thick = lying(neck_mid, e, 0.9 * r, ln);
+    const perception::Detection off = lying(neck_mid + 0.8 * r * e.cross(Eigen::Vector3d::UnitZ()).normalized(), e, rn, ln);
+    const Eigen::Vector3d turned_axis = Eigen::AngleAxisd(deg2rad(rng.uniform(15, 90)), Eigen::Vector3d::UnitZ()) * e;
+    const perception::Detection turned = lying(neck_mid, turned_axis.normalized(), rn, ln);
+    const perception::Detection away = lying(mid + sgn * (0.6 * len + 2.5 * r + 0.5 * ln + 0.01) * e, e, rn, ln);
+    for (const perception::Detection* o : {&thick, &off, &turned, &away}) {
+      const perception::Detection same = withNeck(body, *o, 0.75);
+      CHECK(same.length_m == body.length_m);
+      CHECK(same.centroid.isApprox(body.centroid));
+    }
+  }
+}

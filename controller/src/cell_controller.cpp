@@ -1051,8 +1051,13 @@ State CellController::doFit() {
   point_alive_.assign(perception_.cloud.size(), 1);
   under_picked_.clear();
   if (obs_.on_perception) obs_.on_perception(perception_);
+  const std::size_t first = candidates_.size();
   for (const auto& d : perception_.detections)
     candidates_.push_back({d, Candidate::Pending, 0, withHiddenEnds(d, cloud_.xyz, cfg_.bin, cfg_.controller.hidden_end_max_m)});
+  // A bottle's neck goes out of the bin with its body.
+  for (std::size_t i = first; i < candidates_.size(); ++i)
+    for (std::size_t k = first; k < candidates_.size(); ++k)
+      if (k != i) candidates_[i].held = withNeck(candidates_[i].held, candidates_[k].det, cfg_.perception.coaxial.neck_ratio);
   // Top first: the highest objects are the least occluded and block the others.
   std::stable_sort(candidates_.begin(), candidates_.end(),
                    [](const Candidate& a, const Candidate& b) { return a.det.centroid.z() > b.det.centroid.z(); });

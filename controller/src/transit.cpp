@@ -111,6 +111,32 @@ perception::Detection withHiddenEnds(const perception::Detection& d, const std::
   return out;
 }
 
+perception::Detection withNeck(const perception::Detection& held, const perception::Detection& neck, double neck_ratio) {
+  using perception::DetectionKind;
+  if (held.kind != DetectionKind::Cylinder || neck.kind != DetectionKind::Cylinder || &held == &neck) return held;
+  const double r = held.radius_m;
+  if (!(r > 0) || !(neck.radius_m > 0) || !(neck.radius_m < neck_ratio * r)) return held;
+  const Eigen::Vector3d e = held.axis.normalized();
+  if (!(std::abs(e.dot(neck.axis.normalized())) > std::cos(deg2rad(10.0)))) return held;
+  // heldPart's capsule of each: its middle and half length along the body's axis.
+  const Eigen::Vector3d c = held.centroid - r * held.approach_normal.normalized();
+  const Eigen::Vector3d cn = neck.centroid - neck.radius_m * neck.approach_normal.normalized();
+  const Eigen::Vector3d w = cn - c;
+  const double tn = w.dot(e);
+  if (!((w - tn * e).norm() < 0.5 * r)) return held;
+  const double half = 0.6 * std::max(held.length_m, 2 * r), half_n = 0.6 * std::max(neck.length_m, 2 * neck.radius_m);
+  const double lo_n = tn - half_n, hi_n = tn + half_n;
+  // Beside an end, a shoulder's length (a diameter) apart at most; one within the body's own
+  // span adds nothing.
+  if (lo_n > half + 2 * r || hi_n < -half - 2 * r) return held;
+  const double lo = std::min(-half, lo_n), hi = std::max(half, hi_n);
+  if (lo >= -half && hi <= half) return held;
+  perception::Detection out = held;
+  out.centroid = c + 0.5 * (lo + hi) * e + r * held.approach_normal.normalized();
+  out.length_m = std::max((hi - lo) / 1.2, 2 * r);  // heldPart takes it a fifth longer
+  return out;
+}
+
 HeldPart heldPart(const perception::Detection& d, const Pose& T_B_T, const BinGeometry& bin, double margin_m,
                   double standing_radius_m) {
   HeldPart h;

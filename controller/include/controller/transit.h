@@ -37,6 +37,13 @@ HeldPart heldPart(const perception::Detection& d, const Pose& T_B_T, const BinGe
 perception::Detection withHiddenEnds(const perception::Detection& d, const std::vector<Eigen::Vector3f>& points,
                                      const BinGeometry& bin, double max_extra_m);
 
+/// `held` (a lying body as withHiddenEnds gives it) with its neck: when `neck` is a thinner
+/// cylinder (under `neck_ratio` of its radius) on the same axis (within 10 deg and half the
+/// body's radius), no farther than a diameter beyond one of its ends (a bottle's shoulder), the
+/// detection returned gives heldPart's capsule (the body's radius) a length over the neck too:
+/// the neck comes out of the bin with the body. Otherwise `held` unchanged.
+perception::Detection withNeck(const perception::Detection& held, const perception::Detection& neck, double neck_ratio);
+
 /// Distance from the rod (and the held part, may be null) to the nearest wall, negative inside
 /// one; the rod's radius and the gripper clearance are taken off.
 double wallClearance(const Pose& T_B_T, const BinGeometry& bin, const GripperConfig& g, const HeldPart* held);
