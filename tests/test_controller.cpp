@@ -1587,3 +1587,51 @@ TEST_CASE("A bottle's neck goes out of the bin with its body: the held part's ca
     }
   }
 }
+
+TEST_CASE("Picked parts that are not a number or run away: the disturbance check's judgement stays bounded and adds nothing not finite (seeded)") {
+  const CellConfig cfg = testConfig();
+  const CameraModel cam(cfg.camera.intrinsics.k);
+  Pose T_B_C = Pose::Identity();
+  T_B_C.translation() = Eigen::Vector3d(0.65, 0.0, 0.9);
+  T_B_C.linear() = Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  const double odd[] = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(), -1e300, 1e300, 0.0, -0.02};
+  Rng rng(777);
+  perception::Cloud cloud;
+  std::vector<std::vector<int>> patches(1);
+  upperSurface(Eigen::Vector3d(0.65, 0, 0.03), Eigen::Vector3d::UnitX(), 0.03, -0.05, 0.05, 0.004, cloud.xyz, patches[0]);
+  const std::vector<uint8_t> alive(cloud.size(), 1);
+  const int w = cam.intrinsics().width, h = cam.intrinsics().height;
+  for (int trial = 0; trial < 60; ++trial) {
+    CAPTURE(trial);
+    perception::Detection d = lying(Eigen::Vector3d(0.65, 0, 0.03), Eigen::Vector3d::UnitX(), 0.03, 0.1);
+    // One or two fields made odd at a time: radius, length, centroid, axis, normal.
+    for (int k = 0; k < 1 + trial % 2; ++k) {
+      const double v = odd[static_cast<std::size_t>(rng.uniform(0, 6)) % 6];
+      switch (static_cast<int>(rng.uniform(0, 5)) % 5) {
+        case 0: d.radius_m = v; break;
+        case 1: d.length_m = v; break;
+        case 2: d.centroid.x() = v; break;
+        case 3: d.axis = Eigen::Vector3d(v, 1, 0); break;
+        default: d.approach_normal = Eigen::Vector3d(0, v, 1); break;
+      }
+    }
+    if (trial % 3 == 0) d.kind = perception::DetectionKind::TopFace;
+    perception::Mask changed{w, h, std::vector<uint8_t>(static_cast<std::size_t>(w) * h, trial % 2 ? 255 : 0)};
+    const PickedAreaJudgement j = judgePickedAreas(changed, cloud, patches, alive, {d}, cam, T_B_C, 0.0, 0.005, 0.004,
+                                                   cfg.perception.disturbance);
+    CHECK(j.gone.size() == cloud.size());
+    CHECK(j.moved.data.size() == changed.data.size());
+    CHECK(j.under_picked.size() < 2000000u);  // a 2 m part at 1 mm: the most it may give
+    for (const Eigen::Vector3f& p : j.under_picked) REQUIRE(p.allFinite());
+    const perception::Detection body = lying(Eigen::Vector3d(0.65, 0, 0.03), Eigen::Vector3d::UnitX(), 0.03, 0.1);
+    const perception::Detection held = withNeck(body, d, 0.75);
+    CHECK(held.centroid.allFinite());
+    CHECK(std::isfinite(held.length_m));
+    if (!d.centroid.allFinite()) CHECK_FALSE(restedOnPicked(body, {d}, 0.0, 0.01));
+  }
+  // A capsule from far behind the image to far beyond it is drawn in bounded time, clipped.
+  perception::Mask m{w, h, std::vector<uint8_t>(static_cast<std::size_t>(w) * h, 0)};
+  perception::markCapsule(m, cam, T_B_C, Eigen::Vector3d(-1e6, 0, 0.05), Eigen::Vector3d(1e6, 0, 0.05), 1e300);
+  perception::markCapsule(m, cam, T_B_C, Eigen::Vector3d(0.65, 0, 0.05), Eigen::Vector3d(0.65, 0, 0.05), 0.02);
+  CHECK(m.count() > 0);
+}

@@ -116,7 +116,13 @@ bool insideSolid(const Solid& s, const Eigen::Vector3d& q, double tol) { return 
 
 std::vector<Eigen::Vector3f> undersidePoints(const Solid& s, double step) {
   std::vector<Eigen::Vector3f> out;
-  if (!s.lying || !(step > 0) || !(s.radius > 0)) return out;
+  // A part this size is no object in a bin (a fit that is not a number, or runs away): no points
+  // rather than a flood of them.
+  constexpr double kLargestM = 2.0;
+  if (!s.lying || !(step > 0) || !(s.radius > 0) || !(s.radius < kLargestM) || !(s.half >= 0) || !(s.half < kLargestM) ||
+      !s.mid.allFinite() || !s.u.allFinite())
+    return out;
+  step = std::max(step, 1e-3);
   // Across the axis, level, and down from the axis in the plane of the two.
   Eigen::Vector3d side = s.u.cross(Eigen::Vector3d::UnitZ());
   if (side.norm() < 1e-6) return out;  // an axis straight up is no lying solid
@@ -146,24 +152,20 @@ bool rodMeetsBody(const Pose& T_B_T, const GripperConfig& g, const perception::D
   return false;
 }
 
+bool coaxialPiece(const perception::Detection& a, const perception::Detection& b) {
+  if (a.kind != perception::DetectionKind::Cylinder || b.kind != perception::DetectionKind::Cylinder) return false;
+  const Eigen::Vector3d au = a.axis.normalized();
+  const Eigen::Vector3d w = solidOf(b, 0.0).mid - solidOf(a, 0.0).mid;
+  return std::abs(b.axis.normalized().dot(au)) > std::cos(deg2rad(10.0)) && (w - w.dot(au) * au).norm() < 0.5 * a.radius_m;
+}
+
 std::vector<const perception::Detection*> bodiesBeside(const perception::Detection& t,
                                                        const std::vector<const perception::Detection*>& others) {
   std::vector<const perception::Detection*> out;
-  const bool t_cyl = t.kind == perception::DetectionKind::Cylinder;
-  const Eigen::Vector3d tu = t.axis.normalized();
-  const Eigen::Vector3d t_mid = t_cyl ? Eigen::Vector3d(t.centroid - t.radius_m * t.approach_normal.normalized()) : t.centroid;
   for (const perception::Detection* o : others) {
     if (!o || o == &t || !o->graspable || (o->patch >= 0 && o->patch == t.patch)) continue;
-    if (t_cyl && o->kind == perception::DetectionKind::Cylinder) {
-      // A piece of the same object: coaxial, as thick.
-      const Eigen::Vector3d ou = o->axis.normalized();
-      const Eigen::Vector3d o_mid = o->centroid - o->radius_m * o->approach_normal.normalized();
-      const Eigen::Vector3d w = o_mid - t_mid;
-      const double off_axis = (w - w.dot(tu) * tu).norm();
-      const bool same = std::abs(ou.dot(tu)) > std::cos(deg2rad(10.0)) && off_axis < 0.5 * t.radius_m &&
-                        std::abs(o->radius_m - t.radius_m) < 0.25 * t.radius_m;
-      if (same) continue;
-    }
+    // A piece of the same object: coaxial, as thick.
+    if (coaxialPiece(t, *o) && std::abs(o->radius_m - t.radius_m) < 0.25 * t.radius_m) continue;
     out.push_back(o);
   }
   return out;

@@ -1659,9 +1659,10 @@ State CellController::doDisturbance() {
   }
   // A candidate whose rod would pass over what moved waits for the next scan (the cloud does
   // not know where it went); so do the patches that lost points.
+  const double floor_z = cfg_.bin.T_B_bin.pose().translation().z();
   PickedAreaJudgement j = judgePickedAreas(mask, perception_.cloud, perception_.patches, point_alive_, unimaged_picked_,
-                                           camera_model_, T_B_C, cfg_.bin.T_B_bin.pose().translation().z(), kPickedMarginM,
-                                           kWithPartM, cfg_.perception.disturbance);
+                                           camera_model_, T_B_C, floor_z, kPickedMarginM, kWithPartM,
+                                           cfg_.perception.disturbance);
   moved_px_ = std::move(j.moved);
   moved_T_B_C_ = T_B_C;
   for (std::size_t i = 0; i < j.gone.size(); ++i)
@@ -1669,7 +1670,6 @@ State CellController::doDisturbance() {
   under_picked_.insert(under_picked_.end(), j.under_picked.begin(), j.under_picked.end());
   unimaged_.clear();
   auto among = [](const std::vector<int>& v, int p) { return std::find(v.begin(), v.end(), p) != v.end(); };
-  const double floor_z = cfg_.bin.T_B_bin.pose().translation().z();
   for (auto& c : candidates_) {
     if (c.status != Candidate::Pending) continue;
     const bool piece = among(j.with_part_patches, c.det.patch);

@@ -20,24 +20,28 @@ PickedAreaJudgement judgePickedAreas(const perception::Mask& changed, const perc
   std::vector<Solid> bodies;
   for (const perception::Detection& d : picked) bodies.push_back(solidOf(d, floor_z));
   // The picked parts' areas in the image, left out of what moved.
-  perception::Mask area{changed.width, changed.height, std::vector<uint8_t>(changed.data.size(), 0)};
-  for (const Solid& b : bodies)
-    perception::markCapsule(area, camera, T_B_C, b.mid - b.half * b.u, b.mid + b.half * b.u, b.radius + margin_m);
+  const perception::Mask blank{changed.width, changed.height, std::vector<uint8_t>(changed.data.size(), 0)};
+  auto capsule = [&](const Solid& b, double radius) {
+    perception::Mask m = blank;
+    perception::markCapsule(m, camera, T_B_C, b.mid - b.half * b.u, b.mid + b.half * b.u, radius);
+    return m;
+  };
+  std::vector<perception::Mask> own;
   out.moved = changed;
-  for (std::size_t i = 0; i < out.moved.data.size(); ++i)
-    if (area.data[i]) out.moved.data[i] = 0;
+  for (const Solid& b : bodies) {
+    own.push_back(capsule(b, b.radius + margin_m));
+    for (std::size_t i = 0; i < out.moved.data.size(); ++i)
+      if (own.back().data[i]) out.moved.data[i] = 0;
+  }
   // Something that moved up to a picked part's area may have moved into it (or out of it): that
   // area is judged as any other, its changes taken for moves.
   std::vector<uint8_t> into(changed.data.size(), 0);
-  for (const Solid& b : bodies) {
-    perception::Mask own{changed.width, changed.height, std::vector<uint8_t>(changed.data.size(), 0)};
-    perception::Mask wide = own;
-    perception::markCapsule(own, camera, T_B_C, b.mid - b.half * b.u, b.mid + b.half * b.u, b.radius + margin_m);
-    perception::markCapsule(wide, camera, T_B_C, b.mid - b.half * b.u, b.mid + b.half * b.u, b.radius + margin_m + kBandM);
+  for (std::size_t k = 0; k < bodies.size(); ++k) {
+    const perception::Mask wide = capsule(bodies[k], bodies[k].radius + margin_m + kBandM);
     std::size_t beside = 0;
     for (std::size_t i = 0; i < wide.data.size(); ++i) beside += wide.data[i] && out.moved.data[i] ? 1 : 0;
     if (beside < static_cast<std::size_t>(cfg.min_changed_px)) continue;
-    for (std::size_t i = 0; i < own.data.size(); ++i) into[i] = into[i] || own.data[i];
+    for (std::size_t i = 0; i < own[k].data.size(); ++i) into[i] = into[i] || own[k].data[i];
   }
   for (std::size_t i = 0; i < into.size(); ++i)
     if (into[i] && changed.data[i]) out.moved.data[i] = 255;

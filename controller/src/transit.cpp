@@ -1,5 +1,7 @@
 #include "controller/transit.h"
 
+#include "controller/approachability.h"
+
 #include <algorithm>
 #include <cmath>
 
@@ -112,18 +114,14 @@ perception::Detection withHiddenEnds(const perception::Detection& d, const std::
 }
 
 perception::Detection withNeck(const perception::Detection& held, const perception::Detection& neck, double neck_ratio) {
-  using perception::DetectionKind;
-  if (held.kind != DetectionKind::Cylinder || neck.kind != DetectionKind::Cylinder || &held == &neck) return held;
   const double r = held.radius_m;
-  if (!(r > 0) || !(neck.radius_m > 0) || !(neck.radius_m < neck_ratio * r)) return held;
-  const Eigen::Vector3d e = held.axis.normalized();
-  if (!(std::abs(e.dot(neck.axis.normalized())) > std::cos(deg2rad(10.0)))) return held;
+  if (&held == &neck || !(r > 0) || !(neck.radius_m > 0) || !(neck.radius_m < neck_ratio * r) || !coaxialPiece(held, neck))
+    return held;
+  if (!std::isfinite(held.length_m) || !std::isfinite(neck.length_m)) return held;
   // heldPart's capsule of each: its middle and half length along the body's axis.
+  const Eigen::Vector3d e = held.axis.normalized();
   const Eigen::Vector3d c = held.centroid - r * held.approach_normal.normalized();
-  const Eigen::Vector3d cn = neck.centroid - neck.radius_m * neck.approach_normal.normalized();
-  const Eigen::Vector3d w = cn - c;
-  const double tn = w.dot(e);
-  if (!((w - tn * e).norm() < 0.5 * r)) return held;
+  const double tn = (neck.centroid - neck.radius_m * neck.approach_normal.normalized() - c).dot(e);
   const double half = 0.6 * std::max(held.length_m, 2 * r), half_n = 0.6 * std::max(neck.length_m, 2 * neck.radius_m);
   const double lo_n = tn - half_n, hi_n = tn + half_n;
   // Beside an end, a shoulder's length (a diameter) apart at most; one within the body's own

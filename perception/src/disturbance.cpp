@@ -67,23 +67,26 @@ std::vector<int> touchedPatches(const std::vector<std::vector<int>>& patches, co
 
 void markCapsule(Mask& mask, const CameraModel& camera, const Pose& T_B_C, const Eigen::Vector3d& a_B,
                  const Eigen::Vector3d& b_B, double radius_m) {
-  if (mask.data.empty()) return;
+  if (mask.data.empty() || !(radius_m >= 0) || !std::isfinite(radius_m)) return;
   const Pose T_C_B = T_B_C.inverse();
   cv::Mat m(mask.height, mask.width, CV_8UC1, mask.data.data());
   // Discs along the segment, each at its own depth, a third of the smaller radius apart.
   const Eigen::Vector3d a = T_C_B * a_B, b = T_C_B * b_B;
-  if (a.z() <= 0 || b.z() <= 0) return;
+  if (!a.allFinite() || !b.allFinite() || a.z() <= 0 || b.z() <= 0) return;
   const double f = camera.intrinsics().fx;
+  const double diagonal = std::hypot(mask.width, mask.height);
   const double r_px = f * radius_m / std::max(a.z(), b.z());
   const auto pa = camera.project(a), pb = camera.project(b);
-  if (!pa || !pb) return;
-  const double len_px = (*pb - *pa).norm();
-  const int n = std::max(1, static_cast<int>(std::ceil(len_px / std::max(1.0, r_px / 3))));
+  if (!pa || !pb || !pa->allFinite() || !pb->allFinite()) return;
+  // At most a disc per pixel of the image's diagonal (a segment running far out of the image
+  // is not drawn finer than that), and no disc wider than the image.
+  const double len_px = std::min((*pb - *pa).norm(), 4 * diagonal);
+  const int n = std::max(1, static_cast<int>(std::ceil(len_px / std::max(1.0, std::min(r_px, diagonal) / 3))));
   for (int i = 0; i <= n; ++i) {
     const Eigen::Vector3d c = a + (b - a) * (static_cast<double>(i) / n);
     const auto uv = camera.project(c);
-    if (!uv) continue;
-    const int r = std::max(1, static_cast<int>(std::ceil(f * radius_m / c.z())));
+    if (!uv || !(std::abs(uv->x()) < 1e6 && std::abs(uv->y()) < 1e6)) continue;
+    const int r = static_cast<int>(std::clamp(std::ceil(f * radius_m / c.z()), 1.0, diagonal));
     cv::circle(m, cv::Point(static_cast<int>(std::lround(uv->x())), static_cast<int>(std::lround(uv->y()))), r, 255, cv::FILLED);
   }
 }

@@ -49,6 +49,10 @@ std::vector<Eigen::Vector3f> undersidePoints(const Solid& s, double step);
 /// fit gives the rest (the side and underside beside a cup that reaches down past it).
 bool rodMeetsBody(const Pose& T_B_T, const GripperConfig& g, const perception::Detection& other, double floor_z);
 
+/// Is `b` a lying cylinder on the axis of the lying cylinder `a`: axes within 10 deg, and b's
+/// axis middle within half a's radius of a's axis line (a piece of the same object, or a neck)?
+bool coaxialPiece(const perception::Detection& a, const perception::Detection& b);
+
 /// Of `others`, those the rod of a grasp of `target` must keep clear of: fits that passed the
 /// quality gate (a poor fit's solid is no body), other than the target and pieces of it
 /// (coaxial within the radius, the same radius within a quarter).
