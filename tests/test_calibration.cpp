@@ -488,7 +488,7 @@ TEST_CASE("A moved bin holds the cell (Paused, the pause set, with where it was 
         std::this_thread::sleep_for(std::chrono::milliseconds(2));
       held = ctl.state() == State::Paused && pause.load();
       {
-        std::lock_guard<std::mutex> lock(rig.cell().mutex());
+        std::lock_guard lock(rig.cell().mutex());
         rig.cell().world().moveBin(nominal);  // the operator pushes it back
       }
       pause.store(false);  // cellctl resume

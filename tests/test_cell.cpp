@@ -85,7 +85,7 @@ Result runCell(const CellConfig& cfg, const std::function<void(SimRig&, CellCont
   if (side.joinable()) side.join();
   Result r{s, ctl.stats(), 0, rig.counters(), journal.counters().lines, rig.endpoint().state().link_up, cell_s};
   if (cfg.sim.lockstep) r.worst_joint_step_deg = worstJointStep(rig, cfg, t0, rig.clock().nowNs());
-  std::lock_guard<std::mutex> lock(rig.cell().mutex());
+  std::lock_guard lock(rig.cell().mutex());
   r.remaining = rig.cell().world().presentCount();
   return r;
 }

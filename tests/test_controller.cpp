@@ -80,7 +80,7 @@ struct Cell {
     ctl = std::make_unique<CellController>(cfg, CellDevices{&robot, camera.get(), scanner.get(), &robot}, journal, std::move(obs));
   }
   int remaining() {
-    std::lock_guard<std::mutex> lock(sim.mutex());
+    std::lock_guard lock(sim.mutex());
     return sim.world().presentCount();
   }
   std::vector<nlohmann::json> journalLines() const {

@@ -63,7 +63,7 @@ int toolMain(int argc, char** argv) {
     int remaining = 0;
     nlohmann::json left = nlohmann::json::array();
     {
-      std::lock_guard<std::mutex> lock(rig.cell().mutex());
+      std::lock_guard lock(rig.cell().mutex());
       remaining = rig.cell().world().presentCount();
       for (const auto& o : rig.cell().world().objects()) {
         if (!o.present) continue;

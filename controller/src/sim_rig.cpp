@@ -41,18 +41,18 @@ void SimRig::start(uint64_t seed) {
   robot_->setVacuumFn([this, T_E_T, g](bool on, const Pose& reported) {
     const Pose T_B_E = cell_->trueFlange(clock_->nowNs(), reported);
     if (!on) {  // released: the part (if any) is placed
-      std::lock_guard<std::mutex> lock(mutex_);
+      std::lock_guard lock(mutex_);
       held_.reset();
       return false;
     }
     std::vector<int> nudged;
     const auto out = cell_->grasp(T_B_E * T_E_T, g, grasp_rng_, &nudged);
-    std::lock_guard<std::mutex> lock(mutex_);
+    std::lock_guard lock(mutex_);
     if (out.result == sim::GraspResult::Ok) {
       ++counters_.grasps_ok;
       counters_.nudged += nudged.size();
       {
-        std::lock_guard<std::mutex> world_lock(cell_->mutex());
+        std::lock_guard world_lock(cell_->mutex());
         held_ = sim::holdPart(cell_->world(), out.object, T_B_E * T_E_T);
       }
       return true;
@@ -88,7 +88,7 @@ void SimRig::start(uint64_t seed) {
     const int64_t now = clock_->nowNs();
     cell_->noteFlange(now, reported);
     const Pose T_B_E = cell_->trueFlange(now, reported);
-    std::lock_guard<std::mutex> lock(mutex_);
+    std::lock_guard lock(mutex_);
     const bool hit = sim::transitHitsWall(cell_->world(), T_B_E * T_E_T, g, held_ ? &*held_ : nullptr);
     if (hit && !in_wall_) {
       ++counters_.transit_collisions;
@@ -125,7 +125,7 @@ void SimRig::report(nlohmann::json& j) {
   const auto rc = counters();
   int remaining = 0;
   {
-    std::lock_guard<std::mutex> lock(cell_->mutex());
+    std::lock_guard lock(cell_->mutex());
     remaining = cell_->world().presentCount();
   }
   j["objects_total"] = objects_total_;
@@ -146,7 +146,7 @@ std::string SimRig::describe() const {
 }
 
 SimRigCounters SimRig::counters() const {
-  std::lock_guard<std::mutex> lock(mutex_);
+  std::lock_guard lock(mutex_);
   return counters_;
 }
 

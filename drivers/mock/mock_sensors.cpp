@@ -95,7 +95,7 @@ DriverStatus MockScanner::grab(Profile& out, int timeout_ms) {
   }
   const Pose T_B_L = flange_(stamp) * cell_.frames().T_E_L.pose();
   {
-    std::lock_guard<std::mutex> lock(cell_.mutex());
+    std::lock_guard lock(cell_.mutex());
     cell_.scanner().render(cell_.world(), T_B_L, rng_, out);
   }
   out.counter = (static_cast<uint32_t>(next_index_) + counter_offset_) & kProfileCounterMask;
@@ -182,7 +182,7 @@ DriverStatus MockCamera::grab(Image& out, int timeout_ms) {
   const Pose T_B_C = flange_(stamp) * cell_.frames().T_E_C.pose();
   const sim::SimCameraModel& model = cell_.camera();
   {
-    std::lock_guard<std::mutex> lock(cell_.mutex());
+    std::lock_guard lock(cell_.mutex());
     model.render(cell_.world(), T_B_C, rng_, out);
   }
   // Exposure and gain scale the rendered levels relative to the configured operating point.

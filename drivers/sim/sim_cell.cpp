@@ -42,7 +42,7 @@ SimCell::SimCell(const BinGeometry& bin, const FramesConfig& frames, const Camer
 }
 
 void SimCell::seedField(uint64_t seed) {
-  std::lock_guard<std::mutex> lock(accuracy_mutex_);
+  std::lock_guard lock(accuracy_mutex_);
   accuracy_rng_ = Rng(seed ^ 0xACC0ull);
   episodes_.clear();
   const double sigma = sim_.commissioning.robot_accuracy_m;
@@ -55,7 +55,7 @@ void SimCell::seedField(uint64_t seed) {
 void SimCell::noteFlange(int64_t t_ns, const Pose& reported) {
   const double sigma = sim_.commissioning.robot_accuracy_m;
   if (sigma <= 0) return;
-  std::lock_guard<std::mutex> lock(accuracy_mutex_);
+  std::lock_guard lock(accuracy_mutex_);
   // Moving: faster than about 2 mm/s (an arm that has followed its command may still creep).
   const bool moving = have_last_ && ((reported.translation() - last_.translation()).norm() > 1e-5 ||
                                      Eigen::AngleAxisd(last_.linear().transpose() * reported.linear()).angle() > 1e-5);
@@ -73,7 +73,7 @@ Pose SimCell::trueFlange(int64_t t_ns, const Pose& reported) const {
   if (sim_.commissioning.robot_accuracy_m <= 0) return reported;
   Eigen::Vector3d off = Eigen::Vector3d::Zero();
   {
-    std::lock_guard<std::mutex> lock(accuracy_mutex_);
+    std::lock_guard lock(accuracy_mutex_);
     for (auto it = episodes_.rbegin(); it != episodes_.rend(); ++it) {
       if (it->start_ns <= t_ns) {
         off = it->offset;
@@ -87,7 +87,7 @@ Pose SimCell::trueFlange(int64_t t_ns, const Pose& reported) const {
 }
 
 int SimCell::generate(uint64_t seed) {
-  std::lock_guard<std::mutex> lock(mutex_);
+  std::lock_guard lock(mutex_);
   seedField(seed);
   return SceneGenerator(sim_).generate(world_, seed);
 }
@@ -102,7 +102,7 @@ const SimCameraModel& SimCell::camera() const {
 
 GraspOutcome SimCell::grasp(const Pose& T_B_T, const GripperGeometry& g, Rng& rng,
                             std::vector<int>* nudged) {
-  std::lock_guard<std::mutex> lock(mutex_);
+  std::lock_guard lock(mutex_);
   GraspOutcome out = evaluateGrasp(world_, T_B_T, g, sim_);
   if (out.result == GraspResult::Ok) {
     std::vector<int> moved = liftObject(world_, out.object, sim_, rng);

@@ -1,5 +1,8 @@
 #include "kuka_rsi/sim_robot.h"
 
+#include <pthread.h>
+#include <sched.h>
+
 #include "kuka_rsi/rsi_endpoint.h"  // xyzabcNear
 
 #include <arpa/inet.h>
@@ -101,6 +104,11 @@ void SimRobotController::start(uint64_t max_cycles) {
   if (::connect(fd_, reinterpret_cast<sockaddr*>(&to), sizeof to) != 0) throw std::runtime_error("sim robot: connect failed");
   stop_.store(SimRobotStop::Running);
   thread_ = std::thread([this, max_cycles] { run(max_cycles); });
+  if (!vclock_ && cfg_.rt_priority > 0) {  // lockstep spins in short sleeps: never above the cell there
+    sched_param sp{};
+    sp.sched_priority = cfg_.rt_priority;
+    pthread_setschedparam(thread_.native_handle(), SCHED_FIFO, &sp);  // refused: an ordinary thread, as before
+  }
 }
 
 void SimRobotController::shutdown() { shutdown_.store(true); }
@@ -144,6 +152,10 @@ void SimRobotController::run(uint64_t max_cycles) {
   int64_t last_sent = 0;
   std::string last_pkt;  // the packet last sent fresh, and its IPOC
   uint64_t last_ipoc = 0;
+  // A pose stepped to in this cycle is what the next packet reports, and the endpoint stamps it
+  // when that packet comes: the history keeps it at that time (the next send), so a sensor that
+  // looks the pose up at its own stamp sees what the cell will take the arm's pose for.
+  auto reportedAt = [&] { return vclock_ ? clock_.nowNs() + period_ns : std::max(clock_.nowNs(), deadline); };
   while (!shutdown_.load()) {
     if (max_cycles > 0 && cycles_.load() >= max_cycles) break;
     if (vclock_ && vclock_->nowNs() < silent_until_ns_.load()) {
@@ -170,7 +182,7 @@ void SimRobotController::run(uint64_t max_cycles) {
     // nothing stepped on, so when one falls while the cell computes cannot change what it sees.
     const bool fresh = advancing || last_pkt.empty();
     if (fresh) {
-      std::lock_guard<std::mutex> lock(mutex_);
+      std::lock_guard lock(mutex_);
       if (!replay_.empty()) {
         last_pkt = replay_[replay_i++ % replay_.size()];
       } else {
@@ -207,7 +219,7 @@ void SimRobotController::run(uint64_t max_cycles) {
       std::string ip;
       if (!text(ans, "IPOC", ip)) continue;
       if (replay_.empty() && ip != std::to_string(last_ipoc)) {
-        std::lock_guard<std::mutex> lock(mutex_);
+        std::lock_guard lock(mutex_);
         ++stats_.wrong_ipoc;
         continue;  // an answer to another cycle: late
       }
@@ -216,7 +228,7 @@ void SimRobotController::run(uint64_t max_cycles) {
     const int64_t reply = steadyClock().nowNs() - sent_at;
     bool stop_now = false;
     {
-      std::lock_guard<std::mutex> lock(mutex_);
+      std::lock_guard lock(mutex_);
       if (record_) stats_.reply_ns.push_back(got ? reply : -1);
       if (!vclock_) {
         stats_.max_send_delay_ns = std::max(stats_.max_send_delay_ns, send_delay);
@@ -280,7 +292,7 @@ void SimRobotController::run(uint64_t max_cycles) {
         }
         const Pose flange = kin_.forward(actual_j_);
         actual_ = xyzabcNear(flange, actual_);
-        const int64_t t = clock_.nowNs() + (vclock_ ? period_ns : 0);
+        const int64_t t = reportedAt();
         history_.push_back({t, flange});
         if (history_.size() > 200000) history_.erase(history_.begin(), history_.begin() + 100000);
         if (motion_fn_) motion_fn_(flange);
@@ -293,7 +305,7 @@ void SimRobotController::run(uint64_t max_cycles) {
         const double s = d > max_mm ? max_mm / d : 1.0;
         for (std::size_t i = 0; i < 3; ++i) actual_[i] += (commanded_[i] - actual_[i]) * s;
         for (std::size_t i = 3; i < 6; ++i) actual_[i] = commanded_[i];
-        const int64_t t = clock_.nowNs() + (vclock_ ? period_ns : 0);
+        const int64_t t = reportedAt();
         history_.push_back({t, poseFromKuka({actual_[0], actual_[1], actual_[2], actual_[3], actual_[4], actual_[5]})});
         if (history_.size() > 200000) history_.erase(history_.begin(), history_.begin() + 100000);
         if (motion_fn_) motion_fn_(history_.back().T_B_E);
@@ -330,23 +342,23 @@ void SimRobotController::silenceFor(int ms) {
 }
 
 Pose SimRobotController::flangeAt(int64_t t_ns) const {
-  std::lock_guard<std::mutex> lock(mutex_);
+  std::lock_guard lock(mutex_);
   const auto p = poseAt(history_, t_ns, std::numeric_limits<int64_t>::max() / 4);
   return p ? *p : history_.back().T_B_E;
 }
 
 Pose SimRobotController::flangeNow() const {
-  std::lock_guard<std::mutex> lock(mutex_);
+  std::lock_guard lock(mutex_);
   return history_.back().T_B_E;
 }
 
 Joints SimRobotController::jointsNow() const {
-  std::lock_guard<std::mutex> lock(mutex_);
+  std::lock_guard lock(mutex_);
   return actual_j_;
 }
 
 SimRobotStats SimRobotController::stats() const {
-  std::lock_guard<std::mutex> lock(mutex_);
+  std::lock_guard lock(mutex_);
   return stats_;
 }
 

@@ -5,6 +5,7 @@
 #include <memory>
 #include <optional>
 
+#include "common/pi_mutex.h"
 #include "controller/cell_config.h"
 #include "controller/cell_rig.h"
 #include "kuka_rsi/rsi_endpoint.h"
@@ -53,7 +54,7 @@ class SimRig : public CellRig {
   std::unique_ptr<rsi::SimRobotController> robot_;
   std::unique_ptr<MockScanner> scanner_;
   std::unique_ptr<MockCamera> camera_;
-  mutable std::mutex mutex_;
+  mutable PiMutex mutex_;
   SimRigCounters counters_;
   std::optional<sim::HeldPart> held_;  ///< the part on the cup (guarded by mutex_)
   bool in_wall_ = false;

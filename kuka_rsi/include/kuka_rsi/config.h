@@ -140,9 +140,13 @@ struct SimRobotConfig {
   double max_joint_speed_dps = 180;  ///< axis mode: each joint follows at most this fast
   double max_axis_correction_deg = 400;  ///< axis mode: a correction beyond this stops the robot
   std::array<double, 6> home_xyzabc{650, 0, 900, 0, 0, 180};  ///< start pose, mm / deg
+  /// Real time only: SCHED_FIFO priority of the simulated robot's thread when permitted (0: none).
+  /// A real robot is its own machine, so a busy cell PC must not silence it; below the RSI thread's.
+  int rt_priority = 70;
   template <class V>
   void visit(V& v) {
     v("target_address", target_address);
+    v("rt_priority", rt_priority, 0, 99);
     v("target_port", target_port, 1, 65535);
     v("cycle_ms", cycle_ms, 1.0, 20.0);
     v("timeout_packets", timeout_packets, 1, 100000);

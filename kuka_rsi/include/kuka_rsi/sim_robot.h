@@ -20,6 +20,7 @@
 
 #include "common/clock.h"
 #include "common/geometry.h"
+#include "common/pi_mutex.h"
 #include "kuka_rsi/config.h"
 #include "kuka_rsi/kinematics.h"
 
@@ -103,7 +104,7 @@ class SimRobotController {
   bool axis_ = false;
   Kinematics kin_;
   // State of the simulated arm, guarded by mutex_ (this is the simulator, not the RT path).
-  mutable std::mutex mutex_;
+  mutable PiMutex mutex_;
   std::array<double, 6> start_{};
   std::array<double, 6> actual_{};
   std::array<double, 6> commanded_{};

@@ -7,6 +7,7 @@
 #include <mutex>
 
 #include "common/clock.h"
+#include "common/pi_mutex.h"
 #include "drivers/config.h"
 #include "drivers/sim/grasp.h"
 #include "drivers/sim/scene_generator.h"
@@ -31,7 +32,7 @@ class SimCell {
   /// Generate a fresh pile (seeded); returns the number of objects placed.
   int generate(uint64_t seed);
 
-  std::mutex& mutex() { return mutex_; }
+  PiMutex& mutex() { return mutex_; }
   World& world() { return world_; }
   const SimConfig& config() const { return sim_; }
   const FramesConfig& frames() const { return frames_; }
@@ -51,7 +52,7 @@ class SimCell {
                      std::vector<int>* nudged = nullptr);
 
  private:
-  std::mutex mutex_;
+  PiMutex mutex_;
   World world_;
   FramesConfig frames_;
   CameraConfig camera_cfg_;
@@ -62,7 +63,7 @@ class SimCell {
     int64_t start_ns;
     Eigen::Vector3d offset;
   };
-  mutable std::mutex accuracy_mutex_;  ///< the robot's error (sensor threads read it)
+  mutable PiMutex accuracy_mutex_;  ///< the robot's error (sensor threads read it)
   Rng accuracy_rng_{1};
   std::deque<Episode> episodes_;
   Pose last_ = Pose::Identity();
