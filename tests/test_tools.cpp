@@ -19,6 +19,7 @@
 #include "bench/alloc_counter.h"  // hooked(): whether rsi-bench counts in this build
 #include "common/rng.h"
 #include "controller/config_loader.h"
+#include "controller/journal.h"
 #include "io/cloud_io.h"
 #include "io/depth_scene.h"
 #include "io/plot.h"
@@ -49,6 +50,24 @@ std::string slurp(const std::string& path) {
   return s.str();
 }
 }  // namespace
+
+TEST_CASE("A simulated cell starts with an empty gripper whatever the journal says a killed run left on it") {
+  const std::string path = "/tmp/bincell_sim_gripper.jsonl";
+  std::remove(path.c_str());
+  {
+    cell::Journal j(path);
+    j.openBin("sim seed 1, 0 mixed objects", true);
+    REQUIRE(j.markPartOnGripper("robot link lost during motion"));
+  }
+  REQUIRE(cell::readJournal(path).part_on_gripper);
+  const Run r = run(kBin + "/cell-controller --config " BINCELL_SOURCE_DIR "/config/sim.yaml --set sim.lockstep=true --set sim.objects=0 "
+                    "--set controller.journal=" + path + " --set controller.control_socket=/tmp/bincell_sim_gripper.sock");
+  CHECK(r.status == 0);
+  CHECK_THAT(r.out, Catch::Contains("simulated cell starts with it empty") && Catch::Contains("bin empty") &&
+                        !Catch::Contains("-> Paused"));
+  CHECK_FALSE(cell::readJournal(path).part_on_gripper);
+  std::remove(path.c_str());
+}
 
 TEST_CASE("cell-controller --check-config: 0 for a good file / 2 naming the key for a bad one") {
   const Run good = run(kBin + "/cell-controller --config " BINCELL_SOURCE_DIR "/config/sim.yaml --check-config");

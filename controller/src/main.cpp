@@ -110,7 +110,11 @@ int controllerMain(int argc, char** argv) {
     else
       spdlog::info("journal {}: bin '{}' starts segment {}", journal.path(), bin_id, journal.state().segments);
     if (journal.partOnGripper()) {
-      if (ack_gripper) {
+      if (simulated) {  // each run is a fresh simulated cell, and its gripper starts empty
+        journal.ackGripper("a fresh simulated cell");
+        spdlog::info("journal: the last run may have left a part on the gripper{}; the simulated cell starts with it empty",
+                     journal.gripperReason().empty() ? "" : " (" + journal.gripperReason() + ")");
+      } else if (ack_gripper) {
         journal.ackGripper("cell-controller --ack-gripper");
         spdlog::info("journal: the gripper was cleared (--ack-gripper)");
       } else if (cfg.controller.control_socket.empty()) {

@@ -17,8 +17,17 @@ struct LinearFit {
   int inliers = 0;
 };
 
-bool robustLinear(const std::vector<Eigen::Vector3d>& s, int min_points, LinearFit& out) {
-  if (static_cast<int>(s.size()) < min_points) return false;
+bool robustLinear(const std::vector<Eigen::Vector3d>& all, int min_points, LinearFit& out) {
+  if (static_cast<int>(all.size()) < min_points) return false;
+  // Three numbers from a surface: an even spread of 20,000 of its points is plenty.
+  constexpr std::size_t kEnough = 20000;
+  std::vector<Eigen::Vector3d> spread;
+  if (all.size() > 2 * kEnough) {
+    const std::size_t step = all.size() / kEnough;
+    spread.reserve(all.size() / step + 1);
+    for (std::size_t i = 0; i < all.size(); i += step) spread.push_back(all[i]);
+  }
+  const std::vector<Eigen::Vector3d>& s = spread.empty() ? all : spread;
   double lo = s[0].z(), hi = s[0].z();
   for (const auto& q : s) {
     lo = std::min(lo, q.z());
@@ -131,15 +140,18 @@ BinLocation locateBin(const OrganizedCloud& cloud, const BinGeometry& nominal, c
   pts.reserve(cloud.xyz.size() / 4);
   for (std::size_t i = 0; i < cloud.xyz.size(); ++i)
     if (cloud.valid(i)) pts.push_back(cloud.xyz[i].cast<double>());
+  // The floor is most of a scan (about a million points): only some are gathered (robustLinear
+  // uses 20,000 of a surface's points at most).
+  const std::size_t floor_step = std::max<std::size_t>(1, pts.size() / 40000);
   for (int it = 0; it < std::max(1, o.iterations); ++it) {
     const double band = it == 0 ? o.search_m : std::min(o.search_m, 0.008);
     const Pose T_bin_B = T.inverse();
     std::vector<Eigen::Vector3d> floor, wall_p, wall_n;
     std::vector<Eigen::Vector2d> rim_p, rim_n;
-    for (const auto& pB : pts) {
-      const Eigen::Vector3d p = T_bin_B * pB;
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      const Eigen::Vector3d p = T_bin_B * pts[i];
       const bool inside_x = std::abs(p.x()) < lx / 2 - 0.02, inside_y = std::abs(p.y()) < ly / 2 - 0.02;
-      if (std::abs(p.z()) < band && inside_x && inside_y) floor.emplace_back(p.x(), p.y(), p.z());
+      if (i % floor_step == 0 && std::abs(p.z()) < band && inside_x && inside_y) floor.emplace_back(p.x(), p.y(), p.z());
       if (p.z() > 0.02 && p.z() < h - 0.01 && std::abs(p.y()) < ly / 2 - 0.01) {
         if (std::abs(p.x() - lx / 2) < band) wall_p.emplace_back(p.y(), p.z(), p.x());
         if (std::abs(p.x() + lx / 2) < band) wall_n.emplace_back(p.y(), p.z(), p.x());
