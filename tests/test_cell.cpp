@@ -119,6 +119,36 @@ TEST_CASE("A full bin is emptied over the real RSI path - every pick is journale
   CHECK(ok == 4);
 }
 
+TEST_CASE("Lockstep: a bin run twice - once beside a busy thread - takes the same simulated time to the cycle") {
+  // What a lockstep run does and how long it takes in simulated time may not depend on how the
+  // machine ran its threads: the time to the end state, the picks and the scans agree exactly.
+  auto once = [](bool busy) {
+    const CellConfig cfg = testConfig({"sim.lockstep=true", "sim.objects=6", "sim.mix=mixed", "sim.seed=5"});
+    std::atomic<bool> done{false};
+    std::thread load;
+    if (busy)  // bounded: ends with the run, or after 60 s whatever happens
+      load = std::thread([&] {
+        const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+        volatile double x = 1;
+        while (!done.load() && std::chrono::steady_clock::now() < until)
+          for (int i = 0; i < 100000; ++i) x = x * 1.0000001 + 1e-9;
+      });
+    const Result r = runCell(cfg);
+    done.store(true);
+    if (load.joinable()) load.join();
+    return r;
+  };
+  const Result a = once(false), b = once(true);
+  REQUIRE(a.state == State::Done);
+  CHECK(b.state == State::Done);
+  CHECK(a.stats.run_s > 5);
+  CHECK(a.stats.run_s == b.stats.run_s);  // exactly: whole cycles of the same clock
+  CHECK(a.stats.picked == b.stats.picked);
+  CHECK(a.stats.pick_attempts == b.stats.pick_attempts);
+  CHECK(a.stats.scans == b.stats.scans);
+  CHECK(a.stats.time.floor_s == b.stats.time.floor_s);
+}
+
 TEST_CASE("Standing bottles and cans are carried over the rim: no part or rod touches a wall on the way") {
   // Tall standing objects hang far below the cup: the way to the place lifts until they clear.
   const CellConfig cfg = testConfig({"sim.mix=general", "sim.objects=5", "sim.standing_fraction=0.6", "sim.seed=3"});

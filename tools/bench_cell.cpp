@@ -54,7 +54,6 @@ int toolMain(int argc, char** argv) {
     const uint64_t seed = seed0 + static_cast<uint64_t>(r);
     SimRig rig(cfg);
     rig.start(seed);
-    const int64_t v0 = rig.clock().nowNs();
     Journal journal(cfg.controller.journal);
     CellController ctl(cfg, rig.devices(), journal);
     std::atomic<bool> stop{false};
@@ -73,7 +72,9 @@ int toolMain(int argc, char** argv) {
                         {"axis_z", o.axis().z()}});
       }
     }
-    const double run_s = static_cast<double>(rig.clock().nowNs() - v0) * 1e-9;
+    // To the end state: the stop after it waits for the link to go quiet, which the endpoint
+    // notices on its own time (a run's length would then depend on the machine).
+    const double run_s = st.run_s;
     const auto rc = rig.counters();
     rig.stop();
     std::remove(cfg.controller.journal.c_str());

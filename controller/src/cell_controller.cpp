@@ -171,6 +171,7 @@ State CellController::run(const std::atomic<bool>& stop, std::atomic<bool>* paus
 State CellController::run(const std::atomic<bool>& stop, const Controls& controls) {
   stop_ = &stop;
   controls_ = controls;
+  const int64_t t_start = wait_.nowNs();
   const std::atomic<bool>* pause = controls.pause;
   if (journal_.partOnGripper()) {
     // A run ended with the cup sucking: nothing moves until someone has looked.
@@ -235,6 +236,7 @@ State CellController::run(const std::atomic<bool>& stop, const Controls& control
     }
     step();
   }
+  stats_.run_s = static_cast<double>(wait_.nowNs() - t_start) * 1e-9;
   holdAndStop(2000);
   if (vacuum_on_) {
     // The run ended with the cup sucking: the part may hang on it (or have fallen anywhere
@@ -732,6 +734,9 @@ State CellController::doInit() {
 
 State CellController::doWaitRobot() {
   const int64_t until = wait_.nowNs() + static_cast<int64_t>(cfg_.controller.robot_timeout_ms) * 1'000'000;
+  // A robot cycle first: in lockstep the link is then seen up at the same simulated time in
+  // every run, whether or not its first packet came before this look.
+  wait_.sleepMs(2);
   while (wait_.nowNs() < until) {
     const RobotState s = dev_.robot->state();
     if (s.link_up && s.ready) {

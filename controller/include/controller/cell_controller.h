@@ -51,6 +51,9 @@ struct TimeBook {
 };
 
 struct CellStats {
+  /// The cell clock from run()'s start to its end state (Done or Fault); the stop that follows
+  /// (the arm ramped to rest, the link left to go quiet) is not in it.
+  double run_s = 0;
   uint64_t picked = 0;
   uint64_t pick_attempts = 0;
   uint64_t failed_picks = 0;
