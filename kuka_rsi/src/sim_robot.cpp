@@ -1,13 +1,12 @@
 #include "kuka_rsi/sim_robot.h"
 
-#include <pthread.h>
-#include <sched.h>
-
 #include "kuka_rsi/rsi_endpoint.h"  // xyzabcNear
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <poll.h>
+#include <pthread.h>
+#include <sched.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
