@@ -1629,9 +1629,37 @@ TEST_CASE("Picked parts that are not a number or run away: the disturbance check
     CHECK(std::isfinite(held.length_m));
     if (!d.centroid.allFinite()) CHECK_FALSE(restedOnPicked(body, {d}, 0.0, 0.01));
   }
-  // A capsule from far behind the image to far beyond it is drawn in bounded time, clipped.
-  perception::Mask m{w, h, std::vector<uint8_t>(static_cast<std::size_t>(w) * h, 0)};
-  perception::markCapsule(m, cam, T_B_C, Eigen::Vector3d(-1e6, 0, 0.05), Eigen::Vector3d(1e6, 0, 0.05), 1e300);
-  perception::markCapsule(m, cam, T_B_C, Eigen::Vector3d(0.65, 0, 0.05), Eigen::Vector3d(0.65, 0, 0.05), 0.02);
-  CHECK(m.count() > 0);
+  // Capsules that run far out of the view, start behind the camera or are wider than anything:
+  // drawn where they show, in bounded time.
+  const auto blank = [&] { return perception::Mask{w, h, std::vector<uint8_t>(static_cast<std::size_t>(w) * h, 0)}; };
+  const auto pixelOf = [&](const Eigen::Vector3d& p_B) {
+    const auto uv = cam.project(T_B_C.inverse() * p_B);
+    REQUIRE(uv);
+    return std::pair<int, int>{static_cast<int>(std::lround(uv->x())), static_cast<int>(std::lround(uv->y()))};
+  };
+  {
+    // 2,000 km long and 1 mm thick, across the view: a line over the whole width.
+    perception::Mask m = blank();
+    perception::markCapsule(m, cam, T_B_C, Eigen::Vector3d(-1e6, 0, 0.05), Eigen::Vector3d(1e6, 0, 0.05), 0.001);
+    const int v = pixelOf(Eigen::Vector3d(0.65, 0, 0.05)).second;
+    for (int u : {3, w / 4, w / 2, w - 4}) {
+      CAPTURE(u);
+      CHECK(m.at(u, v));
+    }
+    CHECK(m.count() < static_cast<std::size_t>(w) * h / 50);
+  }
+  {
+    // From behind the camera down into the bin: the part in front of it is drawn.
+    perception::Mask m = blank();
+    const Eigen::Vector3d end(0.95, 0.05, 0.05);
+    perception::markCapsule(m, cam, T_B_C, Eigen::Vector3d(-0.35, -0.2, 1.5), end, 0.003);
+    const auto [u, v] = pixelOf(end);
+    CHECK(m.at(u, v));
+  }
+  {
+    // A ball wider than the world at the middle of the view covers the whole image.
+    perception::Mask m = blank();
+    perception::markCapsule(m, cam, T_B_C, Eigen::Vector3d(0.65, 0, 0.05), Eigen::Vector3d(0.65, 0, 0.05), 1e300);
+    CHECK(m.count() == static_cast<std::size_t>(w) * h);
+  }
 }

@@ -65,21 +65,56 @@ std::vector<int> touchedPatches(const std::vector<std::vector<int>>& patches, co
   return out;
 }
 
+namespace {
+/// The part [t0, t1] of the segment a -> b (camera frame) that can show in an image of w x h
+/// pixels: in front of the camera and within the view's edges widened by `radius_m` and a
+/// margin for the lens's distortion (Liang-Barsky against five planes). False when none can.
+bool clipToView(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const CameraIntrinsics& k, double radius_m, double& t0,
+                double& t1) {
+  const double kx = 1.25 * std::max(k.cx, k.width - k.cx) / k.fx, ky = 1.25 * std::max(k.cy, k.height - k.cy) / k.fy;
+  const Eigen::Vector3d d = b - a;
+  t0 = 0;
+  t1 = 1;
+  // Each plane: n . p <= m.
+  const double mx = radius_m * std::sqrt(1 + kx * kx), my = radius_m * std::sqrt(1 + ky * ky);
+  const struct {
+    Eigen::Vector3d n;
+    double m;
+  } planes[] = {{{1, 0, -kx}, mx}, {{-1, 0, -kx}, mx}, {{0, 1, -ky}, my}, {{0, -1, -ky}, my}, {{0, 0, -1}, -1e-3}};
+  for (const auto& pl : planes) {
+    const double num = pl.m - pl.n.dot(a), den = pl.n.dot(d);
+    if (std::abs(den) < 1e-300) {
+      if (num < 0) return false;
+      continue;
+    }
+    const double t = num / den;
+    if (den > 0) t1 = std::min(t1, t);
+    else t0 = std::max(t0, t);
+    if (t0 > t1) return false;
+  }
+  return true;
+}
+}  // namespace
+
 void markCapsule(Mask& mask, const CameraModel& camera, const Pose& T_B_C, const Eigen::Vector3d& a_B,
                  const Eigen::Vector3d& b_B, double radius_m) {
   if (mask.data.empty() || !(radius_m >= 0) || !std::isfinite(radius_m)) return;
   const Pose T_C_B = T_B_C.inverse();
   cv::Mat m(mask.height, mask.width, CV_8UC1, mask.data.data());
-  // Discs along the segment, each at its own depth, a third of the smaller radius apart.
-  const Eigen::Vector3d a = T_C_B * a_B, b = T_C_B * b_B;
-  if (!a.allFinite() || !b.allFinite() || a.z() <= 0 || b.z() <= 0) return;
+  const Eigen::Vector3d a0 = T_C_B * a_B, b0 = T_C_B * b_B;
+  if (!a0.allFinite() || !b0.allFinite()) return;
+  // Only the part that can show is drawn: a segment running far out of the view (or behind the
+  // camera) is cut to the view first.
+  double t0 = 0, t1 = 1;
+  if (!clipToView(a0, b0, camera.intrinsics(), radius_m, t0, t1)) return;
+  const Eigen::Vector3d a = a0 + t0 * (b0 - a0), b = a0 + t1 * (b0 - a0);
+  // Discs along it, each at its own depth, a third of the smaller radius apart; none wider than
+  // the image, and at most a disc per pixel of the image's diagonal, four times over.
   const double f = camera.intrinsics().fx;
   const double diagonal = std::hypot(mask.width, mask.height);
   const double r_px = f * radius_m / std::max(a.z(), b.z());
   const auto pa = camera.project(a), pb = camera.project(b);
   if (!pa || !pb || !pa->allFinite() || !pb->allFinite()) return;
-  // At most a disc per pixel of the image's diagonal (a segment running far out of the image
-  // is not drawn finer than that), and no disc wider than the image.
   const double len_px = std::min((*pb - *pa).norm(), 4 * diagonal);
   const int n = std::max(1, static_cast<int>(std::ceil(len_px / std::max(1.0, std::min(r_px, diagonal) / 3))));
   for (int i = 0; i <= n; ++i) {
