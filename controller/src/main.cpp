@@ -134,7 +134,6 @@ int controllerMain(int argc, char** argv) {
     }
     cell::CellRig& rig = *rig_ptr;
     rig.start(seed);
-    const int64_t sim0 = rig.clock().nowNs();
     spdlog::info("{} (seed {})", rig.describe(), seed);
     bool ready_sent = false;
     const int total = rig.objectsTotal();
@@ -218,7 +217,7 @@ int controllerMain(int argc, char** argv) {
     feeder.stop();
     if (g_signal.load() != 0) sd_notify(0, "STOPPING=1");
     const auto& st = ctl.stats();
-    const double sim_s = static_cast<double>(rig.clock().nowNs() - sim0) * 1e-9;
+    const double sim_s = st.run_s;  // to the end state, as bench-cell counts it
     const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
     summary = cell::runSummary(st, cell::toString(final_state), rig, sim_s, wall_s, telemetry.sent(), telemetry.dropped());
     summary["journal"] = {{"path", journal.path()},

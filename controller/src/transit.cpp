@@ -120,8 +120,8 @@ perception::Detection withNeck(const perception::Detection& held, const percepti
   if (!std::isfinite(held.length_m) || !std::isfinite(neck.length_m)) return held;
   // heldPart's capsule of each: its middle and half length along the body's axis.
   const Eigen::Vector3d e = held.axis.normalized();
-  const Eigen::Vector3d c = held.centroid - r * held.approach_normal.normalized();
-  const double tn = (neck.centroid - neck.radius_m * neck.approach_normal.normalized() - c).dot(e);
+  const Eigen::Vector3d c = solidOf(held, 0.0).mid;
+  const double tn = (solidOf(neck, 0.0).mid - c).dot(e);
   const double half = 0.6 * std::max(held.length_m, 2 * r), half_n = 0.6 * std::max(neck.length_m, 2 * neck.radius_m);
   const double lo_n = tn - half_n, hi_n = tn + half_n;
   // Beside an end, a shoulder's length (a diameter) apart at most; one within the body's own
