@@ -142,6 +142,8 @@ perception:
                              # top's circle is the rim's
     step_normal_deg: 10      # a region not planar as a whole is a face when min_flat_core of its points
     min_flat_core: 0.5       # have normals within step_normal_deg of its plane (a lid with its rim)
+    planar_rms_per_noise: 1.0  # also planar: within this x the measured noise of its plane (RMS), not
+                             # a strip (a small face seen by a noisy sensor: a dark pellet's top)
     min_centre_fill: 0.25    # points near the centre vs that disc's area share: below, a ring (an open
                              # tube's end), not graspable
     require_rim: true        # a face whose circle only the patch size gave (no rim, no image) is not graspable

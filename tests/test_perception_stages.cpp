@@ -813,6 +813,75 @@ TEST_CASE("A top face with neighbours' steep sides crossing its height just beyo
   }
 }
 
+TEST_CASE("A small top face as flat as the noise tells is planar - a narrow strip of a lying cylinder is not (seeded)") {
+  // A dark pellet's top among noisier surroundings: its points 0.6 mm off their plane, the
+  // cloud's measured noise 0.7 mm. Its surface variation is above planar_curvature_max (a face
+  // that small and that rough), and the cylinder fit calls it flat: without the noise rule it
+  // was neither and nothing was detected.
+  PerceptionConfig base;
+  Scale scale;
+  scale.automatic = true;
+  scale.noise_m = 0.0007;
+  scale.spacing_m = 0.0015;
+  const PerceptionConfig cfg = scaledConfig(base, scale);
+  PerceptionInput in;
+  in.viewpoint = Eigen::Vector3f(0, 0, 1);
+  auto withFloor = [](Cloud& c, Rng& rng, double clear) {  // the floor 5 cm below, beyond a shadow
+    for (double x = -0.05; x <= 0.05; x += 0.0015)
+      for (double y = -0.05; y <= 0.05; y += 0.0015)
+        if (std::hypot(x, y) > clear) {
+          c.xyz.emplace_back(Eigen::Vector3d(x, y, rng.normal(0, 0.0002)).cast<float>());
+          c.normals.emplace_back(Eigen::Vector3f::UnitZ());
+        }
+  };
+  for (int trial = 0; trial < 8; ++trial) {
+    Rng rng(900 + static_cast<uint64_t>(trial));
+    const double r = rng.uniform(0.0095, 0.0115), H = 0.05, sigma = rng.uniform(0.00058, 0.00064);
+    CAPTURE(trial, r, sigma);
+    Cloud c;
+    std::vector<int> face;
+    for (double x = -r; x <= r; x += 0.0015)
+      for (double y = -r; y <= r; y += 0.0015) {
+        if (std::hypot(x, y) >= r) continue;
+        face.push_back(static_cast<int>(c.size()));
+        c.xyz.emplace_back(Eigen::Vector3d(x, y, H + rng.normal(0, sigma)).cast<float>());
+        c.normals.emplace_back(Eigen::Vector3d(rng.normal(0, 0.05), rng.normal(0, 0.05), 1).normalized().cast<float>());
+      }
+    withFloor(c, rng, r + 0.006);
+    const PatchPca pca = patchPca(extractPatch(c, face));
+    CAPTURE(pca.surface_variation, pca.plane_rms);
+    REQUIRE_FALSE(isPlanar(pca, cfg.planar_curvature_max));  // the case: not planar by the variation alone
+    const auto d = detectPatch(c, face, 0, in, cfg, scale);
+    REQUIRE(d.has_value());
+    CHECK(d->kind == DetectionKind::TopFace);
+    CHECK(d->centroid.head<2>().norm() < 0.001);
+    CHECK(d->radius_m == Approx(r).margin(0.0015));
+    PerceptionConfig strict = cfg;
+    strict.top_face.planar_rms_per_noise = 0;
+    const auto none = detectPatch(c, face, 0, in, strict, scale);
+    CHECK_FALSE((none && none->kind == DetectionKind::TopFace));
+  }
+  // A lying pellet of which only a narrow strip along its top is seen, as rough: no top face.
+  for (int trial = 0; trial < 6; ++trial) {
+    Rng rng(950 + static_cast<uint64_t>(trial));
+    const double r = rng.uniform(0.011, 0.013), half = deg2rad(rng.uniform(15, 20)), sigma = rng.uniform(0.0002, 0.0003);
+    CAPTURE(trial, r, rad2deg(half));
+    Cloud c;
+    std::vector<int> strip;
+    for (double x = -0.025; x <= 0.025; x += 0.0015)
+      for (double a = -half; a <= half; a += 0.0015 / r) {
+        strip.push_back(static_cast<int>(c.size()));
+        c.xyz.emplace_back(Eigen::Vector3d(x, r * std::sin(a), r + r * std::cos(a) + rng.normal(0, sigma)).cast<float>());
+        c.normals.emplace_back(Eigen::Vector3d(0, std::sin(a), std::cos(a)).cast<float>());
+      }
+    const PatchPca pca = patchPca(extractPatch(c, strip));
+    CAPTURE(pca.plane_rms, pca.breadth, pca.length);
+    REQUIRE(pca.plane_rms < scale.noise_m);  // as flat as the noise tells, but a strip
+    const auto d = detectPatch(c, strip, 0, in, cfg, scale);
+    CHECK_FALSE((d && d->kind == DetectionKind::TopFace));
+  }
+}
+
 TEST_CASE("Scale: an unorganized cloud's noise comes from the voxels' off-plane spread") {
   CropConfig crop;
   for (const double sigma : {0.0001, 0.0003}) {

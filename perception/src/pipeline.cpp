@@ -372,7 +372,13 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
   std::vector<int> core;
   Cloud patch = extractPatch(cloud, region_idx);
   PatchPca pca = patchPca(patch);
-  if (!isPlanar(pca, cfg.planar_curvature_max)) {
+  // Planar: a small surface variation, or (a small face, a noisy sensor) as flat as the noise
+  // lets one tell and not a strip (a narrow piece of a lying cylinder is one).
+  const auto planar = [&](const PatchPca& p) {
+    return isPlanar(p, cfg.planar_curvature_max) ||
+           (p.plane_rms < cfg.top_face.planar_rms_per_noise * scale.noise_m && p.breadth >= 0.5 * p.length);
+  };
+  if (!planar(pca)) {
     core = flatCore(cloud, region_idx, pca, cfg);
     if (!core.empty()) {
       Cloud core_patch = extractPatch(cloud, core);
@@ -416,7 +422,7 @@ std::optional<Detection> detectPatch(const Cloud& cloud, const std::vector<int>&
   const std::vector<int>& patch_idx = core.empty() ? region_idx : core;
   Detection d;
   d.patch = patch_index;
-  if (isPlanar(pca, cfg.planar_curvature_max)) {
+  if (planar(pca)) {
     // Only faces looking towards the sensor are top faces of standing objects; steeper
     // planes are the end caps of lying cylinders, which the gripper cannot reach.
     const Eigen::Vector3d to_view = (in.viewpoint.cast<double>() - pca.mean).normalized();

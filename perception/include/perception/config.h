@@ -116,6 +116,12 @@ struct TopFaceConfig {
   /// (a can's lid grown together with its rim and bead): the face is those points.
   double step_normal_deg = 10.0;
   double min_flat_core = 0.5;
+  /// A region is also planar when its points lie within this x the cloud's measured noise of
+  /// their plane (RMS) and its outline is not a strip (breadth at least half its length): a
+  /// small face seen with a noisy sensor (a dark pellet's top) has a surface variation above
+  /// planar_curvature_max but is as flat as the sensor can tell. It decides for the region as
+  /// a whole; the cuts to a flat core, a layer or a face band keep the variation's test. 0: off.
+  double planar_rms_per_noise = 1.0;
   /// The face's points within 0.35 radius of its centre, against that disc's share of the
   /// area: below this the face is a ring (an open tube's end) and not graspable.
   double min_centre_fill = 0.25;
@@ -138,6 +144,7 @@ struct TopFaceConfig {
     v("recess_max_m", recess_max_m, 0.0, 0.1);
     v("step_normal_deg", step_normal_deg, 0.0, 45.0);
     v("min_flat_core", min_flat_core, 0.0, 1.0);
+    v("planar_rms_per_noise", planar_rms_per_noise, 0.0, 10.0);
     v("rim_raw", rim_raw);
     v("rim_raw_tolerance_per_spacing", rim_raw_tolerance_per_spacing, 0.05, 20.0);
     v("rim_raw_bias_per_spacing", rim_raw_bias_per_spacing, -5.0, 5.0);
