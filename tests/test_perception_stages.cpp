@@ -620,6 +620,46 @@ TEST_CASE("Top face from the laser alone: centre and radius from the rim, also w
   }
 }
 
+TEST_CASE("A recessed can lid with most of its rolled rim hidden by taller neighbours gets the rim's circle (seeded)") {
+  // A lid `recess` below its rolled rim (R - 1.8 mm .. R), taller neighbours close round it over
+  // `hidden` of the circle (higher beyond the rim there: those sectors say nothing), the rest
+  // of the rim seen as a low step up from the lid. Less than half the sectors show the step.
+  PerceptionConfig cfg;
+  cfg.region_profile = "pellets";
+  for (int trial = 0; trial < 6; ++trial) {
+    Rng rng(610 + static_cast<uint64_t>(trial));
+    const double R = rng.uniform(0.026, 0.042), recess = rng.uniform(0.002, 0.004), hidden = rng.uniform(0.55, 0.68);
+    const double towards = rng.uniform(-kPi, kPi), h = 0.08, inset = 0.0018, step = 0.0003;
+    CAPTURE(trial, R, recess, hidden);
+    auto covered = [&](double x, double y) { return std::abs(std::remainder(std::atan2(y, x) - towards, 2 * kPi)) < hidden * kPi; };
+    std::vector<Eigen::Vector3f> pts;
+    for (double x = -R - 0.013; x <= R + 0.013; x += step)
+      for (double y = -R - 0.013; y <= R + 0.013; y += step) {
+        const double rho = std::hypot(x, y);
+        double z;
+        if (rho < R - inset) z = h - recess;                    // the lid
+        else if (rho < R) z = h;                                 // the rolled rim
+        else if (rho > R + 0.001 && rho < R + 0.012 && covered(x, y)) z = h + 0.03;  // the neighbours
+        else continue;
+        pts.emplace_back(Eigen::Vector3d(x, y, z + rng.normal(0, 0.00005)).cast<float>());
+      }
+    for (double a = 0; a < 2 * kPi; a += step / R)  // the can's side below the rim where it is open
+      if (!covered(std::cos(a), std::sin(a)))
+        for (double z = h - 0.0003; z > h - 0.01; z -= step) pts.emplace_back(Eigen::Vector3d(R * std::cos(a), R * std::sin(a), z).cast<float>());
+    const auto out = perceiveFromAbove(oneRow(std::move(pts)), cfg);
+    const Detection* lid = nullptr;
+    for (const auto& d : out.detections)
+      if (d.kind == DetectionKind::TopFace && std::abs(d.centroid.z() - (h - recess)) < 0.002 && d.centroid.head<2>().norm() < 0.01) lid = &d;
+    REQUIRE(lid != nullptr);
+    CAPTURE(lid->radius_m, lid->centroid.transpose(), lid->quality.arc_deg);
+    CHECK(lid->radius_from_rim);
+    CHECK(lid->recessed);
+    CHECK(lid->radius_m == Approx(R).margin(0.001));
+    CHECK(lid->centroid.head<2>().norm() < 0.001);
+    CHECK(lid->quality.arc_deg < 360 * (1 - hidden) + 30);  // what is hidden is not counted as seen
+  }
+}
+
 TEST_CASE("Top faces of any size from the laser alone: the raw rim gives the radius within a quarter millimetre (seeded)") {
   PerceptionConfig cfg;
   cfg.region_profile = "pellets";

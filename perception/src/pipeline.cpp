@@ -286,10 +286,12 @@ std::optional<RimCircle> fitRim(const std::vector<Eigen::Vector2d>& pts, double 
 }
 
 // The rim points of a face: per sector its outermost point where nothing higher covers it. A
-// face recessed inside a low rim (higher beyond most of its edge, by no more than the step,
-// nothing higher still) is a lid: its circle is the rim's, through the outermost step points.
-// Where the rim is hidden (a neighbour's shadow) the lid's edge has no data beyond it; only
-// an edge where the surface is seen to drop away speaks against a rim all around.
+// face recessed inside a low rim (a low step up beyond more of its edge than is open, by no
+// more than the step, nothing higher still there) is a lid: its circle is the rim's, through
+// the outermost step points. A neighbour or the wall's ghosts may hide much of a can's rim:
+// the steps need not go round half of it, only outnumber the open edge. Where the rim is
+// hidden (a neighbour's shadow) the lid's edge has no data beyond it; only an edge where the
+// surface is seen to drop away speaks against a rim all around.
 std::vector<Eigen::Vector2d> rimPoints(const RimSurvey& r, bool* recessed) {
   std::vector<Eigen::Vector2d> edge, steps;
   int sectors = 0, drops = 0;
@@ -303,8 +305,7 @@ std::vector<Eigen::Vector2d> rimPoints(const RimSurvey& r, bool* recessed) {
       steps.push_back(r.step_outer[k]);
     }
   }
-  *recessed = sectors > 0 && static_cast<int>(steps.size()) > 2 * drops && steps.size() > edge.size() &&
-              static_cast<int>(steps.size()) >= sectors / 2;
+  *recessed = sectors > 0 && static_cast<int>(steps.size()) > 2 * drops && steps.size() > edge.size();
   return *recessed ? steps : edge;
 }
 
