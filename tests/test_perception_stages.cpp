@@ -853,6 +853,54 @@ TEST_CASE("A top face with neighbours' steep sides crossing its height just beyo
   }
 }
 
+TEST_CASE("A top face with holes its region did not take is still a face - the same face on a plane going on beyond it is not (seeded)") {
+  // A dark can's lid: its region leaves out a fifth of the face's voxels (too rough to join),
+  // nothing seen beyond its rim (the side too steep, the floor in the shadow). Those left-out
+  // voxels are the face's own: they once made the ring round it all coplanar, and the face a
+  // piece of a larger plane.
+  PerceptionConfig cfg;
+  Scale scale;
+  scale.noise_m = 0.0002;
+  scale.spacing_m = 0.001;
+  PerceptionInput in;
+  in.viewpoint = Eigen::Vector3f(0, 0, 1);
+  const double v = cfg.voxel_m;
+  for (int trial = 0; trial < 6; ++trial) {
+    Rng rng(1300 + static_cast<uint64_t>(trial));
+    const double R = rng.uniform(0.025, 0.04), H = 0.12, holes = rng.uniform(0.1, 0.25);
+    CAPTURE(trial, R, holes);
+    for (const bool plane_goes_on : {false, true}) {
+      Cloud c;
+      std::vector<int> region;
+      for (double x = -R - 0.02; x <= R + 0.02; x += v)
+        for (double y = -R - 0.02; y <= R + 0.02; y += v) {
+          const double rho = std::hypot(x, y);
+          if (rho >= R && !plane_goes_on) continue;
+          if (rho < R && (rho > R - 2 * v || !rng.bernoulli(holes))) region.push_back(static_cast<int>(c.size()));
+          c.xyz.emplace_back(Eigen::Vector3d(x, y, H + rng.normal(0, 0.0002)).cast<float>());
+          c.normals.emplace_back(Eigen::Vector3f::UnitZ());
+        }
+      for (double x = -0.12; x <= 0.12; x += 0.003)  // the floor, far below
+        for (double y = -0.12; y <= 0.12; y += 0.003)
+          if (std::hypot(x, y) > R + 0.03) {
+            c.xyz.emplace_back(Eigen::Vector3d(x, y, 0).cast<float>());
+            c.normals.emplace_back(Eigen::Vector3f::UnitZ());
+          }
+      CAPTURE(plane_goes_on, region.size());
+      const auto d = detectPatch(c, region, 0, in, cfg, scale);
+      if (plane_goes_on) {
+        CHECK_FALSE((d && d->kind == DetectionKind::TopFace));
+        continue;
+      }
+      REQUIRE(d.has_value());
+      CHECK(d->kind == DetectionKind::TopFace);
+      CHECK(d->radius_from_rim);
+      CHECK(d->centroid.head<2>().norm() < 0.001);
+      CHECK(d->radius_m == Approx(R).margin(v));
+    }
+  }
+}
+
 TEST_CASE("A small top face as flat as the noise tells is planar - a narrow strip of a lying cylinder is not (seeded)") {
   // A dark pellet's top among noisier surroundings: its points 0.6 mm off their plane, the
   // cloud's measured noise 0.7 mm. Its surface variation is above planar_curvature_max (a face

@@ -190,6 +190,9 @@ RimSurvey surveyRim(const Cloud& cloud, const std::vector<int>& patch_idx, const
     const Eigen::Vector3f& nj = j < cloud.normals.size() ? cloud.normals[j] : kNoNormal;
     const bool facing = !nj.allFinite() || std::abs(nj.cast<double>().dot(n)) >= kPlaneGoesOnCos;
     if (std::abs(h) < band / 2 && facing) {
+      // Inside the patch's outline it is the face's own (a hole the region did not take: a
+      // dark face's drop-outs leave voxels too rough to join), not the plane going on.
+      if (q.norm() <= out.outer_r[k]) continue;
       ++coplanar;
     } else {
       ++other;
