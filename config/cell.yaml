@@ -150,7 +150,7 @@ perception:
     ring_detect: true        # open tube ends from the points no region took: linked where they rise
     ring_min_points: 20      # less than ring_max_slope_deg, 20+ of them in a plane facing the sensor on
     ring_max_slope_deg: 30   # a circle covering ring_min_coverage, nothing inside at their height: a
-    ring_min_coverage: 0.6   # top face, not graspable ("a ring, no face in the middle")
+    ring_min_coverage: 0.5   # top face, not graspable ("a ring, no face in the middle")
   quality:                   # every cylinder fit, before it may be picked (else "refusal" says why)
     min_inlier_ratio: 0.5    # inliers / patch points
     min_arc_deg: 40          # visible arc of the section

@@ -774,10 +774,12 @@ TEST_CASE("An open tube whose ring is seen in pieces (parts of it hidden) is one
     CHECK(std::string(ring->refusal ? ring->refusal : "") == "a ring, no face in the middle (an open end)");
     CHECK(ring->radius_m == Approx(r).margin(0.001));
     CHECK(ring->centroid.z() == Approx(h).margin(0.001));
-    // The larger piece alone (the other one hidden as well) covers too little for a ring.
+    // One arc alone, shorter than ring_min_coverage of the circle (the rest hidden as well),
+    // is no ring: the middle of the larger piece, a tenth of the circle short of the coverage.
     const double lo = std::remainder(gap_at - a0, 2 * kPi) > 0 ? a0 : gap_at;
     const double span = std::abs(std::remainder(gap_at - a0, 2 * kPi));
-    const OrganizedCloud one = openTubeScene(r, w, h, 500 + static_cast<uint64_t>(k), {{a0, half}, {gap_at, half}, {lo + span / 2, span / 2 - half}});
+    const double keep = kPi * (cfg.top_face.ring_min_coverage - 0.1);  // half the arc kept
+    const OrganizedCloud one = openTubeScene(r, w, h, 500 + static_cast<uint64_t>(k), {{lo + span / 2 + kPi, kPi - keep}});
     for (const auto& d : perceiveFromAbove(one, cfg).detections)
       CHECK_FALSE((d.kind == DetectionKind::TopFace && d.centroid.z() > h / 2 && std::string(d.refusal ? d.refusal : "") == "a ring, no face in the middle (an open end)"));
   }

@@ -134,7 +134,7 @@ struct TopFaceConfig {
   bool ring_detect = true;
   int ring_min_points = 20;
   double ring_max_slope_deg = 30;
-  double ring_min_coverage = 0.6;
+  double ring_min_coverage = 0.5;
   template <class V>
   void visit(V& v) {
     v("ring_detect", ring_detect);
