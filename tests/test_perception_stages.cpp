@@ -761,9 +761,10 @@ TEST_CASE("An open tube whose ring is seen in pieces (parts of it hidden) is one
   Rng pick(43);
   for (int k = 0; k < 6; ++k) {
     const double r = pick.uniform(0.012, 0.025), w = pick.uniform(0.0015, 0.003), h = pick.uniform(0.06, 0.15);
-    // Two hidden sectors: two arcs, each under the ring's coverage on its own.
-    const double a0 = pick.uniform(-kPi, kPi), half = deg2rad(pick.uniform(15, 25));
-    const double gap_at = a0 + kPi + deg2rad(pick.uniform(-30, 30));
+    // Two hidden sectors: two arcs, each under the ring's coverage on its own (at most 160 of
+    // 360 deg), together well over it.
+    const double a0 = pick.uniform(-kPi, kPi), half = deg2rad(pick.uniform(20, 25));
+    const double gap_at = a0 + kPi + deg2rad(pick.uniform(-20, 20));
     CAPTURE(k, r, w, h, rad2deg(half));
     const OrganizedCloud pieces = openTubeScene(r, w, h, 500 + static_cast<uint64_t>(k), {{a0, half}, {gap_at, half}});
     const Detection* ring = nullptr;
@@ -774,12 +775,11 @@ TEST_CASE("An open tube whose ring is seen in pieces (parts of it hidden) is one
     CHECK(std::string(ring->refusal ? ring->refusal : "") == "a ring, no face in the middle (an open end)");
     CHECK(ring->radius_m == Approx(r).margin(0.001));
     CHECK(ring->centroid.z() == Approx(h).margin(0.001));
-    // One arc alone, shorter than ring_min_coverage of the circle (the rest hidden as well),
-    // is no ring: the middle of the larger piece, a tenth of the circle short of the coverage.
+    // The larger piece alone (the other one hidden as well) covers too little for a ring.
     const double lo = std::remainder(gap_at - a0, 2 * kPi) > 0 ? a0 : gap_at;
     const double span = std::abs(std::remainder(gap_at - a0, 2 * kPi));
-    const double keep = kPi * (cfg.top_face.ring_min_coverage - 0.1);  // half the arc kept
-    const OrganizedCloud one = openTubeScene(r, w, h, 500 + static_cast<uint64_t>(k), {{lo + span / 2 + kPi, kPi - keep}});
+    REQUIRE((std::max(span, 2 * kPi - span) - 2 * half) / (2 * kPi) < cfg.top_face.ring_min_coverage - 0.05);
+    const OrganizedCloud one = openTubeScene(r, w, h, 500 + static_cast<uint64_t>(k), {{a0, half}, {gap_at, half}, {lo + span / 2, span / 2 - half}});
     for (const auto& d : perceiveFromAbove(one, cfg).detections)
       CHECK_FALSE((d.kind == DetectionKind::TopFace && d.centroid.z() > h / 2 && std::string(d.refusal ? d.refusal : "") == "a ring, no face in the middle (an open end)"));
   }
