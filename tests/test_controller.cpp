@@ -774,6 +774,46 @@ TEST_CASE("In-process: the cup descends onto each part along its axis and lifts 
   CHECK(rounded >= 1);  // and the corners before them were rounded
 }
 
+TEST_CASE("In-process: a tilted pick comes down its own axis from the safe height in one line - within the rod's length") {
+  // The safe pose of a pick is on the approach's line where the cup's way down it stays inside
+  // the rod's place at the contact: the motion's last two targets are then the safe pose and
+  // the press (the approach pose between them is no corner). Straight above the approach pose
+  // only where that line would be longer than the rod or the rod would meet a wall.
+  const CellConfig cfg = testConfig({"sim.objects=14", "sim.mix=mixed", "sim.seed=3"});
+  Cell c(cfg);
+  REQUIRE(c.run() == State::Done);
+  const Pose T_E_T = cfg.frames.T_E_T.pose();
+  const double safe_z = cfg.bin.T_B_bin.pose().translation().z() + cfg.controller.safe_height_m - 0.25;
+  constexpr double kLeadM = 0.04;  // the approach pose's lead before the straight part (the corner's room)
+  const double approach = cfg.controller.approach_distance_m + kLeadM + cfg.controller.press_depth_m;  // press to approach pose
+  int tilted = 0, down_axis = 0;
+  const auto& motions = c.robot.motions();
+  for (std::size_t m = 0; m < motions.size(); ++m) {
+    const std::vector<Pose>& t = motions[m];
+    const std::vector<rsi::SegmentOptions>& o = c.robot.legsLog()[m];
+    if (o.empty() || !(o.back().straight_tail_m > 0) || t.size() < 2) continue;  // not a press
+    const Pose cup = t.back() * T_E_T, prev = t[t.size() - 2] * T_E_T;
+    const Eigen::Vector3d z = cup.linear().col(2), d = cup.translation() - prev.translation();
+    const double tilt = rad2deg(std::acos(std::clamp(-z.z(), -1.0, 1.0)));
+    if (tilt < 5) continue;
+    ++tilted;
+    CAPTURE(m, tilt);
+    REQUIRE((d - d.dot(z) * z).norm() < 1e-6);  // the last corner is on the cup's axis
+    CHECK(d.dot(z) > 0);
+    CHECK(d.norm() <= cfg.gripper.rod_length_m + cfg.controller.press_depth_m + 1e-6);  // inside the rod's place
+    if (std::abs(prev.translation().z() - safe_z) < 1e-6) {
+      if (d.norm() > approach + 1e-3) ++down_axis;  // the safe pose, on the line
+      continue;
+    }
+    // Else the corner is the approach pose itself: above the safe height, or less than its
+    // lead below it (a safe pose a few millimetres higher would be a segment of nothing).
+    CHECK(d.norm() == Approx(approach).margin(1e-6));
+    CHECK(safe_z - prev.translation().z() < kLeadM);
+  }
+  CHECK(tilted >= 1);
+  CHECK(down_axis >= 1);
+}
+
 TEST_CASE("In-process: a motion the robot refuses faults with the robot's reason") {
   Cell c(testConfig());
   c.robot.refuseMotions("target 0 is outside the workspace box");

@@ -1222,11 +1222,23 @@ std::array<Pose, 3> CellController::pickPoses(const Pose& contact, int attempt) 
   Pose above = target;
   above.translation() -= (cfg_.controller.approach_distance_m + kBlendLeadM) * z;
   Pose safe = above;
-  safe.translation().z() =
-      std::max(above.translation().z(), cfg_.bin.T_B_bin.pose().translation().z() + cfg_.controller.safe_height_m - 0.25);
+  const double rise =
+      cfg_.bin.T_B_bin.pose().translation().z() + cfg_.controller.safe_height_m - 0.25 - above.translation().z();
   // A safe pose hardly above the approach pose is the approach pose: a segment of a few
   // millimetres would only hold up the corners beside it.
-  if (safe.translation().z() - above.translation().z() < kBlendLeadM) safe = above;
+  if (rise < kBlendLeadM) return {above, above, press};
+  // Up the approach's own line where the cup's way down it stays inside the rod's place at
+  // the contact (which the approach check found clear) and the rod clear of the walls: the
+  // safe pose, the approach pose and the press are then one straight line, made without a
+  // corner. Else straight up from the approach pose.
+  const double up = -z.z();  // the approach's slope: 1 straight down
+  const double along = up > 1e-3 ? rise / up : std::numeric_limits<double>::infinity();
+  if (cfg_.controller.approach_distance_m + kBlendLeadM + along <= cfg_.gripper.rod_length_m) {
+    safe.translation() -= along * z;
+    if (firstWallHit(safe, {above}, cfg_.bin, cfg_.gripper, nullptr, 0.005) < 0) return {safe, above, press};
+    safe = above;
+  }
+  safe.translation().z() += rise;
   return {safe, above, press};
 }
 
