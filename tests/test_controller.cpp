@@ -648,6 +648,74 @@ TEST_CASE("Wall crossing: over generated ways, found exactly where one end is in
   CHECK_FALSE(wallCrossing(Eigen::Vector3d(std::nan(""), 0, 0), T.translation(), bin, at));
 }
 
+TEST_CASE("The safe pose over generated approaches is up the cup's axis within its reach or straight above - never off both (seeded)") {
+  const BinGeometry bin;  // inner 0.6 x 0.4, walls 0.25 high, centred at x 0.65
+  const GripperConfig g;
+  constexpr double kMinRise = 0.04, kMaxAlong = 0.15;
+  Rng rng(4242);
+  int on_axis = 0, straight_up = 0, kept = 0;
+  for (int i = 0; i < 3000; ++i) {
+    CAPTURE(i);
+    // A cup tilted up to 70 deg about a random horizontal axis, somewhere over or in the bin.
+    const double yaw = rng.uniform(0, 2 * M_PI), tilt = deg2rad(rng.uniform(0, 70));
+    const Eigen::Vector3d about(std::cos(yaw), std::sin(yaw), 0);
+    Pose above = Pose::Identity();
+    above.linear() = Eigen::AngleAxisd(tilt, about).toRotationMatrix() * Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix();
+    above.translation() = Eigen::Vector3d(rng.uniform(0.3, 1.0), rng.uniform(-0.25, 0.25), rng.uniform(0.0, 0.3));
+    const double safe_z = rng.uniform(0.0, 0.4);
+    const Pose safe = safePoseOver(above, safe_z, kMinRise, kMaxAlong, bin, g);
+    REQUIRE(safe.matrix().allFinite());
+    CHECK(safe.linear().isApprox(above.linear(), 1e-12));  // never turns
+    const Eigen::Vector3d z = above.linear().col(2), d = above.translation() - safe.translation();
+    const double rise = safe_z - above.translation().z();
+    if (rise < kMinRise) {
+      CHECK(d.norm() == 0.0);
+      ++kept;
+      continue;
+    }
+    CHECK(safe.translation().z() == Approx(safe_z).margin(1e-12));
+    const double along = rise / -z.z();
+    const bool fits = -z.z() > 1e-3 && along <= kMaxAlong;
+    Pose axial = above;
+    axial.translation() -= along * z;
+    const bool axial_clear = fits && firstWallHit(axial, {above}, bin, g, nullptr, 0.005) < 0;
+    if ((d - d.dot(z) * z).norm() < 1e-9 && d.norm() > 1e-9) {  // up the axis
+      ++on_axis;
+      CHECK(fits);
+      CHECK(d.norm() <= kMaxAlong + 1e-9);
+      CHECK(firstWallHit(safe, {above}, bin, g, nullptr, 0.005) < 0);
+    } else {  // straight above, only where the axis is out of reach or blocked by a wall
+      ++straight_up;
+      CHECK(d.head<2>().norm() < 1e-12);
+      CHECK_FALSE(axial_clear);
+    }
+  }
+  CHECK(on_axis > 300);
+  CHECK(straight_up > 300);
+  CHECK(kept > 300);
+  // Poses and heights nobody chose: an answer in bounded time, the approach pose itself when
+  // it cannot be judged, never a turn.
+  const double odd[] = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(),
+                        -std::numeric_limits<double>::infinity(), 1e300, -1e300, 0.0};
+  for (const double v : odd) {
+    for (int field = 0; field < 4; ++field) {
+      CAPTURE(v, field);
+      Pose above = Pose::Identity();
+      above.linear() = Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix();
+      above.translation() = Eigen::Vector3d(0.65, 0.0, 0.1);
+      double safe_z = 0.2;
+      if (field < 3) above.translation()[field] = v;
+      else safe_z = v;
+      const Pose safe = safePoseOver(above, safe_z, kMinRise, kMaxAlong, bin, g);
+      CHECK(safe.linear().isApprox(above.linear(), 1e-12));
+      if (!std::isfinite(v))
+        for (int k = 0; k < 3; ++k)  // the approach pose itself (not a number where it was not)
+          CHECK((safe.translation()[k] == above.translation()[k] || (std::isnan(safe.translation()[k]) && std::isnan(above.translation()[k]))));
+      else CHECK(safe.translation().z() >= above.translation().z());
+    }
+  }
+}
+
 TEST_CASE("Segment distance agrees with a dense sampling over generated segment pairs") {
   Rng rng(31);
   for (int i = 0; i < 2000; ++i) {
@@ -783,7 +851,7 @@ TEST_CASE("In-process: a tilted pick comes down its own axis from the safe heigh
   Cell c(cfg);
   REQUIRE(c.run() == State::Done);
   const Pose T_E_T = cfg.frames.T_E_T.pose();
-  const double safe_z = cfg.bin.T_B_bin.pose().translation().z() + cfg.controller.safe_height_m - 0.25;
+  const double safe_z = cfg.bin.T_B_bin.pose().translation().z() + cfg.controller.safe_height_m - T_E_T.translation().norm();
   constexpr double kLeadM = 0.04;  // the approach pose's lead before the straight part (the corner's room)
   const double approach = cfg.controller.approach_distance_m + kLeadM + cfg.controller.press_depth_m;  // press to approach pose
   int tilted = 0, down_axis = 0;

@@ -1221,24 +1221,14 @@ std::array<Pose, 3> CellController::pickPoses(const Pose& contact, int attempt) 
   press.translation() += cfg_.controller.press_depth_m * z;
   Pose above = target;
   above.translation() -= (cfg_.controller.approach_distance_m + kBlendLeadM) * z;
-  Pose safe = above;
-  const double rise =
-      cfg_.bin.T_B_bin.pose().translation().z() + cfg_.controller.safe_height_m - 0.25 - above.translation().z();
-  // A safe pose hardly above the approach pose is the approach pose: a segment of a few
-  // millimetres would only hold up the corners beside it.
-  if (rise < kBlendLeadM) return {above, above, press};
-  // Up the approach's own line where the cup's way down it stays inside the rod's place at
-  // the contact (which the approach check found clear) and the rod clear of the walls: the
-  // safe pose, the approach pose and the press are then one straight line, made without a
-  // corner. Else straight up from the approach pose.
-  const double up = -z.z();  // the approach's slope: 1 straight down
-  const double along = up > 1e-3 ? rise / up : std::numeric_limits<double>::infinity();
-  if (cfg_.controller.approach_distance_m + kBlendLeadM + along <= cfg_.gripper.rod_length_m) {
-    safe.translation() -= along * z;
-    if (firstWallHit(safe, {above}, cfg_.bin, cfg_.gripper, nullptr, 0.005) < 0) return {safe, above, press};
-    safe = above;
-  }
-  safe.translation().z() += rise;
+  // The safe pose up the approach's own line where the rod's length covers the way down it
+  // (the safe pose, the approach pose and the press are then one straight line, no corner);
+  // else straight above the approach pose. Its height is the flange's (controller.safe_height_m
+  // over the floor) with the cup hanging the tool's length below it.
+  const double safe_z =
+      cfg_.bin.T_B_bin.pose().translation().z() + cfg_.controller.safe_height_m - T_E_T_.translation().norm();
+  const double max_along = cfg_.gripper.rod_length_m - cfg_.controller.approach_distance_m - kBlendLeadM;
+  const Pose safe = safePoseOver(above, safe_z, kBlendLeadM, max_along, cfg_.bin, cfg_.gripper);
   return {safe, above, press};
 }
 

@@ -269,4 +269,20 @@ int firstWallHit(const Pose& from, const std::vector<Pose>& to, const BinGeometr
   });
 }
 
+Pose safePoseOver(const Pose& above, double safe_z, double min_rise_m, double max_along_m, const BinGeometry& bin,
+                  const GripperConfig& g) {
+  const double rise = safe_z - above.translation().z();
+  if (!(rise >= min_rise_m) || !std::isfinite(rise) || !above.matrix().allFinite()) return above;
+  const Eigen::Vector3d z = above.linear().col(2);
+  const double up = -z.z();  // the approach's slope: 1 straight down
+  Pose safe = above;
+  if (up > 1e-3 && rise / up <= max_along_m) {
+    safe.translation() -= (rise / up) * z;
+    if (firstWallHit(safe, {above}, bin, g, nullptr, 0.005) < 0) return safe;
+    safe = above;
+  }
+  safe.translation().z() = safe_z;
+  return safe;
+}
+
 }  // namespace cell

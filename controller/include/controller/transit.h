@@ -69,4 +69,15 @@ double segmentDistance(const Eigen::Vector3d& a0, const Eigen::Vector3d& a1, con
 int firstWallHit(const Pose& from, const std::vector<Pose>& to, const BinGeometry& bin, const GripperConfig& g,
                  const HeldPart* held, double step_m, std::string* why = nullptr);
 
+/// The safe pose over the approach pose `above` (the cup at it, its z into the part): the cup
+/// at height `safe_z` (B), reached from above without a corner where it can be. Up the cup's
+/// own axis when that takes at most `max_along_m` (the cup's way down it then stays inside the
+/// rod's place at the contact, which the approach check found clear) and keeps the rod clear
+/// of the walls on the way to `above`; else straight above `above`. `above` itself when
+/// `safe_z` is less than `min_rise_m` above it (a segment of a few millimetres would only hold
+/// up the corners beside it), or when the way cannot be judged (a pose or height that is not a
+/// number).
+Pose safePoseOver(const Pose& above, double safe_z, double min_rise_m, double max_along_m, const BinGeometry& bin,
+                  const GripperConfig& g);
+
 }  // namespace cell
