@@ -529,6 +529,31 @@ BoardImage boardImage(const Pose& T_B_E, const Pose& T_E_C, const Pose& T_B_boar
   return im;
 }
 
+/// A seeded camera frame near the config's and 14 views of the board (two straight down, rings
+/// at 15 and 30 deg), the corners with `noise_px`; the flange each image was taken at is off
+/// the reported one by `arm_sigma_m` per axis.
+std::vector<BoardImage> boardViews(Rng& rng, Pose& T_E_C, const Pose& T_B_board, const CameraIntrinsics& k, double noise_px,
+                                   double arm_sigma_m = 0) {
+  const Eigen::Vector3d middle = T_B_board * Eigen::Vector3d(0.08, 0.05, 0);
+  T_E_C = poseFromXyzAbc({0, 0.10, 0.05}, {0, 0, 0}) * Pose(Eigen::AngleAxisd(deg2rad(2), unit(rng)) * Eigen::Translation3d(unit(rng) * 0.005));
+  std::vector<BoardImage> images;
+  for (int v = 0; v < 14; ++v) {
+    const double tilt = v < 2 ? 0.0 : (v < 8 ? 15.0 : 30.0), az = 60.0 * v;
+    const Eigen::Vector3d dir(std::sin(deg2rad(tilt)) * std::cos(deg2rad(az)), std::sin(deg2rad(tilt)) * std::sin(deg2rad(az)),
+                              -std::cos(deg2rad(tilt)));
+    Pose T_B_C = Pose::Identity();
+    T_B_C.linear() = Eigen::AngleAxisd(deg2rad(20.0 * (v % 3) - 20 + (v == 1 ? 90 : 0)), dir).toRotationMatrix() *
+                     Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d(0, 0, -1), dir).toRotationMatrix() * rotationFromAbc(0, 0, kPi);
+    T_B_C.translation() = middle - dir * rng.uniform(0.47, 0.63);
+    const Pose reported = T_B_C * T_E_C.inverse();
+    Pose taken = reported;
+    if (arm_sigma_m > 0) taken.translation() += Eigen::Vector3d(rng.normal(0, arm_sigma_m), rng.normal(0, arm_sigma_m), rng.normal(0, arm_sigma_m));
+    images.push_back(boardImage(taken, T_E_C, T_B_board, k, 9, 6, 0.02, noise_px, rng));
+    images.back().T_B_E = reported;
+  }
+  return images;
+}
+
 }  // namespace
 
 TEST_CASE("Camera on the board: seeded images with known answers give the intrinsics and T_E_C, one orientation is refused") {
@@ -539,18 +564,8 @@ TEST_CASE("Camera on the board: seeded images with known answers give the intrin
   const Eigen::Vector3d middle = T_B_board * Eigen::Vector3d(0.08, 0.05, 0);
   for (uint64_t seed = 1; seed <= 4; ++seed) {
     Rng rng(seed);
-    const Pose T_E_C = poseFromXyzAbc({0, 0.10, 0.05}, {0, 0, 0}) * Pose(Eigen::AngleAxisd(deg2rad(2), unit(rng)) * Eigen::Translation3d(unit(rng) * 0.005));
-    std::vector<BoardImage> images;
-    for (int v = 0; v < 14; ++v) {
-      const double tilt = v < 2 ? 0.0 : (v < 8 ? 15.0 : 30.0), az = 60.0 * v;
-      const Eigen::Vector3d dir(std::sin(deg2rad(tilt)) * std::cos(deg2rad(az)), std::sin(deg2rad(tilt)) * std::sin(deg2rad(az)),
-                                -std::cos(deg2rad(tilt)));
-      Pose T_B_C = Pose::Identity();
-      T_B_C.linear() = Eigen::AngleAxisd(deg2rad(20.0 * (v % 3) - 20 + (v == 1 ? 90 : 0)), dir).toRotationMatrix() *
-                       Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d(0, 0, -1), dir).toRotationMatrix() * rotationFromAbc(0, 0, kPi);
-      T_B_C.translation() = middle - dir * rng.uniform(0.47, 0.63);
-      images.push_back(boardImage(T_B_C * T_E_C.inverse(), T_E_C, T_B_board, k, 9, 6, 0.02, 0.05, rng));
-    }
+    Pose T_E_C;
+    const std::vector<BoardImage> images = boardViews(rng, T_E_C, T_B_board, k, 0.05);
     CameraIntrinsics start = k;
     start.fx *= 1.01;
     start.fy *= 1.01;
@@ -563,7 +578,7 @@ TEST_CASE("Camera on the board: seeded images with known answers give the intrin
     CHECK(rad2deg(Eigen::AngleAxisd(c.T_E_C.linear().transpose() * T_E_C.linear()).angle()) < 0.05);
     CHECK(c.rms_px < 0.1);
     CHECK(c.per_image_rms_px.size() == images.size());
-    // The reported 1-sigma (a jackknife over the images) holds the intrinsics' share, which the
+    // The reported 1-sigma (a bootstrap of the whole solution) holds the intrinsics' share, which the
     // corners' own (the Jacobian's, the intrinsics taken as exact) leaves out: never below it,
     // and the error is within 4 sigma on every axis.
     const Eigen::Vector3d et = c.T_E_C.translation() - T_E_C.translation();
@@ -586,6 +601,75 @@ TEST_CASE("Camera on the board: seeded images with known answers give the intrin
     CHECK(bad.reason.find("do not determine T_E_C") != std::string::npos);
   }
   CHECK_FALSE(solveCamera({}, 9, 6, 0.02, k).ok);
+}
+
+TEST_CASE("A board's corners found either way round run the way the frames predict - however far off the prediction lies (seeded)") {
+  // 9 x 6 grids turned any way in the image, found reversed or not; the prediction turned by up
+  // to 20 deg and moved by up to two board lengths (a rough board pose): the order comes back.
+  Rng rng(29);
+  for (int t = 0; t < 2000; ++t) {
+    const double a = rng.uniform(-kPi, kPi), step = rng.uniform(20, 80);
+    const Eigen::Rotation2Dd R(a);
+    const Eigen::Vector2d o(rng.uniform(300, 2100), rng.uniform(300, 1700));
+    std::vector<Eigen::Vector2d> truth;
+    for (int j = 0; j < 6; ++j)
+      for (int i = 0; i < 9; ++i) truth.push_back(o + R * Eigen::Vector2d(i * step, j * step));
+    std::vector<Eigen::Vector2d> found = truth;
+    const bool reversed = rng.bernoulli(0.5);
+    if (reversed) std::reverse(found.begin(), found.end());
+    const Eigen::Rotation2Dd off(deg2rad(rng.uniform(-20, 20)));
+    const Eigen::Vector2d shift(rng.uniform(-16, 16) * step, rng.uniform(-16, 16) * step);
+    const Eigen::Vector2d first = truth.front() + shift, last = first + off * (truth.back() - truth.front());
+    orientCorners(found, first, last);
+    INFO("trial " << t << " reversed " << reversed);
+    REQUIRE(found == truth);
+  }
+}
+
+TEST_CASE("The camera's reported 1-sigma agrees with the spread of seeded calibrations with corner noise and the arm's error") {
+  // 16 seeded calibrations, each with its own camera frame, corner noise 0.05 px and the flange
+  // off its reported pose by 0.02 mm per axis at each image (the arm's repeatability, stated to
+  // the solver): per parameter, the RMS of the errors against the RMS of the reported sigmas.
+  CameraIntrinsics k;
+  k.k1 = -0.05;
+  k.k2 = 0.01;
+  const Pose T_B_board = poseFromXyzAbc({0.57, -0.05, 0.002}, {0, 0, 0});
+  constexpr double kArm = 2e-5;
+  constexpr int kSeeds = 16;
+  Eigen::Matrix<double, 6, 1> err2 = Eigen::Matrix<double, 6, 1>::Zero(), sig2 = err2, corner2 = err2;
+  for (uint64_t seed = 1; seed <= kSeeds; ++seed) {
+    Rng rng(seed * 101 + 7);
+    Pose T_E_C;
+    const std::vector<BoardImage> images = boardViews(rng, T_E_C, T_B_board, k, 0.05, kArm);
+    CameraIntrinsics start = k;
+    start.fx *= 1.01;
+    start.fy *= 1.01;
+    CameraSigmaModel sm;
+    sm.robot_sigma_m = kArm;
+    sm.replicates = 20;
+    sm.seed = seed;
+    const CameraCalibration c = solveCamera(images, 9, 6, 0.02, start, sm);
+    INFO("seed " << seed << ": " << c.reason);
+    REQUIRE(c.ok);
+    Eigen::Matrix<double, 6, 1> e, sg, cs;
+    e << logRotation(c.T_E_C.linear() * T_E_C.linear().transpose()), c.T_E_C.translation() - T_E_C.translation();
+    sg << c.sigma_rotation_rad, c.sigma_translation_m;
+    cs << c.corner_sigma_rotation_rad, c.corner_sigma_translation_m;
+    err2 += e.cwiseAbs2();
+    sig2 += sg.cwiseAbs2();
+    corner2 += cs.cwiseAbs2();
+  }
+  const Eigen::Matrix<double, 6, 1> ratio = err2.cwiseSqrt().cwiseQuotient(sig2.cwiseSqrt());
+  const Eigen::Matrix<double, 6, 1> corner_ratio = err2.cwiseSqrt().cwiseQuotient(corner2.cwiseSqrt());
+  // 16 samples give the spread to about 18 %: within a factor 1.6 either way on every parameter,
+  // where the corners' own sigma (the Jacobian's, the intrinsics exact, no arm) is far too small.
+  for (int i = 0; i < 6; ++i) {
+    INFO("parameter " << i << " (rotation x y z, translation x y z): observed / reported " << ratio[i] << ", against the corners' own "
+                      << corner_ratio[i]);
+    CHECK(ratio[i] > 1 / 1.6);
+    CHECK(ratio[i] < 1.6);
+  }
+  CHECK(corner_ratio.maxCoeff() > 3);
 }
 
 TEST_CASE("cell-calibrate camera in the simulated cell: the chessboard on the bin's floor gives T_E_C and the focal length") {
@@ -611,7 +695,11 @@ TEST_CASE("cell-calibrate camera in the simulated cell: the chessboard on the bi
   }
   INFO(run.error);
   REQUIRE(run.ok);
-  CHECK(run.views >= 6);
+  // Every planned view is taken, or one near it where the planned one is out of reach, at the
+  // wrist's singularity, by a wall or with the board not whole in the image.
+  INFO("left out: " << run.rejected.size() << (run.rejected.empty() ? "" : ", the first: " + run.rejected.front()));
+  CHECK(run.rejected.empty());
+  CHECK(run.views == 2 + 2 * cfg.calibration.camera.azimuths);
   CHECK(std::abs(run.result.intrinsics.fx - k_true.fx) / k_true.fx < 1e-3);
   CHECK((run.result.T_E_C.translation() - truth.translation()).norm() < 5e-4);
   CHECK(rad2deg(Eigen::AngleAxisd(run.result.T_E_C.linear().transpose() * truth.linear()).angle()) < 0.1);
@@ -625,7 +713,7 @@ TEST_CASE("cell-calibrate camera in the simulated cell: the chessboard on the bi
   std::remove(path.c_str());
   CHECK(loaded.frames.T_E_C.pose().isApprox(run.result.T_E_C, 1e-7));
   CHECK(loaded.camera.intrinsics.k.fx == Approx(run.result.intrinsics.fx));
-  // The jackknife's sigma goes into the uncertainty model (RMS over the axes).
+  // The bootstrap's sigma goes into the uncertainty model (RMS over the axes).
   CHECK(run.result.sigma_translation_m.minCoeff() > 0);
   CHECK(loaded.perception.uncertainty.camera_translation_sigma_m == Approx(std::sqrt(run.result.sigma_translation_m.squaredNorm() / 3)));
   CHECK(loaded.perception.uncertainty.camera_rotation_sigma_deg == Approx(rad2deg(std::sqrt(run.result.sigma_rotation_rad.squaredNorm() / 3))));

@@ -224,6 +224,7 @@ int toolMain(int argc, char** argv) {
     sc.intrinsics = cfg.camera.intrinsics;
     sc.board = true;
     sc.robot_accuracy_m = repeatability_mm * 1e-3;
+    cfg.perception.uncertainty.repeatability_m = repeatability_mm * 1e-3;
     const CameraIntrinsics k_true = cfg.camera.intrinsics.k;
     const double f = 1 + 0.01 * (rng.bernoulli(0.5) ? 1 : -1);
     cfg.camera.intrinsics.k.fx *= f;

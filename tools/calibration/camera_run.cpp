@@ -7,10 +7,12 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/imgproc.hpp>
+#include <spdlog/spdlog.h>
 #include <sstream>
 
 #include "calibration/cell_motion.h"
 #include "calibration/pose_text.h"
+#include "common/rng.h"
 #include "calibration/laser_calibration.h"
 #include "controller/reachability.h"
 #include "controller/transit.h"
@@ -67,6 +69,10 @@ Pose stepPose(const Pose& p, const Eigen::Matrix<double, 6, 1>& d) {
 
 
 }  // namespace
+
+void orientCorners(std::vector<Eigen::Vector2d>& corners, const Eigen::Vector2d& first, const Eigen::Vector2d& last) {
+  if (corners.size() >= 2 && (corners.back() - corners.front()).dot(last - first) < 0) std::reverse(corners.begin(), corners.end());
+}
 
 std::vector<Eigen::Vector2d> findBoard(const uint8_t* grey, int width, int height, int cx, int cy) {
   const cv::Mat full(height, width, CV_8UC1, const_cast<uint8_t*>(grey));
@@ -200,7 +206,8 @@ static CameraCalibration solveOnce(const std::vector<BoardImage>& images, const 
   return out;
 }
 
-CameraCalibration solveCamera(const std::vector<BoardImage>& in, int cx, int cy, double square, const CameraIntrinsics& start) {
+CameraCalibration solveCamera(const std::vector<BoardImage>& in, int cx, int cy, double square, const CameraIntrinsics& start,
+                              const CameraSigmaModel& sm) {
   CameraCalibration out;
   std::vector<BoardImage> images;
   for (const auto& im : in)
@@ -231,31 +238,64 @@ CameraCalibration solveCamera(const std::vector<BoardImage>& in, int cx, int cy,
     for (int i = 0; i < cx; ++i) obj.emplace_back(static_cast<float>(i * square), static_cast<float>(j * square), 0.0f);
   out = solveOnce(images, obj, start);
   if (!out.ok) return out;
-  // The 1-sigma of T_E_C: a jackknife over the images (each left out once). The corners' own
-  // noise is not the error that matters: a board seen from one pose carries its own error
-  // (the rendering or the lens at that pose, the arm's error there) that the refinement cannot
-  // show in its residuals, and the intrinsics' error goes with it. Leaving images out measures
-  // how much the answer depends on which images were taken.
+  // The 1-sigma of T_E_C: a bootstrap of the whole solution. The corners' own noise through the
+  // refinement alone is far below the real error: the intrinsics' error goes with it, and each
+  // image carries the arm's error at its pose, which the refinement cannot show in its
+  // residuals. So each replicate makes every image again from the solution, with
+  // - each corner's own residual (against that image's own board pose, which takes the arm's
+  //   error out) with a random sign, scaled up by the degrees of freedom the fit took, and
+  // - the flange moved by the arm's stated repeatability (1 sigma per axis),
+  // and the whole solution, intrinsics first, is made again from it.
+  if (sm.replicates < 2) {
+    out.sigma_rotation_rad = out.corner_sigma_rotation_rad;
+    out.sigma_translation_m = out.corner_sigma_translation_m;
+    return out;
+  }
+  const cv::Mat K = cameraMatrix(out.intrinsics), D = distCoeffs(out.intrinsics);
   const std::size_t n = images.size();
-  std::vector<Eigen::Matrix<double, 6, 1>> d;
+  std::vector<std::vector<Eigen::Vector2d>> residual(n);
+  std::vector<cv::Point2f> proj;
   for (std::size_t i = 0; i < n; ++i) {
-    std::vector<BoardImage> rest;
-    for (std::size_t k = 0; k < n; ++k)
-      if (k != i) rest.push_back(images[k]);
-    const CameraCalibration s = solveOnce(rest, obj, start);
+    std::vector<cv::Point2f> seen;
+    for (const auto& c : images[i].corners) seen.emplace_back(static_cast<float>(c.x()), static_cast<float>(c.y()));
+    cv::Mat rvec, tvec;
+    cv::solvePnP(obj, seen, K, D, rvec, tvec, false, cv::SOLVEPNP_ITERATIVE);
+    cv::projectPoints(obj, rvec, tvec, K, D, proj);
+    for (std::size_t k = 0; k < proj.size(); ++k) residual[i].emplace_back(seen[k].x - proj[k].x, seen[k].y - proj[k].y);
+  }
+  const double N = 2.0 * static_cast<double>(obj.size() * n), P = (start.k3 == 0 ? 8.0 : 9.0) + 6.0 * static_cast<double>(n);
+  const double inflate = N > P ? std::sqrt(N / (N - P)) : 1.0;
+  Rng rng(sm.seed);
+  std::vector<Eigen::Matrix<double, 6, 1>> d;
+  for (int b = 0; b < sm.replicates; ++b) {
+    std::vector<BoardImage> again = images;
+    for (std::size_t i = 0; i < n; ++i) {
+      Pose flange = images[i].T_B_E;
+      flange.translation() += Eigen::Vector3d(rng.normal(0, sm.robot_sigma_m), rng.normal(0, sm.robot_sigma_m), rng.normal(0, sm.robot_sigma_m));
+      const Pose T_C_board = (flange * out.T_E_C).inverse() * out.T_B_board;
+      cv::Mat R, rvec, tvec;
+      cv::eigen2cv(Eigen::Matrix3d(T_C_board.linear()), R);
+      cv::Rodrigues(R, rvec);
+      cv::eigen2cv(Eigen::Vector3d(T_C_board.translation()), tvec);
+      cv::projectPoints(obj, rvec, tvec, K, D, proj);
+      for (std::size_t k = 0; k < proj.size(); ++k) {
+        const double sx = rng.bernoulli(0.5) ? 1 : -1, sy = rng.bernoulli(0.5) ? 1 : -1;
+        again[i].corners[k] = Eigen::Vector2d(proj[k].x + inflate * sx * residual[i][k].x(), proj[k].y + inflate * sy * residual[i][k].y());
+      }
+    }
+    const CameraCalibration s = solveOnce(again, obj, start);
     if (!s.ok) continue;
     Eigen::Matrix<double, 6, 1> e;
     e.head<3>() = logRotation(s.T_E_C.linear() * out.T_E_C.linear().transpose());
     e.tail<3>() = s.T_E_C.translation() - out.T_E_C.translation();
     d.push_back(e);
   }
-  if (d.size() >= 4) {
+  if (d.size() >= 2) {
     Eigen::Matrix<double, 6, 1> mean = Eigen::Matrix<double, 6, 1>::Zero(), var = Eigen::Matrix<double, 6, 1>::Zero();
     for (const auto& e : d) mean += e;
     mean /= static_cast<double>(d.size());
     for (const auto& e : d) var += (e - mean).cwiseAbs2();
-    const double m = static_cast<double>(d.size());
-    var *= (m - 1) / m;
+    var /= static_cast<double>(d.size() - 1);
     out.sigma_rotation_rad = var.head<3>().cwiseSqrt().cwiseMax(out.corner_sigma_rotation_rad);
     out.sigma_translation_m = var.tail<3>().cwiseSqrt().cwiseMax(out.corner_sigma_translation_m);
   } else {
@@ -268,6 +308,9 @@ CameraCalibration solveCamera(const std::vector<BoardImage>& in, int cx, int cy,
 CameraRun calibrateCamera(const CellDevices& dev, const CellConfig& cfg, CellWait& wait, const std::atomic<bool>* stop) {
   CameraRun run;
   const CameraCalibrationConfig& cc = cfg.calibration.camera;
+  CameraSigmaModel sm;
+  sm.robot_sigma_m = cfg.perception.uncertainty.repeatability_m;
+  sm.replicates = cc.bootstrap;
   if (!waitReady(*dev.robot, wait, cfg.controller.robot_timeout_ms, run.error)) return run;
   const Pose T_B_board0 = cc.board_pose.pose();
   const int nx = cc.corners[0], ny = cc.corners[1];
@@ -275,25 +318,90 @@ CameraRun calibrateCamera(const CellDevices& dev, const CellConfig& cfg, CellWai
   const Pose T_E_C0 = cfg.frames.T_E_C.pose(), T_C_E0 = T_E_C0.inverse();
   const Eigen::Matrix3d R0 = rotationFromAbc(0, 0, kPi) * T_E_C0.linear();
   // Views: straight down at two spins, then rings of tilt with the spin turning from view to view.
-  std::vector<Pose> views;
-  int k = 0;
-  auto add = [&](double tilt, double az, double spin) {
-    const double th = deg2rad(tilt), ph = deg2rad(az);
+  struct Spec {
+    double tilt, az, spin, f;
+  };
+  std::vector<Spec> specs;
+  const double f[3] = {1.0, 0.85, 1.15};
+  specs.push_back({0, 0, 0, f[0]});
+  specs.push_back({0, 0, 90, f[1]});
+  for (double tilt : {cc.max_tilt_deg / 2, cc.max_tilt_deg})
+    for (int a = 0; a < cc.azimuths; ++a)
+      specs.push_back({tilt, 360.0 * a / cc.azimuths + (tilt < cc.max_tilt_deg ? 180.0 / cc.azimuths : 0), 20.0 * (a % 3) - 20.0,
+                       f[specs.size() % 3]});
+  auto viewPose = [&](const Spec& sp) {
+    const double th = deg2rad(sp.tilt), ph = deg2rad(sp.az);
     const Eigen::Vector3d v(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph), -std::cos(th));
     Pose T_B_C = Pose::Identity();
-    T_B_C.linear() = Eigen::AngleAxisd(deg2rad(spin), v).toRotationMatrix() *
+    T_B_C.linear() = Eigen::AngleAxisd(deg2rad(sp.spin), v).toRotationMatrix() *
                      Eigen::Quaterniond::FromTwoVectors(R0.col(2), v).toRotationMatrix() * R0;
-    const double f[3] = {1.0, 0.85, 1.15};
-    T_B_C.translation() = target - v * cc.distance_m * f[k++ % 3];
-    views.push_back(T_B_C * T_C_E0);
+    T_B_C.translation() = target - v * cc.distance_m * sp.f;
+    return T_B_C * T_C_E0;
   };
-  add(0, 0, 0);
-  add(0, 0, 90);
-  for (double tilt : {cc.max_tilt_deg / 2, cc.max_tilt_deg})
-    for (int a = 0; a < cc.azimuths; ++a) add(tilt, 360.0 * a / cc.azimuths + (tilt < cc.max_tilt_deg ? 180.0 / cc.azimuths : 0), 20.0 * (a % 3) - 20.0);
-  const Pose home = views.front();
+  // The whole board with its margin square in the image by the config's frames, a twentieth of
+  // the image inside its border (the frames may be off by a few millimetres and degrees), and
+  // not behind a wall of the bin it lies in: the line of sight to each of its corners leaves the
+  // bin through the opening, a wall's thickness inside the rim.
+  const CameraModel model(cfg.camera.intrinsics.k);
+  const Pose T_bin_B = cfg.bin.T_B_bin.pose().inverse();
+  auto boardInView = [&](const Pose& T_B_E) {
+    const Pose T_B_C = T_B_E * T_E_C0, T_C_board = T_B_C.inverse() * T_B_board0;
+    const CameraIntrinsics& k = cfg.camera.intrinsics.k;
+    const double mu = 0.05 * k.width, mv = 0.05 * k.height;
+    const Eigen::Vector3d eye = T_bin_B * T_B_C.translation();
+    for (int c = 0; c < 4; ++c) {
+      const double u = c % 2 ? nx : -1, v = c / 2 ? ny : -1;
+      const Eigen::Vector3d p_board(u * cc.square_m, v * cc.square_m, 0);
+      const auto uv = model.project(T_C_board * p_board);
+      if (!uv || uv->x() < mu || uv->y() < mv || uv->x() > k.width - mu || uv->y() > k.height - mv) return false;
+      const Eigen::Vector3d p = T_bin_B * (T_B_board0 * p_board);
+      const double h = cfg.bin.wall_height_m;
+      if (p.z() < h && eye.z() > h) {
+        const Eigen::Vector3d at = p + (eye - p) * ((h - p.z()) / (eye.z() - p.z()));
+        const double t = cfg.bin.wall_thickness_m;
+        if (std::abs(at.x()) > cfg.bin.inner_size_m[0] / 2 - t || std::abs(at.y()) > cfg.bin.inner_size_m[1] / 2 - t) return false;
+      }
+    }
+    return true;
+  };
+  const Pose home = viewPose(specs.front());
   rsi::Joints q_home{};
   if (!reachHome(*dev.robot, cfg, home, "the pose above the board (calibration.camera.board_pose)", q_home, run.error)) return run;
+  // A view the arm cannot take (reach, the wrist, a wall) or whose image would not hold the whole
+  // board is replaced by the nearest that can: the spin turned, the distance changed, the view
+  // moved round the ring, the tilt eased (in that order of preference); none of them: left out,
+  // with the planned view's reason.
+  std::vector<Pose> views;
+  std::vector<std::size_t> view_no;  // the planned view's number (from 1) of each
+  for (std::size_t i = 0; i < specs.size(); ++i) {
+    std::string first_why;
+    bool found = false;
+    for (double ease : {0.0, 5.0, 10.0})
+      for (double round : {0.0, 15.0, -15.0, 30.0, -30.0})
+        for (double df : {0.0, -0.1, 0.1})
+          for (double turn : {0.0, 30.0, -30.0, 60.0, -60.0, 90.0}) {
+            if (found) break;
+            Spec sp = specs[i];
+            sp.tilt = std::max(0.0, sp.tilt - ease);
+            sp.az += round;
+            sp.f += df;
+            sp.spin += turn;
+            const Pose v = viewPose(sp);
+            std::string why = pathProblem(*dev.robot, cfg, home, q_home, {v, home});
+            if (why.empty() && !boardInView(v)) why = "the board would not be whole in the image";
+            if (why.empty()) {
+              views.push_back(v);
+              view_no.push_back(i + 1);
+              found = true;
+              if (ease > 0 || round != 0 || df != 0 || turn != 0)
+                spdlog::info("cell-calibrate: view {} taken at tilt {:.0f} deg, azimuth {:.0f} deg, spin {:+.0f} deg, distance x{:.2f} "
+                             "instead ({})", i + 1, sp.tilt, sp.az, sp.spin, sp.f, first_why);
+            } else if (first_why.empty()) {
+              first_why = why;
+            }
+          }
+    if (!found) run.rejected.push_back("view " + std::to_string(i + 1) + ": " + first_why);
+  }
   if (!dev.camera || dev.camera->open() != DriverStatus::Ok || dev.camera->start() != DriverStatus::Ok) {
     run.error = "cannot start the camera" + (dev.camera ? ": " + dev.camera->lastError() : std::string());
     return run;
@@ -303,36 +411,32 @@ CameraRun calibrateCamera(const CellDevices& dev, const CellConfig& cfg, CellWai
   Image img;
   for (std::size_t i = 0; i < views.size(); ++i) {
     const Pose& v = views[i];
-    const std::string why = pathProblem(*dev.robot, cfg, home, q_home, {v, home});
-    if (!why.empty()) {
-      run.rejected.push_back("view " + std::to_string(i + 1) + ": " + why);
-      continue;
-    }
     // Through the pose above the board: the way checked (the last view's return, this one's way out).
     if (!moveTo(*dev.robot, wait, {home, v}, cc.move_speed_mps, cfg.controller.motion_timeout_s, stop, run.error)) return run;
     wait.sleepMs(100);  // the arm settles
     if (dev.camera->grab(img, cfg.camera.timeout_ms) != DriverStatus::Ok) {
-      run.rejected.push_back("view " + std::to_string(i + 1) + ": no image (" + dev.camera->lastError() + ")");
+      run.rejected.push_back("view " + std::to_string(view_no[i]) + ": no image (" + dev.camera->lastError() + ")");
       continue;
     }
     BoardImage b;
     b.T_B_E = dev.robot->state().actual;
     b.corners = findBoard(img.data.data(), img.width, img.height, nx, ny);
     if (b.corners.empty()) {
-      run.rejected.push_back("view " + std::to_string(i + 1) + ": the board was not found in the image");
+      run.rejected.push_back("view " + std::to_string(view_no[i]) + ": the board was not found in the image");
       continue;
     }
-    // The board's first corner is the one the config's frames put nearest: a 180-degree turn of
-    // the pattern is undone.
-    CameraModel m(cfg.camera.intrinsics.k);
-    const auto first = m.project((b.T_B_E * T_E_C0).inverse() * T_B_board0.translation());
-    if (first && (b.corners.back() - *first).norm() < (b.corners.front() - *first).norm())
-      std::reverse(b.corners.begin(), b.corners.end());
+    // The board's corners run the way the config's frames say: a 180-degree turn of the pattern
+    // is undone. The direction from the first corner to the last is compared, not where the
+    // first one lies: the rough board pose may put it nearer to either end.
+    const Pose T_C_board = (b.T_B_E * T_E_C0).inverse() * T_B_board0;
+    const auto p0 = model.project(T_C_board * Eigen::Vector3d::Zero());
+    const auto p1 = model.project(T_C_board * Eigen::Vector3d((nx - 1) * cc.square_m, (ny - 1) * cc.square_m, 0));
+    if (p0 && p1) orientCorners(b.corners, *p0, *p1);
     images.push_back(std::move(b));
     ++run.views;
   }
   if (!moveTo(*dev.robot, wait, {home}, cc.move_speed_mps, cfg.controller.motion_timeout_s, stop, run.error)) return run;
-  run.result = solveCamera(images, nx, ny, cc.square_m, cfg.camera.intrinsics.k);
+  run.result = solveCamera(images, nx, ny, cc.square_m, cfg.camera.intrinsics.k, sm);
   // Images that do not fit: left out, and the rest solved again.
   if (run.result.ok) {
     std::vector<double> e = run.result.per_image_rms_px;
@@ -343,7 +447,7 @@ CameraRun calibrateCamera(const CellDevices& dev, const CellConfig& cfg, CellWai
       if (run.result.per_image_rms_px[i] <= limit) kept.push_back(images[i]);
       else run.rejected.push_back("image " + std::to_string(i + 1) + ": " + std::to_string(run.result.per_image_rms_px[i]) + " px RMS");
     }
-    if (kept.size() < images.size()) run.result = solveCamera(kept, nx, ny, cc.square_m, cfg.camera.intrinsics.k);
+    if (kept.size() < images.size()) run.result = solveCamera(kept, nx, ny, cc.square_m, cfg.camera.intrinsics.k, sm);
   }
   run.duration_ns = wait.nowNs() - t0;
   if (!run.result.ok) {
@@ -387,7 +491,7 @@ std::string cameraFragment(const CameraRun& run, const std::string& provenance) 
     << "frames:\n"
     << "  T_E_C: " << poseYaml(r.T_E_C) << "\n"
     << "perception:\n"
-    << "  uncertainty:   # the jackknife's 1-sigma of T_E_C (RMS over the axes); bench-calibration: conservative in rotation\n"
+    << "  uncertainty:   # the bootstrap's 1-sigma of T_E_C (RMS over the axes)\n"
     << "    camera_translation_sigma_m: " << rms3(r.sigma_translation_m) << "\n"
     << "    camera_rotation_sigma_deg: " << rad2deg(rms3(r.sigma_rotation_rad)) << "\n"
     << "camera:\n"
