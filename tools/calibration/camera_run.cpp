@@ -340,7 +340,7 @@ CameraRun calibrateCamera(const CellDevices& dev, const CellConfig& cfg, CellWai
   };
   // The whole board with its margin square in the image by the config's frames, a twentieth of
   // the image inside its border (the frames may be off by a few millimetres and degrees), and
-  // not behind a wall of the bin it lies in: the line of sight to each of its corners leaves the
+  // not behind a wall where it lies in the bin: the line of sight to each of its corners leaves the
   // bin through the opening, a wall's thickness inside the rim.
   const CameraModel model(cfg.camera.intrinsics.k);
   const Pose T_bin_B = cfg.bin.T_B_bin.pose().inverse();
@@ -356,7 +356,8 @@ CameraRun calibrateCamera(const CellDevices& dev, const CellConfig& cfg, CellWai
       if (!uv || uv->x() < mu || uv->y() < mv || uv->x() > k.width - mu || uv->y() > k.height - mv) return false;
       const Eigen::Vector3d p = T_bin_B * (T_B_board0 * p_board);
       const double h = cfg.bin.wall_height_m;
-      if (p.z() < h && eye.z() > h) {
+      const bool in_bin = std::abs(p.x()) < cfg.bin.inner_size_m[0] / 2 && std::abs(p.y()) < cfg.bin.inner_size_m[1] / 2;
+      if (in_bin && p.z() < h && eye.z() > h) {
         const Eigen::Vector3d at = p + (eye - p) * ((h - p.z()) / (eye.z() - p.z()));
         const double t = cfg.bin.wall_thickness_m;
         if (std::abs(at.x()) > cfg.bin.inner_size_m[0] / 2 - t || std::abs(at.y()) > cfg.bin.inner_size_m[1] / 2 - t) return false;
