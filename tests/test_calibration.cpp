@@ -601,6 +601,19 @@ TEST_CASE("Camera on the board: seeded images with known answers give the intrin
     CHECK(bad.reason.find("do not determine T_E_C") != std::string::npos);
   }
   CHECK_FALSE(solveCamera({}, 9, 6, 0.02, k).ok);
+  // An arm repeatability that is not a number, infinite, negative or absurd is refused with the
+  // reason, before any solving.
+  Rng rng(3);
+  Pose T_E_C;
+  const std::vector<BoardImage> images = boardViews(rng, T_E_C, T_B_board, k, 0.05);
+  for (double bad : {std::nan(""), std::numeric_limits<double>::infinity(), -1e-5, 1e300}) {
+    CameraSigmaModel sm;
+    sm.robot_sigma_m = bad;
+    const CameraCalibration c = solveCamera(images, 9, 6, 0.02, k, sm);
+    INFO("robot_sigma_m " << bad);
+    CHECK_FALSE(c.ok);
+    CHECK(c.reason.find("repeatability") != std::string::npos);
+  }
 }
 
 TEST_CASE("A board's corners found either way round run the way the frames predict - however far off the prediction lies (seeded)") {

@@ -41,18 +41,23 @@ Pose poseOf(const cv::Mat& rot, const cv::Mat& tvec) {
   return p;
 }
 
+/// The board's corners `obj` as the camera sees them with the board at T_C_board.
+void projectBoard(const std::vector<cv::Point3f>& obj, const Pose& T_C_board, const cv::Mat& K, const cv::Mat& D,
+                  std::vector<cv::Point2f>& proj) {
+  cv::Mat R, rvec, tvec;
+  cv::eigen2cv(Eigen::Matrix3d(T_C_board.linear()), R);
+  cv::Rodrigues(R, rvec);
+  cv::eigen2cv(Eigen::Vector3d(T_C_board.translation()), tvec);
+  cv::projectPoints(obj, rvec, tvec, K, D, proj);
+}
+
 /// Reprojection residuals of every corner of every image for T_E_C and T_B_board.
 void reprojection(const std::vector<BoardImage>& images, const std::vector<cv::Point3f>& obj, const cv::Mat& K, const cv::Mat& D,
                   const Pose& T_E_C, const Pose& T_B_board, std::vector<double>& r) {
   r.clear();
   std::vector<cv::Point2f> proj;
   for (const BoardImage& im : images) {
-    const Pose T_C_board = (im.T_B_E * T_E_C).inverse() * T_B_board;
-    cv::Mat R, rvec, tvec;
-    cv::eigen2cv(Eigen::Matrix3d(T_C_board.linear()), R);
-    cv::Rodrigues(R, rvec);
-    cv::eigen2cv(Eigen::Vector3d(T_C_board.translation()), tvec);
-    cv::projectPoints(obj, rvec, tvec, K, D, proj);
+    projectBoard(obj, (im.T_B_E * T_E_C).inverse() * T_B_board, K, D, proj);
     for (std::size_t i = 0; i < proj.size(); ++i) {
       r.push_back(proj[i].x - im.corners[i].x());
       r.push_back(proj[i].y - im.corners[i].y());
@@ -209,6 +214,11 @@ static CameraCalibration solveOnce(const std::vector<BoardImage>& images, const 
 CameraCalibration solveCamera(const std::vector<BoardImage>& in, int cx, int cy, double square, const CameraIntrinsics& start,
                               const CameraSigmaModel& sm) {
   CameraCalibration out;
+  // The config loader bounds the arm's repeatability; a caller through the API may not.
+  if (!(sm.robot_sigma_m >= 0 && sm.robot_sigma_m <= 0.01)) {
+    out.reason = "the arm's repeatability for the 1-sigma must be 0 to 0.01 m, not " + std::to_string(sm.robot_sigma_m);
+    return out;
+  }
   std::vector<BoardImage> images;
   for (const auto& im : in)
     if (static_cast<int>(im.corners.size()) == cx * cy) images.push_back(im);
@@ -265,19 +275,15 @@ CameraCalibration solveCamera(const std::vector<BoardImage>& in, int cx, int cy,
   }
   const double N = 2.0 * static_cast<double>(obj.size() * n), P = (start.k3 == 0 ? 8.0 : 9.0) + 6.0 * static_cast<double>(n);
   const double inflate = N > P ? std::sqrt(N / (N - P)) : 1.0;
+  const double arm = sm.robot_sigma_m;
   Rng rng(sm.seed);
   std::vector<Eigen::Matrix<double, 6, 1>> d;
   for (int b = 0; b < sm.replicates; ++b) {
     std::vector<BoardImage> again = images;
     for (std::size_t i = 0; i < n; ++i) {
       Pose flange = images[i].T_B_E;
-      flange.translation() += Eigen::Vector3d(rng.normal(0, sm.robot_sigma_m), rng.normal(0, sm.robot_sigma_m), rng.normal(0, sm.robot_sigma_m));
-      const Pose T_C_board = (flange * out.T_E_C).inverse() * out.T_B_board;
-      cv::Mat R, rvec, tvec;
-      cv::eigen2cv(Eigen::Matrix3d(T_C_board.linear()), R);
-      cv::Rodrigues(R, rvec);
-      cv::eigen2cv(Eigen::Vector3d(T_C_board.translation()), tvec);
-      cv::projectPoints(obj, rvec, tvec, K, D, proj);
+      flange.translation() += Eigen::Vector3d(rng.normal(0, arm), rng.normal(0, arm), rng.normal(0, arm));
+      projectBoard(obj, (flange * out.T_E_C).inverse() * out.T_B_board, K, D, proj);
       for (std::size_t k = 0; k < proj.size(); ++k) {
         const double sx = rng.bernoulli(0.5) ? 1 : -1, sy = rng.bernoulli(0.5) ? 1 : -1;
         again[i].corners[k] = Eigen::Vector2d(proj[k].x + inflate * sx * residual[i][k].x(), proj[k].y + inflate * sy * residual[i][k].y());
