@@ -10,6 +10,7 @@
 #include "perception/scan_assembler.h"
 #include "neighbours.h"  // private to perception
 #include "parallel.h"    // private to perception
+#include "raw_rims.h"   // private to perception
 
 using namespace cell;
 using namespace cell::perception;
@@ -683,6 +684,61 @@ TEST_CASE("Top faces of any size from the laser alone: the raw rim gives the rad
     const auto out_c = perceiveFromAbove(oc, coarse);
     for (const auto& d : out_c.detections)
       if (d.kind == DetectionKind::TopFace && d.centroid.head<2>().norm() < 0.003) CHECK(d.radius_m == Approx(r).margin(out_c.scale.voxel_m));
+  }
+}
+
+TEST_CASE("The raw rim refit from a circle far off the face settles on it, and never runs onto a neighbour (seeded)") {
+  // The voxels' circle of a face can come out small and a few millimetres off (a dark top
+  // whose outer voxels on one side were lost); the raw scan still reaches the rim there. One
+  // refit about that circle sees only part of the far rim; made again about its own result it
+  // settles on the face. A neighbour in the same plane beside the face (another standing part of
+  // the same height) does not pull it more than kMaxShiftVoxels off where it started.
+  PerceptionConfig cfg;
+  Scale scale;
+  scale.spacing_m = 0.0003;
+  scale.noise_m = 0.00005;
+  const double v = cfg.voxel_m;
+  for (int trial = 0; trial < 36; ++trial) {
+    Rng rng(940 + static_cast<uint64_t>(trial));
+    const double r = rng.uniform(0.011, 0.016), h = 0.05, step = 0.0003;
+    const bool neighbour = trial % 3 == 2;
+    const double towards = rng.uniform(-kPi, kPi);
+    const Eigen::Vector2d nb = (r + 0.0015 + 0.012) * Eigen::Vector2d(std::cos(towards), std::sin(towards));
+    CAPTURE(trial, r, neighbour);
+    std::vector<Eigen::Vector3f> pts;
+    for (double x = -r - 0.03; x <= r + 0.03; x += step)
+      for (double y = -r - 0.03; y <= r + 0.03; y += step) {
+        const bool on_face = std::hypot(x, y) < r;
+        const bool on_nb = neighbour && (Eigen::Vector2d(x, y) - nb).norm() < 0.012;
+        if ((on_face || on_nb) && rng.bernoulli(0.4))  // a dark top: most spots give no peak
+          pts.emplace_back(Eigen::Vector3d(x, y, h + rng.normal(0, 0.00005)).cast<float>());
+        else if (std::hypot(x, y) > r + 0.002) pts.emplace_back(Eigen::Vector3d(x, y, rng.normal(0, 0.00005)).cast<float>());  // the floor
+      }
+    const OrganizedCloud oc = oneRow(std::move(pts));
+    const RawRims raw(oc);
+    // The start: 2 to 3 mm small (a refit may grow the circle by 1.5 voxels) and 5 to 5.8 mm
+    // off (within the shift allowed): the ring the first refit looks in (2.5 voxels inside the
+    // circle to 2 outside) misses the far side of the rim.
+    const double off = rng.uniform(0.005, 0.0058), dir = rng.uniform(-kPi, kPi), small = rng.uniform(0.002, 0.003);
+    Detection d;
+    d.kind = DetectionKind::TopFace;
+    d.axis = Eigen::Vector3d::UnitZ();
+    d.centroid = Eigen::Vector3d(off * std::cos(dir), off * std::sin(dir), h);
+    d.radius_m = r - small;
+    d.radius_from_rim = true;
+    const Eigen::Vector3d start = d.centroid;
+    raw.refine(d, cfg, scale, 0.0);
+    CAPTURE(off, small, d.radius_m, d.centroid.transpose(), d.quality.arc_deg);
+    CHECK((d.centroid - start).norm() <= RawRims::kMaxShiftVoxels * v + 1e-9);
+    CHECK(std::abs(d.radius_m - (r - small)) <= RawRims::kMaxShiftVoxels * v + 1e-9);
+    if (neighbour) {
+      // Not onto the neighbour: its circle stays the face's or the start's side of it.
+      CHECK(d.radius_m < r + 0.001);
+      continue;
+    }
+    CHECK(d.radius_from_rim);
+    CHECK(d.radius_m == Approx(r).margin(0.0003));
+    CHECK(d.centroid.head<2>().norm() < 0.0003);
   }
 }
 

@@ -18,6 +18,7 @@
 #include "perception/top_face.h"
 #include "neighbours.h"
 #include "parallel.h"
+#include "raw_rims.h"
 
 namespace cell::perception {
 namespace {
@@ -780,93 +781,112 @@ void mergeCoaxial(std::vector<Detection>& dets, const CoaxialConfig& cfg, const 
 
 }  // namespace
 
-// Sub-voxel rims from the raw scan: a face's circle found on voxel centroids is refitted
-// through the outermost raw points of each sector that lie in its plane (within the band) with
-// nothing higher beyond them. The rows of the organized cloud whose bounding boxes meet the
-// face are the only ones read.
-class RawRims {
- public:
-  // Rows as the cloud says when they match its points, else one row (an unorganized cloud).
-  explicit RawRims(const OrganizedCloud& c)
-      : c_(c), rows_(rowsMatch(c) ? c.rows : 1), cols_(rowsMatch(c) ? c.cols : static_cast<int>(c.xyz.size())) {
-    buildBoxes();
-  }
+// RawRims (raw_rims.h).
+RawRims::RawRims(const OrganizedCloud& c)
+    : c_(c), rows_(rowsMatch(c) ? c.rows : 1), cols_(rowsMatch(c) ? c.cols : static_cast<int>(c.xyz.size())) {
+  buildBoxes();
+}
 
-  /// Refits d's circle; with `min_coverage` the refit is taken only when it covers that much.
-  void refine(Detection& d, const PerceptionConfig& cfg, const Scale& scale, double min_coverage) const {
-    if (c_.xyz.empty()) return;
-    const double v = cfg.voxel_m;
-    const double band = std::max(cfg.top_face.rim_drop_per_noise * scale.noise_m, cfg.top_face.rim_drop_per_voxel * v);
-    const Eigen::Vector3d n = d.axis;
-    const Eigen::Vector3d c = d.centroid + d.rim_height_m * n;
-    const Eigen::Vector3d e1 = n.unitOrthogonal(), e2 = n.cross(e1);
-    const double r_lo = d.radius_m - 2.5 * v, r_hi = d.radius_m + 2 * v;
-    const Eigen::Vector3f lo = (c - Eigen::Vector3d::Constant(r_hi + band)).cast<float>();
-    const Eigen::Vector3f hi = (c + Eigen::Vector3d::Constant(r_hi + band)).cast<float>();
-    std::array<double, kRimSectors> cop_r, high_r;
-    std::array<Eigen::Vector2d, kRimSectors> cop{};
-    cop_r.fill(-1.0);
-    high_r.fill(-1.0);
-    for (int row = 0; row < rows_; ++row) {
-      const auto& b = boxes_[static_cast<std::size_t>(row)];
-      if ((b.first.array() > hi.array()).any() || (b.second.array() < lo.array()).any()) continue;
-      for (int col = 0; col < cols_; ++col) {
-        const Eigen::Vector3f& p = c_.xyz[static_cast<std::size_t>(row) * cols_ + col];
-        if (!p.allFinite()) continue;
-        const Eigen::Vector3d q = p.cast<double>() - c;
-        const double h = q.dot(n);
-        if (h < -band) continue;
-        const Eigen::Vector2d uv(q.dot(e1), q.dot(e2));
-        const double rho = uv.norm();
-        if (rho < r_lo || rho > r_hi) continue;
-        const auto k = static_cast<std::size_t>(sectorOf(uv));
-        if (h <= band) {
-          if (rho > cop_r[k]) {
-            cop_r[k] = rho;
-            cop[k] = uv;
-          }
-        } else {
-          high_r[k] = std::max(high_r[k], rho);
+void RawRims::refine(Detection& d, const PerceptionConfig& cfg, const Scale& scale, double min_coverage) const {
+  if (c_.xyz.empty()) return;
+  const double v = cfg.voxel_m;
+  const Eigen::Vector3d n = d.axis;
+  const Eigen::Vector3d c0 = d.centroid;
+  const double r0 = d.radius_m;
+  Eigen::Vector3d centre = d.centroid;
+  double radius = d.radius_m;
+  bool found = false;
+  double arc_deg = 0;
+  for (int step = 0; step < kMaxSteps; ++step) {
+    Circle circle;
+    Eigen::Vector3d e1, e2;
+    if (!refitOnce(centre + d.rim_height_m * n, radius, n, cfg, scale, circle, e1, e2) ||
+        circle.coverage < std::max(min_coverage, cfg.top_face.rim_min_coverage) || std::abs(circle.radius - radius) > 1.5 * v)
+      break;
+    const Eigen::Vector3d next = centre + circle.centre.x() * e1 + circle.centre.y() * e2;
+    // Off the first circle by more than a few voxels: another face's points, not this rim.
+    if ((next - c0).norm() > kMaxShiftVoxels * v || std::abs(circle.radius - r0) > kMaxShiftVoxels * v) break;
+    // A refit that fewer rim sectors agree with than the last one is not taken: the last stands.
+    if (found && circle.coverage < arc_deg / 360.0) break;
+    const double moved = std::max((next - centre).norm(), std::abs(circle.radius - radius));
+    centre = next;
+    radius = circle.radius;
+    arc_deg = 360.0 * circle.coverage;
+    found = true;
+    if (moved < 0.05 * v) break;
+  }
+  if (!found) return;
+  d.radius_from_rim = true;
+  d.radius_from_image = false;
+  d.centroid = centre;
+  d.radius_m = radius;
+  d.quality.arc_deg = arc_deg;
+}
+
+bool RawRims::refitOnce(const Eigen::Vector3d& c, double radius, const Eigen::Vector3d& n, const PerceptionConfig& cfg,
+                      const Scale& scale, Circle& out, Eigen::Vector3d& e1, Eigen::Vector3d& e2) const {
+  const double v = cfg.voxel_m;
+  const double band = std::max(cfg.top_face.rim_drop_per_noise * scale.noise_m, cfg.top_face.rim_drop_per_voxel * v);
+  e1 = n.unitOrthogonal();
+  e2 = n.cross(e1);
+  const double r_lo = radius - 2.5 * v, r_hi = radius + 2 * v;
+  const Eigen::Vector3f lo = (c - Eigen::Vector3d::Constant(r_hi + band)).cast<float>();
+  const Eigen::Vector3f hi = (c + Eigen::Vector3d::Constant(r_hi + band)).cast<float>();
+  std::array<double, kRimSectors> cop_r, high_r;
+  std::array<Eigen::Vector2d, kRimSectors> cop{};
+  cop_r.fill(-1.0);
+  high_r.fill(-1.0);
+  for (int row = 0; row < rows_; ++row) {
+    const auto& b = boxes_[static_cast<std::size_t>(row)];
+    if ((b.first.array() > hi.array()).any() || (b.second.array() < lo.array()).any()) continue;
+    for (int col = 0; col < cols_; ++col) {
+      const Eigen::Vector3f& p = c_.xyz[static_cast<std::size_t>(row) * cols_ + col];
+      if (!p.allFinite()) continue;
+      const Eigen::Vector3d q = p.cast<double>() - c;
+      const double h = q.dot(n);
+      if (h < -band) continue;
+      const Eigen::Vector2d uv(q.dot(e1), q.dot(e2));
+      const double rho = uv.norm();
+      if (rho < r_lo || rho > r_hi) continue;
+      const auto k = static_cast<std::size_t>(sectorOf(uv));
+      if (h <= band) {
+        if (rho > cop_r[k]) {
+          cop_r[k] = rho;
+          cop[k] = uv;
         }
+      } else {
+        high_r[k] = std::max(high_r[k], rho);
       }
     }
-    std::vector<Eigen::Vector2d> pts;
-    for (std::size_t k = 0; k < static_cast<std::size_t>(kRimSectors); ++k)
-      if (cop_r[k] > 0 && high_r[k] < cop_r[k]) pts.push_back(cop[k]);
-    const auto circle = fitRim(pts, cfg.top_face.rim_raw_tolerance_per_spacing * scale.spacing_m,
-                               cfg.top_face.rim_raw_bias_per_spacing * scale.spacing_m, cfg.top_face.rim_min_points);
-    if (!circle || circle->coverage < std::max(min_coverage, cfg.top_face.rim_min_coverage) ||
-        std::abs(circle->radius - d.radius_m) > 1.5 * v)
-      return;
-    d.radius_from_rim = true;
-    d.radius_from_image = false;
-    d.centroid += circle->centre.x() * e1 + circle->centre.y() * e2;
-    d.radius_m = circle->radius;
-    d.quality.arc_deg = 360.0 * circle->coverage;
   }
+  std::vector<Eigen::Vector2d> pts;
+  for (std::size_t k = 0; k < static_cast<std::size_t>(kRimSectors); ++k)
+    if (cop_r[k] > 0 && high_r[k] < cop_r[k]) pts.push_back(cop[k]);
+  const auto circle = fitRim(pts, cfg.top_face.rim_raw_tolerance_per_spacing * scale.spacing_m,
+                             cfg.top_face.rim_raw_bias_per_spacing * scale.spacing_m, cfg.top_face.rim_min_points);
+  if (!circle) return false;
+  out = {circle->centre, circle->radius, circle->coverage};
+  return true;
+}
 
- private:
-  void buildBoxes() {
-    boxes_.assign(static_cast<std::size_t>(rows_),
-                  {Eigen::Vector3f::Constant(1e30f), Eigen::Vector3f::Constant(-1e30f)});
-    if (c_.xyz.empty()) return;
-    parallelEach(static_cast<std::size_t>(rows_), 64, [&](std::size_t row) {
-      auto& b = boxes_[row];
-      for (int col = 0; col < cols_; ++col) {
-        const Eigen::Vector3f& p = c_.xyz[row * static_cast<std::size_t>(cols_) + static_cast<std::size_t>(col)];
-        if (!p.allFinite()) continue;
-        b.first = b.first.cwiseMin(p);
-        b.second = b.second.cwiseMax(p);
-      }
-    });
-  }
-  static bool rowsMatch(const OrganizedCloud& c) {
-    return c.rows > 0 && c.cols > 0 && static_cast<std::size_t>(c.rows) * static_cast<std::size_t>(c.cols) == c.xyz.size();
-  }
-  const OrganizedCloud& c_;
-  int rows_, cols_;
-  std::vector<std::pair<Eigen::Vector3f, Eigen::Vector3f>> boxes_;
-};
+void RawRims::buildBoxes() {
+  boxes_.assign(static_cast<std::size_t>(rows_),
+                {Eigen::Vector3f::Constant(1e30f), Eigen::Vector3f::Constant(-1e30f)});
+  if (c_.xyz.empty()) return;
+  parallelEach(static_cast<std::size_t>(rows_), 64, [&](std::size_t row) {
+    auto& b = boxes_[row];
+    for (int col = 0; col < cols_; ++col) {
+      const Eigen::Vector3f& p = c_.xyz[row * static_cast<std::size_t>(cols_) + static_cast<std::size_t>(col)];
+      if (!p.allFinite()) continue;
+      b.first = b.first.cwiseMin(p);
+      b.second = b.second.cwiseMax(p);
+    }
+  });
+}
+
+bool RawRims::rowsMatch(const OrganizedCloud& c) {
+  return c.rows > 0 && c.cols > 0 && static_cast<std::size_t>(c.rows) * static_cast<std::size_t>(c.cols) == c.xyz.size();
+}
 
 namespace {
 
