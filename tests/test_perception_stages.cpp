@@ -692,7 +692,8 @@ TEST_CASE("The raw rim refit from a circle far off the face settles on it, and n
   // whose outer voxels on one side were lost); the raw scan still reaches the rim there. One
   // refit about that circle sees only part of the far rim; made again about its own result it
   // settles on the face. A neighbour in the same plane beside the face (another standing part of
-  // the same height) does not pull it more than kMaxShiftVoxels off where it started.
+  // the same height) does not pull it more than kMaxShiftVoxels off where it started. A circle
+  // that only the patch's size gave (no rim fitted on the voxels) is refitted the same way.
   PerceptionConfig cfg;
   Scale scale;
   scale.spacing_m = 0.0003;
@@ -725,7 +726,7 @@ TEST_CASE("The raw rim refit from a circle far off the face settles on it, and n
     d.axis = Eigen::Vector3d::UnitZ();
     d.centroid = Eigen::Vector3d(off * std::cos(dir), off * std::sin(dir), h);
     d.radius_m = r - small;
-    d.radius_from_rim = true;
+    d.radius_from_rim = trial % 2 == 0;  // else a circle the patch's size gave: refitted the same
     const Eigen::Vector3d start = d.centroid;
     raw.refine(d, cfg, scale, 0.0);
     CAPTURE(off, small, d.radius_m, d.centroid.transpose(), d.quality.arc_deg);

@@ -1138,10 +1138,13 @@ void fitPatches(PerceptionOutput& out, const PerceptionInput& in, const Percepti
   timer.lap("rings");
   if (in.cloud && cfg.top_face.rim_raw) {
     const RawRims raw(*in.cloud);
-    // The camera's circle gives way to the laser's where the laser saw enough of the rim.
+    // The camera's circle gives way to the laser's where the laser saw enough of the rim. A face
+    // whose circle only its patch gave (the voxels' rim too thin to fit) is refitted too, from
+    // the patch's middle: it gets the rim's centre and radius where the raw scan shows enough of
+    // it, and keeps its refusal (graspability was judged on what the voxels showed).
     parallelEach(out.detections.size(), 4, [&](std::size_t i) {
       Detection& d = out.detections[i];
-      if (d.kind == DetectionKind::TopFace && (d.radius_from_rim || d.radius_from_image))
+      if (d.kind == DetectionKind::TopFace)
         raw.refine(d, cfg, out.scale, d.radius_from_image ? cfg.top_face.rim_raw_over_image : 0.0);
     });
   }
