@@ -330,7 +330,8 @@ calibration:                 # commissioning (cell-calibrate; README "Commission
     azimuths: 8              # views per ring, plus two straight down
     move_speed_mps: 0.3
     max_rms_px: 1.0          # an image reprojecting worse than this and 3x the median is left out
-    bootstrap: 30            # solutions made again (corners' residuals, the arm's repeatability) for T_E_C's 1-sigma; under 2: the corners' own only
+    bootstrap: 200           # solutions made again (corners' residuals, the arm's repeatability) for T_E_C's 1-sigma (about 0.1 s each;
+                             # the sigma's own Monte Carlo error is about 1/sqrt(2 x this): 5 %); under 2: the corners' own only
 
 hmi:                         # cell-hmi, the operator's web page (README "The operator's page")
   listen: 127.0.0.1:8480     # loopback: the panel PC's own browser; any other address needs token_sha256

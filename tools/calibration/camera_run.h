@@ -42,7 +42,7 @@ struct CameraCalibration {
 /// `robot_sigma_m`, 1 sigma per axis), seeded; under 2: the corners' own sigma only.
 struct CameraSigmaModel {
   double robot_sigma_m = 0.0;
-  int replicates = 30;
+  int replicates = 200;
   uint64_t seed = 1;
 };
 

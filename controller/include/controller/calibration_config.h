@@ -58,7 +58,7 @@ struct CameraCalibrationConfig {
   int azimuths = 8;                   ///< views on each tilted ring
   double move_speed_mps = 0.3;
   double max_rms_px = 1.0;            ///< an image whose corners reproject worse than this (and 3x the median) is left out
-  int bootstrap = 30;                 ///< solutions made again from perturbed images for T_E_C's 1-sigma (under 2: the corners' own only)
+  int bootstrap = 200;                ///< solutions made again from perturbed images for T_E_C's 1-sigma (under 2: the corners' own only)
   template <class V>
   void visit(V& v) {
     v("corners", corners, 2, 64);
