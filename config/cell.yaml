@@ -134,7 +134,7 @@ perception:
     rim_min_coverage: 0.25   # covers (seeded robust fit), when 8+ of 72 sectors give such points
     rim_tolerance_per_voxel: 1.0   # covering a quarter of the circle; points off it by a voxel left out
     rim_bias_per_voxel: 0.85       # outermost voxel centroids lie inside the rim: added to the radius
-    rim_raw: true            # then refitted through the raw scan's outermost in-plane points (sub-voxel)
+    rim_raw: true            # then refitted through the raw scan's outermost in-plane points (sub-voxel), again about its own result until it settles
     rim_raw_tolerance_per_spacing: 1.0   # raw rim points off the circle by more than this x spacing left out
     rim_raw_bias_per_spacing: 0.3   # the outermost sample lies this x spacing inside the true edge: added
     rim_raw_over_image: 0.25 # the raw rim replaces the camera's circle where it covers this share of it
