@@ -1,5 +1,6 @@
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <limits>
 
 #include "common/rng.h"
 #include "perception/cylinder.h"
@@ -740,6 +741,20 @@ TEST_CASE("The raw rim refit from a circle far off the face settles on it, and n
     CHECK(d.radius_from_rim);
     CHECK(d.radius_m == Approx(r).margin(0.0003));
     CHECK(d.centroid.head<2>().norm() < 0.0003);
+    // A circle that is not a number, or of no size, is left as it is.
+    for (const double bad : {std::nan(""), std::numeric_limits<double>::infinity(), 0.0, -0.01, 1e300}) {
+      Detection b = d;
+      b.radius_from_rim = false;
+      b.radius_m = bad;
+      raw.refine(b, cfg, scale, 0.0);
+      CHECK_FALSE(b.radius_from_rim);
+      b.radius_m = r;
+      b.centroid.x() = std::isfinite(bad) ? 0.0 : bad;
+      if (!std::isfinite(bad)) {
+        raw.refine(b, cfg, scale, 0.0);
+        CHECK_FALSE(b.radius_from_rim);
+      }
+    }
   }
 }
 

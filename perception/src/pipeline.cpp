@@ -788,7 +788,8 @@ RawRims::RawRims(const OrganizedCloud& c)
 }
 
 void RawRims::refine(Detection& d, const PerceptionConfig& cfg, const Scale& scale, double min_coverage) const {
-  if (c_.xyz.empty()) return;
+  // A circle that is not a number has no ring to look in (it would take every point of the cloud).
+  if (c_.xyz.empty() || !d.centroid.allFinite() || !d.axis.allFinite() || !(d.radius_m > 0 && d.radius_m < 1.0)) return;
   const double v = cfg.voxel_m;
   const Eigen::Vector3d n = d.axis;
   const Eigen::Vector3d c0 = d.centroid;
