@@ -831,16 +831,26 @@ bool RawRims::refitOnce(const Eigen::Vector3d& c, double radius, const Eigen::Ve
   e1 = n.unitOrthogonal();
   e2 = n.cross(e1);
   const double r_lo = radius - 2.5 * v, r_hi = radius + 2 * v;
-  const Eigen::Vector3f lo = (c - Eigen::Vector3d::Constant(r_hi + band)).cast<float>();
-  const Eigen::Vector3f hi = (c + Eigen::Vector3d::Constant(r_hi + band)).cast<float>();
+  // The box round the ring, open upwards along the face's normal: what is higher beyond the
+  // rim (a taller neighbour covering it) counts however high it is.
+  Eigen::Vector3f lo = (c - Eigen::Vector3d::Constant(r_hi + band)).cast<float>();
+  Eigen::Vector3f hi = (c + Eigen::Vector3d::Constant(r_hi + band)).cast<float>();
+  if (n.z() >= 0) hi.z() = std::numeric_limits<float>::infinity();
+  else lo.z() = -std::numeric_limits<float>::infinity();
   std::array<double, kRimSectors> cop_r, high_r;
   std::array<Eigen::Vector2d, kRimSectors> cop{};
   cop_r.fill(-1.0);
   high_r.fill(-1.0);
+  auto misses = [&](const Box& b) { return (b.first.array() > hi.array()).any() || (b.second.array() < lo.array()).any(); };
+  const int blocks = (cols_ + kBlockCols - 1) / kBlockCols;
   for (int row = 0; row < rows_; ++row) {
-    const auto& b = boxes_[static_cast<std::size_t>(row)];
-    if ((b.first.array() > hi.array()).any() || (b.second.array() < lo.array()).any()) continue;
+    if (misses(boxes_[static_cast<std::size_t>(row)])) continue;
     for (int col = 0; col < cols_; ++col) {
+      if (col % kBlockCols == 0 &&
+          misses(block_boxes_[static_cast<std::size_t>(row) * static_cast<std::size_t>(blocks) + static_cast<std::size_t>(col / kBlockCols)])) {
+        col += kBlockCols - 1;  // none of this block's points is near the face
+        continue;
+      }
       const Eigen::Vector3f& p = c_.xyz[static_cast<std::size_t>(row) * cols_ + col];
       if (!p.allFinite()) continue;
       const Eigen::Vector3d q = p.cast<double>() - c;
@@ -871,14 +881,19 @@ bool RawRims::refitOnce(const Eigen::Vector3d& c, double radius, const Eigen::Ve
 }
 
 void RawRims::buildBoxes() {
-  boxes_.assign(static_cast<std::size_t>(rows_),
-                {Eigen::Vector3f::Constant(1e30f), Eigen::Vector3f::Constant(-1e30f)});
+  const Box empty{Eigen::Vector3f::Constant(1e30f), Eigen::Vector3f::Constant(-1e30f)};
+  boxes_.assign(static_cast<std::size_t>(rows_), empty);
+  const std::size_t blocks = static_cast<std::size_t>((cols_ + kBlockCols - 1) / kBlockCols);
+  block_boxes_.assign(static_cast<std::size_t>(rows_) * blocks, empty);
   if (c_.xyz.empty()) return;
   parallelEach(static_cast<std::size_t>(rows_), 64, [&](std::size_t row) {
     auto& b = boxes_[row];
     for (int col = 0; col < cols_; ++col) {
       const Eigen::Vector3f& p = c_.xyz[row * static_cast<std::size_t>(cols_) + static_cast<std::size_t>(col)];
       if (!p.allFinite()) continue;
+      auto& bb = block_boxes_[row * blocks + static_cast<std::size_t>(col / kBlockCols)];
+      bb.first = bb.first.cwiseMin(p);
+      bb.second = bb.second.cwiseMax(p);
       b.first = b.first.cwiseMin(p);
       b.second = b.second.cwiseMax(p);
     }

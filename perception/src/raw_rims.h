@@ -2,7 +2,8 @@
 // Sub-voxel rims from the raw scan (private to perception): a face's circle found on voxel
 // centroids is refitted through the outermost raw points of each sector that lie in its plane
 // (within the band) with nothing higher beyond them. The rows of the organized cloud whose
-// bounding boxes meet the face are the only ones read.
+// bounding boxes meet the face are the only ones read, and of those the blocks of points whose
+// boxes do.
 #include <utility>
 #include <vector>
 
@@ -41,9 +42,13 @@ class RawRims {
   void buildBoxes();
   static bool rowsMatch(const OrganizedCloud& c);
 
+  using Box = std::pair<Eigen::Vector3f, Eigen::Vector3f>;  ///< min and max corner
+  static constexpr int kBlockCols = 64;  ///< a row's points are also boxed in blocks of this many
+
   const OrganizedCloud& c_;
   int rows_, cols_;
-  std::vector<std::pair<Eigen::Vector3f, Eigen::Vector3f>> boxes_;
+  std::vector<Box> boxes_;        ///< one per row
+  std::vector<Box> block_boxes_;  ///< per row, one per kBlockCols points
 };
 
 }  // namespace cell::perception
