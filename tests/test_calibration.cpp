@@ -664,6 +664,7 @@ TEST_CASE("The camera's reported 1-sigma agrees with the spread of seeded calibr
     const CameraCalibration c = solveCamera(images, 9, 6, 0.02, start, sm);
     INFO("seed " << seed << ": " << c.reason);
     REQUIRE(c.ok);
+    CHECK(c.sigma_replicates == sm.replicates);  // every replicate solved: the sigma is the bootstrap's
     Eigen::Matrix<double, 6, 1> e, sg, cs;
     e << logRotation(c.T_E_C.linear() * T_E_C.linear().transpose()), c.T_E_C.translation() - T_E_C.translation();
     sg << c.sigma_rotation_rad, c.sigma_translation_m;
@@ -716,6 +717,9 @@ TEST_CASE("cell-calibrate camera in the simulated cell: the chessboard on the bi
   CHECK(std::abs(run.result.intrinsics.fx - k_true.fx) / k_true.fx < 1e-3);
   CHECK((run.result.T_E_C.translation() - truth.translation()).norm() < 5e-4);
   CHECK(rad2deg(Eigen::AngleAxisd(run.result.T_E_C.linear().transpose() * truth.linear()).angle()) < 0.1);
+  // The 1-sigma is the bootstrap's, every replicate solved, and the report says how many.
+  CHECK(run.result.sigma_replicates == cfg.calibration.camera.bootstrap);
+  CHECK(run.report()["sigma_replicates"].get<int>() == cfg.calibration.camera.bootstrap);
   // The fragment through the strict loader.
   const std::string path = tempPath("camera.yaml");
   {

@@ -728,8 +728,14 @@ TEST_CASE("The raw rim refit from a circle far off the face settles on it, and n
     d.centroid = Eigen::Vector3d(off * std::cos(dir), off * std::sin(dir), h);
     d.radius_m = r - small;
     d.radius_from_rim = trial % 2 == 0;  // else a circle the patch's size gave: refitted the same
+    d.approach_normal = Eigen::Vector3d::UnitZ();
+    d.T_B_T = approachPose(d.centroid, d.approach_normal, Eigen::Vector3d::UnitX());
+    const Pose cup = d.T_B_T;
     const Eigen::Vector3d start = d.centroid;
     raw.refine(d, cfg, scale, 0.0);
+    // The cup's pose goes with the refitted centre, turned as it was.
+    CHECK((d.T_B_T.translation() - d.centroid).norm() < 1e-9);
+    CHECK(d.T_B_T.linear().isApprox(cup.linear()));
     CAPTURE(off, small, d.radius_m, d.centroid.transpose(), d.quality.arc_deg);
     CHECK((d.centroid - start).norm() <= RawRims::kMaxShiftVoxels * v + 1e-9);
     CHECK(std::abs(d.radius_m - (r - small)) <= RawRims::kMaxShiftVoxels * v + 1e-9);

@@ -819,6 +819,7 @@ void RawRims::refine(Detection& d, const PerceptionConfig& cfg, const Scale& sca
   if (!found) return;
   d.radius_from_rim = true;
   d.radius_from_image = false;
+  d.T_B_T.translation() += centre - d.centroid;  // the cup's pose goes with the centre (its turn does not depend on it)
   d.centroid = centre;
   d.radius_m = radius;
   d.quality.arc_deg = arc_deg;

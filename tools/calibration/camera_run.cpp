@@ -269,8 +269,10 @@ CameraCalibration solveCamera(const std::vector<BoardImage>& in, int cx, int cy,
     std::vector<cv::Point2f> seen;
     for (const auto& c : images[i].corners) seen.emplace_back(static_cast<float>(c.x()), static_cast<float>(c.y()));
     cv::Mat rvec, tvec;
-    cv::solvePnP(obj, seen, K, D, rvec, tvec, false, cv::SOLVEPNP_ITERATIVE);
-    cv::projectPoints(obj, rvec, tvec, K, D, proj);
+    // Where the image's own board pose cannot be solved, the residuals against the solution's
+    // (they hold the arm's error too: a larger 1-sigma, not a smaller one).
+    if (cv::solvePnP(obj, seen, K, D, rvec, tvec, false, cv::SOLVEPNP_ITERATIVE)) cv::projectPoints(obj, rvec, tvec, K, D, proj);
+    else projectBoard(obj, (images[i].T_B_E * out.T_E_C).inverse() * out.T_B_board, K, D, proj);
     for (std::size_t k = 0; k < proj.size(); ++k) residual[i].emplace_back(seen[k].x - proj[k].x, seen[k].y - proj[k].y);
   }
   const double N = 2.0 * static_cast<double>(obj.size() * n), P = (start.k3 == 0 ? 8.0 : 9.0) + 6.0 * static_cast<double>(n);
@@ -296,6 +298,7 @@ CameraCalibration solveCamera(const std::vector<BoardImage>& in, int cx, int cy,
     e.tail<3>() = s.T_E_C.translation() - out.T_E_C.translation();
     d.push_back(e);
   }
+  out.sigma_replicates = static_cast<int>(d.size());
   if (d.size() >= 2) {
     Eigen::Matrix<double, 6, 1> mean = Eigen::Matrix<double, 6, 1>::Zero(), var = Eigen::Matrix<double, 6, 1>::Zero();
     for (const auto& e : d) mean += e;
@@ -305,6 +308,9 @@ CameraCalibration solveCamera(const std::vector<BoardImage>& in, int cx, int cy,
     out.sigma_rotation_rad = var.head<3>().cwiseSqrt().cwiseMax(out.corner_sigma_rotation_rad);
     out.sigma_translation_m = var.tail<3>().cwiseSqrt().cwiseMax(out.corner_sigma_translation_m);
   } else {
+    // Fewer than two replicates solved: the corners' own sigma, far too small, and said so.
+    spdlog::warn("cell-calibrate: only {} of {} bootstrap replicates solved; T_E_C's 1-sigma is the corners' own (too small)",
+                 d.size(), sm.replicates);
     out.sigma_rotation_rad = out.corner_sigma_rotation_rad;
     out.sigma_translation_m = out.corner_sigma_translation_m;
   }
@@ -480,6 +486,7 @@ nlohmann::json CameraRun::report() const {
     j["sigma_translation_mm"] = {result.sigma_translation_m.x() * 1e3, result.sigma_translation_m.y() * 1e3, result.sigma_translation_m.z() * 1e3};
     j["sigma_rotation_deg"] = {rad2deg(result.sigma_rotation_rad.x()), rad2deg(result.sigma_rotation_rad.y()), rad2deg(result.sigma_rotation_rad.z())};
     j["per_image_rms_px"] = result.per_image_rms_px;
+    j["sigma_replicates"] = result.sigma_replicates;  // bootstrap replicates that solved (under 2: the corners' own sigma)
   }
   return j;
 }

@@ -35,6 +35,7 @@ struct CameraCalibration {
   /// intrinsics taken as exact): what the image noise alone leaves, far below the real error.
   Eigen::Vector3d corner_sigma_translation_m{0, 0, 0}, corner_sigma_rotation_rad{0, 0, 0};
   std::vector<double> per_image_rms_px;
+  int sigma_replicates = 0;  ///< bootstrap replicates that solved (under 2: the sigma is the corners' own)
 };
 
 /// How the 1-sigma of T_E_C is found: `replicates` solutions (each from the images made again:
